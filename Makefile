@@ -1,0 +1,28 @@
+# workcell — the two commands: `make run` and `make test`.
+CARGO ?= cargo
+BIND ?= 127.0.0.1:8080
+CELL ?= calibration/cells/demo.toml
+
+.PHONY: deps build run test bench lint fmt
+
+deps:
+	@./scripts/install-deps.sh
+
+build: deps
+	$(CARGO) build --release
+
+run: build
+	./target/release/workcell serve --cell $(CELL) --bind $(BIND)
+
+test: deps
+	$(CARGO) test --all-targets -- --test-threads=2
+
+bench: deps
+	$(CARGO) bench
+
+lint: deps
+	$(CARGO) fmt --check
+	$(CARGO) clippy --all-targets -- -D warnings
+
+fmt:
+	$(CARGO) fmt

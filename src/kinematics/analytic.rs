@@ -1,0 +1,322 @@
+//! Closed-form inverse kinematics.
+//!
+//! Two structures are recognised from the DH table (standard DH, 6 revolute joints):
+//! - [`Structure::Niku`]: the book's articulated arm (Table 2.4): α = (90, 0, 0, −90, 90, 0)°, all d = 0,
+//!   a₁ = a₅ = a₆ = 0. Solved with Eqs. 2.64–2.78, up to 8 branches.
+//! - [`Structure::SphericalWrist`]: a spherical wrist (a₄ = a₅ = a₆ = d₅ = 0, α₆ = 0, |sin α₄| =
+//!   |sin α₅| = 1) on a shoulder with parallel joints 2 and 3 (α₂ = 0, a₂ ≠ 0) and any shoulder / elbow
+//!   offsets (PUMA 560, ABB IRB 120, KUKA KR …). Wrist centre p_w = p − d₆·a; θ₁ from the lateral offset
+//!   (A sinθ + B cosθ = C, two roots), θ₃ from the shoulder–wrist distance (two roots), θ₂ from the
+//!   planar angle, θ₄ θ₅ θ₆ from R₃₆ = R₀₃ᵀ R₀₆ (two roots). Up to 8 branches.
+//!
+//! Degenerate inputs get a documented rule instead of atan2(0, 0): the undetermined joint (θ₁ when the
+//! wrist centre is on the base axis, θ₆ resp. θ₄ when the wrist axes align) is held at the reference
+//! value (current joint state, else 0) and the result is flagged degenerate.
+
+use super::dh::{fk_last, link_pose, Pose};
+use super::robot::{DhConvention, JointType, Robot};
+use nalgebra::{Matrix3, Vector3};
+use std::f64::consts::PI;
+
+/// Below this, a quantity that decides a branch (hypot of an atan2's arguments) counts as zero.
+const DEGENERATE_TOL: f64 = 1e-10;
+/// |C| may exceed the amplitude D by this (relative) before a root is declared unreachable; absorbs
+/// round-off at a stretched elbow.
+const REACH_TOL: f64 = 1e-12;
+
+/// Which closed form fits a robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Structure {
+    Niku,
+    SphericalWrist,
+}
+
+fn near(a: f64, b: f64) -> bool {
+    (a - b).abs() < 1e-12
+}
+
+/// Detects a closed-form structure for `robot` (ignoring the flange transform, handled by the caller).
+pub fn detect(robot: &Robot) -> Option<Structure> {
+    if robot.dof() != 6
+        || robot.convention != DhConvention::StandardDh
+        || robot.joints.iter().any(|j| j.kind != JointType::Revolute)
+    {
+        return None;
+    }
+    let j = &robot.joints;
+    let sa: Vec<f64> = j.iter().map(|j| j.sin_alpha).collect();
+    let ca: Vec<f64> = j.iter().map(|j| j.cos_alpha).collect();
+    let niku = near(sa[0], 1.0)
+        && near(sa[1], 0.0) && near(ca[1], 1.0)
+        && near(sa[2], 0.0) && near(ca[2], 1.0)
+        && near(sa[3], -1.0)
+        && near(sa[4], 1.0)
+        && near(sa[5], 0.0) && near(ca[5], 1.0)
+        && j.iter().all(|j| j.d_m == 0.0)
+        && j[0].a_m == 0.0 && j[4].a_m == 0.0 && j[5].a_m == 0.0
+        && j[1].a_m > 0.0 && j[2].a_m > 0.0;
+    if niku {
+        return Some(Structure::Niku);
+    }
+    let spherical = j[3].a_m == 0.0
+        && j[4].a_m == 0.0
+        && j[5].a_m == 0.0
+        && j[4].d_m == 0.0
+        && near(sa[5], 0.0) && near(ca[5], 1.0)
+        && near(sa[3].abs(), 1.0)
+        && near(sa[4].abs(), 1.0)
+        && near(sa[1], 0.0) && near(ca[1], 1.0)
+        && j[1].a_m != 0.0
+        && sa[0].abs() > 0.5;
+    spherical.then_some(Structure::SphericalWrist)
+}
+
+/// One raw closed-form root in DH joint variables q (offsets removed), before limit handling.
+#[derive(Debug, Clone)]
+pub struct Root {
+    pub q: [f64; 6],
+    pub degenerate: bool,
+}
+
+/// Why no root exists, with numbers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoRoot {
+    pub reason: String,
+    pub wrist_distance_m: f64,
+    pub reach_min_m: f64,
+    pub reach_max_m: f64,
+}
+
+/// Solves A·sinθ + B·cosθ = C (App. A.3, Method 1): both roots, or None when |C| > √(A²+B²).
+fn sin_cos_eq(a: f64, b: f64, c: f64) -> Option<[f64; 2]> {
+    let d = a.hypot(b);
+    if d < DEGENERATE_TOL {
+        return None;
+    }
+    let ratio = c / d;
+    if ratio.abs() > 1.0 + REACH_TOL {
+        return None;
+    }
+    let s = ratio.clamp(-1.0, 1.0).asin();
+    let phi = b.atan2(a);
+    Some([s - phi, PI - s - phi])
+}
+
+/// Closed-form IK for the last DH frame pose `target` (^0 T_n). `reference` holds DH q values used
+/// for degenerate joints.
+pub(crate) fn solve(robot: &Robot, structure: Structure, target: &Pose, reference: &[f64; 6]) -> Result<Vec<Root>, NoRoot> {
+    let offs: [f64; 6] = std::array::from_fn(|i| robot.joints[i].theta_offset_rad);
+    // Reference in DH θ space.
+    let theta_ref: [f64; 6] = std::array::from_fn(|i| reference[i] + offs[i]);
+    let (roots, err) = match structure {
+        Structure::Niku => niku(robot, target, &theta_ref),
+        Structure::SphericalWrist => spherical(robot, target, &theta_ref),
+    };
+    if roots.is_empty() {
+        return Err(err);
+    }
+    Ok(roots
+        .into_iter()
+        .map(|(theta, degenerate)| Root { q: std::array::from_fn(|i| theta[i] - offs[i]), degenerate })
+        .collect())
+}
+
+/// The book's Eq. 2.64–2.78 for the Table 2.4 arm (θ here are DH angles).
+fn niku(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], bool)>, NoRoot) {
+    let a2 = robot.joints[1].a_m;
+    let a3 = robot.joints[2].a_m;
+    let a4 = robot.joints[3].a_m;
+    let r = &t.r;
+    let (nx, ny, nz) = (r[(0, 0)], r[(1, 0)], r[(2, 0)]);
+    let (ox, oy, oz) = (r[(0, 1)], r[(1, 1)], r[(2, 1)]);
+    let (ax, ay, az) = (r[(0, 2)], r[(1, 2)], r[(2, 2)]);
+    let (px, py, pz) = (t.p.x, t.p.y, t.p.z);
+    let mut out = Vec::new();
+    let mut best_dist = f64::NAN;
+    let shoulder_degenerate = px.hypot(py) < DEGENERATE_TOL;
+    let t1s: Vec<f64> = if shoulder_degenerate {
+        vec![theta_ref[0], theta_ref[0] + PI]
+    } else {
+        let t1 = py.atan2(px);
+        vec![t1, t1 + PI]
+    };
+    for t1 in t1s {
+        let (s1, c1) = t1.sin_cos();
+        let axy = c1 * ax + s1 * ay;
+        let wrist_degenerate = az.hypot(axy) < DEGENERATE_TOL;
+        let t234s: Vec<f64> = if wrist_degenerate {
+            // θ5 = 0 or π: R = R1·Rz(θ234)·M(θ5, θ6). Hold θ6 at its reference, solve θ234.
+            let c5 = s1 * ax - c1 * ay;
+            let t5 = 0.0f64.atan2(c5);
+            let r1 = link_pose(robot, 0, t1 - robot.joints[0].theta_offset_rad).r;
+            let m = crate::frames::rx(-PI / 2.0) * crate::frames::rz(t5) * crate::frames::rx(PI / 2.0)
+                * crate::frames::rz(theta_ref[5]);
+            let nmat = r1.transpose() * r * m.transpose();
+            let t234 = nmat[(1, 0)].atan2(nmat[(0, 0)]);
+            vec![t234]
+        } else {
+            let t234 = az.atan2(axy);
+            vec![t234, t234 + PI]
+        };
+        for t234 in t234s {
+            let (s234, c234) = t234.sin_cos();
+            let u = px * c1 + py * s1 - c234 * a4;
+            let v = pz - s234 * a4;
+            let dist = u.hypot(v);
+            if best_dist.is_nan() || (dist - (a2 + a3)).abs() < (best_dist - (a2 + a3)).abs() {
+                best_dist = dist;
+            }
+            let c3 = (u * u + v * v - a2 * a2 - a3 * a3) / (2.0 * a2 * a3);
+            if c3.abs() > 1.0 + REACH_TOL {
+                continue;
+            }
+            let c3 = c3.clamp(-1.0, 1.0);
+            let s3abs = (1.0 - c3 * c3).sqrt();
+            for s3 in [s3abs, -s3abs] {
+                let t3 = s3.atan2(c3);
+                let k = c3 * a3 + a2;
+                let t2 = (k * v - s3 * a3 * u).atan2(k * u + s3 * a3 * v);
+                let t4 = t234 - t2 - t3;
+                let t5 = (c234 * axy + s234 * az).atan2(s1 * ax - c1 * ay);
+                let t6 = if wrist_degenerate {
+                    theta_ref[5]
+                } else {
+                    (-s234 * (c1 * nx + s1 * ny) + c234 * nz).atan2(-s234 * (c1 * ox + s1 * oy) + c234 * oz)
+                };
+                out.push(([t1, t2, t3, t4, t5, t6], wrist_degenerate || shoulder_degenerate));
+                if s3abs == 0.0 {
+                    break;
+                }
+            }
+        }
+    }
+    let err = NoRoot {
+        reason: format!(
+            "wrist point is {:.6} m from the shoulder; reachable range is [{:.6}, {:.6}] m",
+            best_dist,
+            (a2 - a3).abs(),
+            a2 + a3
+        ),
+        wrist_distance_m: best_dist,
+        reach_min_m: (a2 - a3).abs(),
+        reach_max_m: a2 + a3,
+    };
+    (out, err)
+}
+
+/// Spherical-wrist arms with shoulder and elbow offsets (θ are DH angles).
+fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], bool)>, NoRoot) {
+    let j = &robot.joints;
+    let (d1, a1, sa1, ca1) = (j[0].d_m, j[0].a_m, j[0].sin_alpha, j[0].cos_alpha);
+    let (d2, a2) = (j[1].d_m, j[1].a_m);
+    let (d3, a3, sa3, ca3) = (j[2].d_m, j[2].a_m, j[2].sin_alpha, j[2].cos_alpha);
+    let d4 = j[3].d_m;
+    let d6 = j[5].d_m;
+    let (sa4, sa5) = (j[3].sin_alpha, j[4].sin_alpha);
+    let a_axis: Vector3<f64> = t.r.column(2).into();
+    let pw = t.p - d6 * a_axis;
+    let lateral = d2 + d3 + ca3 * d4; // wrist-centre z in frame 1
+    let b = sa3 * d4;
+    let forearm = a3.hypot(b);
+    let reach_min = (a2.abs() - forearm).abs();
+    let reach_max = a2.abs() + forearm;
+    let mut out = Vec::new();
+    let mut dist_seen = f64::NAN;
+    let mut shoulder_reason: Option<String> = None;
+
+    // θ1: sα1·px·s1 − sα1·py·c1 = lateral − cα1(pz − d1)
+    let (aa, bb, cc) = (sa1 * pw.x, -sa1 * pw.y, lateral - ca1 * (pw.z - d1));
+    let shoulder_degenerate = aa.hypot(bb) < DEGENERATE_TOL;
+    let t1s: Vec<f64> = if shoulder_degenerate {
+        if cc.abs() > 1e-9 {
+            shoulder_reason = Some(format!(
+                "wrist centre on the base axis but the shoulder offset is {:.6} m",
+                lateral
+            ));
+            vec![]
+        } else {
+            vec![theta_ref[0], theta_ref[0] + PI]
+        }
+    } else {
+        match sin_cos_eq(aa, bb, cc) {
+            Some(r) => r.to_vec(),
+            None => {
+                shoulder_reason = Some(format!(
+                    "wrist centre is {:.6} m from the base axis, inside the shoulder offset {:.6} m",
+                    pw.x.hypot(pw.y),
+                    lateral.abs()
+                ));
+                vec![]
+            }
+        }
+    };
+    let mut seen_t1: Vec<f64> = Vec::new();
+    for t1 in t1s {
+        if seen_t1.iter().any(|&s| crate::frames::wrap_pi(s - t1).abs() < 1e-12) {
+            continue; // double root (wrist centre exactly at the offset circle)
+        }
+        seen_t1.push(t1);
+        let (s1, c1) = t1.sin_cos();
+        let y0 = -s1 * pw.x + c1 * pw.y;
+        let x1 = c1 * pw.x + s1 * pw.y - a1;
+        let y1 = ca1 * y0 + sa1 * (pw.z - d1);
+        let r2 = x1 * x1 + y1 * y1;
+        dist_seen = r2.sqrt();
+        let u = (r2 - a2 * a2 - a3 * a3 - b * b) / (2.0 * a2);
+        let Some(t3s) = sin_cos_eq(b, a3, u) else { continue };
+        let mut t3_done: Vec<f64> = Vec::new();
+        for t3 in t3s {
+            if t3_done.iter().any(|&s| crate::frames::wrap_pi(s - t3).abs() < 1e-12) {
+                continue;
+            }
+            t3_done.push(t3);
+            let (s3, c3) = t3.sin_cos();
+            let uu = c3 * a3 + s3 * b;
+            let vv = s3 * a3 - c3 * b;
+            let t2 = y1.atan2(x1) - vv.atan2(a2 + uu);
+            let q3 = [t1, t2, t3];
+            let mut r03 = Pose::IDENTITY;
+            for (i, &th) in q3.iter().enumerate() {
+                r03 = r03.mul(&link_pose(robot, i, th - j[i].theta_offset_rad));
+            }
+            let m: Matrix3<f64> = r03.r.transpose() * t.r;
+            let c5 = (-m[(2, 2)] * sa4 * sa5).clamp(-1.0, 1.0);
+            let s5abs = (1.0 - c5 * c5).sqrt();
+            let wrist_degenerate = s5abs < DEGENERATE_TOL;
+            let s5s: Vec<f64> = if wrist_degenerate { vec![0.0] } else { vec![s5abs, -s5abs] };
+            for s5 in s5s {
+                let t5 = s5.atan2(c5);
+                let t4 = if wrist_degenerate {
+                    theta_ref[3]
+                } else {
+                    let k = sa5 * s5.signum();
+                    (k * m[(1, 2)]).atan2(k * m[(0, 2)])
+                };
+                // θ6 from the remaining rotation: Rz(θ6) = (Rz(θ4)Rx(α4)Rz(θ5)Rx(α5))ᵀ·M.
+                let w = crate::frames::rz(t4)
+                    * crate::frames::rx(j[3].alpha_rad)
+                    * crate::frames::rz(t5)
+                    * crate::frames::rx(j[4].alpha_rad);
+                let nmat = w.transpose() * m;
+                let t6 = nmat[(1, 0)].atan2(nmat[(0, 0)]);
+                out.push(([t1, t2, t3, t4, t5, t6], wrist_degenerate || shoulder_degenerate));
+            }
+        }
+    }
+    let reason = shoulder_reason.unwrap_or_else(|| {
+        format!(
+            "wrist centre is {:.6} m from joint 2; reachable range is [{:.6}, {:.6}] m",
+            dist_seen, reach_min, reach_max
+        )
+    });
+    let err = NoRoot { reason, wrist_distance_m: dist_seen, reach_min_m: reach_min, reach_max_m: reach_max };
+    (out, err)
+}
+
+/// FK check helper used by tests and the IK front end.
+pub(crate) fn residual(robot: &Robot, q: &[f64], target: &Pose) -> (f64, f64) {
+    let t = fk_last(robot, q);
+    let dp = (t.p - target.p).norm();
+    let dr = crate::frames::rotation_angle(&(t.r.transpose() * target.r));
+    (dp, dr)
+}

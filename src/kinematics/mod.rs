@@ -1,0 +1,365 @@
+//! Robot kinematics: DH forward kinematics, Jacobians, singularities and every IK solution.
+//!
+//! Joint values `q` are radians (revolute) or metres (prismatic). The DH joint angle is
+//! θ = q + theta_offset, so "90+θ2" in a book table is `theta_offset_deg = 90`.
+//!
+//! # IK contract
+//! - Closed form when the DH table has a known structure ([`analytic::detect`]), else numeric DLS.
+//! - Every root is checked by FK; its residuals are reported. Closed-form roots reproduce the pose to
+//!   ≤ 1e-9, numeric ones to ≤ 1e-9 (converged to 1e-12, accepted up to 1e-9).
+//! - Roots are unique modulo 2π per revolute joint. Each is reported in the 2π variant that lies
+//!   within the joint limits and is nearest to the reference state (current joints, else zero);
+//!   when no variant is within the limits it is wrapped to (−π, π] and `within_limits` is false.
+//! - Ranking: within limits first; then the weighted joint distance Σ wᵢ|qᵢ − refᵢ| to the reference
+//!   (current joints, else the zero configuration); ties (within 1e-9) broken by the joint values
+//!   compared lexicographically.
+
+pub mod analytic;
+pub mod dh;
+pub mod numeric;
+pub mod robot;
+
+pub use dh::{fk, fk_to_last, jacobian_base, jacobian_hand, manipulability_and_condition};
+pub use robot::{DhConvention, Joint, JointType, Robot};
+
+use crate::frames::{wrap_pi, Base, Flange, Transform};
+use dh::Pose;
+use serde::Serialize;
+use std::f64::consts::PI;
+
+/// Errors of the kinematics area.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum KinError {
+    #[error("unknown robot `{name}` (shipped: {known:?}; or give a path to a .toml file)")]
+    UnknownRobot { name: String, known: Vec<String> },
+    #[error("{file}: key `{key}`: {reason}")]
+    RobotFile { file: String, key: String, reason: String },
+    #[error("expected {expected} joint values, got {got}")]
+    BadJoints { expected: usize, got: usize },
+    #[error("{what} is not finite")]
+    NotFinite { what: String },
+    #[error("target unreachable: {reason}")]
+    Unreachable { reason: String, wrist_distance_m: f64, reach_min_m: f64, reach_max_m: f64 },
+}
+
+impl KinError {
+    /// Stable machine-readable code.
+    pub fn code(&self) -> &'static str {
+        match self {
+            KinError::UnknownRobot { .. } => "UNKNOWN_ROBOT",
+            KinError::RobotFile { .. } => "BAD_CONFIG",
+            KinError::BadJoints { .. } => "BAD_JOINTS",
+            KinError::NotFinite { .. } => "NOT_FINITE",
+            KinError::Unreachable { .. } => "UNREACHABLE",
+        }
+    }
+}
+
+/// Residual above which a root is discarded (m and rad).
+pub const ACCEPT_RESIDUAL: f64 = 1e-9;
+/// Two roots closer than this in every joint (after wrapping) are the same solution.
+const DEDUP_TOL: f64 = 1e-6;
+/// sin θ5 (or the analogous wrist measure) below this is reported as the `wrist` singularity.
+pub const SINGULAR_TOL: f64 = 1e-3;
+
+/// Which solver produced the solutions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Solver {
+    ClosedForm,
+    Numeric,
+}
+
+/// Branch labels (closed-form arms only).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Branch {
+    /// `front` when the wrist centre is on the +x₁ side of the shoulder, else `back`.
+    pub shoulder: &'static str,
+    /// `up` when the elbow lies above the shoulder–wrist line (measured toward the base +z), else `down`.
+    pub elbow: &'static str,
+    /// `no_flip` when sin θ₅ ≥ 0 (DH angle), else `flip`.
+    pub wrist: &'static str,
+}
+
+/// One IK solution.
+#[derive(Debug, Clone, Serialize)]
+pub struct IkSolution {
+    pub joints_rad: Vec<f64>,
+    pub joints_deg: Vec<f64>,
+    pub within_limits: bool,
+    /// Smallest distance to a joint limit (rad or m; negative when outside).
+    pub limit_margin: f64,
+    pub position_residual_m: f64,
+    pub rotation_residual_rad: f64,
+    pub manipulability: f64,
+    pub condition_number: Option<f64>,
+    pub branch: Option<Branch>,
+    /// Named singularities near this configuration (`wrist`, `elbow`, `shoulder`), sorted.
+    pub singularities: Vec<&'static str>,
+    /// Weighted joint distance to the reference state used for ranking.
+    pub distance_to_reference: f64,
+}
+
+/// All IK solutions, ranked.
+#[derive(Debug, Clone, Serialize)]
+pub struct IkResult {
+    pub solver: Solver,
+    pub solutions: Vec<IkSolution>,
+    /// True when the pose is degenerate (e.g. θ5 = 0 on a 6-axis arm): infinitely many solutions
+    /// exist and the ones returned follow the documented rule.
+    pub degenerate: bool,
+}
+
+/// Options for [`ik`].
+#[derive(Debug, Clone, Default)]
+pub struct IkOptions<'a> {
+    /// Current joint state: used for ranking, the 2π variant choice and degenerate joints.
+    pub current: Option<&'a [f64]>,
+    /// Force the numeric solver even when a closed form exists.
+    pub force_numeric: bool,
+}
+
+fn check_target(t: &Transform<Base, Flange>) -> Result<(), KinError> {
+    let rows = t.to_rows();
+    if rows.iter().flatten().any(|v| !v.is_finite()) {
+        return Err(KinError::NotFinite { what: "target pose".into() });
+    }
+    Ok(())
+}
+
+/// Inverse kinematics: every solution for ^base T_flange = `target`, ranked.
+pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> Result<IkResult, KinError> {
+    check_target(target)?;
+    let n = robot.dof();
+    let reference: Vec<f64> = match opts.current {
+        Some(c) => {
+            robot.check_joints(c)?;
+            c.to_vec()
+        }
+        None => vec![0.0; n],
+    };
+    let base_from_last = *target * robot.flange_from_last;
+    let goal = Pose { r: *base_from_last.rotation(), p: *base_from_last.translation() };
+
+    let structure = if opts.force_numeric { None } else { analytic::detect(robot) };
+    let (solver, raw, degenerate): (Solver, Vec<Vec<f64>>, bool) = match structure {
+        Some(s) => {
+            let reference6: [f64; 6] = std::array::from_fn(|i| reference[i]);
+            match analytic::solve(robot, s, &goal, &reference6) {
+                Ok(roots) => {
+                    let deg = roots.iter().any(|r| r.degenerate);
+                    (Solver::ClosedForm, roots.into_iter().map(|r| r.q.to_vec()).collect(), deg)
+                }
+                Err(e) => {
+                    return Err(KinError::Unreachable {
+                        reason: e.reason,
+                        wrist_distance_m: e.wrist_distance_m,
+                        reach_min_m: e.reach_min_m,
+                        reach_max_m: e.reach_max_m,
+                    })
+                }
+            }
+        }
+        None => {
+            let roots: Vec<Vec<f64>> = numeric::seeds(robot, &reference)
+                .iter()
+                .filter_map(|s| numeric::solve_from(robot, &goal, s))
+                .map(|c| c.q)
+                .collect();
+            (Solver::Numeric, roots, false)
+        }
+    };
+
+    let mut sols: Vec<IkSolution> = Vec::new();
+    let mut seen: Vec<Vec<f64>> = Vec::new();
+    for q in raw {
+        if q.iter().any(|v| !v.is_finite()) {
+            continue;
+        }
+        let (dp, dr) = analytic::residual(robot, &q, &goal);
+        if !(dp <= ACCEPT_RESIDUAL && dr <= ACCEPT_RESIDUAL) {
+            continue;
+        }
+        let q = choose_variant(robot, &q, &reference);
+        let key: Vec<f64> = q
+            .iter()
+            .zip(&robot.joints)
+            .map(|(&v, j)| if j.kind == JointType::Revolute { wrap_pi(v) } else { v })
+            .collect();
+        let dup = seen.iter().any(|s| {
+            s.iter().zip(&key).all(|(a, b)| {
+                let d = (a - b).abs();
+                d < DEDUP_TOL || (2.0 * PI - d).abs() < DEDUP_TOL
+            })
+        });
+        if dup {
+            continue;
+        }
+        seen.push(key);
+        sols.push(describe(robot, q, &goal, &reference, structure.is_some()));
+    }
+    if sols.is_empty() {
+        let reach = robot.reach_bound_m();
+        let dist = goal.p.norm();
+        return Err(KinError::Unreachable {
+            reason: match solver {
+                Solver::Numeric => format!(
+                    "numeric solver found no root from {} seeds; target is {:.6} m from the base origin, reach bound {:.6} m",
+                    numeric::HALTON_SEEDS + 2,
+                    dist,
+                    reach
+                ),
+                Solver::ClosedForm => "no closed-form root reproduced the pose".into(),
+            },
+            wrist_distance_m: dist,
+            reach_min_m: 0.0,
+            reach_max_m: reach,
+        });
+    }
+    rank(&mut sols);
+    Ok(IkResult { solver, solutions: sols, degenerate })
+}
+
+/// Ranks solutions in place (see the module docs).
+pub fn rank(sols: &mut [IkSolution]) {
+    sols.sort_by(|a, b| {
+        b.within_limits
+            .cmp(&a.within_limits)
+            .then_with(|| {
+                if (a.distance_to_reference - b.distance_to_reference).abs() <= 1e-9 {
+                    std::cmp::Ordering::Equal
+                } else {
+                    a.distance_to_reference.total_cmp(&b.distance_to_reference)
+                }
+            })
+            .then_with(|| {
+                a.joints_rad
+                    .iter()
+                    .zip(&b.joints_rad)
+                    .map(|(x, y)| x.total_cmp(y))
+                    .find(|o| o.is_ne())
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            })
+    });
+}
+
+/// Picks, per revolute joint, the 2π variant within limits nearest to the reference.
+fn choose_variant(robot: &Robot, q: &[f64], reference: &[f64]) -> Vec<f64> {
+    q.iter()
+        .zip(&robot.joints)
+        .zip(reference)
+        .map(|((&v, j), &r)| {
+            if j.kind != JointType::Revolute {
+                return v;
+            }
+            let base = wrap_pi(v);
+            let mut best: Option<f64> = None;
+            let kmin = ((j.min - base) / (2.0 * PI)).floor() as i64 - 1;
+            let kmax = ((j.max - base) / (2.0 * PI)).ceil() as i64 + 1;
+            for k in kmin..=kmax {
+                let c = base + 2.0 * PI * k as f64;
+                if c >= j.min - 1e-12 && c <= j.max + 1e-12 && best.is_none_or(|b| (c - r).abs() < (b - r).abs()) {
+                    best = Some(c);
+                }
+            }
+            best.unwrap_or(base)
+        })
+        .collect()
+}
+
+fn weighted_distance(robot: &Robot, q: &[f64], reference: &[f64]) -> f64 {
+    robot.joints.iter().zip(q).zip(reference).map(|((j, a), b)| j.weight * (a - b).abs()).sum()
+}
+
+fn describe(robot: &Robot, q: Vec<f64>, goal: &Pose, reference: &[f64], closed_form: bool) -> IkSolution {
+    let (dp, dr) = analytic::residual(robot, &q, goal);
+    let frames = dh::fk_frames(robot, &q);
+    let tip = dh::flange_pose(robot, frames.last().expect("frames")).p;
+    let j = dh::jacobian_from_frames(robot, &frames, &tip);
+    let (m, cond) = manipulability_and_condition(&j);
+    let margin = robot.limit_margin(&q);
+    let (branch, singularities) = if closed_form { branch_and_singularities(robot, &q, &frames) } else { (None, vec![]) };
+    IkSolution {
+        joints_deg: q.iter().map(|v| v.to_degrees()).collect(),
+        within_limits: margin >= -1e-12,
+        limit_margin: margin,
+        position_residual_m: dp,
+        rotation_residual_rad: dr,
+        manipulability: m,
+        condition_number: cond.is_finite().then_some(cond),
+        branch,
+        singularities,
+        distance_to_reference: weighted_distance(robot, &q, reference),
+        joints_rad: q,
+    }
+}
+
+/// Branch labels and named singularities for 6R arms with a closed form.
+fn branch_and_singularities(robot: &Robot, q: &[f64], frames: &[Pose]) -> (Option<Branch>, Vec<&'static str>) {
+    // Wrist centre: origin of frame 5 (where axes 5 and 6 meet; for the spherical wrist also axis 4).
+    let wc = frames[5].p;
+    let shoulder = frames[1].p;
+    let x1 = frames[1].r.column(0).into_owned();
+    let z1 = frames[1].r.column(2).into_owned(); // joint-2 axis
+    let elbow_pt = frames[2].p;
+    let sw = wc - shoulder;
+    let mut m = z1.cross(&sw);
+    if m.z < 0.0 || (m.z == 0.0 && m.x < 0.0) {
+        m = -m;
+    }
+    let theta5 = q[4] + robot.joints[4].theta_offset_rad;
+    let s5 = theta5.sin();
+    let branch = Branch {
+        shoulder: if sw.dot(&x1) >= 0.0 { "front" } else { "back" },
+        elbow: if (elbow_pt - shoulder).dot(&m) >= 0.0 { "up" } else { "down" },
+        wrist: if s5 >= 0.0 { "no_flip" } else { "flip" },
+    };
+    let mut sing = Vec::new();
+    // Elbow: the wrist centre's distance from the shoulder is extremal in θ3 (stretched / folded):
+    // the link-2 and forearm vectors are parallel.
+    let flat = |v: nalgebra::Vector3<f64>| v - z1 * z1.dot(&v); // projection onto the arm plane
+    let upper = flat(elbow_pt - shoulder);
+    let fore = flat(wc - elbow_pt);
+    let sin_elbow = upper.cross(&fore).norm() / (upper.norm() * fore.norm()).max(1e-300);
+    let base_axis_dist = wc.x.hypot(wc.y);
+    // Shoulder: the wrist centre on the base axis (offset arms: on the offset cylinder).
+    let offset = robot.joints[1].d_m + robot.joints[2].d_m + robot.joints[2].cos_alpha * robot.joints[3].d_m;
+    if (base_axis_dist - offset.abs()).abs() < SINGULAR_TOL * robot.reach_bound_m().max(1e-3) {
+        sing.push("shoulder");
+    }
+    if sin_elbow < SINGULAR_TOL {
+        sing.push("elbow");
+    }
+    if s5.abs() < SINGULAR_TOL {
+        sing.push("wrist");
+    }
+    sing.sort_unstable();
+    (Some(branch), sing)
+}
+
+/// Forward-kinematics summary used by the CLI and HTTP.
+#[derive(Debug, Clone, Serialize)]
+pub struct FkJson {
+    pub matrix: [[f64; 4]; 4],
+    pub position_m: [f64; 3],
+    pub rpy_deg: [f64; 3],
+    pub quat_xyzw: [f64; 4],
+    pub manipulability: f64,
+    pub condition_number: Option<f64>,
+}
+
+impl FkJson {
+    pub fn new(robot: &Robot, q: &[f64]) -> Result<Self, KinError> {
+        let t = fk(robot, q)?;
+        let p = crate::frames::PoseJson::new(&t);
+        let (m, c) = manipulability_and_condition(&jacobian_base(robot, q));
+        Ok(FkJson {
+            matrix: p.matrix,
+            position_m: p.position_m,
+            rpy_deg: p.rpy_deg,
+            quat_xyzw: p.quat_xyzw,
+            manipulability: m,
+            condition_number: c.is_finite().then_some(c),
+        })
+    }
+}

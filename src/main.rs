@@ -1,0 +1,169 @@
+//! `workcell` command line: parses arguments, calls the library, prints JSON.
+//! Exit codes: 0 ok, 1 no answer for valid input (e.g. unreachable), 2 bad input or configuration.
+
+use clap::{Parser, Subcommand};
+use serde_json::json;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use workcell::frames::{Base, Flange, Transform};
+use workcell::kinematics::{self, IkOptions, KinError, Robot};
+
+#[derive(Parser)]
+#[command(name = "workcell", version, about = "Vision-guided robot workcell")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Forward kinematics: joint values → ^base T_flange.
+    Fk {
+        /// Shipped robot name (calibration/robots/NAME.toml) or a path to a robot file.
+        #[arg(long)]
+        robot: String,
+        /// Joint values in degrees (prismatic joints in metres), comma-separated.
+        #[arg(long, allow_hyphen_values = true, conflicts_with = "joints_rad")]
+        joints_deg: Option<String>,
+        /// Joint values in radians (prismatic joints in metres), comma-separated.
+        #[arg(long, allow_hyphen_values = true)]
+        joints_rad: Option<String>,
+        /// Folder of shipped robot files.
+        #[arg(long, default_value = "calibration/robots")]
+        robots_dir: PathBuf,
+    },
+    /// Inverse kinematics: ^base T_flange → every joint solution, ranked.
+    Ik {
+        #[arg(long)]
+        robot: String,
+        /// 4×4 row-major matrix in metres, as JSON: '[[...],[...],[...],[...]]'.
+        #[arg(long, allow_hyphen_values = true)]
+        matrix: String,
+        /// Current joint state in degrees (prismatic in metres), for ranking.
+        #[arg(long, allow_hyphen_values = true)]
+        current_deg: Option<String>,
+        /// Use the numeric solver even where a closed form exists.
+        #[arg(long)]
+        numeric: bool,
+        #[arg(long, default_value = "calibration/robots")]
+        robots_dir: PathBuf,
+    },
+    /// Serve HTTP.
+    Serve {
+        /// Cell configuration (validated before the port opens once the pipeline exists).
+        #[arg(long, default_value = "calibration/cells/demo.toml")]
+        cell: PathBuf,
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        bind: String,
+    },
+}
+
+struct Fatal(String);
+
+impl From<KinError> for Fatal {
+    fn from(e: KinError) -> Self {
+        Fatal(format!("{}: {e}", e.code()))
+    }
+}
+
+fn parse_list(s: &str, what: &str) -> Result<Vec<f64>, Fatal> {
+    s.split(',')
+        .map(|t| {
+            let t = t.trim();
+            t.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| Fatal(format!("BAD_ARGUMENT: {what}: `{t}` is not a finite number")))
+        })
+        .collect()
+}
+
+/// Converts user joint values to internal units: revolute joints from degrees, prismatic stay in metres.
+fn joints_from_deg(robot: &Robot, deg: &[f64]) -> Vec<f64> {
+    deg.iter()
+        .zip(&robot.joints)
+        .map(|(&v, j)| if j.kind == kinematics::JointType::Revolute { v.to_radians() } else { v })
+        .collect()
+}
+
+fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
+    match cli.cmd {
+        Cmd::Fk { robot, joints_deg, joints_rad, robots_dir } => {
+            let robot = Robot::resolve(&robot, &robots_dir)?;
+            let q = match (joints_deg, joints_rad) {
+                (Some(d), None) => joints_from_deg(&robot, &parse_list(&d, "--joints-deg")?),
+                (None, Some(r)) => parse_list(&r, "--joints-rad")?,
+                _ => return Err(Fatal("BAD_ARGUMENT: give --joints-deg or --joints-rad".into())),
+            };
+            robot.check_joints(&q)?;
+            let out = kinematics::FkJson::new(&robot, &q)?;
+            Ok((serde_json::to_value(out).expect("serialisable"), true))
+        }
+        Cmd::Ik { robot, matrix, current_deg, numeric, robots_dir } => {
+            let robot = Robot::resolve(&robot, &robots_dir)?;
+            let rows: Vec<Vec<f64>> = serde_json::from_str(&matrix)
+                .map_err(|e| Fatal(format!("BAD_MATRIX: --matrix is not a JSON array of 4 rows of 4 numbers: {e}")))?;
+            let target = Transform::<Base, Flange>::from_nested(&rows).map_err(|e| Fatal(format!("BAD_MATRIX: {e}")))?;
+            let current = match current_deg {
+                Some(c) => Some(joints_from_deg(&robot, &parse_list(&c, "--current-deg")?)),
+                None => None,
+            };
+            if let Some(c) = &current {
+                robot.check_joints(c)?;
+            }
+            let opts = IkOptions { current: current.as_deref(), force_numeric: numeric };
+            match kinematics::ik(&robot, &target, &opts) {
+                Ok(res) => Ok((serde_json::to_value(res).expect("serialisable"), true)),
+                Err(e @ KinError::Unreachable { .. }) => {
+                    let KinError::Unreachable { reason, wrist_distance_m, reach_min_m, reach_max_m } = &e else {
+                        unreachable!()
+                    };
+                    Ok((
+                        json!({"error": {"code": e.code(), "message": e.to_string(), "details": {
+                            "reason": reason, "wrist_distance_m": wrist_distance_m,
+                            "reach_min_m": reach_min_m, "reach_max_m": reach_max_m}}}),
+                        false,
+                    ))
+                }
+                Err(e) => Err(e.into()),
+            }
+        }
+        Cmd::Serve { cell, bind } => {
+            let addr: std::net::SocketAddr =
+                bind.parse().map_err(|_| Fatal(format!("BAD_ARGUMENT: --bind `{bind}` is not an address:port")))?;
+            if !cell.is_file() {
+                eprintln!("note: cell file {} not found; serving /healthz only", cell.display());
+            }
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .enable_all()
+                .build()
+                .map_err(|e| Fatal(format!("INTERNAL: {e}")))?;
+            rt.block_on(async {
+                let listener = tokio::net::TcpListener::bind(addr)
+                    .await
+                    .map_err(|e| Fatal(format!("BIND_FAILED: {addr}: {e}")))?;
+                eprintln!("workcell listening on http://{addr}");
+                workcell::http::serve(listener).await.map_err(|e| Fatal(format!("INTERNAL: {e}")))
+            })?;
+            Ok((json!({"status": "stopped"}), true))
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok((v, ok)) => {
+            println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+            if ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+        Err(Fatal(msg)) => {
+            eprintln!("error: {}", msg.replace('\n', " "));
+            ExitCode::from(2)
+        }
+    }
+}

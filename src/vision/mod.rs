@@ -1,0 +1,208 @@
+//! The only module that names `opencv::` or `apriltag::` types.
+//!
+//! Image decoding goes through OpenCV (`imdecode`); tag detection through the AprilTag C library
+//! (bundled, statically linked). Pixel convention of everything returned here: OpenCV's, the centre
+//! of pixel (col, row) at (col, row). The AprilTag library reports centres at k + 0.5; detections are
+//! shifted by −0.5 px on the way out (see [`APRILTAG_TO_OPENCV_PX`]).
+
+use opencv::core::{Mat, MatTraitConst, MatTraitConstManual, Vector};
+use opencv::imgcodecs;
+
+/// Added to AprilTag library coordinates to get OpenCV pixel coordinates.
+pub const APRILTAG_TO_OPENCV_PX: f64 = -0.5;
+
+/// Errors of image input and detection.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum VisionError {
+    #[error("image data is empty")]
+    EmptyImage,
+    #[error("image could not be decoded (corrupt, truncated or unsupported format)")]
+    Undecodable,
+    #[error("image backend error: {0}")]
+    Backend(String),
+    #[error("detector could not be built: {0}")]
+    Detector(String),
+}
+
+impl VisionError {
+    pub fn code(&self) -> &'static str {
+        match self {
+            VisionError::EmptyImage => "EMPTY_IMAGE",
+            VisionError::Undecodable => "CORRUPT_IMAGE",
+            VisionError::Backend(_) => "INTERNAL",
+            VisionError::Detector(_) => "BAD_CONFIG",
+        }
+    }
+}
+
+fn backend(e: opencv::Error) -> VisionError {
+    VisionError::Backend(e.message)
+}
+
+/// An 8-bit single-channel image, row-major, tightly packed.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct GreyImage {
+    pub width: usize,
+    pub height: usize,
+    pub data: Vec<u8>,
+}
+
+impl GreyImage {
+    pub fn get(&self, col: usize, row: usize) -> u8 {
+        self.data[row * self.width + col]
+    }
+}
+
+/// Decodes PNG, JPEG, PNM, BMP or TIFF bytes to grey (OpenCV's IMREAD_GRAYSCALE:
+/// Y = 0.299 R + 0.587 G + 0.114 B).
+pub fn decode_grey(bytes: &[u8]) -> Result<GreyImage, VisionError> {
+    if bytes.is_empty() {
+        return Err(VisionError::EmptyImage);
+    }
+    let buf = Vector::<u8>::from_slice(bytes);
+    let mat = imgcodecs::imdecode(&buf, imgcodecs::IMREAD_GRAYSCALE).map_err(backend)?;
+    if mat.empty() {
+        return Err(VisionError::Undecodable);
+    }
+    mat_to_grey(&mat)
+}
+
+fn mat_to_grey(mat: &Mat) -> Result<GreyImage, VisionError> {
+    let width = mat.cols() as usize;
+    let height = mat.rows() as usize;
+    let data = if mat.is_continuous() {
+        mat.data_bytes().map_err(backend)?.to_vec()
+    } else {
+        let mut v = Vec::with_capacity(width * height);
+        for r in 0..height as i32 {
+            let row = mat.row(r).map_err(backend)?;
+            let row = row.try_clone().map_err(backend)?;
+            v.extend_from_slice(row.data_bytes().map_err(backend)?);
+        }
+        v
+    };
+    Ok(GreyImage { width, height, data })
+}
+
+/// Encodes a grey image as PNG.
+pub fn encode_png(img: &GreyImage) -> Result<Vec<u8>, VisionError> {
+    let mat = Mat::new_rows_cols_with_data(img.height as i32, img.width as i32, &img.data).map_err(backend)?;
+    let mut out = Vector::<u8>::new();
+    imgcodecs::imencode(".png", &mat, &mut out, &Vector::new()).map_err(backend)?;
+    Ok(out.as_slice().to_vec())
+}
+
+/// One AprilTag detection in OpenCV pixel coordinates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TagDetection {
+    pub id: usize,
+    pub family: String,
+    pub hamming: usize,
+    pub decision_margin: f32,
+    /// Corners in the library's order (counter-clockwise in the image around the tag, starting at the
+    /// tag's bottom-left corner as printed), OpenCV pixel convention.
+    pub corners_px: [[f64; 2]; 4],
+    pub center_px: [f64; 2],
+}
+
+/// Detector settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectorConfig {
+    pub family: String,
+    pub decimate: f32,
+    pub sigma: f32,
+    pub refine_edges: bool,
+    pub max_hamming: usize,
+    pub threads: u8,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        DetectorConfig { family: "tag36h11".into(), decimate: 1.0, sigma: 0.0, refine_edges: true, max_hamming: 1, threads: 1 }
+    }
+}
+
+/// An AprilTag detector; build once, reuse for every image (not shared between threads).
+pub struct TagDetector {
+    inner: apriltag::Detector,
+    family: String,
+}
+
+/// Families the bundled library ships.
+pub const FAMILIES: [&str; 8] = [
+    "tag16h5",
+    "tag25h9",
+    "tag36h11",
+    "tagCircle21h7",
+    "tagCircle49h12",
+    "tagCustom48h12",
+    "tagStandard41h12",
+    "tagStandard52h13",
+];
+
+impl TagDetector {
+    pub fn new(cfg: &DetectorConfig) -> Result<Self, VisionError> {
+        let family: apriltag::Family = match cfg.family.as_str() {
+            "tag16h5" => apriltag::Family::tag_16h5(),
+            "tag25h9" => apriltag::Family::tag_25h9(),
+            "tag36h11" => apriltag::Family::tag_36h11(),
+            "tagCircle21h7" => apriltag::Family::tag_circle_21h7(),
+            "tagCircle49h12" => apriltag::Family::tag_circle_49h12(),
+            "tagCustom48h12" => apriltag::Family::tag_custom_48h12(),
+            "tagStandard41h12" => apriltag::Family::tag_standard_41h12(),
+            "tagStandard52h13" => apriltag::Family::tag_standard_52h13(),
+            other => return Err(VisionError::Detector(format!("unknown tag family `{other}` (known: {FAMILIES:?})"))),
+        };
+        if !(cfg.decimate >= 1.0 && cfg.decimate <= 8.0) || !(cfg.sigma >= 0.0 && cfg.sigma <= 10.0) {
+            return Err(VisionError::Detector(format!(
+                "decimate must be in [1, 8] and sigma in [0, 10], got {} and {}",
+                cfg.decimate, cfg.sigma
+            )));
+        }
+        let mut det = apriltag::Detector::builder()
+            .add_family_bits(family, cfg.max_hamming.min(3))
+            .build()
+            .map_err(|e| VisionError::Detector(e.to_string()))?;
+        det.set_decimation(cfg.decimate);
+        det.set_sigma(cfg.sigma);
+        det.set_refine_edges(cfg.refine_edges);
+        det.set_thread_number(cfg.threads.max(1));
+        Ok(TagDetector { inner: det, family: cfg.family.clone() })
+    }
+
+    /// Detects tags; sorted by id, then by centre (x, then y).
+    pub fn detect(&mut self, img: &GreyImage) -> Result<Vec<TagDetection>, VisionError> {
+        let mut at = apriltag::Image::zeros_with_alignment(img.width, img.height, apriltag::image_buf::DEFAULT_ALIGNMENT_U8)
+            .map_err(|e| VisionError::Backend(e.to_string()))?;
+        let stride = at.stride();
+        {
+            let buf = at.as_slice_mut();
+            for r in 0..img.height {
+                buf[r * stride..r * stride + img.width].copy_from_slice(&img.data[r * img.width..(r + 1) * img.width]);
+            }
+        }
+        let shift = |p: [f64; 2]| [p[0] + APRILTAG_TO_OPENCV_PX, p[1] + APRILTAG_TO_OPENCV_PX];
+        let mut out: Vec<TagDetection> = self
+            .inner
+            .detect(&at)
+            .into_iter()
+            .map(|d| {
+                let c = d.corners();
+                TagDetection {
+                    id: d.id(),
+                    family: self.family.clone(),
+                    hamming: d.hamming(),
+                    decision_margin: d.decision_margin(),
+                    corners_px: [shift(c[0]), shift(c[1]), shift(c[2]), shift(c[3])],
+                    center_px: shift(d.center()),
+                }
+            })
+            .collect();
+        out.sort_by(|a, b| {
+            a.id.cmp(&b.id)
+                .then(a.center_px[0].total_cmp(&b.center_px[0]))
+                .then(a.center_px[1].total_cmp(&b.center_px[1]))
+        });
+        Ok(out)
+    }
+}

@@ -15,7 +15,7 @@ run: build
 	./target/release/workcell serve --cell $(CELL) --bind $(BIND)
 
 test: deps
-	$(CARGO) test --all-targets -- --test-threads=2
+	$(CARGO) test --all-targets
 
 bench: deps
 	$(CARGO) bench

@@ -27,7 +27,11 @@ pub enum CameraError {
     #[error("{file}: cannot read: {reason}")]
     Io { file: String, reason: String },
     #[error("{file}: key `{key}`: {reason}")]
-    BadKey { file: String, key: String, reason: String },
+    BadKey {
+        file: String,
+        key: String,
+        reason: String,
+    },
     #[error("{file}: missing key `{key}`")]
     MissingKey { file: String, key: String },
     #[error("invalid camera: {0}")]
@@ -63,7 +67,9 @@ impl CameraModel {
         height_px: u32,
     ) -> Result<Self, CameraError> {
         if !(fx_px.is_finite() && fy_px.is_finite() && fx_px > 0.0 && fy_px > 0.0) {
-            return Err(CameraError::Invalid(format!("focal lengths must be > 0, got fx={fx_px}, fy={fy_px}")));
+            return Err(CameraError::Invalid(format!(
+                "focal lengths must be > 0, got fx={fx_px}, fy={fy_px}"
+            )));
         }
         if !(cx_px.is_finite() && cy_px.is_finite()) {
             return Err(CameraError::Invalid("principal point is not finite".into()));
@@ -75,14 +81,26 @@ impl CameraModel {
             )));
         }
         if distortion.iter().any(|d| !d.is_finite()) {
-            return Err(CameraError::Invalid("distortion coefficient is not finite".into()));
+            return Err(CameraError::Invalid(
+                "distortion coefficient is not finite".into(),
+            ));
         }
         if width_px == 0 || height_px == 0 {
-            return Err(CameraError::Invalid(format!("image size {width_px}×{height_px} is empty")));
+            return Err(CameraError::Invalid(format!(
+                "image size {width_px}×{height_px} is empty"
+            )));
         }
         let mut d = [0.0; 8];
         d[..distortion.len()].copy_from_slice(distortion);
-        Ok(Self { fx_px, fy_px, cx_px, cy_px, distortion: d, width_px, height_px })
+        Ok(Self {
+            fx_px,
+            fy_px,
+            cx_px,
+            cy_px,
+            distortion: d,
+            width_px,
+            height_px,
+        })
     }
 
     /// Number of meaningful distortion coefficients (5, or 8 for the rational model).
@@ -121,7 +139,7 @@ impl CameraModel {
         let dden = k4 + 2.0 * k5 * r2 + 3.0 * k6 * r4;
         let radial = num / den;
         let dradial = (dnum * den - num * dden) / (den * den); // d radial / d r²
-        // d r²/dx = 2x, d r²/dy = 2y
+                                                               // d r²/dx = 2x, d r²/dy = 2y
         let dxd_dx = radial + x * dradial * 2.0 * x + 2.0 * p1 * y + p2 * 6.0 * x;
         let dxd_dy = x * dradial * 2.0 * y + 2.0 * p1 * x + p2 * 2.0 * y;
         let dyd_dx = y * dradial * 2.0 * x + p1 * 2.0 * x + 2.0 * p2 * y;
@@ -131,10 +149,13 @@ impl CameraModel {
 
     /// Projects a point in the camera frame (m) to pixels, distortion included.
     pub fn project(&self, p_camera_m: &Vector3<f64>) -> Result<Vector2<f64>, CameraError> {
-        if !(p_camera_m.z > 0.0) {
+        if p_camera_m.z.is_nan() || p_camera_m.z <= 0.0 {
             return Err(CameraError::BehindCamera { z_m: p_camera_m.z });
         }
-        Ok(self.normalized_to_pixel(Vector2::new(p_camera_m.x / p_camera_m.z, p_camera_m.y / p_camera_m.z)))
+        Ok(self.normalized_to_pixel(Vector2::new(
+            p_camera_m.x / p_camera_m.z,
+            p_camera_m.y / p_camera_m.z,
+        )))
     }
 
     /// Distorts and scales normalised coordinates to pixels.
@@ -147,9 +168,15 @@ impl CameraModel {
     /// the distortion model (converges to ≪ 1e-9 px where the model is invertible).
     pub fn undistort_normalized(&self, uv_px: Vector2<f64>) -> Result<Vector2<f64>, CameraError> {
         if !(uv_px.x.is_finite() && uv_px.y.is_finite()) {
-            return Err(CameraError::NoConvergence { u_px: uv_px.x, v_px: uv_px.y });
+            return Err(CameraError::NoConvergence {
+                u_px: uv_px.x,
+                v_px: uv_px.y,
+            });
         }
-        let target = Vector2::new((uv_px.x - self.cx_px) / self.fx_px, (uv_px.y - self.cy_px) / self.fy_px);
+        let target = Vector2::new(
+            (uv_px.x - self.cx_px) / self.fx_px,
+            (uv_px.y - self.cy_px) / self.fy_px,
+        );
         if self.distortion.iter().all(|&d| d == 0.0) {
             return Ok(target);
         }
@@ -172,14 +199,20 @@ impl CameraModel {
         if r.norm() < 1e3 * UNDISTORT_TOL {
             Ok(xy)
         } else {
-            Err(CameraError::NoConvergence { u_px: uv_px.x, v_px: uv_px.y })
+            Err(CameraError::NoConvergence {
+                u_px: uv_px.x,
+                v_px: uv_px.y,
+            })
         }
     }
 
     /// Undistorts a pixel to an ideal (distortion-free) pixel with the same intrinsics.
     pub fn undistort_pixel(&self, uv_px: Vector2<f64>) -> Result<Vector2<f64>, CameraError> {
         let xy = self.undistort_normalized(uv_px)?;
-        Ok(Vector2::new(self.fx_px * xy.x + self.cx_px, self.fy_px * xy.y + self.cy_px))
+        Ok(Vector2::new(
+            self.fx_px * xy.x + self.cx_px,
+            self.fy_px * xy.y + self.cy_px,
+        ))
     }
 
     /// Unit ray in the camera frame through a pixel.
@@ -190,15 +223,21 @@ impl CameraModel {
 
     /// The 3×3 camera matrix K, row-major.
     pub fn camera_matrix(&self) -> [[f64; 3]; 3] {
-        [[self.fx_px, 0.0, self.cx_px], [0.0, self.fy_px, self.cy_px], [0.0, 0.0, 1.0]]
+        [
+            [self.fx_px, 0.0, self.cx_px],
+            [0.0, self.fy_px, self.cy_px],
+            [0.0, 0.0, 1.0],
+        ]
     }
 
     /// Loads an OpenCV FileStorage YAML file (`camera_matrix`, `distortion_coefficients`,
     /// `image_width`, `image_height`), as written by OpenCV's calibration tools.
     pub fn load_yaml(path: &Path) -> Result<Self, CameraError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| CameraError::Io { file: file.clone(), reason: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| CameraError::Io {
+            file: file.clone(),
+            reason: e.to_string(),
+        })?;
         Self::from_yaml_str(&text, &file)
     }
 
@@ -212,7 +251,10 @@ impl CameraModel {
         };
         let k = doc.matrix("camera_matrix")?;
         if k.rows != 3 || k.cols != 3 {
-            return Err(bad("camera_matrix", format!("expected 3×3, found {}×{}", k.rows, k.cols)));
+            return Err(bad(
+                "camera_matrix",
+                format!("expected 3×3, found {}×{}", k.rows, k.cols),
+            ));
         }
         let d = doc.matrix("distortion_coefficients")?;
         let w = doc.integer("image_width")?;
@@ -220,14 +262,21 @@ impl CameraModel {
         if w <= 0 || h <= 0 || w > 100_000 || h > 100_000 {
             return Err(bad("image_width", format!("image size {w}×{h} is not plausible")));
         }
-        if k.data[1].abs() > 1e-12 || k.data[3] != 0.0 || k.data[6] != 0.0 || k.data[7] != 0.0 || k.data[8] != 1.0 {
+        if k.data[1].abs() > 1e-12
+            || k.data[3] != 0.0
+            || k.data[6] != 0.0
+            || k.data[7] != 0.0
+            || k.data[8] != 1.0
+        {
             return Err(bad(
                 "camera_matrix",
                 "expected [[fx,0,cx],[0,fy,cy],[0,0,1]] (skew is not supported)".into(),
             ));
         }
-        CameraModel::new(k.data[0], k.data[4], k.data[2], k.data[5], &d.data, w as u32, h as u32)
-            .map_err(|e| bad("camera_matrix", e.to_string()))
+        CameraModel::new(
+            k.data[0], k.data[4], k.data[2], k.data[5], &d.data, w as u32, h as u32,
+        )
+        .map_err(|e| bad("camera_matrix", e.to_string()))
     }
 
     /// Serialises to OpenCV FileStorage YAML (loads in `cv::FileStorage`).
@@ -271,13 +320,16 @@ pub mod opencv_yaml {
 
     impl Doc {
         pub fn matrix(&self, key: &str) -> Result<&CvMatrix, CameraError> {
-            self.matrices.get(key).ok_or_else(|| CameraError::MissingKey { file: self.file.clone(), key: key.into() })
+            self.matrices.get(key).ok_or_else(|| CameraError::MissingKey {
+                file: self.file.clone(),
+                key: key.into(),
+            })
         }
         pub fn integer(&self, key: &str) -> Result<i64, CameraError> {
-            let s = self
-                .scalars
-                .get(key)
-                .ok_or_else(|| CameraError::MissingKey { file: self.file.clone(), key: key.into() })?;
+            let s = self.scalars.get(key).ok_or_else(|| CameraError::MissingKey {
+                file: self.file.clone(),
+                key: key.into(),
+            })?;
             s.trim().parse::<i64>().map_err(|_| CameraError::BadKey {
                 file: self.file.clone(),
                 key: key.into(),
@@ -297,8 +349,15 @@ pub mod opencv_yaml {
     }
 
     pub fn parse(text: &str, file: &str) -> Result<Doc, CameraError> {
-        let bad = |key: &str, reason: String| CameraError::BadKey { file: file.into(), key: key.into(), reason };
-        let mut doc = Doc { file: file.into(), ..Default::default() };
+        let bad = |key: &str, reason: String| CameraError::BadKey {
+            file: file.into(),
+            key: key.into(),
+            reason,
+        };
+        let mut doc = Doc {
+            file: file.into(),
+            ..Default::default()
+        };
         let lines: Vec<&str> = text.lines().collect();
         if !lines.first().is_some_and(|l| l.trim_start().starts_with("%YAML")) {
             return Err(CameraError::BadKey {
@@ -343,9 +402,17 @@ pub mod opencv_yaml {
                         fields.insert(k, v);
                     }
                 }
-                let get = |k: &str| fields.get(k).ok_or_else(|| bad(&key, format!("matrix lacks `{k}`")));
-                let rows: usize = get("rows")?.parse().map_err(|_| bad(&key, "`rows` is not an integer".into()))?;
-                let cols: usize = get("cols")?.parse().map_err(|_| bad(&key, "`cols` is not an integer".into()))?;
+                let get = |k: &str| {
+                    fields
+                        .get(k)
+                        .ok_or_else(|| bad(&key, format!("matrix lacks `{k}`")))
+                };
+                let rows: usize = get("rows")?
+                    .parse()
+                    .map_err(|_| bad(&key, "`rows` is not an integer".into()))?;
+                let cols: usize = get("cols")?
+                    .parse()
+                    .map_err(|_| bad(&key, "`cols` is not an integer".into()))?;
                 let data_s = get("data")?;
                 let inner = data_s.trim().trim_start_matches('[').trim_end_matches(']');
                 let mut data = Vec::new();
@@ -359,7 +426,11 @@ pub mod opencv_yaml {
                 if data.len() != rows * cols {
                     return Err(bad(
                         &key,
-                        format!("{rows}×{cols} matrix needs {} values, found {}", rows * cols, data.len()),
+                        format!(
+                            "{rows}×{cols} matrix needs {} values, found {}",
+                            rows * cols,
+                            data.len()
+                        ),
                     ));
                 }
                 doc.matrices.insert(key, CvMatrix { rows, cols, data });
@@ -385,7 +456,16 @@ mod tests {
 
     #[test]
     fn yaml_round_trip() {
-        let c = CameraModel::new(800.0, 801.0, 640.5, 360.25, &[-0.1, 0.01, 1e-4, -2e-4, 0.001], 1280, 720).unwrap();
+        let c = CameraModel::new(
+            800.0,
+            801.0,
+            640.5,
+            360.25,
+            &[-0.1, 0.01, 1e-4, -2e-4, 0.001],
+            1280,
+            720,
+        )
+        .unwrap();
         let back = CameraModel::from_yaml_str(&c.to_yaml(), "mem").unwrap();
         assert_eq!(c, back);
     }

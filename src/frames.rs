@@ -114,7 +114,11 @@ impl<D: Frame, S: Frame> Transform<D, S> {
     /// Internal constructors (DH products, exact rotations) use this; external input goes through
     /// [`Transform::from_rows`].
     pub fn from_parts_unchecked(rot: Matrix3<f64>, p: Vector3<f64>) -> Self {
-        Self { rot, p, _f: PhantomData }
+        Self {
+            rot,
+            p,
+            _f: PhantomData,
+        }
     }
 
     /// Builds from a rotation and a translation (metres).
@@ -134,7 +138,11 @@ impl<D: Frame, S: Frame> Transform<D, S> {
         for (r, row) in m.iter().enumerate() {
             for (c, &v) in row.iter().enumerate() {
                 if !v.is_finite() {
-                    return Err(FrameError::NotFinite { row: r, col: c, value: v });
+                    return Err(FrameError::NotFinite {
+                        row: r,
+                        col: c,
+                        value: v,
+                    });
                 }
             }
         }
@@ -161,7 +169,10 @@ impl<D: Frame, S: Frame> Transform<D, S> {
         if (det - 1.0).abs() > tol {
             return Err(FrameError::BadDeterminant { det });
         }
-        Ok(Self::from_parts_unchecked(rot, Vector3::new(m[0][3], m[1][3], m[2][3])))
+        Ok(Self::from_parts_unchecked(
+            rot,
+            Vector3::new(m[0][3], m[1][3], m[2][3]),
+        ))
     }
 
     /// Parses a JSON-like nested vector (e.g. from the CLI or HTTP) as a 4×4 row-major matrix.
@@ -243,7 +254,10 @@ impl<D: Frame, S: Frame> Transform<D, S> {
 
     /// Largest absolute element difference of the 4×4 matrices.
     pub fn max_abs_diff(&self, other: &Self) -> f64 {
-        (self.rot - other.rot).abs().max().max((self.p - other.p).abs().max())
+        (self.rot - other.rot)
+            .abs()
+            .max()
+            .max((self.p - other.p).abs().max())
     }
 
     /// Quaternion (x, y, z, w) with w ≥ 0.
@@ -318,7 +332,11 @@ pub fn rz(t: f64) -> Matrix3<f64> {
 
 /// Rotation angle (rad, in [0, π]) of a rotation matrix, robust near 0 and π.
 pub fn rotation_angle(r: &Matrix3<f64>) -> f64 {
-    let skew = Vector3::new(r[(2, 1)] - r[(1, 2)], r[(0, 2)] - r[(2, 0)], r[(1, 0)] - r[(0, 1)]);
+    let skew = Vector3::new(
+        r[(2, 1)] - r[(1, 2)],
+        r[(0, 2)] - r[(2, 0)],
+        r[(1, 0)] - r[(0, 1)],
+    );
     let s = 0.5 * skew.norm();
     let c = 0.5 * (r.trace() - 1.0);
     s.atan2(c)
@@ -326,6 +344,16 @@ pub fn rotation_angle(r: &Matrix3<f64>) -> f64 {
 
 /// Wraps an angle to (−π, π].
 pub fn wrap_pi(a: f64) -> f64 {
+    // Fast paths (no fmod) for the values IK produces.
+    if a > -PI && a <= PI {
+        return a;
+    }
+    if a > PI && a <= 3.0 * PI {
+        return a - 2.0 * PI;
+    }
+    if a > -3.0 * PI && a <= -PI {
+        return a + 2.0 * PI;
+    }
     let mut x = (a + PI).rem_euclid(2.0 * PI) - PI;
     if x <= -PI {
         x += 2.0 * PI;
@@ -380,10 +408,16 @@ pub fn rpy_sets(r: &Matrix3<f64>) -> AngleSets {
         [wrap_pi(phi_a), wrap_pi(phi_o), wrap_pi(phi_n)]
     };
     if nx.hypot(ny) < ORIENTATION_SINGULAR_TOL {
-        return AngleSets { sets_rad: vec![solve(0.0)], singular: true };
+        return AngleSets {
+            sets_rad: vec![solve(0.0)],
+            singular: true,
+        };
     }
     let a1 = ny.atan2(nx);
-    AngleSets { sets_rad: vec![solve(a1), solve(a1 + PI)], singular: false }
+    AngleSets {
+        sets_rad: vec![solve(a1), solve(a1 + PI)],
+        singular: false,
+    }
 }
 
 /// Book Euler: Rz(φ)·Ry(θ)·Rz(ψ) (Eq. 2.45).
@@ -403,17 +437,26 @@ pub fn euler_sets(r: &Matrix3<f64>) -> AngleSets {
         [wrap_pi(phi), wrap_pi(theta), wrap_pi(psi)]
     };
     if ax.hypot(ay) < ORIENTATION_SINGULAR_TOL {
-        return AngleSets { sets_rad: vec![solve(0.0)], singular: true };
+        return AngleSets {
+            sets_rad: vec![solve(0.0)],
+            singular: true,
+        };
     }
     let p1 = ay.atan2(ax);
-    AngleSets { sets_rad: vec![solve(p1), solve(p1 + PI)], singular: false }
+    AngleSets {
+        sets_rad: vec![solve(p1), solve(p1 + PI)],
+        singular: false,
+    }
 }
 
 /// Quaternion (x, y, z, w), canonical sign w ≥ 0 (for w = 0 the first non-zero of x, y, z is > 0).
 pub fn quat_xyzw_from_matrix(r: &Matrix3<f64>) -> [f64; 4] {
     let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r));
     let mut v = [q.i, q.j, q.k, q.w];
-    let first = [v[3], v[0], v[1], v[2]].into_iter().find(|x| x.abs() > 1e-15).unwrap_or(1.0);
+    let first = [v[3], v[0], v[1], v[2]]
+        .into_iter()
+        .find(|x| x.abs() > 1e-15)
+        .unwrap_or(1.0);
     if first < 0.0 {
         v.iter_mut().for_each(|x| *x = -*x);
     }
@@ -465,8 +508,12 @@ pub enum VendorFormat {
 }
 
 impl VendorFormat {
-    pub const ALL: [VendorFormat; 4] =
-        [VendorFormat::Abb, VendorFormat::Kuka, VendorFormat::Fanuc, VendorFormat::Ur];
+    pub const ALL: [VendorFormat; 4] = [
+        VendorFormat::Abb,
+        VendorFormat::Kuka,
+        VendorFormat::Fanuc,
+        VendorFormat::Ur,
+    ];
 
     pub fn parse(s: &str) -> Option<Self> {
         match s.to_ascii_lowercase().as_str() {
@@ -498,7 +545,11 @@ impl VendorPose {
         match format {
             VendorFormat::Abb => {
                 let [x, y, z, w] = t.quat_xyzw();
-                VendorPose { format, position: mm, orientation: vec![w, x, y, z] }
+                VendorPose {
+                    format,
+                    position: mm,
+                    orientation: vec![w, x, y, z],
+                }
             }
             VendorFormat::Kuka | VendorFormat::Fanuc => {
                 let sets = rpy_sets(t.rotation());
@@ -514,7 +565,11 @@ impl VendorPose {
                 } else {
                     vec![deg[2], deg[1], deg[0]] // W, P, R
                 };
-                VendorPose { format, position: mm, orientation }
+                VendorPose {
+                    format,
+                    position: mm,
+                    orientation,
+                }
             }
             VendorFormat::Ur => VendorPose {
                 format,
@@ -529,7 +584,9 @@ impl VendorPose {
         let o = &self.orientation;
         let need = if self.format == VendorFormat::Abb { 4 } else { 3 };
         if o.len() != need || o.iter().any(|x| !x.is_finite()) {
-            return Err(OrientationError::NotFinite { what: "vendor orientation" });
+            return Err(OrientationError::NotFinite {
+                what: "vendor orientation",
+            });
         }
         let pos = checked_vec(self.position, "vendor position")?;
         let (rot, p_m) = match self.format {
@@ -580,16 +637,25 @@ mod tests {
     fn rejects_non_rigid_matrices_naming_the_defect() {
         let mut m = Mat::identity().to_rows();
         m[0][0] = f64::NAN;
-        assert!(matches!(Mat::from_rows(&m), Err(FrameError::NotFinite { row: 0, col: 0, .. })));
+        assert!(matches!(
+            Mat::from_rows(&m),
+            Err(FrameError::NotFinite { row: 0, col: 0, .. })
+        ));
         let mut m = Mat::identity().to_rows();
         m[3][0] = 1.0;
         assert!(matches!(Mat::from_rows(&m), Err(FrameError::BadLastRow { .. })));
         let mut m = Mat::identity().to_rows();
         m[0][0] = -1.0;
-        assert!(matches!(Mat::from_rows(&m), Err(FrameError::BadDeterminant { .. })));
+        assert!(matches!(
+            Mat::from_rows(&m),
+            Err(FrameError::BadDeterminant { .. })
+        ));
         let mut m = Mat::identity().to_rows();
         m[0][1] = 0.1;
-        assert!(matches!(Mat::from_rows(&m), Err(FrameError::NotOrthonormal { .. })));
+        assert!(matches!(
+            Mat::from_rows(&m),
+            Err(FrameError::NotOrthonormal { .. })
+        ));
         let mut m = Mat::identity().to_rows();
         m[0][0] = 2.0;
         assert!(Mat::from_rows(&m).is_err());

@@ -82,13 +82,24 @@ fn parse_list(s: &str, what: &str) -> Result<Vec<f64>, Fatal> {
 fn joints_from_deg(robot: &Robot, deg: &[f64]) -> Vec<f64> {
     deg.iter()
         .zip(&robot.joints)
-        .map(|(&v, j)| if j.kind == kinematics::JointType::Revolute { v.to_radians() } else { v })
+        .map(|(&v, j)| {
+            if j.kind == kinematics::JointType::Revolute {
+                v.to_radians()
+            } else {
+                v
+            }
+        })
         .collect()
 }
 
 fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
     match cli.cmd {
-        Cmd::Fk { robot, joints_deg, joints_rad, robots_dir } => {
+        Cmd::Fk {
+            robot,
+            joints_deg,
+            joints_rad,
+            robots_dir,
+        } => {
             let robot = Robot::resolve(&robot, &robots_dir)?;
             let q = match (joints_deg, joints_rad) {
                 (Some(d), None) => joints_from_deg(&robot, &parse_list(&d, "--joints-deg")?),
@@ -99,11 +110,21 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
             let out = kinematics::FkJson::new(&robot, &q)?;
             Ok((serde_json::to_value(out).expect("serialisable"), true))
         }
-        Cmd::Ik { robot, matrix, current_deg, numeric, robots_dir } => {
+        Cmd::Ik {
+            robot,
+            matrix,
+            current_deg,
+            numeric,
+            robots_dir,
+        } => {
             let robot = Robot::resolve(&robot, &robots_dir)?;
-            let rows: Vec<Vec<f64>> = serde_json::from_str(&matrix)
-                .map_err(|e| Fatal(format!("BAD_MATRIX: --matrix is not a JSON array of 4 rows of 4 numbers: {e}")))?;
-            let target = Transform::<Base, Flange>::from_nested(&rows).map_err(|e| Fatal(format!("BAD_MATRIX: {e}")))?;
+            let rows: Vec<Vec<f64>> = serde_json::from_str(&matrix).map_err(|e| {
+                Fatal(format!(
+                    "BAD_MATRIX: --matrix is not a JSON array of 4 rows of 4 numbers: {e}"
+                ))
+            })?;
+            let target = Transform::<Base, Flange>::from_nested(&rows)
+                .map_err(|e| Fatal(format!("BAD_MATRIX: {e}")))?;
             let current = match current_deg {
                 Some(c) => Some(joints_from_deg(&robot, &parse_list(&c, "--current-deg")?)),
                 None => None,
@@ -111,11 +132,20 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
             if let Some(c) = &current {
                 robot.check_joints(c)?;
             }
-            let opts = IkOptions { current: current.as_deref(), force_numeric: numeric };
+            let opts = IkOptions {
+                current: current.as_deref(),
+                force_numeric: numeric,
+            };
             match kinematics::ik(&robot, &target, &opts) {
                 Ok(res) => Ok((serde_json::to_value(res).expect("serialisable"), true)),
                 Err(e @ KinError::Unreachable { .. }) => {
-                    let KinError::Unreachable { reason, wrist_distance_m, reach_min_m, reach_max_m } = &e else {
+                    let KinError::Unreachable {
+                        reason,
+                        wrist_distance_m,
+                        reach_min_m,
+                        reach_max_m,
+                    } = &e
+                    else {
                         unreachable!()
                     };
                     Ok((
@@ -129,10 +159,14 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
             }
         }
         Cmd::Serve { cell, bind } => {
-            let addr: std::net::SocketAddr =
-                bind.parse().map_err(|_| Fatal(format!("BAD_ARGUMENT: --bind `{bind}` is not an address:port")))?;
+            let addr: std::net::SocketAddr = bind
+                .parse()
+                .map_err(|_| Fatal(format!("BAD_ARGUMENT: --bind `{bind}` is not an address:port")))?;
             if !cell.is_file() {
-                eprintln!("note: cell file {} not found; serving /healthz only", cell.display());
+                eprintln!(
+                    "note: cell file {} not found; serving /healthz only",
+                    cell.display()
+                );
             }
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .enable_all()
@@ -143,7 +177,9 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
                     .await
                     .map_err(|e| Fatal(format!("BIND_FAILED: {addr}: {e}")))?;
                 eprintln!("workcell listening on http://{addr}");
-                workcell::http::serve(listener).await.map_err(|e| Fatal(format!("INTERNAL: {e}")))
+                workcell::http::serve(listener)
+                    .await
+                    .map_err(|e| Fatal(format!("INTERNAL: {e}")))
             })?;
             Ok((json!({"status": "stopped"}), true))
         }

@@ -24,7 +24,12 @@ fn m(rows: [[f64; 4]; 4]) -> Mat {
 fn assert_rows_close(a: &[[f64; 4]; 4], b: &[[f64; 4]; 4], tol: f64) {
     for r in 0..4 {
         for c in 0..4 {
-            assert!((a[r][c] - b[r][c]).abs() <= tol, "element ({r},{c}): {} vs {}\n{a:?}\n{b:?}", a[r][c], b[r][c]);
+            assert!(
+                (a[r][c] - b[r][c]).abs() <= tol,
+                "element ({r},{c}): {} vs {}\n{a:?}\n{b:?}",
+                a[r][c],
+                b[r][c]
+            );
         }
     }
 }
@@ -78,15 +83,30 @@ fn ex2_3_frame_representation() {
     let f = trans(3.0, 5.0, 7.0) * rot_x(d(45.0));
     assert_rows_close(
         &f.to_rows(),
-        &[[1.0, 0.0, 0.0, 3.0], [0.0, 0.707, -0.707, 5.0], [0.0, 0.707, 0.707, 7.0], [0.0, 0.0, 0.0, 1.0]],
+        &[
+            [1.0, 0.0, 0.0, 3.0],
+            [0.0, 0.707, -0.707, 5.0],
+            [0.0, 0.707, 0.707, 7.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
         BOOK_TOL,
     );
 }
 
 #[test]
 fn ex2_4_right_handed_completion_and_reflection_rejected() {
-    let f1 = [[0.707, 0.0, 0.707, 5.0], [0.707, 0.0, -0.707, 3.0], [0.0, 1.0, 0.0, 2.0], [0.0, 0.0, 0.0, 1.0]];
-    let f2 = [[-0.707, 0.0, -0.707, 5.0], [0.707, 0.0, -0.707, 3.0], [0.0, 1.0, 0.0, 2.0], [0.0, 0.0, 0.0, 1.0]];
+    let f1 = [
+        [0.707, 0.0, 0.707, 5.0],
+        [0.707, 0.0, -0.707, 3.0],
+        [0.0, 1.0, 0.0, 2.0],
+        [0.0, 0.0, 0.0, 1.0],
+    ];
+    let f2 = [
+        [-0.707, 0.0, -0.707, 5.0],
+        [0.707, 0.0, -0.707, 3.0],
+        [0.0, 1.0, 0.0, 2.0],
+        [0.0, 0.0, 0.0, 1.0],
+    ];
     let t1 = Mat::from_rows_with_tolerance(&f1, BOOK_ROT_TOL).unwrap();
     // n × o = a holds for F1.
     let r = t1.rotation();
@@ -103,13 +123,23 @@ fn ex2_5_fill_in_a_frame() {
     let n = Vector3::new(0.866, 0.5, 0.0);
     let o = Vector3::new(0.0, 0.0, 1.0);
     assert_vec(n.cross(&o), [0.5, -0.866, 0.0], BOOK_TOL);
-    let f = m([[0.866, 0.0, 0.5, 3.0], [0.5, 0.0, -0.866, 9.0], [0.0, 1.0, 0.0, 7.0], [0.0, 0.0, 0.0, 1.0]]);
+    let f = m([
+        [0.866, 0.0, 0.5, 3.0],
+        [0.5, 0.0, -0.866, 9.0],
+        [0.0, 1.0, 0.0, 7.0],
+        [0.0, 0.0, 0.0, 1.0],
+    ]);
     assert!((f.rotation().determinant() - 1.0).abs() < BOOK_ROT_TOL);
 }
 
 #[test]
 fn ex2_6_pure_translation() {
-    let f = m([[0.527, -0.574, 0.628, 8.0], [0.369, 0.819, 0.439, 10.0], [-0.766, 0.0, 0.643, 6.0], [0.0, 0.0, 0.0, 1.0]]);
+    let f = m([
+        [0.527, -0.574, 0.628, 8.0],
+        [0.369, 0.819, 0.439, 10.0],
+        [-0.766, 0.0, 0.643, 6.0],
+        [0.0, 0.0, 0.0, 1.0],
+    ]);
     let g = trans(3.0, 0.0, 2.0) * f;
     let mut want = f.to_rows();
     want[0][3] = 11.0;
@@ -119,7 +149,11 @@ fn ex2_6_pure_translation() {
 
 #[test]
 fn ex2_7_rotate_point_about_x() {
-    assert_vec(rot_x(d(90.0)).transform_point(&Vector3::new(2.0, 3.0, 4.0)), [2.0, -4.0, 3.0], 1e-12);
+    assert_vec(
+        rot_x(d(90.0)).transform_point(&Vector3::new(2.0, 3.0, 4.0)),
+        [2.0, -4.0, 3.0],
+        1e-12,
+    );
 }
 
 #[test]
@@ -138,16 +172,30 @@ fn ex2_11_mixed_moves_single_translation_copy() {
     // Corrected chain: the book's product lists Tr(0,2,0) twice.
     let b = Mat::identity();
     let u_from_b = trans(0.0, 3.0, 0.0) * rot_x(d(90.0)) * b * trans(0.0, 2.0, 0.0) * rot_z(d(90.0));
-    assert_vec(u_from_b.transform_point(&Vector3::new(1.0, 3.0, 2.0)), [-3.0, 1.0, 3.0], 1e-12);
+    assert_vec(
+        u_from_b.transform_point(&Vector3::new(1.0, 3.0, 2.0)),
+        [-3.0, 1.0, 3.0],
+        1e-12,
+    );
 }
 
 #[test]
 fn ex2_12_transformed_frame_mixed() {
-    let f_old = m([[0.0, 0.0, 1.0, 3.0], [1.0, 0.0, 0.0, 2.0], [0.0, 1.0, 0.0, 6.0], [0.0, 0.0, 0.0, 1.0]]);
+    let f_old = m([
+        [0.0, 0.0, 1.0, 3.0],
+        [1.0, 0.0, 0.0, 2.0],
+        [0.0, 1.0, 0.0, 6.0],
+        [0.0, 0.0, 0.0, 1.0],
+    ]);
     let f_new = rot_x(d(90.0)) * rot_y(d(30.0)) * f_old * rot_y(d(-90.0)) * trans(0.0, 0.0, 3.0);
     assert_rows_close(
         &f_new.to_rows(),
-        &[[0.866, 0.5, 0.0, 5.5981], [0.5, -0.866, 0.0, -3.6962], [0.0, 0.0, -1.0, -1.0], [0.0, 0.0, 0.0, 1.0]],
+        &[
+            [0.866, 0.5, 0.0, 5.5981],
+            [0.5, -0.866, 0.0, -3.6962],
+            [0.0, 0.0, -1.0, -1.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
         BOOK_TOL,
     );
 }
@@ -158,7 +206,12 @@ fn ex2_13_inverse_of_rotation_is_transpose() {
     let inv = r.inverse();
     assert_rows_close(
         &inv.to_rows(),
-        &[[1.0, 0.0, 0.0, 0.0], [0.0, 0.766, 0.643, 0.0], [0.0, -0.643, 0.766, 0.0], [0.0, 0.0, 0.0, 1.0]],
+        &[
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 0.766, 0.643, 0.0],
+            [0.0, -0.643, 0.766, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
         BOOK_TOL,
     );
     assert_eq!(*inv.rotation(), r.rotation().transpose());
@@ -166,11 +219,21 @@ fn ex2_13_inverse_of_rotation_is_transpose() {
 
 #[test]
 fn ex2_14_homogeneous_inverse() {
-    let t = m([[0.5, 0.0, 0.866, 3.0], [0.866, 0.0, -0.5, 2.0], [0.0, 1.0, 0.0, 5.0], [0.0, 0.0, 0.0, 1.0]]);
+    let t = m([
+        [0.5, 0.0, 0.866, 3.0],
+        [0.866, 0.0, -0.5, 2.0],
+        [0.0, 1.0, 0.0, 5.0],
+        [0.0, 0.0, 0.0, 1.0],
+    ]);
     let inv = t.inverse();
     assert_rows_close(
         &inv.to_rows(),
-        &[[0.5, 0.866, 0.0, -3.2321], [0.0, 0.0, 1.0, -5.0], [0.866, -0.5, 0.0, -1.5981], [0.0, 0.0, 0.0, 1.0]],
+        &[
+            [0.5, 0.866, 0.0, -3.2321],
+            [0.0, 0.0, 1.0, -5.0],
+            [0.866, -0.5, 0.0, -1.5981],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
         BOOK_TOL,
     );
     assert_rows_close(&(t * inv).to_rows(), &Mat::identity().to_rows(), BOOK_TOL);
@@ -214,18 +277,26 @@ fn ex2_15_camera_chain_exact() {
     ])
     .unwrap();
     assert_eq!(flange_from_tcp.inverse().to_rows()[2][3], -3.0);
-    assert_eq!(l5_from_flange.inverse().to_rows(), [
-        [0.0, 1.0, 0.0, 0.0],
-        [-1.0, 0.0, 0.0, 0.0],
-        [0.0, 0.0, 1.0, -4.0],
-        [0.0, 0.0, 0.0, 1.0]
-    ]);
+    assert_eq!(
+        l5_from_flange.inverse().to_rows(),
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-1.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, -4.0],
+            [0.0, 0.0, 0.0, 1.0]
+        ]
+    );
     // ^E T_obj = (^H T_E)⁻¹ (^5 T_H)⁻¹ ^5 T_cam ^cam T_obj — compiles only because the frames chain.
     let tcp_from_object: Transform<Tcp, Object> =
         flange_from_tcp.inverse() * l5_from_flange.inverse() * l5_from_camera * camera_from_object;
     assert_eq!(
         tcp_from_object.to_rows(),
-        [[-1.0, 0.0, 0.0, -2.0], [0.0, 1.0, 0.0, 1.0], [0.0, 0.0, -1.0, -4.0], [0.0, 0.0, 0.0, 1.0]]
+        [
+            [-1.0, 0.0, 0.0, -2.0],
+            [0.0, 1.0, 0.0, 1.0],
+            [0.0, 0.0, -1.0, -4.0],
+            [0.0, 0.0, 0.0, 1.0]
+        ]
     );
 }
 
@@ -233,9 +304,15 @@ fn ex2_15_camera_chain_exact() {
 fn ex2_16_order_of_two_rotations() {
     let (t, a) = (d(37.0), d(-58.0));
     let want = Matrix3::new(
-        t.cos(), -t.sin() * a.cos(), t.sin() * a.sin(),
-        t.sin(), t.cos() * a.cos(), -t.cos() * a.sin(),
-        0.0, a.sin(), a.cos(),
+        t.cos(),
+        -t.sin() * a.cos(),
+        t.sin() * a.sin(),
+        t.sin(),
+        t.cos() * a.cos(),
+        -t.cos() * a.sin(),
+        0.0,
+        a.sin(),
+        a.cos(),
     );
     assert!((rz(t) * rx(a) - want).abs().max() < 1e-15);
     assert!((rx(a) * rz(t) - want).abs().max() > 0.1);
@@ -275,7 +352,12 @@ fn ex2_17_to_2_20_position_coordinate_systems() {
 
 #[test]
 fn ex2_21_rpy_inverse_two_sets() {
-    let t = m([[0.233, 0.255, 0.939, 4.24], [0.113, 0.951, -0.287, 2.65], [-0.966, 0.173, 0.192, 6.0], [0.0, 0.0, 0.0, 1.0]]);
+    let t = m([
+        [0.233, 0.255, 0.939, 4.24],
+        [0.113, 0.951, -0.287, 2.65],
+        [-0.966, 0.173, 0.192, 6.0],
+        [0.0, 0.0, 0.0, 1.0],
+    ]);
     let sets = rpy_sets(t.rotation());
     assert!(!sets.singular);
     assert_eq!(sets.sets_rad.len(), 2);
@@ -296,21 +378,35 @@ fn ex2_22_cylindrical_plus_rpy() {
     assert!((alpha.to_degrees() - 32.005).abs() < 0.01);
     assert!((px.hypot(py) - 5.0).abs() < 1e-3);
     assert_eq!(pz, 6.0);
-    let t = m([[0.233, 0.255, 0.939, 4.24], [0.113, 0.951, -0.287, 2.65], [-0.966, 0.173, 0.192, 6.0], [0.0, 0.0, 0.0, 1.0]]);
+    let t = m([
+        [0.233, 0.255, 0.939, 4.24],
+        [0.113, 0.951, -0.287, 2.65],
+        [-0.966, 0.173, 0.192, 6.0],
+        [0.0, 0.0, 0.0, 1.0],
+    ]);
     let phi_a = rpy_sets(t.rotation()).sets_rad[0][0];
     assert!(((phi_a - alpha).to_degrees() - (-6.13)).abs() < 0.05);
 }
 
 #[test]
 fn ex2_23_euler_inverse_two_sets() {
-    let t = m([[-0.167, -0.773, -0.612, 7.0], [0.932, 0.078, -0.354, 2.0], [0.321, -0.630, 0.707, 6.0], [0.0, 0.0, 0.0, 1.0]]);
+    let t = m([
+        [-0.167, -0.773, -0.612, 7.0],
+        [0.932, 0.078, -0.354, 2.0],
+        [0.321, -0.630, 0.707, 6.0],
+        [0.0, 0.0, 0.0, 1.0],
+    ]);
     let sets = euler_sets(t.rotation());
     assert_eq!(sets.sets_rad.len(), 2);
     assert!(contains_set(&sets, [30.05, -45.0, 62.95]), "{:?}", sets);
     // Corrected: θ = +45°, not the book's 135°.
     assert!(contains_set(&sets, [210.05, 45.0, 242.95]), "{:?}", sets);
     // ATAN2(a_y, a_x) itself is 210°: that set comes first.
-    assert!(angle_close(sets.sets_rad[0][0].to_degrees(), 210.05, BOOK_DEG_TOL));
+    assert!(angle_close(
+        sets.sets_rad[0][0].to_degrees(),
+        210.05,
+        BOOK_DEG_TOL
+    ));
     for s in &sets.sets_rad {
         assert!((euler_matrix(s[0], s[1], s[2]) - t.rotation()).abs().max() < BOOK_TOL);
     }
@@ -321,11 +417,25 @@ fn ex2_28_ex2_29_fixed_universe_transforms() {
     let (l1, l2) = (0.4, 0.7);
     let u_from_r = trans(0.0, l2, -l1) * rot_x(d(-90.0));
     let r = u_from_r.to_rows();
-    assert_rows_close(&r, &[[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, l2], [0.0, -1.0, 0.0, -l1], [0.0, 0.0, 0.0, 1.0]], 1e-12);
+    assert_rows_close(
+        &r,
+        &[
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, l2],
+            [0.0, -1.0, 0.0, -l1],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
+        1e-12,
+    );
     let u_from_r = rot_z(PI) * rot_y(PI) * trans(0.0, -l2, 0.0);
     assert_rows_close(
         &u_from_r.to_rows(),
-        &[[1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, l2], [0.0, 0.0, -1.0, 0.0], [0.0, 0.0, 0.0, 1.0]],
+        &[
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, -1.0, 0.0, l2],
+            [0.0, 0.0, -1.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
         1e-12,
     );
 }

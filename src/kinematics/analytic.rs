@@ -13,7 +13,7 @@
 //! wrist centre is on the base axis, θ₆ resp. θ₄ when the wrist axes align) is held at the reference
 //! value (current joint state, else 0) and the result is flagged degenerate.
 
-use super::dh::{fk_last, link_pose, Pose};
+use super::dh::{link_pose, Pose};
 use super::robot::{DhConvention, JointType, Robot};
 use nalgebra::{Matrix3, Vector3};
 use std::f64::consts::PI;
@@ -47,14 +47,20 @@ pub fn detect(robot: &Robot) -> Option<Structure> {
     let sa: Vec<f64> = j.iter().map(|j| j.sin_alpha).collect();
     let ca: Vec<f64> = j.iter().map(|j| j.cos_alpha).collect();
     let niku = near(sa[0], 1.0)
-        && near(sa[1], 0.0) && near(ca[1], 1.0)
-        && near(sa[2], 0.0) && near(ca[2], 1.0)
+        && near(sa[1], 0.0)
+        && near(ca[1], 1.0)
+        && near(sa[2], 0.0)
+        && near(ca[2], 1.0)
         && near(sa[3], -1.0)
         && near(sa[4], 1.0)
-        && near(sa[5], 0.0) && near(ca[5], 1.0)
+        && near(sa[5], 0.0)
+        && near(ca[5], 1.0)
         && j.iter().all(|j| j.d_m == 0.0)
-        && j[0].a_m == 0.0 && j[4].a_m == 0.0 && j[5].a_m == 0.0
-        && j[1].a_m > 0.0 && j[2].a_m > 0.0;
+        && j[0].a_m == 0.0
+        && j[4].a_m == 0.0
+        && j[5].a_m == 0.0
+        && j[1].a_m > 0.0
+        && j[2].a_m > 0.0;
     if niku {
         return Some(Structure::Niku);
     }
@@ -62,10 +68,12 @@ pub fn detect(robot: &Robot) -> Option<Structure> {
         && j[4].a_m == 0.0
         && j[5].a_m == 0.0
         && j[4].d_m == 0.0
-        && near(sa[5], 0.0) && near(ca[5], 1.0)
+        && near(sa[5], 0.0)
+        && near(ca[5], 1.0)
         && near(sa[3].abs(), 1.0)
         && near(sa[4].abs(), 1.0)
-        && near(sa[1], 0.0) && near(ca[1], 1.0)
+        && near(sa[1], 0.0)
+        && near(ca[1], 1.0)
         && j[1].a_m != 0.0
         && sa[0].abs() > 0.5;
     spherical.then_some(Structure::SphericalWrist)
@@ -104,7 +112,12 @@ fn sin_cos_eq(a: f64, b: f64, c: f64) -> Option<[f64; 2]> {
 
 /// Closed-form IK for the last DH frame pose `target` (^0 T_n). `reference` holds DH q values used
 /// for degenerate joints.
-pub(crate) fn solve(robot: &Robot, structure: Structure, target: &Pose, reference: &[f64; 6]) -> Result<Vec<Root>, NoRoot> {
+pub(crate) fn solve(
+    robot: &Robot,
+    structure: Structure,
+    target: &Pose,
+    reference: &[f64; 6],
+) -> Result<Vec<Root>, NoRoot> {
     let offs: [f64; 6] = std::array::from_fn(|i| robot.joints[i].theta_offset_rad);
     // Reference in DH θ space.
     let theta_ref: [f64; 6] = std::array::from_fn(|i| reference[i] + offs[i]);
@@ -117,7 +130,10 @@ pub(crate) fn solve(robot: &Robot, structure: Structure, target: &Pose, referenc
     }
     Ok(roots
         .into_iter()
-        .map(|(theta, degenerate)| Root { q: std::array::from_fn(|i| theta[i] - offs[i]), degenerate })
+        .map(|(theta, degenerate)| Root {
+            q: std::array::from_fn(|i| theta[i] - offs[i]),
+            degenerate,
+        })
         .collect())
 }
 
@@ -149,7 +165,9 @@ fn niku(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], bool)>
             let c5 = s1 * ax - c1 * ay;
             let t5 = 0.0f64.atan2(c5);
             let r1 = link_pose(robot, 0, t1 - robot.joints[0].theta_offset_rad).r;
-            let m = crate::frames::rx(-PI / 2.0) * crate::frames::rz(t5) * crate::frames::rx(PI / 2.0)
+            let m = crate::frames::rx(-PI / 2.0)
+                * crate::frames::rz(t5)
+                * crate::frames::rx(PI / 2.0)
                 * crate::frames::rz(theta_ref[5]);
             let nmat = r1.transpose() * r * m.transpose();
             let t234 = nmat[(1, 0)].atan2(nmat[(0, 0)]);
@@ -252,7 +270,10 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], b
     };
     let mut seen_t1: Vec<f64> = Vec::new();
     for t1 in t1s {
-        if seen_t1.iter().any(|&s| crate::frames::wrap_pi(s - t1).abs() < 1e-12) {
+        if seen_t1
+            .iter()
+            .any(|&s| crate::frames::wrap_pi(s - t1).abs() < 1e-12)
+        {
             continue; // double root (wrist centre exactly at the offset circle)
         }
         seen_t1.push(t1);
@@ -266,7 +287,10 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], b
         let Some(t3s) = sin_cos_eq(b, a3, u) else { continue };
         let mut t3_done: Vec<f64> = Vec::new();
         for t3 in t3s {
-            if t3_done.iter().any(|&s| crate::frames::wrap_pi(s - t3).abs() < 1e-12) {
+            if t3_done
+                .iter()
+                .any(|&s| crate::frames::wrap_pi(s - t3).abs() < 1e-12)
+            {
                 continue;
             }
             t3_done.push(t3);
@@ -283,7 +307,11 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], b
             let c5 = (-m[(2, 2)] * sa4 * sa5).clamp(-1.0, 1.0);
             let s5abs = (1.0 - c5 * c5).sqrt();
             let wrist_degenerate = s5abs < DEGENERATE_TOL;
-            let s5s: Vec<f64> = if wrist_degenerate { vec![0.0] } else { vec![s5abs, -s5abs] };
+            let s5s: Vec<f64> = if wrist_degenerate {
+                vec![0.0]
+            } else {
+                vec![s5abs, -s5abs]
+            };
             for s5 in s5s {
                 let t5 = s5.atan2(c5);
                 let t4 = if wrist_degenerate {
@@ -309,14 +337,11 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], b
             dist_seen, reach_min, reach_max
         )
     });
-    let err = NoRoot { reason, wrist_distance_m: dist_seen, reach_min_m: reach_min, reach_max_m: reach_max };
+    let err = NoRoot {
+        reason,
+        wrist_distance_m: dist_seen,
+        reach_min_m: reach_min,
+        reach_max_m: reach_max,
+    };
     (out, err)
-}
-
-/// FK check helper used by tests and the IK front end.
-pub(crate) fn residual(robot: &Robot, q: &[f64], target: &Pose) -> (f64, f64) {
-    let t = fk_last(robot, q);
-    let dp = (t.p - target.p).norm();
-    let dr = crate::frames::rotation_angle(&(t.r.transpose() * target.r));
-    (dp, dr)
 }

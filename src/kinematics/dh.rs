@@ -12,10 +12,16 @@ pub(crate) struct Pose {
 }
 
 impl Pose {
-    pub const IDENTITY: Pose = Pose { r: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), p: Vector3::new(0.0, 0.0, 0.0) };
+    pub const IDENTITY: Pose = Pose {
+        r: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+        p: Vector3::new(0.0, 0.0, 0.0),
+    };
     #[inline]
     pub fn mul(&self, o: &Pose) -> Pose {
-        Pose { r: self.r * o.r, p: self.r * o.p + self.p }
+        Pose {
+            r: self.r * o.r,
+            p: self.r * o.p + self.p,
+        }
     }
 }
 
@@ -27,7 +33,11 @@ pub(crate) fn link_pose(robot: &Robot, i: usize, q: f64) -> Pose {
         JointType::Revolute => (q + j.theta_offset_rad, j.d_m),
         JointType::Prismatic => (j.theta_offset_rad, j.d_m + q),
     };
-    let (st, ct) = if j.kind == JointType::Prismatic { exact_sin_cos(theta) } else { theta.sin_cos() };
+    let (st, ct) = if j.kind == JointType::Prismatic {
+        exact_sin_cos(theta)
+    } else {
+        theta.sin_cos()
+    };
     let (sa, ca) = (j.sin_alpha, j.cos_alpha);
     let a = j.a_m;
     match robot.convention {
@@ -66,7 +76,10 @@ pub(crate) fn fk_frames(robot: &Robot, q: &[f64]) -> Vec<Pose> {
 
 pub(crate) fn flange_pose(robot: &Robot, last: &Pose) -> Pose {
     let lf = robot.flange_from_last.inverse();
-    last.mul(&Pose { r: *lf.rotation(), p: *lf.translation() })
+    last.mul(&Pose {
+        r: *lf.rotation(),
+        p: *lf.translation(),
+    })
 }
 
 /// Forward kinematics to the last DH frame.
@@ -82,6 +95,38 @@ pub fn fk(robot: &Robot, q: &[f64]) -> Result<Transform<Base, Flange>, super::Ki
     Ok(Transform::from_parts_unchecked(t.r, t.p))
 }
 
+/// Frames ^0T_0..^0T_n on the stack (n ≤ 12).
+pub(crate) fn frames_fixed(robot: &Robot, q: &[f64], out: &mut [Pose; 13]) {
+    out[0] = Pose::IDENTITY;
+    for (i, &qi) in q.iter().enumerate() {
+        out[i + 1] = out[i].mul(&link_pose(robot, i, qi));
+    }
+}
+
+pub(crate) fn jacobian_fixed<const N: usize>(
+    robot: &Robot,
+    frames: &[Pose; 13],
+) -> nalgebra::SMatrix<f64, 6, N> {
+    let tip = frames[N].p;
+    let mut j = nalgebra::SMatrix::<f64, 6, N>::zeros();
+    for i in 0..N {
+        let f = match robot.convention {
+            DhConvention::StandardDh => &frames[i],
+            DhConvention::ModifiedDh => &frames[i + 1],
+        };
+        let z: Vector3<f64> = f.r.column(2).into_owned();
+        match robot.joints[i].kind {
+            JointType::Revolute => {
+                let v = z.cross(&(tip - f.p));
+                j.fixed_view_mut::<3, 1>(0, i).copy_from(&v);
+                j.fixed_view_mut::<3, 1>(3, i).copy_from(&z);
+            }
+            JointType::Prismatic => j.fixed_view_mut::<3, 1>(0, i).copy_from(&z),
+        }
+    }
+    j
+}
+
 /// Geometric Jacobian in the base frame, rows [vx vy vz ωx ωy ωz] (the book's D = J·Dθ order),
 /// for the origin of the flange frame. Dynamic width: one column per joint.
 pub fn jacobian_base(robot: &Robot, q: &[f64]) -> nalgebra::DMatrix<f64> {
@@ -90,7 +135,11 @@ pub fn jacobian_base(robot: &Robot, q: &[f64]) -> nalgebra::DMatrix<f64> {
     jacobian_from_frames(robot, &frames, &tip)
 }
 
-pub(crate) fn jacobian_from_frames(robot: &Robot, frames: &[Pose], tip: &Vector3<f64>) -> nalgebra::DMatrix<f64> {
+pub(crate) fn jacobian_from_frames(
+    robot: &Robot,
+    frames: &[Pose],
+    tip: &Vector3<f64>,
+) -> nalgebra::DMatrix<f64> {
     let n = robot.dof();
     let mut j = nalgebra::DMatrix::zeros(6, n);
     for i in 0..n {
@@ -135,7 +184,11 @@ pub fn jacobian_hand(robot: &Robot, q: &[f64]) -> nalgebra::DMatrix<f64> {
 pub fn manipulability_and_condition(j: &nalgebra::DMatrix<f64>) -> (f64, f64) {
     let svd = j.clone().svd(false, false);
     let s = svd.singular_values;
-    let m = if j.ncols() >= j.nrows() { s.iter().product::<f64>() } else { 0.0 };
+    let m = if j.ncols() >= j.nrows() {
+        s.iter().product::<f64>()
+    } else {
+        0.0
+    };
     let smax = s.iter().cloned().fold(0.0, f64::max);
     let smin = s.iter().cloned().fold(f64::INFINITY, f64::min);
     let cond = if smin > 1e-300 { smax / smin } else { f64::INFINITY };

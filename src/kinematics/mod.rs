@@ -33,13 +33,22 @@ pub enum KinError {
     #[error("unknown robot `{name}` (shipped: {known:?}; or give a path to a .toml file)")]
     UnknownRobot { name: String, known: Vec<String> },
     #[error("{file}: key `{key}`: {reason}")]
-    RobotFile { file: String, key: String, reason: String },
+    RobotFile {
+        file: String,
+        key: String,
+        reason: String,
+    },
     #[error("expected {expected} joint values, got {got}")]
     BadJoints { expected: usize, got: usize },
     #[error("{what} is not finite")]
     NotFinite { what: String },
     #[error("target unreachable: {reason}")]
-    Unreachable { reason: String, wrist_distance_m: f64, reach_min_m: f64, reach_max_m: f64 },
+    Unreachable {
+        reason: String,
+        wrist_distance_m: f64,
+        reach_min_m: f64,
+        reach_max_m: f64,
+    },
 }
 
 impl KinError {
@@ -91,8 +100,8 @@ pub struct IkSolution {
     pub limit_margin: f64,
     pub position_residual_m: f64,
     pub rotation_residual_rad: f64,
+    /// Yoshikawa manipulability √det(J Jᵀ) (|det J| for 6 joints) at the flange.
     pub manipulability: f64,
-    pub condition_number: Option<f64>,
     pub branch: Option<Branch>,
     /// Named singularities near this configuration (`wrist`, `elbow`, `shoulder`), sorted.
     pub singularities: Vec<&'static str>,
@@ -122,7 +131,9 @@ pub struct IkOptions<'a> {
 fn check_target(t: &Transform<Base, Flange>) -> Result<(), KinError> {
     let rows = t.to_rows();
     if rows.iter().flatten().any(|v| !v.is_finite()) {
-        return Err(KinError::NotFinite { what: "target pose".into() });
+        return Err(KinError::NotFinite {
+            what: "target pose".into(),
+        });
     }
     Ok(())
 }
@@ -139,16 +150,27 @@ pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> 
         None => vec![0.0; n],
     };
     let base_from_last = *target * robot.flange_from_last;
-    let goal = Pose { r: *base_from_last.rotation(), p: *base_from_last.translation() };
+    let goal = Pose {
+        r: *base_from_last.rotation(),
+        p: *base_from_last.translation(),
+    };
 
-    let structure = if opts.force_numeric { None } else { analytic::detect(robot) };
+    let structure = if opts.force_numeric {
+        None
+    } else {
+        analytic::detect(robot)
+    };
     let (solver, raw, degenerate): (Solver, Vec<Vec<f64>>, bool) = match structure {
         Some(s) => {
             let reference6: [f64; 6] = std::array::from_fn(|i| reference[i]);
             match analytic::solve(robot, s, &goal, &reference6) {
                 Ok(roots) => {
                     let deg = roots.iter().any(|r| r.degenerate);
-                    (Solver::ClosedForm, roots.into_iter().map(|r| r.q.to_vec()).collect(), deg)
+                    (
+                        Solver::ClosedForm,
+                        roots.into_iter().map(|r| r.q.to_vec()).collect(),
+                        deg,
+                    )
                 }
                 Err(e) => {
                     return Err(KinError::Unreachable {
@@ -161,11 +183,7 @@ pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> 
             }
         }
         None => {
-            let roots: Vec<Vec<f64>> = numeric::seeds(robot, &reference)
-                .iter()
-                .filter_map(|s| numeric::solve_from(robot, &goal, s))
-                .map(|c| c.q)
-                .collect();
+            let roots = numeric::solve_all(robot, &goal, &reference);
             (Solver::Numeric, roots, false)
         }
     };
@@ -176,7 +194,11 @@ pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> 
         if q.iter().any(|v| !v.is_finite()) {
             continue;
         }
-        let (dp, dr) = analytic::residual(robot, &q, &goal);
+        let n = robot.dof();
+        let mut frames = [Pose::IDENTITY; 13];
+        dh::frames_fixed(robot, &q, &mut frames);
+        let dp = (frames[n].p - goal.p).norm();
+        let dr = crate::frames::rotation_angle(&(frames[n].r.transpose() * goal.r));
         if !(dp <= ACCEPT_RESIDUAL && dr <= ACCEPT_RESIDUAL) {
             continue;
         }
@@ -184,7 +206,13 @@ pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> 
         let key: Vec<f64> = q
             .iter()
             .zip(&robot.joints)
-            .map(|(&v, j)| if j.kind == JointType::Revolute { wrap_pi(v) } else { v })
+            .map(|(&v, j)| {
+                if j.kind == JointType::Revolute {
+                    wrap_pi(v)
+                } else {
+                    v
+                }
+            })
             .collect();
         let dup = seen.iter().any(|s| {
             s.iter().zip(&key).all(|(a, b)| {
@@ -196,7 +224,14 @@ pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> 
             continue;
         }
         seen.push(key);
-        sols.push(describe(robot, q, &goal, &reference, structure.is_some()));
+        sols.push(describe(
+            robot,
+            q,
+            &frames,
+            (dp, dr),
+            &reference,
+            structure.is_some(),
+        ));
     }
     if sols.is_empty() {
         let reach = robot.reach_bound_m();
@@ -217,7 +252,11 @@ pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> 
         });
     }
     rank(&mut sols);
-    Ok(IkResult { solver, solutions: sols, degenerate })
+    Ok(IkResult {
+        solver,
+        solutions: sols,
+        degenerate,
+    })
 }
 
 /// Ranks solutions in place (see the module docs).
@@ -258,7 +297,10 @@ fn choose_variant(robot: &Robot, q: &[f64], reference: &[f64]) -> Vec<f64> {
             let kmax = ((j.max - base) / (2.0 * PI)).ceil() as i64 + 1;
             for k in kmin..=kmax {
                 let c = base + 2.0 * PI * k as f64;
-                if c >= j.min - 1e-12 && c <= j.max + 1e-12 && best.is_none_or(|b| (c - r).abs() < (b - r).abs()) {
+                if c >= j.min - 1e-12
+                    && c <= j.max + 1e-12
+                    && best.is_none_or(|b| (c - r).abs() < (b - r).abs())
+                {
                     best = Some(c);
                 }
             }
@@ -268,17 +310,40 @@ fn choose_variant(robot: &Robot, q: &[f64], reference: &[f64]) -> Vec<f64> {
 }
 
 fn weighted_distance(robot: &Robot, q: &[f64], reference: &[f64]) -> f64 {
-    robot.joints.iter().zip(q).zip(reference).map(|((j, a), b)| j.weight * (a - b).abs()).sum()
+    robot
+        .joints
+        .iter()
+        .zip(q)
+        .zip(reference)
+        .map(|((j, a), b)| j.weight * (a - b).abs())
+        .sum()
 }
 
-fn describe(robot: &Robot, q: Vec<f64>, goal: &Pose, reference: &[f64], closed_form: bool) -> IkSolution {
-    let (dp, dr) = analytic::residual(robot, &q, goal);
-    let frames = dh::fk_frames(robot, &q);
-    let tip = dh::flange_pose(robot, frames.last().expect("frames")).p;
-    let j = dh::jacobian_from_frames(robot, &frames, &tip);
-    let (m, cond) = manipulability_and_condition(&j);
+/// Builds the reported solution; `frames` are ^0T_0..^0T_n of `q` (any 2π variant) and
+/// `(dp, dr)` its residuals.
+fn describe(
+    robot: &Robot,
+    q: Vec<f64>,
+    frames: &[Pose; 13],
+    (dp, dr): (f64, f64),
+    reference: &[f64],
+    closed_form: bool,
+) -> IkSolution {
+    let n = robot.dof();
+    let m = if n == 6 && robot.flange_from_last == Transform::identity() {
+        // Fast path: stack-allocated 6×6 Jacobian at the last frame (= the flange).
+        dh::jacobian_fixed::<6>(robot, frames).determinant().abs()
+    } else {
+        let tip = dh::flange_pose(robot, &frames[n]).p;
+        manipulability(&dh::jacobian_from_frames(robot, &frames[..=n], &tip))
+    };
+    let frames = &frames[..=n];
     let margin = robot.limit_margin(&q);
-    let (branch, singularities) = if closed_form { branch_and_singularities(robot, &q, &frames) } else { (None, vec![]) };
+    let (branch, singularities) = if closed_form {
+        branch_and_singularities(robot, &q, frames)
+    } else {
+        (None, vec![])
+    };
     IkSolution {
         joints_deg: q.iter().map(|v| v.to_degrees()).collect(),
         within_limits: margin >= -1e-12,
@@ -286,7 +351,6 @@ fn describe(robot: &Robot, q: Vec<f64>, goal: &Pose, reference: &[f64], closed_f
         position_residual_m: dp,
         rotation_residual_rad: dr,
         manipulability: m,
-        condition_number: cond.is_finite().then_some(cond),
         branch,
         singularities,
         distance_to_reference: weighted_distance(robot, &q, reference),
@@ -294,8 +358,21 @@ fn describe(robot: &Robot, q: Vec<f64>, goal: &Pose, reference: &[f64], closed_f
     }
 }
 
+/// √det(J Jᵀ): |det J| for square Jacobians (cheap LU), else through the 6×6 Gram matrix.
+pub fn manipulability(j: &nalgebra::DMatrix<f64>) -> f64 {
+    if j.nrows() == j.ncols() {
+        j.clone().lu().determinant().abs()
+    } else {
+        (j * j.transpose()).determinant().max(0.0).sqrt()
+    }
+}
+
 /// Branch labels and named singularities for 6R arms with a closed form.
-fn branch_and_singularities(robot: &Robot, q: &[f64], frames: &[Pose]) -> (Option<Branch>, Vec<&'static str>) {
+fn branch_and_singularities(
+    robot: &Robot,
+    q: &[f64],
+    frames: &[Pose],
+) -> (Option<Branch>, Vec<&'static str>) {
     // Wrist centre: origin of frame 5 (where axes 5 and 6 meet; for the spherical wrist also axis 4).
     let wc = frames[5].p;
     let shoulder = frames[1].p;
@@ -311,7 +388,11 @@ fn branch_and_singularities(robot: &Robot, q: &[f64], frames: &[Pose]) -> (Optio
     let s5 = theta5.sin();
     let branch = Branch {
         shoulder: if sw.dot(&x1) >= 0.0 { "front" } else { "back" },
-        elbow: if (elbow_pt - shoulder).dot(&m) >= 0.0 { "up" } else { "down" },
+        elbow: if (elbow_pt - shoulder).dot(&m) >= 0.0 {
+            "up"
+        } else {
+            "down"
+        },
         wrist: if s5 >= 0.0 { "no_flip" } else { "flip" },
     };
     let mut sing = Vec::new();

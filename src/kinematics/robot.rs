@@ -100,20 +100,34 @@ pub(crate) fn exact_sin_cos(a_rad: f64) -> (f64, f64) {
 impl Robot {
     /// Parses robot TOML; `file` names the source in errors.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, KinError> {
-        let bad = |key: String, reason: String| KinError::RobotFile { file: file.into(), key, reason };
-        let raw: RawRobot = toml::from_str(text).map_err(|e| {
-            KinError::RobotFile { file: file.into(), key: "(parse)".into(), reason: e.message().to_string() }
+        let bad = |key: String, reason: String| KinError::RobotFile {
+            file: file.into(),
+            key,
+            reason,
+        };
+        let raw: RawRobot = toml::from_str(text).map_err(|e| KinError::RobotFile {
+            file: file.into(),
+            key: "(parse)".into(),
+            reason: e.message().to_string(),
         })?;
         if raw.joints.is_empty() {
             return Err(bad("joints".into(), "at least one joint is required".into()));
         }
         if raw.joints.len() > 12 {
-            return Err(bad("joints".into(), format!("{} joints is more than the supported 12", raw.joints.len())));
+            return Err(bad(
+                "joints".into(),
+                format!("{} joints is more than the supported 12", raw.joints.len()),
+            ));
         }
         let mut joints = Vec::with_capacity(raw.joints.len());
         for (i, j) in raw.joints.iter().enumerate() {
             let key = |k: &str| format!("joints[{i}].{k}");
-            for (k, v) in [("theta_offset_deg", j.theta_offset_deg), ("d_m", j.d_m), ("a_m", j.a_m), ("alpha_deg", j.alpha_deg)] {
+            for (k, v) in [
+                ("theta_offset_deg", j.theta_offset_deg),
+                ("d_m", j.d_m),
+                ("a_m", j.a_m),
+                ("alpha_deg", j.alpha_deg),
+            ] {
                 if !v.is_finite() {
                     return Err(bad(key(k), format!("must be finite, got {v}")));
                 }
@@ -137,7 +151,10 @@ impl Robot {
                 }
             };
             if !(min.is_finite() && max.is_finite() && min < max) {
-                return Err(bad(key("min"), format!("limits must be finite with min < max, got [{min}, {max}]")));
+                return Err(bad(
+                    key("min"),
+                    format!("limits must be finite with min < max, got [{min}, {max}]"),
+                ));
             }
             let weight = j.weight.unwrap_or(1.0);
             if !(weight.is_finite() && weight > 0.0) {
@@ -160,19 +177,30 @@ impl Robot {
         }
         let flange_from_last = match &raw.flange_from_last {
             None => Transform::identity(),
-            Some(rows) => Transform::from_nested(rows).map_err(|e| bad("flange_from_last".into(), e.to_string()))?,
+            Some(rows) => {
+                Transform::from_nested(rows).map_err(|e| bad("flange_from_last".into(), e.to_string()))?
+            }
         };
         if raw.name.trim().is_empty() {
             return Err(bad("name".into(), "must not be empty".into()));
         }
-        Ok(Robot { name: raw.name, convention: raw.convention, joints, flange_from_last, source: raw.source })
+        Ok(Robot {
+            name: raw.name,
+            convention: raw.convention,
+            joints,
+            flange_from_last,
+            source: raw.source,
+        })
     }
 
     /// Loads a robot file.
     pub fn load(path: &Path) -> Result<Self, KinError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| KinError::RobotFile { file: file.clone(), key: "(file)".into(), reason: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| KinError::RobotFile {
+            file: file.clone(),
+            key: "(file)".into(),
+            reason: e.to_string(),
+        })?;
         Self::from_toml_str(&text, &file)
     }
 
@@ -183,10 +211,15 @@ impl Robot {
             return Self::load(&as_path);
         }
         let valid = !name_or_path.is_empty()
-            && name_or_path.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+            && name_or_path
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
         let candidate = dir.join(format!("{name_or_path}.toml"));
         if !valid || !candidate.is_file() {
-            return Err(KinError::UnknownRobot { name: name_or_path.into(), known: Self::shipped_names(dir) });
+            return Err(KinError::UnknownRobot {
+                name: name_or_path.into(),
+                known: Self::shipped_names(dir),
+            });
         }
         Self::load(&candidate)
     }
@@ -198,7 +231,8 @@ impl Robot {
                 rd.filter_map(|e| e.ok())
                     .filter_map(|e| {
                         let p = e.path();
-                        (p.extension()? == "toml").then(|| p.file_stem().map(|s| s.to_string_lossy().into_owned()))?
+                        (p.extension()? == "toml")
+                            .then(|| p.file_stem().map(|s| s.to_string_lossy().into_owned()))?
                     })
                     .collect()
             })
@@ -215,10 +249,15 @@ impl Robot {
     /// Checks a joint vector's length and finiteness.
     pub fn check_joints(&self, q: &[f64]) -> Result<(), KinError> {
         if q.len() != self.dof() {
-            return Err(KinError::BadJoints { expected: self.dof(), got: q.len() });
+            return Err(KinError::BadJoints {
+                expected: self.dof(),
+                got: q.len(),
+            });
         }
         if let Some((i, v)) = q.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(KinError::NotFinite { what: format!("joint {} value {v}", i + 1) });
+            return Err(KinError::NotFinite {
+                what: format!("joint {} value {v}", i + 1),
+            });
         }
         Ok(())
     }
@@ -236,7 +275,14 @@ impl Robot {
     pub fn reach_bound_m(&self) -> f64 {
         self.joints
             .iter()
-            .map(|j| j.a_m.abs() + if j.kind == JointType::Prismatic { j.d_m.abs() + j.max.abs().max(j.min.abs()) } else { j.d_m.abs() })
+            .map(|j| {
+                j.a_m.abs()
+                    + if j.kind == JointType::Prismatic {
+                        j.d_m.abs() + j.max.abs().max(j.min.abs())
+                    } else {
+                        j.d_m.abs()
+                    }
+            })
             .sum::<f64>()
             + self.flange_from_last.translation().norm()
     }

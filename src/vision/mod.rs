@@ -86,7 +86,8 @@ fn mat_to_grey(mat: &Mat) -> Result<GreyImage, VisionError> {
 
 /// Encodes a grey image as PNG.
 pub fn encode_png(img: &GreyImage) -> Result<Vec<u8>, VisionError> {
-    let mat = Mat::new_rows_cols_with_data(img.height as i32, img.width as i32, &img.data).map_err(backend)?;
+    let mat =
+        Mat::new_rows_cols_with_data(img.height as i32, img.width as i32, &img.data).map_err(backend)?;
     let mut out = Vector::<u8>::new();
     imgcodecs::imencode(".png", &mat, &mut out, &Vector::new()).map_err(backend)?;
     Ok(out.as_slice().to_vec())
@@ -118,7 +119,14 @@ pub struct DetectorConfig {
 
 impl Default for DetectorConfig {
     fn default() -> Self {
-        DetectorConfig { family: "tag36h11".into(), decimate: 1.0, sigma: 0.0, refine_edges: true, max_hamming: 1, threads: 1 }
+        DetectorConfig {
+            family: "tag36h11".into(),
+            decimate: 1.0,
+            sigma: 0.0,
+            refine_edges: true,
+            max_hamming: 1,
+            threads: 1,
+        }
     }
 }
 
@@ -151,9 +159,13 @@ impl TagDetector {
             "tagCustom48h12" => apriltag::Family::tag_custom_48h12(),
             "tagStandard41h12" => apriltag::Family::tag_standard_41h12(),
             "tagStandard52h13" => apriltag::Family::tag_standard_52h13(),
-            other => return Err(VisionError::Detector(format!("unknown tag family `{other}` (known: {FAMILIES:?})"))),
+            other => {
+                return Err(VisionError::Detector(format!(
+                    "unknown tag family `{other}` (known: {FAMILIES:?})"
+                )))
+            }
         };
-        if !(cfg.decimate >= 1.0 && cfg.decimate <= 8.0) || !(cfg.sigma >= 0.0 && cfg.sigma <= 10.0) {
+        if !((1.0..=8.0).contains(&cfg.decimate) && (0.0..=10.0).contains(&cfg.sigma)) {
             return Err(VisionError::Detector(format!(
                 "decimate must be in [1, 8] and sigma in [0, 10], got {} and {}",
                 cfg.decimate, cfg.sigma
@@ -167,18 +179,26 @@ impl TagDetector {
         det.set_sigma(cfg.sigma);
         det.set_refine_edges(cfg.refine_edges);
         det.set_thread_number(cfg.threads.max(1));
-        Ok(TagDetector { inner: det, family: cfg.family.clone() })
+        Ok(TagDetector {
+            inner: det,
+            family: cfg.family.clone(),
+        })
     }
 
     /// Detects tags; sorted by id, then by centre (x, then y).
     pub fn detect(&mut self, img: &GreyImage) -> Result<Vec<TagDetection>, VisionError> {
-        let mut at = apriltag::Image::zeros_with_alignment(img.width, img.height, apriltag::image_buf::DEFAULT_ALIGNMENT_U8)
-            .map_err(|e| VisionError::Backend(e.to_string()))?;
+        let mut at = apriltag::Image::zeros_with_alignment(
+            img.width,
+            img.height,
+            apriltag::image_buf::DEFAULT_ALIGNMENT_U8,
+        )
+        .map_err(|e| VisionError::Backend(e.to_string()))?;
         let stride = at.stride();
         {
             let buf = at.as_slice_mut();
             for r in 0..img.height {
-                buf[r * stride..r * stride + img.width].copy_from_slice(&img.data[r * img.width..(r + 1) * img.width]);
+                buf[r * stride..r * stride + img.width]
+                    .copy_from_slice(&img.data[r * img.width..(r + 1) * img.width]);
             }
         }
         let shift = |p: [f64; 2]| [p[0] + APRILTAG_TO_OPENCV_PX, p[1] + APRILTAG_TO_OPENCV_PX];

@@ -1,0 +1,178 @@
+//! The `workcell` binary: JSON on stdout, exit codes (0 ok, 1 no answer, 2 bad input), and the
+//! HTTP liveness route through the router and a real listener.
+
+use std::io::{Read, Write};
+use std::process::{Command, Output};
+
+fn workcell(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_workcell"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("binary runs")
+}
+
+fn json(out: &Output) -> serde_json::Value {
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stdout)))
+}
+
+#[test]
+fn fk_prints_matrix_position_rpy_quat() {
+    let out = workcell(&["fk", "--robot", "niku6", "--joints-deg", "0,90,0,90,0,45"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v = json(&out);
+    let m = v["matrix"].as_array().unwrap();
+    assert_eq!(m.len(), 4);
+    // EX2.26 in metres: p = (−5, 0, 30) in → (−0.127, 0, 0.762) m.
+    let p = v["position_m"].as_array().unwrap();
+    assert!((p[0].as_f64().unwrap() + 0.127).abs() < 1e-12 && (p[2].as_f64().unwrap() - 0.762).abs() < 1e-12);
+    assert_eq!(v["quat_xyzw"].as_array().unwrap().len(), 4);
+    assert_eq!(v["rpy_deg"].as_array().unwrap().len(), 3);
+}
+
+#[test]
+fn ik_round_trips_fk_through_the_cli() {
+    let fk = json(&workcell(&[
+        "fk",
+        "--robot",
+        "puma560",
+        "--joints-deg",
+        "10,40,-60,30,45,-20",
+    ]));
+    let matrix = serde_json::to_string(&fk["matrix"]).unwrap();
+    let out = workcell(&[
+        "ik",
+        "--robot",
+        "puma560",
+        "--matrix",
+        &matrix,
+        "--current-deg",
+        "10,40,-60,30,45,-20",
+    ]);
+    assert!(out.status.success());
+    let v = json(&out);
+    assert_eq!(v["solver"], "closed_form");
+    let best: Vec<f64> = v["solutions"][0]["joints_deg"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    for (a, b) in best.iter().zip([10.0, 40.0, -60.0, 30.0, 45.0, -20.0]) {
+        assert!((a - b).abs() < 1e-6, "{best:?}");
+    }
+    assert!(v["solutions"][0]["within_limits"].as_bool().unwrap());
+    // A path to a robot file works like a name.
+    let out = workcell(&[
+        "ik",
+        "--robot",
+        "calibration/robots/puma560.toml",
+        "--matrix",
+        &matrix,
+    ]);
+    assert!(out.status.success());
+}
+
+#[test]
+fn bad_input_exits_2_with_one_line_error() {
+    let cases: [&[&str]; 6] = [
+        &["ik", "--robot", "puma560", "--matrix", "[[1,0,0],[0,1,0]]"],
+        &[
+            "ik",
+            "--robot",
+            "puma560",
+            "--matrix",
+            "[[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]",
+        ],
+        &["ik", "--robot", "puma560", "--matrix", "not json"],
+        &[
+            "ik",
+            "--robot",
+            "no_such_robot",
+            "--matrix",
+            "[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]",
+        ],
+        &["fk", "--robot", "puma560", "--joints-deg", "1,2,3"],
+        &["fk", "--robot", "puma560", "--joints-deg", "1,2,3,4,5,nan"],
+    ];
+    for args in cases {
+        let out = workcell(args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.starts_with("error: "), "{err}");
+    }
+}
+
+#[test]
+fn unreachable_exits_1_with_reason_and_numbers() {
+    let out = workcell(&[
+        "ik",
+        "--robot",
+        "puma560",
+        "--matrix",
+        "[[1,0,0,3],[0,1,0,0],[0,0,1,0],[0,0,0,1]]",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let v = json(&out);
+    assert_eq!(v["error"]["code"], "UNREACHABLE");
+    assert!(
+        v["error"]["details"]["wrist_distance_m"].as_f64().unwrap()
+            > v["error"]["details"]["reach_max_m"].as_f64().unwrap()
+    );
+}
+
+#[tokio::test]
+async fn healthz_through_router() {
+    use tower::ServiceExt;
+    let resp = workcell::http::router()
+        .oneshot(
+            axum::http::Request::get("/healthz")
+                .body(axum::body::Body::empty())
+                .unwrap(),
+        )
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), 200);
+    let missing = workcell::http::router()
+        .oneshot(
+            axum::http::Request::get("/nope")
+                .body(axum::body::Body::empty())
+                .unwrap(),
+        )
+        .await
+        .unwrap();
+    assert_eq!(missing.status(), 404);
+}
+
+#[test]
+fn serve_answers_healthz_on_a_real_port() {
+    // Pick a free port, start the server, poll /healthz, then stop it.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let bind = format!("127.0.0.1:{port}");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_workcell"))
+        .args(["serve", "--bind", &bind])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut body = String::new();
+    for _ in 0..100 {
+        if let Ok(mut s) = std::net::TcpStream::connect(&bind) {
+            s.write_all(b"GET /healthz HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n")
+                .unwrap();
+            s.read_to_string(&mut body).unwrap();
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(body.starts_with("HTTP/1.1 200"), "{body}");
+    assert!(body.contains("\"status\":\"ok\""), "{body}");
+}

@@ -1,0 +1,95 @@
+//! Native libraries link and run: OpenCV decodes (JPEG and PNG) and the bundled AprilTag C library
+//! detects tags in a real photo.
+
+use std::path::PathBuf;
+use workcell::vision::{decode_grey, encode_png, DetectorConfig, TagDetector, VisionError};
+
+fn photo(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("images/reference/apriltag_photos")
+        .join(name)
+}
+
+/// Expected detections: `id, (x y) (x y) (x y) (x y)` in the AprilTag pixel convention.
+fn expected(name: &str) -> Vec<(usize, [[f64; 2]; 4])> {
+    let text = std::fs::read_to_string(photo(name)).unwrap();
+    text.lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let (id, rest) = l.split_once(',').unwrap();
+            let nums: Vec<f64> = rest
+                .replace(['(', ')', ','], " ")
+                .split_whitespace()
+                .map(|t| t.parse().unwrap())
+                .collect();
+            let c = |i: usize| [nums[2 * i], nums[2 * i + 1]];
+            (id.trim().parse().unwrap(), [c(0), c(1), c(2), c(3)])
+        })
+        .collect()
+}
+
+#[test]
+fn opencv_decodes_jpeg_and_png_round_trip() {
+    let bytes = std::fs::read(photo("33369213973_9d9bb4cc96_c.jpg")).unwrap();
+    let img = decode_grey(&bytes).unwrap();
+    assert_eq!((img.width, img.height), (799, 533));
+    let png = encode_png(&img).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let back = decode_grey(&png).unwrap();
+    assert_eq!(back, img, "PNG is lossless");
+}
+
+#[test]
+fn corrupt_and_empty_images_are_errors() {
+    assert_eq!(decode_grey(&[]), Err(VisionError::EmptyImage));
+    assert_eq!(
+        decode_grey(b"definitely not an image"),
+        Err(VisionError::Undecodable)
+    );
+    let bytes = std::fs::read(photo("33369213973_9d9bb4cc96_c.jpg")).unwrap();
+    let png = encode_png(&decode_grey(&bytes).unwrap()).unwrap();
+    // A PNG cut to its header is refused, not a panic.
+    assert!(decode_grey(&png[..40]).is_err());
+}
+
+#[test]
+fn apriltag_detector_finds_the_published_tags() {
+    // The library's own test settings: quad_decimate = 1, refine_edges off, 2 corrected bits (the
+    // default of apriltag_detector_add_family).
+    let cfg = DetectorConfig {
+        refine_edges: false,
+        max_hamming: 2,
+        ..Default::default()
+    };
+    let mut det = TagDetector::new(&cfg).unwrap();
+    for (jpg, txt) in [
+        ("33369213973_9d9bb4cc96_c.jpg", "33369213973_9d9bb4cc96_c.txt"),
+        ("34085369442_304b6bafd9_c.jpg", "34085369442_304b6bafd9_c.txt"),
+        ("34139872896_defdb2f8d9_c.jpg", "34139872896_defdb2f8d9_c.txt"),
+    ] {
+        let img = decode_grey(&std::fs::read(photo(jpg)).unwrap()).unwrap();
+        let found = det.detect(&img).unwrap();
+        let want = expected(txt);
+        assert_eq!(found.len(), want.len(), "{jpg}: tag count");
+        // Every expected tag is matched by a detection whose corners agree within 0.2 px after
+        // converting the library convention (k + 0.5) to ours (k).
+        for (id, corners) in &want {
+            let hit = found.iter().any(|d| {
+                d.id == *id
+                    && d.corners_px.iter().zip(corners).all(|(a, b)| {
+                        ((a[0] + 0.5) - b[0]).abs() <= 0.2 && ((a[1] + 0.5) - b[1]).abs() <= 0.2
+                    })
+            });
+            assert!(hit, "{jpg}: expected tag {id} at {corners:?} not found");
+        }
+    }
+}
+
+#[test]
+fn unknown_family_is_a_config_error() {
+    let cfg = DetectorConfig {
+        family: "tag99h99".into(),
+        ..Default::default()
+    };
+    assert!(matches!(TagDetector::new(&cfg), Err(VisionError::Detector(_))));
+}

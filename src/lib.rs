@@ -15,6 +15,7 @@
 
 pub mod camera;
 pub mod frames;
+pub mod fuzzy;
 pub mod http;
 pub mod kinematics;
 pub mod vision;

@@ -3,9 +3,11 @@
 
 use clap::{Parser, Subcommand};
 use serde_json::json;
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use workcell::frames::{Base, Flange, Transform};
+use workcell::fuzzy;
 use workcell::kinematics::{self, IkOptions, KinError, Robot};
 
 #[derive(Parser)]
@@ -47,6 +49,30 @@ enum Cmd {
         numeric: bool,
         #[arg(long, default_value = "calibration/robots")]
         robots_dir: PathBuf,
+    },
+    /// Evaluate a fuzzy controller (TOML or MATLAB .fis).
+    Fuzzy {
+        #[arg(long)]
+        rules: PathBuf,
+        /// name=value, once per input.
+        #[arg(long = "input", allow_hyphen_values = true)]
+        inputs: Vec<String>,
+        /// Add memberships, rule strengths and the aggregated output shapes.
+        #[arg(long)]
+        explain: bool,
+    },
+    /// The fuzzy gripper command for a part.
+    Grip {
+        #[arg(long, allow_hyphen_values = true)]
+        width_m: f64,
+        #[arg(long, allow_hyphen_values = true)]
+        mass_kg: f64,
+        #[arg(long, allow_hyphen_values = true)]
+        fragility: f64,
+        #[arg(long, allow_hyphen_values = true)]
+        confidence: f64,
+        #[arg(long, default_value = "calibration/gripper.toml")]
+        gripper: PathBuf,
     },
     /// Serve HTTP.
     Serve {
@@ -158,6 +184,78 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
                 Err(e) => Err(e.into()),
             }
         }
+        Cmd::Fuzzy {
+            rules,
+            inputs,
+            explain,
+        } => {
+            let sys = fuzzy::load(&rules).map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let mut x: Vec<Option<f64>> = vec![None; sys.inputs.len()];
+            for kv in &inputs {
+                let (k, v) = kv
+                    .split_once('=')
+                    .ok_or_else(|| Fatal(format!("BAD_ARGUMENT: --input `{kv}` is not name=value")))?;
+                let i = sys.input_index(k.trim()).ok_or_else(|| {
+                    let names: Vec<&str> = sys.inputs.iter().map(|v| v.name.as_str()).collect();
+                    Fatal(format!("BAD_ARGUMENT: unknown input `{k}` (inputs: {names:?})"))
+                })?;
+                x[i] = Some(parse_list(v, "--input")?[0]);
+            }
+            let missing: Vec<&str> = sys
+                .inputs
+                .iter()
+                .zip(&x)
+                .filter(|(_, v)| v.is_none())
+                .map(|(v, _)| v.name.as_str())
+                .collect();
+            if !missing.is_empty() {
+                return Err(Fatal(format!("BAD_ARGUMENT: missing --input for {missing:?}")));
+            }
+            let x: Vec<f64> = x.into_iter().map(|v| v.expect("checked")).collect();
+            let ev = sys
+                .evaluate(&x)
+                .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let outputs: serde_json::Map<String, serde_json::Value> = sys
+                .outputs
+                .iter()
+                .zip(&ev.outputs)
+                .map(|(o, v)| (o.var.name.clone(), json!(v)))
+                .collect();
+            let mut out = json!({"outputs": outputs, "warnings": ev.warnings});
+            if explain {
+                let ex = sys.explain(&x).map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+                out["explanation"] = json!({
+                    "memberships": sys.inputs.iter().zip(&ex.memberships).map(|(v, m)| (v.name.clone(), json!(m))).collect::<serde_json::Map<_, _>>(),
+                    "rules": sys.rules.iter().zip(&ex.firing).map(|(r, f)| json!({"rule": r.text, "strength": f})).collect::<Vec<_>>(),
+                    "aggregated": sys.outputs.iter().zip(&ex.aggregated).map(|(o, a)| (o.var.name.clone(), json!(a))).collect::<serde_json::Map<_, _>>(),
+                });
+            }
+            Ok((out, true))
+        }
+        Cmd::Grip {
+            width_m,
+            mass_kg,
+            fragility,
+            confidence,
+            gripper,
+        } => {
+            let g =
+                fuzzy::gripper::Gripper::load(&gripper).map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let input = fuzzy::gripper::GripInput {
+                width_m,
+                mass_kg,
+                fragility,
+                confidence,
+            };
+            match g.command(&input) {
+                Ok(cmd) => Ok((serde_json::to_value(cmd).expect("serialisable"), true)),
+                Err(e @ fuzzy::gripper::GripError::PartTooWide { .. }) => Ok((
+                    json!({"error": {"code": e.code(), "message": e.to_string()}}),
+                    false,
+                )),
+                Err(e) => Err(Fatal(format!("{}: {e}", e.code()))),
+            }
+        }
         Cmd::Serve { cell, bind } => {
             let addr: std::net::SocketAddr = bind
                 .parse()
@@ -190,7 +288,12 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
         Ok((v, ok)) => {
-            println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+            // A closed pipe (`| head`) is not an error worth a panic.
+            let _ = writeln!(
+                std::io::stdout(),
+                "{}",
+                serde_json::to_string_pretty(&v).expect("json")
+            );
             if ok {
                 ExitCode::SUCCESS
             } else {

@@ -176,3 +176,66 @@ fn serve_answers_healthz_on_a_real_port() {
     assert!(body.starts_with("HTTP/1.1 200"), "{body}");
     assert!(body.contains("\"status\":\"ok\""), "{body}");
 }
+
+#[test]
+fn fuzzy_and_grip_commands() {
+    let out = workcell(&[
+        "fuzzy",
+        "--rules",
+        "tests/fuzzy/ex12_1.toml",
+        "--input",
+        "distance=4.3",
+        "--input",
+        "speed=2.75",
+        "--explain",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v = json(&out);
+    assert!((v["outputs"]["resistance"].as_f64().unwrap() - 45.294_117_647).abs() < 1e-6);
+    assert_eq!(v["explanation"]["rules"].as_array().unwrap().len(), 12);
+    let out = workcell(&[
+        "fuzzy",
+        "--rules",
+        "tests/fuzzy/tipper.fis",
+        "--input",
+        "service=5",
+        "--input",
+        "food=5",
+    ]);
+    assert!((json(&out)["outputs"]["tip"].as_f64().unwrap() - 15.0).abs() < 1e-9);
+    let out = workcell(&[
+        "fuzzy",
+        "--rules",
+        "tests/fuzzy/ex12_1.toml",
+        "--input",
+        "distance=4.3",
+    ]);
+    assert_eq!(out.status.code(), Some(2), "missing input");
+    let out = workcell(&[
+        "grip",
+        "--width-m",
+        "0.03",
+        "--mass-kg",
+        "0.5",
+        "--fragility",
+        "0.1",
+        "--confidence",
+        "0.9",
+    ]);
+    assert!(out.status.success());
+    let v = json(&out);
+    assert!(v["opening_m"].as_f64().unwrap() > 0.03 && v["force_n"].as_f64().unwrap() > 0.0);
+    let out = workcell(&[
+        "grip",
+        "--width-m",
+        "0.5",
+        "--mass-kg",
+        "0.5",
+        "--fragility",
+        "0.1",
+        "--confidence",
+        "0.9",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert_eq!(json(&out)["error"]["code"], "PART_TOO_WIDE");
+}

@@ -201,7 +201,11 @@ struct Known<'a> {
 }
 
 fn near_known(robot: &Robot, q: &[f64], known: &Known) -> bool {
-    let others = known.roots.iter().enumerate().filter(|(i, _)| Some(*i) != known.skip);
+    let others = known
+        .roots
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| Some(*i) != known.skip);
     others.map(|(_, r)| r).any(|r| {
         robot.joints.iter().zip(q.iter().zip(r)).all(|(j, (x, y))| {
             let d = x - y;

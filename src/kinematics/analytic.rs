@@ -44,8 +44,8 @@ pub fn detect(robot: &Robot) -> Option<Structure> {
         return None;
     }
     let j = &robot.joints;
-    let sa: Vec<f64> = j.iter().map(|j| j.sin_alpha).collect();
-    let ca: Vec<f64> = j.iter().map(|j| j.cos_alpha).collect();
+    let sa: [f64; 6] = std::array::from_fn(|i| j[i].sin_alpha);
+    let ca: [f64; 6] = std::array::from_fn(|i| j[i].cos_alpha);
     let niku = near(sa[0], 1.0)
         && near(sa[1], 0.0)
         && near(ca[1], 1.0)
@@ -121,13 +121,10 @@ pub(crate) fn solve(
     let offs: [f64; 6] = std::array::from_fn(|i| robot.joints[i].theta_offset_rad);
     // Reference in DH θ space.
     let theta_ref: [f64; 6] = std::array::from_fn(|i| reference[i] + offs[i]);
-    let (roots, err) = match structure {
+    let roots = match structure {
         Structure::Niku => niku(robot, target, &theta_ref),
         Structure::SphericalWrist => spherical(robot, target, &theta_ref),
-    };
-    if roots.is_empty() {
-        return Err(err);
-    }
+    }?;
     Ok(roots
         .into_iter()
         .map(|(theta, degenerate)| Root {
@@ -138,7 +135,7 @@ pub(crate) fn solve(
 }
 
 /// The book's Eq. 2.64–2.78 for the Table 2.4 arm (θ here are DH angles).
-fn niku(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], bool)>, NoRoot) {
+fn niku(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> Result<Vec<([f64; 6], bool)>, NoRoot> {
     let a2 = robot.joints[1].a_m;
     let a3 = robot.joints[2].a_m;
     let a4 = robot.joints[3].a_m;
@@ -147,7 +144,7 @@ fn niku(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], bool)>
     let (ox, oy, oz) = (r[(0, 1)], r[(1, 1)], r[(2, 1)]);
     let (ax, ay, az) = (r[(0, 2)], r[(1, 2)], r[(2, 2)]);
     let (px, py, pz) = (t.p.x, t.p.y, t.p.z);
-    let mut out = Vec::new();
+    let mut out = Vec::with_capacity(8);
     let mut best_dist = f64::NAN;
     let shoulder_degenerate = px.hypot(py) < DEGENERATE_TOL;
     let t1s: Vec<f64> = if shoulder_degenerate {
@@ -208,7 +205,10 @@ fn niku(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], bool)>
             }
         }
     }
-    let err = NoRoot {
+    if !out.is_empty() {
+        return Ok(out);
+    }
+    Err(NoRoot {
         reason: format!(
             "wrist point is {:.6} m from the shoulder; reachable range is [{:.6}, {:.6}] m",
             best_dist,
@@ -218,12 +218,11 @@ fn niku(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], bool)>
         wrist_distance_m: best_dist,
         reach_min_m: (a2 - a3).abs(),
         reach_max_m: a2 + a3,
-    };
-    (out, err)
+    })
 }
 
 /// Spherical-wrist arms with shoulder and elbow offsets (θ are DH angles).
-fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], bool)>, NoRoot) {
+fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> Result<Vec<([f64; 6], bool)>, NoRoot> {
     let j = &robot.joints;
     let (d1, a1, sa1, ca1) = (j[0].d_m, j[0].a_m, j[0].sin_alpha, j[0].cos_alpha);
     let (d2, a2) = (j[1].d_m, j[1].a_m);
@@ -238,7 +237,7 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], b
     let forearm = a3.hypot(b);
     let reach_min = (a2.abs() - forearm).abs();
     let reach_max = a2.abs() + forearm;
-    let mut out = Vec::new();
+    let mut out = Vec::with_capacity(8);
     let mut dist_seen = f64::NAN;
     let mut shoulder_reason: Option<String> = None;
 
@@ -320,16 +319,25 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], b
                     let k = sa5 * s5.signum();
                     (k * m[(1, 2)]).atan2(k * m[(0, 2)])
                 };
-                // θ6 from the remaining rotation: Rz(θ6) = (Rz(θ4)Rx(α4)Rz(θ5)Rx(α5))ᵀ·M.
-                let w = crate::frames::rz(t4)
-                    * crate::frames::rx(j[3].alpha_rad)
-                    * crate::frames::rz(t5)
-                    * crate::frames::rx(j[4].alpha_rad);
-                let nmat = w.transpose() * m;
-                let t6 = nmat[(1, 0)].atan2(nmat[(0, 0)]);
+                let t6 = if wrist_degenerate {
+                    // θ6 from the remaining rotation: Rz(θ6) = (Rz(θ4)Rx(α4)Rz(θ5)Rx(α5))ᵀ·M.
+                    let w = crate::frames::rz(t4)
+                        * crate::frames::rx(j[3].alpha_rad)
+                        * crate::frames::rz(t5)
+                        * crate::frames::rx(j[4].alpha_rad);
+                    let nmat = w.transpose() * m;
+                    nmat[(1, 0)].atan2(nmat[(0, 0)])
+                } else {
+                    // Third row of M: (sα4·s5·c6, −sα4·s5·s6, ·).
+                    let k = sa4 * s5.signum();
+                    (-k * m[(2, 1)]).atan2(k * m[(2, 0)])
+                };
                 out.push(([t1, t2, t3, t4, t5, t6], wrist_degenerate || shoulder_degenerate));
             }
         }
+    }
+    if !out.is_empty() {
+        return Ok(out);
     }
     let reason = shoulder_reason.unwrap_or_else(|| {
         format!(
@@ -337,11 +345,10 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> (Vec<([f64; 6], b
             dist_seen, reach_min, reach_max
         )
     });
-    let err = NoRoot {
+    Err(NoRoot {
         reason,
         wrist_distance_m: dist_seen,
         reach_min_m: reach_min,
         reach_max_m: reach_max,
-    };
-    (out, err)
+    })
 }

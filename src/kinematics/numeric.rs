@@ -125,6 +125,26 @@ fn same_root(robot: &Robot, a: &[f64], b: &[f64]) -> bool {
     })
 }
 
+/// An upper bound on the number of IK roots from the chain's structure: a 6R arm with three
+/// consecutive parallel joint axes (α = 0 twice in a row, e.g. UR arms) reduces to a planar 3R
+/// problem and has at most 8; any other 6R chain at most 16. Other chains: no bound.
+fn max_roots(robot: &Robot) -> usize {
+    let j = &robot.joints;
+    if robot.dof() != 6 || j.iter().any(|j| j.kind != JointType::Revolute) {
+        return usize::MAX;
+    }
+    let parallel = |i: usize| j[i].sin_alpha.abs() < 1e-12;
+    let three_parallel = match robot.convention {
+        super::robot::DhConvention::StandardDh => (0..4).any(|i| parallel(i) && parallel(i + 1)),
+        super::robot::DhConvention::ModifiedDh => (1..5).any(|i| parallel(i) && parallel(i + 1)),
+    };
+    if three_parallel {
+        8
+    } else {
+        16
+    }
+}
+
 /// Every root the solver finds for the last-frame pose `target`: LM from the deterministic seeds,
 /// then from the branch flips of each new root until no new root appears. Order is deterministic.
 pub(crate) fn solve_all(robot: &Robot, target: &Pose, reference: &[f64]) -> Vec<Vec<f64>> {
@@ -135,8 +155,9 @@ pub(crate) fn solve_all(robot: &Robot, target: &Pose, reference: &[f64]) -> Vec<
     let mut queue: std::collections::VecDeque<(Vec<f64>, Option<usize>)> =
         initial.into_iter().map(|s| (s, None)).collect();
     let mut budget = 4 * (HALTON_SEEDS + 2);
+    let max_roots = max_roots(robot);
     while let Some((seed, parent)) = queue.pop_front() {
-        if budget == 0 {
+        if budget == 0 || roots.len() >= max_roots {
             break;
         }
         budget -= 1;

@@ -44,7 +44,7 @@ fn corrupt_and_empty_images_are_errors() {
     assert_eq!(decode_grey(&[]), Err(VisionError::EmptyImage));
     assert_eq!(
         decode_grey(b"definitely not an image"),
-        Err(VisionError::Undecodable)
+        Err(VisionError::Unsupported)
     );
     let bytes = std::fs::read(photo("33369213973_9d9bb4cc96_c.jpg")).unwrap();
     let png = encode_png(&decode_grey(&bytes).unwrap()).unwrap();

@@ -8,6 +8,11 @@
 use opencv::core::{Mat, MatTraitConst, MatTraitConstManual, Vector};
 use opencv::imgcodecs;
 
+pub mod blobs;
+pub mod book;
+pub mod image;
+pub mod threshold;
+
 /// Added to AprilTag library coordinates to get OpenCV pixel coordinates.
 pub const APRILTAG_TO_OPENCV_PX: f64 = -0.5;
 
@@ -16,8 +21,22 @@ pub const APRILTAG_TO_OPENCV_PX: f64 = -0.5;
 pub enum VisionError {
     #[error("image data is empty")]
     EmptyImage,
-    #[error("image could not be decoded (corrupt, truncated or unsupported format)")]
+    #[error("image could not be decoded (corrupt data)")]
     Undecodable,
+    #[error("image data ends early (truncated file)")]
+    Truncated,
+    #[error("not a supported image format (PNG, JPEG, BMP, PGM/PPM, TIFF)")]
+    Unsupported,
+    #[error("image header says {width}×{height}: zero-sized")]
+    ZeroSize { width: u64, height: u64 },
+    #[error("image is {width}×{height} = {} pixels, more than the limit of {max_pixels}", width.saturating_mul(*height))]
+    TooLarge {
+        width: u64,
+        height: u64,
+        max_pixels: u64,
+    },
+    #[error("invalid image operation: {0}")]
+    BadArgument(String),
     #[error("image backend error: {0}")]
     Backend(String),
     #[error("detector could not be built: {0}")]
@@ -29,13 +48,18 @@ impl VisionError {
         match self {
             VisionError::EmptyImage => "EMPTY_IMAGE",
             VisionError::Undecodable => "CORRUPT_IMAGE",
+            VisionError::Truncated => "TRUNCATED_IMAGE",
+            VisionError::Unsupported => "UNSUPPORTED_IMAGE",
+            VisionError::ZeroSize { .. } => "ZERO_SIZE_IMAGE",
+            VisionError::TooLarge { .. } => "IMAGE_TOO_LARGE",
+            VisionError::BadArgument(_) => "BAD_INPUT",
             VisionError::Backend(_) => "INTERNAL",
             VisionError::Detector(_) => "BAD_CONFIG",
         }
     }
 }
 
-fn backend(e: opencv::Error) -> VisionError {
+pub(crate) fn backend(e: opencv::Error) -> VisionError {
     VisionError::Backend(e.message)
 }
 
@@ -48,14 +72,37 @@ pub struct GreyImage {
 }
 
 impl GreyImage {
+    pub fn new(width: usize, height: usize, fill: u8) -> Self {
+        GreyImage {
+            width,
+            height,
+            data: vec![fill; width * height],
+        }
+    }
     pub fn get(&self, col: usize, row: usize) -> u8 {
         self.data[row * self.width + col]
     }
+    pub fn set(&mut self, col: usize, row: usize, v: u8) {
+        self.data[row * self.width + col] = v;
+    }
+    /// Borrows the pixels as an OpenCV matrix header (no copy).
+    pub(crate) fn as_mat(&self) -> Result<opencv::boxed_ref::BoxedRef<'_, Mat>, VisionError> {
+        Mat::new_rows_cols_with_data(self.height as i32, self.width as i32, &self.data).map_err(backend)
+    }
 }
 
-/// Decodes PNG, JPEG, PNM, BMP or TIFF bytes to grey (OpenCV's IMREAD_GRAYSCALE:
-/// Y = 0.299 R + 0.587 G + 0.114 B).
+pub(crate) fn mat_to_grey_pub(mat: &Mat) -> Result<GreyImage, VisionError> {
+    mat_to_grey(mat)
+}
+
+/// Decodes PNG, JPEG, PNM, BMP or TIFF bytes to grey with the header checks of
+/// [`image::decode_checked`] and the default 40 MP limit.
 pub fn decode_grey(bytes: &[u8]) -> Result<GreyImage, VisionError> {
+    image::decode_checked(bytes, image::DEFAULT_MAX_PIXELS)
+}
+
+/// OpenCV decode without header checks (callers check first).
+pub(crate) fn decode_grey_unchecked(bytes: &[u8]) -> Result<GreyImage, VisionError> {
     if bytes.is_empty() {
         return Err(VisionError::EmptyImage);
     }

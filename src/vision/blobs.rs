@@ -1,0 +1,346 @@
+//! Connected components and per-blob features on binary masks (255 = on).
+//!
+//! Pixel coordinates: x = column, y = row, pixel centres at integers (OpenCV). Moments are binary sums
+//! Σ xᵃ yᵇ over on-pixels (Niku Eq. 11.24) in these coordinates; angles are measured in the image from
+//! +x toward +y (clockwise on screen, since y points down).
+
+use super::{backend, GreyImage, VisionError};
+use opencv::core::{Mat, Point, Rect, Vector};
+use opencv::imgproc;
+use opencv::prelude::*;
+use serde::Serialize;
+
+/// Normalised skewness |μ'₃₀| / μ'₂₀^1.5 along the principal axis below which the 180° choice is not
+/// trustworthy: the blob is (nearly) symmetric about its minor axis.
+pub const SKEW_AMBIGUOUS: f64 = 0.05;
+/// Principal-axis ratio √(λ₂/λ₁) above which the axis itself is undefined (discs, squares).
+pub const AXIS_ISOTROPIC: f64 = 0.98;
+
+/// Raw moments M_ab for a + b ≤ 3 and central moments μ_ab.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Moments {
+    pub m00: f64,
+    pub m10: f64,
+    pub m01: f64,
+    pub m20: f64,
+    pub m11: f64,
+    pub m02: f64,
+    pub m30: f64,
+    pub m21: f64,
+    pub m12: f64,
+    pub m03: f64,
+    pub mu20: f64,
+    pub mu11: f64,
+    pub mu02: f64,
+    pub mu30: f64,
+    pub mu21: f64,
+    pub mu12: f64,
+    pub mu03: f64,
+}
+
+impl Moments {
+    /// Moments of a pixel set.
+    pub fn from_pixels(pixels: impl IntoIterator<Item = (f64, f64)>) -> Moments {
+        let mut s = [0.0f64; 10];
+        for (x, y) in pixels {
+            let (x2, y2) = (x * x, y * y);
+            s[0] += 1.0;
+            s[1] += x;
+            s[2] += y;
+            s[3] += x2;
+            s[4] += x * y;
+            s[5] += y2;
+            s[6] += x2 * x;
+            s[7] += x2 * y;
+            s[8] += x * y2;
+            s[9] += y2 * y;
+        }
+        Self::from_raw(s)
+    }
+
+    /// From raw sums [m00, m10, m01, m20, m11, m02, m30, m21, m12, m03].
+    pub fn from_raw(s: [f64; 10]) -> Moments {
+        let [m00, m10, m01, m20, m11, m02, m30, m21, m12, m03] = s;
+        let (xc, yc) = if m00 > 0.0 {
+            (m10 / m00, m01 / m00)
+        } else {
+            (0.0, 0.0)
+        };
+        let mu20 = m20 - xc * m10;
+        let mu11 = m11 - xc * m01;
+        let mu02 = m02 - yc * m01;
+        let mu30 = m30 - 3.0 * xc * m20 + 2.0 * xc * xc * m10;
+        let mu21 = m21 - 2.0 * xc * m11 - yc * m20 + 2.0 * xc * xc * m01;
+        let mu12 = m12 - 2.0 * yc * m11 - xc * m02 + 2.0 * yc * yc * m10;
+        let mu03 = m03 - 3.0 * yc * m02 + 2.0 * yc * yc * m01;
+        Moments {
+            m00,
+            m10,
+            m01,
+            m20,
+            m11,
+            m02,
+            m30,
+            m21,
+            m12,
+            m03,
+            mu20,
+            mu11,
+            mu02,
+            mu30,
+            mu21,
+            mu12,
+            mu03,
+        }
+    }
+
+    pub fn centroid(&self) -> (f64, f64) {
+        (self.m10 / self.m00, self.m01 / self.m00)
+    }
+
+    /// Normalised central moments η_pq = μ_pq / μ₀₀^(1 + (p+q)/2): [η20, η11, η02, η30, η21, η12, η03].
+    pub fn eta(&self) -> [f64; 7] {
+        let a = self.m00;
+        let n2 = a * a;
+        let n3 = a.powf(2.5);
+        [
+            self.mu20 / n2,
+            self.mu11 / n2,
+            self.mu02 / n2,
+            self.mu30 / n3,
+            self.mu21 / n3,
+            self.mu12 / n3,
+            self.mu03 / n3,
+        ]
+    }
+
+    /// Hu's seven invariants (φ₁ = the book's MI₁, Eq. 11.30).
+    pub fn hu(&self) -> [f64; 7] {
+        let [n20, n11, n02, n30, n21, n12, n03] = self.eta();
+        let a = n30 + n12;
+        let b = n21 + n03;
+        [
+            n20 + n02,
+            (n20 - n02).powi(2) + 4.0 * n11 * n11,
+            (n30 - 3.0 * n12).powi(2) + (3.0 * n21 - n03).powi(2),
+            a * a + b * b,
+            (n30 - 3.0 * n12) * a * (a * a - 3.0 * b * b) + (3.0 * n21 - n03) * b * (3.0 * a * a - b * b),
+            (n20 - n02) * (a * a - b * b) + 4.0 * n11 * a * b,
+            (3.0 * n21 - n03) * a * (a * a - 3.0 * b * b) - (n30 - 3.0 * n12) * b * (3.0 * a * a - b * b),
+        ]
+    }
+
+    /// Principal axes: (θ of the major axis in (−π/2, π/2], λ₁ ≥ λ₂ eigenvalues of the covariance).
+    pub fn principal(&self) -> (f64, f64, f64) {
+        let (a, b, c) = (self.mu20 / self.m00, self.mu11 / self.m00, self.mu02 / self.m00);
+        let theta = 0.5 * (2.0 * b).atan2(a - c);
+        let d = ((a - c) * (a - c) + 4.0 * b * b).sqrt();
+        (theta, 0.5 * (a + c + d), 0.5 * (a + c - d))
+    }
+
+    /// Third moment along the axis at angle θ (about the centroid): Σ (x')³.
+    pub fn skew_along(&self, theta: f64) -> f64 {
+        let (s, c) = theta.sin_cos();
+        // x' = c·dx + s·dy; (x')³ expands with the central third moments.
+        c * c * c * self.mu30
+            + 3.0 * c * c * s * self.mu21
+            + 3.0 * c * s * s * self.mu12
+            + s * s * s * self.mu03
+    }
+}
+
+/// Features of one blob.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Blob {
+    /// Component label (1-based, in OpenCV's raster order).
+    pub label: u32,
+    pub area_px: f64,
+    pub centroid_px: [f64; 2],
+    /// [x, y, width, height] in pixels.
+    pub bbox_px: [u32; 4],
+    pub moments: Moments,
+    pub hu: [f64; 7],
+    /// Major-axis direction in the image (rad, from +x toward +y), with the 180° ambiguity resolved
+    /// by the third moment (+x′ toward the heavier tail) unless `orientation_ambiguous`.
+    pub orientation_rad: f64,
+    pub orientation_ambiguous: bool,
+    /// √(1 − λ₂/λ₁) of the second-moment ellipse.
+    pub eccentricity: f64,
+    /// Contour length of the outer boundary (px).
+    pub perimeter_px: f64,
+    /// Minimum-area rectangle: width ≤ length (px) and its angle (rad).
+    pub min_rect_width_px: f64,
+    pub min_rect_length_px: f64,
+    pub min_rect_angle_rad: f64,
+    /// width / length of the minimum-area rectangle (the book's minimum aspect ratio).
+    pub min_aspect_ratio: f64,
+    /// Thinness P²/A (Eq. 11.21) and diameter/A (Eq. 11.22, diameter = longest rectangle diagonal).
+    pub thinness_p2_a: f64,
+    pub thinness_d_a: f64,
+    pub holes: u32,
+    /// Whether the blob touches the image border (its features are then partial).
+    pub touches_border: bool,
+}
+
+/// Labels a mask (255 on) with 4- or 8-connectivity and measures every blob with at least
+/// `min_area_px` pixels. Sorted by area (largest first), then centroid x, then y.
+pub fn find_blobs(mask: &GreyImage, eight: bool, min_area_px: u32) -> Result<Vec<Blob>, VisionError> {
+    let src = mask.as_mat()?;
+    let mut labels = Mat::default();
+    let mut stats = Mat::default();
+    let mut cents = Mat::default();
+    let n = imgproc::connected_components_with_stats(
+        &src,
+        &mut labels,
+        &mut stats,
+        &mut cents,
+        if eight { 8 } else { 4 },
+        opencv::core::CV_32S,
+    )
+    .map_err(backend)?;
+    let lab: &[i32] = labels.data_typed().map_err(backend)?;
+    let w = mask.width;
+    let mut out = Vec::new();
+    for l in 1..n {
+        let g = |k: i32| -> Result<i32, VisionError> { stats.at_2d::<i32>(l, k).copied().map_err(backend) };
+        let (bx, by, bw, bh, area) = (g(0)?, g(1)?, g(2)?, g(3)?, g(4)?);
+        if (area as u32) < min_area_px {
+            continue;
+        }
+        let mut raw = [0.0f64; 10];
+        let mut blob_mask = vec![0u8; (bw * bh) as usize];
+        for y in by..by + bh {
+            let row = &lab[y as usize * w..(y as usize + 1) * w];
+            for x in bx..bx + bw {
+                if row[x as usize] == l {
+                    let (xf, yf) = (x as f64, y as f64);
+                    let (x2, y2) = (xf * xf, yf * yf);
+                    raw[0] += 1.0;
+                    raw[1] += xf;
+                    raw[2] += yf;
+                    raw[3] += x2;
+                    raw[4] += xf * yf;
+                    raw[5] += y2;
+                    raw[6] += x2 * xf;
+                    raw[7] += x2 * yf;
+                    raw[8] += xf * y2;
+                    raw[9] += y2 * yf;
+                    blob_mask[((y - by) * bw + (x - bx)) as usize] = 255;
+                }
+            }
+        }
+        let m = Moments::from_raw(raw);
+        let (theta, l1, l2) = m.principal();
+        let isotropic = l1 <= 0.0 || (l2 / l1).sqrt() > AXIS_ISOTROPIC;
+        let skew = m.skew_along(theta);
+        let norm_skew = if l1 > 0.0 {
+            skew.abs() / (m.m00 * l1.powf(1.5))
+        } else {
+            0.0
+        };
+        let ambiguous = isotropic || norm_skew < SKEW_AMBIGUOUS;
+        let orientation = if !ambiguous && skew < 0.0 {
+            crate::frames::wrap_pi(theta + std::f64::consts::PI)
+        } else {
+            theta
+        };
+        let (perimeter, rect_w, rect_l, rect_a, holes) = contour_features(&blob_mask, bw, bh, bx, by)?;
+        let diameter = rect_w.hypot(rect_l);
+        out.push(Blob {
+            label: l as u32,
+            area_px: m.m00,
+            centroid_px: [m.m10 / m.m00, m.m01 / m.m00],
+            bbox_px: [bx as u32, by as u32, bw as u32, bh as u32],
+            hu: m.hu(),
+            orientation_rad: orientation,
+            orientation_ambiguous: ambiguous,
+            eccentricity: if l1 > 0.0 {
+                (1.0 - l2 / l1).max(0.0).sqrt()
+            } else {
+                0.0
+            },
+            perimeter_px: perimeter,
+            min_rect_width_px: rect_w,
+            min_rect_length_px: rect_l,
+            min_rect_angle_rad: rect_a,
+            min_aspect_ratio: if rect_l > 0.0 { rect_w / rect_l } else { 1.0 },
+            thinness_p2_a: perimeter * perimeter / m.m00,
+            thinness_d_a: diameter / m.m00,
+            holes,
+            touches_border: bx == 0
+                || by == 0
+                || bx + bw >= mask.width as i32
+                || by + bh >= mask.height as i32,
+            moments: m,
+        });
+    }
+    out.sort_by(|a, b| {
+        b.area_px
+            .total_cmp(&a.area_px)
+            .then(a.centroid_px[0].total_cmp(&b.centroid_px[0]))
+            .then(a.centroid_px[1].total_cmp(&b.centroid_px[1]))
+    });
+    Ok(out)
+}
+
+/// (perimeter, min-rect width ≤ length, angle, holes) from the blob's own mask.
+fn contour_features(
+    blob: &[u8],
+    w: i32,
+    h: i32,
+    ox: i32,
+    oy: i32,
+) -> Result<(f64, f64, f64, f64, u32), VisionError> {
+    // Pad by one pixel so contours never touch the ROI edge.
+    let (pw, ph) = (w + 2, h + 2);
+    let mut padded = vec![0u8; (pw * ph) as usize];
+    for y in 0..h {
+        let src = &blob[(y * w) as usize..((y + 1) * w) as usize];
+        padded[((y + 1) * pw + 1) as usize..((y + 1) * pw + 1 + w) as usize].copy_from_slice(src);
+    }
+    let m = Mat::new_rows_cols_with_data(ph, pw, &padded).map_err(backend)?;
+    let mut contours: Vector<Vector<Point>> = Vector::new();
+    let mut hierarchy: Vector<opencv::core::Vec4i> = Vector::new();
+    imgproc::find_contours_with_hierarchy(
+        &m,
+        &mut contours,
+        &mut hierarchy,
+        imgproc::RETR_CCOMP,
+        imgproc::CHAIN_APPROX_NONE,
+        Point::new(ox - 1, oy - 1),
+    )
+    .map_err(backend)?;
+    let mut outer: Option<usize> = None;
+    let mut holes = 0;
+    for (i, hrow) in hierarchy.iter().enumerate() {
+        if hrow[3] < 0 {
+            // Top level: the outer boundary (the largest if several, which 8-connected labels avoid).
+            let better = match outer {
+                None => true,
+                Some(o) => contours.get(i).map_err(backend)?.len() > contours.get(o).map_err(backend)?.len(),
+            };
+            if better {
+                outer = Some(i);
+            }
+        } else {
+            holes += 1;
+        }
+    }
+    let Some(o) = outer else {
+        return Ok((0.0, 0.0, 0.0, 0.0, 0));
+    };
+    let c = contours.get(o).map_err(backend)?;
+    let perimeter = imgproc::arc_length(&c, true).map_err(backend)?;
+    let rr = imgproc::min_area_rect(&c).map_err(backend)?;
+    // The contour runs through pixel centres: the rectangle of the pixel areas is one pixel larger.
+    let (a, b) = (rr.size.width as f64 + 1.0, rr.size.height as f64 + 1.0);
+    let mut angle = (rr.angle as f64).to_radians();
+    let (wd, ln) = if a <= b {
+        angle += std::f64::consts::FRAC_PI_2;
+        (a, b)
+    } else {
+        (b, a)
+    };
+    let _ = Rect::default();
+    Ok((perimeter, wd, ln, crate::frames::wrap_pi(angle), holes))
+}

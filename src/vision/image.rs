@@ -1,0 +1,230 @@
+//! Guarded image input: the format and size are read from the header before any decoding, so a
+//! decompression bomb never allocates; truncated and corrupt data are told apart where the format
+//! allows.
+//!
+//! Colour → grey: OpenCV's `IMREAD_GRAYSCALE`, Y = 0.299 R + 0.587 G + 0.114 B (ITU-R BT.601), not the
+//! book's plain channel average (§11.25): it matches what cameras and every OpenCV tool produce.
+
+use super::{decode_grey_unchecked, GreyImage, VisionError};
+
+/// Default largest accepted image: 40 megapixels.
+pub const DEFAULT_MAX_PIXELS: u64 = 40_000_000;
+
+/// Image container formats recognised from their magic bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Png,
+    Jpeg,
+    Bmp,
+    Pnm,
+    Tiff,
+}
+
+/// What the header says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Header {
+    pub format: Format,
+    pub width: u64,
+    pub height: u64,
+}
+
+fn be32(b: &[u8], i: usize) -> Option<u32> {
+    b.get(i..i + 4)
+        .map(|s| u32::from_be_bytes([s[0], s[1], s[2], s[3]]))
+}
+fn le32(b: &[u8], i: usize) -> Option<u32> {
+    b.get(i..i + 4)
+        .map(|s| u32::from_le_bytes([s[0], s[1], s[2], s[3]]))
+}
+fn be16(b: &[u8], i: usize) -> Option<u16> {
+    b.get(i..i + 2).map(|s| u16::from_be_bytes([s[0], s[1]]))
+}
+
+/// Reads format and dimensions from the first bytes.
+pub fn read_header(b: &[u8]) -> Result<Header, VisionError> {
+    if b.is_empty() {
+        return Err(VisionError::EmptyImage);
+    }
+    let trunc = || VisionError::Truncated;
+    if b.starts_with(b"\x89PNG\r\n\x1a\n") {
+        let w = be32(b, 16).ok_or_else(trunc)?;
+        let h = be32(b, 20).ok_or_else(trunc)?;
+        return Ok(Header {
+            format: Format::Png,
+            width: w as u64,
+            height: h as u64,
+        });
+    }
+    if b.starts_with(&[0xFF, 0xD8]) {
+        let mut i = 2;
+        while i + 4 <= b.len() {
+            if b[i] != 0xFF {
+                return Err(VisionError::Undecodable);
+            }
+            let marker = b[i + 1];
+            if marker == 0xFF {
+                i += 1;
+                continue;
+            }
+            let len = be16(b, i + 2).ok_or_else(trunc)? as usize;
+            let is_sof = (0xC0..=0xCF).contains(&marker) && ![0xC4, 0xC8, 0xCC].contains(&marker);
+            if is_sof {
+                let h = be16(b, i + 5).ok_or_else(trunc)?;
+                let w = be16(b, i + 7).ok_or_else(trunc)?;
+                return Ok(Header {
+                    format: Format::Jpeg,
+                    width: w as u64,
+                    height: h as u64,
+                });
+            }
+            if len < 2 {
+                return Err(VisionError::Undecodable);
+            }
+            i += 2 + len;
+        }
+        return Err(trunc());
+    }
+    if b.starts_with(b"BM") {
+        let w = le32(b, 18).ok_or_else(trunc)? as i32;
+        let h = le32(b, 22).ok_or_else(trunc)? as i32;
+        return Ok(Header {
+            format: Format::Bmp,
+            width: w.unsigned_abs() as u64,
+            height: h.unsigned_abs() as u64,
+        });
+    }
+    if b.len() >= 2 && b[0] == b'P' && (b'1'..=b'6').contains(&b[1]) {
+        let (w, h, _, _) = pnm_fields(b).ok_or_else(trunc)?;
+        return Ok(Header {
+            format: Format::Pnm,
+            width: w,
+            height: h,
+        });
+    }
+    if b.starts_with(b"II*\0") || b.starts_with(b"MM\0*") {
+        let (w, h) = tiff_size(b).ok_or_else(trunc)?;
+        return Ok(Header {
+            format: Format::Tiff,
+            width: w,
+            height: h,
+        });
+    }
+    Err(VisionError::Unsupported)
+}
+
+/// PNM header: (width, height, maxval, offset of pixel data).
+fn pnm_fields(b: &[u8]) -> Option<(u64, u64, u64, usize)> {
+    let mut fields = Vec::new();
+    let mut i = 2;
+    let need = if b[1] == b'1' || b[1] == b'4' { 2 } else { 3 };
+    while fields.len() < need {
+        while i < b.len() && (b[i].is_ascii_whitespace() || b[i] == b'#') {
+            if b[i] == b'#' {
+                while i < b.len() && b[i] != b'\n' {
+                    i += 1;
+                }
+            } else {
+                i += 1;
+            }
+        }
+        let start = i;
+        while i < b.len() && b[i].is_ascii_digit() {
+            i += 1;
+        }
+        if start == i {
+            return None;
+        }
+        fields.push(std::str::from_utf8(&b[start..i]).ok()?.parse::<u64>().ok()?);
+    }
+    let maxval = if need == 3 { fields[2] } else { 1 };
+    Some((fields[0], fields[1], maxval, i + 1))
+}
+
+fn tiff_size(b: &[u8]) -> Option<(u64, u64)> {
+    let le = b[0] == b'I';
+    let r16 = |i: usize| {
+        b.get(i..i + 2).map(|s| {
+            if le {
+                u16::from_le_bytes([s[0], s[1]])
+            } else {
+                u16::from_be_bytes([s[0], s[1]])
+            }
+        })
+    };
+    let r32 = |i: usize| {
+        b.get(i..i + 4).map(|s| {
+            if le {
+                u32::from_le_bytes([s[0], s[1], s[2], s[3]])
+            } else {
+                u32::from_be_bytes([s[0], s[1], s[2], s[3]])
+            }
+        })
+    };
+    let ifd = r32(4)? as usize;
+    let n = r16(ifd)? as usize;
+    let (mut w, mut h) = (None, None);
+    for k in 0..n.min(512) {
+        let e = ifd + 2 + 12 * k;
+        let tag = r16(e)?;
+        let ty = r16(e + 2)?;
+        let v = if ty == 3 {
+            r16(e + 8)? as u64
+        } else {
+            r32(e + 8)? as u64
+        };
+        match tag {
+            256 => w = Some(v),
+            257 => h = Some(v),
+            _ => {}
+        }
+    }
+    Some((w?, h?))
+}
+
+/// Structural end-of-data checks that tell a truncated file from a corrupt one.
+fn looks_truncated(h: &Header, b: &[u8]) -> bool {
+    match h.format {
+        Format::Png => !b.windows(4).rev().take(64).any(|w| w == b"IEND"),
+        Format::Jpeg => !b[b.len().saturating_sub(64)..]
+            .windows(2)
+            .any(|w| w == [0xFF, 0xD9]),
+        Format::Bmp => le32(b, 2).is_some_and(|size| (size as usize) > b.len()),
+        Format::Pnm => match pnm_fields(b) {
+            Some((w, hh, maxval, off)) if b[1] == b'5' || b[1] == b'6' => {
+                let ch = if b[1] == b'6' { 3 } else { 1 };
+                let bytes = if maxval > 255 { 2 } else { 1 };
+                (off as u64).saturating_add(w * hh * ch * bytes) > b.len() as u64
+            }
+            _ => false,
+        },
+        Format::Tiff => false,
+    }
+}
+
+/// Decodes bytes to grey after checking the header: empty, unsupported, zero-sized, too large,
+/// truncated and corrupt inputs each get their own error.
+pub fn decode_checked(bytes: &[u8], max_pixels: u64) -> Result<GreyImage, VisionError> {
+    let h = read_header(bytes)?;
+    if h.width == 0 || h.height == 0 {
+        return Err(VisionError::ZeroSize {
+            width: h.width,
+            height: h.height,
+        });
+    }
+    let pixels = h.width.saturating_mul(h.height);
+    if pixels > max_pixels || h.width > i32::MAX as u64 || h.height > i32::MAX as u64 {
+        return Err(VisionError::TooLarge {
+            width: h.width,
+            height: h.height,
+            max_pixels,
+        });
+    }
+    if looks_truncated(&h, bytes) {
+        return Err(VisionError::Truncated);
+    }
+    let img = decode_grey_unchecked(bytes)?;
+    if img.width as u64 != h.width || img.height as u64 != h.height {
+        return Err(VisionError::Undecodable);
+    }
+    Ok(img)
+}

@@ -13,9 +13,14 @@
 //!   z out of the surface toward the camera.
 //! - DH is the book's standard DH unless a robot file says `modified_dh`.
 
+pub mod analyze;
 pub mod camera;
+pub mod cell;
 pub mod frames;
 pub mod fuzzy;
 pub mod http;
 pub mod kinematics;
+pub mod localize;
+pub mod recognition;
+pub mod render;
 pub mod vision;

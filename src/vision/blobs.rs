@@ -5,7 +5,7 @@
 //! +x toward +y (clockwise on screen, since y points down).
 
 use super::{backend, GreyImage, VisionError};
-use opencv::core::{Mat, Point, Rect, Vector};
+use opencv::core::{Mat, Point, Vector};
 use opencv::imgproc;
 use opencv::prelude::*;
 use serde::Serialize;
@@ -178,6 +178,12 @@ pub struct Blob {
     pub thinness_p2_a: f64,
     pub thinness_d_a: f64,
     pub holes: u32,
+    /// Outer boundary through boundary-pixel centres (x, y px), counter-clockwise on screen, and the
+    /// hole boundaries; not serialised.
+    #[serde(skip)]
+    pub outer_contour_px: Vec<[f64; 2]>,
+    #[serde(skip)]
+    pub hole_contours_px: Vec<Vec<[f64; 2]>>,
     /// Whether the blob touches the image border (its features are then partial).
     pub touches_border: bool,
 }
@@ -244,7 +250,14 @@ pub fn find_blobs(mask: &GreyImage, eight: bool, min_area_px: u32) -> Result<Vec
         } else {
             theta
         };
-        let (perimeter, rect_w, rect_l, rect_a, holes) = contour_features(&blob_mask, bw, bh, bx, by)?;
+        let cf = contour_features(&blob_mask, bw, bh, bx, by)?;
+        let (perimeter, rect_w, rect_l, rect_a, holes) = (
+            cf.perimeter,
+            cf.rect_w,
+            cf.rect_l,
+            cf.rect_angle,
+            cf.holes.len() as u32,
+        );
         let diameter = rect_w.hypot(rect_l);
         out.push(Blob {
             label: l as u32,
@@ -267,6 +280,8 @@ pub fn find_blobs(mask: &GreyImage, eight: bool, min_area_px: u32) -> Result<Vec
             thinness_p2_a: perimeter * perimeter / m.m00,
             thinness_d_a: diameter / m.m00,
             holes,
+            outer_contour_px: cf.outer,
+            hole_contours_px: cf.holes,
             touches_border: bx == 0
                 || by == 0
                 || bx + bw >= mask.width as i32
@@ -283,14 +298,21 @@ pub fn find_blobs(mask: &GreyImage, eight: bool, min_area_px: u32) -> Result<Vec
     Ok(out)
 }
 
-/// (perimeter, min-rect width ≤ length, angle, holes) from the blob's own mask.
-fn contour_features(
-    blob: &[u8],
-    w: i32,
-    h: i32,
-    ox: i32,
-    oy: i32,
-) -> Result<(f64, f64, f64, f64, u32), VisionError> {
+struct ContourFeatures {
+    perimeter: f64,
+    rect_w: f64,
+    rect_l: f64,
+    rect_angle: f64,
+    outer: Vec<[f64; 2]>,
+    holes: Vec<Vec<[f64; 2]>>,
+}
+
+fn to_points(c: &Vector<Point>) -> Vec<[f64; 2]> {
+    c.iter().map(|p| [p.x as f64, p.y as f64]).collect()
+}
+
+/// Perimeter, minimum-area rectangle (width ≤ length, angle) and the contours, from the blob's own mask.
+fn contour_features(blob: &[u8], w: i32, h: i32, ox: i32, oy: i32) -> Result<ContourFeatures, VisionError> {
     // Pad by one pixel so contours never touch the ROI edge.
     let (pw, ph) = (w + 2, h + 2);
     let mut padded = vec![0u8; (pw * ph) as usize];
@@ -311,7 +333,7 @@ fn contour_features(
     )
     .map_err(backend)?;
     let mut outer: Option<usize> = None;
-    let mut holes = 0;
+    let mut holes = Vec::new();
     for (i, hrow) in hierarchy.iter().enumerate() {
         if hrow[3] < 0 {
             // Top level: the outer boundary (the largest if several, which 8-connected labels avoid).
@@ -323,11 +345,18 @@ fn contour_features(
                 outer = Some(i);
             }
         } else {
-            holes += 1;
+            holes.push(to_points(&contours.get(i).map_err(backend)?));
         }
     }
     let Some(o) = outer else {
-        return Ok((0.0, 0.0, 0.0, 0.0, 0));
+        return Ok(ContourFeatures {
+            perimeter: 0.0,
+            rect_w: 0.0,
+            rect_l: 0.0,
+            rect_angle: 0.0,
+            outer: vec![],
+            holes,
+        });
     };
     let c = contours.get(o).map_err(backend)?;
     let perimeter = imgproc::arc_length(&c, true).map_err(backend)?;
@@ -341,6 +370,12 @@ fn contour_features(
     } else {
         (b, a)
     };
-    let _ = Rect::default();
-    Ok((perimeter, wd, ln, crate::frames::wrap_pi(angle), holes))
+    Ok(ContourFeatures {
+        perimeter,
+        rect_w: wd,
+        rect_l: ln,
+        rect_angle: crate::frames::wrap_pi(angle),
+        outer: to_points(&c),
+        holes,
+    })
 }

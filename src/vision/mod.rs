@@ -140,6 +140,15 @@ pub fn encode_png(img: &GreyImage) -> Result<Vec<u8>, VisionError> {
     Ok(out.as_slice().to_vec())
 }
 
+/// Encodes a grey image as JPEG at `quality` (1–100).
+pub fn encode_jpeg(img: &GreyImage, quality: u8) -> Result<Vec<u8>, VisionError> {
+    let mat = img.as_mat()?;
+    let mut out = Vector::<u8>::new();
+    let params = Vector::<i32>::from_slice(&[imgcodecs::IMWRITE_JPEG_QUALITY, quality.clamp(1, 100) as i32]);
+    imgcodecs::imencode(".jpg", &mat, &mut out, &params).map_err(backend)?;
+    Ok(out.as_slice().to_vec())
+}
+
 /// One AprilTag detection in OpenCV pixel coordinates.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TagDetection {

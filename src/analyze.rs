@@ -1,0 +1,144 @@
+//! Image → blobs → recognised parts with `camera_from_object` (the vision half of the pipeline).
+
+use crate::cell::Cell;
+use crate::frames::PoseJson;
+use crate::localize::{self, LocalizeError};
+use crate::recognition::Recognition;
+use crate::vision::blobs::{find_blobs, Blob};
+use crate::vision::{threshold, GreyImage, VisionError};
+use serde::Serialize;
+
+/// A recognised part.
+#[derive(Debug, Clone, Serialize)]
+pub struct FoundPart {
+    /// Index into `blobs`.
+    pub blob: usize,
+    pub recognition: Recognition,
+    /// Present when the blob was recognised.
+    pub camera_from_object: Option<PoseJson>,
+    /// Centroid and major-axis angle on the plane (m, rad, plane frame) at the part's top face.
+    pub plane_xy_m: [f64; 2],
+    pub plane_angle_rad: f64,
+    /// The x direction of the object frame is a convention, not measured (symmetric part).
+    pub orientation_ambiguous: bool,
+    pub centroid_px: [f64; 2],
+}
+
+/// The analysis of one image.
+#[derive(Debug, Clone, Serialize)]
+pub struct Analysis {
+    pub width_px: usize,
+    pub height_px: usize,
+    pub threshold: Option<u8>,
+    pub blobs: Vec<Blob>,
+    pub parts: Vec<FoundPart>,
+    pub warnings: Vec<String>,
+}
+
+/// Errors of analysis.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AnalyzeError {
+    #[error(transparent)]
+    Vision(#[from] VisionError),
+    #[error("image is {got_w}×{got_h} but the camera is calibrated for {want_w}×{want_h}")]
+    SizeMismatch {
+        got_w: usize,
+        got_h: usize,
+        want_w: u32,
+        want_h: u32,
+    },
+}
+
+impl AnalyzeError {
+    pub fn code(&self) -> &'static str {
+        match self {
+            AnalyzeError::Vision(e) => e.code(),
+            AnalyzeError::SizeMismatch { .. } => "IMAGE_SIZE_MISMATCH",
+        }
+    }
+}
+
+/// Analyses a decoded image with the cell's camera, plane, parts and vision settings.
+pub fn analyze(cell: &Cell, img: &GreyImage) -> Result<Analysis, AnalyzeError> {
+    let cam = &cell.camera;
+    if img.width != cam.width_px as usize || img.height != cam.height_px as usize {
+        return Err(AnalyzeError::SizeMismatch {
+            got_w: img.width,
+            got_h: img.height,
+            want_w: cam.width_px,
+            want_h: cam.height_px,
+        });
+    }
+    let v = &cell.vision;
+    let (mask, t) = threshold::apply(img, v.threshold, v.invert)?;
+    let blobs = find_blobs(&mask, v.eight_connected, v.min_area_px)?;
+    let mut parts = Vec::new();
+    let mut warnings = Vec::new();
+    for (i, b) in blobs.iter().enumerate() {
+        if b.touches_border {
+            warnings.push(format!("blob {i} touches the image border; skipped"));
+            continue;
+        }
+        // Pass 1 on the plane itself for the class, pass 2 at the part's top-face height for the pose.
+        let first = match localize::measure(cam, &cell.camera_from_plane, b, 0.0) {
+            Ok(r) => r,
+            Err(e @ LocalizeError::NoContour)
+            | Err(e @ LocalizeError::RayMissesPlane)
+            | Err(e @ LocalizeError::Camera(_)) => {
+                warnings.push(format!("blob {i}: {e}"));
+                continue;
+            }
+        };
+        let rec = cell.parts.recognise(&first.signature);
+        let Some(name) = rec.part.clone() else {
+            warnings.push(format!(
+                "blob {i}: no part within the reject distance (nearest `{}` at {:.2})",
+                rec.nearest, rec.distance
+            ));
+            parts.push(FoundPart {
+                blob: i,
+                recognition: rec,
+                camera_from_object: None,
+                plane_xy_m: first.centroid_m,
+                plane_angle_rad: first.angle_rad,
+                orientation_ambiguous: !first.direction_defined,
+                centroid_px: b.centroid_px,
+            });
+            continue;
+        };
+        let part = cell.parts.get(&name).expect("recognised part is in the library");
+        let region = match localize::measure(cam, &cell.camera_from_plane, b, part.thickness_m) {
+            Ok(r) => r,
+            Err(e) => {
+                warnings.push(format!("blob {i}: {e}"));
+                continue;
+            }
+        };
+        // Symmetric parts: the measured axis sign (or the axis) is a convention.
+        let ambiguous = !part.direction_defined || !region.direction_defined;
+        let angle = if part.axis_defined { region.angle_rad } else { 0.0 };
+        let t = localize::camera_from_object(
+            &cell.camera_from_plane,
+            region.centroid_m,
+            angle,
+            part.thickness_m,
+        );
+        parts.push(FoundPart {
+            blob: i,
+            recognition: rec,
+            camera_from_object: Some(PoseJson::new(&t)),
+            plane_xy_m: region.centroid_m,
+            plane_angle_rad: angle,
+            orientation_ambiguous: ambiguous,
+            centroid_px: b.centroid_px,
+        });
+    }
+    Ok(Analysis {
+        width_px: img.width,
+        height_px: img.height,
+        threshold: t,
+        blobs,
+        parts,
+        warnings,
+    })
+}

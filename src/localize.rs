@@ -1,0 +1,139 @@
+//! Blob → metric work-plane measurement → `camera_from_object` (pure geometry).
+//!
+//! Method (back-projection, chosen over rectifying the image): the blob's boundary contour is moved
+//! half a pixel outward (OpenCV traces boundary-pixel centres; the edge lies between pixels), each
+//! vertex is undistorted through the camera model and its ray intersected with the plane at the part's
+//! top-face height, and the region's moments are integrated exactly over the resulting plane polygon
+//! (Green's theorem). This is exact for perspective and distortion at the contour vertices, costs
+//! O(contour length) per blob instead of a full-image warp, and needs no resampling.
+
+use crate::camera::CameraModel;
+use crate::frames::{rz, Camera, Object, Plane, Transform};
+use crate::recognition::{principal_frame, region_moments, signature, Signature};
+use crate::vision::blobs::{Blob, Moments};
+use nalgebra::{Vector2, Vector3};
+
+/// Errors of localisation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LocalizeError {
+    #[error("a contour ray does not meet the work plane in front of the camera")]
+    RayMissesPlane,
+    #[error("camera: {0}")]
+    Camera(#[from] crate::camera::CameraError),
+    #[error("blob has no contour")]
+    NoContour,
+}
+
+/// Offsets a closed contour by `d` px away from the region's material. `outer` tells whether the
+/// contour bounds the region (true) or a hole in it (false).
+fn offset_contour(c: &[[f64; 2]], d: f64, outer: bool) -> Vec<[f64; 2]> {
+    let n = c.len();
+    if n < 3 {
+        return c.to_vec();
+    }
+    let area: f64 = 0.5
+        * (0..n)
+            .map(|i| c[i][0] * c[(i + 1) % n][1] - c[(i + 1) % n][0] * c[i][1])
+            .sum::<f64>();
+    // For a positive (CCW in these axes) polygon the right-hand normal (dy, −dx) points outward.
+    let sign = if (area > 0.0) == outer { 1.0 } else { -1.0 };
+    (0..n)
+        .map(|i| {
+            let p = c[(i + n - 1) % n];
+            let q = c[(i + 1) % n];
+            let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
+            let len = dx.hypot(dy).max(1e-12);
+            [c[i][0] + sign * d * dy / len, c[i][1] - sign * d * dx / len]
+        })
+        .collect()
+}
+
+/// Back-projects pixel points onto the plane z = `height_m` of the plane frame; returns plane (x, y).
+pub fn back_project(
+    camera: &CameraModel,
+    camera_from_plane: &Transform<Camera, Plane>,
+    pts_px: &[[f64; 2]],
+    height_m: f64,
+) -> Result<Vec<[f64; 2]>, LocalizeError> {
+    let plane_from_camera = camera_from_plane.inverse();
+    let o = plane_from_camera.translation();
+    pts_px
+        .iter()
+        .map(|p| {
+            let xy = camera.undistort_normalized(Vector2::new(p[0], p[1]))?;
+            let d = plane_from_camera.transform_direction(&Vector3::new(xy.x, xy.y, 1.0));
+            if d.z.abs() < 1e-12 {
+                return Err(LocalizeError::RayMissesPlane);
+            }
+            let t = (height_m - o.z) / d.z;
+            if t <= 0.0 {
+                return Err(LocalizeError::RayMissesPlane);
+            }
+            Ok([o.x + t * d.x, o.y + t * d.y])
+        })
+        .collect()
+}
+
+/// A blob measured on the work plane.
+#[derive(Debug, Clone)]
+pub struct PlaneRegion {
+    pub moments: Moments,
+    pub signature: Signature,
+    /// Centroid (m) and major-axis angle (rad) in the plane frame.
+    pub centroid_m: [f64; 2],
+    pub angle_rad: f64,
+    pub axis_defined: bool,
+    pub direction_defined: bool,
+}
+
+/// Measures a blob on the plane at `height_m`.
+pub fn measure(
+    camera: &CameraModel,
+    camera_from_plane: &Transform<Camera, Plane>,
+    blob: &Blob,
+    height_m: f64,
+) -> Result<PlaneRegion, LocalizeError> {
+    if blob.outer_contour_px.len() < 3 {
+        return Err(LocalizeError::NoContour);
+    }
+    let outer = back_project(
+        camera,
+        camera_from_plane,
+        &offset_contour(&blob.outer_contour_px, 0.5, true),
+        height_m,
+    )?;
+    let mut holes = Vec::with_capacity(blob.hole_contours_px.len());
+    for h in &blob.hole_contours_px {
+        holes.push(back_project(
+            camera,
+            camera_from_plane,
+            &offset_contour(h, 0.5, false),
+            height_m,
+        )?);
+    }
+    let m = region_moments(&outer, &holes);
+    let (c, angle, axis, dir) = principal_frame(&m);
+    Ok(PlaneRegion {
+        signature: signature(&m, holes.len() as u32),
+        moments: m,
+        centroid_m: c,
+        angle_rad: angle,
+        axis_defined: axis,
+        direction_defined: dir,
+    })
+}
+
+/// ^camera T_object for a region on the plane: origin at the top-face centroid (height above the
+/// plane), z along the plane normal toward the camera, x along the measured major axis.
+pub fn camera_from_object(
+    camera_from_plane: &Transform<Camera, Plane>,
+    centroid_m: [f64; 2],
+    angle_rad: f64,
+    height_m: f64,
+) -> Transform<Camera, Object> {
+    let plane_from_object = Transform::<Plane, Object>::from_parts_unchecked(
+        rz(angle_rad),
+        Vector3::new(centroid_m[0], centroid_m[1], height_m),
+    );
+    *camera_from_plane * plane_from_object
+}

@@ -1,0 +1,339 @@
+//! Ground-truth scene renderer: planar scenes through the project's own camera model (distortion
+//! included), so the truth is exactly what was rendered.
+//!
+//! A scene is a textured work plane (`camera_from_plane`) with parts lying on it: each part's top face
+//! is drawn at its thickness above the plane (side walls are not drawn), antialiased by n×n
+//! supersampling per pixel. Then illumination gradient, Gaussian blur, Gaussian noise and optional JPEG
+//! compression. Rays come from an undistortion map built once per camera ([`RayMap`]).
+
+use crate::camera::CameraModel;
+use crate::frames::{Camera, Object, Plane, Transform};
+use crate::recognition::{Part, PartLibrary};
+use crate::vision::GreyImage;
+use nalgebra::{Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Undistorted normalised ray (x, y) at every pixel centre; built once per camera.
+pub struct RayMap {
+    pub width: usize,
+    pub height: usize,
+    xy: Vec<[f64; 2]>,
+}
+
+impl RayMap {
+    pub fn new(camera: &CameraModel) -> Result<Self, crate::camera::CameraError> {
+        let (w, h) = (camera.width_px as usize, camera.height_px as usize);
+        let mut xy = Vec::with_capacity(w * h);
+        for v in 0..h {
+            for u in 0..w {
+                let n = camera.undistort_normalized(Vector2::new(u as f64, v as f64))?;
+                xy.push([n.x, n.y]);
+            }
+        }
+        Ok(RayMap {
+            width: w,
+            height: h,
+            xy,
+        })
+    }
+
+    /// Bilinear ray at sub-pixel (u, v).
+    pub fn at(&self, u: f64, v: f64) -> [f64; 2] {
+        let u = u.clamp(0.0, (self.width - 1) as f64);
+        let v = v.clamp(0.0, (self.height - 1) as f64);
+        let (u0, v0) = (u.floor() as usize, v.floor() as usize);
+        let (u1, v1) = ((u0 + 1).min(self.width - 1), (v0 + 1).min(self.height - 1));
+        let (fu, fv) = (u - u0 as f64, v - v0 as f64);
+        let g = |uu: usize, vv: usize| self.xy[vv * self.width + uu];
+        let (a, b, c, d) = (g(u0, v0), g(u1, v0), g(u0, v1), g(u1, v1));
+        let mut out = [0.0; 2];
+        for k in 0..2 {
+            out[k] = (a[k] * (1.0 - fu) + b[k] * fu) * (1.0 - fv) + (c[k] * (1.0 - fu) + d[k] * fu) * fv;
+        }
+        out
+    }
+}
+
+/// A part placed on the plane.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Placement {
+    pub part: String,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub theta_deg: f64,
+}
+
+/// Image-formation settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Look {
+    /// Plane grey level at the image centre.
+    pub plane_grey: f64,
+    /// Illumination gradient: grey-level change from the left to the right image edge.
+    pub gradient: f64,
+    /// Amplitude of the plane's texture (a smooth wood-like pattern), grey levels.
+    pub texture: f64,
+    pub noise_sigma: f64,
+    pub blur_sigma_px: f64,
+    /// 0 = PNG, 1–100 = JPEG quality.
+    pub jpeg_quality: u8,
+    /// n×n samples per pixel.
+    pub supersample: u32,
+}
+
+impl Default for Look {
+    fn default() -> Self {
+        Look {
+            plane_grey: 60.0,
+            gradient: 20.0,
+            texture: 4.0,
+            noise_sigma: 2.0,
+            blur_sigma_px: 0.7,
+            jpeg_quality: 0,
+            supersample: 3,
+        }
+    }
+}
+
+/// Ground truth of one rendered part.
+#[derive(Debug, Clone, Serialize)]
+pub struct TruthPart {
+    pub part: String,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub theta_deg: f64,
+    /// 4×4 row-major, metres.
+    pub camera_from_object: [[f64; 4]; 4],
+    /// Projection of the object origin (top-face centroid), OpenCV pixel convention.
+    pub centroid_px: [f64; 2],
+}
+
+/// Ground truth of an image.
+#[derive(Debug, Clone, Serialize)]
+pub struct Truth {
+    pub camera_from_plane: [[f64; 4]; 4],
+    pub parts: Vec<TruthPart>,
+    pub seed: u64,
+}
+
+/// A deterministic random source (SplitMix64 + Box–Muller), so scenes need no extra crates.
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+    pub fn normal(&mut self) -> f64 {
+        let u1 = self.uniform().max(1e-300);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    }
+}
+
+fn inside(poly: &[[f64; 2]], x: f64, y: f64) -> bool {
+    let mut c = false;
+    let n = poly.len();
+    let mut j = n - 1;
+    for i in 0..n {
+        let (xi, yi) = (poly[i][0], poly[i][1]);
+        let (xj, yj) = (poly[j][0], poly[j][1]);
+        if (yi > y) != (yj > y) && x < (xj - xi) * (y - yi) / (yj - yi) + xi {
+            c = !c;
+        }
+        j = i;
+    }
+    c
+}
+
+fn part_contains(p: &Part, x: f64, y: f64) -> bool {
+    inside(&p.outer, x, y) && !p.holes.iter().any(|h| inside(h, x, y))
+}
+
+/// Errors of rendering.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RenderError {
+    #[error("unknown part `{0}` in the scene")]
+    UnknownPart(String),
+    #[error("camera: {0}")]
+    Camera(#[from] crate::camera::CameraError),
+    #[error("image: {0}")]
+    Vision(#[from] crate::vision::VisionError),
+    #[error("bad scene: {0}")]
+    Bad(String),
+}
+
+/// Renders one image and its ground truth.
+pub fn render(
+    camera: &CameraModel,
+    rays: &RayMap,
+    camera_from_plane: &Transform<Camera, Plane>,
+    library: &PartLibrary,
+    placements: &[Placement],
+    look: &Look,
+    seed: u64,
+) -> Result<(GreyImage, Truth), RenderError> {
+    if rays.width != camera.width_px as usize || rays.height != camera.height_px as usize {
+        return Err(RenderError::Bad("ray map does not belong to this camera".into()));
+    }
+    let (w, h) = (rays.width, rays.height);
+    let plane_from_camera = camera_from_plane.inverse();
+    let o = *plane_from_camera.translation();
+    let rot = *plane_from_camera.rotation();
+    let n = look.supersample.clamp(1, 8) as usize;
+    let mut img = vec![0.0f64; w * h];
+    // Plane: intersect the pixel-centre ray with z = 0 for the texture.
+    for v in 0..h {
+        for u in 0..w {
+            let [x, y] = rays.at(u as f64, v as f64);
+            let d = rot * Vector3::new(x, y, 1.0);
+            let t = -o.z / d.z;
+            let (px, py) = (o.x + t * d.x, o.y + t * d.y);
+            let tex = look.texture * ((px * 180.0).sin() * 0.6 + (py * 97.0 + px * 23.0).sin() * 0.4);
+            let grad = look.gradient * (u as f64 / (w - 1).max(1) as f64 - 0.5);
+            img[v * w + u] = look.plane_grey + grad + tex;
+        }
+    }
+    let mut truth = Vec::new();
+    for pl in placements {
+        let part = library
+            .get(&pl.part)
+            .ok_or_else(|| RenderError::UnknownPart(pl.part.clone()))?;
+        let th = pl.theta_deg.to_radians();
+        let (s, c) = th.sin_cos();
+        let hgt = part.thickness_m;
+        let camera_from_object: Transform<Camera, Object> =
+            crate::localize::camera_from_object(camera_from_plane, [pl.x_m, pl.y_m], th, hgt);
+        // Image bounding box from the projected outline.
+        let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        for q in &part.outer {
+            let pc = camera_from_object.transform_point(&Vector3::new(q[0], q[1], 0.0));
+            let px = camera.project(&pc)?;
+            bb = [bb[0].min(px.x), bb[1].min(px.y), bb[2].max(px.x), bb[3].max(px.y)];
+        }
+        let u0 = (bb[0].floor() as i64 - 2).max(0) as usize;
+        let v0 = (bb[1].floor() as i64 - 2).max(0) as usize;
+        let u1 = ((bb[2].ceil() as i64 + 2).max(0) as usize).min(w - 1);
+        let v1 = ((bb[3].ceil() as i64 + 2).max(0) as usize).min(h - 1);
+        let grey = part.grey as f64;
+        for v in v0..=v1 {
+            for u in u0..=u1 {
+                let mut hits = 0;
+                for sy in 0..n {
+                    for sx in 0..n {
+                        let su = u as f64 - 0.5 + (sx as f64 + 0.5) / n as f64;
+                        let sv = v as f64 - 0.5 + (sy as f64 + 0.5) / n as f64;
+                        let [x, y] = rays.at(su, sv);
+                        let d = rot * Vector3::new(x, y, 1.0);
+                        let t = (hgt - o.z) / d.z;
+                        let (px, py) = (o.x + t * d.x - pl.x_m, o.y + t * d.y - pl.y_m);
+                        // Plane → object: rotate by −θ.
+                        let (ox, oy) = (c * px + s * py, -s * px + c * py);
+                        if part_contains(part, ox, oy) {
+                            hits += 1;
+                        }
+                    }
+                }
+                if hits > 0 {
+                    let f = hits as f64 / (n * n) as f64;
+                    let i = v * w + u;
+                    img[i] = img[i] * (1.0 - f) + grey * f;
+                }
+            }
+        }
+        let cpx = camera.project(camera_from_object.translation())?;
+        truth.push(TruthPart {
+            part: pl.part.clone(),
+            x_m: pl.x_m,
+            y_m: pl.y_m,
+            theta_deg: pl.theta_deg,
+            camera_from_object: camera_from_object.to_rows(),
+            centroid_px: [cpx.x, cpx.y],
+        });
+    }
+    let mut out = GreyImage {
+        width: w,
+        height: h,
+        data: img.iter().map(|v| v.round().clamp(0.0, 255.0) as u8).collect(),
+    };
+    if look.blur_sigma_px > 0.0 {
+        // Blur on the float image would be slightly more exact; blurring the 8-bit image is what a
+        // camera's optics-then-ADC order approximates well enough at σ ≤ 2 grey levels of noise.
+        let f = GreyImage {
+            width: w,
+            height: h,
+            data: img.iter().map(|v| v.round().clamp(0.0, 255.0) as u8).collect(),
+        };
+        out = crate::vision::threshold::gaussian_blur(&f, look.blur_sigma_px)?;
+    }
+    if look.noise_sigma > 0.0 {
+        let mut rng = Rng::new(seed.wrapping_mul(31).wrapping_add(7));
+        for p in out.data.iter_mut() {
+            *p = (*p as f64 + look.noise_sigma * rng.normal())
+                .round()
+                .clamp(0.0, 255.0) as u8;
+        }
+    }
+    if look.jpeg_quality > 0 {
+        let bytes = crate::vision::encode_jpeg(&out, look.jpeg_quality)?;
+        out = crate::vision::decode_grey(&bytes)?;
+    }
+    Ok((
+        out,
+        Truth {
+            camera_from_plane: camera_from_plane.to_rows(),
+            parts: truth,
+            seed,
+        },
+    ))
+}
+
+/// Draws `count` non-overlapping placements of random library parts inside the plane rectangle
+/// |x| ≤ half_x, |y| ≤ half_y (bounding circles kept `gap_m` apart).
+pub fn random_placements(
+    library: &PartLibrary,
+    count: usize,
+    half_extent_m: [f64; 2],
+    gap_m: f64,
+    rng: &mut Rng,
+) -> Vec<Placement> {
+    let mut out: Vec<(Placement, f64)> = Vec::new();
+    let mut tries = 0;
+    while out.len() < count && tries < 10_000 {
+        tries += 1;
+        let part = &library.parts[(rng.next_u64() % library.parts.len() as u64) as usize];
+        let r = part.outer.iter().map(|q| q[0].hypot(q[1])).fold(0.0, f64::max);
+        let x = rng.range(-half_extent_m[0] + r, half_extent_m[0] - r);
+        let y = rng.range(-half_extent_m[1] + r, half_extent_m[1] - r);
+        if out
+            .iter()
+            .any(|(p, rr)| (p.x_m - x).hypot(p.y_m - y) < r + rr + gap_m)
+        {
+            continue;
+        }
+        out.push((
+            Placement {
+                part: part.name.clone(),
+                x_m: x,
+                y_m: y,
+                theta_deg: rng.range(-180.0, 180.0),
+            },
+            r,
+        ));
+    }
+    out.into_iter().map(|(p, _)| p).collect()
+}

@@ -1,0 +1,125 @@
+//! Rendered scenes with exact ground truth: part position and orientation accuracy on the work plane,
+//! and recognition over many noisy images.
+
+use std::path::PathBuf;
+use workcell::analyze::analyze;
+use workcell::cell::Cell;
+use workcell::frames::{wrap_pi, Camera, Object, Transform};
+use workcell::render::{random_placements, render, Look, Rng};
+
+fn cell() -> Cell {
+    Cell::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration/cells/demo.toml")).unwrap()
+}
+
+fn pct(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+struct Stats {
+    pos_mm: Vec<f64>,
+    rot_deg: Vec<f64>,
+    correct: usize,
+    total: usize,
+    confident_wrong: usize,
+}
+
+fn run(images: usize, seed: u64, vary: bool) -> Stats {
+    let c = cell();
+    let rays = c.rays().unwrap();
+    let mut rng = Rng::new(seed);
+    let mut st = Stats {
+        pos_mm: vec![],
+        rot_deg: vec![],
+        correct: 0,
+        total: 0,
+        confident_wrong: 0,
+    };
+    for k in 0..images {
+        let placements = random_placements(&c.parts, 4, [0.14, 0.08], 0.01, &mut rng);
+        let mut look = Look::default();
+        if vary {
+            look.blur_sigma_px = rng.range(0.5, 1.2);
+            look.gradient = rng.range(-40.0, 40.0);
+            look.plane_grey = rng.range(40.0, 90.0);
+            look.jpeg_quality = if k % 3 == 0 { 85 } else { 0 };
+        }
+        let (img, truth) = render(
+            &c.camera,
+            rays,
+            &c.camera_from_plane,
+            &c.parts,
+            &placements,
+            &look,
+            seed * 1000 + k as u64,
+        )
+        .unwrap();
+        let a = analyze(&c, &img).unwrap();
+        for t in &truth.parts {
+            st.total += 1;
+            // The found part whose pixel centroid is nearest the truth.
+            let Some(f) = a.parts.iter().min_by(|x, y| {
+                let d = |p: &workcell::analyze::FoundPart| {
+                    (p.centroid_px[0] - t.centroid_px[0]).hypot(p.centroid_px[1] - t.centroid_px[1])
+                };
+                d(x).total_cmp(&d(y))
+            }) else {
+                continue;
+            };
+            let name = f.recognition.part.clone().unwrap_or_default();
+            if name == t.part {
+                st.correct += 1;
+            } else if f.recognition.confidence >= 0.9 {
+                st.confident_wrong += 1;
+            }
+            if name != t.part {
+                continue;
+            }
+            let truth_t = Transform::<Camera, Object>::from_rows(&t.camera_from_object).unwrap();
+            let got = Transform::<Camera, Object>::from_rows(&f.camera_from_object.as_ref().unwrap().matrix)
+                .unwrap();
+            st.pos_mm
+                .push((got.translation() - truth_t.translation()).norm() * 1e3);
+            let part = c.parts.get(&t.part).unwrap();
+            if part.direction_defined {
+                st.rot_deg.push(
+                    wrap_pi(f.plane_angle_rad - t.theta_deg.to_radians())
+                        .abs()
+                        .to_degrees(),
+                );
+            } else if part.axis_defined {
+                // Symmetric part: the axis is measured, its sign is a convention.
+                let d = wrap_pi(f.plane_angle_rad - t.theta_deg.to_radians()).abs();
+                st.rot_deg.push(d.min(std::f64::consts::PI - d).to_degrees());
+            }
+        }
+    }
+    st
+}
+
+#[test]
+fn part_pose_accuracy_on_rendered_scenes() {
+    // 1280×720, parts ≈ 0.5 m away, noise σ = 2 grey levels, blur 0.7 px.
+    let mut st = run(40, 11, false);
+    let (p50, p95) = (pct(&mut st.pos_mm, 0.5), pct(&mut st.pos_mm, 0.95));
+    let (r50, r95) = (pct(&mut st.rot_deg, 0.5), pct(&mut st.rot_deg, 0.95));
+    eprintln!(
+        "position mm: median {p50:.3} p95 {p95:.3}; rotation deg: median {r50:.3} p95 {r95:.3}; n = {}",
+        st.pos_mm.len()
+    );
+    assert!(p50 <= 0.5 && p95 <= 1.0, "position median {p50} p95 {p95} mm");
+    assert!(r50 <= 0.5 && r95 <= 1.0, "rotation median {r50} p95 {r95} deg");
+}
+
+#[test]
+fn recognition_over_varied_scenes() {
+    // ≥ 200 images, 5 part types, noise, blur, lighting and JPEG variation.
+    let st = run(200, 23, true);
+    let rate = st.correct as f64 / st.total as f64;
+    eprintln!(
+        "recognition {}/{} = {:.4}, confidently wrong {}",
+        st.correct, st.total, rate, st.confident_wrong
+    );
+    assert!(rate >= 0.99, "recognition rate {rate}");
+    assert_eq!(st.confident_wrong, 0);
+}

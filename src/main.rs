@@ -74,6 +74,28 @@ enum Cmd {
         #[arg(long, default_value = "calibration/gripper.toml")]
         gripper: PathBuf,
     },
+    /// Analyse an image: blobs, recognised parts with camera_from_object, warnings.
+    Analyze {
+        image: PathBuf,
+        #[arg(long, default_value = "calibration/cells/demo.toml")]
+        cell: PathBuf,
+        /// Write an overlay PNG (contours, centroids, principal axes, labels).
+        #[arg(long)]
+        overlay: Option<PathBuf>,
+    },
+    /// Render ground-truth scenes: images plus one JSON sidecar each.
+    Render {
+        #[arg(long)]
+        scene: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Number of images with random placements (default: one image of the scene's objects).
+        #[arg(long)]
+        count: Option<usize>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Serve HTTP.
     Serve {
         /// Cell configuration (validated before the port opens once the pipeline exists).
@@ -255,6 +277,98 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
                 )),
                 Err(e) => Err(Fatal(format!("{}: {e}", e.code()))),
             }
+        }
+        Cmd::Analyze { image, cell, overlay } => {
+            let cell = workcell::cell::Cell::load(&cell).map_err(|e| Fatal(format!("BAD_CONFIG: {e}")))?;
+            let bytes = std::fs::read(&image)
+                .map_err(|e| Fatal(format!("BAD_ARGUMENT: {}: {e}", image.display())))?;
+            let img = workcell::vision::image::decode_checked(&bytes, cell.vision.max_pixels)
+                .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let a =
+                workcell::analyze::analyze(&cell, &img).map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            if let Some(path) = overlay {
+                let marks: Vec<workcell::vision::overlay::Mark> = a
+                    .parts
+                    .iter()
+                    .map(|p| {
+                        let b = &a.blobs[p.blob];
+                        workcell::vision::overlay::Mark {
+                            contour_px: &b.outer_contour_px,
+                            centroid_px: b.centroid_px,
+                            axis: (!b.orientation_ambiguous)
+                                .then_some((b.orientation_rad, 0.5 * b.min_rect_length_px)),
+                            label: format!(
+                                "{} {:.2}",
+                                p.recognition.part.as_deref().unwrap_or("?"),
+                                p.recognition.confidence
+                            ),
+                            ok: p.recognition.part.is_some(),
+                        }
+                    })
+                    .collect();
+                let png = workcell::vision::overlay::draw_png(&img, &marks)
+                    .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+                std::fs::write(&path, png).map_err(|e| Fatal(format!("IO: {}: {e}", path.display())))?;
+            }
+            Ok((serde_json::to_value(a).expect("serialisable"), true))
+        }
+        Cmd::Render {
+            scene,
+            out,
+            count,
+            seed,
+        } => {
+            use workcell::render::{random_placements, render, Rng, SceneFile};
+            let text = std::fs::read_to_string(&scene)
+                .map_err(|e| Fatal(format!("BAD_ARGUMENT: {}: {e}", scene.display())))?;
+            let sf: SceneFile = toml::from_str(&text)
+                .map_err(|e| Fatal(format!("BAD_CONFIG: {}: {}", scene.display(), e.message())))?;
+            let cell_path = scene.parent().unwrap_or(std::path::Path::new(".")).join(&sf.cell);
+            let cell =
+                workcell::cell::Cell::load(&cell_path).map_err(|e| Fatal(format!("BAD_CONFIG: {e}")))?;
+            let rays = cell.rays().map_err(|e| Fatal(format!("BAD_CONFIG: {e}")))?;
+            std::fs::create_dir_all(&out).map_err(|e| Fatal(format!("IO: {}: {e}", out.display())))?;
+            let mut rng = Rng::new(seed);
+            let n = count.unwrap_or(1);
+            let mut written = Vec::new();
+            for k in 0..n {
+                let placements = if count.is_some() {
+                    random_placements(
+                        &cell.parts,
+                        sf.random.parts_per_image,
+                        sf.random.half_extent_m,
+                        sf.random.gap_m,
+                        &mut rng,
+                    )
+                } else {
+                    sf.objects.clone()
+                };
+                let (img, truth) = render(
+                    &cell.camera,
+                    rays,
+                    &cell.camera_from_plane,
+                    &cell.parts,
+                    &placements,
+                    &[],
+                    &sf.look,
+                    seed * 1_000_003 + k as u64,
+                )
+                .map_err(|e| Fatal(format!("BAD_SCENE: {e}")))?;
+                let (ext, bytes) = if sf.look.jpeg_quality > 0 {
+                    ("jpg", workcell::vision::encode_jpeg(&img, sf.look.jpeg_quality))
+                } else {
+                    ("png", workcell::vision::encode_png(&img))
+                };
+                let bytes = bytes.map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+                let stem = format!("scene_{seed}_{k:04}");
+                let ip = out.join(format!("{stem}.{ext}"));
+                std::fs::write(&ip, bytes).map_err(|e| Fatal(format!("IO: {}: {e}", ip.display())))?;
+                let jp = out.join(format!("{stem}.json"));
+                std::fs::write(&jp, serde_json::to_string_pretty(&truth).expect("json"))
+                    .map_err(|e| Fatal(format!("IO: {}: {e}", jp.display())))?;
+                written.push(ip.display().to_string());
+            }
+            Ok((json!({"images": written}), true))
         }
         Cmd::Serve { cell, bind } => {
             let addr: std::net::SocketAddr = bind

@@ -138,8 +138,9 @@ pub struct Signature {
     pub holes: u32,
 }
 
-/// Principal frame of a region: (centroid, angle of the major axis toward the heavier tail,
-/// axis_defined, sign_defined).
+/// Principal frame of a region: (centroid, major-axis angle, axis_defined, sign_defined). The sign
+/// of x points toward the heavier third-moment tail along the major axis; when the region is symmetric
+/// about its minor axis, toward the side that makes the minor-axis tail along +y the heavier one.
 pub fn principal_frame(m: &crate::vision::blobs::Moments) -> ([f64; 2], f64, bool, bool) {
     let (theta, l1, l2) = m.principal();
     let axis = l1 > 0.0 && (l2 / l1).sqrt() <= crate::vision::blobs::AXIS_ISOTROPIC;
@@ -149,14 +150,39 @@ pub fn principal_frame(m: &crate::vision::blobs::Moments) -> ([f64; 2], f64, boo
     } else {
         0.0
     };
-    let sign = axis && norm >= crate::vision::blobs::SKEW_AMBIGUOUS;
-    let angle = if sign && skew < 0.0 {
-        crate::frames::wrap_pi(theta + std::f64::consts::PI)
+    // Minor-axis skew: a part symmetric about its minor axis (a trapezoid) still has a direction.
+    let skew_y = m.skew_along(theta + std::f64::consts::FRAC_PI_2);
+    let norm_y = if l2 > 0.0 {
+        skew_y.abs() / (m.m00 * l2.powf(1.5))
     } else {
-        theta
+        0.0
+    };
+    let (angle, sign) = if !axis {
+        (theta, false)
+    } else if norm >= crate::vision::blobs::SKEW_AMBIGUOUS {
+        (
+            if skew < 0.0 {
+                theta + std::f64::consts::PI
+            } else {
+                theta
+            },
+            true,
+        )
+    } else if norm_y >= crate::vision::blobs::SKEW_AMBIGUOUS {
+        // +y toward the heavier minor-axis tail fixes the sign of x.
+        (
+            if skew_y < 0.0 {
+                theta + std::f64::consts::PI
+            } else {
+                theta
+            },
+            true,
+        )
+    } else {
+        (theta, false)
     };
     let (cx, cy) = m.centroid();
-    ([cx, cy], angle, axis, sign)
+    ([cx, cy], crate::frames::wrap_pi(angle), axis, sign)
 }
 
 /// Signature of a region's moments.

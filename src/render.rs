@@ -96,6 +96,29 @@ impl Default for Look {
     }
 }
 
+/// A flat image lying on the plane (a printed tag, a label): `image` spans `size_m` = [width, height]
+/// centred at (x_m, y_m), rotated by `theta_deg`, at `height_m` above the plane; image +x along the
+/// decal's x, image rows run toward the decal's −y (so the image's top edge is the decal's +y edge).
+#[derive(Debug, Clone)]
+pub struct Decal {
+    pub image: GreyImage,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub theta_deg: f64,
+    pub size_m: [f64; 2],
+    pub height_m: f64,
+}
+
+impl Decal {
+    /// ^plane T_decal: the decal frame (origin at its centre, z out of the plane).
+    pub fn plane_from_decal(&self) -> Transform<Plane, crate::frames::Any> {
+        Transform::from_parts_unchecked(
+            crate::frames::rz(self.theta_deg.to_radians()),
+            Vector3::new(self.x_m, self.y_m, self.height_m),
+        )
+    }
+}
+
 /// Ground truth of one rendered part.
 #[derive(Debug, Clone, Serialize)]
 pub struct TruthPart {
@@ -184,6 +207,7 @@ pub fn render(
     camera_from_plane: &Transform<Camera, Plane>,
     library: &PartLibrary,
     placements: &[Placement],
+    decals: &[Decal],
     look: &Look,
     seed: u64,
 ) -> Result<(GreyImage, Truth), RenderError> {
@@ -265,6 +289,58 @@ pub fn render(
             centroid_px: [cpx.x, cpx.y],
         });
     }
+    for dc in decals {
+        let (s, c) = dc.theta_deg.to_radians().sin_cos();
+        let [dw, dh] = dc.size_m;
+        if !(dw > 0.0 && dh > 0.0) || dc.image.width == 0 || dc.image.height == 0 {
+            return Err(RenderError::Bad(
+                "decal needs a positive size and a non-empty image".into(),
+            ));
+        }
+        let camera_from_decal = *camera_from_plane * dc.plane_from_decal();
+        let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        for (ex, ey) in [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)] {
+            let pc = camera_from_decal.transform_point(&Vector3::new(ex * dw, ey * dh, 0.0));
+            let px = camera.project(&pc)?;
+            bb = [bb[0].min(px.x), bb[1].min(px.y), bb[2].max(px.x), bb[3].max(px.y)];
+        }
+        let u0 = (bb[0].floor() as i64 - 2).max(0) as usize;
+        let v0 = (bb[1].floor() as i64 - 2).max(0) as usize;
+        let u1 = ((bb[2].ceil() as i64 + 2).max(0) as usize).min(w - 1);
+        let v1 = ((bb[3].ceil() as i64 + 2).max(0) as usize).min(h - 1);
+        let (iw, ih) = (dc.image.width as f64, dc.image.height as f64);
+        for v in v0..=v1 {
+            for u in u0..=u1 {
+                let mut acc = 0.0;
+                let mut hits = 0;
+                for sy in 0..n {
+                    for sx in 0..n {
+                        let su = u as f64 - 0.5 + (sx as f64 + 0.5) / n as f64;
+                        let sv = v as f64 - 0.5 + (sy as f64 + 0.5) / n as f64;
+                        let [x, y] = rays.at(su, sv);
+                        let d = rot * Vector3::new(x, y, 1.0);
+                        let t = (dc.height_m - o.z) / d.z;
+                        let (px, py) = (o.x + t * d.x - dc.x_m, o.y + t * d.y - dc.y_m);
+                        let (lx, ly) = (c * px + s * py, -s * px + c * py);
+                        let (fx, fy) = (lx / dw + 0.5, 0.5 - ly / dh);
+                        if (0.0..1.0).contains(&fx) && (0.0..1.0).contains(&fy) {
+                            let (ix, iy) = ((fx * iw) as usize, (fy * ih) as usize);
+                            acc += dc
+                                .image
+                                .get(ix.min(dc.image.width - 1), iy.min(dc.image.height - 1))
+                                as f64;
+                            hits += 1;
+                        }
+                    }
+                }
+                if hits > 0 {
+                    let f = hits as f64 / (n * n) as f64;
+                    let i = v * w + u;
+                    img[i] = img[i] * (1.0 - f) + (acc / hits as f64) * f;
+                }
+            }
+        }
+    }
     let mut out = GreyImage {
         width: w,
         height: h,
@@ -336,4 +412,38 @@ pub fn random_placements(
         ));
     }
     out.into_iter().map(|(p, _)| p).collect()
+}
+
+/// A scene file (TOML): the cell that provides camera, plane and parts, the look, fixed objects and
+/// the random-placement settings used with `--count`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    /// Path of the cell file, relative to the scene file.
+    pub cell: std::path::PathBuf,
+    #[serde(default)]
+    pub look: Look,
+    #[serde(default)]
+    pub objects: Vec<Placement>,
+    #[serde(default)]
+    pub random: RandomSpec,
+}
+
+/// Random placements.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomSpec {
+    pub parts_per_image: usize,
+    pub half_extent_m: [f64; 2],
+    pub gap_m: f64,
+}
+
+impl Default for RandomSpec {
+    fn default() -> Self {
+        RandomSpec {
+            parts_per_image: 4,
+            half_extent_m: [0.14, 0.08],
+            gap_m: 0.01,
+        }
+    }
 }

@@ -50,6 +50,7 @@ fn run(images: usize, seed: u64, vary: bool) -> Stats {
             &c.camera_from_plane,
             &c.parts,
             &placements,
+            &[],
             &look,
             seed * 1000 + k as u64,
         )
@@ -122,4 +123,55 @@ fn recognition_over_varied_scenes() {
     );
     assert!(rate >= 0.99, "recognition rate {rate}");
     assert_eq!(st.confident_wrong, 0);
+}
+
+#[test]
+fn decals_are_drawn_at_their_pose() {
+    use workcell::render::Decal;
+    use workcell::vision::{blobs::find_blobs, threshold, GreyImage};
+    let c = cell();
+    let rays = c.rays().unwrap();
+    let decal = Decal {
+        image: GreyImage::new(8, 4, 250),
+        x_m: 0.01,
+        y_m: -0.02,
+        theta_deg: 30.0,
+        size_m: [0.04, 0.02],
+        height_m: 0.0,
+    };
+    let look = Look {
+        noise_sigma: 0.0,
+        ..Look::default()
+    };
+    let (img, _) = render(
+        &c.camera,
+        rays,
+        &c.camera_from_plane,
+        &c.parts,
+        &[],
+        &[decal],
+        &look,
+        1,
+    )
+    .unwrap();
+    let (mask, _) = threshold::apply(&img, threshold::Method::Otsu, false).unwrap();
+    let blobs = find_blobs(&mask, true, 50).unwrap();
+    assert_eq!(blobs.len(), 1);
+    let r = workcell::localize::measure(&c.camera, &c.camera_from_plane, &blobs[0], 0.0).unwrap();
+    assert!(
+        (r.centroid_m[0] - 0.01).abs() < 3e-4 && (r.centroid_m[1] + 0.02).abs() < 3e-4,
+        "{:?}",
+        r.centroid_m
+    );
+    assert!(
+        (r.moments.m00 - 0.04 * 0.02).abs() < 0.03 * 0.0008,
+        "area {}",
+        r.moments.m00
+    );
+    let d = wrap_pi(r.angle_rad - 30f64.to_radians()).abs();
+    assert!(
+        d.min(std::f64::consts::PI - d).to_degrees() < 0.3,
+        "angle {}",
+        r.angle_rad.to_degrees()
+    );
 }

@@ -236,20 +236,9 @@ pub fn find_blobs(mask: &GreyImage, eight: bool, min_area_px: u32) -> Result<Vec
             }
         }
         let m = Moments::from_raw(raw);
-        let (theta, l1, l2) = m.principal();
-        let isotropic = l1 <= 0.0 || (l2 / l1).sqrt() > AXIS_ISOTROPIC;
-        let skew = m.skew_along(theta);
-        let norm_skew = if l1 > 0.0 {
-            skew.abs() / (m.m00 * l1.powf(1.5))
-        } else {
-            0.0
-        };
-        let ambiguous = isotropic || norm_skew < SKEW_AMBIGUOUS;
-        let orientation = if !ambiguous && skew < 0.0 {
-            crate::frames::wrap_pi(theta + std::f64::consts::PI)
-        } else {
-            theta
-        };
+        let (_, l1, l2) = m.principal();
+        let (_, orientation, _, defined) = crate::recognition::principal_frame(&m);
+        let ambiguous = !defined;
         let cf = contour_features(&blob_mask, bw, bh, bx, by)?;
         let (perimeter, rect_w, rect_l, rect_a, holes) = (
             cf.perimeter,

@@ -11,6 +11,7 @@ use opencv::imgcodecs;
 pub mod blobs;
 pub mod book;
 pub mod image;
+pub mod overlay;
 pub mod threshold;
 
 /// Added to AprilTag library coordinates to get OpenCV pixel coordinates.

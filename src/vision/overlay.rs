@@ -1,0 +1,81 @@
+//! Analysis overlays: contours, centroids, principal axes and labels drawn on a colour copy.
+
+use super::{backend, GreyImage, VisionError};
+use opencv::core::{Mat, Point, Scalar, Vector};
+use opencv::imgproc;
+
+/// One thing to draw.
+pub struct Mark<'a> {
+    pub contour_px: &'a [[f64; 2]],
+    pub centroid_px: [f64; 2],
+    /// Image-space axis direction (rad) and length (px); None when ambiguous/undefined.
+    pub axis: Option<(f64, f64)>,
+    pub label: String,
+    /// true = recognised (green), false = rejected (red).
+    pub ok: bool,
+}
+
+/// Draws the marks and encodes a PNG.
+pub fn draw_png(img: &GreyImage, marks: &[Mark]) -> Result<Vec<u8>, VisionError> {
+    let grey = img.as_mat()?;
+    let mut bgr = Mat::default();
+    imgproc::cvt_color_def(&grey, &mut bgr, imgproc::COLOR_GRAY2BGR).map_err(backend)?;
+    for m in marks {
+        let color = if m.ok {
+            Scalar::new(0.0, 220.0, 0.0, 0.0)
+        } else {
+            Scalar::new(0.0, 0.0, 255.0, 0.0)
+        };
+        let pts: Vector<Point> = m
+            .contour_px
+            .iter()
+            .map(|p| Point::new(p[0].round() as i32, p[1].round() as i32))
+            .collect();
+        let mut cs: Vector<Vector<Point>> = Vector::new();
+        cs.push(pts);
+        imgproc::polylines(&mut bgr, &cs, true, color, 1, imgproc::LINE_8, 0).map_err(backend)?;
+        let c = Point::new(m.centroid_px[0].round() as i32, m.centroid_px[1].round() as i32);
+        imgproc::circle(
+            &mut bgr,
+            c,
+            3,
+            Scalar::new(255.0, 0.0, 0.0, 0.0),
+            -1,
+            imgproc::LINE_8,
+            0,
+        )
+        .map_err(backend)?;
+        if let Some((a, len)) = m.axis {
+            let e = Point::new(
+                (m.centroid_px[0] + len * a.cos()).round() as i32,
+                (m.centroid_px[1] + len * a.sin()).round() as i32,
+            );
+            imgproc::arrowed_line(
+                &mut bgr,
+                c,
+                e,
+                Scalar::new(0.0, 200.0, 255.0, 0.0),
+                2,
+                imgproc::LINE_8,
+                0,
+                0.2,
+            )
+            .map_err(backend)?;
+        }
+        imgproc::put_text(
+            &mut bgr,
+            &m.label,
+            Point::new(c.x + 6, c.y - 6),
+            imgproc::FONT_HERSHEY_SIMPLEX,
+            0.45,
+            color,
+            1,
+            imgproc::LINE_8,
+            false,
+        )
+        .map_err(backend)?;
+    }
+    let mut out = Vector::<u8>::new();
+    opencv::imgcodecs::imencode(".png", &bgr, &mut out, &Vector::new()).map_err(backend)?;
+    Ok(out.as_slice().to_vec())
+}

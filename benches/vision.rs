@@ -3,26 +3,15 @@
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use std::path::Path;
 use workcell::cell::Cell;
-use workcell::render::{random_placements, render, Look, Rng};
+use workcell::render::{random_placements, render, Look, Rng, Stage};
 use workcell::vision::{blobs::find_blobs, threshold};
 
 fn benches(c: &mut Criterion) {
     let cell =
         Cell::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration/cells/demo.toml")).unwrap();
-    let rays = cell.rays().unwrap();
     let mut rng = Rng::new(5);
     let placements = random_placements(&cell.parts, 20, [0.2, 0.12], 0.004, &mut rng);
-    let (img, _) = render(
-        &cell.camera,
-        rays,
-        &cell.camera_from_plane,
-        &cell.parts,
-        &placements,
-        &[],
-        &Look::default(),
-        5,
-    )
-    .unwrap();
+    let (img, _) = render(&Stage::of(&cell).unwrap(), &placements, &[], &Look::default(), 5).unwrap();
     let n = find_blobs(
         &threshold::apply(&img, cell.vision.threshold, false).unwrap().0,
         true,

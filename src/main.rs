@@ -326,7 +326,7 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
             let cell_path = scene.parent().unwrap_or(std::path::Path::new(".")).join(&sf.cell);
             let cell =
                 workcell::cell::Cell::load(&cell_path).map_err(|e| Fatal(format!("BAD_CONFIG: {e}")))?;
-            let rays = cell.rays().map_err(|e| Fatal(format!("BAD_CONFIG: {e}")))?;
+            let stage = workcell::render::Stage::of(&cell).map_err(|e| Fatal(format!("BAD_CONFIG: {e}")))?;
             std::fs::create_dir_all(&out).map_err(|e| Fatal(format!("IO: {}: {e}", out.display())))?;
             let mut rng = Rng::new(seed);
             let n = count.unwrap_or(1);
@@ -343,17 +343,8 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
                 } else {
                     sf.objects.clone()
                 };
-                let (img, truth) = render(
-                    &cell.camera,
-                    rays,
-                    &cell.camera_from_plane,
-                    &cell.parts,
-                    &placements,
-                    &[],
-                    &sf.look,
-                    seed * 1_000_003 + k as u64,
-                )
-                .map_err(|e| Fatal(format!("BAD_SCENE: {e}")))?;
+                let (img, truth) = render(&stage, &placements, &[], &sf.look, seed * 1_000_003 + k as u64)
+                    .map_err(|e| Fatal(format!("BAD_SCENE: {e}")))?;
                 let (ext, bytes) = if sf.look.jpeg_quality > 0 {
                     ("jpg", workcell::vision::encode_jpeg(&img, sf.look.jpeg_quality))
                 } else {

@@ -200,17 +200,41 @@ pub enum RenderError {
     Bad(String),
 }
 
+/// What stays fixed across the images of a scene set.
+#[derive(Clone, Copy)]
+pub struct Stage<'a> {
+    pub camera: &'a CameraModel,
+    pub rays: &'a RayMap,
+    pub camera_from_plane: &'a Transform<Camera, Plane>,
+    pub library: &'a PartLibrary,
+}
+
+impl<'a> Stage<'a> {
+    /// The stage of a cell (builds the cell's ray map on first use).
+    pub fn of(cell: &'a crate::cell::Cell) -> Result<Self, crate::camera::CameraError> {
+        Ok(Stage {
+            camera: &cell.camera,
+            rays: cell.rays()?,
+            camera_from_plane: &cell.camera_from_plane,
+            library: &cell.parts,
+        })
+    }
+}
+
 /// Renders one image and its ground truth.
 pub fn render(
-    camera: &CameraModel,
-    rays: &RayMap,
-    camera_from_plane: &Transform<Camera, Plane>,
-    library: &PartLibrary,
+    stage: &Stage,
     placements: &[Placement],
     decals: &[Decal],
     look: &Look,
     seed: u64,
 ) -> Result<(GreyImage, Truth), RenderError> {
+    let Stage {
+        camera,
+        rays,
+        camera_from_plane,
+        library,
+    } = *stage;
     if rays.width != camera.width_px as usize || rays.height != camera.height_px as usize {
         return Err(RenderError::Bad("ray map does not belong to this camera".into()));
     }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use workcell::analyze::analyze;
 use workcell::cell::Cell;
 use workcell::frames::{wrap_pi, Camera, Object, Transform};
-use workcell::render::{random_placements, render, Look, Rng};
+use workcell::render::{random_placements, render, Look, Rng, Stage};
 
 fn cell() -> Cell {
     Cell::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration/cells/demo.toml")).unwrap()
@@ -26,7 +26,6 @@ struct Stats {
 
 fn run(images: usize, seed: u64, vary: bool) -> Stats {
     let c = cell();
-    let rays = c.rays().unwrap();
     let mut rng = Rng::new(seed);
     let mut st = Stats {
         pos_mm: vec![],
@@ -45,10 +44,7 @@ fn run(images: usize, seed: u64, vary: bool) -> Stats {
             look.jpeg_quality = if k % 3 == 0 { 85 } else { 0 };
         }
         let (img, truth) = render(
-            &c.camera,
-            rays,
-            &c.camera_from_plane,
-            &c.parts,
+            &Stage::of(&c).unwrap(),
             &placements,
             &[],
             &look,
@@ -130,7 +126,6 @@ fn decals_are_drawn_at_their_pose() {
     use workcell::render::Decal;
     use workcell::vision::{blobs::find_blobs, threshold, GreyImage};
     let c = cell();
-    let rays = c.rays().unwrap();
     let decal = Decal {
         image: GreyImage::new(8, 4, 250),
         x_m: 0.01,
@@ -143,17 +138,7 @@ fn decals_are_drawn_at_their_pose() {
         noise_sigma: 0.0,
         ..Look::default()
     };
-    let (img, _) = render(
-        &c.camera,
-        rays,
-        &c.camera_from_plane,
-        &c.parts,
-        &[],
-        &[decal],
-        &look,
-        1,
-    )
-    .unwrap();
+    let (img, _) = render(&Stage::of(&c).unwrap(), &[], &[decal], &look, 1).unwrap();
     let (mask, _) = threshold::apply(&img, threshold::Method::Otsu, false).unwrap();
     let blobs = find_blobs(&mask, true, 50).unwrap();
     assert_eq!(blobs.len(), 1);

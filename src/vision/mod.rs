@@ -12,6 +12,7 @@ pub mod blobs;
 pub mod book;
 pub mod image;
 pub mod overlay;
+pub mod tags;
 pub mod threshold;
 
 /// Added to AprilTag library coordinates to get OpenCV pixel coordinates.

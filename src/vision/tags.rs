@@ -1,0 +1,351 @@
+//! AprilTag images and poses: both planar candidates (IPPE), ambiguity and covariance as outputs.
+//!
+//! Tag frame (ours): origin at the tag centre, x right, y up (toward the top of the printed tag), z out
+//! of the tag toward the camera. The tag size is the side of the black square (AprilTag convention).
+//! The library's corners p0..p3 are the printed tag's bottom-left, bottom-right, top-right, top-left,
+//! i.e. (−s/2, −s/2), (s/2, −s/2), (s/2, s/2), (−s/2, s/2) in our tag frame.
+
+use super::{backend, GreyImage, TagDetection, VisionError};
+use crate::camera::CameraModel;
+use crate::frames::{matrix_from_rotvec, rotation_angle, Camera, Tag, Transform};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector2, Vector3};
+use opencv::core::{Mat, Point2d, Point3d, Vector};
+use opencv::prelude::*;
+use serde::Serialize;
+
+/// Candidates whose reprojection-error ratio best/second is above this are ambiguous: the lower error
+/// does not safely pick the right one.
+pub const AMBIGUITY_RATIO: f64 = 0.3;
+/// Candidates closer than this in rotation are the near-fronto-parallel flip pair: corner errors of a
+/// fraction of a pixel move the lower-error choice between them (seen on rendered 20 mm tags at 0.6 m
+/// with error ratios down to 0.08), so they are always reported as ambiguous unless a prior decides.
+pub const AMBIGUITY_SEPARATION_DEG: f64 = 20.0;
+
+/// A tag family's printed image: id's code with its white border, one pixel per bit cell, plus
+/// (total width, black-square width) in cells.
+pub fn tag_image(family: &str, id: u32) -> Result<(GreyImage, u32, u32), VisionError> {
+    use apriltag_sys as sys;
+    type Create = unsafe extern "C" fn() -> *mut sys::apriltag_family_t;
+    type Destroy = unsafe extern "C" fn(*mut sys::apriltag_family_t);
+    let (create, destroy): (Create, Destroy) = match family {
+        "tag16h5" => (sys::tag16h5_create, sys::tag16h5_destroy),
+        "tag25h9" => (sys::tag25h9_create, sys::tag25h9_destroy),
+        "tag36h11" => (sys::tag36h11_create, sys::tag36h11_destroy),
+        "tagCircle21h7" => (sys::tagCircle21h7_create, sys::tagCircle21h7_destroy),
+        "tagCircle49h12" => (sys::tagCircle49h12_create, sys::tagCircle49h12_destroy),
+        "tagCustom48h12" => (sys::tagCustom48h12_create, sys::tagCustom48h12_destroy),
+        "tagStandard41h12" => (sys::tagStandard41h12_create, sys::tagStandard41h12_destroy),
+        "tagStandard52h13" => (sys::tagStandard52h13_create, sys::tagStandard52h13_destroy),
+        other => return Err(VisionError::Detector(format!("unknown tag family `{other}`"))),
+    };
+    // SAFETY: the family is created and destroyed here; the image is copied before it is freed.
+    unsafe {
+        let fam = create();
+        if fam.is_null() {
+            return Err(VisionError::Detector("family could not be created".into()));
+        }
+        let ncodes = (*fam).ncodes;
+        if id >= ncodes {
+            destroy(fam);
+            return Err(VisionError::BadArgument(format!(
+                "{family} has ids 0–{}, not {id}",
+                ncodes - 1
+            )));
+        }
+        let (tw, wb) = ((*fam).total_width as u32, (*fam).width_at_border as u32);
+        let im = sys::apriltag_to_image(fam, id as i32);
+        let out = if im.is_null() {
+            Err(VisionError::Detector("apriltag_to_image failed".into()))
+        } else {
+            let (w, h, stride) = ((*im).width as usize, (*im).height as usize, (*im).stride as usize);
+            let buf = std::slice::from_raw_parts((*im).buf, stride * h);
+            let mut data = Vec::with_capacity(w * h);
+            for r in 0..h {
+                data.extend_from_slice(&buf[r * stride..r * stride + w]);
+            }
+            sys::image_u8_destroy(im);
+            Ok((
+                GreyImage {
+                    width: w,
+                    height: h,
+                    data,
+                },
+                tw,
+                wb,
+            ))
+        };
+        destroy(fam);
+        out
+    }
+}
+
+/// Corners of a tag of side `s` in our tag frame, in the library's corner order.
+pub fn tag_corners(s: f64) -> [Vector3<f64>; 4] {
+    let h = s / 2.0;
+    [
+        Vector3::new(-h, -h, 0.0),
+        Vector3::new(h, -h, 0.0),
+        Vector3::new(h, h, 0.0),
+        Vector3::new(-h, h, 0.0),
+    ]
+}
+
+/// One pose candidate.
+#[derive(Debug, Clone, Serialize)]
+pub struct Candidate {
+    /// 4×4 row-major, metres.
+    pub camera_from_tag: [[f64; 4]; 4],
+    /// RMS corner reprojection error (px) through the full camera model.
+    pub reprojection_px: f64,
+}
+
+/// Which rule chose the reported pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ChosenBy {
+    LowerError,
+    PlanePrior,
+    OnlyCandidate,
+}
+
+/// A tag's pose with its alternatives and uncertainty.
+#[derive(Debug, Clone, Serialize)]
+pub struct TagPose {
+    pub id: usize,
+    pub tag_size_m: f64,
+    pub camera_from_tag: [[f64; 4]; 4],
+    pub reprojection_px: f64,
+    /// best / second reprojection error (0 … 1; 1 = indistinguishable).
+    pub ambiguity_ratio: f64,
+    /// Rotation between the two candidates (deg).
+    pub candidate_separation_deg: f64,
+    pub ambiguous: bool,
+    pub chosen_by: ChosenBy,
+    /// Both IPPE candidates, lower error first.
+    pub candidates: Vec<Candidate>,
+    /// Corner noise σ used (px).
+    pub corner_sigma_px: f64,
+    /// 6×6 covariance of [δθ (rad, left perturbation, camera axes), δt (m, camera axes)], row-major.
+    pub covariance: Vec<Vec<f64>>,
+    /// √trace of the translation and rotation blocks.
+    pub position_sigma_m: f64,
+    pub rotation_sigma_rad: f64,
+}
+
+impl TagPose {
+    pub fn transform(&self) -> Transform<Camera, Tag> {
+        Transform::from_parts_unchecked(
+            Matrix3::from_fn(|r, c| self.camera_from_tag[r][c]),
+            Vector3::new(
+                self.camera_from_tag[0][3],
+                self.camera_from_tag[1][3],
+                self.camera_from_tag[2][3],
+            ),
+        )
+    }
+}
+
+fn rms_reprojection(
+    cam: &CameraModel,
+    t: &Transform<Camera, Tag>,
+    obj: &[Vector3<f64>],
+    img: &[[f64; 2]],
+) -> f64 {
+    let mut s = 0.0;
+    for (o, p) in obj.iter().zip(img) {
+        match cam.project(&t.transform_point(o)) {
+            Ok(q) => s += (q.x - p[0]).powi(2) + (q.y - p[1]).powi(2),
+            Err(_) => return f64::INFINITY,
+        }
+    }
+    (s / obj.len() as f64).sqrt()
+}
+
+/// Pixel reprojection Jacobian (2n × 6) at `t` for [δθ, δt] (left perturbation in camera axes).
+fn jacobian(cam: &CameraModel, t: &Transform<Camera, Tag>, obj: &[Vector3<f64>]) -> nalgebra::DMatrix<f64> {
+    let n = obj.len();
+    let mut j = nalgebra::DMatrix::zeros(2 * n, 6);
+    let h = 1e-7;
+    for k in 0..6 {
+        let mut d = [0.0; 6];
+        let f = |sign: f64, d: &mut [f64; 6]| {
+            d[k] = sign * h;
+            let r = matrix_from_rotvec([d[0], d[1], d[2]]).expect("finite") * t.rotation();
+            let p = t.translation() + Vector3::new(d[3], d[4], d[5]);
+            Transform::<Camera, Tag>::from_parts_unchecked(r, p)
+        };
+        let tp = f(1.0, &mut d);
+        let tm = f(-1.0, &mut d);
+        for (i, o) in obj.iter().enumerate() {
+            let a = cam.project(&tp.transform_point(o)).unwrap_or(Vector2::zeros());
+            let b = cam.project(&tm.transform_point(o)).unwrap_or(Vector2::zeros());
+            j[(2 * i, k)] = (a.x - b.x) / (2.0 * h);
+            j[(2 * i + 1, k)] = (a.y - b.y) / (2.0 * h);
+        }
+    }
+    j
+}
+
+/// Pose estimation settings.
+#[derive(Debug, Clone, Copy)]
+pub struct PoseConfig {
+    /// Corner noise σ (px) for the covariance; None: estimated from the residuals (2 degrees of
+    /// freedom per tag — noisy; configure it for trustworthy covariances).
+    pub corner_sigma_px: Option<f64>,
+    /// The plane normal in camera axes (unit), for tags known to lie on the work plane.
+    pub plane_normal_camera: Option<Vector3<f64>>,
+}
+
+/// IPPE pose of one detection (corners in OpenCV pixels, distorted).
+pub fn estimate(
+    cam: &CameraModel,
+    det: &TagDetection,
+    tag_size_m: f64,
+    cfg: &PoseConfig,
+) -> Result<TagPose, VisionError> {
+    if !(tag_size_m.is_finite() && tag_size_m > 0.0) {
+        return Err(VisionError::BadArgument(format!(
+            "tag size must be > 0, got {tag_size_m}"
+        )));
+    }
+    let obj = tag_corners(tag_size_m);
+    // Undistorted normalised corners, in IPPE_SQUARE order (top-left, top-right, bottom-right, bottom-left).
+    let mut norm = [[0.0; 2]; 4];
+    for (k, c) in det.corners_px.iter().enumerate() {
+        let n = cam
+            .undistort_normalized(Vector2::new(c[0], c[1]))
+            .map_err(|e| VisionError::BadArgument(format!("corner {k}: {e}")))?;
+        norm[k] = [n.x, n.y];
+    }
+    let order = [3usize, 2, 1, 0];
+    let op: Vector<Point3d> = order
+        .iter()
+        .map(|&k| Point3d::new(obj[k].x, obj[k].y, 0.0))
+        .collect();
+    let ip: Vector<Point2d> = order
+        .iter()
+        .map(|&k| Point2d::new(norm[k][0], norm[k][1]))
+        .collect();
+    let k_id =
+        Mat::from_slice_2d(&[[1.0f64, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]).map_err(backend)?;
+    let mut rvecs: Vector<Mat> = Vector::new();
+    let mut tvecs: Vector<Mat> = Vector::new();
+    let mut errs = Mat::default();
+    opencv::calib3d::solve_pnp_generic(
+        &op,
+        &ip,
+        &k_id,
+        &Mat::default(),
+        &mut rvecs,
+        &mut tvecs,
+        false,
+        opencv::calib3d::SolvePnPMethod::SOLVEPNP_IPPE_SQUARE,
+        &Mat::default(),
+        &Mat::default(),
+        &mut errs,
+    )
+    .map_err(backend)?;
+    let px: Vec<[f64; 2]> = det.corners_px.to_vec();
+    let mut cands: Vec<(Transform<Camera, Tag>, f64)> = Vec::new();
+    for (rv, tv) in rvecs.iter().zip(tvecs.iter()) {
+        let r: Vec<f64> = (0..3).map(|i| *rv.at::<f64>(i).expect("3×1")).collect();
+        let t: Vec<f64> = (0..3).map(|i| *tv.at::<f64>(i).expect("3×1")).collect();
+        let rot =
+            matrix_from_rotvec([r[0], r[1], r[2]]).map_err(|e| VisionError::BadArgument(e.to_string()))?;
+        let tf = Transform::<Camera, Tag>::from_parts_unchecked(rot, Vector3::new(t[0], t[1], t[2]));
+        if tf.translation().z <= 0.0 {
+            continue;
+        }
+        let e = rms_reprojection(cam, &tf, &obj, &px);
+        cands.push((tf, e));
+    }
+    if cands.is_empty() {
+        return Err(VisionError::BadArgument(format!(
+            "tag {}: no pose in front of the camera",
+            det.id
+        )));
+    }
+    cands.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let ratio = if cands.len() > 1 {
+        cands[0].1 / cands[1].1.max(1e-300)
+    } else {
+        0.0
+    };
+    let separation_deg = if cands.len() > 1 {
+        rotation_error(&cands[0].0, &cands[1].0).to_degrees()
+    } else {
+        f64::INFINITY
+    };
+    let mut ambiguous =
+        cands.len() > 1 && (ratio > AMBIGUITY_RATIO || separation_deg < AMBIGUITY_SEPARATION_DEG);
+    let mut chosen = 0;
+    let mut chosen_by = if cands.len() > 1 {
+        ChosenBy::LowerError
+    } else {
+        ChosenBy::OnlyCandidate
+    };
+    if ambiguous {
+        if let Some(nrm) = cfg.plane_normal_camera {
+            let ang = |t: &Transform<Camera, Tag>| t.rotation().column(2).dot(&nrm).clamp(-1.0, 1.0).acos();
+            let (a0, a1) = (ang(&cands[0].0), ang(&cands[1].0));
+            // Decisive when one candidate is within 10° of the plane normal and the other is not.
+            if (a0 < 10f64.to_radians()) != (a1 < 10f64.to_radians()) {
+                chosen = if a0 < a1 { 0 } else { 1 };
+                chosen_by = ChosenBy::PlanePrior;
+                ambiguous = false;
+            }
+        }
+    }
+    let (tf, err) = cands[chosen];
+    let j = jacobian(cam, &tf, &obj);
+    let sigma = cfg.corner_sigma_px.unwrap_or_else(|| {
+        // 8 residuals − 6 parameters = 2 degrees of freedom.
+        (4.0 * err * err * 2.0 / 2.0).sqrt().max(0.01)
+    });
+    let jtj: SMatrix<f64, 6, 6> = SMatrix::from_iterator((j.transpose() * &j).iter().copied());
+    let cov = jtj
+        .try_inverse()
+        .map(|m| m * sigma * sigma)
+        .unwrap_or_else(|| SMatrix::from_element(f64::INFINITY));
+    let tr = |o: usize| (cov[(o, o)] + cov[(o + 1, o + 1)] + cov[(o + 2, o + 2)]).sqrt();
+    Ok(TagPose {
+        id: det.id,
+        tag_size_m,
+        camera_from_tag: tf.to_rows(),
+        reprojection_px: err,
+        ambiguity_ratio: ratio,
+        candidate_separation_deg: separation_deg,
+        ambiguous,
+        chosen_by,
+        candidates: cands
+            .iter()
+            .map(|(t, e)| Candidate {
+                camera_from_tag: t.to_rows(),
+                reprojection_px: *e,
+            })
+            .collect(),
+        corner_sigma_px: sigma,
+        covariance: (0..6).map(|r| (0..6).map(|c| cov[(r, c)]).collect()).collect(),
+        position_sigma_m: tr(3),
+        rotation_sigma_rad: tr(0),
+    })
+}
+
+/// Squared Mahalanobis distance of `truth` from the estimate under its covariance.
+pub fn mahalanobis2(pose: &TagPose, truth: &Transform<Camera, Tag>) -> f64 {
+    let est = pose.transform();
+    let dr = truth.rotation() * est.rotation().transpose();
+    let w = crate::frames::rotvec_from_matrix(&dr);
+    let dt = truth.translation() - est.translation();
+    let e = SVector::<f64, 6>::from_column_slice(&[w[0], w[1], w[2], dt.x, dt.y, dt.z]);
+    let cov = SMatrix::<f64, 6, 6>::from_fn(|r, c| pose.covariance[r][c]);
+    match cov.try_inverse() {
+        Some(inv) => (e.transpose() * inv * e)[0],
+        None => f64::INFINITY,
+    }
+}
+
+/// Rotation angle between two tag poses (rad).
+pub fn rotation_error(a: &Transform<Camera, Tag>, b: &Transform<Camera, Tag>) -> f64 {
+    rotation_angle(&(a.rotation().transpose() * b.rotation()))
+}

@@ -1,0 +1,213 @@
+//! AprilTag poses on rendered tags with exact truth: corner convention, accuracy, ambiguity and the
+//! meaning of the covariance.
+
+use nalgebra::Vector3;
+use std::path::PathBuf;
+use workcell::cell::Cell;
+use workcell::frames::{rx, ry, rz, Camera, Plane, Tag, Transform};
+use workcell::render::{render, Decal, Look, Rng, Stage};
+use workcell::vision::tags::{self, mahalanobis2, rotation_error, tag_corners, PoseConfig};
+use workcell::vision::{DetectorConfig, TagDetector};
+
+fn cell() -> Cell {
+    Cell::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration/cells/demo.toml")).unwrap()
+}
+
+/// A random plane pose: tag centre at `dist` along a ray near the image centre, tilted by up to
+/// `tilt_deg` about a random axis, random in-plane rotation.
+fn random_plane(rng: &mut Rng, dist: f64, tilt_deg: f64) -> Transform<Camera, Plane> {
+    let tilt = rng.range(0.0, tilt_deg).to_radians();
+    let az = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
+    let r = rx(std::f64::consts::PI) * rz(az) * ry(tilt) * rz(-az) * rz(rng.range(-3.2, 3.2));
+    let p = Vector3::new(rng.range(-0.05, 0.05) * dist, rng.range(-0.04, 0.04) * dist, dist);
+    Transform::from_parts_unchecked(r, p)
+}
+
+struct Sample {
+    truth: Transform<Camera, Tag>,
+    pose: Option<tags::TagPose>,
+    corner_err_px: Vec<f64>,
+}
+
+fn render_tag(c: &Cell, plane: &Transform<Camera, Plane>, size_m: f64, look: &Look, seed: u64) -> Sample {
+    let (img36, total, border) = tags::tag_image("tag36h11", 7).unwrap();
+    let decal_side = size_m * total as f64 / border as f64;
+    let decal = Decal {
+        image: img36,
+        x_m: 0.0,
+        y_m: 0.0,
+        theta_deg: 0.0,
+        size_m: [decal_side, decal_side],
+        height_m: 0.0,
+    };
+    let stage = Stage {
+        camera: &c.camera,
+        rays: c.rays().unwrap(),
+        camera_from_plane: plane,
+        library: &c.parts,
+    };
+    let (img, _) = render(&stage, &[], &[decal], look, seed).unwrap();
+    let truth: Transform<Camera, Tag> = (*plane).identify_src();
+    let mut det = TagDetector::new(&DetectorConfig::default()).unwrap();
+    let found = det.detect(&img).unwrap();
+    let Some(d) = found.iter().find(|d| d.id == 7) else {
+        return Sample {
+            truth,
+            pose: None,
+            corner_err_px: vec![],
+        };
+    };
+    let corners = tag_corners(size_m);
+    let corner_err_px = d
+        .corners_px
+        .iter()
+        .zip(&corners)
+        .map(|(p, o)| {
+            let q = c.camera.project(&truth.transform_point(o)).unwrap();
+            (q.x - p[0]).hypot(q.y - p[1])
+        })
+        .collect();
+    let pose = tags::estimate(
+        &c.camera,
+        d,
+        size_m,
+        &PoseConfig {
+            corner_sigma_px: Some(0.1),
+            plane_normal_camera: None,
+        },
+    )
+    .ok();
+    Sample {
+        truth,
+        pose,
+        corner_err_px,
+    }
+}
+
+fn pct(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+#[test]
+fn tag_images_and_corner_convention() {
+    let (img, total, border) = tags::tag_image("tag36h11", 0).unwrap();
+    assert_eq!((img.width, img.height, total, border), (10, 10, 10, 8));
+    assert!(tags::tag_image("tag36h11", 100_000).is_err());
+    for fam in ["tag16h5", "tag25h9", "tagStandard41h12", "tagCircle21h7"] {
+        assert!(tags::tag_image(fam, 0).is_ok(), "{fam}");
+    }
+    let c = cell();
+    let mut rng = Rng::new(3);
+    let plane = random_plane(&mut rng, 0.4, 25.0);
+    let s = render_tag(
+        &c,
+        &plane,
+        0.05,
+        &Look {
+            noise_sigma: 0.0,
+            ..Look::default()
+        },
+        1,
+    );
+    assert!(s.pose.is_some(), "tag not found");
+    // Library corner k is our tag_corners(s)[k]: every corner within a fraction of a pixel.
+    assert!(s.corner_err_px.iter().all(|e| *e < 0.3), "{:?}", s.corner_err_px);
+}
+
+#[test]
+fn pose_accuracy_ambiguity_and_covariance_over_rendered_tags() {
+    // 1280×720, 50 mm tag at 0.3–0.6 m, noise σ = 2, blur σ = 0.7 px.
+    let c = cell();
+    let look = Look::default();
+    let mut rng = Rng::new(42);
+    // Calibrate the corner noise σ on 100 renders (the configured value for this camera/detector).
+    let mut errs = Vec::new();
+    for k in 0..100 {
+        let dist = rng.range(0.3, 0.6);
+        let plane = random_plane(&mut rng, dist, 50.0);
+        errs.extend(render_tag(&c, &plane, 0.05, &look, 10_000 + k).corner_err_px);
+    }
+    let sigma = (errs.iter().map(|e| e * e).sum::<f64>() / (2.0 * errs.len() as f64)).sqrt();
+    let (mut pos_mm, mut rot_deg, mut m2) = (Vec::new(), Vec::new(), Vec::new());
+    let mut confidently_wrong = 0;
+    let n = 500;
+    for k in 0..n {
+        let dist = rng.range(0.3, 0.6);
+        let plane = random_plane(&mut rng, dist, 50.0);
+        let s = render_tag(&c, &plane, 0.05, &look, k);
+        let Some(mut p) = s.pose else { continue };
+        // Re-scale the covariance to the calibrated σ.
+        let f = (sigma / p.corner_sigma_px).powi(2);
+        p.covariance.iter_mut().flatten().for_each(|v| *v *= f);
+        let est = p.transform();
+        pos_mm.push((est.translation() - s.truth.translation()).norm() * 1e3);
+        let re = rotation_error(&est, &s.truth).to_degrees();
+        rot_deg.push(re);
+        if !p.ambiguous && re > 3.0 {
+            confidently_wrong += 1;
+        }
+        m2.push(mahalanobis2(&p, &s.truth));
+    }
+    let found = pos_mm.len();
+    let (p50, p95, r50, r95) = (
+        pct(&mut pos_mm, 0.5),
+        pct(&mut pos_mm, 0.95),
+        pct(&mut rot_deg, 0.5),
+        pct(&mut rot_deg, 0.95),
+    );
+    let mean_m2 = m2.iter().sum::<f64>() / m2.len() as f64;
+    eprintln!(
+        "tags: found {found}/{n}; corner σ {sigma:.4} px; position mm median {p50:.3} p95 {p95:.3}; rotation deg median {r50:.3} p95 {r95:.3}; mean Mahalanobis² {mean_m2:.2}; confidently wrong {confidently_wrong}"
+    );
+    assert!(found as u64 >= n * 98 / 100, "found {found}");
+    assert!(
+        p50 <= 1.0 && r50 <= 0.5,
+        "median position {p50} mm, rotation {r50}°"
+    );
+    assert_eq!(confidently_wrong, 0);
+    assert!(
+        (4.2..=7.8).contains(&mean_m2),
+        "mean squared Mahalanobis {mean_m2} (χ²₆ mean 6 ± 30 %)"
+    );
+}
+
+#[test]
+fn near_fronto_parallel_small_tags_never_flip_confidently() {
+    let c = cell();
+    let look = Look::default();
+    let mut rng = Rng::new(77);
+    let (mut ambiguous, mut wrong_confident, mut found) = (0, 0, 0);
+    for k in 0..500 {
+        let dist = rng.range(0.5, 0.6);
+        let plane = random_plane(&mut rng, dist, 6.0);
+        let s = render_tag(&c, &plane, 0.02, &look, 50_000 + k);
+        let Some(p) = s.pose else { continue };
+        found += 1;
+        if p.ambiguous {
+            ambiguous += 1;
+            assert_eq!(p.candidates.len(), 2);
+            continue;
+        }
+        // A flip: the reported candidate is clearly farther from the truth than the other one.
+        let chosen = rotation_error(&p.transform(), &s.truth).to_degrees();
+        let other = p
+            .candidates
+            .iter()
+            .map(|cd| {
+                let t = Transform::<Camera, Tag>::from_rows(&cd.camera_from_tag).unwrap();
+                rotation_error(&t, &s.truth).to_degrees()
+            })
+            .fold(f64::INFINITY, f64::min);
+        if chosen > 2.0 && chosen > 2.0 * other {
+            wrong_confident += 1;
+            eprintln!(
+                "flip: ratio {:.3}, chosen {chosen:.2}°, other {other:.2}°",
+                p.ambiguity_ratio
+            );
+        }
+    }
+    eprintln!("fronto-parallel: found {found}, ambiguous {ambiguous}, confidently wrong {wrong_confident}");
+    assert!(found >= 450);
+    assert_eq!(wrong_confident, 0);
+}

@@ -142,3 +142,93 @@ pub fn analyze(cell: &Cell, img: &GreyImage) -> Result<Analysis, AnalyzeError> {
         warnings,
     })
 }
+
+/// One detected tag and its pose.
+#[derive(Debug, Clone, Serialize)]
+pub struct LocatedTag {
+    pub id: usize,
+    pub family: String,
+    pub hamming: usize,
+    pub decision_margin: f32,
+    /// OpenCV pixel convention (add 0.5 for the AprilTag library's).
+    pub corners_px: [[f64; 2]; 4],
+    pub center_px: [f64; 2],
+    /// None when the tag has no configured size.
+    pub pose: Option<crate::vision::tags::TagPose>,
+}
+
+/// Tags, bundles and parts in one image.
+#[derive(Debug, Clone, Serialize)]
+pub struct Located {
+    pub tags: Vec<LocatedTag>,
+    pub bundles: Vec<crate::vision::tags::BundlePose>,
+    pub parts: Vec<FoundPart>,
+    pub warnings: Vec<String>,
+}
+
+/// Detects tags (with `detector`, built once by the caller), estimates their poses, and analyses parts.
+pub fn locate(
+    cell: &Cell,
+    detector: &mut crate::vision::TagDetector,
+    img: &GreyImage,
+) -> Result<Located, AnalyzeError> {
+    let analysis = analyze(cell, img)?;
+    let mut warnings = analysis.warnings;
+    let dets = detector.detect(img)?;
+    let plane_normal = cell
+        .tags
+        .on_plane
+        .then(|| cell.camera_from_plane.rotation().column(2).into_owned());
+    let cfg = crate::vision::tags::PoseConfig {
+        corner_sigma_px: cell.tags.corner_sigma_px,
+        plane_normal_camera: plane_normal,
+    };
+    let mut tags = Vec::with_capacity(dets.len());
+    for d in &dets {
+        let pose = match cell.tags.size_of(d.id) {
+            None => {
+                warnings.push(format!(
+                    "tag {}: no size configured (tags.sizes or tags.default_size_m); no pose",
+                    d.id
+                ));
+                None
+            }
+            Some(s) => match crate::vision::tags::estimate(&cell.camera, d, s, &cfg) {
+                Ok(p) => {
+                    if p.ambiguous {
+                        warnings.push(format!(
+                            "tag {}: pose ambiguous (error ratio {:.2}, candidates {:.1}° apart)",
+                            d.id, p.ambiguity_ratio, p.candidate_separation_deg
+                        ));
+                    }
+                    Some(p)
+                }
+                Err(e) => {
+                    warnings.push(format!("tag {}: {e}", d.id));
+                    None
+                }
+            },
+        };
+        tags.push(LocatedTag {
+            id: d.id,
+            family: d.family.clone(),
+            hamming: d.hamming,
+            decision_margin: d.decision_margin,
+            corners_px: d.corners_px,
+            center_px: d.center_px,
+            pose,
+        });
+    }
+    let mut bundles = Vec::new();
+    for b in &cell.tags.bundles {
+        if let Some(bp) = crate::vision::tags::estimate_bundle(&cell.camera, &dets, b, &cfg)? {
+            bundles.push(bp);
+        }
+    }
+    Ok(Located {
+        tags,
+        bundles,
+        parts: analysis.parts,
+        warnings,
+    })
+}

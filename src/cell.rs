@@ -35,11 +35,98 @@ fn default_max_pixels() -> u64 {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+struct RawBundleTag {
+    id: usize,
+    size_m: f64,
+    bundle_from_tag: Vec<Vec<f64>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBundle {
+    name: String,
+    tags: Vec<RawBundleTag>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTags {
+    #[serde(default = "default_family")]
+    family: String,
+    #[serde(default = "default_one")]
+    decimate: f32,
+    #[serde(default)]
+    sigma: f32,
+    #[serde(default = "default_true")]
+    refine_edges: bool,
+    #[serde(default = "default_hamming")]
+    max_hamming: usize,
+    #[serde(default = "default_threads")]
+    threads: u8,
+    /// Size for ids not in `sizes`; without it an unlisted id gets no pose (a warning).
+    default_size_m: Option<f64>,
+    #[serde(default)]
+    sizes: std::collections::BTreeMap<String, f64>,
+    corner_sigma_px: Option<f64>,
+    /// Tags lie on the work plane: its normal is the prior for ambiguous poses.
+    #[serde(default)]
+    on_plane: bool,
+    #[serde(default)]
+    bundles: Vec<RawBundle>,
+}
+fn default_family() -> String {
+    "tag36h11".into()
+}
+fn default_one() -> f32 {
+    1.0
+}
+fn default_true() -> bool {
+    true
+}
+fn default_hamming() -> usize {
+    1
+}
+fn default_threads() -> u8 {
+    1
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct RawCell {
     camera: PathBuf,
     parts: PathBuf,
     camera_from_plane: Vec<Vec<f64>>,
     vision: RawVision,
+    tags: Option<RawTags>,
+}
+
+/// AprilTag settings of a cell.
+#[derive(Debug, Clone, Default)]
+pub struct TagsConfig {
+    pub detector: crate::vision::DetectorConfig,
+    pub default_size_m: Option<f64>,
+    pub sizes: std::collections::BTreeMap<usize, f64>,
+    pub corner_sigma_px: Option<f64>,
+    pub on_plane: bool,
+    pub bundles: Vec<crate::vision::tags::Bundle>,
+}
+
+impl TagsConfig {
+    /// The configured size of a tag id: `sizes`, else the id's size in a bundle, else
+    /// `default_size_m` (never a silent built-in default).
+    pub fn size_of(&self, id: usize) -> Option<f64> {
+        self.sizes
+            .get(&id)
+            .copied()
+            .or_else(|| {
+                self.bundles
+                    .iter()
+                    .flat_map(|b| &b.tags)
+                    .find(|t| t.0 == id)
+                    .map(|t| t.1)
+            })
+            .or(self.default_size_m)
+    }
 }
 
 /// Vision settings.
@@ -59,6 +146,7 @@ pub struct Cell {
     pub camera_from_plane: Transform<Camera, Plane>,
     pub parts: PartLibrary,
     pub vision: VisionConfig,
+    pub tags: TagsConfig,
     /// Undistortion map of the camera, built once at load (used by the renderer).
     pub rays: std::sync::OnceLock<RayMap>,
 }
@@ -124,7 +212,77 @@ impl Cell {
                 format!("must be 4 or 8, got {}", v.connectivity),
             ));
         }
+        let tags = match raw.tags {
+            None => TagsConfig::default(),
+            Some(t) => {
+                let size_ok = |v: f64| v.is_finite() && v > 0.0 && v < 10.0;
+                if let Some(d) = t.default_size_m {
+                    if !size_ok(d) {
+                        return Err(key_err(
+                            "tags.default_size_m",
+                            format!("must be in (0, 10) m, got {d}"),
+                        ));
+                    }
+                }
+                let mut sizes = std::collections::BTreeMap::new();
+                for (k, v) in &t.sizes {
+                    let id: usize = k
+                        .parse()
+                        .map_err(|_| key_err(&format!("tags.sizes.{k}"), "keys are tag ids".into()))?;
+                    if !size_ok(*v) {
+                        return Err(key_err(
+                            &format!("tags.sizes.{k}"),
+                            format!("must be in (0, 10) m, got {v}"),
+                        ));
+                    }
+                    sizes.insert(id, *v);
+                }
+                if let Some(s) = t.corner_sigma_px {
+                    if !(s.is_finite() && s > 0.0) {
+                        return Err(key_err("tags.corner_sigma_px", format!("must be > 0, got {s}")));
+                    }
+                }
+                let detector = crate::vision::DetectorConfig {
+                    family: t.family.clone(),
+                    decimate: t.decimate,
+                    sigma: t.sigma,
+                    refine_edges: t.refine_edges,
+                    max_hamming: t.max_hamming,
+                    threads: t.threads,
+                };
+                crate::vision::TagDetector::new(&detector).map_err(|e| key_err("tags", e.to_string()))?;
+                let mut bundles = Vec::new();
+                for b in t.bundles {
+                    let mut tags_v = Vec::new();
+                    for bt in b.tags {
+                        if !size_ok(bt.size_m) {
+                            return Err(key_err(
+                                &format!("tags.bundles.{}.size_m", b.name),
+                                format!("got {}", bt.size_m),
+                            ));
+                        }
+                        let tf = Transform::from_nested(&bt.bundle_from_tag).map_err(|e| {
+                            key_err(&format!("tags.bundles.{}.bundle_from_tag", b.name), e.to_string())
+                        })?;
+                        tags_v.push((bt.id, bt.size_m, tf));
+                    }
+                    bundles.push(crate::vision::tags::Bundle {
+                        name: b.name,
+                        tags: tags_v,
+                    });
+                }
+                TagsConfig {
+                    detector,
+                    default_size_m: t.default_size_m,
+                    sizes,
+                    corner_sigma_px: t.corner_sigma_px,
+                    on_plane: t.on_plane,
+                    bundles,
+                }
+            }
+        };
         Ok(Cell {
+            tags,
             file: path.to_path_buf(),
             camera,
             camera_from_plane,

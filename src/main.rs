@@ -83,6 +83,21 @@ enum Cmd {
         #[arg(long)]
         overlay: Option<PathBuf>,
     },
+    /// Locate tags (poses, ambiguity, σ), tag bundles and parts in an image.
+    Locate {
+        image: PathBuf,
+        #[arg(long, default_value = "calibration/cells/demo.toml")]
+        cell: PathBuf,
+        /// Override the cell's camera (OpenCV YAML).
+        #[arg(long)]
+        camera: Option<PathBuf>,
+        /// Override the tag family.
+        #[arg(long)]
+        family: Option<String>,
+        /// Override the tag size for every id (m).
+        #[arg(long)]
+        tag_size_m: Option<f64>,
+    },
     /// Render ground-truth scenes: images plus one JSON sidecar each.
     Render {
         #[arg(long)]
@@ -311,6 +326,39 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
                 std::fs::write(&path, png).map_err(|e| Fatal(format!("IO: {}: {e}", path.display())))?;
             }
             Ok((serde_json::to_value(a).expect("serialisable"), true))
+        }
+        Cmd::Locate {
+            image,
+            cell,
+            camera,
+            family,
+            tag_size_m,
+        } => {
+            let mut cell =
+                workcell::cell::Cell::load(&cell).map_err(|e| Fatal(format!("BAD_CONFIG: {e}")))?;
+            if let Some(c) = camera {
+                cell.camera = workcell::camera::CameraModel::load_yaml(&c)
+                    .map_err(|e| Fatal(format!("BAD_CONFIG: {e}")))?;
+            }
+            if let Some(f) = family {
+                cell.tags.detector.family = f;
+            }
+            if let Some(s) = tag_size_m {
+                if !(s.is_finite() && s > 0.0) {
+                    return Err(Fatal(format!("BAD_ARGUMENT: --tag-size-m must be > 0, got {s}")));
+                }
+                cell.tags.sizes.clear();
+                cell.tags.default_size_m = Some(s);
+            }
+            let mut det = workcell::vision::TagDetector::new(&cell.tags.detector)
+                .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let bytes = std::fs::read(&image)
+                .map_err(|e| Fatal(format!("BAD_ARGUMENT: {}: {e}", image.display())))?;
+            let img = workcell::vision::image::decode_checked(&bytes, cell.vision.max_pixels)
+                .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let located = workcell::analyze::locate(&cell, &mut det, &img)
+                .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            Ok((serde_json::to_value(located).expect("serialisable"), true))
         }
         Cmd::Render {
             scene,

@@ -211,3 +211,66 @@ fn near_fronto_parallel_small_tags_never_flip_confidently() {
     assert!(found >= 450);
     assert_eq!(wrong_confident, 0);
 }
+
+#[test]
+fn bundle_pose_from_two_tags_and_locate() {
+    use workcell::vision::tags::estimate_bundle;
+    let c = cell();
+    let mut rng = Rng::new(9);
+    let plane = random_plane(&mut rng, 0.5, 30.0);
+    let mut decals = Vec::new();
+    for (id, x) in [(20u32, -0.06), (21, 0.06)] {
+        let (im, total, border) = tags::tag_image("tag36h11", id).unwrap();
+        let side = 0.03 * total as f64 / border as f64;
+        decals.push(Decal {
+            image: im,
+            x_m: x,
+            y_m: 0.0,
+            theta_deg: 0.0,
+            size_m: [side, side],
+            height_m: 0.0,
+        });
+    }
+    let stage = Stage {
+        camera: &c.camera,
+        rays: c.rays().unwrap(),
+        camera_from_plane: &plane,
+        library: &c.parts,
+    };
+    let (img, _) = render(&stage, &[], &decals, &Look::default(), 4).unwrap();
+    let mut det = TagDetector::new(&c.tags.detector).unwrap();
+    let dets = det.detect(&img).unwrap();
+    let cfg = PoseConfig {
+        corner_sigma_px: c.tags.corner_sigma_px,
+        plane_normal_camera: None,
+    };
+    let b = estimate_bundle(&c.camera, &dets, &c.tags.bundles[0], &cfg)
+        .unwrap()
+        .unwrap();
+    assert_eq!(b.tag_ids, vec![20, 21]);
+    let got = Transform::<Camera, Tag>::from_rows(&b.camera_from_bundle).unwrap();
+    let truth: Transform<Camera, Tag> = plane.identify_src();
+    let dp = (got.translation() - truth.translation()).norm();
+    let dr = rotation_error(&got, &truth).to_degrees();
+    assert!(dp < 1e-3 && dr < 0.3, "bundle error {dp} m, {dr}°");
+    // The joint pose is at least as certain as either tag alone.
+    for d in &dets {
+        let single = tags::estimate(&c.camera, d, 0.03, &cfg).unwrap();
+        assert!(b.rotation_sigma_rad <= single.rotation_sigma_rad);
+    }
+    // locate() reports both tags with poses at the bundle's 30 mm size, and the bundle.
+    let located = workcell::analyze::locate(&c, &mut det, &img).unwrap();
+    assert_eq!(located.tags.len(), 2);
+    assert!(located
+        .tags
+        .iter()
+        .all(|t| t.pose.as_ref().is_some_and(|p| p.tag_size_m == 0.03)));
+    assert_eq!(located.bundles.len(), 1);
+    // No size anywhere: a warning, no pose.
+    let mut bare = cell();
+    bare.tags.default_size_m = None;
+    bare.tags.bundles.clear();
+    let located = workcell::analyze::locate(&bare, &mut det, &img).unwrap();
+    assert!(located.tags.iter().all(|t| t.pose.is_none()));
+    assert!(located.warnings.iter().any(|w| w.contains("no size configured")));
+}

@@ -162,6 +162,9 @@ pub struct TagDetection {
     /// tag's bottom-left corner as printed), OpenCV pixel convention.
     pub corners_px: [[f64; 2]; 4],
     pub center_px: [f64; 2],
+    /// Homography from tag coordinates ([−1, 1]², y toward the printed tag's bottom) to pixels, in
+    /// the library's pixel convention (centres at k + 0.5), row-major 3×3.
+    pub homography: [[f64; 3]; 3],
 }
 
 /// Detector settings.
@@ -266,7 +269,15 @@ impl TagDetector {
             .into_iter()
             .map(|d| {
                 let c = d.corners();
+                let hd = d.homography();
+                let hv = hd.data();
+                let homography = [
+                    [hv[0], hv[1], hv[2]],
+                    [hv[3], hv[4], hv[5]],
+                    [hv[6], hv[7], hv[8]],
+                ];
                 TagDetection {
+                    homography,
                     id: d.id(),
                     family: self.family.clone(),
                     hamming: d.hamming(),

@@ -349,3 +349,116 @@ pub fn mahalanobis2(pose: &TagPose, truth: &Transform<Camera, Tag>) -> f64 {
 pub fn rotation_error(a: &Transform<Camera, Tag>, b: &Transform<Camera, Tag>) -> f64 {
     rotation_angle(&(a.rotation().transpose() * b.rotation()))
 }
+
+/// A rigid set of tags with a known layout (a fixture, the work plane, a part).
+#[derive(Debug, Clone)]
+pub struct Bundle {
+    pub name: String,
+    /// (tag id, tag size, ^bundle T_tag).
+    pub tags: Vec<(usize, f64, Transform<crate::frames::Any, Tag>)>,
+}
+
+/// One pose from every corner of the bundle's detected tags: PnP (Levenberg–Marquardt) on undistorted
+/// corners, started from the best single-tag pose; covariance from the joint reprojection Jacobian.
+/// Returns None when no tag of the bundle was detected.
+pub fn estimate_bundle(
+    cam: &CameraModel,
+    dets: &[TagDetection],
+    bundle: &Bundle,
+    cfg: &PoseConfig,
+) -> Result<Option<BundlePose>, VisionError> {
+    let mut obj: Vec<Vector3<f64>> = Vec::new();
+    let mut img: Vec<[f64; 2]> = Vec::new();
+    let mut norm: Vec<[f64; 2]> = Vec::new();
+    let mut best: Option<(f64, Transform<Camera, crate::frames::Any>)> = None;
+    let mut used = Vec::new();
+    for (id, size, bundle_from_tag) in &bundle.tags {
+        let Some(d) = dets.iter().find(|d| d.id == *id) else {
+            continue;
+        };
+        used.push(*id);
+        for (k, o) in tag_corners(*size).iter().enumerate() {
+            obj.push(bundle_from_tag.transform_point(o));
+            img.push(d.corners_px[k]);
+            let n = cam
+                .undistort_normalized(Vector2::new(d.corners_px[k][0], d.corners_px[k][1]))
+                .map_err(|e| VisionError::BadArgument(e.to_string()))?;
+            norm.push([n.x, n.y]);
+        }
+        if let Ok(p) = estimate(cam, d, *size, cfg) {
+            let camera_from_bundle: Transform<Camera, crate::frames::Any> =
+                p.transform() * bundle_from_tag.inverse();
+            if best.as_ref().is_none_or(|b| p.reprojection_px < b.0) {
+                best = Some((p.reprojection_px, camera_from_bundle));
+            }
+        }
+    }
+    let Some((_, init)) = best else { return Ok(None) };
+    let op: Vector<Point3d> = obj.iter().map(|o| Point3d::new(o.x, o.y, o.z)).collect();
+    let ip: Vector<Point2d> = norm.iter().map(|n| Point2d::new(n[0], n[1])).collect();
+    let k_id =
+        Mat::from_slice_2d(&[[1.0f64, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]).map_err(backend)?;
+    let rv0 = crate::frames::rotvec_from_matrix(init.rotation());
+    let mut rvec = Mat::from_slice(&rv0)
+        .map_err(backend)?
+        .try_clone()
+        .map_err(backend)?;
+    let t0 = init.translation();
+    let mut tvec = Mat::from_slice(&[t0.x, t0.y, t0.z])
+        .map_err(backend)?
+        .try_clone()
+        .map_err(backend)?;
+    opencv::calib3d::solve_pnp(
+        &op,
+        &ip,
+        &k_id,
+        &Mat::default(),
+        &mut rvec,
+        &mut tvec,
+        true,
+        opencv::calib3d::SOLVEPNP_ITERATIVE,
+    )
+    .map_err(backend)?;
+    let g = |m: &Mat, i: i32| m.at::<f64>(i).copied().map_err(backend);
+    let rot = matrix_from_rotvec([g(&rvec, 0)?, g(&rvec, 1)?, g(&rvec, 2)?])
+        .map_err(|e| VisionError::BadArgument(e.to_string()))?;
+    let tf = Transform::<Camera, Tag>::from_parts_unchecked(
+        rot,
+        Vector3::new(g(&tvec, 0)?, g(&tvec, 1)?, g(&tvec, 2)?),
+    );
+    let err = rms_reprojection(cam, &tf, &obj, &img);
+    let j = jacobian(cam, &tf, &obj);
+    let dof = (2 * obj.len()).saturating_sub(6).max(1) as f64;
+    let sigma = cfg
+        .corner_sigma_px
+        .unwrap_or_else(|| (obj.len() as f64 * err * err / dof).sqrt().max(0.01));
+    let jtj: SMatrix<f64, 6, 6> = SMatrix::from_iterator((j.transpose() * &j).iter().copied());
+    let cov = jtj
+        .try_inverse()
+        .map(|m| m * sigma * sigma)
+        .unwrap_or_else(|| SMatrix::from_element(f64::INFINITY));
+    let tr = |o: usize| (cov[(o, o)] + cov[(o + 1, o + 1)] + cov[(o + 2, o + 2)]).sqrt();
+    used.sort_unstable();
+    Ok(Some(BundlePose {
+        name: bundle.name.clone(),
+        tag_ids: used,
+        camera_from_bundle: tf.to_rows(),
+        reprojection_px: err,
+        covariance: (0..6).map(|r| (0..6).map(|c| cov[(r, c)]).collect()).collect(),
+        position_sigma_m: tr(3),
+        rotation_sigma_rad: tr(0),
+    }))
+}
+
+/// The joint pose of a bundle.
+#[derive(Debug, Clone, Serialize)]
+pub struct BundlePose {
+    pub name: String,
+    /// Ids that contributed corners, sorted.
+    pub tag_ids: Vec<usize>,
+    pub camera_from_bundle: [[f64; 4]; 4],
+    pub reprojection_px: f64,
+    pub covariance: Vec<Vec<f64>>,
+    pub position_sigma_m: f64,
+    pub rotation_sigma_rad: f64,
+}

@@ -14,6 +14,7 @@
 //! - DH is the book's standard DH unless a robot file says `modified_dh`.
 
 pub mod analyze;
+pub mod calibrate;
 pub mod camera;
 pub mod cell;
 pub mod frames;

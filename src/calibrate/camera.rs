@@ -1,0 +1,342 @@
+//! Camera intrinsics from views of a planar target (chessboard, AprilTag grid), with the quality
+//! checks: per-view errors, outlier rejection with reasons, intrinsic standard deviations, coverage.
+
+use crate::camera::CameraModel;
+use crate::vision::{backend, GreyImage, VisionError};
+use opencv::calib3d;
+use opencv::core::{Mat, Point2f, Point3f, Size, TermCriteria, TermCriteria_Type, Vector};
+use opencv::prelude::*;
+use serde::Serialize;
+
+/// A planar calibration target.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Board {
+    /// Inner corners (columns × rows) and square side (m).
+    Chessboard { cols: u32, rows: u32, square_m: f64 },
+    /// A grid of AprilTags: ids 0, 1, … row by row from the top-left as printed; tag side and the
+    /// centre-to-centre pitch (m). Board frame: origin at the top-left tag's centre, x right, y down
+    /// the rows, z into the board (so it is right-handed).
+    AprilGrid {
+        cols: u32,
+        rows: u32,
+        tag_size_m: f64,
+        pitch_m: f64,
+        family: String,
+    },
+}
+
+/// Calibration options (OpenCV flags).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Options {
+    pub fix_aspect_ratio: bool,
+    pub zero_tangent: bool,
+    pub fix_k3: bool,
+    pub rational: bool,
+    /// Views whose RMS error exceeds this many times the median (default 3) and 1.5 px are rejected.
+    pub outlier_factor: Option<f64>,
+}
+
+/// A view is only an outlier above this RMS (px): OpenCV's own sample set has a 1.2 px view that its
+/// published calibration keeps.
+pub const OUTLIER_MIN_PX: f64 = 1.5;
+
+/// One view's outcome.
+#[derive(Debug, Clone, Serialize)]
+pub struct ViewReport {
+    pub name: String,
+    pub points: usize,
+    pub rms_px: f64,
+}
+
+/// A rejected view and why.
+#[derive(Debug, Clone, Serialize)]
+pub struct Rejected {
+    pub name: String,
+    pub reason: String,
+}
+
+/// The calibration result.
+#[derive(Debug, Clone, Serialize)]
+pub struct Calibration {
+    #[serde(skip)]
+    pub camera: CameraModel,
+    pub rms_px: f64,
+    pub camera_matrix: [[f64; 3]; 3],
+    pub distortion: Vec<f64>,
+    /// σ of fx, fy, cx, cy, then the distortion coefficients.
+    pub std_dev: Vec<f64>,
+    pub per_view: Vec<ViewReport>,
+    pub rejected: Vec<Rejected>,
+    /// Fraction of an 8×6 grid of image cells that contain at least one corner.
+    pub coverage: f64,
+    pub warnings: Vec<String>,
+}
+
+/// Errors of calibration.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibError {
+    #[error("only {found} usable view(s); at least {needed} are needed")]
+    TooFewViews { found: usize, needed: usize },
+    #[error("views differ in size: {0}")]
+    MixedSizes(String),
+    #[error(transparent)]
+    Vision(#[from] VisionError),
+    #[error("bad board: {0}")]
+    BadBoard(String),
+}
+
+impl CalibError {
+    pub fn code(&self) -> &'static str {
+        match self {
+            CalibError::TooFewViews { .. } => "TOO_FEW_VIEWS",
+            CalibError::MixedSizes(_) => "BAD_INPUT",
+            CalibError::Vision(e) => e.code(),
+            CalibError::BadBoard(_) => "BAD_INPUT",
+        }
+    }
+}
+
+/// (name, object points, image points) of a used view.
+type UsedView = (String, Vec<[f64; 3]>, Vec<[f64; 2]>);
+
+/// Board points of one view: object (m, board frame) and image (px).
+pub type ViewPoints = (Vec<[f64; 3]>, Vec<[f64; 2]>);
+
+/// Board points (object, image) found in one view, or the reason none were.
+pub fn find_points(img: &GreyImage, board: &Board) -> Result<Result<ViewPoints, String>, VisionError> {
+    match board {
+        Board::Chessboard { cols, rows, square_m } => {
+            let mat = img.as_mat()?;
+            let mut corners: Vector<Point2f> = Vector::new();
+            let size = Size::new(*cols as i32, *rows as i32);
+            let ok = calib3d::find_chessboard_corners(
+                &mat,
+                size,
+                &mut corners,
+                calib3d::CALIB_CB_ADAPTIVE_THRESH | calib3d::CALIB_CB_NORMALIZE_IMAGE,
+            )
+            .map_err(backend)?;
+            if !ok {
+                return Ok(Err(format!("chessboard {cols}×{rows} not found")));
+            }
+            let crit = TermCriteria::new(
+                TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+                30,
+                0.001,
+            )
+            .map_err(backend)?;
+            opencv::imgproc::corner_sub_pix(&mat, &mut corners, Size::new(11, 11), Size::new(-1, -1), crit)
+                .map_err(backend)?;
+            let obj: Vec<[f64; 3]> = (0..*rows)
+                .flat_map(|r| (0..*cols).map(move |c| [c as f64 * square_m, r as f64 * square_m, 0.0]))
+                .collect();
+            let pts: Vec<[f64; 2]> = corners.iter().map(|p| [p.x as f64, p.y as f64]).collect();
+            Ok(Ok((obj, pts)))
+        }
+        Board::AprilGrid {
+            cols,
+            rows,
+            tag_size_m,
+            pitch_m,
+            family,
+        } => {
+            let mut det = crate::vision::TagDetector::new(&crate::vision::DetectorConfig {
+                family: family.clone(),
+                ..Default::default()
+            })?;
+            let dets = det.detect(img)?;
+            let (mut obj, mut pts) = (Vec::new(), Vec::new());
+            for d in dets {
+                if d.id as u32 >= cols * rows {
+                    continue;
+                }
+                let (r, c) = ((d.id as u32 / cols) as f64, (d.id as u32 % cols) as f64);
+                // Board axes: x right, y down the rows; the tag's own y is up, so flip.
+                for (k, o) in crate::vision::tags::tag_corners(*tag_size_m).iter().enumerate() {
+                    obj.push([c * pitch_m + o.x, r * pitch_m - o.y, 0.0]);
+                    pts.push(d.corners_px[k]);
+                }
+            }
+            if pts.len() < 16 {
+                return Ok(Err(format!("only {} tag corners of the grid found", pts.len())));
+            }
+            Ok(Ok((obj, pts)))
+        }
+    }
+}
+
+fn coverage(points: &[Vec<[f64; 2]>], w: usize, h: usize) -> f64 {
+    let mut cells = [[false; 8]; 6];
+    for p in points.iter().flatten() {
+        let cx = ((p[0] / w as f64) * 8.0).clamp(0.0, 7.999) as usize;
+        let cy = ((p[1] / h as f64) * 6.0).clamp(0.0, 5.999) as usize;
+        cells[cy][cx] = true;
+    }
+    cells.iter().flatten().filter(|c| **c).count() as f64 / 48.0
+}
+
+/// Calibrates from named views. Views where the board is not found are rejected with the reason; then
+/// outlier views (see [`Options::outlier_factor`]) are rejected and the calibration repeated.
+pub fn calibrate(
+    views: &[(String, GreyImage)],
+    board: &Board,
+    opts: &Options,
+) -> Result<Calibration, CalibError> {
+    let mut rejected = Vec::new();
+    let mut used: Vec<UsedView> = Vec::new();
+    let size = views
+        .first()
+        .map(|v| (v.1.width, v.1.height))
+        .ok_or(CalibError::TooFewViews { found: 0, needed: 3 })?;
+    for (name, img) in views {
+        if (img.width, img.height) != size {
+            return Err(CalibError::MixedSizes(format!(
+                "{name} is {}×{}, the first view {}×{}",
+                img.width, img.height, size.0, size.1
+            )));
+        }
+        match find_points(img, board)? {
+            Ok((o, p)) => used.push((name.clone(), o, p)),
+            Err(reason) => rejected.push(Rejected {
+                name: name.clone(),
+                reason,
+            }),
+        }
+    }
+    let mut flags = 0;
+    if opts.fix_aspect_ratio {
+        flags |= calib3d::CALIB_FIX_ASPECT_RATIO;
+    }
+    if opts.zero_tangent {
+        flags |= calib3d::CALIB_ZERO_TANGENT_DIST;
+    }
+    if opts.fix_k3 {
+        flags |= calib3d::CALIB_FIX_K3;
+    }
+    if opts.rational {
+        flags |= calib3d::CALIB_RATIONAL_MODEL;
+    }
+    let factor = opts.outlier_factor.unwrap_or(3.0);
+    loop {
+        if used.len() < 3 {
+            return Err(CalibError::TooFewViews {
+                found: used.len(),
+                needed: 3,
+            });
+        }
+        let obj: Vector<Vector<Point3f>> = used
+            .iter()
+            .map(|u| {
+                u.1.iter()
+                    .map(|p| Point3f::new(p[0] as f32, p[1] as f32, p[2] as f32))
+                    .collect()
+            })
+            .collect();
+        let img: Vector<Vector<Point2f>> = used
+            .iter()
+            .map(|u| {
+                u.2.iter()
+                    .map(|p| Point2f::new(p[0] as f32, p[1] as f32))
+                    .collect()
+            })
+            .collect();
+        let mut k = Mat::eye(3, 3, opencv::core::CV_64F)
+            .map_err(backend_c)?
+            .to_mat()
+            .map_err(backend_c)?;
+        let mut d = Mat::default();
+        let (mut rv, mut tv) = (Vector::<Mat>::new(), Vector::<Mat>::new());
+        let (mut sdi, mut sde, mut pve) = (Mat::default(), Mat::default(), Mat::default());
+        let crit = TermCriteria::new(
+            TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+            100,
+            f64::EPSILON,
+        )
+        .map_err(backend_c)?;
+        let rms = calib3d::calibrate_camera_extended(
+            &obj,
+            &img,
+            Size::new(size.0 as i32, size.1 as i32),
+            &mut k,
+            &mut d,
+            &mut rv,
+            &mut tv,
+            &mut sdi,
+            &mut sde,
+            &mut pve,
+            flags,
+            crit,
+        )
+        .map_err(backend_c)?;
+        let per: Vec<f64> = (0..used.len() as i32)
+            .map(|i| pve.at::<f64>(i).copied().unwrap_or(f64::NAN))
+            .collect();
+        let mut sorted = per.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        let worst = per
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(i, e)| (i, *e));
+        if let Some((i, e)) = worst {
+            if e > factor * median && e > OUTLIER_MIN_PX && used.len() > 3 {
+                rejected.push(Rejected {
+                    name: used[i].0.clone(),
+                    reason: format!("view RMS {e:.3} px > {factor} × median {median:.3} px"),
+                });
+                used.remove(i);
+                continue;
+            }
+        }
+        let kk = |r: i32, c: i32| k.at_2d::<f64>(r, c).copied().unwrap_or(f64::NAN);
+        let dist: Vec<f64> = (0..d.total() as i32)
+            .map(|i| d.at::<f64>(i).copied().unwrap_or(0.0))
+            .collect();
+        let nd = if opts.rational { 8 } else { 5 };
+        let dist: Vec<f64> = dist.into_iter().take(nd).collect();
+        let camera = CameraModel::new(
+            kk(0, 0),
+            kk(1, 1),
+            kk(0, 2),
+            kk(1, 2),
+            &dist,
+            size.0 as u32,
+            size.1 as u32,
+        )
+        .map_err(|e| CalibError::BadBoard(e.to_string()))?;
+        let nsd = 4 + nd;
+        let std_dev: Vec<f64> = (0..nsd as i32)
+            .map(|i| sdi.at::<f64>(i).copied().unwrap_or(f64::NAN))
+            .collect();
+        let pts: Vec<Vec<[f64; 2]>> = used.iter().map(|u| u.2.clone()).collect();
+        let cov = coverage(&pts, size.0, size.1);
+        let mut warnings = Vec::new();
+        if cov < 0.6 {
+            warnings.push(format!("corners cover only {:.0} % of the image; distortion away from the covered area is extrapolated", cov * 100.0));
+        }
+        return Ok(Calibration {
+            camera_matrix: camera.camera_matrix(),
+            distortion: camera.distortion[..nd].to_vec(),
+            camera,
+            rms_px: rms,
+            std_dev,
+            per_view: used
+                .iter()
+                .zip(&per)
+                .map(|(u, e)| ViewReport {
+                    name: u.0.clone(),
+                    points: u.2.len(),
+                    rms_px: *e,
+                })
+                .collect(),
+            rejected,
+            coverage: cov,
+            warnings,
+        });
+    }
+}
+
+fn backend_c(e: opencv::Error) -> CalibError {
+    CalibError::Vision(backend(e))
+}

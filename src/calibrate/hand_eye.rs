@@ -1,0 +1,319 @@
+//! Hand-eye calibration (AX = XB): eye-in-hand (`flange_from_camera`) and eye-to-hand
+//! (`base_from_camera`), by OpenCV's five hand-eye methods and the two robot-world/hand-eye methods,
+//! with gating of degenerate sample sets and quality figures as output.
+
+use crate::frames::{rotation_angle, rotvec_from_matrix, Any, Transform};
+use crate::vision::backend;
+use nalgebra::{Matrix3, Vector3};
+use opencv::calib3d;
+use opencv::core::{Mat, Vector};
+use opencv::prelude::*;
+use serde::Serialize;
+
+/// Where the camera is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// Camera on the flange; solves ^flange T_camera.
+    EyeInHand,
+    /// Camera fixed in the cell; solves ^base T_camera (the target rides on the flange).
+    EyeToHand,
+}
+
+/// One sample: the robot's flange pose and the target's pose seen by the camera.
+#[derive(Debug, Clone, Copy)]
+pub struct Sample {
+    pub base_from_flange: Transform<Any, Any>,
+    pub camera_from_target: Transform<Any, Any>,
+}
+
+/// Why a sample set is refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HandEyeError {
+    #[error("{n} sample(s); at least 3 are needed")]
+    TooFewSamples { n: usize },
+    #[error("the robot motions are (nearly) pure translations: largest relative rotation {max_deg:.2}° < {min_deg}°")]
+    PureTranslation { max_deg: f64, min_deg: f64 },
+    #[error("all robot rotations share one axis (largest angle between motion axes {max_axis_deg:.2}° < {min_axis_deg}°): X is unobservable along it")]
+    SingleRotationAxis { max_axis_deg: f64, min_axis_deg: f64 },
+    #[error("a sample is not finite")]
+    NotFinite,
+    #[error("solver failed: {0}")]
+    Solver(String),
+}
+
+impl HandEyeError {
+    pub fn code(&self) -> &'static str {
+        match self {
+            HandEyeError::TooFewSamples { .. } => "TOO_FEW_SAMPLES",
+            HandEyeError::PureTranslation { .. } => "PURE_TRANSLATION",
+            HandEyeError::SingleRotationAxis { .. } => "SINGLE_ROTATION_AXIS",
+            HandEyeError::NotFinite => "NOT_FINITE",
+            HandEyeError::Solver(_) => "INTERNAL",
+        }
+    }
+}
+
+/// Relative rotations smaller than this do not count as rotation (deg).
+pub const MIN_ROTATION_DEG: f64 = 5.0;
+/// Motion axes must differ by at least this for X to be observable (deg).
+pub const MIN_AXIS_SPREAD_DEG: f64 = 10.0;
+
+/// Refuses degenerate sets before solving.
+pub fn gate(samples: &[Sample]) -> Result<(), HandEyeError> {
+    if samples.len() < 3 {
+        return Err(HandEyeError::TooFewSamples { n: samples.len() });
+    }
+    if samples.iter().any(|s| {
+        s.base_from_flange
+            .to_rows()
+            .iter()
+            .flatten()
+            .chain(s.camera_from_target.to_rows().iter().flatten())
+            .any(|v| !v.is_finite())
+    }) {
+        return Err(HandEyeError::NotFinite);
+    }
+    let mut axes: Vec<Vector3<f64>> = Vec::new();
+    let mut max_deg: f64 = 0.0;
+    for i in 0..samples.len() {
+        for j in i + 1..samples.len() {
+            let a = samples[i].base_from_flange.inverse() * samples[j].base_from_flange;
+            let ang = rotation_angle(a.rotation()).to_degrees();
+            max_deg = max_deg.max(ang);
+            if ang >= MIN_ROTATION_DEG {
+                let v = rotvec_from_matrix(a.rotation());
+                axes.push(Vector3::new(v[0], v[1], v[2]).normalize());
+            }
+        }
+    }
+    if axes.is_empty() {
+        return Err(HandEyeError::PureTranslation {
+            max_deg,
+            min_deg: MIN_ROTATION_DEG,
+        });
+    }
+    let mut spread: f64 = 0.0;
+    for a in &axes {
+        for b in &axes {
+            spread = spread.max(a.dot(b).abs().clamp(0.0, 1.0).acos().to_degrees());
+        }
+    }
+    if spread < MIN_AXIS_SPREAD_DEG {
+        return Err(HandEyeError::SingleRotationAxis {
+            max_axis_deg: spread,
+            min_axis_deg: MIN_AXIS_SPREAD_DEG,
+        });
+    }
+    Ok(())
+}
+
+fn to_mats(ts: &[Transform<Any, Any>]) -> Result<(Vector<Mat>, Vector<Mat>), HandEyeError> {
+    let e = |x: opencv::Error| HandEyeError::Solver(x.message);
+    let mut r = Vector::new();
+    let mut t = Vector::new();
+    for tr in ts {
+        let m = tr.rotation();
+        let rows = [
+            [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+            [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+            [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+        ];
+        r.push(Mat::from_slice_2d(&rows).map_err(e)?);
+        let p = tr.translation();
+        // A 3×1 column, as OpenCV expects for translation vectors.
+        t.push(Mat::from_slice_2d(&[[p.x], [p.y], [p.z]]).map_err(e)?);
+    }
+    Ok((r, t))
+}
+
+fn from_mats(r: &Mat, t: &Mat) -> Result<Transform<Any, Any>, HandEyeError> {
+    let g = |m: &Mat, a: i32, b: i32| {
+        m.at_2d::<f64>(a, b)
+            .copied()
+            .map_err(|e| HandEyeError::Solver(backend(e).to_string()))
+    };
+    let rot = Matrix3::new(
+        g(r, 0, 0)?,
+        g(r, 0, 1)?,
+        g(r, 0, 2)?,
+        g(r, 1, 0)?,
+        g(r, 1, 1)?,
+        g(r, 1, 2)?,
+        g(r, 2, 0)?,
+        g(r, 2, 1)?,
+        g(r, 2, 2)?,
+    );
+    let p = Vector3::new(g(t, 0, 0)?, g(t, 1, 0)?, g(t, 2, 0)?);
+    if rot.iter().chain(p.iter()).any(|v| !v.is_finite()) {
+        return Err(HandEyeError::Solver("non-finite result".into()));
+    }
+    Ok(Transform::from_parts_unchecked(rot, p))
+}
+
+/// One method's answer.
+#[derive(Debug, Clone, Serialize)]
+pub struct MethodResult {
+    pub method: &'static str,
+    pub matrix: [[f64; 4]; 4],
+    /// RMS scatter of the implied fixed transform (target in base, or target on flange) over samples.
+    pub residual_mm: f64,
+    pub residual_deg: f64,
+}
+
+/// A sample's residual under the chosen result.
+#[derive(Debug, Clone, Serialize)]
+pub struct SampleResidual {
+    pub index: usize,
+    pub translation_mm: f64,
+    pub rotation_deg: f64,
+}
+
+/// The calibration result and its quality.
+#[derive(Debug, Clone, Serialize)]
+pub struct HandEye {
+    pub mode: Mode,
+    /// flange_from_camera (eye-in-hand) or base_from_camera (eye-to-hand), 4×4 row-major, m.
+    pub matrix: [[f64; 4]; 4],
+    pub method: &'static str,
+    pub methods: Vec<MethodResult>,
+    pub per_sample: Vec<SampleResidual>,
+    /// Largest distance between any two methods' results.
+    pub disagreement_mm: f64,
+    pub disagreement_deg: f64,
+    /// Expected error of the result: the residual RMS over √n.
+    pub expected_error_mm: f64,
+    pub expected_error_deg: f64,
+}
+
+/// The transform that should be constant across samples if X is right: base_from_target (eye-in-hand)
+/// or flange_from_target (eye-to-hand).
+fn implied(mode: Mode, x: &Transform<Any, Any>, s: &Sample) -> Transform<Any, Any> {
+    match mode {
+        Mode::EyeInHand => s.base_from_flange * *x * s.camera_from_target,
+        Mode::EyeToHand => s.base_from_flange.inverse() * *x * s.camera_from_target,
+    }
+}
+
+fn scatter(mode: Mode, x: &Transform<Any, Any>, samples: &[Sample]) -> (Vec<SampleResidual>, f64, f64) {
+    let imp: Vec<Transform<Any, Any>> = samples.iter().map(|s| implied(mode, x, s)).collect();
+    // Reference: the sample whose implied pose is nearest all others (a robust centre).
+    let cost = |a: &Transform<Any, Any>| imp.iter().map(|b| a.distance_to(b).0).sum::<f64>();
+    let centre = imp
+        .iter()
+        .min_by(|a, b| cost(a).total_cmp(&cost(b)))
+        .expect("≥ 3 samples");
+    let res: Vec<SampleResidual> = imp
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let (dp, dr) = t.distance_to(centre);
+            SampleResidual {
+                index: i,
+                translation_mm: dp * 1e3,
+                rotation_deg: dr.to_degrees(),
+            }
+        })
+        .collect();
+    let n = res.len() as f64;
+    let rms_t = (res.iter().map(|r| r.translation_mm.powi(2)).sum::<f64>() / n).sqrt();
+    let rms_r = (res.iter().map(|r| r.rotation_deg.powi(2)).sum::<f64>() / n).sqrt();
+    (res, rms_t, rms_r)
+}
+
+/// Solves with every method and reports the one with the smallest residual scatter.
+pub fn calibrate(mode: Mode, samples: &[Sample]) -> Result<HandEye, HandEyeError> {
+    gate(samples)?;
+    let robot: Vec<Transform<Any, Any>> = samples
+        .iter()
+        .map(|s| match mode {
+            Mode::EyeInHand => s.base_from_flange,
+            Mode::EyeToHand => s.base_from_flange.inverse(),
+        })
+        .collect();
+    let targets: Vec<Transform<Any, Any>> = samples.iter().map(|s| s.camera_from_target).collect();
+    let (rg, tg) = to_mats(&robot)?;
+    let (rt, tt) = to_mats(&targets)?;
+    let mut results: Vec<(&'static str, Transform<Any, Any>)> = Vec::new();
+    use calib3d::HandEyeCalibrationMethod as H;
+    for (name, m) in [
+        ("tsai", H::CALIB_HAND_EYE_TSAI),
+        ("park", H::CALIB_HAND_EYE_PARK),
+        ("horaud", H::CALIB_HAND_EYE_HORAUD),
+        ("andreff", H::CALIB_HAND_EYE_ANDREFF),
+        ("daniilidis", H::CALIB_HAND_EYE_DANIILIDIS),
+    ] {
+        let (mut r, mut t) = (Mat::default(), Mat::default());
+        // A method that fails on this data (e.g. a singular normalisation) is skipped, not fatal.
+        if calib3d::calibrate_hand_eye(&rg, &tg, &rt, &tt, &mut r, &mut t, m).is_ok() {
+            if let Ok(x) = from_mats(&r, &t) {
+                results.push((name, x));
+            }
+        }
+    }
+    // Robot-world/hand-eye: ^cam T_target = ^cam T_g · ^g T_b · ^b T_target with the roles of
+    // (g, b) = (flange, base) for eye-in-hand and (base, flange) for eye-to-hand.
+    let inv_robot: Vec<Transform<Any, Any>> = robot.iter().map(|t| t.inverse()).collect();
+    let (rb, tb) = to_mats(&inv_robot)?;
+    use calib3d::RobotWorldHandEyeCalibrationMethod as W;
+    for (name, m) in [
+        ("shah", W::CALIB_ROBOT_WORLD_HAND_EYE_SHAH),
+        ("li", W::CALIB_ROBOT_WORLD_HAND_EYE_LI),
+    ] {
+        let (mut rbw, mut tbw, mut rgc, mut tgc) =
+            (Mat::default(), Mat::default(), Mat::default(), Mat::default());
+        if calib3d::calibrate_robot_world_hand_eye(
+            &rt, &tt, &rb, &tb, &mut rbw, &mut tbw, &mut rgc, &mut tgc, m,
+        )
+        .is_ok()
+        {
+            if let Ok(g_from_cam) = from_mats(&rgc, &tgc) {
+                // rgc is ^cam T_g: X = its inverse.
+                results.push((name, g_from_cam.inverse()));
+            }
+        }
+    }
+    if results.is_empty() {
+        return Err(HandEyeError::Solver("no method produced a result".into()));
+    }
+    let methods: Vec<MethodResult> = results
+        .iter()
+        .map(|(name, x)| {
+            let (_, t, r) = scatter(mode, x, samples);
+            MethodResult {
+                method: name,
+                matrix: x.to_rows(),
+                residual_mm: t,
+                residual_deg: r,
+            }
+        })
+        .collect();
+    let best = methods
+        .iter()
+        .enumerate()
+        .min_by(|a, b| (a.1.residual_mm + a.1.residual_deg).total_cmp(&(b.1.residual_mm + b.1.residual_deg)))
+        .map(|(i, _)| i)
+        .expect("non-empty");
+    let x = results[best].1;
+    let (per_sample, rms_t, rms_r) = scatter(mode, &x, samples);
+    let (mut dis_t, mut dis_r): (f64, f64) = (0.0, 0.0);
+    for a in &results {
+        for b in &results {
+            let (dp, dr) = a.1.distance_to(&b.1);
+            dis_t = dis_t.max(dp * 1e3);
+            dis_r = dis_r.max(dr.to_degrees());
+        }
+    }
+    let sq = (samples.len() as f64).sqrt();
+    Ok(HandEye {
+        mode,
+        matrix: x.to_rows(),
+        method: results[best].0,
+        methods,
+        per_sample,
+        disagreement_mm: dis_t,
+        disagreement_deg: dis_r,
+        expected_error_mm: rms_t / sq,
+        expected_error_deg: rms_r / sq,
+    })
+}

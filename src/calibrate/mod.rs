@@ -1,0 +1,5 @@
+//! Calibrations: camera intrinsics, hand-eye, and safe calibration files.
+
+pub mod camera;
+pub mod file;
+pub mod hand_eye;

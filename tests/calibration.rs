@@ -1,0 +1,294 @@
+//! Calibration: OpenCV's own chessboard samples, rendered boards with known intrinsics, hand-eye on
+//! synthetic samples in both modes, degenerate sets refused, and safe calibration files.
+
+use nalgebra::Vector3;
+use std::path::PathBuf;
+use workcell::calibrate::camera::{calibrate, Board, Options};
+use workcell::calibrate::file::write_camera;
+use workcell::calibrate::hand_eye::{self, HandEyeError, Mode, Sample};
+use workcell::camera::CameraModel;
+use workcell::frames::{matrix_from_rotvec, rx, ry, rz, Any, Camera, Plane, Transform};
+use workcell::render::{render, Decal, Look, RayMap, Rng, Stage};
+use workcell::vision::{decode_grey, GreyImage};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn opencv_chessboard_samples_match_the_published_intrinsics() {
+    let dir = root().join("images/reference/opencv_chessboard");
+    let mut views = Vec::new();
+    for k in [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14] {
+        let name = format!("left{k:02}.jpg");
+        views.push((
+            name.clone(),
+            decode_grey(&std::fs::read(dir.join(&name)).unwrap()).unwrap(),
+        ));
+    }
+    let board = Board::Chessboard {
+        cols: 9,
+        rows: 6,
+        square_m: 0.025,
+    };
+    let c = calibrate(
+        &views,
+        &board,
+        &Options {
+            fix_aspect_ratio: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let k = c.camera_matrix;
+    eprintln!(
+        "fx {} fy {} cx {} cy {} rms {} rejected {:?}",
+        k[0][0], k[1][1], k[0][2], k[1][2], c.rms_px, c.rejected
+    );
+    assert!((k[0][0] - 535.916).abs() <= 1.0 && (k[1][1] - 535.916).abs() <= 1.0);
+    assert!((k[0][2] - 342.283).abs() <= 1.0 && (k[1][2] - 235.571).abs() <= 1.0);
+    assert!(c.rms_px < 0.5);
+    assert_eq!(c.std_dev.len(), 9);
+    assert!(c.coverage > 0.3);
+}
+
+fn chessboard_image(cols: usize, rows: usize, px: usize) -> GreyImage {
+    // (cols + 1) × (rows + 1) squares with a one-square white margin.
+    let (w, h) = ((cols + 3) * px, (rows + 3) * px);
+    let mut img = GreyImage::new(w, h, 235);
+    for y in 0..h {
+        for x in 0..w {
+            let (sx, sy) = (x / px, y / px);
+            if (1..=cols + 1).contains(&sx) && (1..=rows + 1).contains(&sy) && (sx + sy) % 2 == 0 {
+                img.set(x, y, 20);
+            }
+        }
+    }
+    img
+}
+
+#[test]
+fn rendered_chessboard_views_recover_known_intrinsics() {
+    let lib = workcell::recognition::PartLibrary::load(&root().join("calibration/parts.toml")).unwrap();
+    let truth = CameraModel::load_yaml(&root().join("calibration/cameras/demo_1280x720.yaml")).unwrap();
+    let rays = RayMap::new(&truth).unwrap();
+    let (cols, rows, sq) = (9usize, 6usize, 0.03);
+    let board_img = chessboard_image(cols, rows, 40);
+    let side = [(cols + 3) as f64 * sq, (rows + 3) as f64 * sq];
+    let mut rng = Rng::new(12);
+    let mut views = Vec::new();
+    for k in 0..16 {
+        let tilt_x = rng.range(-0.6, 0.6);
+        let tilt_y = rng.range(-0.6, 0.6);
+        let r = rx(std::f64::consts::PI + tilt_x) * ry(tilt_y) * rz(rng.range(-0.4, 0.4));
+        let p = Vector3::new(
+            rng.range(-0.12, 0.12),
+            rng.range(-0.08, 0.08),
+            rng.range(0.45, 0.7),
+        );
+        let plane = Transform::<Camera, Plane>::from_parts_unchecked(r, p);
+        let stage = Stage {
+            camera: &truth,
+            rays: &rays,
+            camera_from_plane: &plane,
+            library: &lib,
+        };
+        let decal = Decal {
+            image: board_img.clone(),
+            x_m: 0.0,
+            y_m: 0.0,
+            theta_deg: 0.0,
+            size_m: side,
+            height_m: 0.0,
+        };
+        let (img, _) = render(
+            &stage,
+            &[],
+            &[decal],
+            &Look {
+                gradient: 10.0,
+                texture: 2.0,
+                ..Look::default()
+            },
+            k,
+        )
+        .unwrap();
+        views.push((format!("view{k}"), img));
+    }
+    let board = Board::Chessboard {
+        cols: cols as u32,
+        rows: rows as u32,
+        square_m: sq,
+    };
+    let c = calibrate(
+        &views,
+        &board,
+        &Options {
+            fix_k3: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let k = c.camera_matrix;
+    eprintln!(
+        "rendered: fx {} fy {} cx {} cy {} rms {} used {} rejected {:?}",
+        k[0][0],
+        k[1][1],
+        k[0][2],
+        k[1][2],
+        c.rms_px,
+        c.per_view.len(),
+        c.rejected
+    );
+    assert!((k[0][0] / truth.fx_px - 1.0).abs() <= 0.005 && (k[1][1] / truth.fy_px - 1.0).abs() <= 0.005);
+    assert!((k[0][2] - truth.cx_px).abs() <= 1.0 && (k[1][2] - truth.cy_px).abs() <= 1.0);
+    assert!(
+        (c.distortion[0] - truth.distortion[0]).abs() < 0.02,
+        "k1 {}",
+        c.distortion[0]
+    );
+}
+
+fn pose(rng: &mut Rng, trans: f64, rot: f64) -> Transform<Any, Any> {
+    let r = matrix_from_rotvec([rng.range(-rot, rot), rng.range(-rot, rot), rng.range(-rot, rot)]).unwrap();
+    Transform::from_parts_unchecked(
+        r,
+        Vector3::new(
+            rng.range(-trans, trans),
+            rng.range(-trans, trans),
+            rng.range(-trans, trans),
+        ),
+    )
+}
+
+fn noisy(rng: &mut Rng, t: &Transform<Any, Any>, mm: f64, deg: f64) -> Transform<Any, Any> {
+    let s = deg.to_radians();
+    let d = matrix_from_rotvec([rng.normal() * s, rng.normal() * s, rng.normal() * s]).unwrap();
+    let dp = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * (mm * 1e-3);
+    Transform::from_parts_unchecked(d * t.rotation(), t.translation() + dp)
+}
+
+const NOISE_MM: f64 = 0.5;
+const NOISE_DEG: f64 = 0.05;
+
+fn synthetic(mode: Mode, n: usize, seed: u64) -> (Vec<Sample>, Transform<Any, Any>) {
+    let mut rng = Rng::new(seed);
+    let x = pose(&mut rng, 0.1, 0.8); // the unknown
+    let fixed = pose(&mut rng, 0.3, 0.8); // base_from_target (in hand) or flange_from_target (to hand)
+    let mut out = Vec::new();
+    for _ in 0..n {
+        let mut robot = pose(&mut rng, 0.3, 0.7);
+        robot = Transform::from_parts_unchecked(
+            *robot.rotation(),
+            robot.translation() + Vector3::new(0.4, 0.0, 0.4),
+        );
+        let cam_from_target = match mode {
+            Mode::EyeInHand => x.inverse() * robot.inverse() * fixed,
+            Mode::EyeToHand => x.inverse() * robot * fixed,
+        };
+        out.push(Sample {
+            base_from_flange: noisy(&mut rng, &robot, NOISE_MM, NOISE_DEG),
+            camera_from_target: noisy(&mut rng, &cam_from_target, NOISE_MM, NOISE_DEG),
+        });
+    }
+    (out, x)
+}
+
+#[test]
+fn hand_eye_both_modes_within_tolerance() {
+    for mode in [Mode::EyeInHand, Mode::EyeToHand] {
+        let (samples, x) = synthetic(mode, 25, if mode == Mode::EyeInHand { 1 } else { 2 });
+        let he = hand_eye::calibrate(mode, &samples).unwrap();
+        let got = Transform::<Any, Any>::from_rows(&he.matrix).unwrap();
+        let (dp, dr) = got.distance_to(&x);
+        eprintln!(
+            "{mode:?}: {} error {:.3} mm {:.4}°, methods disagree {:.3} mm {:.4}°, expected {:.3} mm",
+            he.method,
+            dp * 1e3,
+            dr.to_degrees(),
+            he.disagreement_mm,
+            he.disagreement_deg,
+            he.expected_error_mm
+        );
+        assert!(
+            dp * 1e3 <= 1.0 && dr.to_degrees() <= 0.1,
+            "{mode:?}: {dp} m {dr} rad"
+        );
+        assert!(he.methods.len() >= 5, "{} methods", he.methods.len());
+        assert_eq!(he.per_sample.len(), 25);
+    }
+}
+
+#[test]
+fn degenerate_hand_eye_sets_are_refused_with_codes() {
+    let (samples, _) = synthetic(Mode::EyeInHand, 10, 3);
+    assert_eq!(
+        hand_eye::calibrate(Mode::EyeInHand, &samples[..2])
+            .unwrap_err()
+            .code(),
+        "TOO_FEW_SAMPLES"
+    );
+    // Pure translations.
+    let mut rng = Rng::new(4);
+    let fixed_r = *samples[0].base_from_flange.rotation();
+    let pure: Vec<Sample> = (0..6)
+        .map(|_| Sample {
+            base_from_flange: Transform::from_parts_unchecked(
+                fixed_r,
+                Vector3::new(rng.range(0.2, 0.5), rng.range(-0.2, 0.2), rng.range(0.2, 0.5)),
+            ),
+            camera_from_target: samples[0].camera_from_target,
+        })
+        .collect();
+    assert!(matches!(
+        hand_eye::calibrate(Mode::EyeInHand, &pure),
+        Err(HandEyeError::PureTranslation { .. })
+    ));
+    // One rotation axis (the flange only turns about its z).
+    let single: Vec<Sample> = (0..6)
+        .map(|k| Sample {
+            base_from_flange: Transform::from_parts_unchecked(
+                rz(0.3 * k as f64),
+                Vector3::new(0.3 + 0.01 * k as f64, 0.0, 0.4),
+            ),
+            camera_from_target: samples[0].camera_from_target,
+        })
+        .collect();
+    assert_eq!(
+        hand_eye::calibrate(Mode::EyeInHand, &single).unwrap_err().code(),
+        "SINGLE_ROTATION_AXIS"
+    );
+}
+
+#[test]
+fn calibration_files_are_written_safely() {
+    let dir = std::env::temp_dir().join(format!("workcell_calib_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("cam.yml");
+    let a = CameraModel::new(900.0, 900.0, 640.0, 360.0, &[0.1, 0.0, 0.0, 0.0, 0.0], 1280, 720).unwrap();
+    let b = CameraModel::new(901.0, 901.0, 641.0, 361.0, &[0.1, 0.0, 0.0, 0.0, 0.0], 1280, 720).unwrap();
+    write_camera(&path, &a, 0.30, false).unwrap();
+    // A worse calibration does not replace a better one unless forced.
+    let e = write_camera(&path, &b, 0.40, false).unwrap_err();
+    assert!(e.to_string().contains("better calibration"));
+    assert_eq!(CameraModel::load_yaml(&path).unwrap(), a);
+    write_camera(&path, &b, 0.40, true).unwrap();
+    assert_eq!(CameraModel::load_yaml(&path).unwrap(), b);
+    assert_eq!(
+        CameraModel::load_yaml(&dir.join("cam.yml.bak")).unwrap(),
+        a,
+        "previous file kept as backup"
+    );
+    // An interrupted write (the temporary file cannot be completed) leaves the current file intact.
+    std::fs::create_dir_all(dir.join("cam.yml.tmp")).unwrap();
+    assert!(write_camera(&path, &a, 0.10, true).is_err());
+    assert_eq!(CameraModel::load_yaml(&path).unwrap(), b);
+    // A half-written file is refused on load with the file and key named.
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(dir.join("half.yml"), &text[..text.len() / 2]).unwrap();
+    let e = CameraModel::load_yaml(&dir.join("half.yml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("half.yml") && e.contains("key"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -111,6 +111,11 @@ enum Cmd {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Calibrations: camera intrinsics, hand-eye, work plane.
+    Calibrate {
+        #[command(subcommand)]
+        what: CalibrateCmd,
+    },
     /// Serve HTTP.
     Serve {
         /// Cell configuration (validated before the port opens once the pipeline exists).
@@ -119,6 +124,262 @@ enum Cmd {
         #[arg(long, default_value = "127.0.0.1:8080")]
         bind: String,
     },
+}
+
+#[derive(clap::Args, Clone)]
+struct BoardArgs {
+    /// chessboard or apriltag-grid.
+    #[arg(long, default_value = "chessboard")]
+    board: String,
+    /// Chessboard inner corners (or AprilTag grid tags) as COLSxROWS.
+    #[arg(long, default_value = "9x6")]
+    inner_corners: String,
+    /// Chessboard square side (m).
+    #[arg(long, default_value_t = 0.025)]
+    square_m: f64,
+    /// AprilTag grid: tag side and centre pitch (m), family.
+    #[arg(long, default_value_t = 0.04)]
+    tag_size_m: f64,
+    #[arg(long, default_value_t = 0.05)]
+    pitch_m: f64,
+    #[arg(long, default_value = "tag36h11")]
+    family: String,
+}
+
+impl BoardArgs {
+    fn board(&self) -> Result<workcell::calibrate::camera::Board, Fatal> {
+        let (c, r) = self
+            .inner_corners
+            .split_once('x')
+            .and_then(|(a, b)| Some((a.parse::<u32>().ok()?, b.parse::<u32>().ok()?)))
+            .filter(|(a, b)| *a >= 2 && *b >= 2 && *a <= 100 && *b <= 100)
+            .ok_or_else(|| {
+                Fatal(format!(
+                    "BAD_ARGUMENT: --inner-corners `{}` is not COLSxROWS",
+                    self.inner_corners
+                ))
+            })?;
+        let pos = |v: f64, n: &str| {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(Fatal(format!("BAD_ARGUMENT: {n} must be > 0")))
+            }
+        };
+        match self.board.as_str() {
+            "chessboard" => Ok(workcell::calibrate::camera::Board::Chessboard {
+                cols: c,
+                rows: r,
+                square_m: pos(self.square_m, "--square-m")?,
+            }),
+            "apriltag-grid" => Ok(workcell::calibrate::camera::Board::AprilGrid {
+                cols: c,
+                rows: r,
+                tag_size_m: pos(self.tag_size_m, "--tag-size-m")?,
+                pitch_m: pos(self.pitch_m, "--pitch-m")?,
+                family: self.family.clone(),
+            }),
+            other => Err(Fatal(format!(
+                "BAD_ARGUMENT: --board `{other}` is not chessboard or apriltag-grid"
+            ))),
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum CalibrateCmd {
+    /// Intrinsics from a folder of images of a board.
+    Camera {
+        #[arg(long)]
+        images: PathBuf,
+        #[command(flatten)]
+        board: BoardArgs,
+        #[arg(long)]
+        fix_aspect_ratio: bool,
+        #[arg(long)]
+        zero_tangent: bool,
+        #[arg(long)]
+        fix_k3: bool,
+        #[arg(long)]
+        rational: bool,
+        /// Output OpenCV YAML (written atomically; a better existing calibration is kept unless --force).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        force: bool,
+    },
+    /// Hand-eye from a JSON sample file (see the README).
+    HandEye {
+        #[arg(long)]
+        samples: PathBuf,
+        #[arg(long)]
+        mode: String,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long, default_value = "calibration/robots")]
+        robots_dir: PathBuf,
+    },
+    /// camera_from_plane from one image of a board on the work surface.
+    Plane {
+        image: PathBuf,
+        #[arg(long, default_value = "calibration/cells/demo.toml")]
+        cell: PathBuf,
+        #[command(flatten)]
+        board: BoardArgs,
+    },
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSample {
+    base_from_flange: Option<Vec<Vec<f64>>>,
+    joints_deg: Option<Vec<f64>>,
+    camera_from_target: Vec<Vec<f64>>,
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSamples {
+    robot: Option<String>,
+    samples: Vec<RawSample>,
+}
+
+fn calibrate_cmd(what: CalibrateCmd) -> Result<(serde_json::Value, bool), Fatal> {
+    use workcell::calibrate::{camera as cc, hand_eye as he};
+    match what {
+        CalibrateCmd::Camera {
+            images,
+            board,
+            fix_aspect_ratio,
+            zero_tangent,
+            fix_k3,
+            rational,
+            out,
+            force,
+        } => {
+            let board = board.board()?;
+            let mut names: Vec<PathBuf> = std::fs::read_dir(&images)
+                .map_err(|e| Fatal(format!("BAD_ARGUMENT: {}: {e}", images.display())))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                        ["png", "jpg", "jpeg", "bmp", "pgm", "tif", "tiff"]
+                            .contains(&e.to_ascii_lowercase().as_str())
+                    })
+                })
+                .collect();
+            names.sort();
+            let mut views = Vec::new();
+            let mut unreadable = Vec::new();
+            for p in names {
+                let bytes = std::fs::read(&p).map_err(|e| Fatal(format!("IO: {}: {e}", p.display())))?;
+                match workcell::vision::decode_grey(&bytes) {
+                    Ok(img) => views.push((
+                        p.file_name()
+                            .map(|n| n.to_string_lossy().into_owned())
+                            .unwrap_or_default(),
+                        img,
+                    )),
+                    Err(e) => unreadable.push(
+                        json!({"name": p.display().to_string(), "reason": format!("{}: {e}", e.code())}),
+                    ),
+                }
+            }
+            let opts = cc::Options {
+                fix_aspect_ratio,
+                zero_tangent,
+                fix_k3,
+                rational,
+                outlier_factor: None,
+            };
+            let cal =
+                cc::calibrate(&views, &board, &opts).map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            if let Some(path) = &out {
+                workcell::calibrate::file::write_camera(path, &cal.camera, cal.rms_px, force)
+                    .map_err(|e| Fatal(format!("CALIBRATION_NOT_WRITTEN: {e}")))?;
+            }
+            let mut v = serde_json::to_value(&cal).expect("serialisable");
+            v["unreadable"] = json!(unreadable);
+            Ok((v, true))
+        }
+        CalibrateCmd::HandEye {
+            samples,
+            mode,
+            out,
+            robots_dir,
+        } => {
+            let mode = match mode.as_str() {
+                "eye-in-hand" => he::Mode::EyeInHand,
+                "eye-to-hand" => he::Mode::EyeToHand,
+                m => {
+                    return Err(Fatal(format!(
+                        "BAD_ARGUMENT: --mode `{m}` is not eye-in-hand or eye-to-hand"
+                    )))
+                }
+            };
+            let text = std::fs::read_to_string(&samples)
+                .map_err(|e| Fatal(format!("BAD_ARGUMENT: {}: {e}", samples.display())))?;
+            let raw: RawSamples = serde_json::from_str(&text)
+                .map_err(|e| Fatal(format!("BAD_INPUT: {}: {e}", samples.display())))?;
+            let robot = match &raw.robot {
+                Some(r) => Some(Robot::resolve(r, &robots_dir)?),
+                None => None,
+            };
+            let mut list = Vec::new();
+            for (i, s) in raw.samples.iter().enumerate() {
+                let bad = |m: String| Fatal(format!("BAD_INPUT: sample {i}: {m}"));
+                let base_from_flange: workcell::frames::Transform<
+                    workcell::frames::Any,
+                    workcell::frames::Any,
+                > = match (&s.base_from_flange, &s.joints_deg) {
+                    (Some(m), None) => {
+                        workcell::frames::Transform::from_nested(m).map_err(|e| bad(e.to_string()))?
+                    }
+                    (None, Some(q)) => {
+                        let r = robot
+                            .as_ref()
+                            .ok_or_else(|| bad("joints_deg needs a top-level \"robot\"".into()))?;
+                        let q = joints_from_deg(r, q);
+                        kinematics::fk(r, &q)
+                            .map_err(|e| bad(e.to_string()))?
+                            .identify_dst()
+                            .identify_src()
+                    }
+                    _ => return Err(bad("give exactly one of base_from_flange or joints_deg".into())),
+                };
+                let camera_from_target = workcell::frames::Transform::from_nested(&s.camera_from_target)
+                    .map_err(|e| bad(e.to_string()))?;
+                list.push(he::Sample {
+                    base_from_flange,
+                    camera_from_target,
+                });
+            }
+            let res = he::calibrate(mode, &list).map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let v = serde_json::to_value(&res).expect("serialisable");
+            if let Some(path) = out {
+                workcell::calibrate::file::write_atomic(
+                    &path,
+                    serde_json::to_string_pretty(&v).expect("json").as_bytes(),
+                )
+                .map_err(|e| Fatal(format!("IO: {}: {e}", path.display())))?;
+            }
+            Ok((v, true))
+        }
+        CalibrateCmd::Plane { image, cell, board } => {
+            let board = board.board()?;
+            let cell = workcell::cell::Cell::load(&cell).map_err(|e| Fatal(format!("BAD_CONFIG: {e}")))?;
+            let bytes = std::fs::read(&image)
+                .map_err(|e| Fatal(format!("BAD_ARGUMENT: {}: {e}", image.display())))?;
+            let img =
+                workcell::vision::decode_grey(&bytes).map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let (t, rms) = cc::plane_from_board_view(&cell.camera, &img, &board)
+                .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            Ok((
+                json!({"camera_from_plane": t.to_rows(), "reprojection_px": rms}),
+                true,
+            ))
+        }
+    }
 }
 
 struct Fatal(String);
@@ -409,6 +670,7 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
             }
             Ok((json!({"images": written}), true))
         }
+        Cmd::Calibrate { what } => calibrate_cmd(what),
         Cmd::Serve { cell, bind } => {
             let addr: std::net::SocketAddr = bind
                 .parse()

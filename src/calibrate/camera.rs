@@ -340,3 +340,64 @@ pub fn calibrate(
 fn backend_c(e: opencv::Error) -> CalibError {
     CalibError::Vision(backend(e))
 }
+
+/// `camera_from_plane` from one view of a board lying on the work surface: PnP on the undistorted
+/// board points. The plane frame is the board's origin with z out of the board toward the camera
+/// (board frame rotated 180° about x), so the plane's x follows the board's x.
+pub fn plane_from_board_view(
+    camera: &CameraModel,
+    img: &GreyImage,
+    board: &Board,
+) -> Result<
+    (
+        crate::frames::Transform<crate::frames::Camera, crate::frames::Plane>,
+        f64,
+    ),
+    CalibError,
+> {
+    let (obj, px) = find_points(img, board)?.map_err(CalibError::BadBoard)?;
+    let op: Vector<opencv::core::Point3d> = obj
+        .iter()
+        .map(|p| opencv::core::Point3d::new(p[0], p[1], p[2]))
+        .collect();
+    let mut ip: Vector<opencv::core::Point2d> = Vector::new();
+    for p in &px {
+        let n = camera
+            .undistort_normalized(nalgebra::Vector2::new(p[0], p[1]))
+            .map_err(|e| CalibError::BadBoard(e.to_string()))?;
+        ip.push(opencv::core::Point2d::new(n.x, n.y));
+    }
+    let k = Mat::from_slice_2d(&[[1.0f64, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]).map_err(backend_c)?;
+    let (mut rv, mut tv) = (Mat::default(), Mat::default());
+    calib3d::solve_pnp(
+        &op,
+        &ip,
+        &k,
+        &Mat::default(),
+        &mut rv,
+        &mut tv,
+        false,
+        calib3d::SOLVEPNP_ITERATIVE,
+    )
+    .map_err(backend_c)?;
+    let g = |m: &Mat, i: i32| m.at::<f64>(i).copied().map_err(backend_c);
+    let r = crate::frames::matrix_from_rotvec([g(&rv, 0)?, g(&rv, 1)?, g(&rv, 2)?])
+        .map_err(|e| CalibError::BadBoard(e.to_string()))?;
+    let camera_from_board =
+        crate::frames::Transform::<crate::frames::Camera, crate::frames::Any>::from_parts_unchecked(
+            r,
+            nalgebra::Vector3::new(g(&tv, 0)?, g(&tv, 1)?, g(&tv, 2)?),
+        );
+    let board_from_plane = crate::frames::rot_x(std::f64::consts::PI);
+    let t = (camera_from_board * board_from_plane)
+        .identify_dst::<crate::frames::Camera>()
+        .identify_src::<crate::frames::Plane>();
+    let mut s = 0.0;
+    for (o, p) in obj.iter().zip(&px) {
+        let q = camera
+            .project(&camera_from_board.transform_point(&nalgebra::Vector3::new(o[0], o[1], o[2])))
+            .map_err(|e| CalibError::BadBoard(e.to_string()))?;
+        s += (q.x - p[0]).powi(2) + (q.y - p[1]).powi(2);
+    }
+    Ok((t, (s / obj.len() as f64).sqrt()))
+}

@@ -168,6 +168,23 @@ impl Rng {
     }
 }
 
+/// Pixel box (u0, v0, u1, v1), 2 px margin, clipped to the image, of camera-frame points' projections.
+fn pixel_box(
+    camera: &CameraModel,
+    pts_camera: impl Iterator<Item = Vector3<f64>>,
+    w: usize,
+    h: usize,
+) -> Result<(usize, usize, usize, usize), crate::camera::CameraError> {
+    let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+    for pc in pts_camera {
+        let px = camera.project(&pc)?;
+        bb = [bb[0].min(px.x), bb[1].min(px.y), bb[2].max(px.x), bb[3].max(px.y)];
+    }
+    let lo = |v: f64| (v.floor() as i64 - 2).max(0) as usize;
+    let hi = |v: f64, n: usize| ((v.ceil() as i64 + 2).max(0) as usize).min(n - 1);
+    Ok((lo(bb[0]), lo(bb[1]), hi(bb[2], w), hi(bb[3], h)))
+}
+
 fn inside(poly: &[[f64; 2]], x: f64, y: f64) -> bool {
     let mut c = false;
     let n = poly.len();
@@ -267,16 +284,14 @@ pub fn render(
         let camera_from_object: Transform<Camera, Object> =
             crate::localize::camera_from_object(camera_from_plane, [pl.x_m, pl.y_m], th, hgt);
         // Image bounding box from the projected outline.
-        let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-        for q in &part.outer {
-            let pc = camera_from_object.transform_point(&Vector3::new(q[0], q[1], 0.0));
-            let px = camera.project(&pc)?;
-            bb = [bb[0].min(px.x), bb[1].min(px.y), bb[2].max(px.x), bb[3].max(px.y)];
-        }
-        let u0 = (bb[0].floor() as i64 - 2).max(0) as usize;
-        let v0 = (bb[1].floor() as i64 - 2).max(0) as usize;
-        let u1 = ((bb[2].ceil() as i64 + 2).max(0) as usize).min(w - 1);
-        let v1 = ((bb[3].ceil() as i64 + 2).max(0) as usize).min(h - 1);
+        let (u0, v0, u1, v1) = pixel_box(
+            camera,
+            part.outer
+                .iter()
+                .map(|q| camera_from_object.transform_point(&Vector3::new(q[0], q[1], 0.0))),
+            w,
+            h,
+        )?;
         let grey = part.grey as f64;
         for v in v0..=v1 {
             for u in u0..=u1 {
@@ -322,16 +337,15 @@ pub fn render(
             ));
         }
         let camera_from_decal = *camera_from_plane * dc.plane_from_decal();
-        let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-        for (ex, ey) in [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)] {
-            let pc = camera_from_decal.transform_point(&Vector3::new(ex * dw, ey * dh, 0.0));
-            let px = camera.project(&pc)?;
-            bb = [bb[0].min(px.x), bb[1].min(px.y), bb[2].max(px.x), bb[3].max(px.y)];
-        }
-        let u0 = (bb[0].floor() as i64 - 2).max(0) as usize;
-        let v0 = (bb[1].floor() as i64 - 2).max(0) as usize;
-        let u1 = ((bb[2].ceil() as i64 + 2).max(0) as usize).min(w - 1);
-        let v1 = ((bb[3].ceil() as i64 + 2).max(0) as usize).min(h - 1);
+        let corners = [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)];
+        let (u0, v0, u1, v1) = pixel_box(
+            camera,
+            corners
+                .iter()
+                .map(|(ex, ey)| camera_from_decal.transform_point(&Vector3::new(ex * dw, ey * dh, 0.0))),
+            w,
+            h,
+        )?;
         let (iw, ih) = (dc.image.width as f64, dc.image.height as f64);
         for v in v0..=v1 {
             for u in u0..=u1 {

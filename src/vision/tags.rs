@@ -186,6 +186,21 @@ fn jacobian(cam: &CameraModel, t: &Transform<Camera, Tag>, obj: &[Vector3<f64>])
     j
 }
 
+/// Σ = σ²(JᵀJ)⁻¹ as rows, and √trace of its rotation and translation blocks.
+fn covariance(j: &nalgebra::DMatrix<f64>, sigma: f64) -> (Vec<Vec<f64>>, f64, f64) {
+    let jtj: SMatrix<f64, 6, 6> = SMatrix::from_iterator((j.transpose() * j).iter().copied());
+    let cov = jtj
+        .try_inverse()
+        .map(|m| m * sigma * sigma)
+        .unwrap_or_else(|| SMatrix::from_element(f64::INFINITY));
+    let tr = |o: usize| (cov[(o, o)] + cov[(o + 1, o + 1)] + cov[(o + 2, o + 2)]).sqrt();
+    (
+        (0..6).map(|r| (0..6).map(|c| cov[(r, c)]).collect()).collect(),
+        tr(0),
+        tr(3),
+    )
+}
+
 /// Pose estimation settings.
 #[derive(Debug, Clone, Copy)]
 pub struct PoseConfig {
@@ -302,12 +317,7 @@ pub fn estimate(
         // 8 residuals − 6 parameters = 2 degrees of freedom.
         (4.0 * err * err * 2.0 / 2.0).sqrt().max(0.01)
     });
-    let jtj: SMatrix<f64, 6, 6> = SMatrix::from_iterator((j.transpose() * &j).iter().copied());
-    let cov = jtj
-        .try_inverse()
-        .map(|m| m * sigma * sigma)
-        .unwrap_or_else(|| SMatrix::from_element(f64::INFINITY));
-    let tr = |o: usize| (cov[(o, o)] + cov[(o + 1, o + 1)] + cov[(o + 2, o + 2)]).sqrt();
+    let (cov, rotation_sigma_rad, position_sigma_m) = covariance(&j, sigma);
     Ok(TagPose {
         id: det.id,
         tag_size_m,
@@ -325,9 +335,9 @@ pub fn estimate(
             })
             .collect(),
         corner_sigma_px: sigma,
-        covariance: (0..6).map(|r| (0..6).map(|c| cov[(r, c)]).collect()).collect(),
-        position_sigma_m: tr(3),
-        rotation_sigma_rad: tr(0),
+        covariance: cov,
+        position_sigma_m,
+        rotation_sigma_rad,
     })
 }
 
@@ -432,21 +442,16 @@ pub fn estimate_bundle(
     let sigma = cfg
         .corner_sigma_px
         .unwrap_or_else(|| (obj.len() as f64 * err * err / dof).sqrt().max(0.01));
-    let jtj: SMatrix<f64, 6, 6> = SMatrix::from_iterator((j.transpose() * &j).iter().copied());
-    let cov = jtj
-        .try_inverse()
-        .map(|m| m * sigma * sigma)
-        .unwrap_or_else(|| SMatrix::from_element(f64::INFINITY));
-    let tr = |o: usize| (cov[(o, o)] + cov[(o + 1, o + 1)] + cov[(o + 2, o + 2)]).sqrt();
+    let (cov, rotation_sigma_rad, position_sigma_m) = covariance(&j, sigma);
     used.sort_unstable();
     Ok(Some(BundlePose {
         name: bundle.name.clone(),
         tag_ids: used,
         camera_from_bundle: tf.to_rows(),
         reprojection_px: err,
-        covariance: (0..6).map(|r| (0..6).map(|c| cov[(r, c)]).collect()).collect(),
-        position_sigma_m: tr(3),
-        rotation_sigma_rad: tr(0),
+        covariance: cov,
+        position_sigma_m,
+        rotation_sigma_rad,
     }))
 }
 

@@ -77,6 +77,7 @@ fn rendered_chessboard_views_recover_known_intrinsics() {
     let side = [(cols + 3) as f64 * sq, (rows + 3) as f64 * sq];
     let mut rng = Rng::new(12);
     let mut views = Vec::new();
+    let mut planes = Vec::new();
     for k in 0..16 {
         let tilt_x = rng.range(-0.6, 0.6);
         let tilt_y = rng.range(-0.6, 0.6);
@@ -114,6 +115,7 @@ fn rendered_chessboard_views_recover_known_intrinsics() {
         )
         .unwrap();
         views.push((format!("view{k}"), img));
+        planes.push(plane);
     }
     let board = Board::Chessboard {
         cols: cols as u32,
@@ -146,6 +148,45 @@ fn rendered_chessboard_views_recover_known_intrinsics() {
         (c.distortion[0] - truth.distortion[0]).abs() < 0.02,
         "k1 {}",
         c.distortion[0]
+    );
+    // Calibration RMS against the corner noise in the images: each detected corner against the nearest
+    // exact projection of an inner corner (order-free, since a chessboard's corner order can start at
+    // either end).
+    let (mut sum, mut cnt) = (0.0, 0usize);
+    for ((_, img), plane) in views.iter().zip(&planes) {
+        let Ok((_, px)) = workcell::calibrate::camera::find_points(img, &board).unwrap() else {
+            continue;
+        };
+        let truth_px: Vec<[f64; 2]> = (0..rows)
+            .flat_map(|r| (0..cols).map(move |c| (r, c)))
+            .map(|(r, c)| {
+                let x = -side[0] / 2.0 + (2 + c) as f64 * sq;
+                let y = side[1] / 2.0 - (2 + r) as f64 * sq;
+                let q = truth
+                    .project(&plane.transform_point(&Vector3::new(x, y, 0.0)))
+                    .unwrap();
+                [q.x, q.y]
+            })
+            .collect();
+        for p in &px {
+            let d2 = truth_px
+                .iter()
+                .map(|q| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2))
+                .fold(f64::INFINITY, f64::min);
+            sum += d2;
+            cnt += 1;
+        }
+    }
+    let corner_rms = (sum / cnt as f64).sqrt();
+    eprintln!(
+        "chessboard corner noise RMS {corner_rms:.4} px vs calibration RMS {:.4} px",
+        c.rms_px
+    );
+    assert!(
+        (c.rms_px / corner_rms - 1.0).abs() <= 0.2,
+        "calibration RMS {} vs corner noise {}",
+        c.rms_px,
+        corner_rms
     );
 }
 
@@ -291,4 +332,152 @@ fn calibration_files_are_written_safely() {
         .to_string();
     assert!(e.contains("half.yml") && e.contains("key"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Renders `n` views of a board image through the demo camera; returns the views and the truth.
+fn render_views(
+    board_img: &GreyImage,
+    side: [f64; 2],
+    n: u64,
+    seed: u64,
+) -> (
+    Vec<(String, GreyImage)>,
+    Vec<Transform<Camera, Plane>>,
+    CameraModel,
+) {
+    let lib = workcell::recognition::PartLibrary::load(&root().join("calibration/parts.toml")).unwrap();
+    let truth = CameraModel::load_yaml(&root().join("calibration/cameras/demo_1280x720.yaml")).unwrap();
+    let rays = RayMap::new(&truth).unwrap();
+    let mut rng = Rng::new(seed);
+    let (mut views, mut planes) = (Vec::new(), Vec::new());
+    for k in 0..n {
+        let r = rx(std::f64::consts::PI + rng.range(-0.6, 0.6))
+            * ry(rng.range(-0.6, 0.6))
+            * rz(rng.range(-0.4, 0.4));
+        let p = Vector3::new(
+            rng.range(-0.12, 0.12),
+            rng.range(-0.08, 0.08),
+            rng.range(0.45, 0.7),
+        );
+        let plane = Transform::<Camera, Plane>::from_parts_unchecked(r, p);
+        let stage = Stage {
+            camera: &truth,
+            rays: &rays,
+            camera_from_plane: &plane,
+            library: &lib,
+        };
+        let decal = Decal {
+            image: board_img.clone(),
+            x_m: 0.0,
+            y_m: 0.0,
+            theta_deg: 0.0,
+            size_m: side,
+            height_m: 0.0,
+        };
+        let (img, _) = render(
+            &stage,
+            &[],
+            &[decal],
+            &Look {
+                gradient: 10.0,
+                texture: 2.0,
+                ..Look::default()
+            },
+            k,
+        )
+        .unwrap();
+        views.push((format!("view{k}"), img));
+        planes.push(plane);
+    }
+    (views, planes, truth)
+}
+
+#[test]
+fn rendered_apriltag_grid_recovers_intrinsics_and_rms_matches_corner_noise() {
+    // A 6×4 grid of tag36h11 ids 0–23: 40 mm tags (10 cells of 5 mm incl. white border), 50 mm pitch.
+    let (cols, rows, cell_px) = (6usize, 4usize, 6usize);
+    let (tag_cells, pitch_cells) = (10usize, 10usize); // total width 10 cells = 50 mm: pitch = total width
+    let (w, h) = (
+        (cols * pitch_cells + 2) * cell_px,
+        (rows * pitch_cells + 2) * cell_px,
+    );
+    let mut board = GreyImage::new(w, h, 255);
+    for id in 0..cols * rows {
+        let (tag, _, _) = workcell::vision::tags::tag_image("tag36h11", id as u32).unwrap();
+        let (r, c) = (id / cols, id % cols);
+        for y in 0..tag_cells * cell_px {
+            for x in 0..tag_cells * cell_px {
+                let v = tag.get(x / cell_px, y / cell_px);
+                board.set(
+                    (1 + c * pitch_cells) * cell_px + x,
+                    (1 + r * pitch_cells) * cell_px + y,
+                    v,
+                );
+            }
+        }
+    }
+    let cell_m = 0.005;
+    let side = [
+        w as f64 / cell_px as f64 * cell_m,
+        h as f64 / cell_px as f64 * cell_m,
+    ];
+    let (views, planes, truth) = render_views(&board, side, 14, 31);
+    let grid = Board::AprilGrid {
+        cols: cols as u32,
+        rows: rows as u32,
+        tag_size_m: 8.0 * cell_m,
+        pitch_m: pitch_cells as f64 * cell_m,
+        family: "tag36h11".into(),
+    };
+    let c = calibrate(
+        &views,
+        &grid,
+        &Options {
+            fix_k3: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let k = c.camera_matrix;
+    eprintln!(
+        "tag grid: fx {} fy {} cx {} cy {} rms {} views {}",
+        k[0][0],
+        k[1][1],
+        k[0][2],
+        k[1][2],
+        c.rms_px,
+        c.per_view.len()
+    );
+    assert!((k[0][0] / truth.fx_px - 1.0).abs() <= 0.005 && (k[1][1] / truth.fy_px - 1.0).abs() <= 0.005);
+    assert!((k[0][2] - truth.cx_px).abs() <= 1.0 && (k[1][2] - truth.cy_px).abs() <= 1.0);
+    // The calibration RMS should match the corner noise the images carry: measured against the
+    // exact projection of the board points (board frame → plane frame is a flip about x).
+    let (mut sum, mut n) = (0.0, 0usize);
+    let flip = workcell::frames::rot_x(std::f64::consts::PI);
+    for ((_, img), plane) in views.iter().zip(&planes) {
+        let Ok((obj, px)) = workcell::calibrate::camera::find_points(img, &grid).unwrap() else {
+            continue;
+        };
+        // Board origin is the top-left tag centre; in the decal frame it sits at (−W/2 + offset, +H/2 − offset).
+        let ox = -side[0] / 2.0 + (1.0 + tag_cells as f64 / 2.0) * cell_m;
+        let oy = side[1] / 2.0 - (1.0 + tag_cells as f64 / 2.0) * cell_m;
+        for (o, p) in obj.iter().zip(&px) {
+            let b = flip.transform_point(&Vector3::new(o[0], o[1], o[2]));
+            let pc = plane.transform_point(&Vector3::new(b.x + ox, b.y + oy, b.z));
+            let q = truth.project(&pc).unwrap();
+            sum += (q.x - p[0]).powi(2) + (q.y - p[1]).powi(2);
+            n += 1;
+        }
+    }
+    let corner_rms = (sum / n as f64).sqrt();
+    eprintln!(
+        "corner noise RMS {corner_rms:.4} px vs calibration RMS {:.4} px",
+        c.rms_px
+    );
+    assert!(
+        (c.rms_px / corner_rms - 1.0).abs() <= 0.2,
+        "calibration RMS {} vs corner noise {}",
+        c.rms_px,
+        corner_rms
+    );
 }

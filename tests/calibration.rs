@@ -334,17 +334,15 @@ fn calibration_files_are_written_safely() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// Renders `n` views of a board image through the demo camera; returns the views and the truth.
-fn render_views(
-    board_img: &GreyImage,
-    side: [f64; 2],
-    n: u64,
-    seed: u64,
-) -> (
+/// Named views, the plane pose of each, and the true camera.
+type RenderedViews = (
     Vec<(String, GreyImage)>,
     Vec<Transform<Camera, Plane>>,
     CameraModel,
-) {
+);
+
+/// Renders `n` views of a board image through the demo camera; returns the views and the truth.
+fn render_views(board_img: &GreyImage, side: [f64; 2], n: u64, seed: u64) -> RenderedViews {
     let lib = workcell::recognition::PartLibrary::load(&root().join("calibration/parts.toml")).unwrap();
     let truth = CameraModel::load_yaml(&root().join("calibration/cameras/demo_1280x720.yaml")).unwrap();
     let rays = RayMap::new(&truth).unwrap();

@@ -92,12 +92,92 @@ fn default_threads() -> u8 {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+struct RawMounting {
+    /// "eye_to_hand" (needs base_from_camera) or "eye_in_hand" (needs flange_from_camera).
+    kind: String,
+    base_from_camera: Option<Vec<Vec<f64>>>,
+    flange_from_camera: Option<Vec<Vec<f64>>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSafety {
+    /// Workspace box in the base frame: [[x_min, y_min, z_min], [x_max, y_max, z_max]] (m), for the TCP.
+    workspace_box_m: [[f64; 3]; 2],
+    /// Pre-grasp distance along the grasp's −z (m).
+    approach_m: f64,
+    /// Largest acceptable hand-pose σ.
+    max_position_sigma_m: f64,
+    max_rotation_sigma_rad: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTagged {
+    tag: usize,
+    object: String,
+    object_from_tag: Vec<Vec<f64>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct RawCell {
     camera: PathBuf,
     parts: PathBuf,
     camera_from_plane: Vec<Vec<f64>>,
     vision: RawVision,
     tags: Option<RawTags>,
+    robot: Option<String>,
+    mounting: Option<RawMounting>,
+    world_from_base: Option<Vec<Vec<f64>>>,
+    flange_from_tcp: Option<Vec<Vec<f64>>>,
+    gripper: Option<PathBuf>,
+    safety: Option<RawSafety>,
+    #[serde(default)]
+    tagged_objects: Vec<RawTagged>,
+    /// Vendor pose format in pick plans (abb, kuka, fanuc, ur).
+    vendor_format: Option<String>,
+}
+
+/// Where the camera is mounted.
+#[derive(Debug, Clone, Copy)]
+pub enum Mounting {
+    EyeToHand {
+        base_from_camera: Transform<crate::frames::Base, Camera>,
+    },
+    EyeInHand {
+        flange_from_camera: Transform<crate::frames::Flange, Camera>,
+    },
+}
+
+/// Safety limits of picking.
+#[derive(Debug, Clone, Copy)]
+pub struct Safety {
+    pub workspace_min_m: [f64; 3],
+    pub workspace_max_m: [f64; 3],
+    pub approach_m: f64,
+    pub max_position_sigma_m: f64,
+    pub max_rotation_sigma_rad: f64,
+}
+
+/// An object located by a tag.
+#[derive(Debug, Clone)]
+pub struct TaggedObject {
+    pub tag: usize,
+    pub object: String,
+    pub object_from_tag: Transform<crate::frames::Object, crate::frames::Tag>,
+}
+
+/// The robot side of a cell (present when the cell can plan picks).
+pub struct RobotCell {
+    pub robot: crate::kinematics::Robot,
+    pub mounting: Mounting,
+    pub world_from_base: Transform<crate::frames::World, crate::frames::Base>,
+    pub flange_from_tcp: Transform<crate::frames::Flange, crate::frames::Tcp>,
+    pub gripper: crate::fuzzy::gripper::Gripper,
+    pub safety: Safety,
+    pub tagged_objects: Vec<TaggedObject>,
+    pub vendor_format: crate::frames::VendorFormat,
 }
 
 /// AprilTag settings of a cell.
@@ -147,6 +227,10 @@ pub struct Cell {
     pub parts: PartLibrary,
     pub vision: VisionConfig,
     pub tags: TagsConfig,
+    /// Robot, mounting, tool, gripper and safety; None for a vision-only cell.
+    pub robot: Option<RobotCell>,
+    /// Hash (FNV-1a, hex) of every configuration file's bytes, by file name.
+    pub hashes: Vec<(String, String)>,
     /// Undistortion map of the camera, built once at load (used by the renderer).
     pub rays: std::sync::OnceLock<RayMap>,
 }
@@ -160,6 +244,16 @@ pub enum CellError {
         key: String,
         reason: String,
     },
+}
+
+/// FNV-1a 64-bit hash, hex: a stable fingerprint of a configuration file.
+pub fn fnv(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
 }
 
 impl Cell {
@@ -281,7 +375,144 @@ impl Cell {
                 }
             }
         };
+        let mut hashes = vec![(file.clone(), fnv(text.as_bytes()))];
+        for extra in [dir.join(&raw.camera), dir.join(&raw.parts)] {
+            if let Ok(b) = std::fs::read(&extra) {
+                hashes.push((extra.display().to_string(), fnv(&b)));
+            }
+        }
+        let robot = match &raw.robot {
+            None => None,
+            Some(rname) => {
+                // A name is a shipped robot (calibration/robots); a path is relative to the cell file.
+                let robot = if rname.ends_with(".toml") || rname.contains('/') {
+                    crate::kinematics::Robot::load(&dir.join(rname))
+                } else {
+                    crate::kinematics::Robot::resolve(rname, &dir.join("../robots"))
+                }
+                .map_err(|e| key_err("robot", e.to_string()))?;
+                let m = raw
+                    .mounting
+                    .as_ref()
+                    .ok_or_else(|| key_err("mounting", "required with `robot`".into()))?;
+                let mounting = match m.kind.as_str() {
+                    "eye_to_hand" => Mounting::EyeToHand {
+                        base_from_camera: Transform::from_nested(m.base_from_camera.as_ref().ok_or_else(
+                            || key_err("mounting.base_from_camera", "required for eye_to_hand".into()),
+                        )?)
+                        .map_err(|e| key_err("mounting.base_from_camera", e.to_string()))?,
+                    },
+                    "eye_in_hand" => Mounting::EyeInHand {
+                        flange_from_camera: Transform::from_nested(
+                            m.flange_from_camera.as_ref().ok_or_else(|| {
+                                key_err("mounting.flange_from_camera", "required for eye_in_hand".into())
+                            })?,
+                        )
+                        .map_err(|e| key_err("mounting.flange_from_camera", e.to_string()))?,
+                    },
+                    other => {
+                        return Err(key_err(
+                            "mounting.kind",
+                            format!("`{other}` is not eye_to_hand or eye_in_hand"),
+                        ))
+                    }
+                };
+                if m.kind == "eye_to_hand" && m.flange_from_camera.is_some()
+                    || m.kind == "eye_in_hand" && m.base_from_camera.is_some()
+                {
+                    return Err(key_err(
+                        "mounting",
+                        "give only the transform of the chosen kind".into(),
+                    ));
+                }
+                let tf = |key: &str, v: &Option<Vec<Vec<f64>>>| -> Result<Option<[[f64; 4]; 4]>, CellError> {
+                    match v {
+                        None => Ok(None),
+                        Some(rows) => Transform::<crate::frames::Any, crate::frames::Any>::from_nested(rows)
+                            .map(|t| Some(t.to_rows()))
+                            .map_err(|e| key_err(key, e.to_string())),
+                    }
+                };
+                let world_from_base = tf("world_from_base", &raw.world_from_base)?
+                    .map(|r| Transform::from_rows(&r).expect("validated"))
+                    .unwrap_or_else(Transform::identity);
+                let flange_from_tcp = tf("flange_from_tcp", &raw.flange_from_tcp)?
+                    .map(|r| Transform::from_rows(&r).expect("validated"))
+                    .ok_or_else(|| key_err("flange_from_tcp", "required with `robot`".into()))?;
+                let gpath = dir.join(
+                    raw.gripper
+                        .as_ref()
+                        .ok_or_else(|| key_err("gripper", "required with `robot`".into()))?,
+                );
+                let gripper = crate::fuzzy::gripper::Gripper::load(&gpath)
+                    .map_err(|e| key_err("gripper", e.to_string()))?;
+                if let Ok(b) = std::fs::read(&gpath) {
+                    hashes.push((gpath.display().to_string(), fnv(&b)));
+                }
+                let sf = raw
+                    .safety
+                    .as_ref()
+                    .ok_or_else(|| key_err("safety", "required with `robot`".into()))?;
+                let [lo, hi] = sf.workspace_box_m;
+                if (0..3).any(|i| !(lo[i].is_finite() && hi[i].is_finite() && lo[i] < hi[i])) {
+                    return Err(key_err(
+                        "safety.workspace_box_m",
+                        "needs finite [min, max] with min < max per axis".into(),
+                    ));
+                }
+                if !(sf.approach_m.is_finite()
+                    && sf.approach_m >= 0.0
+                    && sf.max_position_sigma_m > 0.0
+                    && sf.max_rotation_sigma_rad > 0.0)
+                {
+                    return Err(key_err(
+                        "safety",
+                        "approach_m ≥ 0 and σ limits > 0 are required".into(),
+                    ));
+                }
+                let mut tagged = Vec::new();
+                for t in &raw.tagged_objects {
+                    if parts.get(&t.object).is_none() {
+                        return Err(key_err(
+                            "tagged_objects.object",
+                            format!("`{}` is not in the part library", t.object),
+                        ));
+                    }
+                    let ot = Transform::from_nested(&t.object_from_tag)
+                        .map_err(|e| key_err("tagged_objects.object_from_tag", e.to_string()))?;
+                    tagged.push(TaggedObject {
+                        tag: t.tag,
+                        object: t.object.clone(),
+                        object_from_tag: ot,
+                    });
+                }
+                let vendor_format = match &raw.vendor_format {
+                    None => crate::frames::VendorFormat::Abb,
+                    Some(v) => crate::frames::VendorFormat::parse(v).ok_or_else(|| {
+                        key_err("vendor_format", format!("`{v}` is not abb, kuka, fanuc or ur"))
+                    })?,
+                };
+                Some(RobotCell {
+                    robot,
+                    mounting,
+                    world_from_base,
+                    flange_from_tcp,
+                    gripper,
+                    safety: Safety {
+                        workspace_min_m: lo,
+                        workspace_max_m: hi,
+                        approach_m: sf.approach_m,
+                        max_position_sigma_m: sf.max_position_sigma_m,
+                        max_rotation_sigma_rad: sf.max_rotation_sigma_rad,
+                    },
+                    tagged_objects: tagged,
+                    vendor_format,
+                })
+            }
+        };
         Ok(Cell {
+            robot,
+            hashes,
             tags,
             file: path.to_path_buf(),
             camera,

@@ -22,6 +22,7 @@ pub mod fuzzy;
 pub mod http;
 pub mod kinematics;
 pub mod localize;
+pub mod pipeline;
 pub mod recognition;
 pub mod render;
 pub mod vision;

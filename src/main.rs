@@ -111,6 +111,17 @@ enum Cmd {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Plan a pick: target, hand pose, joint targets (rad and deg, all ranked solutions), gripper command.
+    Pick {
+        image: PathBuf,
+        #[arg(long, default_value = "calibration/cells/demo.toml")]
+        cell: PathBuf,
+        #[arg(long, allow_hyphen_values = true)]
+        current_deg: Option<String>,
+        /// `tag:ID` or a part name; default: the most confident reachable target.
+        #[arg(long)]
+        target: Option<String>,
+    },
     /// Calibrations: camera intrinsics, hand-eye, work plane.
     Calibrate {
         #[command(subcommand)]
@@ -671,6 +682,37 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
             Ok((json!({"images": written}), true))
         }
         Cmd::Calibrate { what } => calibrate_cmd(what),
+        Cmd::Pick {
+            image,
+            cell,
+            current_deg,
+            target,
+        } => {
+            let cell = workcell::cell::Cell::load(&cell).map_err(|e| Fatal(format!("BAD_CONFIG: {e}")))?;
+            let rc = cell
+                .robot
+                .as_ref()
+                .ok_or_else(|| Fatal("NOT_CONFIGURED: the cell has no robot section".into()))?;
+            let current = match current_deg {
+                Some(c) => Some(joints_from_deg(&rc.robot, &parse_list(&c, "--current-deg")?)),
+                None => None,
+            };
+            let mut det = workcell::vision::TagDetector::new(&cell.tags.detector)
+                .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let bytes = std::fs::read(&image)
+                .map_err(|e| Fatal(format!("BAD_ARGUMENT: {}: {e}", image.display())))?;
+            let img = workcell::vision::image::decode_checked(&bytes, cell.vision.max_pixels)
+                .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let plan = workcell::pipeline::plan_pick(
+                &cell,
+                &mut det,
+                &img,
+                &workcell::pipeline::PickRequest { current, target },
+            )
+            .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let ok = plan.status == workcell::pipeline::Status::Ok;
+            Ok((serde_json::to_value(plan).expect("serialisable"), ok))
+        }
         Cmd::Serve { cell, bind } => {
             let addr: std::net::SocketAddr = bind
                 .parse()

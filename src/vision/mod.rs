@@ -209,6 +209,11 @@ pub const FAMILIES: [&str; 8] = [
     "tagStandard52h13",
 ];
 
+// SAFETY: the C detector keeps no thread-affine state (no thread-locals; its worker pool is created
+// and joined inside each `detect` call). A `TagDetector` is owned and only used through `&mut self`,
+// so moving it to another thread (a worker pool) never lets two threads use it at once. It is not Sync.
+unsafe impl Send for TagDetector {}
+
 impl TagDetector {
     pub fn new(cfg: &DetectorConfig) -> Result<Self, VisionError> {
         let family: apriltag::Family = match cfg.family.as_str() {

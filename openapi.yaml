@@ -2,34 +2,380 @@ openapi: 3.1.0
 info:
   title: workcell
   version: 0.1.0
-  description: >
-    Vision-guided robot workcell service. This version serves liveness only; the pick, locate,
-    kinematics and calibration operations are added with the pipeline.
+  description: |
+    Vision-guided robot workcell: post an image, get where the part is, the hand pose, every joint
+    solution and the gripper command. Metres and radians unless a field says `_deg`, `_mm` or `_px`;
+    4×4 matrices are row-major with columns n, o, a, p.
+
+    Every error has the shape {"error": {"code", "numeric_code", "message", "details"}}.
+    Error table — CODE (HTTP status, numeric code):
+    - BAD_JSON (400, 10)
+    - NOT_FINITE (400, 11)
+    - BAD_JOINTS (400, 12)
+    - BAD_MATRIX (400, 13)
+    - BAD_ARGUMENT (400, 14)
+    - CORRUPT_IMAGE (400, 15)
+    - TRUNCATED_IMAGE (400, 16)
+    - EMPTY_IMAGE (400, 17)
+    - ZERO_SIZE_IMAGE (400, 18)
+    - IMAGE_SIZE_MISMATCH (400, 19)
+    - CURRENT_REQUIRED (400, 20)
+    - BAD_INPUT (400, 21)
+    - IMAGE_TOO_LARGE (413, 30)
+    - BODY_TOO_LARGE (413, 31)
+    - UNSUPPORTED_IMAGE (415, 40)
+    - UNSUPPORTED_MEDIA_TYPE (415, 41)
+    - UNREACHABLE (422, 50)
+    - NO_TARGET (422, 51)
+    - UNKNOWN_TARGET (422, 52)
+    - OUTSIDE_WORKSPACE (422, 53)
+    - OUTSIDE_JOINT_LIMITS (422, 54)
+    - TOO_UNCERTAIN (422, 55)
+    - AMBIGUOUS_POSE (422, 56)
+    - PART_TOO_WIDE (422, 57)
+    - UNAUTHORIZED (401, 70)
+    - NOT_FOUND (404, 71)
+    - OVERLOADED (503, 60)
+    - TIMEOUT (504, 61)
+    - NOT_CONFIGURED (500, 91)
+    - INTERNAL (500, 90)
 servers:
   - url: http://127.0.0.1:8080
 paths:
   /healthz:
     get:
       operationId: healthz
-      summary: Liveness probe
+      summary: Liveness
       responses:
         "200":
           description: The process is up.
           content:
             application/json:
+              schema: {$ref: "#/components/schemas/Health"}
+              example: {status: ok, version: 0.1.0}
+  /readyz:
+    get:
+      operationId: readyz
+      summary: Readiness (the cell is loaded and validated)
+      responses:
+        "200":
+          description: Ready.
+          content:
+            application/json:
               schema:
-                $ref: "#/components/schemas/Health"
-              example:
-                status: ok
-                version: 0.1.0
+                type: object
+                required: [status, cell, workers]
+                properties:
+                  status: {type: string, enum: [ready]}
+                  cell: {type: string}
+                  workers: {type: integer}
+              example: {status: ready, cell: calibration/cells/demo.toml, workers: 2}
+  /metrics:
+    get:
+      operationId: metrics
+      summary: Prometheus text metrics (requests and latency histograms per route)
+      responses:
+        "200":
+          description: Metrics.
+          content:
+            text/plain:
+              schema: {type: string}
+              example: "workcell_requests_total{route=\"/v1/pick\",status=\"200\"} 3"
+  /v1/cell:
+    get:
+      operationId: cell
+      summary: Cell summary and a hash of each configuration file
+      responses:
+        "200":
+          description: Summary.
+          content:
+            application/json:
+              schema: {type: object}
+              example: {robot: irb120, parts: [washer, bracket], files: [{file: calibration/cells/demo.toml, fnv1a64: 0123456789abcdef}]}
+  /v1/pick:
+    post:
+      operationId: pick
+      summary: Plan a pick from an image
+      parameters:
+        - {name: current_deg, in: query, required: false, schema: {type: string}, example: "0,10,-20,0,60,0"}
+        - {name: target, in: query, required: false, schema: {type: string}, example: bracket}
+      requestBody:
+        required: true
+        content:
+          image/png:
+            schema: {type: string, format: binary}
+          image/jpeg:
+            schema: {type: string, format: binary}
+          application/octet-stream:
+            schema: {type: string, format: binary}
+          multipart/form-data:
+            schema:
+              type: object
+              required: [image]
+              properties:
+                image: {type: string, format: binary}
+                request: {$ref: "#/components/schemas/PickRequest"}
+      responses:
+        "200":
+          description: A plan with status OK.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/PickPlan"}
+              example: {status: OK, target: {kind: part, name: wedge, confidence: 0.99}, grasp: {joints_deg: [-4.1, 57.0, 7.2, 0.0, 25.9, -114.1]}}
+        "400":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "413":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "415":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "422":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "503":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "504":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+  /v1/locate:
+    post:
+      operationId: locate
+      summary: Tags (poses, ambiguity, σ), tag bundles and parts in an image
+      requestBody:
+        required: true
+        content:
+          image/png:
+            schema: {type: string, format: binary}
+          image/jpeg:
+            schema: {type: string, format: binary}
+          application/octet-stream:
+            schema: {type: string, format: binary}
+          multipart/form-data:
+            schema:
+              type: object
+              required: [image]
+              properties:
+                image: {type: string, format: binary}
+                request: {$ref: "#/components/schemas/PickRequest"}
+      responses:
+        "200":
+          description: Located tags and parts.
+          content:
+            application/json:
+              schema: {type: object, required: [tags, bundles, parts, warnings]}
+              example: {tags: [], bundles: [], parts: [], warnings: []}
+        "400":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "413":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "415":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "503":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+  /v1/analyze:
+    post:
+      operationId: analyze
+      summary: Blobs and recognised parts with camera_from_object
+      requestBody:
+        required: true
+        content:
+          image/png:
+            schema: {type: string, format: binary}
+          image/jpeg:
+            schema: {type: string, format: binary}
+          application/octet-stream:
+            schema: {type: string, format: binary}
+          multipart/form-data:
+            schema:
+              type: object
+              required: [image]
+              properties:
+                image: {type: string, format: binary}
+                request: {$ref: "#/components/schemas/PickRequest"}
+      responses:
+        "200":
+          description: Analysis.
+          content:
+            application/json:
+              schema: {type: object, required: [blobs, parts, warnings]}
+              example: {width_px: 1280, height_px: 720, blobs: [], parts: [], warnings: []}
+        "400":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "413":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "415":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "503":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+  /v1/fk:
+    post:
+      operationId: fk
+      summary: Forward kinematics of the cell's robot
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              properties:
+                joints_deg: {type: array, items: {type: number}}
+                joints_rad: {type: array, items: {type: number}}
+            example: {joints_deg: [10, 20, -30, 40, 50, 60]}
+      responses:
+        "200":
+          description: Flange pose.
+          content:
+            application/json:
+              schema: {type: object, required: [matrix, position_m, rpy_deg, quat_xyzw]}
+              example: {matrix: [[1, 0, 0, 0.3], [0, 1, 0, 0], [0, 0, 1, 0.5], [0, 0, 0, 1]], position_m: [0.3, 0, 0.5], rpy_deg: [0, 0, 0], quat_xyzw: [0, 0, 0, 1]}
+        "400":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+  /v1/ik:
+    post:
+      operationId: ik
+      summary: Every inverse-kinematics solution, ranked
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [matrix]
+              properties:
+                matrix: {type: array, items: {type: array, items: {type: number}}}
+                current_deg: {type: array, items: {type: number}}
+            example: {matrix: [[1, 0, 0, 0.3], [0, -1, 0, 0], [0, 0, -1, 0.3], [0, 0, 0, 1]]}
+      responses:
+        "200":
+          description: Solutions.
+          content:
+            application/json:
+              schema: {type: object, required: [solver, solutions, degenerate]}
+              example: {solver: closed_form, degenerate: false, solutions: []}
+        "400":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "422":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+  /v1/gripper:
+    post:
+      operationId: gripper
+      summary: Fuzzy gripper command
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [width_m, mass_kg, fragility, confidence]
+              properties:
+                width_m: {type: number}
+                mass_kg: {type: number}
+                fragility: {type: number}
+                confidence: {type: number}
+            example: {width_m: 0.03, mass_kg: 0.5, fragility: 0.1, confidence: 0.9}
+      responses:
+        "200":
+          description: Command.
+          content:
+            application/json:
+              schema: {type: object, required: [opening_m, force_n, speed_m_s]}
+              example: {opening_m: 0.035, force_n: 88.75, speed_m_s: 0.13}
+        "400":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "422":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
 components:
   schemas:
     Health:
       type: object
       required: [status, version]
       properties:
-        status:
-          type: string
-          enum: [ok]
-        version:
-          type: string
+        status: {type: string, enum: [ok]}
+        version: {type: string}
+    PickRequest:
+      type: object
+      properties:
+        current_deg: {type: array, items: {type: number}}
+        target: {type: string}
+    PickPlan:
+      type: object
+      required: [status, alternatives, warnings, timings_ms, config_hash]
+      properties:
+        status: {type: string, enum: [OK, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, UNREACHABLE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE]}
+        target: {type: [object, "null"]}
+        alternatives: {type: array}
+        frames: {type: [object, "null"]}
+        grasp: {type: [object, "null"]}
+        pregrasp: {type: [object, "null"]}
+        gripper: {type: [object, "null"]}
+        position_sigma_m: {type: [number, "null"]}
+        rotation_sigma_rad: {type: [number, "null"]}
+        warnings: {type: array, items: {type: string}}
+        timings_ms: {type: array}
+        config_hash: {type: string}
+    Error:
+      type: object
+      required: [error]
+      properties:
+        error:
+          type: object
+          required: [code, numeric_code, message]
+          properties:
+            code: {type: string, enum: [BAD_JSON, NOT_FINITE, BAD_JOINTS, BAD_MATRIX, BAD_ARGUMENT, CORRUPT_IMAGE, TRUNCATED_IMAGE, EMPTY_IMAGE, ZERO_SIZE_IMAGE, IMAGE_SIZE_MISMATCH, CURRENT_REQUIRED, BAD_INPUT, IMAGE_TOO_LARGE, BODY_TOO_LARGE, UNSUPPORTED_IMAGE, UNSUPPORTED_MEDIA_TYPE, UNREACHABLE, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE, PART_TOO_WIDE, UNAUTHORIZED, NOT_FOUND, OVERLOADED, TIMEOUT, NOT_CONFIGURED, INTERNAL]}
+            numeric_code: {type: integer}
+            message: {type: string}
+            details: {}

@@ -717,12 +717,14 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
             let addr: std::net::SocketAddr = bind
                 .parse()
                 .map_err(|_| Fatal(format!("BAD_ARGUMENT: --bind `{bind}` is not an address:port")))?;
-            if !cell.is_file() {
-                eprintln!(
-                    "note: cell file {} not found; serving /healthz only",
-                    cell.display()
-                );
-            }
+            // The cell is loaded and validated before the port opens.
+            let cell = workcell::cell::Cell::load(&cell).map_err(|e| Fatal(format!("BAD_CONFIG: {e}")))?;
+            let settings = workcell::http::Settings {
+                token: std::env::var("WORKCELL_TOKEN").ok().filter(|t| !t.is_empty()),
+                ..Default::default()
+            };
+            let state = workcell::http::AppState::new(cell, settings)
+                .map_err(|e| Fatal(format!("{}: {}", e.code, e.message)))?;
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .enable_all()
                 .build()
@@ -732,7 +734,7 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
                     .await
                     .map_err(|e| Fatal(format!("BIND_FAILED: {addr}: {e}")))?;
                 eprintln!("workcell listening on http://{addr}");
-                workcell::http::serve(listener)
+                workcell::http::serve(listener, state)
                     .await
                     .map_err(|e| Fatal(format!("INTERNAL: {e}")))
             })?;

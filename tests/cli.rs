@@ -123,29 +123,6 @@ fn unreachable_exits_1_with_reason_and_numbers() {
     );
 }
 
-#[tokio::test]
-async fn healthz_through_router() {
-    use tower::ServiceExt;
-    let resp = workcell::http::router()
-        .oneshot(
-            axum::http::Request::get("/healthz")
-                .body(axum::body::Body::empty())
-                .unwrap(),
-        )
-        .await
-        .unwrap();
-    assert_eq!(resp.status(), 200);
-    let missing = workcell::http::router()
-        .oneshot(
-            axum::http::Request::get("/nope")
-                .body(axum::body::Body::empty())
-                .unwrap(),
-        )
-        .await
-        .unwrap();
-    assert_eq!(missing.status(), 404);
-}
-
 #[test]
 fn serve_answers_healthz_on_a_real_port() {
     // Pick a free port, start the server, poll /healthz, then stop it.

@@ -1,22 +1,664 @@
 //! HTTP service (the only module that names axum types).
 //!
-//! This first version serves liveness only; the pick contract comes with the pipeline.
+//! CPU work runs on a bounded pool: as many workers as cores (each with its own tag detector); up to
+//! `queue` more requests wait; beyond that the answer is 503 `OVERLOADED`. Bodies are read up to the
+//! configured limit (413 `BODY_TOO_LARGE`), requests time out (504 `TIMEOUT`), every error has the same
+//! JSON shape `{"error": {"code", "numeric_code", "message", "details"}}`.
 
-use axum::{routing::get, Json, Router};
-use serde_json::json;
+use crate::cell::Cell;
+use crate::pipeline::{self, PickRequest, Status};
+use crate::vision::TagDetector;
+use axum::body::Body;
+use axum::extract::{Query, State};
+use axum::http::{header, HeaderMap, Request, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use serde::Deserialize;
+use serde_json::{json, Value};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
-/// Builds the router.
-pub fn router() -> Router {
-    Router::new().route("/healthz", get(healthz))
+/// Every routed path (kept in step with `openapi.yaml` by a test).
+pub const ROUTES: [(&str, &str); 10] = [
+    ("get", "/healthz"),
+    ("get", "/readyz"),
+    ("get", "/metrics"),
+    ("get", "/v1/cell"),
+    ("post", "/v1/pick"),
+    ("post", "/v1/locate"),
+    ("post", "/v1/fk"),
+    ("post", "/v1/ik"),
+    ("post", "/v1/gripper"),
+    ("post", "/v1/analyze"),
+];
+
+/// The error table: code → (HTTP status, numeric code for PLCs).
+pub const ERRORS: [(&str, u16, u32); 30] = [
+    ("BAD_JSON", 400, 10),
+    ("NOT_FINITE", 400, 11),
+    ("BAD_JOINTS", 400, 12),
+    ("BAD_MATRIX", 400, 13),
+    ("BAD_ARGUMENT", 400, 14),
+    ("CORRUPT_IMAGE", 400, 15),
+    ("TRUNCATED_IMAGE", 400, 16),
+    ("EMPTY_IMAGE", 400, 17),
+    ("ZERO_SIZE_IMAGE", 400, 18),
+    ("IMAGE_SIZE_MISMATCH", 400, 19),
+    ("CURRENT_REQUIRED", 400, 20),
+    ("BAD_INPUT", 400, 21),
+    ("IMAGE_TOO_LARGE", 413, 30),
+    ("BODY_TOO_LARGE", 413, 31),
+    ("UNSUPPORTED_IMAGE", 415, 40),
+    ("UNSUPPORTED_MEDIA_TYPE", 415, 41),
+    ("UNREACHABLE", 422, 50),
+    ("NO_TARGET", 422, 51),
+    ("UNKNOWN_TARGET", 422, 52),
+    ("OUTSIDE_WORKSPACE", 422, 53),
+    ("OUTSIDE_JOINT_LIMITS", 422, 54),
+    ("TOO_UNCERTAIN", 422, 55),
+    ("AMBIGUOUS_POSE", 422, 56),
+    ("PART_TOO_WIDE", 422, 57),
+    ("UNAUTHORIZED", 401, 70),
+    ("NOT_FOUND", 404, 71),
+    ("OVERLOADED", 503, 60),
+    ("TIMEOUT", 504, 61),
+    ("NOT_CONFIGURED", 500, 91),
+    ("INTERNAL", 500, 90),
+];
+
+/// An error response.
+#[derive(Debug)]
+pub struct ApiError {
+    pub code: &'static str,
+    pub message: String,
+    pub details: Value,
 }
 
-async fn healthz() -> Json<serde_json::Value> {
+impl ApiError {
+    pub fn new(code: &'static str, message: impl Into<String>) -> Self {
+        ApiError {
+            code,
+            message: message.into(),
+            details: Value::Null,
+        }
+    }
+    fn with(mut self, details: Value) -> Self {
+        self.details = details;
+        self
+    }
+    fn status_and_number(&self) -> (StatusCode, u32) {
+        let (_, s, n) = ERRORS
+            .iter()
+            .find(|e| e.0 == self.code)
+            .copied()
+            .unwrap_or(("INTERNAL", 500, 90));
+        (
+            StatusCode::from_u16(s).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR),
+            n,
+        )
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let (status, n) = self.status_and_number();
+        let body = json!({"error": {"code": self.code, "numeric_code": n, "message": self.message, "details": self.details}});
+        (status, Json(body)).into_response()
+    }
+}
+
+/// Service settings.
+#[derive(Debug, Clone)]
+pub struct Settings {
+    pub workers: usize,
+    pub queue: usize,
+    pub body_limit_bytes: usize,
+    pub timeout: Duration,
+    pub token: Option<String>,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
+        Settings {
+            workers,
+            queue: 4 * workers,
+            body_limit_bytes: 32 << 20,
+            timeout: Duration::from_secs(10),
+            token: None,
+        }
+    }
+}
+
+#[derive(Default)]
+struct Metrics {
+    /// (route, status) → count
+    requests: std::collections::BTreeMap<(String, u16), u64>,
+    /// route → histogram counts per bucket (seconds) and sum
+    latency: std::collections::BTreeMap<String, ([u64; 9], f64, u64)>,
+}
+
+const BUCKETS: [f64; 9] = [0.005, 0.01, 0.02, 0.04, 0.08, 0.16, 0.32, 0.64, 1.28];
+
+struct Inner {
+    cell: Cell,
+    settings: Settings,
+    detectors: Mutex<Vec<TagDetector>>,
+    permits: tokio::sync::Semaphore,
+    waiting: AtomicUsize,
+    metrics: Mutex<Metrics>,
+    next_id: AtomicU64,
+}
+
+/// Shared state.
+#[derive(Clone)]
+pub struct AppState(Arc<Inner>);
+
+impl AppState {
+    pub fn new(cell: Cell, settings: Settings) -> Result<Self, ApiError> {
+        let mut dets = Vec::new();
+        for _ in 0..settings.workers.max(1) {
+            dets.push(
+                TagDetector::new(&cell.tags.detector)
+                    .map_err(|e| ApiError::new("NOT_CONFIGURED", e.to_string()))?,
+            );
+        }
+        Ok(AppState(Arc::new(Inner {
+            permits: tokio::sync::Semaphore::new(settings.workers.max(1)),
+            cell,
+            settings,
+            detectors: Mutex::new(dets),
+            waiting: AtomicUsize::new(0),
+            metrics: Mutex::new(Metrics::default()),
+            next_id: AtomicU64::new(1),
+        })))
+    }
+}
+
+/// Runs CPU work on the bounded pool with a worker's tag detector.
+async fn on_pool<T: Send + 'static>(
+    st: &AppState,
+    work: impl FnOnce(&Cell, &mut TagDetector) -> Result<T, ApiError> + Send + 'static,
+) -> Result<T, ApiError> {
+    let inner = st.0.clone();
+    if inner.waiting.fetch_add(1, Ordering::SeqCst) >= inner.settings.workers + inner.settings.queue {
+        inner.waiting.fetch_sub(1, Ordering::SeqCst);
+        return Err(ApiError::new(
+            "OVERLOADED",
+            "all workers are busy and the queue is full; retry later",
+        ));
+    }
+    let timeout = inner.settings.timeout;
+    let fut = async move {
+        let _permit = inner
+            .permits
+            .acquire()
+            .await
+            .map_err(|_| ApiError::new("INTERNAL", "pool closed"))?;
+        let inner2 = inner.clone();
+        tokio::task::spawn_blocking(move || {
+            let mut det = inner2
+                .detectors
+                .lock()
+                .map_err(|_| ApiError::new("INTERNAL", "detector pool poisoned"))?
+                .pop();
+            let mut det = match det.take() {
+                Some(d) => d,
+                None => TagDetector::new(&inner2.cell.tags.detector)
+                    .map_err(|e| ApiError::new("INTERNAL", e.to_string()))?,
+            };
+            let out = work(&inner2.cell, &mut det);
+            if let Ok(mut pool) = inner2.detectors.lock() {
+                pool.push(det);
+            }
+            out
+        })
+        .await
+        .map_err(|e| ApiError::new("INTERNAL", format!("worker failed: {e}")))?
+    };
+    let res = tokio::time::timeout(timeout, fut).await;
+    st.0.waiting.fetch_sub(1, Ordering::SeqCst);
+    res.map_err(|_| ApiError::new("TIMEOUT", format!("no answer within {} s", timeout.as_secs_f64())))?
+}
+
+async fn read_body(st: &AppState, body: Body) -> Result<bytes_vec::Bytes, ApiError> {
+    axum::body::to_bytes(body, st.0.settings.body_limit_bytes)
+        .await
+        .map_err(|_| {
+            ApiError::new(
+                "BODY_TOO_LARGE",
+                format!("body exceeds {} bytes", st.0.settings.body_limit_bytes),
+            )
+        })
+}
+
+mod bytes_vec {
+    pub type Bytes = axum::body::Bytes;
+}
+
+fn check_auth(st: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
+    let Some(tok) = &st.0.settings.token else {
+        return Ok(());
+    };
+    let got = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "));
+    if got == Some(tok.as_str()) {
+        Ok(())
+    } else {
+        Err(ApiError::new("UNAUTHORIZED", "missing or wrong bearer token"))
+    }
+}
+
+fn parse_json<T: serde::de::DeserializeOwned>(b: &[u8]) -> Result<T, ApiError> {
+    serde_json::from_slice(b).map_err(|e| ApiError::new("BAD_JSON", format!("request body: {e}")))
+}
+
+fn vision_err(e: crate::vision::VisionError) -> ApiError {
+    ApiError::new(e.code(), e.to_string())
+}
+
+fn decode(cell: &Cell, bytes: &[u8]) -> Result<crate::vision::GreyImage, ApiError> {
+    crate::vision::image::decode_checked(bytes, cell.vision.max_pixels).map_err(vision_err)
+}
+
+/// Image bytes from a raw body (any image/* or application/octet-stream) or a multipart form with an
+/// `image` part and an optional `request` JSON part.
+async fn image_and_request(
+    st: &AppState,
+    req: Request<Body>,
+) -> Result<(Vec<u8>, Option<PickJson>), ApiError> {
+    let ct = req
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    if ct.starts_with("multipart/form-data") {
+        use axum::extract::FromRequest;
+        let mut mp = axum::extract::Multipart::from_request(req, &())
+            .await
+            .map_err(|e| ApiError::new("BAD_ARGUMENT", format!("multipart: {e}")))?;
+        let (mut image, mut request) = (None, None);
+        while let Some(field) = mp
+            .next_field()
+            .await
+            .map_err(|e| ApiError::new("BAD_ARGUMENT", format!("multipart: {e}")))?
+        {
+            let name = field.name().unwrap_or("").to_string();
+            let data = field
+                .bytes()
+                .await
+                .map_err(|_| ApiError::new("BODY_TOO_LARGE", "multipart part could not be read"))?;
+            match name.as_str() {
+                "image" => image = Some(data.to_vec()),
+                "request" => request = Some(parse_json::<PickJson>(&data)?),
+                other => {
+                    return Err(ApiError::new(
+                        "BAD_ARGUMENT",
+                        format!("unexpected multipart part `{other}`"),
+                    ))
+                }
+            }
+        }
+        let image =
+            image.ok_or_else(|| ApiError::new("BAD_ARGUMENT", "multipart form has no `image` part"))?;
+        return Ok((image, request));
+    }
+    if !(ct.starts_with("image/") || ct.starts_with("application/octet-stream") || ct.is_empty()) {
+        return Err(ApiError::new(
+            "UNSUPPORTED_MEDIA_TYPE",
+            format!("content type `{ct}`: send an image body or multipart/form-data"),
+        ));
+    }
+    let b = read_body(st, req.into_body()).await?;
+    Ok((b.to_vec(), None))
+}
+
+/// The pick request fields (JSON part or query string).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PickJson {
+    /// Current joints, degrees (prismatic: m), comma-separated in the query or a list in JSON.
+    current_deg: Option<Value>,
+    target: Option<String>,
+}
+
+fn parse_current(cell: &Cell, v: &Option<Value>) -> Result<Option<Vec<f64>>, ApiError> {
+    let Some(v) = v else { return Ok(None) };
+    let list: Vec<f64> = match v {
+        Value::String(s) => s
+            .split(',')
+            .map(|t| {
+                t.trim()
+                    .parse::<f64>()
+                    .map_err(|_| ApiError::new("BAD_JOINTS", format!("`{t}` is not a number")))
+            })
+            .collect::<Result<_, _>>()?,
+        Value::Array(a) => a
+            .iter()
+            .map(|x| {
+                x.as_f64()
+                    .ok_or_else(|| ApiError::new("BAD_JOINTS", "current_deg must be numbers"))
+            })
+            .collect::<Result<_, _>>()?,
+        _ => {
+            return Err(ApiError::new(
+                "BAD_JOINTS",
+                "current_deg must be a list or a comma-separated string",
+            ))
+        }
+    };
+    if list.iter().any(|x| !x.is_finite()) {
+        return Err(ApiError::new("NOT_FINITE", "current_deg has a non-finite value"));
+    }
+    let rc = cell
+        .robot
+        .as_ref()
+        .ok_or_else(|| ApiError::new("NOT_CONFIGURED", "the cell has no robot"))?;
+    if list.len() != rc.robot.dof() {
+        return Err(ApiError::new(
+            "BAD_JOINTS",
+            format!("expected {} joint values, got {}", rc.robot.dof(), list.len()),
+        ));
+    }
+    Ok(Some(
+        list.iter()
+            .zip(&rc.robot.joints)
+            .map(|(&v, j)| {
+                if j.kind == crate::kinematics::JointType::Revolute {
+                    v.to_radians()
+                } else {
+                    v
+                }
+            })
+            .collect(),
+    ))
+}
+
+fn status_code(s: Status) -> &'static str {
+    match s {
+        Status::Ok => "OK",
+        Status::NoTarget => "NO_TARGET",
+        Status::UnknownTarget => "UNKNOWN_TARGET",
+        Status::OutsideWorkspace => "OUTSIDE_WORKSPACE",
+        Status::Unreachable => "UNREACHABLE",
+        Status::OutsideJointLimits => "OUTSIDE_JOINT_LIMITS",
+        Status::TooUncertain => "TOO_UNCERTAIN",
+        Status::AmbiguousPose => "AMBIGUOUS_POSE",
+    }
+}
+
+async fn pick(
+    State(st): State<AppState>,
+    Query(q): Query<PickJson>,
+    req: Request<Body>,
+) -> Result<Response, ApiError> {
+    check_auth(&st, req.headers())?;
+    let (bytes, body_req) = image_and_request(&st, req).await?;
+    let r = body_req.unwrap_or(q);
+    let plan = on_pool(&st, move |cell, det| {
+        let current = parse_current(cell, &r.current_deg)?;
+        let img = decode(cell, &bytes)?;
+        pipeline::plan_pick(
+            cell,
+            det,
+            &img,
+            &PickRequest {
+                current,
+                target: r.target.clone(),
+            },
+        )
+        .map_err(|e| ApiError::new(e.code(), e.to_string()))
+    })
+    .await?;
+    if plan.status != Status::Ok {
+        let code = status_code(plan.status);
+        let msg = plan.warnings.last().cloned().unwrap_or_else(|| code.to_string());
+        return Err(ApiError::new(code, msg).with(serde_json::to_value(&plan).unwrap_or(Value::Null)));
+    }
+    Ok(Json(plan).into_response())
+}
+
+async fn locate(State(st): State<AppState>, req: Request<Body>) -> Result<Response, ApiError> {
+    check_auth(&st, req.headers())?;
+    let (bytes, _) = image_and_request(&st, req).await?;
+    let out = on_pool(&st, move |cell, det| {
+        let img = decode(cell, &bytes)?;
+        crate::analyze::locate(cell, det, &img).map_err(|e| ApiError::new(e.code(), e.to_string()))
+    })
+    .await?;
+    Ok(Json(out).into_response())
+}
+
+async fn analyze(State(st): State<AppState>, req: Request<Body>) -> Result<Response, ApiError> {
+    check_auth(&st, req.headers())?;
+    let (bytes, _) = image_and_request(&st, req).await?;
+    let out = on_pool(&st, move |cell, _| {
+        let img = decode(cell, &bytes)?;
+        crate::analyze::analyze(cell, &img).map_err(|e| ApiError::new(e.code(), e.to_string()))
+    })
+    .await?;
+    Ok(Json(out).into_response())
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FkReq {
+    joints_deg: Option<Vec<f64>>,
+    joints_rad: Option<Vec<f64>>,
+}
+
+fn robot(cell: &Cell) -> Result<&crate::kinematics::Robot, ApiError> {
+    cell.robot
+        .as_ref()
+        .map(|r| &r.robot)
+        .ok_or_else(|| ApiError::new("NOT_CONFIGURED", "the cell has no robot"))
+}
+
+fn kin_err(e: crate::kinematics::KinError) -> ApiError {
+    let details = match &e {
+        crate::kinematics::KinError::Unreachable {
+            reason,
+            wrist_distance_m,
+            reach_min_m,
+            reach_max_m,
+        } => {
+            json!({"reason": reason, "wrist_distance_m": wrist_distance_m, "reach_min_m": reach_min_m, "reach_max_m": reach_max_m})
+        }
+        _ => Value::Null,
+    };
+    ApiError::new(e.code(), e.to_string()).with(details)
+}
+
+async fn fk(State(st): State<AppState>, body: Body) -> Result<Response, ApiError> {
+    let b = read_body(&st, body).await?;
+    let r: FkReq = parse_json(&b)?;
+    let rb = robot(&st.0.cell)?;
+    let q = match (r.joints_deg, r.joints_rad) {
+        (Some(d), None) => d
+            .iter()
+            .zip(&rb.joints)
+            .map(|(&v, j)| {
+                if j.kind == crate::kinematics::JointType::Revolute {
+                    v.to_radians()
+                } else {
+                    v
+                }
+            })
+            .chain(d.iter().skip(rb.dof()).copied())
+            .collect::<Vec<f64>>(),
+        (None, Some(q)) => q,
+        _ => {
+            return Err(ApiError::new(
+                "BAD_ARGUMENT",
+                "give exactly one of joints_deg or joints_rad",
+            ))
+        }
+    };
+    let out = crate::kinematics::FkJson::new(rb, &q).map_err(kin_err)?;
+    Ok(Json(out).into_response())
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct IkReq {
+    matrix: Vec<Vec<f64>>,
+    current_deg: Option<Value>,
+}
+
+async fn ik(State(st): State<AppState>, body: Body) -> Result<Response, ApiError> {
+    let b = read_body(&st, body).await?;
+    let r: IkReq = parse_json(&b)?;
+    let out = on_pool(&st, move |cell, _| {
+        let rb = robot(cell)?;
+        let t =
+            crate::frames::Transform::<crate::frames::Base, crate::frames::Flange>::from_nested(&r.matrix)
+                .map_err(|e| ApiError::new("BAD_MATRIX", e.to_string()))?;
+        let current = parse_current(cell, &r.current_deg)?;
+        crate::kinematics::ik(
+            rb,
+            &t,
+            &crate::kinematics::IkOptions {
+                current: current.as_deref(),
+                force_numeric: false,
+            },
+        )
+        .map_err(kin_err)
+    })
+    .await?;
+    Ok(Json(out).into_response())
+}
+
+async fn gripper(State(st): State<AppState>, body: Body) -> Result<Response, ApiError> {
+    let b = read_body(&st, body).await?;
+    let r: crate::fuzzy::gripper::GripInput = parse_json(&b)?;
+    let rc =
+        st.0.cell
+            .robot
+            .as_ref()
+            .ok_or_else(|| ApiError::new("NOT_CONFIGURED", "the cell has no gripper"))?;
+    if [r.width_m, r.mass_kg, r.fragility, r.confidence]
+        .iter()
+        .any(|v| !v.is_finite())
+    {
+        return Err(ApiError::new("NOT_FINITE", "gripper inputs must be finite"));
+    }
+    let cmd = rc
+        .gripper
+        .command(&r)
+        .map_err(|e| ApiError::new(e.code(), e.to_string()))?;
+    Ok(Json(cmd).into_response())
+}
+
+async fn cell_summary(State(st): State<AppState>) -> Json<Value> {
+    let c = &st.0.cell;
+    Json(json!({
+        "file": c.file.display().to_string(),
+        "camera": {"width_px": c.camera.width_px, "height_px": c.camera.height_px, "fx_px": c.camera.fx_px, "fy_px": c.camera.fy_px},
+        "robot": c.robot.as_ref().map(|r| r.robot.name.clone()),
+        "parts": c.parts.parts.iter().map(|p| p.name.clone()).collect::<Vec<_>>(),
+        "tag_family": c.tags.detector.family,
+        "files": c.hashes.iter().map(|(f, h)| json!({"file": f, "fnv1a64": h})).collect::<Vec<_>>(),
+    }))
+}
+
+async fn healthz() -> Json<Value> {
     Json(json!({"status": "ok", "version": env!("CARGO_PKG_VERSION")}))
 }
 
+async fn readyz(State(st): State<AppState>) -> Json<Value> {
+    Json(
+        json!({"status": "ready", "cell": st.0.cell.file.display().to_string(), "workers": st.0.settings.workers}),
+    )
+}
+
+async fn metrics(State(st): State<AppState>) -> Response {
+    let m = st.0.metrics.lock().map(|m| {
+        let mut out = String::from("# TYPE workcell_requests_total counter\n");
+        for ((route, status), n) in &m.requests {
+            out += &format!("workcell_requests_total{{route=\"{route}\",status=\"{status}\"}} {n}\n");
+        }
+        out += "# TYPE workcell_request_duration_seconds histogram\n";
+        for (route, (counts, sum, n)) in &m.latency {
+            let mut acc = 0;
+            for (b, c) in BUCKETS.iter().zip(counts) {
+                acc += c;
+                out += &format!("workcell_request_duration_seconds_bucket{{route=\"{route}\",le=\"{b}\"}} {acc}\n");
+            }
+            out += &format!("workcell_request_duration_seconds_bucket{{route=\"{route}\",le=\"+Inf\"}} {n}\n");
+            out += &format!("workcell_request_duration_seconds_sum{{route=\"{route}\"}} {sum}\nworkcell_request_duration_seconds_count{{route=\"{route}\"}} {n}\n");
+        }
+        out
+    });
+    (
+        [(header::CONTENT_TYPE, "text/plain; version=0.0.4")],
+        m.unwrap_or_default(),
+    )
+        .into_response()
+}
+
+async fn not_found() -> ApiError {
+    ApiError::new("NOT_FOUND", "no such route (see openapi.yaml)")
+}
+
+async fn observe(State(st): State<AppState>, req: Request<Body>, next: axum::middleware::Next) -> Response {
+    let route = req.uri().path().to_string();
+    let id = st.0.next_id.fetch_add(1, Ordering::Relaxed);
+    let t = Instant::now();
+    let mut resp = next.run(req).await;
+    let secs = t.elapsed().as_secs_f64();
+    let status = resp.status().as_u16();
+    if let Ok(v) = id.to_string().parse() {
+        resp.headers_mut().insert("x-request-id", v);
+    }
+    let known = ROUTES.iter().any(|(_, p)| *p == route);
+    let key = if known { route.clone() } else { "other".into() };
+    if let Ok(mut m) = st.0.metrics.lock() {
+        *m.requests.entry((key.clone(), status)).or_default() += 1;
+        let e = m.latency.entry(key).or_insert(([0; 9], 0.0, 0));
+        if let Some(i) = BUCKETS.iter().position(|b| secs <= *b) {
+            e.0[i] += 1;
+        }
+        e.1 += secs;
+        e.2 += 1;
+    }
+    eprintln!(
+        "{}",
+        json!({"request_id": id, "route": route, "status": status, "ms": secs * 1e3})
+    );
+    resp
+}
+
+/// Builds the router.
+pub fn router(state: AppState) -> Router {
+    Router::new()
+        .route("/healthz", get(healthz))
+        .route("/readyz", get(readyz))
+        .route("/metrics", get(metrics))
+        .route("/v1/cell", get(cell_summary))
+        .route("/v1/pick", post(pick))
+        .route("/v1/locate", post(locate))
+        .route("/v1/analyze", post(analyze))
+        .route("/v1/fk", post(fk))
+        .route("/v1/ik", post(ik))
+        .route("/v1/gripper", post(gripper))
+        .fallback(not_found)
+        .layer(axum::extract::DefaultBodyLimit::max(st_limit(&state)))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), observe))
+        .with_state(state)
+}
+
+fn st_limit(s: &AppState) -> usize {
+    s.0.settings.body_limit_bytes
+}
+
 /// Serves until Ctrl-C / SIGTERM, then shuts down gracefully.
-pub async fn serve(listener: tokio::net::TcpListener) -> std::io::Result<()> {
-    axum::serve(listener, router())
+pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::io::Result<()> {
+    axum::serve(listener, router(state))
         .with_graceful_shutdown(async {
             let ctrl_c = async {
                 let _ = tokio::signal::ctrl_c().await;

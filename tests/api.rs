@@ -1,0 +1,388 @@
+//! The HTTP service through `router(state).oneshot(..)`: routes, the error shape and codes for a corpus
+//! of bad requests, a pick on a rendered image, the contract with openapi.yaml, and concurrency.
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use serde_json::Value;
+use std::path::PathBuf;
+use tower::ServiceExt;
+use workcell::cell::Cell;
+use workcell::http::{router, AppState, Settings, ERRORS, ROUTES};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn state() -> AppState {
+    AppState::new(
+        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
+        Settings::default(),
+    )
+    .unwrap()
+}
+
+async fn call(st: &AppState, req: Request<Body>) -> (StatusCode, Value) {
+    let resp = router(st.clone()).oneshot(req).await.unwrap();
+    let status = resp.status();
+    let bytes = axum::body::to_bytes(resp.into_body(), 64 << 20).await.unwrap();
+    let v =
+        serde_json::from_slice(&bytes).unwrap_or(Value::String(String::from_utf8_lossy(&bytes).into_owned()));
+    (status, v)
+}
+
+fn post(uri: &str, ct: &str, body: impl Into<Body>) -> Request<Body> {
+    Request::post(uri)
+        .header("content-type", ct)
+        .body(body.into())
+        .unwrap()
+}
+
+fn demo_png() -> Vec<u8> {
+    std::fs::read(root().join("images/demo/scene_1_0000.png")).unwrap()
+}
+
+#[tokio::test]
+async fn liveness_readiness_cell_and_metrics() {
+    let st = state();
+    let (s, v) = call(&st, Request::get("/healthz").body(Body::empty()).unwrap()).await;
+    assert_eq!((s, v["status"].as_str()), (StatusCode::OK, Some("ok")));
+    let (s, v) = call(&st, Request::get("/readyz").body(Body::empty()).unwrap()).await;
+    assert_eq!((s, v["status"].as_str()), (StatusCode::OK, Some("ready")));
+    let (s, v) = call(&st, Request::get("/v1/cell").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(v["robot"], "irb120");
+    assert!(v["files"].as_array().unwrap().len() >= 3);
+    let (s, v) = call(&st, Request::get("/metrics").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(v
+        .as_str()
+        .unwrap()
+        .contains("workcell_requests_total{route=\"/v1/cell\",status=\"200\"} 1"));
+    let (s, v) = call(&st, Request::get("/nope").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::NOT_FOUND);
+    assert_eq!(v["error"]["code"], "NOT_FOUND");
+}
+
+#[tokio::test]
+async fn pick_on_the_demo_image() {
+    let st = state();
+    let (s, v) = call(&st, post("/v1/pick", "image/png", demo_png())).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(v["status"], "OK");
+    assert_eq!(v["grasp"]["joints_deg"].as_array().unwrap().len(), 6);
+    assert!(v["gripper"]["force_n"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["frames"]["base_from_flange_grasp"]["vendor"]["format"], "abb");
+    // A requested target by name, through the query string.
+    let (s, v) = call(
+        &st,
+        post(
+            "/v1/pick?target=bracket&current_deg=0,0,0,0,30,0",
+            "image/png",
+            demo_png(),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(v["target"]["name"], "bracket");
+    // Multipart with a request part.
+    let boundary = "XBOUNDARYX";
+    let mut body = Vec::new();
+    body.extend_from_slice(format!("--{boundary}\r\nContent-Disposition: form-data; name=\"request\"\r\nContent-Type: application/json\r\n\r\n{{\"target\": \"washer\"}}\r\n").as_bytes());
+    body.extend_from_slice(format!("--{boundary}\r\nContent-Disposition: form-data; name=\"image\"; filename=\"a.png\"\r\nContent-Type: image/png\r\n\r\n").as_bytes());
+    body.extend_from_slice(&demo_png());
+    body.extend_from_slice(format!("\r\n--{boundary}--\r\n").as_bytes());
+    let (s, v) = call(
+        &st,
+        post(
+            "/v1/pick",
+            &format!("multipart/form-data; boundary={boundary}"),
+            body,
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(v["target"]["name"], "washer");
+    // No plan: 422 with the plan in the details.
+    let (s, v) = call(&st, post("/v1/pick?target=tag:99", "image/png", demo_png())).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(v["error"]["code"], "UNKNOWN_TARGET");
+    assert_eq!(v["error"]["numeric_code"], 52);
+}
+
+#[tokio::test]
+async fn bad_request_corpus_gets_documented_codes_and_the_server_keeps_serving() {
+    let st = state();
+    let png = demo_png();
+    let mut huge = png.clone();
+    huge[16..20].copy_from_slice(&90_000u32.to_be_bytes());
+    huge[20..24].copy_from_slice(&90_000u32.to_be_bytes());
+    let mut corrupt = png.clone();
+    for b in corrupt[60..png.len() - 30].iter_mut() {
+        *b ^= 0x33;
+    }
+    let cases: Vec<(Request<Body>, StatusCode, &str)> = vec![
+        (
+            post("/v1/pick", "image/png", Vec::<u8>::new()),
+            StatusCode::BAD_REQUEST,
+            "EMPTY_IMAGE",
+        ),
+        (
+            post("/v1/pick", "image/png", png[..png.len() / 2].to_vec()),
+            StatusCode::BAD_REQUEST,
+            "TRUNCATED_IMAGE",
+        ),
+        (
+            post("/v1/pick", "image/png", corrupt),
+            StatusCode::BAD_REQUEST,
+            "CORRUPT_IMAGE",
+        ),
+        (
+            post("/v1/pick", "image/png", huge),
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "IMAGE_TOO_LARGE",
+        ),
+        (
+            post("/v1/pick", "image/gif", b"GIF89a....".to_vec()),
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "UNSUPPORTED_IMAGE",
+        ),
+        (
+            post("/v1/pick", "text/plain", b"hello".to_vec()),
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "UNSUPPORTED_MEDIA_TYPE",
+        ),
+        (
+            post("/v1/pick?current_deg=1,2,3", "image/png", png.clone()),
+            StatusCode::BAD_REQUEST,
+            "BAD_JOINTS",
+        ),
+        (
+            post("/v1/pick?current_deg=1,2,3,4,5,nan", "image/png", png.clone()),
+            StatusCode::BAD_REQUEST,
+            "NOT_FINITE",
+        ),
+        (
+            post("/v1/pick?target=unicorn", "image/png", png.clone()),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "UNKNOWN_TARGET",
+        ),
+        (
+            post(
+                "/v1/fk",
+                "application/json",
+                r#"{"joints_deg": [0, 0, 0, 0, 0, NaN]}"#,
+            ),
+            StatusCode::BAD_REQUEST,
+            "BAD_JSON",
+        ),
+        (
+            post(
+                "/v1/fk",
+                "application/json",
+                r#"{"joints_deg": [0, 0, 1e999, 0, 0, 0]}"#,
+            ),
+            StatusCode::BAD_REQUEST,
+            "BAD_JSON",
+        ),
+        (
+            post("/v1/fk", "application/json", r#"{"joints_deg": [0, 0, 0]}"#),
+            StatusCode::BAD_REQUEST,
+            "BAD_JOINTS",
+        ),
+        (
+            post(
+                "/v1/ik",
+                "application/json",
+                r#"{"matrix": [[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}"#,
+            ),
+            StatusCode::BAD_REQUEST,
+            "BAD_MATRIX",
+        ),
+        (
+            post(
+                "/v1/ik",
+                "application/json",
+                r#"{"matrix": [[1,0,0,3],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}"#,
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "UNREACHABLE",
+        ),
+        (
+            post(
+                "/v1/gripper",
+                "application/json",
+                r#"{"width_m": 0.5, "mass_kg": 0.1, "fragility": 0.1, "confidence": 0.9}"#,
+            ),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "PART_TOO_WIDE",
+        ),
+        (
+            post("/v1/gripper", "application/json", r#"{"width_m": "wide"}"#),
+            StatusCode::BAD_REQUEST,
+            "BAD_JSON",
+        ),
+    ];
+    for (req, want_status, want_code) in cases {
+        let uri = req.uri().to_string();
+        let (s, v) = call(&st, req).await;
+        assert_eq!(s, want_status, "{uri}: {v}");
+        assert_eq!(v["error"]["code"], want_code, "{uri}: {v}");
+        assert!(v["error"]["numeric_code"].as_u64().is_some() && v["error"]["message"].is_string());
+    }
+    // Still serving.
+    let (s, _) = call(&st, Request::get("/healthz").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::OK);
+    // Body limit.
+    let small = AppState::new(
+        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
+        Settings {
+            body_limit_bytes: 1000,
+            ..Settings::default()
+        },
+    )
+    .unwrap();
+    let (s, v) = call(&small, post("/v1/pick", "image/png", png)).await;
+    assert_eq!(s, StatusCode::PAYLOAD_TOO_LARGE, "{v}");
+}
+
+#[tokio::test]
+async fn fk_ik_gripper_routes() {
+    let st = state();
+    let (s, fk) = call(
+        &st,
+        post(
+            "/v1/fk",
+            "application/json",
+            r#"{"joints_deg": [10, 20, -30, 40, 50, 60]}"#,
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    let m = serde_json::to_string(&fk["matrix"]).unwrap();
+    let (s, v) = call(
+        &st,
+        post(
+            "/v1/ik",
+            "application/json",
+            format!(r#"{{"matrix": {m}, "current_deg": [10, 20, -30, 40, 50, 60]}}"#),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    let q: Vec<f64> = v["solutions"][0]["joints_deg"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    for (a, b) in q.iter().zip([10.0, 20.0, -30.0, 40.0, 50.0, 60.0]) {
+        assert!((a - b).abs() < 1e-6);
+    }
+    let (s, v) = call(
+        &st,
+        post(
+            "/v1/gripper",
+            "application/json",
+            r#"{"width_m": 0.03, "mass_kg": 0.5, "fragility": 0.1, "confidence": 0.9}"#,
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(v["opening_m"].as_f64().unwrap() > 0.03);
+}
+
+#[test]
+fn routes_and_errors_match_openapi() {
+    let spec = std::fs::read_to_string(root().join("openapi.yaml")).unwrap();
+    // Documented paths: lines "  /path:" under `paths:`.
+    let documented: std::collections::BTreeSet<String> = spec
+        .lines()
+        .filter(|l| l.starts_with("  /") && l.trim_end().ends_with(':'))
+        .map(|l| l.trim().trim_end_matches(':').to_string())
+        .collect();
+    let routed: std::collections::BTreeSet<String> = ROUTES.iter().map(|(_, p)| p.to_string()).collect();
+    assert_eq!(documented, routed, "openapi.yaml paths and the router differ");
+    for (method, path) in ROUTES {
+        let block = spec.split(&format!("  {path}:\n")).nth(1).unwrap();
+        let next = block.find("\n  /").unwrap_or(block.len());
+        assert!(
+            block[..next].contains(&format!("    {method}:")),
+            "{method} {path} not documented"
+        );
+        assert!(block[..next].contains("example"), "{path} has no example");
+    }
+    for (code, status, numeric) in ERRORS {
+        assert!(
+            spec.contains(&format!("{code} ({status}, {numeric})")),
+            "error {code} missing from openapi.yaml"
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn hundred_concurrent_requests() {
+    let st = AppState::new(
+        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
+        Settings {
+            queue: 200,
+            ..Settings::default()
+        },
+    )
+    .unwrap();
+    let png = demo_png();
+    let mut handles = Vec::new();
+    for k in 0..100 {
+        let st = st.clone();
+        let body = png.clone();
+        handles.push(tokio::spawn(async move {
+            let req = if k % 2 == 0 {
+                post("/v1/analyze", "image/png", body)
+            } else {
+                post(
+                    "/v1/fk",
+                    "application/json",
+                    r#"{"joints_deg": [0, 10, 20, 0, 30, 0]}"#,
+                )
+            };
+            router(st).oneshot(req).await.unwrap().status()
+        }));
+    }
+    for h in handles {
+        assert_eq!(h.await.unwrap(), StatusCode::OK);
+    }
+    // And with a tiny queue the excess is told to come back: 503, never a crash.
+    let tiny = AppState::new(
+        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
+        Settings {
+            workers: 1,
+            queue: 0,
+            ..Settings::default()
+        },
+    )
+    .unwrap();
+    let mut hs = Vec::new();
+    for _ in 0..8 {
+        let st = tiny.clone();
+        let body = png.clone();
+        hs.push(tokio::spawn(async move {
+            router(st)
+                .oneshot(post("/v1/analyze", "image/png", body))
+                .await
+                .unwrap()
+                .status()
+        }));
+    }
+    let codes: Vec<StatusCode> = futures_join(hs).await;
+    assert!(codes
+        .iter()
+        .all(|c| *c == StatusCode::OK || *c == StatusCode::SERVICE_UNAVAILABLE));
+    assert!(codes.contains(&StatusCode::SERVICE_UNAVAILABLE));
+}
+
+async fn futures_join(hs: Vec<tokio::task::JoinHandle<StatusCode>>) -> Vec<StatusCode> {
+    let mut out = Vec::new();
+    for h in hs {
+        out.push(h.await.unwrap());
+    }
+    out
+}

@@ -245,6 +245,38 @@ async fn bad_request_corpus_gets_documented_codes_and_the_server_keeps_serving()
     assert_eq!(s, StatusCode::PAYLOAD_TOO_LARGE, "{v}");
 }
 
+#[derive(serde::Deserialize)]
+struct Case {
+    file: String,
+    route: String,
+    content_type: String,
+    status: u16,
+    code: String,
+}
+
+#[derive(serde::Deserialize)]
+struct Manifest {
+    case: Vec<Case>,
+}
+
+#[tokio::test]
+async fn corpus_files_get_their_documented_codes() {
+    let st = state();
+    let dir = root().join("tests/corpus");
+    let m: Manifest = toml::from_str(&std::fs::read_to_string(dir.join("manifest.toml")).unwrap()).unwrap();
+    assert!(m.case.len() >= 20);
+    for c in &m.case {
+        let body = std::fs::read(dir.join(&c.file)).unwrap();
+        let (s, v) = call(&st, post(&c.route, &c.content_type, body)).await;
+        assert_eq!(s.as_u16(), c.status, "{} {}: {v}", c.file, c.route);
+        assert_eq!(v["error"]["code"], c.code.as_str(), "{} {}: {v}", c.file, c.route);
+        // Every code used is in the error table.
+        assert!(ERRORS.iter().any(|e| e.0 == c.code && e.1 == c.status));
+    }
+    let (s, _) = call(&st, Request::get("/healthz").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::OK);
+}
+
 #[tokio::test]
 async fn fk_ik_gripper_routes() {
     let st = state();

@@ -69,54 +69,10 @@ fn chessboard_image(cols: usize, rows: usize, px: usize) -> GreyImage {
 
 #[test]
 fn rendered_chessboard_views_recover_known_intrinsics() {
-    let lib = workcell::recognition::PartLibrary::load(&root().join("calibration/parts.toml")).unwrap();
-    let truth = CameraModel::load_yaml(&root().join("calibration/cameras/demo_1280x720.yaml")).unwrap();
-    let rays = RayMap::new(&truth).unwrap();
     let (cols, rows, sq) = (9usize, 6usize, 0.03);
     let board_img = chessboard_image(cols, rows, 40);
     let side = [(cols + 3) as f64 * sq, (rows + 3) as f64 * sq];
-    let mut rng = Rng::new(12);
-    let mut views = Vec::new();
-    let mut planes = Vec::new();
-    for k in 0..16 {
-        let tilt_x = rng.range(-0.6, 0.6);
-        let tilt_y = rng.range(-0.6, 0.6);
-        let r = rx(std::f64::consts::PI + tilt_x) * ry(tilt_y) * rz(rng.range(-0.4, 0.4));
-        let p = Vector3::new(
-            rng.range(-0.12, 0.12),
-            rng.range(-0.08, 0.08),
-            rng.range(0.45, 0.7),
-        );
-        let plane = Transform::<Camera, Plane>::from_parts_unchecked(r, p);
-        let stage = Stage {
-            camera: &truth,
-            rays: &rays,
-            camera_from_plane: &plane,
-            library: &lib,
-        };
-        let decal = Decal {
-            image: board_img.clone(),
-            x_m: 0.0,
-            y_m: 0.0,
-            theta_deg: 0.0,
-            size_m: side,
-            height_m: 0.0,
-        };
-        let (img, _) = render(
-            &stage,
-            &[],
-            &[decal],
-            &Look {
-                gradient: 10.0,
-                texture: 2.0,
-                ..Look::default()
-            },
-            k,
-        )
-        .unwrap();
-        views.push((format!("view{k}"), img));
-        planes.push(plane);
-    }
+    let (views, planes, truth) = render_views(&board_img, side, 16, 12);
     let board = Board::Chessboard {
         cols: cols as u32,
         rows: rows as u32,

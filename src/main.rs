@@ -395,6 +395,13 @@ fn calibrate_cmd(what: CalibrateCmd) -> Result<(serde_json::Value, bool), Fatal>
 
 struct Fatal(String);
 
+/// Reads and decodes an image file with the header checks and the cell's pixel limit.
+fn read_image(path: &std::path::Path, max_pixels: u64) -> Result<workcell::vision::GreyImage, Fatal> {
+    let bytes = std::fs::read(path).map_err(|e| Fatal(format!("BAD_ARGUMENT: {}: {e}", path.display())))?;
+    workcell::vision::image::decode_checked(&bytes, max_pixels)
+        .map_err(|e| Fatal(format!("{}: {e}", e.code())))
+}
+
 impl From<KinError> for Fatal {
     fn from(e: KinError) -> Self {
         Fatal(format!("{}: {e}", e.code()))
@@ -567,10 +574,7 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
         }
         Cmd::Analyze { image, cell, overlay } => {
             let cell = workcell::cell::Cell::load(&cell).map_err(|e| Fatal(format!("BAD_CONFIG: {e}")))?;
-            let bytes = std::fs::read(&image)
-                .map_err(|e| Fatal(format!("BAD_ARGUMENT: {}: {e}", image.display())))?;
-            let img = workcell::vision::image::decode_checked(&bytes, cell.vision.max_pixels)
-                .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let img = read_image(&image, cell.vision.max_pixels)?;
             let a =
                 workcell::analyze::analyze(&cell, &img).map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
             if let Some(path) = overlay {
@@ -624,10 +628,7 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
             }
             let mut det = workcell::vision::TagDetector::new(&cell.tags.detector)
                 .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
-            let bytes = std::fs::read(&image)
-                .map_err(|e| Fatal(format!("BAD_ARGUMENT: {}: {e}", image.display())))?;
-            let img = workcell::vision::image::decode_checked(&bytes, cell.vision.max_pixels)
-                .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let img = read_image(&image, cell.vision.max_pixels)?;
             let located = workcell::analyze::locate(&cell, &mut det, &img)
                 .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
             Ok((serde_json::to_value(located).expect("serialisable"), true))
@@ -699,10 +700,7 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
             };
             let mut det = workcell::vision::TagDetector::new(&cell.tags.detector)
                 .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
-            let bytes = std::fs::read(&image)
-                .map_err(|e| Fatal(format!("BAD_ARGUMENT: {}: {e}", image.display())))?;
-            let img = workcell::vision::image::decode_checked(&bytes, cell.vision.max_pixels)
-                .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let img = read_image(&image, cell.vision.max_pixels)?;
             let plan = workcell::pipeline::plan_pick(
                 &cell,
                 &mut det,

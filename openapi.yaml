@@ -33,6 +33,7 @@ info:
     - TOO_UNCERTAIN (422, 55)
     - AMBIGUOUS_POSE (422, 56)
     - PART_TOO_WIDE (422, 57)
+    - DEGENERATE_SAMPLES (422, 58)
     - UNAUTHORIZED (401, 70)
     - NOT_FOUND (404, 71)
     - OVERLOADED (503, 60)
@@ -338,7 +339,59 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Error"}
+  /v1/calibrate/hand-eye:
+    post:
+      operationId: calibrateHandEye
+      summary: Hand-eye calibration from robot/target pose samples (bearer token when configured)
+      security:
+        - {}
+        - bearer: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [mode, samples]
+              properties:
+                mode: {type: string, enum: [eye-in-hand, eye-to-hand]}
+                samples:
+                  type: array
+                  items:
+                    type: object
+                    required: [camera_from_target]
+                    properties:
+                      base_from_flange: {type: array, items: {type: array, items: {type: number}}}
+                      joints_deg: {type: array, items: {type: number}}
+                      camera_from_target: {type: array, items: {type: array, items: {type: number}}}
+            example: {mode: eye-in-hand, samples: [{joints_deg: [0, 10, -20, 0, 60, 0], camera_from_target: [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.4], [0, 0, 0, 1]]}]}
+      responses:
+        "200":
+          description: The calibration and its quality.
+          content:
+            application/json:
+              schema: {type: object, required: [mode, matrix, method, methods, per_sample]}
+              example: {mode: eye-in-hand, method: daniilidis, matrix: [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.1], [0, 0, 0, 1]], disagreement_mm: 0.5}
+        "400":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "401":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "422":
+          description: Degenerate sample set (too few, pure translation, one rotation axis).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
 components:
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
   schemas:
     Health:
       type: object
@@ -375,7 +428,7 @@ components:
           type: object
           required: [code, numeric_code, message]
           properties:
-            code: {type: string, enum: [BAD_JSON, NOT_FINITE, BAD_JOINTS, BAD_MATRIX, BAD_ARGUMENT, CORRUPT_IMAGE, TRUNCATED_IMAGE, EMPTY_IMAGE, ZERO_SIZE_IMAGE, IMAGE_SIZE_MISMATCH, CURRENT_REQUIRED, BAD_INPUT, IMAGE_TOO_LARGE, BODY_TOO_LARGE, UNSUPPORTED_IMAGE, UNSUPPORTED_MEDIA_TYPE, UNREACHABLE, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE, PART_TOO_WIDE, UNAUTHORIZED, NOT_FOUND, OVERLOADED, TIMEOUT, NOT_CONFIGURED, INTERNAL]}
+            code: {type: string, enum: [BAD_JSON, NOT_FINITE, BAD_JOINTS, BAD_MATRIX, BAD_ARGUMENT, CORRUPT_IMAGE, TRUNCATED_IMAGE, EMPTY_IMAGE, ZERO_SIZE_IMAGE, IMAGE_SIZE_MISMATCH, CURRENT_REQUIRED, BAD_INPUT, IMAGE_TOO_LARGE, BODY_TOO_LARGE, UNSUPPORTED_IMAGE, UNSUPPORTED_MEDIA_TYPE, UNREACHABLE, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE, PART_TOO_WIDE, DEGENERATE_SAMPLES, UNAUTHORIZED, NOT_FOUND, OVERLOADED, TIMEOUT, NOT_CONFIGURED, INTERNAL]}
             numeric_code: {type: integer}
             message: {type: string}
             details: {}

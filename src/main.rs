@@ -242,17 +242,9 @@ enum CalibrateCmd {
 
 #[derive(serde::Deserialize)]
 #[serde(deny_unknown_fields)]
-struct RawSample {
-    base_from_flange: Option<Vec<Vec<f64>>>,
-    joints_deg: Option<Vec<f64>>,
-    camera_from_target: Vec<Vec<f64>>,
-}
-
-#[derive(serde::Deserialize)]
-#[serde(deny_unknown_fields)]
 struct RawSamples {
     robot: Option<String>,
-    samples: Vec<RawSample>,
+    samples: Vec<workcell::calibrate::hand_eye::RawSample>,
 }
 
 fn calibrate_cmd(what: CalibrateCmd) -> Result<(serde_json::Value, bool), Fatal> {
@@ -336,35 +328,8 @@ fn calibrate_cmd(what: CalibrateCmd) -> Result<(serde_json::Value, bool), Fatal>
                 Some(r) => Some(Robot::resolve(r, &robots_dir)?),
                 None => None,
             };
-            let mut list = Vec::new();
-            for (i, s) in raw.samples.iter().enumerate() {
-                let bad = |m: String| Fatal(format!("BAD_INPUT: sample {i}: {m}"));
-                let base_from_flange: workcell::frames::Transform<
-                    workcell::frames::Any,
-                    workcell::frames::Any,
-                > = match (&s.base_from_flange, &s.joints_deg) {
-                    (Some(m), None) => {
-                        workcell::frames::Transform::from_nested(m).map_err(|e| bad(e.to_string()))?
-                    }
-                    (None, Some(q)) => {
-                        let r = robot
-                            .as_ref()
-                            .ok_or_else(|| bad("joints_deg needs a top-level \"robot\"".into()))?;
-                        let q = joints_from_deg(r, q);
-                        kinematics::fk(r, &q)
-                            .map_err(|e| bad(e.to_string()))?
-                            .identify_dst()
-                            .identify_src()
-                    }
-                    _ => return Err(bad("give exactly one of base_from_flange or joints_deg".into())),
-                };
-                let camera_from_target = workcell::frames::Transform::from_nested(&s.camera_from_target)
-                    .map_err(|e| bad(e.to_string()))?;
-                list.push(he::Sample {
-                    base_from_flange,
-                    camera_from_target,
-                });
-            }
+            let list = he::parse_samples(&raw.samples, robot.as_ref())
+                .map_err(|e| Fatal(format!("BAD_INPUT: {e}")))?;
             let res = he::calibrate(mode, &list).map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
             let v = serde_json::to_value(&res).expect("serialisable");
             if let Some(path) = out {

@@ -418,3 +418,57 @@ async fn futures_join(hs: Vec<tokio::task::JoinHandle<StatusCode>>) -> Vec<Statu
     }
     out
 }
+
+#[tokio::test]
+async fn hand_eye_route_with_token_and_degenerate_sets() {
+    let cell = Cell::load(&root().join("calibration/cells/demo.toml")).unwrap();
+    let st = AppState::new(
+        cell,
+        Settings {
+            token: Some("s3cret".into()),
+            ..Settings::default()
+        },
+    )
+    .unwrap();
+    // Pure translations of the flange: refused with a code, after the token check.
+    let samples: Vec<Value> = (0..4)
+        .map(|k| {
+            serde_json::json!({
+                "base_from_flange": [[1.0, 0.0, 0.0, 0.3 + 0.05 * k as f64], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.4], [0.0, 0.0, 0.0, 1.0]],
+                "camera_from_target": [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.4], [0.0, 0.0, 0.0, 1.0]]
+            })
+        })
+        .collect();
+    let body = serde_json::json!({"mode": "eye-in-hand", "samples": samples}).to_string();
+    let (s, v) = call(
+        &st,
+        post("/v1/calibrate/hand-eye", "application/json", body.clone()),
+    )
+    .await;
+    assert_eq!(
+        (s, v["error"]["code"].as_str()),
+        (StatusCode::UNAUTHORIZED, Some("UNAUTHORIZED"))
+    );
+    let req = Request::post("/v1/calibrate/hand-eye")
+        .header("content-type", "application/json")
+        .header("authorization", "Bearer s3cret")
+        .body(Body::from(body))
+        .unwrap();
+    let (s, v) = call(&st, req).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
+    assert_eq!(v["error"]["code"], "DEGENERATE_SAMPLES");
+    assert_eq!(v["error"]["details"]["reason"], "PURE_TRANSLATION");
+    // Joints through the cell's robot: a sample with the wrong joint count is bad input.
+    let bad = serde_json::json!({"mode": "eye-to-hand", "samples": [{"joints_deg": [1, 2], "camera_from_target": [[1,0,0,0],[0,1,0,0],[0,0,1,0.4],[0,0,0,1]]}]}).to_string();
+    let req = Request::post("/v1/calibrate/hand-eye")
+        .header("content-type", "application/json")
+        .header("authorization", "Bearer s3cret")
+        .body(Body::from(bad))
+        .unwrap();
+    let (s, v) = call(&st, req).await;
+    assert_eq!(
+        (s, v["error"]["code"].as_str()),
+        (StatusCode::BAD_REQUEST, Some("BAD_INPUT")),
+        "{v}"
+    );
+}

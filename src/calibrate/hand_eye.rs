@@ -317,3 +317,56 @@ pub fn calibrate(mode: Mode, samples: &[Sample]) -> Result<HandEye, HandEyeError
         expected_error_deg: rms_r / sq,
     })
 }
+
+/// One sample as written in a sample file: the flange pose as a matrix or as joint angles (degrees,
+/// through FK), and the target in the camera.
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSample {
+    pub base_from_flange: Option<Vec<Vec<f64>>>,
+    pub joints_deg: Option<Vec<f64>>,
+    pub camera_from_target: Vec<Vec<f64>>,
+}
+
+/// Validates raw samples into [`Sample`]s; `robot` is needed for samples given as joints.
+pub fn parse_samples(
+    raw: &[RawSample],
+    robot: Option<&crate::kinematics::Robot>,
+) -> Result<Vec<Sample>, String> {
+    let mut out = Vec::with_capacity(raw.len());
+    for (i, s) in raw.iter().enumerate() {
+        let bad = |m: String| format!("sample {i}: {m}");
+        let base_from_flange: Transform<Any, Any> = match (&s.base_from_flange, &s.joints_deg) {
+            (Some(m), None) => Transform::from_nested(m).map_err(|e| bad(e.to_string()))?,
+            (None, Some(q)) => {
+                let r = robot.ok_or_else(|| bad("joints_deg needs a robot".into()))?;
+                if q.len() != r.dof() || q.iter().any(|v| !v.is_finite()) {
+                    return Err(bad(format!("joints_deg needs {} finite values", r.dof())));
+                }
+                let q: Vec<f64> = q
+                    .iter()
+                    .zip(&r.joints)
+                    .map(|(&v, j)| {
+                        if j.kind == crate::kinematics::JointType::Revolute {
+                            v.to_radians()
+                        } else {
+                            v
+                        }
+                    })
+                    .collect();
+                crate::kinematics::fk(r, &q)
+                    .map_err(|e| bad(e.to_string()))?
+                    .identify_dst()
+                    .identify_src()
+            }
+            _ => return Err(bad("give exactly one of base_from_flange or joints_deg".into())),
+        };
+        let camera_from_target =
+            Transform::from_nested(&s.camera_from_target).map_err(|e| bad(e.to_string()))?;
+        out.push(Sample {
+            base_from_flange,
+            camera_from_target,
+        });
+    }
+    Ok(out)
+}

@@ -21,7 +21,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// Every routed path (kept in step with `openapi.yaml` by a test).
-pub const ROUTES: [(&str, &str); 10] = [
+pub const ROUTES: [(&str, &str); 11] = [
     ("get", "/healthz"),
     ("get", "/readyz"),
     ("get", "/metrics"),
@@ -32,10 +32,11 @@ pub const ROUTES: [(&str, &str); 10] = [
     ("post", "/v1/ik"),
     ("post", "/v1/gripper"),
     ("post", "/v1/analyze"),
+    ("post", "/v1/calibrate/hand-eye"),
 ];
 
 /// The error table: code → (HTTP status, numeric code for PLCs).
-pub const ERRORS: [(&str, u16, u32); 30] = [
+pub const ERRORS: [(&str, u16, u32); 31] = [
     ("BAD_JSON", 400, 10),
     ("NOT_FINITE", 400, 11),
     ("BAD_JOINTS", 400, 12),
@@ -60,6 +61,7 @@ pub const ERRORS: [(&str, u16, u32); 30] = [
     ("TOO_UNCERTAIN", 422, 55),
     ("AMBIGUOUS_POSE", 422, 56),
     ("PART_TOO_WIDE", 422, 57),
+    ("DEGENERATE_SAMPLES", 422, 58),
     ("UNAUTHORIZED", 401, 70),
     ("NOT_FOUND", 404, 71),
     ("OVERLOADED", 503, 60),
@@ -554,6 +556,40 @@ async fn gripper(State(st): State<AppState>, body: Body) -> Result<Response, Api
     Ok(Json(cmd).into_response())
 }
 
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct HandEyeReq {
+    mode: crate::calibrate::hand_eye::Mode,
+    samples: Vec<crate::calibrate::hand_eye::RawSample>,
+}
+
+/// Hand-eye calibration from posted samples (joints go through the cell's robot). Answers the result;
+/// writing it into the cell is left to the integrator. Needs the bearer token when one is configured.
+async fn calibrate_hand_eye(
+    State(st): State<AppState>,
+    headers: HeaderMap,
+    body: Body,
+) -> Result<Response, ApiError> {
+    check_auth(&st, &headers)?;
+    let b = read_body(&st, body).await?;
+    let r: HandEyeReq = parse_json(&b)?;
+    let out = on_pool(&st, move |cell, _| {
+        let robot = cell.robot.as_ref().map(|rc| &rc.robot);
+        let samples = crate::calibrate::hand_eye::parse_samples(&r.samples, robot)
+            .map_err(|e| ApiError::new("BAD_INPUT", e))?;
+        crate::calibrate::hand_eye::calibrate(r.mode, &samples).map_err(|e| {
+            let code = match e.code() {
+                "NOT_FINITE" => "NOT_FINITE",
+                "INTERNAL" => "INTERNAL",
+                _ => "DEGENERATE_SAMPLES",
+            };
+            ApiError::new(code, e.to_string()).with(json!({"reason": e.code()}))
+        })
+    })
+    .await?;
+    Ok(Json(out).into_response())
+}
+
 async fn cell_summary(State(st): State<AppState>) -> Json<Value> {
     let c = &st.0.cell;
     Json(json!({
@@ -646,6 +682,7 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/fk", post(fk))
         .route("/v1/ik", post(ik))
         .route("/v1/gripper", post(gripper))
+        .route("/v1/calibrate/hand-eye", post(calibrate_hand_eye))
         .fallback(not_found)
         .layer(axum::extract::DefaultBodyLimit::max(st_limit(&state)))
         .layer(axum::middleware::from_fn_with_state(state.clone(), observe))

@@ -185,6 +185,35 @@ fn pixel_box(
     Ok((lo(bb[0]), lo(bb[1]), hi(bb[2], w), hi(bb[3], h)))
 }
 
+/// What turns a pixel sub-sample into a ray in the plane frame.
+struct Sampler<'a> {
+    rays: &'a RayMap,
+    /// ^plane R_camera and the camera origin in the plane frame.
+    rot: nalgebra::Matrix3<f64>,
+    origin: Vector3<f64>,
+    /// n×n samples per pixel.
+    n: usize,
+}
+
+/// Plane-frame (x, y) where the rays of pixel (u, v)'s n×n sub-samples meet the plane z = `height_m`.
+fn plane_samples<'a>(
+    sp: &'a Sampler,
+    u: usize,
+    v: usize,
+    height_m: f64,
+) -> impl Iterator<Item = (f64, f64)> + 'a {
+    let n = sp.n;
+    (0..n * n).map(move |k| {
+        let (sx, sy) = (k % n, k / n);
+        let su = u as f64 - 0.5 + (sx as f64 + 0.5) / n as f64;
+        let sv = v as f64 - 0.5 + (sy as f64 + 0.5) / n as f64;
+        let [x, y] = sp.rays.at(su, sv);
+        let d = sp.rot * Vector3::new(x, y, 1.0);
+        let t = (height_m - sp.origin.z) / d.z;
+        (sp.origin.x + t * d.x, sp.origin.y + t * d.y)
+    })
+}
+
 fn inside(poly: &[[f64; 2]], x: f64, y: f64) -> bool {
     let mut c = false;
     let n = poly.len();
@@ -260,6 +289,12 @@ pub fn render(
     let o = *plane_from_camera.translation();
     let rot = *plane_from_camera.rotation();
     let n = look.supersample.clamp(1, 8) as usize;
+    let sampler = Sampler {
+        rays,
+        rot,
+        origin: o,
+        n,
+    };
     let mut img = vec![0.0f64; w * h];
     // Plane: intersect the pixel-centre ray with z = 0 for the texture.
     for v in 0..h {
@@ -296,19 +331,12 @@ pub fn render(
         for v in v0..=v1 {
             for u in u0..=u1 {
                 let mut hits = 0;
-                for sy in 0..n {
-                    for sx in 0..n {
-                        let su = u as f64 - 0.5 + (sx as f64 + 0.5) / n as f64;
-                        let sv = v as f64 - 0.5 + (sy as f64 + 0.5) / n as f64;
-                        let [x, y] = rays.at(su, sv);
-                        let d = rot * Vector3::new(x, y, 1.0);
-                        let t = (hgt - o.z) / d.z;
-                        let (px, py) = (o.x + t * d.x - pl.x_m, o.y + t * d.y - pl.y_m);
-                        // Plane → object: rotate by −θ.
-                        let (ox, oy) = (c * px + s * py, -s * px + c * py);
-                        if part_contains(part, ox, oy) {
-                            hits += 1;
-                        }
+                for (px, py) in plane_samples(&sampler, u, v, hgt) {
+                    let (px, py) = (px - pl.x_m, py - pl.y_m);
+                    // Plane → object: rotate by −θ.
+                    let (ox, oy) = (c * px + s * py, -s * px + c * py);
+                    if part_contains(part, ox, oy) {
+                        hits += 1;
                     }
                 }
                 if hits > 0 {
@@ -351,24 +379,17 @@ pub fn render(
             for u in u0..=u1 {
                 let mut acc = 0.0;
                 let mut hits = 0;
-                for sy in 0..n {
-                    for sx in 0..n {
-                        let su = u as f64 - 0.5 + (sx as f64 + 0.5) / n as f64;
-                        let sv = v as f64 - 0.5 + (sy as f64 + 0.5) / n as f64;
-                        let [x, y] = rays.at(su, sv);
-                        let d = rot * Vector3::new(x, y, 1.0);
-                        let t = (dc.height_m - o.z) / d.z;
-                        let (px, py) = (o.x + t * d.x - dc.x_m, o.y + t * d.y - dc.y_m);
-                        let (lx, ly) = (c * px + s * py, -s * px + c * py);
-                        let (fx, fy) = (lx / dw + 0.5, 0.5 - ly / dh);
-                        if (0.0..1.0).contains(&fx) && (0.0..1.0).contains(&fy) {
-                            let (ix, iy) = ((fx * iw) as usize, (fy * ih) as usize);
-                            acc += dc
-                                .image
-                                .get(ix.min(dc.image.width - 1), iy.min(dc.image.height - 1))
-                                as f64;
-                            hits += 1;
-                        }
+                for (px, py) in plane_samples(&sampler, u, v, dc.height_m) {
+                    let (px, py) = (px - dc.x_m, py - dc.y_m);
+                    let (lx, ly) = (c * px + s * py, -s * px + c * py);
+                    let (fx, fy) = (lx / dw + 0.5, 0.5 - ly / dh);
+                    if (0.0..1.0).contains(&fx) && (0.0..1.0).contains(&fy) {
+                        let (ix, iy) = ((fx * iw) as usize, (fy * ih) as usize);
+                        acc += dc
+                            .image
+                            .get(ix.min(dc.image.width - 1), iy.min(dc.image.height - 1))
+                            as f64;
+                        hits += 1;
                     }
                 }
                 if hits > 0 {

@@ -5,9 +5,9 @@
 //! zero configuration, then a Halton sequence over each joint's range (clipped to ±π for revolute
 //! joints) so that every branch has a chance to be found.
 
-use super::dh::{fk_frames, frames_fixed, jacobian_fixed, jacobian_from_frames, Pose};
+use super::dh::{frames_fixed, jacobian_fixed, Pose};
 use super::robot::{JointType, Robot};
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::Vector3;
 
 /// Converged when both the position (m) and rotation (rad) errors are below this.
 pub const NUMERIC_TOL: f64 = 1e-12;
@@ -41,12 +41,6 @@ fn rot_log(r: &nalgebra::Matrix3<f64>) -> Vector3<f64> {
         // Beyond 90°: the axis from the symmetric part is well conditioned.
         nalgebra::Rotation3::from_matrix_unchecked(*r).scaled_axis()
     }
-}
-
-fn pose_error(target: &Pose, cur: &Pose) -> DVector<f64> {
-    let dp = target.p - cur.p;
-    let w = rot_log(&(target.r * cur.r.transpose()));
-    DVector::from_vec(vec![dp.x, dp.y, dp.z, w.x, w.y, w.z])
 }
 
 fn halton(index: usize, base: usize) -> f64 {
@@ -212,7 +206,12 @@ pub(crate) fn solve_from(
         5 => lm::<5>(robot, target, seed, &k),
         6 => lm::<6>(robot, target, seed, &k),
         7 => lm::<7>(robot, target, seed, &k),
-        _ => lm_dyn(robot, target, seed),
+        8 => lm::<8>(robot, target, seed, &k),
+        9 => lm::<9>(robot, target, seed, &k),
+        10 => lm::<10>(robot, target, seed, &k),
+        11 => lm::<11>(robot, target, seed, &k),
+        // Robot files are limited to 12 joints.
+        _ => lm::<12>(robot, target, seed, &k),
     }
 }
 
@@ -312,55 +311,4 @@ fn lm<const N: usize>(robot: &Robot, target: &Pose, seed: &[f64], known: &Known)
         q: q.as_slice().to_vec(),
         iterations: MAX_ITERS,
     })
-}
-
-/// Heap-allocated LM for chains longer than 7 joints.
-fn lm_dyn(robot: &Robot, target: &Pose, seed: &[f64]) -> Option<Converged> {
-    let n = robot.dof();
-    let mut q = DVector::from_column_slice(seed);
-    let mut frames = fk_frames(robot, q.as_slice());
-    let mut e = pose_error(target, frames.last().expect("frames"));
-    let mut err = e.norm();
-    let mut lambda = 1e-3;
-    for it in 0..MAX_ITERS {
-        if e.rows(0, 3).norm() < NUMERIC_TOL && e.rows(3, 3).norm() < NUMERIC_TOL {
-            return Some(Converged {
-                q: q.as_slice().to_vec(),
-                iterations: it,
-            });
-        }
-        let tip = frames.last().expect("frames").p;
-        let j: DMatrix<f64> = jacobian_from_frames(robot, &frames, &tip);
-        let jt = j.transpose();
-        let jtj = &jt * &j;
-        let jte = &jt * &e;
-        let mut improved = false;
-        for _ in 0..8 {
-            let mut a = jtj.clone();
-            for d in 0..n {
-                a[(d, d)] += lambda * lambda;
-            }
-            let Some(chol) = a.cholesky() else {
-                lambda *= 4.0;
-                continue;
-            };
-            let q_new = &q + chol.solve(&jte);
-            let f_new = fk_frames(robot, q_new.as_slice());
-            let e_new = pose_error(target, f_new.last().expect("frames"));
-            if e_new.norm() < err {
-                q = q_new;
-                frames = f_new;
-                err = e_new.norm();
-                e = e_new;
-                lambda = (lambda / 3.0).max(1e-9);
-                improved = true;
-                break;
-            }
-            lambda *= 4.0;
-        }
-        if !improved {
-            break;
-        }
-    }
-    None
 }

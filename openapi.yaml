@@ -34,6 +34,8 @@ info:
     - AMBIGUOUS_POSE (422, 56)
     - PART_TOO_WIDE (422, 57)
     - DEGENERATE_SAMPLES (422, 58)
+    - TOO_FEW_VIEWS (422, 59)
+    - CALIBRATION_NOT_WRITTEN (409, 72)
     - UNAUTHORIZED (401, 70)
     - NOT_FOUND (404, 71)
     - OVERLOADED (503, 60)
@@ -48,6 +50,7 @@ paths:
       operationId: healthz
       summary: Liveness
       responses:
+        default: {$ref: "#/components/responses/Error"}
         "200":
           description: The process is up.
           content:
@@ -59,6 +62,7 @@ paths:
       operationId: readyz
       summary: Readiness (the cell is loaded and validated)
       responses:
+        default: {$ref: "#/components/responses/Error"}
         "200":
           description: Ready.
           content:
@@ -74,8 +78,9 @@ paths:
   /metrics:
     get:
       operationId: metrics
-      summary: Prometheus text metrics (requests and latency histograms per route)
+      summary: Prometheus text metrics (requests, latency histograms per route and per pipeline stage)
       responses:
+        default: {$ref: "#/components/responses/Error"}
         "200":
           description: Metrics.
           content:
@@ -87,6 +92,7 @@ paths:
       operationId: cell
       summary: Cell summary and a hash of each configuration file
       responses:
+        default: {$ref: "#/components/responses/Error"}
         "200":
           description: Summary.
           content:
@@ -117,6 +123,7 @@ paths:
                 image: {type: string, format: binary}
                 request: {$ref: "#/components/schemas/PickRequest"}
       responses:
+        default: {$ref: "#/components/responses/Error"}
         "200":
           description: A plan with status OK.
           content:
@@ -174,6 +181,7 @@ paths:
                 image: {type: string, format: binary}
                 request: {$ref: "#/components/schemas/PickRequest"}
       responses:
+        default: {$ref: "#/components/responses/Error"}
         "200":
           description: Located tags and parts.
           content:
@@ -221,6 +229,7 @@ paths:
                 image: {type: string, format: binary}
                 request: {$ref: "#/components/schemas/PickRequest"}
       responses:
+        default: {$ref: "#/components/responses/Error"}
         "200":
           description: Analysis.
           content:
@@ -258,10 +267,11 @@ paths:
             schema:
               type: object
               properties:
-                joints_deg: {type: array, items: {type: number}}
-                joints_rad: {type: array, items: {type: number}}
+                joints_deg: {type: [array, "null"], items: {type: number}}
+                joints_rad: {type: [array, "null"], items: {type: number}}
             example: {joints_deg: [10, 20, -30, 40, 50, 60]}
       responses:
+        default: {$ref: "#/components/responses/Error"}
         "200":
           description: Flange pose.
           content:
@@ -286,9 +296,10 @@ paths:
               required: [matrix]
               properties:
                 matrix: {type: array, items: {type: array, items: {type: number}}}
-                current_deg: {type: array, items: {type: number}}
+                current_deg: {type: [array, "null"], items: {type: number}}
             example: {matrix: [[1, 0, 0, 0.3], [0, -1, 0, 0], [0, 0, -1, 0.3], [0, 0, 0, 1]]}
       responses:
+        default: {$ref: "#/components/responses/Error"}
         "200":
           description: Solutions.
           content:
@@ -323,6 +334,7 @@ paths:
                 confidence: {type: number}
             example: {width_m: 0.03, mass_kg: 0.5, fragility: 0.1, confidence: 0.9}
       responses:
+        default: {$ref: "#/components/responses/Error"}
         "200":
           description: Command.
           content:
@@ -339,6 +351,65 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Error"}
+  /v1/calibrate/camera:
+    post:
+      operationId: calibrateCamera
+      summary: Camera intrinsics from uploaded board views (bearer token when configured)
+      description: |
+        multipart/form-data: one `request` part (JSON, below) and one `image` part per view (the part's
+        file name names the view). With `write: true` the result replaces the cell's camera file
+        atomically (the old one kept as `.bak`; refused with 409 CALIBRATION_NOT_WRITTEN when the file
+        holds a lower RMS, unless `force`). The running service keeps its camera until restarted.
+      security:
+        - {}
+        - bearer: []
+      requestBody:
+        required: true
+        content:
+          multipart/form-data:
+            schema:
+              type: object
+              required: [request, image]
+              properties:
+                request:
+                  type: object
+                  required: [board, size]
+                  properties:
+                    board: {type: string, enum: [chessboard, apriltag_grid]}
+                    size: {type: array, items: {type: integer}, minItems: 2, maxItems: 2}
+                    square_m: {type: number}
+                    tag_size_m: {type: number}
+                    pitch_m: {type: number}
+                    family: {type: string}
+                    fix_aspect_ratio: {type: boolean}
+                    zero_tangent: {type: boolean}
+                    fix_k3: {type: boolean}
+                    rational: {type: boolean}
+                    write: {type: boolean}
+                    force: {type: boolean}
+                image: {type: array, items: {type: string, format: binary}}
+            example: {request: {board: chessboard, size: [9, 6], square_m: 0.025, fix_aspect_ratio: true}}
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: The calibration, its per-view errors, rejected and unreadable views.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [rms_px, camera_matrix, distortion, std_dev, per_view, rejected, coverage, warnings, unreadable, written]
+                properties:
+                  rms_px: {type: number}
+                  camera_matrix: {type: array, items: {type: array, items: {type: number}}}
+                  distortion: {type: array, items: {type: number}}
+                  std_dev: {type: array, items: {type: number}}
+                  per_view: {type: array}
+                  rejected: {type: array}
+                  coverage: {type: number}
+                  warnings: {type: array, items: {type: string}}
+                  unreadable: {type: array}
+                  written: {type: [string, "null"]}
+              example: {rms_px: 0.41, camera_matrix: [[536.1, 0, 342.4], [0, 536.1, 235.6], [0, 0, 1]], distortion: [-0.27, 0.02, 0, 0, 0.1], per_view: [], rejected: [], coverage: 0.8, warnings: [], unreadable: [], written: null}
   /v1/calibrate/hand-eye:
     post:
       operationId: calibrateHandEye
@@ -361,11 +432,12 @@ paths:
                     type: object
                     required: [camera_from_target]
                     properties:
-                      base_from_flange: {type: array, items: {type: array, items: {type: number}}}
-                      joints_deg: {type: array, items: {type: number}}
+                      base_from_flange: {type: [array, "null"], items: {type: array, items: {type: number}}}
+                      joints_deg: {type: [array, "null"], items: {type: number}}
                       camera_from_target: {type: array, items: {type: array, items: {type: number}}}
             example: {mode: eye-in-hand, samples: [{joints_deg: [0, 10, -20, 0, 60, 0], camera_from_target: [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.4], [0, 0, 0, 1]]}]}
       responses:
+        default: {$ref: "#/components/responses/Error"}
         "200":
           description: The calibration and its quality.
           content:
@@ -388,6 +460,12 @@ paths:
             application/json:
               schema: {$ref: "#/components/schemas/Error"}
 components:
+  responses:
+    Error:
+      description: Any other status is an error with the common shape (see the error table).
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
   securitySchemes:
     bearer:
       type: http
@@ -401,9 +479,15 @@ components:
         version: {type: string}
     PickRequest:
       type: object
+      description: null is the same as an absent field.
       properties:
-        current_deg: {type: array, items: {type: number}}
-        target: {type: string}
+        current_deg:
+          description: Current joints in degrees (prismatic joints in m); a list or "a,b,c,…".
+          type: [array, string, "null"]
+          items: {type: number}
+        target:
+          description: A part name, "tag:ID", or absent for the best target.
+          type: [string, "null"]
     PickPlan:
       type: object
       required: [status, alternatives, warnings, timings_ms, config_hash]
@@ -418,8 +502,19 @@ components:
         position_sigma_m: {type: [number, "null"]}
         rotation_sigma_rad: {type: [number, "null"]}
         warnings: {type: array, items: {type: string}}
-        timings_ms: {type: array}
+        timings_ms: {$ref: "#/components/schemas/StageTimings"}
         config_hash: {type: string}
+    StageTimings:
+      type: object
+      description: Wall time of each stage (ms); timing fields are the only non-deterministic output.
+      required: [decode, tags, parts, tag_poses, plan, total]
+      properties:
+        decode: {type: number}
+        tags: {type: number}
+        parts: {type: number}
+        tag_poses: {type: number}
+        plan: {type: number}
+        total: {type: number}
     Error:
       type: object
       required: [error]
@@ -428,7 +523,7 @@ components:
           type: object
           required: [code, numeric_code, message]
           properties:
-            code: {type: string, enum: [BAD_JSON, NOT_FINITE, BAD_JOINTS, BAD_MATRIX, BAD_ARGUMENT, CORRUPT_IMAGE, TRUNCATED_IMAGE, EMPTY_IMAGE, ZERO_SIZE_IMAGE, IMAGE_SIZE_MISMATCH, CURRENT_REQUIRED, BAD_INPUT, IMAGE_TOO_LARGE, BODY_TOO_LARGE, UNSUPPORTED_IMAGE, UNSUPPORTED_MEDIA_TYPE, UNREACHABLE, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE, PART_TOO_WIDE, DEGENERATE_SAMPLES, UNAUTHORIZED, NOT_FOUND, OVERLOADED, TIMEOUT, NOT_CONFIGURED, INTERNAL]}
+            code: {type: string, enum: [BAD_JSON, NOT_FINITE, BAD_JOINTS, BAD_MATRIX, BAD_ARGUMENT, CORRUPT_IMAGE, TRUNCATED_IMAGE, EMPTY_IMAGE, ZERO_SIZE_IMAGE, IMAGE_SIZE_MISMATCH, CURRENT_REQUIRED, BAD_INPUT, IMAGE_TOO_LARGE, BODY_TOO_LARGE, UNSUPPORTED_IMAGE, UNSUPPORTED_MEDIA_TYPE, UNREACHABLE, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE, PART_TOO_WIDE, DEGENERATE_SAMPLES, TOO_FEW_VIEWS, CALIBRATION_NOT_WRITTEN, UNAUTHORIZED, NOT_FOUND, OVERLOADED, TIMEOUT, NOT_CONFIGURED, INTERNAL]}
             numeric_code: {type: integer}
             message: {type: string}
             details: {}

@@ -60,6 +60,10 @@ impl AnalyzeError {
 
 /// Analyses a decoded image with the cell's camera, plane, parts and vision settings.
 pub fn analyze(cell: &Cell, img: &GreyImage) -> Result<Analysis, AnalyzeError> {
+    analyze_with_tags(cell, img, &[])
+}
+
+fn check_size(cell: &Cell, img: &GreyImage) -> Result<(), AnalyzeError> {
     let cam = &cell.camera;
     if img.width != cam.width_px as usize || img.height != cam.height_px as usize {
         return Err(AnalyzeError::SizeMismatch {
@@ -69,8 +73,65 @@ pub fn analyze(cell: &Cell, img: &GreyImage) -> Result<Analysis, AnalyzeError> {
             want_h: cam.height_px,
         });
     }
+    Ok(())
+}
+
+/// Grows a quad about its centre by `px` pixels along each half-diagonal.
+fn grow(q: &[[f64; 2]; 4], px: f64) -> [[f64; 2]; 4] {
+    let c = [
+        q.iter().map(|p| p[0]).sum::<f64>() / 4.0,
+        q.iter().map(|p| p[1]).sum::<f64>() / 4.0,
+    ];
+    q.map(|p| {
+        let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
+        let r = dx.hypot(dy).max(1e-9);
+        [p[0] + dx * px / r, p[1] + dy * px / r]
+    })
+}
+
+/// Sets every mask pixel whose centre lies inside the convex quad to foreground (255).
+fn fill_quad(mask: &mut GreyImage, q: &[[f64; 2]; 4]) {
+    let (w, h) = (mask.width as f64, mask.height as f64);
+    let lo = |i: usize| q.iter().map(|p| p[i]).fold(f64::INFINITY, f64::min);
+    let hi = |i: usize| q.iter().map(|p| p[i]).fold(f64::NEG_INFINITY, f64::max);
+    if !(lo(0).is_finite() && hi(0).is_finite() && lo(1).is_finite() && hi(1).is_finite()) {
+        return;
+    }
+    let (u0, u1) = (lo(0).floor().max(0.0), hi(0).ceil().min(w - 1.0));
+    let (v0, v1) = (lo(1).floor().max(0.0), hi(1).ceil().min(h - 1.0));
+    if u0 > u1 || v0 > v1 {
+        return;
+    }
+    // Inside when every edge's cross product has the same sign (either winding).
+    let side =
+        |a: [f64; 2], b: [f64; 2], x: f64, y: f64| (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]);
+    for v in v0 as usize..=v1 as usize {
+        for u in u0 as usize..=u1 as usize {
+            let (x, y) = (u as f64, v as f64);
+            let s: Vec<f64> = (0..4).map(|i| side(q[i], q[(i + 1) % 4], x, y)).collect();
+            if s.iter().all(|&t| t >= 0.0) || s.iter().all(|&t| t <= 0.0) {
+                mask.data[v * mask.width + u] = 255;
+            }
+        }
+    }
+}
+
+/// [`analyze`], with the black squares of detected tags (`tag_quads`, corners in pixels) filled as
+/// foreground first: a tag printed on a part then leaves the part's silhouette whole instead of
+/// cutting it into the tag's cells.
+pub fn analyze_with_tags(
+    cell: &Cell,
+    img: &GreyImage,
+    tag_quads: &[[[f64; 2]; 4]],
+) -> Result<Analysis, AnalyzeError> {
+    check_size(cell, img)?;
+    let cam = &cell.camera;
     let v = &cell.vision;
-    let (mask, t) = threshold::apply(img, v.threshold, v.invert)?;
+    let (mut mask, t) = threshold::apply(img, v.threshold, v.invert)?;
+    for q in tag_quads {
+        // 1.5 px more than the black square covers its blurred edge.
+        fill_quad(&mut mask, &grow(q, 1.5));
+    }
     let blobs = find_blobs(&mask, v.eight_connected, v.min_area_px)?;
     let mut parts = Vec::new();
     let mut warnings = Vec::new();
@@ -157,6 +218,39 @@ pub struct LocatedTag {
     pub pose: Option<crate::vision::tags::TagPose>,
 }
 
+/// Wall time of each stage of one request (ms). `decode` is filled by the caller that decoded the
+/// image (0 when it was given decoded); `total` covers every stage including `decode`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StageTimings {
+    pub decode: f64,
+    /// AprilTag detection.
+    pub tags: f64,
+    /// Threshold, components, moments, recognition and part poses.
+    pub parts: f64,
+    /// Tag and bundle pose estimation.
+    pub tag_poses: f64,
+    /// Target choice, frames, IK and the gripper command.
+    pub plan: f64,
+    pub total: f64,
+}
+
+impl StageTimings {
+    /// (stage name, ms) for metrics.
+    pub fn stages(&self) -> [(&'static str, f64); 5] {
+        [
+            ("decode", self.decode),
+            ("tags", self.tags),
+            ("parts", self.parts),
+            ("tag_poses", self.tag_poses),
+            ("plan", self.plan),
+        ]
+    }
+}
+
+fn ms_since(t: std::time::Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
 /// Tags, bundles and parts in one image.
 #[derive(Debug, Clone, Serialize)]
 pub struct Located {
@@ -164,6 +258,7 @@ pub struct Located {
     pub bundles: Vec<crate::vision::tags::BundlePose>,
     pub parts: Vec<FoundPart>,
     pub warnings: Vec<String>,
+    pub timings_ms: StageTimings,
 }
 
 /// Detects tags (with `detector`, built once by the caller), estimates their poses, and analyses parts.
@@ -172,9 +267,17 @@ pub fn locate(
     detector: &mut crate::vision::TagDetector,
     img: &GreyImage,
 ) -> Result<Located, AnalyzeError> {
-    let analysis = analyze(cell, img)?;
-    let mut warnings = analysis.warnings;
+    check_size(cell, img)?;
+    let t0 = std::time::Instant::now();
+    let mut timings = StageTimings::default();
     let dets = detector.detect(img)?;
+    timings.tags = ms_since(t0);
+    let t = std::time::Instant::now();
+    let quads: Vec<[[f64; 2]; 4]> = dets.iter().map(|d| d.corners_px).collect();
+    let analysis = analyze_with_tags(cell, img, &quads)?;
+    timings.parts = ms_since(t);
+    let t = std::time::Instant::now();
+    let mut warnings = analysis.warnings;
     let plane_normal = cell
         .tags
         .on_plane
@@ -225,10 +328,13 @@ pub fn locate(
             bundles.push(bp);
         }
     }
+    timings.tag_poses = ms_since(t);
+    timings.total = ms_since(t0);
     Ok(Located {
         tags,
         bundles,
         parts: analysis.parts,
         warnings,
+        timings_ms: timings,
     })
 }

@@ -63,6 +63,8 @@ struct RawTags {
     max_hamming: usize,
     #[serde(default = "default_threads")]
     threads: u8,
+    #[serde(default = "default_white_black")]
+    min_white_black_diff: u8,
     /// Size for ids not in `sizes`; without it an unlisted id gets no pose (a warning).
     default_size_m: Option<f64>,
     #[serde(default)]
@@ -88,6 +90,9 @@ fn default_hamming() -> usize {
 }
 fn default_threads() -> u8 {
     1
+}
+fn default_white_black() -> u8 {
+    5
 }
 
 #[derive(Debug, Deserialize)]
@@ -222,6 +227,8 @@ pub struct VisionConfig {
 /// A loaded cell.
 pub struct Cell {
     pub file: PathBuf,
+    /// The camera calibration file the cell names (where `POST /v1/calibrate/camera` writes).
+    pub camera_file: PathBuf,
     pub camera: CameraModel,
     pub camera_from_plane: Transform<Camera, Plane>,
     pub parts: PartLibrary,
@@ -343,6 +350,7 @@ impl Cell {
                     refine_edges: t.refine_edges,
                     max_hamming: t.max_hamming,
                     threads: t.threads,
+                    min_white_black_diff: t.min_white_black_diff,
                 };
                 crate::vision::TagDetector::new(&detector).map_err(|e| key_err("tags", e.to_string()))?;
                 let mut bundles = Vec::new();
@@ -511,6 +519,7 @@ impl Cell {
             }
         };
         Ok(Cell {
+            camera_file: dir.join(&raw.camera),
             robot,
             hashes,
             tags,

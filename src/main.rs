@@ -134,6 +134,18 @@ enum Cmd {
         cell: PathBuf,
         #[arg(long, default_value = "127.0.0.1:8080")]
         bind: String,
+        /// CPU workers (default: one per core).
+        #[arg(long)]
+        workers: Option<usize>,
+        /// Requests that may wait for a worker before the service answers 503.
+        #[arg(long)]
+        queue: Option<usize>,
+        /// Largest accepted request body, MiB.
+        #[arg(long, default_value_t = 32)]
+        body_limit_mib: usize,
+        /// Per-request time limit, seconds.
+        #[arg(long, default_value_t = 10.0)]
+        timeout_s: f64,
     },
 }
 
@@ -604,7 +616,7 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
             count,
             seed,
         } => {
-            use workcell::render::{random_placements, render, Rng, SceneFile};
+            use workcell::render::{random_placements, render_with_tags, Rng, SceneFile};
             let text = std::fs::read_to_string(&scene)
                 .map_err(|e| Fatal(format!("BAD_ARGUMENT: {}: {e}", scene.display())))?;
             let sf: SceneFile = toml::from_str(&text)
@@ -629,8 +641,15 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
                 } else {
                     sf.objects.clone()
                 };
-                let (img, truth) = render(&stage, &placements, &[], &sf.look, seed * 1_000_003 + k as u64)
-                    .map_err(|e| Fatal(format!("BAD_SCENE: {e}")))?;
+                let (img, truth) = render_with_tags(
+                    &stage,
+                    &placements,
+                    &sf.tags,
+                    &cell.tags.detector.family,
+                    &sf.look,
+                    seed * 1_000_003 + k as u64,
+                )
+                .map_err(|e| Fatal(format!("BAD_SCENE: {e}")))?;
                 let (ext, bytes) = if sf.look.jpeg_quality > 0 {
                     ("jpg", workcell::vision::encode_jpeg(&img, sf.look.jpeg_quality))
                 } else {
@@ -665,26 +684,46 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
             };
             let mut det = workcell::vision::TagDetector::new(&cell.tags.detector)
                 .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            let t = std::time::Instant::now();
             let img = read_image(&image, cell.vision.max_pixels)?;
-            let plan = workcell::pipeline::plan_pick(
+            let decode_ms = t.elapsed().as_secs_f64() * 1e3;
+            let mut plan = workcell::pipeline::plan_pick(
                 &cell,
                 &mut det,
                 &img,
                 &workcell::pipeline::PickRequest { current, target },
             )
             .map_err(|e| Fatal(format!("{}: {e}", e.code())))?;
+            plan.timings_ms.decode = decode_ms;
+            plan.timings_ms.total += decode_ms;
             let ok = plan.status == workcell::pipeline::Status::Ok;
             Ok((serde_json::to_value(plan).expect("serialisable"), ok))
         }
-        Cmd::Serve { cell, bind } => {
+        Cmd::Serve {
+            cell,
+            bind,
+            workers,
+            queue,
+            body_limit_mib,
+            timeout_s,
+        } => {
             let addr: std::net::SocketAddr = bind
                 .parse()
                 .map_err(|_| Fatal(format!("BAD_ARGUMENT: --bind `{bind}` is not an address:port")))?;
             // The cell is loaded and validated before the port opens.
             let cell = workcell::cell::Cell::load(&cell).map_err(|e| Fatal(format!("BAD_CONFIG: {e}")))?;
+            if !(timeout_s.is_finite() && timeout_s > 0.0) || workers == Some(0) || body_limit_mib == 0 {
+                return Err(Fatal(
+                    "BAD_ARGUMENT: --workers, --body-limit-mib and --timeout-s must be positive".into(),
+                ));
+            }
+            let d = workcell::http::Settings::default();
             let settings = workcell::http::Settings {
                 token: std::env::var("WORKCELL_TOKEN").ok().filter(|t| !t.is_empty()),
-                ..Default::default()
+                workers: workers.unwrap_or(d.workers),
+                queue: queue.unwrap_or(d.queue),
+                body_limit_bytes: body_limit_mib.saturating_mul(1 << 20),
+                timeout: std::time::Duration::from_secs_f64(timeout_s.min(3600.0)),
             };
             let state = workcell::http::AppState::new(cell, settings)
                 .map_err(|e| Fatal(format!("{}: {}", e.code, e.message)))?;

@@ -109,7 +109,7 @@ pub struct PickPlan {
     pub rotation_sigma_rad: Option<f64>,
     pub warnings: Vec<String>,
     /// Per-stage wall time (ms); the only non-deterministic field.
-    pub timings_ms: Vec<(String, f64)>,
+    pub timings_ms: crate::analyze::StageTimings,
     pub config_hash: String,
 }
 
@@ -171,7 +171,13 @@ pub fn plan_pick(
         }
     };
     let located = analyze::locate(cell, detector, img)?;
-    let t_vision = t0.elapsed().as_secs_f64() * 1e3;
+    let t_plan = Instant::now();
+    let timings = located.timings_ms;
+    let finish = |mut tm: analyze::StageTimings| {
+        tm.plan = t_plan.elapsed().as_secs_f64() * 1e3;
+        tm.total = t0.elapsed().as_secs_f64() * 1e3;
+        tm
+    };
     let mut warnings = located.warnings.clone();
     let f = cell.camera.fx_px.min(cell.camera.fy_px);
     let mut cands: Vec<Candidate> = Vec::new();
@@ -239,12 +245,18 @@ pub fn plan_pick(
                 cell,
                 warnings,
                 vec![format!("no `{sel}` in the image")],
-                t0,
+                finish(timings),
             ));
         }
     }
     if cands.is_empty() {
-        return Ok(empty_plan(Status::NoTarget, cell, warnings, vec![], t0));
+        return Ok(empty_plan(
+            Status::NoTarget,
+            cell,
+            warnings,
+            vec![],
+            finish(timings),
+        ));
     }
     let mut alternatives = Vec::new();
     let mut chosen: Option<(usize, PickPlan)> = None;
@@ -272,7 +284,6 @@ pub fn plan_pick(
             alternatives.push(t_out);
         }
     }
-    let total = t0.elapsed().as_secs_f64() * 1e3;
     match chosen {
         Some((i, mut plan)) => {
             let c = &cands[i];
@@ -286,14 +297,14 @@ pub fn plan_pick(
             });
             plan.alternatives = alternatives;
             plan.warnings = warnings;
-            plan.timings_ms = vec![("vision".into(), t_vision), ("total".into(), total)];
+            plan.timings_ms = finish(timings);
             Ok(plan)
         }
         None => {
             // Nothing usable: report the best candidate's status.
             let first = alternatives.remove(0);
             let status = first.status;
-            let mut plan = empty_plan(status, cell, warnings, vec![], t0);
+            let mut plan = empty_plan(status, cell, warnings, vec![], finish(timings));
             plan.target = Some(first);
             plan.alternatives = alternatives;
             Ok(plan)
@@ -306,7 +317,7 @@ fn empty_plan(
     cell: &Cell,
     mut warnings: Vec<String>,
     extra: Vec<String>,
-    t0: Instant,
+    timings_ms: analyze::StageTimings,
 ) -> PickPlan {
     warnings.extend(extra);
     PickPlan {
@@ -320,7 +331,7 @@ fn empty_plan(
         position_sigma_m: None,
         rotation_sigma_rad: None,
         warnings,
-        timings_ms: vec![("total".into(), t0.elapsed().as_secs_f64() * 1e3)],
+        timings_ms,
         config_hash: config_hash(cell),
     }
 }
@@ -349,7 +360,6 @@ fn plan_one(
     req: &PickRequest,
     _warnings: &mut [String],
 ) -> PickPlan {
-    let t0 = Instant::now();
     let mut notes = Vec::new();
     let part = cell
         .parts
@@ -386,7 +396,7 @@ fn plan_one(
         position_sigma_m: Some(c.position_sigma_m),
         rotation_sigma_rad: Some(c.rotation_sigma_rad),
         warnings: vec![],
-        timings_ms: vec![],
+        timings_ms: Default::default(),
         config_hash: config_hash(cell),
     };
     let fail = |mut plan: PickPlan, s: Status, why: String| {
@@ -472,6 +482,5 @@ fn plan_one(
         Err(e) => notes.push(format!("gripper: {e}")),
     }
     plan.warnings.extend(notes);
-    plan.timings_ms = vec![("plan".into(), t0.elapsed().as_secs_f64() * 1e3)];
     plan
 }

@@ -64,6 +64,75 @@ pub struct Placement {
     pub theta_deg: f64,
 }
 
+/// An AprilTag lying on the plane or on a part's top face (`height_m` above the plane). `size_m` is
+/// the black square's side; the white quiet zone around it is drawn too. The tag's +y (the top of the
+/// printed tag) is the placement's +y rotated by `theta_deg`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TagPlacement {
+    pub id: u32,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub theta_deg: f64,
+    pub size_m: f64,
+    #[serde(default)]
+    pub height_m: f64,
+}
+
+impl TagPlacement {
+    /// The decal that draws this tag of `family`.
+    pub fn decal(&self, family: &str) -> Result<Decal, RenderError> {
+        if !(self.size_m.is_finite() && self.size_m > 0.0) {
+            return Err(RenderError::Bad(format!("tag {}: size_m must be > 0", self.id)));
+        }
+        let (image, total, border) = crate::vision::tags::tag_image(family, self.id)?;
+        let side = self.size_m * total as f64 / border as f64;
+        Ok(Decal {
+            image,
+            x_m: self.x_m,
+            y_m: self.y_m,
+            theta_deg: self.theta_deg,
+            size_m: [side, side],
+            height_m: self.height_m,
+        })
+    }
+}
+
+/// Ground truth of one rendered tag.
+#[derive(Debug, Clone, Serialize)]
+pub struct TruthTag {
+    pub id: u32,
+    pub size_m: f64,
+    /// 4×4 row-major, metres.
+    pub camera_from_tag: [[f64; 4]; 4],
+}
+
+/// Renders parts and tags of `family`; the truth lists both.
+pub fn render_with_tags(
+    stage: &Stage,
+    placements: &[Placement],
+    tags: &[TagPlacement],
+    family: &str,
+    look: &Look,
+    seed: u64,
+) -> Result<(GreyImage, Truth), RenderError> {
+    let decals = tags
+        .iter()
+        .map(|t| t.decal(family))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (img, mut truth) = render(stage, placements, &decals, look, seed)?;
+    truth.tags = tags
+        .iter()
+        .zip(&decals)
+        .map(|(t, d)| TruthTag {
+            id: t.id,
+            size_m: t.size_m,
+            camera_from_tag: (*stage.camera_from_plane * d.plane_from_decal()).to_rows(),
+        })
+        .collect();
+    Ok((img, truth))
+}
+
 /// Image-formation settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -137,6 +206,8 @@ pub struct TruthPart {
 pub struct Truth {
     pub camera_from_plane: [[f64; 4]; 4],
     pub parts: Vec<TruthPart>,
+    /// Filled by [`render_with_tags`]; empty for bare decals.
+    pub tags: Vec<TruthTag>,
     pub seed: u64,
 }
 
@@ -432,6 +503,7 @@ pub fn render(
         Truth {
             camera_from_plane: camera_from_plane.to_rows(),
             parts: truth,
+            tags: vec![],
             seed,
         },
     ))
@@ -484,6 +556,9 @@ pub struct SceneFile {
     pub look: Look,
     #[serde(default)]
     pub objects: Vec<Placement>,
+    /// Tags of the cell's family, drawn in every image (also with random part placements).
+    #[serde(default)]
+    pub tags: Vec<TagPlacement>,
     #[serde(default)]
     pub random: RandomSpec,
 }

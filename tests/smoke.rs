@@ -93,3 +93,26 @@ fn unknown_family_is_a_config_error() {
     };
     assert!(matches!(TagDetector::new(&cfg), Err(VisionError::Detector(_))));
 }
+
+#[test]
+fn tiny_and_odd_images_never_crash_the_detector() {
+    // A 1×1 PNG used to crash the C library (found by schemathesis); every size from 1 to 40 a side,
+    // both flat and noisy, now answers without a crash.
+    for decimate in [1.0f32, 2.0] {
+        let mut det = TagDetector::new(&DetectorConfig {
+            decimate,
+            ..Default::default()
+        })
+        .unwrap();
+        for w in 1..=40usize {
+            for h in [1usize, 2, 3, 7, 8, 9, 16, 33] {
+                let img = workcell::vision::GreyImage {
+                    width: w,
+                    height: h,
+                    data: (0..w * h).map(|i| (i * 37 % 251) as u8).collect(),
+                };
+                assert!(det.detect(&img).unwrap().is_empty());
+            }
+        }
+    }
+}

@@ -371,3 +371,24 @@ fn every_bad_image_has_its_code() {
     huge_pgm.extend_from_slice(&[0u8; 16]);
     assert_eq!(code(&huge_pgm), "IMAGE_TOO_LARGE");
 }
+
+#[test]
+fn grey_png_fast_path_is_lossless_and_checks_crc() {
+    // A noisy 1280×720 image (the size the cell's camera delivers): the zune-png path must give back
+    // exactly the pixels that were encoded.
+    let mut rng = workcell::render::Rng::new(11);
+    let img = GreyImage {
+        width: 1280,
+        height: 720,
+        data: (0..1280 * 720)
+            .map(|i| ((i % 1280) as f64 * 0.15 + rng.normal() * 20.0 + 60.0).clamp(0.0, 255.0) as u8)
+            .collect(),
+    };
+    let png = encode_png(&img).unwrap();
+    assert_eq!(decode_grey(&png).unwrap(), img);
+    // One flipped bit in the middle of the compressed data: the CRC check refuses it.
+    let mut bad = png.clone();
+    let mid = png.len() / 2;
+    bad[mid] ^= 0x01;
+    assert_eq!(decode_grey(&bad).unwrap_err().code(), "CORRUPT_IMAGE");
+}

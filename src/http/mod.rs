@@ -21,7 +21,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// Every routed path (kept in step with `openapi.yaml` by a test).
-pub const ROUTES: [(&str, &str); 11] = [
+pub const ROUTES: [(&str, &str); 12] = [
     ("get", "/healthz"),
     ("get", "/readyz"),
     ("get", "/metrics"),
@@ -32,11 +32,12 @@ pub const ROUTES: [(&str, &str); 11] = [
     ("post", "/v1/ik"),
     ("post", "/v1/gripper"),
     ("post", "/v1/analyze"),
+    ("post", "/v1/calibrate/camera"),
     ("post", "/v1/calibrate/hand-eye"),
 ];
 
 /// The error table: code → (HTTP status, numeric code for PLCs).
-pub const ERRORS: [(&str, u16, u32); 31] = [
+pub const ERRORS: [(&str, u16, u32); 33] = [
     ("BAD_JSON", 400, 10),
     ("NOT_FINITE", 400, 11),
     ("BAD_JOINTS", 400, 12),
@@ -62,6 +63,8 @@ pub const ERRORS: [(&str, u16, u32); 31] = [
     ("AMBIGUOUS_POSE", 422, 56),
     ("PART_TOO_WIDE", 422, 57),
     ("DEGENERATE_SAMPLES", 422, 58),
+    ("TOO_FEW_VIEWS", 422, 59),
+    ("CALIBRATION_NOT_WRITTEN", 409, 72),
     ("UNAUTHORIZED", 401, 70),
     ("NOT_FOUND", 404, 71),
     ("OVERLOADED", 503, 60),
@@ -126,7 +129,8 @@ impl Default for Settings {
         let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
         Settings {
             workers,
-            queue: 4 * workers,
+            // Requests beyond the workers wait here (bodies are already read); beyond it, 503.
+            queue: 128,
             body_limit_bytes: 32 << 20,
             timeout: Duration::from_secs(10),
             token: None,
@@ -134,12 +138,43 @@ impl Default for Settings {
     }
 }
 
+/// Counts per bucket, sum (s) and count of one histogram.
+type Histogram = ([u64; 9], f64, u64);
+
 #[derive(Default)]
 struct Metrics {
     /// (route, status) → count
     requests: std::collections::BTreeMap<(String, u16), u64>,
-    /// route → histogram counts per bucket (seconds) and sum
-    latency: std::collections::BTreeMap<String, ([u64; 9], f64, u64)>,
+    /// route → latency histogram
+    latency: std::collections::BTreeMap<String, Histogram>,
+    /// pipeline stage → duration histogram (pick and locate requests)
+    stages: std::collections::BTreeMap<&'static str, Histogram>,
+}
+
+fn observe_into(h: &mut Histogram, secs: f64) {
+    if let Some(i) = BUCKETS.iter().position(|b| secs <= *b) {
+        h.0[i] += 1;
+    }
+    h.1 += secs;
+    h.2 += 1;
+}
+
+fn record_stages(st: &AppState, t: &crate::analyze::StageTimings) {
+    if let Ok(mut m) = st.0.metrics.lock() {
+        for (stage, ms) in t.stages() {
+            observe_into(m.stages.entry(stage).or_insert(([0; 9], 0.0, 0)), ms / 1e3);
+        }
+    }
+}
+
+fn histogram_text(out: &mut String, name: &str, label: &str, key: &str, (counts, sum, n): &Histogram) {
+    let mut acc = 0;
+    for (b, c) in BUCKETS.iter().zip(counts) {
+        acc += c;
+        *out += &format!("{name}_bucket{{{label}=\"{key}\",le=\"{b}\"}} {acc}\n");
+    }
+    *out += &format!("{name}_bucket{{{label}=\"{key}\",le=\"+Inf\"}} {n}\n");
+    *out += &format!("{name}_sum{{{label}=\"{key}\"}} {sum}\n{name}_count{{{label}=\"{key}\"}} {n}\n");
 }
 
 const BUCKETS: [f64; 9] = [0.005, 0.01, 0.02, 0.04, 0.08, 0.16, 0.32, 0.64, 1.28];
@@ -160,6 +195,9 @@ pub struct AppState(Arc<Inner>);
 
 impl AppState {
     pub fn new(cell: Cell, settings: Settings) -> Result<Self, ApiError> {
+        // The workers are the unit of parallelism: OpenCV's own thread pool inside one request would
+        // compete with the other workers for the same cores (and makes 1-worker numbers meaningless).
+        opencv::core::set_num_threads(1).map_err(|e| ApiError::new("INTERNAL", e.to_string()))?;
         let mut dets = Vec::new();
         for _ in 0..settings.workers.max(1) {
             dets.push(
@@ -396,16 +434,20 @@ fn status_code(s: Status) -> &'static str {
 
 async fn pick(
     State(st): State<AppState>,
-    Query(q): Query<PickJson>,
+    q: Result<Query<PickJson>, axum::extract::rejection::QueryRejection>,
     req: Request<Body>,
 ) -> Result<Response, ApiError> {
     check_auth(&st, req.headers())?;
+    // The extractor's own rejection is plain text; every error here has the common JSON shape.
+    let Query(q) = q.map_err(|e| ApiError::new("BAD_ARGUMENT", format!("query: {}", e.body_text())))?;
     let (bytes, body_req) = image_and_request(&st, req).await?;
     let r = body_req.unwrap_or(q);
     let plan = on_pool(&st, move |cell, det| {
         let current = parse_current(cell, &r.current_deg)?;
+        let t = Instant::now();
         let img = decode(cell, &bytes)?;
-        pipeline::plan_pick(
+        let decode_ms = t.elapsed().as_secs_f64() * 1e3;
+        let mut plan = pipeline::plan_pick(
             cell,
             det,
             &img,
@@ -414,9 +456,13 @@ async fn pick(
                 target: r.target.clone(),
             },
         )
-        .map_err(|e| ApiError::new(e.code(), e.to_string()))
+        .map_err(|e| ApiError::new(e.code(), e.to_string()))?;
+        plan.timings_ms.decode = decode_ms;
+        plan.timings_ms.total += decode_ms;
+        Ok(plan)
     })
     .await?;
+    record_stages(&st, &plan.timings_ms);
     if plan.status != Status::Ok {
         let code = status_code(plan.status);
         let msg = plan.warnings.last().cloned().unwrap_or_else(|| code.to_string());
@@ -429,10 +475,17 @@ async fn locate(State(st): State<AppState>, req: Request<Body>) -> Result<Respon
     check_auth(&st, req.headers())?;
     let (bytes, _) = image_and_request(&st, req).await?;
     let out = on_pool(&st, move |cell, det| {
+        let t = Instant::now();
         let img = decode(cell, &bytes)?;
-        crate::analyze::locate(cell, det, &img).map_err(|e| ApiError::new(e.code(), e.to_string()))
+        let decode_ms = t.elapsed().as_secs_f64() * 1e3;
+        let mut out =
+            crate::analyze::locate(cell, det, &img).map_err(|e| ApiError::new(e.code(), e.to_string()))?;
+        out.timings_ms.decode = decode_ms;
+        out.timings_ms.total += decode_ms;
+        Ok(out)
     })
     .await?;
+    record_stages(&st, &out.timings_ms);
     Ok(Json(out).into_response())
 }
 
@@ -590,6 +643,158 @@ async fn calibrate_hand_eye(
     Ok(Json(out).into_response())
 }
 
+/// The `request` part of `POST /v1/calibrate/camera`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CameraCalReq {
+    /// "chessboard" or "apriltag_grid".
+    board: String,
+    /// Inner corners (chessboard) or tags (grid): [columns, rows].
+    size: [u32; 2],
+    square_m: Option<f64>,
+    tag_size_m: Option<f64>,
+    pitch_m: Option<f64>,
+    family: Option<String>,
+    #[serde(default)]
+    fix_aspect_ratio: bool,
+    #[serde(default)]
+    zero_tangent: bool,
+    #[serde(default)]
+    fix_k3: bool,
+    #[serde(default)]
+    rational: bool,
+    /// Write the result to the cell's camera file (atomic, `.bak` kept; refused when the file holds
+    /// a lower RMS unless `force`). The running service keeps its loaded camera until restarted.
+    #[serde(default)]
+    write: bool,
+    #[serde(default)]
+    force: bool,
+}
+
+fn board_of(r: &CameraCalReq) -> Result<crate::calibrate::camera::Board, ApiError> {
+    use crate::calibrate::camera::Board;
+    let [cols, rows] = r.size;
+    if !(2..=100).contains(&cols) || !(2..=100).contains(&rows) {
+        return Err(ApiError::new(
+            "BAD_INPUT",
+            "size must be [cols, rows], each 2–100",
+        ));
+    }
+    let pos = |v: Option<f64>, n: &str| match v {
+        Some(v) if v.is_finite() && v > 0.0 && v < 10.0 => Ok(v),
+        Some(v) if !v.is_finite() => Err(ApiError::new("NOT_FINITE", format!("{n} must be finite"))),
+        _ => Err(ApiError::new(
+            "BAD_INPUT",
+            format!("{n} (m, in (0, 10)) is required for this board"),
+        )),
+    };
+    match r.board.as_str() {
+        "chessboard" => Ok(Board::Chessboard {
+            cols,
+            rows,
+            square_m: pos(r.square_m, "square_m")?,
+        }),
+        "apriltag_grid" => Ok(Board::AprilGrid {
+            cols,
+            rows,
+            tag_size_m: pos(r.tag_size_m, "tag_size_m")?,
+            pitch_m: pos(r.pitch_m, "pitch_m")?,
+            family: r.family.clone().unwrap_or_else(|| "tag36h11".into()),
+        }),
+        other => Err(ApiError::new(
+            "BAD_INPUT",
+            format!("board `{other}`: use chessboard or apriltag_grid"),
+        )),
+    }
+}
+
+/// Camera intrinsics from uploaded views of a board: multipart with one `request` JSON part and
+/// the views as `image` parts (their file names name the views). Needs the bearer token when one is
+/// configured; with `write` the result replaces the cell's camera file.
+async fn calibrate_camera(State(st): State<AppState>, req: Request<Body>) -> Result<Response, ApiError> {
+    use axum::extract::FromRequest;
+    check_auth(&st, req.headers())?;
+    let ct = req
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    if !ct.starts_with("multipart/form-data") {
+        return Err(ApiError::new(
+            "UNSUPPORTED_MEDIA_TYPE",
+            "send multipart/form-data with a `request` part and `image` parts",
+        ));
+    }
+    let mut mp = axum::extract::Multipart::from_request(req, &())
+        .await
+        .map_err(|e| ApiError::new("BAD_ARGUMENT", format!("multipart: {e}")))?;
+    let (mut request, mut images): (Option<CameraCalReq>, Vec<(String, Vec<u8>)>) = (None, Vec::new());
+    while let Some(field) = mp
+        .next_field()
+        .await
+        .map_err(|e| ApiError::new("BAD_ARGUMENT", format!("multipart: {e}")))?
+    {
+        let name = field.name().unwrap_or("").to_string();
+        let file = field.file_name().map(str::to_string);
+        let data = field
+            .bytes()
+            .await
+            .map_err(|_| ApiError::new("BODY_TOO_LARGE", "multipart part could not be read"))?;
+        match name.as_str() {
+            "request" => request = Some(parse_json(&data)?),
+            "image" => {
+                if images.len() >= 200 {
+                    return Err(ApiError::new("BAD_INPUT", "at most 200 views per calibration"));
+                }
+                let view = file.unwrap_or_else(|| format!("view_{:03}", images.len()));
+                images.push((view, data.to_vec()));
+            }
+            other => {
+                return Err(ApiError::new(
+                    "BAD_ARGUMENT",
+                    format!("unexpected multipart part `{other}`"),
+                ))
+            }
+        }
+    }
+    let r = request.ok_or_else(|| ApiError::new("BAD_ARGUMENT", "multipart form has no `request` part"))?;
+    let board = board_of(&r)?;
+    let out = on_pool(&st, move |cell, _| {
+        use crate::calibrate::camera as cc;
+        let mut views = Vec::new();
+        let mut unreadable = Vec::new();
+        for (name, bytes) in images {
+            match crate::vision::image::decode_checked(&bytes, cell.vision.max_pixels) {
+                Ok(img) => views.push((name, img)),
+                Err(e) => unreadable.push(json!({"name": name, "reason": format!("{}: {e}", e.code())})),
+            }
+        }
+        let opts = cc::Options {
+            fix_aspect_ratio: r.fix_aspect_ratio,
+            zero_tangent: r.zero_tangent,
+            fix_k3: r.fix_k3,
+            rational: r.rational,
+            outlier_factor: None,
+        };
+        let cal = cc::calibrate(&views, &board, &opts)
+            .map_err(|e| ApiError::new(e.code(), e.to_string()).with(json!({"unreadable": unreadable})))?;
+        let written = if r.write {
+            crate::calibrate::file::write_camera(&cell.camera_file, &cal.camera, cal.rms_px, r.force)
+                .map_err(|e| ApiError::new("CALIBRATION_NOT_WRITTEN", e.to_string()))?;
+            Some(cell.camera_file.display().to_string())
+        } else {
+            None
+        };
+        let mut v = serde_json::to_value(&cal).map_err(|e| ApiError::new("INTERNAL", e.to_string()))?;
+        v["unreadable"] = json!(unreadable);
+        v["written"] = json!(written);
+        Ok(v)
+    })
+    .await?;
+    Ok(Json(out).into_response())
+}
+
 async fn cell_summary(State(st): State<AppState>) -> Json<Value> {
     let c = &st.0.cell;
     Json(json!({
@@ -619,14 +824,12 @@ async fn metrics(State(st): State<AppState>) -> Response {
             out += &format!("workcell_requests_total{{route=\"{route}\",status=\"{status}\"}} {n}\n");
         }
         out += "# TYPE workcell_request_duration_seconds histogram\n";
-        for (route, (counts, sum, n)) in &m.latency {
-            let mut acc = 0;
-            for (b, c) in BUCKETS.iter().zip(counts) {
-                acc += c;
-                out += &format!("workcell_request_duration_seconds_bucket{{route=\"{route}\",le=\"{b}\"}} {acc}\n");
-            }
-            out += &format!("workcell_request_duration_seconds_bucket{{route=\"{route}\",le=\"+Inf\"}} {n}\n");
-            out += &format!("workcell_request_duration_seconds_sum{{route=\"{route}\"}} {sum}\nworkcell_request_duration_seconds_count{{route=\"{route}\"}} {n}\n");
+        for (route, h) in &m.latency {
+            histogram_text(&mut out, "workcell_request_duration_seconds", "route", route, h);
+        }
+        out += "# TYPE workcell_stage_duration_seconds histogram\n";
+        for (stage, h) in &m.stages {
+            histogram_text(&mut out, "workcell_stage_duration_seconds", "stage", stage, h);
         }
         out
     });
@@ -655,12 +858,7 @@ async fn observe(State(st): State<AppState>, req: Request<Body>, next: axum::mid
     let key = if known { route.clone() } else { "other".into() };
     if let Ok(mut m) = st.0.metrics.lock() {
         *m.requests.entry((key.clone(), status)).or_default() += 1;
-        let e = m.latency.entry(key).or_insert(([0; 9], 0.0, 0));
-        if let Some(i) = BUCKETS.iter().position(|b| secs <= *b) {
-            e.0[i] += 1;
-        }
-        e.1 += secs;
-        e.2 += 1;
+        observe_into(m.latency.entry(key).or_insert(([0; 9], 0.0, 0)), secs);
     }
     eprintln!(
         "{}",
@@ -682,6 +880,7 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/fk", post(fk))
         .route("/v1/ik", post(ik))
         .route("/v1/gripper", post(gripper))
+        .route("/v1/calibrate/camera", post(calibrate_camera))
         .route("/v1/calibrate/hand-eye", post(calibrate_hand_eye))
         .fallback(not_found)
         .layer(axum::extract::DefaultBodyLimit::max(st_limit(&state)))

@@ -176,6 +176,10 @@ pub struct DetectorConfig {
     pub refine_edges: bool,
     pub max_hamming: usize,
     pub threads: u8,
+    /// Quad candidates need at least this grey-level difference between their white and black sides
+    /// (the library's `min_white_black_diff`, default 5). Raising it skips faint texture, which is
+    /// most of the detector's time on a textured table.
+    pub min_white_black_diff: u8,
 }
 
 impl Default for DetectorConfig {
@@ -187,6 +191,7 @@ impl Default for DetectorConfig {
             refine_edges: true,
             max_hamming: 1,
             threads: 1,
+            min_white_black_diff: 5,
         }
     }
 }
@@ -245,6 +250,16 @@ impl TagDetector {
         det.set_sigma(cfg.sigma);
         det.set_refine_edges(cfg.refine_edges);
         det.set_thread_number(cfg.threads.max(1));
+        // Only `min_white_black_diff` changes; the other quad thresholds keep the library's defaults
+        // (the crate's `set_thresholds` would overwrite them all, and it stores an angle where the C
+        // field wants its cosine).
+        let raw = det.into_raw();
+        // SAFETY: `raw` comes from `apriltag_detector_create` (through the builder) and is handed back
+        // to `from_raw` at once, which owns it again; no other reference exists in between.
+        let det = unsafe {
+            (*raw.as_ptr()).qtp.min_white_black_diff = i32::from(cfg.min_white_black_diff);
+            apriltag::Detector::from_raw(raw.as_ptr())
+        };
         Ok(TagDetector {
             inner: det,
             family: cfg.family.clone(),
@@ -253,6 +268,11 @@ impl TagDetector {
 
     /// Detects tags; sorted by id, then by centre (x, then y).
     pub fn detect(&mut self, img: &GreyImage) -> Result<Vec<TagDetection>, VisionError> {
+        // The C library reads out of bounds on tiny images (a 1×1 PNG crashed it); no tag fits in
+        // fewer than 8 pixels a side anyway.
+        if img.width < 8 || img.height < 8 || img.data.len() != img.width * img.height {
+            return Ok(Vec::new());
+        }
         let mut at = apriltag::Image::zeros_with_alignment(
             img.width,
             img.height,

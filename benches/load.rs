@@ -1,0 +1,199 @@
+//! Load generator on loopback (bounded in count and time): `/v1/pick` on the 1280×720 demo PNG
+//! (1 tag, 3 parts) against the real server (axum on 127.0.0.1, an ephemeral port).
+//!
+//! 1. Latency: one client, sequential keep-alive requests, the default 2 workers → p50, p90, p99.
+//! 2. Throughput: 1 and then 2 workers, 4 clients each (enough to keep the pool busy) → requests/s
+//!    and the ratio.
+//!
+//! Run with `cargo bench --bench load` (or `make bench`). Prints a table and one JSON line.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use workcell::cell::Cell;
+use workcell::http::{router, AppState, Settings};
+
+const WARMUP: usize = 10;
+const LATENCY_REQUESTS: usize = 300;
+const THROUGHPUT_REQUESTS: usize = 240;
+const TIME_CAP: Duration = Duration::from_secs(60);
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Starts the service with `workers` on a background runtime; returns its address and the runtime.
+fn start(workers: usize) -> (SocketAddr, tokio::runtime::Runtime) {
+    let cell = Cell::load(&root().join("calibration/cells/demo.toml")).expect("demo cell");
+    let st = AppState::new(
+        cell,
+        Settings {
+            workers,
+            ..Settings::default()
+        },
+    )
+    .expect("state");
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let listener = rt
+        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
+        .expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    rt.spawn(async move { axum::serve(listener, router(st)).await });
+    (addr, rt)
+}
+
+/// A minimal HTTP/1.1 keep-alive client for one route.
+struct Client {
+    reader: BufReader<TcpStream>,
+    writer: TcpStream,
+}
+
+impl Client {
+    fn connect(addr: SocketAddr) -> Client {
+        let s = TcpStream::connect(addr).expect("connect");
+        s.set_nodelay(true).ok();
+        s.set_read_timeout(Some(Duration::from_secs(30))).ok();
+        Client {
+            reader: BufReader::new(s.try_clone().expect("clone")),
+            writer: s,
+        }
+    }
+
+    /// Posts `body` and returns the status and the response body's length.
+    fn post(&mut self, path: &str, body: &[u8]) -> (u16, usize) {
+        let head = format!(
+            "POST {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\nContent-Length: {}\r\n\r\n",
+            body.len()
+        );
+        self.writer.write_all(head.as_bytes()).expect("write");
+        self.writer.write_all(body).expect("write");
+        let mut line = String::new();
+        self.reader.read_line(&mut line).expect("status line");
+        let status: u16 = line
+            .split_whitespace()
+            .nth(1)
+            .and_then(|s| s.parse().ok())
+            .expect("status");
+        let mut len = 0usize;
+        loop {
+            line.clear();
+            self.reader.read_line(&mut line).expect("header");
+            let l = line.trim_end();
+            if l.is_empty() {
+                break;
+            }
+            if let Some((k, v)) = l.split_once(':') {
+                if k.eq_ignore_ascii_case("content-length") {
+                    len = v.trim().parse().expect("content-length");
+                }
+            }
+        }
+        let mut buf = vec![0u8; len];
+        self.reader.read_exact(&mut buf).expect("body");
+        (status, len)
+    }
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+fn main() {
+    // `cargo bench` passes `--bench`; a name filter that is not ours skips this bench.
+    if std::env::args()
+        .skip(1)
+        .any(|a| !a.starts_with('-') && !"load".contains(a.as_str()))
+    {
+        return;
+    }
+    let png = std::fs::read(root().join("images/demo/scene_1_0000.png")).expect("demo image");
+    // Under `cargo test --all-targets` (no `--bench`): check the generator against the server once.
+    if !std::env::args().any(|a| a == "--bench") {
+        let (addr, rt) = start(1);
+        let (status, len) = Client::connect(addr).post("/v1/pick", &png);
+        rt.shutdown_background();
+        assert!(status == 200 && len > 0, "pick answered {status}");
+        println!("load: smoke run only (use `cargo bench --bench load`)");
+        return;
+    }
+    let started = Instant::now();
+
+    // 1. Latency, sequential.
+    let (addr, rt) = start(2);
+    let mut c = Client::connect(addr);
+    for _ in 0..WARMUP {
+        assert_eq!(c.post("/v1/pick", &png).0, 200, "demo pick must succeed");
+    }
+    let mut lat = Vec::with_capacity(LATENCY_REQUESTS);
+    for _ in 0..LATENCY_REQUESTS {
+        let t = Instant::now();
+        let (s, _) = c.post("/v1/pick", &png);
+        lat.push(t.elapsed().as_secs_f64() * 1e3);
+        assert_eq!(s, 200);
+        if started.elapsed() > TIME_CAP {
+            break;
+        }
+    }
+    drop(c);
+    rt.shutdown_background();
+    lat.sort_by(f64::total_cmp);
+    let (p50, p90, p99) = (
+        percentile(&lat, 0.5),
+        percentile(&lat, 0.9),
+        percentile(&lat, 0.99),
+    );
+    println!(
+        "/v1/pick latency, 1 client, {} requests: p50 {p50:.1} ms, p90 {p90:.1} ms, p99 {p99:.1} ms, max {:.1} ms",
+        lat.len(),
+        lat[lat.len() - 1]
+    );
+
+    // 2. Throughput with 1 and 2 workers.
+    let mut rps = Vec::new();
+    for workers in [1usize, 2] {
+        let (addr, rt) = start(workers);
+        let clients = 4;
+        let per = THROUGHPUT_REQUESTS / clients;
+        // Warm every worker's detector and allocator.
+        let mut w = Client::connect(addr);
+        for _ in 0..WARMUP {
+            w.post("/v1/pick", &png);
+        }
+        drop(w);
+        let t = Instant::now();
+        let handles: Vec<_> = (0..clients)
+            .map(|_| {
+                let png = png.clone();
+                std::thread::spawn(move || {
+                    let mut c = Client::connect(addr);
+                    let mut ok = 0;
+                    for _ in 0..per {
+                        if c.post("/v1/pick", &png).0 == 200 {
+                            ok += 1;
+                        }
+                    }
+                    ok
+                })
+            })
+            .collect();
+        let ok: usize = handles.into_iter().map(|h| h.join().expect("client")).sum();
+        let secs = t.elapsed().as_secs_f64();
+        rt.shutdown_background();
+        assert_eq!(ok, per * clients, "every request must succeed");
+        let r = ok as f64 / secs;
+        println!("/v1/pick throughput, {workers} worker(s), {clients} clients, {ok} requests: {r:.1} req/s");
+        rps.push(r);
+    }
+    let ratio = rps[1] / rps[0];
+    println!("throughput ratio 2 workers / 1 worker: {ratio:.2}×");
+    println!(
+        "{}",
+        serde_json::json!({"p50_ms": p50, "p90_ms": p90, "p99_ms": p99, "rps_1_worker": rps[0], "rps_2_workers": rps[1], "ratio": ratio})
+    );
+}

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Runs schemathesis (pinned, from PyPI, in a venv under target/) against the live service: the
+# binary given as $1 (default target/debug/workcell) serving the demo cell on a loopback port.
+# Fails when schemathesis reports a failure or when the server is not alive afterwards.
+set -euo pipefail
+BIN=${1:-target/debug/workcell}
+PORT=${ST_PORT:-18080}
+VENV=target/schemathesis-venv
+ST_VERSION=4.32.5
+if [ ! -x "$VENV/bin/schemathesis" ] || ! "$VENV/bin/schemathesis" --version 2>/dev/null | grep -q "$ST_VERSION"; then
+  echo "schemathesis: installing schemathesis==$ST_VERSION into $VENV"
+  python3 -m venv "$VENV"
+  "$VENV/bin/pip" install --quiet --disable-pip-version-check "schemathesis==$ST_VERSION"
+fi
+LOG=target/schemathesis-server.log
+"$BIN" serve --cell calibration/cells/demo.toml --bind "127.0.0.1:$PORT" 2>"$LOG" &
+SRV=$!
+trap 'kill $SRV 2>/dev/null || true' EXIT
+for _ in $(seq 1 100); do
+  if curl -fs "http://127.0.0.1:$PORT/healthz" >/dev/null 2>&1; then break; fi
+  if ! kill -0 $SRV 2>/dev/null; then echo "schemathesis: server exited at start" >&2; cat "$LOG" >&2; exit 1; fi
+  sleep 0.1
+done
+# Settings (checks, statuses, volume) are in schemathesis.toml.
+set +e
+"$VENV/bin/schemathesis" run openapi.yaml --url "http://127.0.0.1:$PORT" --no-color
+RC=$?
+set -e
+if ! kill -0 $SRV 2>/dev/null; then
+  echo "schemathesis: the server died during the run; last log lines:" >&2
+  tail -20 "$LOG" >&2
+  exit 1
+fi
+if ! curl -fs "http://127.0.0.1:$PORT/healthz" >/dev/null; then
+  echo "schemathesis: the server stopped answering" >&2
+  exit 1
+fi
+exit $RC

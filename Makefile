@@ -16,6 +16,8 @@ run: build
 
 test: deps
 	$(CARGO) test --all-targets
+	$(CARGO) build
+	./scripts/schemathesis.sh target/debug/workcell
 
 bench: deps
 	$(CARGO) bench

@@ -17,6 +17,8 @@ use workcell::http::{router, AppState, Settings};
 const WARMUP: usize = 10;
 const LATENCY_REQUESTS: usize = 300;
 const THROUGHPUT_REQUESTS: usize = 240;
+/// The `timings_ms` fields the throughput run averages.
+const STAGES: [&str; 4] = ["total", "decode", "tags", "parts"];
 const TIME_CAP: Duration = Duration::from_secs(60);
 
 fn root() -> PathBuf {
@@ -30,6 +32,8 @@ fn start(workers: usize) -> (SocketAddr, tokio::runtime::Runtime) {
         cell,
         Settings {
             workers,
+            // The generator measures the service, not its stderr.
+            access_log: false,
             ..Settings::default()
         },
     )
@@ -66,6 +70,12 @@ impl Client {
 
     /// Posts `body` and returns the status and the response body's length.
     fn post(&mut self, path: &str, body: &[u8]) -> (u16, usize) {
+        let (s, b) = self.post_body(path, body);
+        (s, b.len())
+    }
+
+    /// Posts `body` and returns the status and the response body.
+    fn post_body(&mut self, path: &str, body: &[u8]) -> (u16, Vec<u8>) {
         let head = format!(
             "POST {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\nContent-Length: {}\r\n\r\n",
             body.len()
@@ -95,8 +105,23 @@ impl Client {
         }
         let mut buf = vec![0u8; len];
         self.reader.read_exact(&mut buf).expect("body");
-        (status, len)
+        (status, buf)
     }
+}
+
+/// A `timings_ms` field of a pick answer, found without parsing the whole JSON (the generator shares
+/// the machine's two cores with the service, so it keeps its own work small).
+fn stage_ms(body: &[u8], stage: &str) -> f64 {
+    let key = format!("\"{stage}\":");
+    let key = key.as_bytes();
+    body.windows(key.len())
+        .rposition(|w| w == key)
+        .and_then(|i| {
+            let rest = &body[i + key.len()..];
+            let end = rest.iter().position(|c| *c == b',' || *c == b'}')?;
+            std::str::from_utf8(&rest[..end]).ok()?.trim().parse().ok()
+        })
+        .unwrap_or(0.0)
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -155,45 +180,105 @@ fn main() {
     );
 
     // 2. Throughput with 1 and 2 workers.
-    let mut rps = Vec::new();
-    for workers in [1usize, 2] {
-        let (addr, rt) = start(workers);
-        let clients = 4;
-        let per = THROUGHPUT_REQUESTS / clients;
-        // Warm every worker's detector and allocator.
-        let mut w = Client::connect(addr);
-        for _ in 0..WARMUP {
-            w.post("/v1/pick", &png);
-        }
-        drop(w);
-        let t = Instant::now();
-        let handles: Vec<_> = (0..clients)
-            .map(|_| {
-                let png = png.clone();
-                std::thread::spawn(move || {
-                    let mut c = Client::connect(addr);
-                    let mut ok = 0;
-                    for _ in 0..per {
-                        if c.post("/v1/pick", &png).0 == 200 {
-                            ok += 1;
+    // Three rounds of (1 worker, 2 workers); the ratio reported is the median of the rounds' ratios.
+    let mut rounds: Vec<[f64; 2]> = Vec::new();
+    for _ in 0..3 {
+        let mut rps = Vec::new();
+        for workers in [1usize, 2] {
+            let (addr, rt) = start(workers);
+            let clients = 4;
+            let per = THROUGHPUT_REQUESTS / clients;
+            // Warm every worker's detector and allocator.
+            let mut w = Client::connect(addr);
+            for _ in 0..WARMUP {
+                w.post("/v1/pick", &png);
+            }
+            drop(w);
+            let t = Instant::now();
+            let handles: Vec<_> = (0..clients)
+                .map(|_| {
+                    let png = png.clone();
+                    std::thread::spawn(move || {
+                        let mut c = Client::connect(addr);
+                        let (mut ok, mut worker_ms) = (0, [0.0; 4]);
+                        for _ in 0..per {
+                            let (s, b) = c.post_body("/v1/pick", &png);
+                            if s == 200 {
+                                ok += 1;
+                                for (acc, stage) in worker_ms.iter_mut().zip(STAGES) {
+                                    *acc += stage_ms(&b, stage);
+                                }
+                            }
                         }
-                    }
-                    ok
+                        (ok, worker_ms)
+                    })
                 })
-            })
-            .collect();
-        let ok: usize = handles.into_iter().map(|h| h.join().expect("client")).sum();
-        let secs = t.elapsed().as_secs_f64();
-        rt.shutdown_background();
-        assert_eq!(ok, per * clients, "every request must succeed");
-        let r = ok as f64 / secs;
-        println!("/v1/pick throughput, {workers} worker(s), {clients} clients, {ok} requests: {r:.1} req/s");
-        rps.push(r);
+                .collect();
+            let (ok, worker_ms) =
+                handles
+                    .into_iter()
+                    .map(|h| h.join().expect("client"))
+                    .fold((0usize, [0.0f64; 4]), |a, b| {
+                        (
+                            a.0 + b.0,
+                            [a.1[0] + b.1[0], a.1[1] + b.1[1], a.1[2] + b.1[2], a.1[3] + b.1[3]],
+                        )
+                    });
+            let secs = t.elapsed().as_secs_f64();
+            rt.shutdown_background();
+            assert_eq!(ok, per * clients, "every request must succeed");
+            let r = ok as f64 / secs;
+            println!(
+            "/v1/pick throughput, {workers} worker(s), {clients} clients, {ok} requests: {r:.1} req/s (per request: pipeline {:.1} ms = decode {:.1} + tags {:.1} + parts {:.1} + …)",
+            worker_ms[0] / ok as f64,
+            worker_ms[1] / ok as f64,
+            worker_ms[2] / ok as f64,
+            worker_ms[3] / ok as f64,
+        );
+            rps.push(r);
+        }
+        rounds.push([rps[0], rps[1]]);
     }
-    let ratio = rps[1] / rps[0];
-    println!("throughput ratio 2 workers / 1 worker: {ratio:.2}×");
+    // 3. The machine's own ceiling: the same pipeline in-process (no HTTP, no generator) on 1 and 2
+    // threads. The service's ratio can only approach this one.
+    let cell = Cell::load(&root().join("calibration/cells/demo.toml")).expect("demo cell");
+    let per_thread = 60;
+    let mut inproc = Vec::new();
+    for threads in [1usize, 2] {
+        let t = Instant::now();
+        std::thread::scope(|sc| {
+            for _ in 0..threads {
+                sc.spawn(|| {
+                    let mut det = workcell::vision::TagDetector::new(&cell.tags.detector).expect("detector");
+                    for _ in 0..per_thread {
+                        let img = workcell::vision::image::decode_checked(&png, cell.vision.max_pixels)
+                            .expect("png");
+                        let plan = workcell::pipeline::plan_pick(&cell, &mut det, &img, &Default::default())
+                            .expect("plan");
+                        assert_eq!(plan.status, workcell::pipeline::Status::Ok);
+                    }
+                });
+            }
+        });
+        inproc.push((threads * per_thread) as f64 / t.elapsed().as_secs_f64());
+    }
+    println!(
+        "in-process pipeline (no HTTP): 1 thread {:.1}/s, 2 threads {:.1}/s: {:.2}×",
+        inproc[0],
+        inproc[1],
+        inproc[1] / inproc[0]
+    );
+    let mut ratios: Vec<f64> = rounds.iter().map(|r| r[1] / r[0]).collect();
+    ratios.sort_by(f64::total_cmp);
+    let ratio = ratios[1];
+    let rps = rounds
+        .iter()
+        .find(|r| r[1] / r[0] == ratio)
+        .copied()
+        .unwrap_or(rounds[0]);
+    println!("throughput ratio 2 workers / 1 worker, per round: {ratios:.2?}; median {ratio:.2}×");
     println!(
         "{}",
-        serde_json::json!({"p50_ms": p50, "p90_ms": p90, "p99_ms": p99, "rps_1_worker": rps[0], "rps_2_workers": rps[1], "ratio": ratio})
+        serde_json::json!({"inprocess_ratio": inproc[1] / inproc[0], "p50_ms": p50, "p90_ms": p90, "p99_ms": p99, "rps_1_worker": rps[0], "rps_2_workers": rps[1], "ratio": ratio})
     );
 }

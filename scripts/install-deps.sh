@@ -2,7 +2,8 @@
 # Installs the system packages workcell needs, only when missing. Idempotent.
 # Needs root (or sudo) only when something is missing.
 set -euo pipefail
-PKGS=(libopencv-dev clang libclang-dev pkg-config)
+# python3-venv and curl: schemathesis (from PyPI, in a venv) against the live service in `make test`.
+PKGS=(libopencv-dev clang libclang-dev pkg-config python3-venv curl)
 missing=()
 for p in "${PKGS[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then

@@ -519,7 +519,8 @@ impl Cell {
             }
         };
         Ok(Cell {
-            camera_file: dir.join(&raw.camera),
+            camera_file: std::fs::canonicalize(dir.join(&raw.camera))
+                .unwrap_or_else(|_| dir.join(&raw.camera)),
             robot,
             hashes,
             tags,

@@ -724,6 +724,7 @@ fn run(cli: Cli) -> Result<(serde_json::Value, bool), Fatal> {
                 queue: queue.unwrap_or(d.queue),
                 body_limit_bytes: body_limit_mib.saturating_mul(1 << 20),
                 timeout: std::time::Duration::from_secs_f64(timeout_s.min(3600.0)),
+                access_log: true,
             };
             let state = workcell::http::AppState::new(cell, settings)
                 .map_err(|e| Fatal(format!("{}: {}", e.code, e.message)))?;

@@ -69,6 +69,10 @@ fn frame_out<D: crate::frames::Frame, S: crate::frames::Frame>(
 pub struct TargetOut {
     /// "part" or "tag".
     pub kind: &'static str,
+    /// How its pose was measured: "part_moments" (silhouette on the plane), "tag_on_plane" (tag
+    /// corners back-projected onto the plane at the object's top face) or "tag_ippe" (the tag's own
+    /// 6-DOF pose).
+    pub method: &'static str,
     pub name: String,
     pub tag_id: Option<usize>,
     pub confidence: f64,
@@ -139,6 +143,8 @@ impl PipelineError {
 
 struct Candidate {
     kind: &'static str,
+    /// How the pose was measured: "part_moments", "tag_ippe" or "tag_on_plane".
+    method: &'static str,
     name: String,
     tag_id: Option<usize>,
     confidence: f64,
@@ -150,6 +156,87 @@ struct Candidate {
 
 /// Per-pixel corner/contour noise assumed for parts' σ (px), from the rendered-scene measurements.
 const PART_PIXEL_SIGMA: f64 = 0.1;
+
+/// A tagged object's pose from its tag's corners and the work plane.
+struct FlatPose {
+    camera_from_object: Transform<Camera, Object>,
+    position_sigma_m: f64,
+    rotation_sigma_rad: f64,
+}
+
+/// Corners farther than this from the fitted plane pose (RMS) mean the tag does not lie flat.
+const FLAT_TAG_MAX_RMS_M: f64 = 0.5e-3;
+
+/// The pose of a tagged object lying flat on the work plane, from its tag's corners alone: each corner
+/// ray meets the plane at the tag's height (the object's top face plus `object_from_tag`'s z), and a
+/// 2-D rigid fit of the tag's model corners to those points gives x, y and the angle. With the plane
+/// known this has 3 unknowns for 8 measurements, so it is far better conditioned than the tag's own
+/// 6-DOF pose (no depth-from-scale, no face-on ambiguity). None when the tag is not mounted flat
+/// (`object_from_tag` tilts z); Err(rms) when the corners do not fit the plane.
+fn tag_on_plane(
+    cell: &Cell,
+    corners_px: &[[f64; 2]; 4],
+    size_m: f64,
+    obj: &crate::cell::TaggedObject,
+    thickness_m: f64,
+) -> Option<Result<FlatPose, f64>> {
+    let oft = &obj.object_from_tag;
+    if (oft.rotation()[(2, 2)] - 1.0).abs() > 1e-9 {
+        return None;
+    }
+    let h = thickness_m + oft.translation().z;
+    let meas = crate::localize::back_project(&cell.camera, &cell.camera_from_plane, corners_px, h).ok()?;
+    let model: Vec<[f64; 2]> = crate::vision::tags::tag_corners(size_m)
+        .iter()
+        .map(|c| {
+            let p = oft.transform_point(c);
+            [p.x, p.y]
+        })
+        .collect();
+    let mean = |v: &[[f64; 2]]| {
+        [
+            v.iter().map(|p| p[0]).sum::<f64>() / 4.0,
+            v.iter().map(|p| p[1]).sum::<f64>() / 4.0,
+        ]
+    };
+    let (mm, pm) = (mean(&model), mean(&meas));
+    let (mut sc, mut ss, mut r2) = (0.0, 0.0, 0.0);
+    for (m, p) in model.iter().zip(&meas) {
+        let (mx, my, px, py) = (m[0] - mm[0], m[1] - mm[1], p[0] - pm[0], p[1] - pm[1]);
+        sc += mx * px + my * py;
+        ss += mx * py - my * px;
+        r2 += mx * mx + my * my;
+    }
+    let th = ss.atan2(sc);
+    let (s, c) = th.sin_cos();
+    // Plane position of the object origin: p = R m + t with m = 0.
+    let t = [pm[0] - (c * mm[0] - s * mm[1]), pm[1] - (s * mm[0] + c * mm[1])];
+    let rms = (model
+        .iter()
+        .zip(&meas)
+        .map(|(m, p)| {
+            let (qx, qy) = (c * m[0] - s * m[1] + t[0], s * m[0] + c * m[1] + t[1]);
+            (qx - p[0]).powi(2) + (qy - p[1]).powi(2)
+        })
+        .sum::<f64>()
+        / 4.0)
+        .sqrt();
+    if rms > FLAT_TAG_MAX_RMS_M {
+        return Some(Err(rms));
+    }
+    let camera_from_object = crate::localize::camera_from_object(&cell.camera_from_plane, t, th, thickness_m);
+    // Per-corner plane noise from the corner σ at this depth; the centroid of 4 averages it down,
+    // and the angle's least-squares σ is σ / √Σr².
+    let z = camera_from_object.translation().z;
+    let f = cell.camera.fx_px.min(cell.camera.fy_px);
+    let sigma_px = cell.tags.corner_sigma_px.unwrap_or(0.1);
+    let sp = sigma_px * z / f;
+    Some(Ok(FlatPose {
+        camera_from_object,
+        position_sigma_m: sp * std::f64::consts::SQRT_2 / 2.0,
+        rotation_sigma_rad: sp / r2.sqrt().max(1e-9),
+    }))
+}
 
 /// Plans a pick on a decoded image. `detector` is the caller's (one per worker).
 pub fn plan_pick(
@@ -193,6 +280,7 @@ pub fn plan_pick(
         let half_len = part.outer.iter().map(|q| q[0].abs()).fold(1e-6, f64::max);
         cands.push(Candidate {
             kind: "part",
+            method: "part_moments",
             name: name.clone(),
             tag_id: None,
             confidence: p.recognition.confidence,
@@ -210,17 +298,44 @@ pub fn plan_pick(
         let (Some(pose), Some(obj)) = (&t.pose, rc.tagged_objects.iter().find(|o| o.tag == t.id)) else {
             continue;
         };
-        let camera_from_object: Transform<Camera, Object> = pose.transform() * obj.object_from_tag.inverse();
-        cands.push(Candidate {
+        let ippe = Candidate {
             kind: "tag",
+            method: "tag_ippe",
             name: obj.object.clone(),
             tag_id: Some(t.id),
             confidence: if pose.ambiguous { 0.5 } else { 1.0 },
-            camera_from_object,
+            camera_from_object: pose.transform() * obj.object_from_tag.inverse(),
             position_sigma_m: pose.position_sigma_m,
             rotation_sigma_rad: pose.rotation_sigma_rad,
             ambiguous: pose.ambiguous,
-        });
+        };
+        let flat = if cell.tags.on_plane {
+            cell.parts
+                .get(&obj.object)
+                .and_then(|part| tag_on_plane(cell, &t.corners_px, pose.tag_size_m, obj, part.thickness_m))
+        } else {
+            None
+        };
+        match flat {
+            Some(Ok(fp)) => cands.push(Candidate {
+                method: "tag_on_plane",
+                confidence: 1.0,
+                camera_from_object: fp.camera_from_object,
+                position_sigma_m: fp.position_sigma_m,
+                rotation_sigma_rad: fp.rotation_sigma_rad,
+                ambiguous: false,
+                ..ippe
+            }),
+            Some(Err(rms_m)) => {
+                warnings.push(format!(
+                    "tag {}: its corners miss the work plane by {:.2} mm RMS (not lying flat?); using the tag's own pose",
+                    t.id,
+                    rms_m * 1e3
+                ));
+                cands.push(ippe);
+            }
+            None => cands.push(ippe),
+        }
     }
     let base_from_world = rc.world_from_base.inverse();
     let pos_of = |c: &Candidate| (base_from_camera * c.camera_from_object).translation().xy();
@@ -272,6 +387,7 @@ pub fn plan_pick(
         );
         let t_out = TargetOut {
             kind: c.kind,
+            method: c.method,
             name: c.name.clone(),
             tag_id: c.tag_id,
             confidence: c.confidence,
@@ -289,6 +405,7 @@ pub fn plan_pick(
             let c = &cands[i];
             plan.target = Some(TargetOut {
                 kind: c.kind,
+                method: c.method,
                 name: c.name.clone(),
                 tag_id: c.tag_id,
                 confidence: c.confidence,

@@ -353,14 +353,8 @@ fn routes_and_errors_match_openapi() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn hundred_concurrent_requests() {
-    let st = AppState::new(
-        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
-        Settings {
-            queue: 200,
-            ..Settings::default()
-        },
-    )
-    .unwrap();
+    // Default settings: 100 at once fit the default queue (128).
+    let st = state();
     let png = demo_png();
     let mut handles = Vec::new();
     for k in 0..100 {
@@ -471,4 +465,138 @@ async fn hand_eye_route_with_token_and_degenerate_sets() {
         (StatusCode::BAD_REQUEST, Some("BAD_INPUT")),
         "{v}"
     );
+}
+
+/// A multipart body from (part name, file name, content type, bytes).
+fn multipart(parts: &[(&str, Option<&str>, &str, Vec<u8>)]) -> (String, Vec<u8>) {
+    let boundary = "WORKCELLBOUNDARY7f3a";
+    let mut body = Vec::new();
+    for (name, file, ct, bytes) in parts {
+        let fname = file.map(|f| format!("; filename=\"{f}\"")).unwrap_or_default();
+        body.extend_from_slice(
+            format!("--{boundary}\r\nContent-Disposition: form-data; name=\"{name}\"{fname}\r\nContent-Type: {ct}\r\n\r\n")
+                .as_bytes(),
+        );
+        body.extend_from_slice(bytes);
+        body.extend_from_slice(b"\r\n");
+    }
+    body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
+    (format!("multipart/form-data; boundary={boundary}"), body)
+}
+
+/// Copies calibration/ to a temporary directory, so a calibration write cannot touch the repository.
+fn scratch_calibration() -> PathBuf {
+    fn copy(from: &std::path::Path, to: &std::path::Path) {
+        std::fs::create_dir_all(to).unwrap();
+        for e in std::fs::read_dir(from).unwrap() {
+            let e = e.unwrap();
+            let dst = to.join(e.file_name());
+            if e.file_type().unwrap().is_dir() {
+                copy(&e.path(), &dst);
+            } else {
+                std::fs::copy(e.path(), dst).unwrap();
+            }
+        }
+    }
+    let dir = std::env::temp_dir().join(format!("workcell_api_cal_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    copy(&root().join("calibration"), &dir);
+    dir
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn calibrate_camera_over_http_with_the_opencv_samples() {
+    let dir = scratch_calibration();
+    let st = AppState::new(
+        Cell::load(&dir.join("cells/demo.toml")).unwrap(),
+        Settings {
+            token: Some("s3cret".into()),
+            ..Settings::default()
+        },
+    )
+    .unwrap();
+    let views = root().join("images/reference/opencv_chessboard");
+    let request = |write: bool| {
+        let mut parts = vec![(
+            "request",
+            None,
+            "application/json",
+            format!(r#"{{"board": "chessboard", "size": [9, 6], "square_m": 0.025, "fix_aspect_ratio": true, "write": {write}}}"#)
+                .into_bytes(),
+        )];
+        for k in [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14] {
+            let name: &'static str = Box::leak(format!("left{k:02}.jpg").into_boxed_str());
+            parts.push((
+                "image",
+                Some(name),
+                "image/jpeg",
+                std::fs::read(views.join(name)).unwrap(),
+            ));
+        }
+        // One unreadable upload is reported, not fatal.
+        parts.push((
+            "image",
+            Some("broken.png"),
+            "image/png",
+            b"\x89PNG\r\n\x1a\nnot really".to_vec(),
+        ));
+        multipart(&parts)
+    };
+    let send = |auth: bool, write: bool| {
+        let (ct, body) = request(write);
+        let mut b = Request::post("/v1/calibrate/camera").header("content-type", ct);
+        if auth {
+            b = b.header("authorization", "Bearer s3cret");
+        }
+        b.body(Body::from(body)).unwrap()
+    };
+    // The token guards calibration.
+    let (s, v) = call(&st, send(false, false)).await;
+    assert_eq!(s, StatusCode::UNAUTHORIZED, "{v}");
+    assert_eq!(v["error"]["code"], "UNAUTHORIZED");
+    // The published result (OpenCV's sample calibration), not written.
+    let (s, v) = call(&st, send(true, false)).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    let k = &v["camera_matrix"];
+    let fx = k[0][0].as_f64().unwrap();
+    assert!((fx - 535.916).abs() <= 1.0, "fx {fx}");
+    assert!((k[0][2].as_f64().unwrap() - 342.283).abs() <= 1.0);
+    assert!((k[1][2].as_f64().unwrap() - 235.571).abs() <= 1.0);
+    assert!(v["rms_px"].as_f64().unwrap() < 0.5);
+    assert_eq!(v["per_view"].as_array().unwrap().len(), 13);
+    assert_eq!(v["unreadable"][0]["name"], "broken.png");
+    assert!(v["written"].is_null());
+    // Written into the cell's camera file (atomically, old file kept as .bak).
+    let camera_file = std::fs::canonicalize(dir.join("cameras/demo_1280x720.yaml")).unwrap();
+    let before = std::fs::read_to_string(&camera_file).unwrap();
+    let (s, v) = call(&st, send(true, true)).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(v["written"], camera_file.display().to_string());
+    let after = std::fs::read_to_string(&camera_file).unwrap();
+    assert!(after.contains("avg_reprojection_error") && after != before);
+    assert_eq!(
+        std::fs::read_to_string(format!("{}.bak", camera_file.display())).unwrap(),
+        before
+    );
+    // The same views again are not better than what the file now holds: refused, file unchanged.
+    let (s, v) = call(&st, send(true, true)).await;
+    assert_eq!(s, StatusCode::CONFLICT, "{v}");
+    assert_eq!(v["error"]["code"], "CALIBRATION_NOT_WRITTEN");
+    assert_eq!(std::fs::read_to_string(&camera_file).unwrap(), after);
+    // Too few usable views: 422 with the reason.
+    let (ct, body) = multipart(&[(
+        "request",
+        None,
+        "application/json",
+        br#"{"board": "chessboard", "size": [9, 6], "square_m": 0.025}"#.to_vec(),
+    )]);
+    let req = Request::post("/v1/calibrate/camera")
+        .header("content-type", ct)
+        .header("authorization", "Bearer s3cret")
+        .body(Body::from(body))
+        .unwrap();
+    let (s, v) = call(&st, req).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
+    assert_eq!(v["error"]["code"], "TOO_FEW_VIEWS");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -28,7 +28,11 @@ async fn round(st: &AppState, png: &[u8]) {
         let st = st.clone();
         let body = png.to_vec();
         // Half ask for a named part, half for the best target.
-        let uri = if k % 2 == 0 { "/v1/pick" } else { "/v1/pick?target=washer" };
+        let uri = if k % 2 == 0 {
+            "/v1/pick"
+        } else {
+            "/v1/pick?target=washer"
+        };
         hs.push(tokio::spawn(async move {
             let req = Request::post(uri)
                 .header("content-type", "image/png")
@@ -55,16 +59,22 @@ async fn hundred_concurrent_picks_complete_without_memory_growth() {
     )
     .unwrap();
     let png = std::fs::read(root().join("images/demo/scene_1_0000.png")).unwrap();
-    // Round 1 warms the allocator, the detectors and the worker threads.
-    round(&st, &png).await;
-    let after_first = rss_kib();
-    let mut samples = vec![after_first];
-    for _ in 0..4 {
+    // 16 rounds of 100: the allocator's high-water mark settles within the first rounds (arenas,
+    // fragmentation); a leak instead grows by the same amount every round.
+    let mut rss = Vec::new();
+    for _ in 0..16 {
         round(&st, &png).await;
-        samples.push(rss_kib());
+        rss.push(rss_kib() as f64 / 1024.0);
     }
-    let growth_mib = (samples[4] as f64 - after_first as f64) / 1024.0;
-    println!("RSS after rounds 1–5 (MiB): {:?}; growth {growth_mib:.1} MiB", samples.iter().map(|k| k / 1024).collect::<Vec<_>>());
-    // 400 more requests: a leak of even one decoded image per request (0.9 MB) would add ~350 MiB.
-    assert!(growth_mib < 24.0, "RSS grew {growth_mib:.1} MiB over 400 requests: {samples:?}");
+    // RSS moves up and down with the allocator; compare the peaks of the two halves.
+    let peak = |r: &[f64]| r.iter().cloned().fold(0.0, f64::max);
+    let (p1, p2) = (peak(&rss[..8]), peak(&rss[8..]));
+    println!(
+        "RSS after each round (MiB): {:?}",
+        rss.iter().map(|v| v.round()).collect::<Vec<_>>()
+    );
+    println!("peak of rounds 1–8: {p1:.1} MiB, of rounds 9–16: {p2:.1} MiB");
+    // A leak of one decoded image per request (0.9 MB) would add ~700 MiB between the halves; of
+    // 20 kB per request, 16 MiB.
+    assert!(p2 - p1 < 16.0, "RSS keeps growing: {rss:?}");
 }

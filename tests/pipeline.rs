@@ -2,17 +2,19 @@
 //! the real router): hand pose and joint targets against the truth, eye-to-hand, eye-in-hand and
 //! tagged objects; the ambiguous-pose refusal; and every failure status.
 
-use std::path::PathBuf;
-use workcell::cell::{Cell, Mounting};
-use workcell::frames::{Base, Camera, Flange, Object, Tcp, Transform};
-use workcell::kinematics::{fk, ik, IkOptions};
-use workcell::pipeline::{plan_pick, PickRequest, Status};
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
 use serde_json::Value;
+use std::path::PathBuf;
 use tower::ServiceExt;
+use workcell::cell::{Cell, Mounting};
+use workcell::frames::{Base, Camera, Flange, Object, Tcp, Transform};
 use workcell::http::{router, AppState, Settings};
-use workcell::render::{random_placements, render, render_with_tags, Look, Placement, Rng, Stage, TagPlacement};
+use workcell::kinematics::{fk, ik, IkOptions};
+use workcell::pipeline::{plan_pick, PickRequest, Status};
+use workcell::render::{
+    random_placements, render, render_with_tags, Look, Placement, Rng, Stage, TagPlacement,
+};
 use workcell::vision::{encode_png, TagDetector};
 
 fn cell() -> Cell {
@@ -82,8 +84,9 @@ fn check(make: impl Fn() -> Cell, current: Option<Vec<f64>>, seed: u64) {
         assert_eq!(status, StatusCode::OK, "{plan}");
         assert_eq!(plan["status"], "OK");
         let target = plan["target"]["name"].as_str().unwrap();
-        let got_tcp = Transform::<Base, Tcp>::from_rows(&matrix(&plan["frames"]["base_from_tcp_grasp"]["matrix"]))
-            .unwrap();
+        let got_tcp =
+            Transform::<Base, Tcp>::from_rows(&matrix(&plan["frames"]["base_from_tcp_grasp"]["matrix"]))
+                .unwrap();
         // The truth part nearest the planned TCP, through the same chain.
         let bfc = base_from_camera(&c, current.as_deref());
         let best = truth
@@ -183,7 +186,11 @@ fn tagged_object_picks_match_the_truth() {
     let mut rng = Rng::new(7);
     let (mut worst_mm, mut worst_deg) = (0.0f64, 0.0f64);
     for k in 0..6 {
-        let (x, y, th) = (rng.range(-0.1, 0.1), rng.range(-0.06, 0.06), rng.range(-180.0, 180.0));
+        let (x, y, th) = (
+            rng.range(-0.1, 0.1),
+            rng.range(-0.06, 0.06),
+            rng.range(-180.0, 180.0),
+        );
         let placements = vec![Placement {
             part: "plate".into(),
             x_m: x,
@@ -210,8 +217,11 @@ fn tagged_object_picks_match_the_truth() {
         let (s, plan) = http_pick(&st, encode_png(&img).unwrap(), "target=tag:5");
         assert_eq!(s, StatusCode::OK, "{plan}");
         assert_eq!(plan["target"]["kind"], "tag");
+        assert_eq!(plan["target"]["method"], "tag_on_plane");
         assert_eq!(plan["target"]["name"], "plate");
-        let got = Transform::<Base, Tcp>::from_rows(&matrix(&plan["frames"]["base_from_tcp_grasp"]["matrix"])).unwrap();
+        let got =
+            Transform::<Base, Tcp>::from_rows(&matrix(&plan["frames"]["base_from_tcp_grasp"]["matrix"]))
+                .unwrap();
         let bfc = base_from_camera(&c, None);
         let cfo = Transform::<Camera, Object>::from_rows(&truth.parts[0].camera_from_object).unwrap();
         let want: Transform<Base, Tcp> = (bfc * cfo * plate.grasps[0].object_from_grasp).identify_src();
@@ -221,9 +231,21 @@ fn tagged_object_picks_match_the_truth() {
         let (dp, dr) = want.distance_to(&got);
         worst_mm = worst_mm.max(dp * 1e3);
         worst_deg = worst_deg.max(dr.to_degrees());
-        let _ = rc;
+        // Joint targets: the IK of the true hand pose, within 0.1° plus the hand's own rotation error
+        // (a 20 mm tag's corners give the angle to ~0.1°; it goes straight into the wrist joint).
+        let true_flange: Transform<Base, Flange> = want * rc.flange_from_tcp.inverse();
+        let res = ik(&rc.robot, &true_flange, &IkOptions::default()).unwrap();
+        let joints: Vec<f64> = serde_json::from_value(plan["grasp"]["joints_deg"].clone()).unwrap();
+        for (a, b) in res.solutions[0].joints_deg.iter().zip(&joints) {
+            assert!(
+                (a - b).abs() <= 0.1 + dr.to_degrees(),
+                "joint {a} vs {b} (hand rotation error {}°)",
+                dr.to_degrees()
+            );
+        }
     }
-    // A 20 mm tag (40 px) at 0.5 m: sub-millimetre, and within the acceptance's 0.5°.
+    println!("tag picks: worst {worst_mm:.3} mm, {worst_deg:.3}°");
+    // A 20 mm tag (40 px) at 0.5 m, its corners back-projected onto the plane: within 1 mm and 0.5°.
     assert!(worst_mm <= 1.0, "tag pick position error {worst_mm} mm");
     assert!(worst_deg <= 0.5, "tag pick rotation error {worst_deg}°");
 }
@@ -274,14 +296,25 @@ fn ambiguous_tag_pose_is_refused_unless_the_plane_resolves_it() {
         )
         .unwrap();
         let png = encode_png(&img).unwrap();
-        let (s, v) = http_pick(&AppState::new(make(false), Settings::default()).unwrap(), png.clone(), "target=tag:5");
+        let (s, v) = http_pick(
+            &AppState::new(make(false), Settings::default()).unwrap(),
+            png.clone(),
+            "target=tag:5",
+        );
         if s == StatusCode::UNPROCESSABLE_ENTITY {
             assert_eq!(v["error"]["code"], "AMBIGUOUS_POSE", "{v}");
             assert_eq!(v["error"]["numeric_code"], 56);
-            assert!(v["error"]["details"]["grasp"].is_null(), "no joint target for an ambiguous pose");
+            assert!(
+                v["error"]["details"]["grasp"].is_null(),
+                "no joint target for an ambiguous pose"
+            );
             flagged += 1;
         }
-        let (s, v) = http_pick(&AppState::new(make(true), Settings::default()).unwrap(), png, "target=tag:5");
+        let (s, v) = http_pick(
+            &AppState::new(make(true), Settings::default()).unwrap(),
+            png,
+            "target=tag:5",
+        );
         if s == StatusCode::OK {
             assert_eq!(v["target"]["kind"], "tag");
             resolved += 1;

@@ -16,7 +16,7 @@ use axum::routing::{get, post};
 use axum::{Json, Router};
 use serde::Deserialize;
 use serde_json::{json, Value};
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -122,6 +122,8 @@ pub struct Settings {
     pub body_limit_bytes: usize,
     pub timeout: Duration,
     pub token: Option<String>,
+    /// One JSON line per request on stderr (request id, route, status, ms).
+    pub access_log: bool,
 }
 
 impl Default for Settings {
@@ -134,6 +136,7 @@ impl Default for Settings {
             body_limit_bytes: 32 << 20,
             timeout: Duration::from_secs(10),
             token: None,
+            access_log: true,
         }
     }
 }
@@ -179,88 +182,185 @@ fn histogram_text(out: &mut String, name: &str, label: &str, key: &str, (counts,
 
 const BUCKETS: [f64; 9] = [0.005, 0.01, 0.02, 0.04, 0.08, 0.16, 0.32, 0.64, 1.28];
 
+/// A unit of CPU work for the pool.
+type Job = Box<dyn FnOnce(&Cell, &mut TagDetector) + Send>;
+
+/// The CPU pool: a bounded FIFO of waiting jobs and a stack of idle workers. A new job goes to the
+/// most recently idle worker (its caches and allocator arena are warm: at low load one worker serves
+/// every request); a worker that finishes takes the next queued job itself, without a round trip
+/// through the async runtime.
+struct Pool {
+    state: Mutex<PoolState>,
+    wake: Vec<std::sync::Condvar>,
+    capacity: usize,
+}
+
+struct PoolState {
+    queue: std::collections::VecDeque<Job>,
+    /// Idle workers, most recently idle last.
+    idle: Vec<usize>,
+    /// A job handed straight to an idle worker.
+    slot: Vec<Option<Job>>,
+    closed: bool,
+}
+
+enum Submit {
+    Full,
+    Closed,
+}
+
+impl Pool {
+    fn new(workers: usize, capacity: usize) -> Pool {
+        Pool {
+            state: Mutex::new(PoolState {
+                queue: std::collections::VecDeque::new(),
+                idle: Vec::new(),
+                slot: (0..workers).map(|_| None).collect(),
+                closed: false,
+            }),
+            wake: (0..workers).map(|_| std::sync::Condvar::new()).collect(),
+            capacity,
+        }
+    }
+
+    fn submit(&self, job: Job) -> Result<(), Submit> {
+        let mut s = self.state.lock().map_err(|_| Submit::Closed)?;
+        if s.closed {
+            return Err(Submit::Closed);
+        }
+        if let Some(w) = s.idle.pop() {
+            s.slot[w] = Some(job);
+            self.wake[w].notify_one();
+        } else if s.queue.len() < self.capacity {
+            s.queue.push_back(job);
+        } else {
+            return Err(Submit::Full);
+        }
+        Ok(())
+    }
+
+    /// The next job for worker `w`; None when the pool is closed.
+    fn next(&self, w: usize) -> Option<Job> {
+        let mut s = self.state.lock().ok()?;
+        loop {
+            if let Some(j) = s.slot[w].take() {
+                return Some(j);
+            }
+            if s.closed {
+                return None;
+            }
+            if let Some(j) = s.queue.pop_front() {
+                return Some(j);
+            }
+            if !s.idle.contains(&w) {
+                s.idle.push(w);
+            }
+            s = self.wake[w].wait(s).ok()?;
+        }
+    }
+
+    fn close(&self) {
+        if let Ok(mut s) = self.state.lock() {
+            s.closed = true;
+        }
+        for c in &self.wake {
+            c.notify_all();
+        }
+    }
+}
+
 struct Inner {
-    cell: Cell,
+    cell: Arc<Cell>,
     settings: Settings,
-    detectors: Mutex<Vec<TagDetector>>,
-    permits: tokio::sync::Semaphore,
-    waiting: AtomicUsize,
+    pool: Arc<Pool>,
     metrics: Mutex<Metrics>,
     next_id: AtomicU64,
+}
+
+impl Drop for Inner {
+    fn drop(&mut self) {
+        // The last handle is gone: let the workers finish their job and exit.
+        self.pool.close();
+    }
 }
 
 /// Shared state.
 #[derive(Clone)]
 pub struct AppState(Arc<Inner>);
 
+/// Pool worker `w`: owns its tag detector; exits when the pool closes.
+fn worker(w: usize, cell: Arc<Cell>, mut det: TagDetector, pool: Arc<Pool>) {
+    while let Some(job) = pool.next(w) {
+        let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(&cell, &mut det))).is_ok();
+        if !ok {
+            // The job's answer channel is gone (the handler reports INTERNAL); start from a fresh
+            // detector in case the panic left it half-updated.
+            match TagDetector::new(&cell.tags.detector) {
+                Ok(d) => det = d,
+                Err(_) => return,
+            }
+        }
+    }
+}
+
 impl AppState {
     pub fn new(cell: Cell, settings: Settings) -> Result<Self, ApiError> {
         // The workers are the unit of parallelism: OpenCV's own thread pool inside one request would
         // compete with the other workers for the same cores (and makes 1-worker numbers meaningless).
         opencv::core::set_num_threads(1).map_err(|e| ApiError::new("INTERNAL", e.to_string()))?;
-        let mut dets = Vec::new();
-        for _ in 0..settings.workers.max(1) {
+        let cell = Arc::new(cell);
+        let workers = settings.workers.max(1);
+        let pool = Arc::new(Pool::new(workers, settings.queue));
+        let mut dets = Vec::with_capacity(workers);
+        for _ in 0..workers {
             dets.push(
                 TagDetector::new(&cell.tags.detector)
                     .map_err(|e| ApiError::new("NOT_CONFIGURED", e.to_string()))?,
             );
         }
+        for (k, det) in dets.into_iter().enumerate() {
+            let (cell, pool) = (cell.clone(), pool.clone());
+            std::thread::Builder::new()
+                .name(format!("workcell-worker-{k}"))
+                .spawn(move || worker(k, cell, det, pool))
+                .map_err(|e| ApiError::new("INTERNAL", format!("worker thread: {e}")))?;
+        }
         Ok(AppState(Arc::new(Inner {
-            permits: tokio::sync::Semaphore::new(settings.workers.max(1)),
             cell,
             settings,
-            detectors: Mutex::new(dets),
-            waiting: AtomicUsize::new(0),
+            pool,
             metrics: Mutex::new(Metrics::default()),
             next_id: AtomicU64::new(1),
         })))
     }
 }
 
-/// Runs CPU work on the bounded pool with a worker's tag detector.
+/// Runs CPU work on the bounded pool with a worker's tag detector: queued when every worker is
+/// busy, 503 OVERLOADED when the queue is full, 504 TIMEOUT when no answer comes in time.
 async fn on_pool<T: Send + 'static>(
     st: &AppState,
     work: impl FnOnce(&Cell, &mut TagDetector) -> Result<T, ApiError> + Send + 'static,
 ) -> Result<T, ApiError> {
-    let inner = st.0.clone();
-    if inner.waiting.fetch_add(1, Ordering::SeqCst) >= inner.settings.workers + inner.settings.queue {
-        inner.waiting.fetch_sub(1, Ordering::SeqCst);
-        return Err(ApiError::new(
+    let (tx, rx) = tokio::sync::oneshot::channel();
+    let job: Job = Box::new(move |cell, det| {
+        let _ = tx.send(work(cell, det));
+    });
+    st.0.pool.submit(job).map_err(|e| match e {
+        Submit::Full => ApiError::new(
             "OVERLOADED",
             "all workers are busy and the queue is full; retry later",
-        ));
+        ),
+        Submit::Closed => ApiError::new("INTERNAL", "worker pool stopped"),
+    })?;
+    let timeout = st.0.settings.timeout;
+    match tokio::time::timeout(timeout, rx).await {
+        Ok(Ok(r)) => r,
+        Ok(Err(_)) => Err(ApiError::new("INTERNAL", "worker failed on this request")),
+        Err(_) => Err(ApiError::new(
+            "TIMEOUT",
+            format!("no answer within {} s", timeout.as_secs_f64()),
+        )),
     }
-    let timeout = inner.settings.timeout;
-    let fut = async move {
-        let _permit = inner
-            .permits
-            .acquire()
-            .await
-            .map_err(|_| ApiError::new("INTERNAL", "pool closed"))?;
-        let inner2 = inner.clone();
-        tokio::task::spawn_blocking(move || {
-            let mut det = inner2
-                .detectors
-                .lock()
-                .map_err(|_| ApiError::new("INTERNAL", "detector pool poisoned"))?
-                .pop();
-            let mut det = match det.take() {
-                Some(d) => d,
-                None => TagDetector::new(&inner2.cell.tags.detector)
-                    .map_err(|e| ApiError::new("INTERNAL", e.to_string()))?,
-            };
-            let out = work(&inner2.cell, &mut det);
-            if let Ok(mut pool) = inner2.detectors.lock() {
-                pool.push(det);
-            }
-            out
-        })
-        .await
-        .map_err(|e| ApiError::new("INTERNAL", format!("worker failed: {e}")))?
-    };
-    let res = tokio::time::timeout(timeout, fut).await;
-    st.0.waiting.fetch_sub(1, Ordering::SeqCst);
-    res.map_err(|_| ApiError::new("TIMEOUT", format!("no answer within {} s", timeout.as_secs_f64())))?
 }
 
 async fn read_body(st: &AppState, body: Body) -> Result<bytes_vec::Bytes, ApiError> {
@@ -860,10 +960,12 @@ async fn observe(State(st): State<AppState>, req: Request<Body>, next: axum::mid
         *m.requests.entry((key.clone(), status)).or_default() += 1;
         observe_into(m.latency.entry(key).or_insert(([0; 9], 0.0, 0)), secs);
     }
-    eprintln!(
-        "{}",
-        json!({"request_id": id, "route": route, "status": status, "ms": secs * 1e3})
-    );
+    if st.0.settings.access_log {
+        eprintln!(
+            "{}",
+            json!({"request_id": id, "route": route, "status": status, "ms": secs * 1e3})
+        );
+    }
     resp
 }
 

@@ -129,7 +129,7 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/PickPlan"}
-              example: {status: OK, target: {kind: part, name: wedge, confidence: 0.99}, grasp: {joints_deg: [-4.1, 57.0, 7.2, 0.0, 25.9, -114.1]}}
+              example: {status: OK, target: {kind: tag, method: tag_on_plane, name: plate, tag_id: 5, confidence: 1.0, status: OK, reason: null}, alternatives: [], grasp: {joints_deg: [-7.353, 44.954, 34.959, 0.0, 10.087, 32.546]}, warnings: [], timings_ms: {decode: 4.5, tags: 4.8, parts: 4.8, tag_poses: 0.1, plan: 0.2, total: 14.4}, config_hash: 7f065e1e4c16c474}
         "400":
           description: Error (see the error table).
           content:
@@ -186,8 +186,16 @@ paths:
           description: Located tags and parts.
           content:
             application/json:
-              schema: {type: object, required: [tags, bundles, parts, warnings]}
-              example: {tags: [], bundles: [], parts: [], warnings: []}
+              schema:
+                type: object
+                required: [tags, bundles, parts, warnings, timings_ms]
+                properties:
+                  tags: {type: array}
+                  bundles: {type: array}
+                  parts: {type: array}
+                  warnings: {type: array, items: {type: string}}
+                  timings_ms: {$ref: "#/components/schemas/StageTimings"}
+              example: {tags: [], bundles: [], parts: [], warnings: [], timings_ms: {decode: 4.5, tags: 4.8, parts: 4.7, tag_poses: 0.1, plan: 0, total: 14.1}}
         "400":
           description: Error (see the error table).
           content:

@@ -174,6 +174,41 @@ fn eye_in_hand_picks_match_the_truth() {
     check(eye_in_hand_cell, Some(current_eih()), 2);
 }
 
+/// A plate at (x, y, θ) on the cell's plane with tag 5 (the cell's size for it) printed centred on its
+/// top face, its top toward the plate's +y.
+fn tagged_plate(
+    c: &Cell,
+    x: f64,
+    y: f64,
+    th: f64,
+    seed: u64,
+) -> (workcell::vision::GreyImage, workcell::render::Truth) {
+    let plate = c.parts.get("plate").unwrap();
+    let placements = [Placement {
+        part: "plate".into(),
+        x_m: x,
+        y_m: y,
+        theta_deg: th,
+    }];
+    let tag = TagPlacement {
+        id: 5,
+        x_m: x,
+        y_m: y,
+        theta_deg: th,
+        size_m: c.tags.size_of(5).unwrap(),
+        height_m: plate.thickness_m,
+    };
+    render_with_tags(
+        &Stage::of(c).unwrap(),
+        &placements,
+        &[tag],
+        "tag36h11",
+        &Look::default(),
+        seed,
+    )
+    .unwrap()
+}
+
 /// A tag printed on the plate's top face (the demo cell's tagged object 5): the pick by `tag:5`
 /// lands on the plate's truth.
 #[test]
@@ -182,7 +217,6 @@ fn tagged_object_picks_match_the_truth() {
     let rc = c.robot.as_ref().unwrap();
     let st = AppState::new(cell(), Settings::default()).unwrap();
     let plate = c.parts.get("plate").unwrap();
-    let size = c.tags.size_of(5).unwrap();
     let mut rng = Rng::new(7);
     let (mut worst_mm, mut worst_deg) = (0.0f64, 0.0f64);
     for k in 0..6 {
@@ -191,29 +225,7 @@ fn tagged_object_picks_match_the_truth() {
             rng.range(-0.06, 0.06),
             rng.range(-180.0, 180.0),
         );
-        let placements = vec![Placement {
-            part: "plate".into(),
-            x_m: x,
-            y_m: y,
-            theta_deg: th,
-        }];
-        let tag = TagPlacement {
-            id: 5,
-            x_m: x,
-            y_m: y,
-            theta_deg: th,
-            size_m: size,
-            height_m: plate.thickness_m,
-        };
-        let (img, truth) = render_with_tags(
-            &Stage::of(&c).unwrap(),
-            &placements,
-            &[tag],
-            "tag36h11",
-            &Look::default(),
-            700 + k,
-        )
-        .unwrap();
+        let (img, truth) = tagged_plate(&c, x, y, th, 700 + k);
         let (s, plan) = http_pick(&st, encode_png(&img).unwrap(), "target=tag:5");
         assert_eq!(s, StatusCode::OK, "{plan}");
         assert_eq!(plan["target"]["kind"], "tag");
@@ -266,35 +278,11 @@ fn ambiguous_tag_pose_is_refused_unless_the_plane_resolves_it() {
         c
     };
     let c = make(false);
-    let size = c.tags.size_of(5).unwrap();
-    let plate = c.parts.get("plate").unwrap();
     let mut flagged = 0;
     let mut resolved = 0;
     for k in 0..4 {
         let th = 30.0 + 70.0 * k as f64;
-        let placements = vec![Placement {
-            part: "plate".into(),
-            x_m: 0.01 * k as f64,
-            y_m: 0.0,
-            theta_deg: th,
-        }];
-        let tag = TagPlacement {
-            id: 5,
-            x_m: 0.01 * k as f64,
-            y_m: 0.0,
-            theta_deg: th,
-            size_m: size,
-            height_m: plate.thickness_m,
-        };
-        let (img, _) = render_with_tags(
-            &Stage::of(&c).unwrap(),
-            &placements,
-            &[tag],
-            "tag36h11",
-            &Look::default(),
-            900 + k,
-        )
-        .unwrap();
+        let (img, _) = tagged_plate(&c, 0.01 * k as f64, 0.0, th, 900 + k);
         let png = encode_png(&img).unwrap();
         let (s, v) = http_pick(
             &AppState::new(make(false), Settings::default()).unwrap(),

@@ -405,18 +405,22 @@ fn decode(cell: &Cell, bytes: &[u8]) -> Result<crate::vision::GreyImage, ApiErro
     crate::vision::image::decode_checked(bytes, cell.vision.max_pixels).map_err(vision_err)
 }
 
+/// The request's content type, lower case ("" when absent).
+fn content_type(req: &Request<Body>) -> String {
+    req.headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_ascii_lowercase()
+}
+
 /// Image bytes from a raw body (any image/* or application/octet-stream) or a multipart form with an
 /// `image` part and an optional `request` JSON part.
 async fn image_and_request(
     st: &AppState,
     req: Request<Body>,
 ) -> Result<(Vec<u8>, Option<PickJson>), ApiError> {
-    let ct = req
-        .headers()
-        .get(header::CONTENT_TYPE)
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or("")
-        .to_ascii_lowercase();
+    let ct = content_type(&req);
     if ct.starts_with("multipart/form-data") {
         use axum::extract::FromRequest;
         let mut mp = axum::extract::Multipart::from_request(req, &())
@@ -814,12 +818,7 @@ fn board_of(r: &CameraCalReq) -> Result<crate::calibrate::camera::Board, ApiErro
 async fn calibrate_camera(State(st): State<AppState>, req: Request<Body>) -> Result<Response, ApiError> {
     use axum::extract::FromRequest;
     check_auth(&st, req.headers())?;
-    let ct = req
-        .headers()
-        .get(header::CONTENT_TYPE)
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or("")
-        .to_ascii_lowercase();
+    let ct = content_type(&req);
     if !ct.starts_with("multipart/form-data") {
         return Err(ApiError::new(
             "UNSUPPORTED_MEDIA_TYPE",

@@ -600,3 +600,24 @@ async fn calibrate_camera_over_http_with_the_opencv_samples() {
     assert_eq!(v["error"]["code"], "TOO_FEW_VIEWS");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn slow_answers_time_out_and_the_pool_keeps_serving() {
+    // A 1 ms limit: a pick takes longer, so the caller gets 504 TIMEOUT with the error shape, and the
+    // service keeps answering.
+    let st = AppState::new(
+        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
+        Settings {
+            timeout: std::time::Duration::from_millis(1),
+            workers: 1,
+            ..Settings::default()
+        },
+    )
+    .unwrap();
+    let (s, v) = call(&st, post("/v1/pick", "image/png", demo_png())).await;
+    assert_eq!(s, StatusCode::GATEWAY_TIMEOUT, "{v}");
+    assert_eq!(v["error"]["code"], "TIMEOUT");
+    assert_eq!(v["error"]["numeric_code"], 61);
+    let (s, _) = call(&st, Request::get("/healthz").body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::OK);
+}

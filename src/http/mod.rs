@@ -305,9 +305,8 @@ fn worker(w: usize, cell: Arc<Cell>, mut det: TagDetector, pool: Arc<Pool>) {
 
 impl AppState {
     pub fn new(cell: Cell, settings: Settings) -> Result<Self, ApiError> {
-        // The workers are the unit of parallelism: OpenCV's own thread pool inside one request would
-        // compete with the other workers for the same cores (and makes 1-worker numbers meaningless).
-        opencv::core::set_num_threads(1).map_err(|e| ApiError::new("INTERNAL", e.to_string()))?;
+        // The workers are the unit of parallelism (and 1-worker numbers stay meaningful).
+        crate::vision::single_threaded_backend().map_err(|e| ApiError::new("INTERNAL", e.to_string()))?;
         let cell = Arc::new(cell);
         let workers = settings.workers.max(1);
         let pool = Arc::new(Pool::new(workers, settings.queue));

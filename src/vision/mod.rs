@@ -133,6 +133,12 @@ fn mat_to_grey(mat: &Mat) -> Result<GreyImage, VisionError> {
     Ok(GreyImage { width, height, data })
 }
 
+/// Turns OpenCV's own thread pool off for this process: a service's workers are its parallelism, and
+/// OpenCV threads inside one request would compete with the other workers for the same cores.
+pub fn single_threaded_backend() -> Result<(), VisionError> {
+    opencv::core::set_num_threads(1).map_err(backend)
+}
+
 /// Encodes a grey image as PNG.
 pub fn encode_png(img: &GreyImage) -> Result<Vec<u8>, VisionError> {
     let mat =

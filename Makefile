@@ -16,7 +16,8 @@ run: build
 
 test: deps
 	$(CARGO) test --all-targets
-	$(CARGO) build
+	@# The binary the integration tests built (a plain `cargo build` would resolve other features and
+	@# rebuild the OpenCV bindings).
 	./scripts/schemathesis.sh target/debug/workcell
 
 bench: deps

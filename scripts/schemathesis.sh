@@ -5,6 +5,10 @@
 set -euo pipefail
 BIN=${1:-target/debug/workcell}
 PORT=${ST_PORT:-18080}
+if [ ! -x "$BIN" ]; then
+  echo "schemathesis: no $BIN (cargo test --all-targets builds it)" >&2
+  exit 1
+fi
 VENV=target/schemathesis-venv
 ST_VERSION=4.32.5
 if [ ! -x "$VENV/bin/schemathesis" ] || ! "$VENV/bin/schemathesis" --version 2>/dev/null | grep -q "$ST_VERSION"; then

@@ -125,9 +125,25 @@ pub fn analyze_with_tags(
     tag_quads: &[[[f64; 2]; 4]],
 ) -> Result<Analysis, AnalyzeError> {
     check_size(cell, img)?;
+    let v = &cell.vision;
+    let (mask, t) = threshold::apply(img, v.threshold, v.invert)?;
+    analyze_mask(cell, img, mask, t, tag_quads)
+}
+
+/// Tags are searched this far around the foreground's bounding box (`tags.search = "foreground"`):
+/// a tag's blurred outer edge and a few pixels of its quiet zone.
+pub const FOREGROUND_MARGIN_PX: usize = 8;
+
+/// The analysis from a thresholded mask (threshold `t`).
+fn analyze_mask(
+    cell: &Cell,
+    img: &GreyImage,
+    mut mask: GreyImage,
+    t: Option<u8>,
+    tag_quads: &[[[f64; 2]; 4]],
+) -> Result<Analysis, AnalyzeError> {
     let cam = &cell.camera;
     let v = &cell.vision;
-    let (mut mask, t) = threshold::apply(img, v.threshold, v.invert)?;
     for q in tag_quads {
         // 1.5 px more than the black square covers its blurred edge.
         fill_quad(&mut mask, &grow(q, 1.5));
@@ -270,12 +286,29 @@ pub fn locate(
     check_size(cell, img)?;
     let t0 = std::time::Instant::now();
     let mut timings = StageTimings::default();
-    let dets = detector.detect(img)?;
-    timings.tags = ms_since(t0);
+    let v = &cell.vision;
+    let (mask, thr) = threshold::apply(img, v.threshold, v.invert)?;
+    let t_threshold = ms_since(t0);
+    let t = std::time::Instant::now();
+    let dets = if cell.tags.search_foreground {
+        match crate::vision::blobs::foreground_box(&mask) {
+            // Nothing bright enough to carry a tag.
+            None => Vec::new(),
+            Some((x, y, w, h)) => {
+                let m = FOREGROUND_MARGIN_PX;
+                let (x0, y0) = (x.saturating_sub(m), y.saturating_sub(m));
+                let (x1, y1) = ((x + w + m).min(img.width), (y + h + m).min(img.height));
+                detector.detect_in(img, (x0, y0, x1 - x0, y1 - y0))?
+            }
+        }
+    } else {
+        detector.detect(img)?
+    };
+    timings.tags = ms_since(t);
     let t = std::time::Instant::now();
     let quads: Vec<[[f64; 2]; 4]> = dets.iter().map(|d| d.corners_px).collect();
-    let analysis = analyze_with_tags(cell, img, &quads)?;
-    timings.parts = ms_since(t);
+    let analysis = analyze_mask(cell, img, mask, thr, &quads)?;
+    timings.parts = ms_since(t) + t_threshold;
     let t = std::time::Instant::now();
     let mut warnings = analysis.warnings;
     let plane_normal = cell

@@ -73,6 +73,9 @@ struct RawTags {
     /// Tags lie on the work plane: its normal is the prior for ambiguous poses.
     #[serde(default)]
     on_plane: bool,
+    /// "image" (default) or "foreground".
+    #[serde(default = "default_search")]
+    search: String,
     #[serde(default)]
     bundles: Vec<RawBundle>,
 }
@@ -90,6 +93,9 @@ fn default_hamming() -> usize {
 }
 fn default_threads() -> u8 {
     1
+}
+fn default_search() -> String {
+    "image".into()
 }
 fn default_white_black() -> u8 {
     5
@@ -193,6 +199,11 @@ pub struct TagsConfig {
     pub sizes: std::collections::BTreeMap<usize, f64>,
     pub corner_sigma_px: Option<f64>,
     pub on_plane: bool,
+    /// Search for tags only inside the bounding box of the threshold's foreground (grown by
+    /// `FOREGROUND_MARGIN_PX`). Valid when every tag is printed on something the threshold marks as
+    /// foreground (white paper or white parts on a darker table); then detection skips the empty
+    /// table. Off by default: the whole image is searched.
+    pub search_foreground: bool,
     pub bundles: Vec<crate::vision::tags::Bundle>,
 }
 
@@ -373,12 +384,23 @@ impl Cell {
                         tags: tags_v,
                     });
                 }
+                let search_foreground = match t.search.as_str() {
+                    "image" => false,
+                    "foreground" => true,
+                    other => {
+                        return Err(key_err(
+                            "tags.search",
+                            format!("`{other}`: use \"image\" or \"foreground\""),
+                        ))
+                    }
+                };
                 TagsConfig {
                     detector,
                     default_size_m: t.default_size_m,
                     sizes,
                     corner_sigma_px: t.corner_sigma_px,
                     on_plane: t.on_plane,
+                    search_foreground,
                     bundles,
                 }
             }

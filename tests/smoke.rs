@@ -116,3 +116,63 @@ fn tiny_and_odd_images_never_crash_the_detector() {
         }
     }
 }
+
+#[test]
+fn detection_in_a_window_equals_detection_in_the_whole_image() {
+    // The first reference photo: each tag found in a window around it has the same id and corners
+    // within 0.1 px of the whole image's (the windows start on the library's 4×4 threshold tiles; what
+    // remains is the library's clustering, whose hashing depends on the image size), and its shifted
+    // homography maps to the same pixels.
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("images/reference/apriltag_photos");
+    let jpg = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "jpg"))
+        .min()
+        .unwrap();
+    let img = decode_grey(&std::fs::read(jpg).unwrap()).unwrap();
+    let mut det = TagDetector::new(&DetectorConfig::default()).unwrap();
+    let whole = det.detect(&img).unwrap();
+    assert!(!whole.is_empty());
+    let mut worst = 0.0f64;
+    for d in &whole {
+        let xs = d.corners_px.iter().map(|c| c[0]);
+        let ys = d.corners_px.iter().map(|c| c[1]);
+        let (x0, x1) = (xs.clone().fold(f64::MAX, f64::min), xs.fold(f64::MIN, f64::max));
+        let (y0, y1) = (ys.clone().fold(f64::MAX, f64::min), ys.fold(f64::MIN, f64::max));
+        let m = 0.5 * (x1 - x0).max(y1 - y0);
+        let wx0 = (x0 - m).max(0.0) as usize;
+        let wy0 = (y0 - m).max(0.0) as usize;
+        let wx1 = ((x1 + m) as usize).min(img.width);
+        let wy1 = ((y1 + m) as usize).min(img.height);
+        let found = det.detect_in(&img, (wx0, wy0, wx1 - wx0, wy1 - wy0)).unwrap();
+        // (A photo may show the same id twice: take the one at this tag's centre.)
+        let w = found
+            .iter()
+            .filter(|f| f.id == d.id)
+            .min_by(|a, b| {
+                let da = (a.center_px[0] - d.center_px[0]).hypot(a.center_px[1] - d.center_px[1]);
+                let db = (b.center_px[0] - d.center_px[0]).hypot(b.center_px[1] - d.center_px[1]);
+                da.total_cmp(&db)
+            })
+            .expect("tag found in its window");
+        for (a, b) in w.corners_px.iter().zip(&d.corners_px) {
+            let e = (a[0] - b[0]).hypot(a[1] - b[1]);
+            worst = worst.max(e);
+            assert!(e < 0.1, "corner {a:?} vs {b:?}");
+        }
+        // The shifted homography maps the tag's (−1, 1) corner where the whole-image one does.
+        let map = |h: &[[f64; 3]; 3]| {
+            let (x, y) = (-1.0, 1.0);
+            let z = h[2][0] * x + h[2][1] * y + h[2][2];
+            [
+                (h[0][0] * x + h[0][1] * y + h[0][2]) / z,
+                (h[1][0] * x + h[1][1] * y + h[1][2]) / z,
+            ]
+        };
+        let (p, q) = (map(&w.homography), map(&d.homography));
+        assert!((p[0] - q[0]).hypot(p[1] - q[1]) < 0.1);
+    }
+    println!("window vs whole image: worst corner difference {worst:.4} px");
+    assert!(det.detect_in(&img, (0, 0, img.width + 1, 10)).is_err());
+}

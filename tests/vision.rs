@@ -392,3 +392,39 @@ fn grey_png_fast_path_is_lossless_and_checks_crc() {
     bad[mid] ^= 0x01;
     assert_eq!(decode_grey(&bad).unwrap_err().code(), "CORRUPT_IMAGE");
 }
+
+#[test]
+fn labelling_the_foreground_box_equals_labelling_the_whole_mask() {
+    use workcell::vision::blobs::find_blobs;
+    // Off-centre shapes: a disk, a ring (one hole) and a bar, on a 400×300 mask.
+    let img = draw(400, 300, |x, y| {
+        let disk = (x - 250.0).hypot(y - 80.0) < 20.0;
+        let r = (x - 300.0).hypot(y - 200.0);
+        let ring = (10.0..25.0).contains(&r);
+        let bar = (180.0..260.0).contains(&x) && (150.0..170.0).contains(&y);
+        disk || ring || bar
+    });
+    let (mask, _) =
+        workcell::vision::threshold::apply(&img, workcell::vision::threshold::Method::Fixed(128), false)
+            .unwrap();
+    let roi = find_blobs(&mask, true, 50).unwrap();
+    // The same mask with a pixel in two opposite corners: the box is then the whole image.
+    let mut whole = mask.clone();
+    whole.data[0] = 255;
+    let n = whole.data.len();
+    whole.data[n - 1] = 255;
+    let full = find_blobs(&whole, true, 50).unwrap();
+    assert_eq!(roi.len(), 3);
+    assert_eq!(full.len(), 3);
+    for (a, b) in roi.iter().zip(&full) {
+        let mut va = serde_json::to_value(a).unwrap();
+        let mut vb = serde_json::to_value(b).unwrap();
+        // Label numbers count the corner pixels too; everything else must be identical.
+        va["label"] = serde_json::Value::Null;
+        vb["label"] = serde_json::Value::Null;
+        assert_eq!(va, vb);
+    }
+    // An empty mask has no blobs.
+    let empty = GreyImage::new(64, 48, 0);
+    assert!(find_blobs(&empty, true, 1).unwrap().is_empty());
+}

@@ -190,8 +190,43 @@ pub struct Blob {
 
 /// Labels a mask (255 on) with 4- or 8-connectivity and measures every blob with at least
 /// `min_area_px` pixels. Sorted by area (largest first), then centroid x, then y.
+/// The bounding box (x0, y0, width, height) of a mask's non-zero pixels; None when there are none.
+pub fn foreground_box(mask: &GreyImage) -> Option<(usize, usize, usize, usize)> {
+    let w = mask.width;
+    let (mut y0, mut y1, mut x0, mut x1) = (usize::MAX, 0, usize::MAX, 0);
+    for (y, row) in mask.data.chunks_exact(w.max(1)).enumerate() {
+        // An OR over the row vectorises; only rows with something in them are searched.
+        if row.iter().fold(0u8, |a, &b| a | b) == 0 {
+            continue;
+        }
+        let first = row.iter().position(|&v| v != 0).unwrap_or(0);
+        let last = row.iter().rposition(|&v| v != 0).unwrap_or(0);
+        y0 = y0.min(y);
+        y1 = y;
+        x0 = x0.min(first);
+        x1 = x1.max(last);
+    }
+    (y0 != usize::MAX).then(|| (x0, y0, x1 - x0 + 1, y1 - y0 + 1))
+}
+
 pub fn find_blobs(mask: &GreyImage, eight: bool, min_area_px: u32) -> Result<Vec<Blob>, VisionError> {
-    let src = mask.as_mat()?;
+    if mask.width == 0 || mask.height == 0 || mask.data.len() != mask.width * mask.height {
+        return Err(VisionError::BadArgument(
+            "mask size does not match its data".into(),
+        ));
+    }
+    // Label only the foreground's bounding box: parts cover a small part of a camera image, and the
+    // labelling is then several times cheaper. Labels keep their raster order, and every coordinate
+    // is shifted back, so the blobs are the same as over the whole mask.
+    let Some((ox, oy, rw, rh)) = foreground_box(mask) else {
+        return Ok(Vec::new());
+    };
+    let full = mask.as_mat()?;
+    let src = Mat::roi(
+        &full,
+        opencv::core::Rect::new(ox as i32, oy as i32, rw as i32, rh as i32),
+    )
+    .map_err(backend)?;
     let mut labels = Mat::default();
     let mut stats = Mat::default();
     let mut cents = Mat::default();
@@ -205,20 +240,21 @@ pub fn find_blobs(mask: &GreyImage, eight: bool, min_area_px: u32) -> Result<Vec
     )
     .map_err(backend)?;
     let lab: &[i32] = labels.data_typed().map_err(backend)?;
-    let w = mask.width;
+    let (ox, oy) = (ox as i32, oy as i32);
     let mut out = Vec::new();
     for l in 1..n {
         let g = |k: i32| -> Result<i32, VisionError> { stats.at_2d::<i32>(l, k).copied().map_err(backend) };
-        let (bx, by, bw, bh, area) = (g(0)?, g(1)?, g(2)?, g(3)?, g(4)?);
+        let (bx, by, bw, bh, area) = (g(0)? + ox, g(1)? + oy, g(2)?, g(3)?, g(4)?);
         if (area as u32) < min_area_px {
             continue;
         }
         let mut raw = [0.0f64; 10];
         let mut blob_mask = vec![0u8; (bw * bh) as usize];
         for y in by..by + bh {
-            let row = &lab[y as usize * w..(y as usize + 1) * w];
+            let ry = (y - oy) as usize;
+            let row = &lab[ry * rw..(ry + 1) * rw];
             for x in bx..bx + bw {
-                if row[x as usize] == l {
+                if row[(x - ox) as usize] == l {
                     let (xf, yf) = (x as f64, y as f64);
                     let (x2, y2) = (xf * xf, yf * yf);
                     raw[0] += 1.0;

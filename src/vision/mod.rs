@@ -272,6 +272,45 @@ impl TagDetector {
         })
     }
 
+    /// Detects tags inside the window (x, y, width, height) of `img` only; coordinates and
+    /// homographies are in the whole image's pixels. Same order as [`TagDetector::detect`].
+    pub fn detect_in(
+        &mut self,
+        img: &GreyImage,
+        window: (usize, usize, usize, usize),
+    ) -> Result<Vec<TagDetection>, VisionError> {
+        let (x0, y0, w, h) = window;
+        if x0 + w > img.width || y0 + h > img.height {
+            return Err(VisionError::BadArgument(
+                "tag search window outside the image".into(),
+            ));
+        }
+        // The library thresholds in 4×4 tiles counted from the image origin: a window that starts
+        // on the same tile grid sees the same tiles, so tags well inside it come out as in the whole
+        // image (to float rounding).
+        let (x0, y0, w, h) = (x0 - x0 % 4, y0 - y0 % 4, w + x0 % 4, h + y0 % 4);
+        let mut crop = GreyImage::new(w, h, 0);
+        for r in 0..h {
+            let src = (y0 + r) * img.width + x0;
+            crop.data[r * w..(r + 1) * w].copy_from_slice(&img.data[src..src + w]);
+        }
+        let (dx, dy) = (x0 as f64, y0 as f64);
+        let mut out = self.detect(&crop)?;
+        for d in &mut out {
+            for c in d.corners_px.iter_mut().chain(std::iter::once(&mut d.center_px)) {
+                c[0] += dx;
+                c[1] += dy;
+            }
+            // Pixels = T(dx, dy) · H: add dx (dy) times the last row to the first (second).
+            let last = d.homography[2];
+            for (k, l) in last.iter().enumerate() {
+                d.homography[0][k] += dx * l;
+                d.homography[1][k] += dy * l;
+            }
+        }
+        Ok(out)
+    }
+
     /// Detects tags; sorted by id, then by centre (x, then y).
     pub fn detect(&mut self, img: &GreyImage) -> Result<Vec<TagDetection>, VisionError> {
         // The C library reads out of bounds on tiny images (a 1×1 PNG crashed it); no tag fits in

@@ -1,9 +1,11 @@
-//! Load generator on loopback (bounded in count and time): `/v1/pick` on the 1280×720 demo PNG
-//! (1 tag, 3 parts) against the real server (axum on 127.0.0.1, an ephemeral port).
+//! Load generator on loopback, bounded in count (300 + 10 × 480 requests) and time: `/v1/pick` on
+//! the 1280×720 demo PNG (1 tag, 3 parts) against the real server (axum on 127.0.0.1, an ephemeral
+//! port).
 //!
 //! 1. Latency: one client, sequential keep-alive requests, the default 2 workers → p50, p90, p99.
-//! 2. Throughput: 1 and then 2 workers, 4 clients each (enough to keep the pool busy) → requests/s
-//!    and the ratio.
+//! 2. Throughput: 1 and 2 workers, 4 clients each (enough to keep the pool busy), 5 rounds in
+//!    alternating order → requests/s and the median ratio.
+//! 3. The same pipeline in-process on 1 and 2 threads: the machine's own ceiling for the ratio.
 //!
 //! Run with `cargo bench --bench load` (or `make bench`). Prints a table and one JSON line.
 
@@ -16,7 +18,8 @@ use workcell::http::{router, AppState, Settings};
 
 const WARMUP: usize = 10;
 const LATENCY_REQUESTS: usize = 300;
-const THROUGHPUT_REQUESTS: usize = 240;
+const THROUGHPUT_REQUESTS: usize = 480;
+const ROUNDS: usize = 5;
 /// The `timings_ms` fields the throughput run averages.
 const STAGES: [&str; 4] = ["total", "decode", "tags", "parts"];
 const TIME_CAP: Duration = Duration::from_secs(60);
@@ -180,11 +183,13 @@ fn main() {
     );
 
     // 2. Throughput with 1 and 2 workers.
-    // Three rounds of (1 worker, 2 workers); the ratio reported is the median of the rounds' ratios.
+    // ROUNDS rounds of (1 worker, 2 workers), the order alternating so that a drift of the shared
+    // host's speed does not favour one side; the ratio reported is the median of the rounds' ratios.
     let mut rounds: Vec<[f64; 2]> = Vec::new();
-    for _ in 0..3 {
-        let mut rps = Vec::new();
-        for workers in [1usize, 2] {
+    for round in 0..ROUNDS {
+        let mut rps = [0.0f64; 2];
+        let order = if round % 2 == 0 { [1usize, 2] } else { [2, 1] };
+        for workers in order {
             let (addr, rt) = start(workers);
             let clients = 4;
             let per = THROUGHPUT_REQUESTS / clients;
@@ -235,9 +240,9 @@ fn main() {
             worker_ms[2] / ok as f64,
             worker_ms[3] / ok as f64,
         );
-            rps.push(r);
+            rps[workers - 1] = r;
         }
-        rounds.push([rps[0], rps[1]]);
+        rounds.push(rps);
     }
     // 3. The machine's own ceiling: the same pipeline in-process (no HTTP, no generator) on 1 and 2
     // threads. The service's ratio can only approach this one.
@@ -270,7 +275,7 @@ fn main() {
     );
     let mut ratios: Vec<f64> = rounds.iter().map(|r| r[1] / r[0]).collect();
     ratios.sort_by(f64::total_cmp);
-    let ratio = ratios[1];
+    let ratio = ratios[ROUNDS / 2];
     let rps = rounds
         .iter()
         .find(|r| r[1] / r[0] == ratio)

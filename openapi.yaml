@@ -129,7 +129,7 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/PickPlan"}
-              example: {status: OK, target: {kind: tag, method: tag_on_plane, name: plate, tag_id: 5, confidence: 1.0, status: OK, reason: null}, alternatives: [], grasp: {joints_deg: [-7.353, 44.954, 34.959, 0.0, 10.087, 32.546]}, warnings: [], timings_ms: {decode: 4.5, tags: 4.8, parts: 4.8, tag_poses: 0.1, plan: 0.2, total: 14.4}, config_hash: 7f065e1e4c16c474}
+              example: {status: OK, target: {kind: tag, method: tag_and_silhouette, name: plate, tag_id: 5, confidence: 1.0, status: OK, reason: null}, alternatives: [], grasp: {joints_deg: [-7.353, 44.954, 34.959, 0.0, 10.087, 32.546]}, warnings: [], timings_ms: {decode: 4.5, tags: 4.8, parts: 4.8, tag_poses: 0.1, plan: 0.2, total: 14.4}, config_hash: 7f065e1e4c16c474}
         "400":
           description: Error (see the error table).
           content:

@@ -69,9 +69,10 @@ fn frame_out<D: crate::frames::Frame, S: crate::frames::Frame>(
 pub struct TargetOut {
     /// "part" or "tag".
     pub kind: &'static str,
-    /// How its pose was measured: "part_moments" (silhouette on the plane), "tag_on_plane" (tag
-    /// corners back-projected onto the plane at the object's top face) or "tag_ippe" (the tag's own
-    /// 6-DOF pose).
+    /// How its pose was measured: "part_moments" (silhouette on the plane), "tag_and_silhouette" (the
+    /// tag names the object and its direction, its recognised silhouette gives the pose),
+    /// "tag_on_plane" (tag corners back-projected onto the plane at the object's top face) or
+    /// "tag_ippe" (the tag's own 6-DOF pose).
     pub method: &'static str,
     pub name: String,
     pub tag_id: Option<usize>,
@@ -143,7 +144,7 @@ impl PipelineError {
 
 struct Candidate {
     kind: &'static str,
-    /// How the pose was measured: "part_moments", "tag_ippe" or "tag_on_plane".
+    /// How the pose was measured: "part_moments", "tag_ippe", "tag_on_plane" or "tag_and_silhouette".
     method: &'static str,
     name: String,
     tag_id: Option<usize>,
@@ -162,6 +163,69 @@ struct FlatPose {
     camera_from_object: Transform<Camera, Object>,
     position_sigma_m: f64,
     rotation_sigma_rad: f64,
+    /// The object origin on the plane (m) and its angle (rad).
+    plane_xy_m: [f64; 2],
+    plane_angle_rad: f64,
+}
+
+/// A silhouette and a tag agree on one object when their origins are this close on the plane …
+const FUSE_MAX_OFFSET_M: f64 = 3e-3;
+/// … and their axes this close (mod 180° when the silhouette's direction is a convention).
+const FUSE_MAX_ANGLE_RAD: f64 = 0.05;
+
+/// The tagged object's silhouette, when the part analysis found it where the tag says: its pose is
+/// then the silhouette's (contour moments: ~0.02 mm, ~0.03° on rendered scenes, far better than four
+/// corners of a small tag), with the tag choosing between the silhouette's two directions when the
+/// part is symmetric. None when no recognised blob of that part lies at the tag.
+fn fuse_with_silhouette(
+    cell: &Cell,
+    located: &analyze::Located,
+    object: &str,
+    fp: &FlatPose,
+) -> Option<(Transform<Camera, Object>, f64, f64)> {
+    let part = cell.parts.get(object)?;
+    let wrap = crate::frames::wrap_pi;
+    located
+        .parts
+        .iter()
+        .filter(|p| p.recognition.part.as_deref() == Some(object) && p.camera_from_object.is_some())
+        .filter(|p| {
+            (p.plane_xy_m[0] - fp.plane_xy_m[0]).hypot(p.plane_xy_m[1] - fp.plane_xy_m[1])
+                <= FUSE_MAX_OFFSET_M
+        })
+        .find_map(|p| {
+            let angle = if !part.axis_defined {
+                // A disk: the silhouette has no axis; the tag's angle stands.
+                fp.plane_angle_rad
+            } else {
+                // The silhouette's axis, turned by 180° when that is nearer the tag's direction.
+                let a = p.plane_angle_rad;
+                let b = wrap(a + std::f64::consts::PI);
+                let pick = if wrap(a - fp.plane_angle_rad).abs() <= wrap(b - fp.plane_angle_rad).abs() {
+                    a
+                } else {
+                    b
+                };
+                if !p.orientation_ambiguous && (pick - a).abs() > 1e-12 {
+                    // The silhouette's own direction disagrees with the tag's: do not fuse.
+                    return None;
+                }
+                pick
+            };
+            if wrap(angle - fp.plane_angle_rad).abs() > FUSE_MAX_ANGLE_RAD {
+                return None;
+            }
+            let t = crate::localize::camera_from_object(
+                &cell.camera_from_plane,
+                p.plane_xy_m,
+                angle,
+                part.thickness_m,
+            );
+            let z = t.translation().z;
+            let pos_sigma = PART_PIXEL_SIGMA * z / cell.camera.fx_px.min(cell.camera.fy_px);
+            let half_len = part.outer.iter().map(|q| q[0].abs()).fold(1e-6, f64::max);
+            Some((t, pos_sigma, pos_sigma / half_len))
+        })
 }
 
 /// Corners farther than this from the fitted plane pose (RMS) mean the tag does not lie flat.
@@ -235,6 +299,8 @@ fn tag_on_plane(
         camera_from_object,
         position_sigma_m: sp * std::f64::consts::SQRT_2 / 2.0,
         rotation_sigma_rad: sp / r2.sqrt().max(1e-9),
+        plane_xy_m: t,
+        plane_angle_rad: th,
     }))
 }
 
@@ -317,15 +383,26 @@ pub fn plan_pick(
             None
         };
         match flat {
-            Some(Ok(fp)) => cands.push(Candidate {
-                method: "tag_on_plane",
-                confidence: 1.0,
-                camera_from_object: fp.camera_from_object,
-                position_sigma_m: fp.position_sigma_m,
-                rotation_sigma_rad: fp.rotation_sigma_rad,
-                ambiguous: false,
-                ..ippe
-            }),
+            Some(Ok(fp)) => match fuse_with_silhouette(cell, &located, &obj.object, &fp) {
+                Some((camera_from_object, position_sigma_m, rotation_sigma_rad)) => cands.push(Candidate {
+                    method: "tag_and_silhouette",
+                    confidence: 1.0,
+                    camera_from_object,
+                    position_sigma_m,
+                    rotation_sigma_rad,
+                    ambiguous: false,
+                    ..ippe
+                }),
+                None => cands.push(Candidate {
+                    method: "tag_on_plane",
+                    confidence: 1.0,
+                    camera_from_object: fp.camera_from_object,
+                    position_sigma_m: fp.position_sigma_m,
+                    rotation_sigma_rad: fp.rotation_sigma_rad,
+                    ambiguous: false,
+                    ..ippe
+                }),
+            },
             Some(Err(rms_m)) => {
                 warnings.push(format!(
                     "tag {}: its corners miss the work plane by {:.2} mm RMS (not lying flat?); using the tag's own pose",

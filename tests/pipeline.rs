@@ -229,7 +229,8 @@ fn tagged_object_picks_match_the_truth() {
         let (s, plan) = http_pick(&st, encode_png(&img).unwrap(), "target=tag:5");
         assert_eq!(s, StatusCode::OK, "{plan}");
         assert_eq!(plan["target"]["kind"], "tag");
-        assert_eq!(plan["target"]["method"], "tag_on_plane");
+        // The tag names the object and its direction; the plate's silhouette gives the pose.
+        assert_eq!(plan["target"]["method"], "tag_and_silhouette");
         assert_eq!(plan["target"]["name"], "plate");
         let got =
             Transform::<Base, Tcp>::from_rows(&matrix(&plan["frames"]["base_from_tcp_grasp"]["matrix"]))
@@ -243,23 +244,35 @@ fn tagged_object_picks_match_the_truth() {
         let (dp, dr) = want.distance_to(&got);
         worst_mm = worst_mm.max(dp * 1e3);
         worst_deg = worst_deg.max(dr.to_degrees());
-        // Joint targets: the IK of the true hand pose, within 0.1° plus the hand's own rotation error
-        // (a 20 mm tag's corners give the angle to ~0.1°; it goes straight into the wrist joint).
+        // Joint targets: the IK of the true hand pose within 0.1°.
         let true_flange: Transform<Base, Flange> = want * rc.flange_from_tcp.inverse();
         let res = ik(&rc.robot, &true_flange, &IkOptions::default()).unwrap();
         let joints: Vec<f64> = serde_json::from_value(plan["grasp"]["joints_deg"].clone()).unwrap();
         for (a, b) in res.solutions[0].joints_deg.iter().zip(&joints) {
-            assert!(
-                (a - b).abs() <= 0.1 + dr.to_degrees(),
-                "joint {a} vs {b} (hand rotation error {}°)",
-                dr.to_degrees()
-            );
+            assert!((a - b).abs() <= 0.1, "joint {a} vs {b}");
         }
     }
     println!("tag picks: worst {worst_mm:.3} mm, {worst_deg:.3}°");
-    // A 20 mm tag (40 px) at 0.5 m, its corners back-projected onto the plane: within 1 mm and 0.5°.
+    // Within the acceptance's 1 mm and 0.5°.
     assert!(worst_mm <= 1.0, "tag pick position error {worst_mm} mm");
     assert!(worst_deg <= 0.5, "tag pick rotation error {worst_deg}°");
+    // Without a silhouette (blob analysis off: no blob is large enough) the tag's corners on the plane
+    // alone give the pose, still within 1 mm and 0.5°.
+    let mut no_blobs = cell();
+    no_blobs.vision.min_area_px = u32::MAX;
+    let st = AppState::new(no_blobs, Settings::default()).unwrap();
+    let (img, truth) = tagged_plate(&c, 0.03, -0.02, 37.0, 799);
+    let (s, plan) = http_pick(&st, encode_png(&img).unwrap(), "target=tag:5");
+    assert_eq!(s, StatusCode::OK, "{plan}");
+    assert_eq!(plan["target"]["method"], "tag_on_plane");
+    let got =
+        Transform::<Base, Tcp>::from_rows(&matrix(&plan["frames"]["base_from_tcp_grasp"]["matrix"])).unwrap();
+    let cfo = Transform::<Camera, Object>::from_rows(&truth.parts[0].camera_from_object).unwrap();
+    let want: Transform<Base, Tcp> =
+        (base_from_camera(&c, None) * cfo * plate.grasps[0].object_from_grasp).identify_src();
+    let (dp, dr) = want.distance_to(&got);
+    println!("tag corners alone: {:.3} mm, {:.3}°", dp * 1e3, dr.to_degrees());
+    assert!(dp <= 1e-3 && dr.to_degrees() <= 0.5);
 }
 
 /// A small tag seen nearly face-on without the plane prior: its pose is ambiguous, and the pick

@@ -5,7 +5,7 @@ use nalgebra::Vector3;
 use workcell::camera::CameraModel;
 use workcell::frames::{rx, Camera, Plane, Transform};
 use workcell::recognition::PartLibrary;
-use workcell::render::{render, Decal, Look, RayMap, Stage};
+use workcell::render::{render, Look, RayMap, Stage, TagPlacement};
 use workcell::vision::tags::{self, PoseConfig};
 use workcell::vision::{DetectorConfig, TagDetector};
 
@@ -33,22 +33,21 @@ fn benches(c: &mut Criterion) {
         for n in [1usize, 10] {
             let mut decals = Vec::new();
             for k in 0..n {
-                let (im, total, border) = tags::tag_image("tag36h11", k as u32).unwrap();
-                let side = 0.04 * total as f64 / border as f64;
                 let (col, row) = ((k % 5) as f64, (k / 5) as f64);
                 let (x, y) = if n == 1 {
                     (0.0, 0.0)
                 } else {
                     (-0.2 + 0.1 * col, -0.05 + 0.1 * row)
                 };
-                decals.push(Decal {
-                    image: im,
+                let tag = TagPlacement {
+                    id: k as u32,
                     x_m: x,
                     y_m: y,
                     theta_deg: 10.0 * k as f64,
-                    size_m: [side, side],
+                    size_m: 0.04,
                     height_m: 0.0,
-                });
+                };
+                decals.push(tag.decal("tag36h11").unwrap());
             }
             let stage = Stage {
                 camera: &cam,

@@ -60,7 +60,10 @@ impl AnalyzeError {
 
 /// Analyses a decoded image with the cell's camera, plane, parts and vision settings.
 pub fn analyze(cell: &Cell, img: &GreyImage) -> Result<Analysis, AnalyzeError> {
-    analyze_with_tags(cell, img, &[])
+    check_size(cell, img)?;
+    let v = &cell.vision;
+    let (mask, t) = threshold::apply(img, v.threshold, v.invert)?;
+    analyze_mask(cell, img, mask, t, &[])
 }
 
 fn check_size(cell: &Cell, img: &GreyImage) -> Result<(), AnalyzeError> {
@@ -116,25 +119,13 @@ fn fill_quad(mask: &mut GreyImage, q: &[[f64; 2]; 4]) {
     }
 }
 
-/// [`analyze`], with the black squares of detected tags (`tag_quads`, corners in pixels) filled as
-/// foreground first: a tag printed on a part then leaves the part's silhouette whole instead of
-/// cutting it into the tag's cells.
-pub fn analyze_with_tags(
-    cell: &Cell,
-    img: &GreyImage,
-    tag_quads: &[[[f64; 2]; 4]],
-) -> Result<Analysis, AnalyzeError> {
-    check_size(cell, img)?;
-    let v = &cell.vision;
-    let (mask, t) = threshold::apply(img, v.threshold, v.invert)?;
-    analyze_mask(cell, img, mask, t, tag_quads)
-}
-
 /// Tags are searched this far around the foreground's bounding box (`tags.search = "foreground"`):
 /// a tag's blurred outer edge and a few pixels of its quiet zone.
 pub const FOREGROUND_MARGIN_PX: usize = 8;
 
-/// The analysis from a thresholded mask (threshold `t`).
+/// The analysis from a thresholded mask (threshold `t`), with the black squares of detected tags
+/// (`tag_quads`, corners in pixels) filled as foreground first: a tag printed on a part then leaves
+/// the part's silhouette whole instead of cutting it into the tag's cells.
 fn analyze_mask(
     cell: &Cell,
     img: &GreyImage,

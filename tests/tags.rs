@@ -5,7 +5,7 @@ use nalgebra::Vector3;
 use std::path::PathBuf;
 use workcell::cell::Cell;
 use workcell::frames::{rx, ry, rz, Camera, Plane, Tag, Transform};
-use workcell::render::{render, Decal, Look, Rng, Stage};
+use workcell::render::{render, Look, Rng, Stage, TagPlacement};
 use workcell::vision::tags::{self, mahalanobis2, rotation_error, tag_corners, PoseConfig};
 use workcell::vision::{DetectorConfig, TagDetector};
 
@@ -30,16 +30,16 @@ struct Sample {
 }
 
 fn render_tag(c: &Cell, plane: &Transform<Camera, Plane>, size_m: f64, look: &Look, seed: u64) -> Sample {
-    let (img36, total, border) = tags::tag_image("tag36h11", 7).unwrap();
-    let decal_side = size_m * total as f64 / border as f64;
-    let decal = Decal {
-        image: img36,
+    let decal = TagPlacement {
+        id: 7,
         x_m: 0.0,
         y_m: 0.0,
         theta_deg: 0.0,
-        size_m: [decal_side, decal_side],
+        size_m,
         height_m: 0.0,
-    };
+    }
+    .decal("tag36h11")
+    .unwrap();
     let stage = Stage {
         camera: &c.camera,
         rays: c.rays().unwrap(),
@@ -220,16 +220,15 @@ fn bundle_pose_from_two_tags_and_locate() {
     let plane = random_plane(&mut rng, 0.5, 30.0);
     let mut decals = Vec::new();
     for (id, x) in [(20u32, -0.06), (21, 0.06)] {
-        let (im, total, border) = tags::tag_image("tag36h11", id).unwrap();
-        let side = 0.03 * total as f64 / border as f64;
-        decals.push(Decal {
-            image: im,
+        let tag = TagPlacement {
+            id,
             x_m: x,
             y_m: 0.0,
             theta_deg: 0.0,
-            size_m: [side, side],
+            size_m: 0.03,
             height_m: 0.0,
-        });
+        };
+        decals.push(tag.decal("tag36h11").unwrap());
     }
     let stage = Stage {
         camera: &c.camera,

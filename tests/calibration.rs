@@ -15,6 +15,39 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// Calibrates rendered views (k3 fixed) and checks the intrinsics against the camera that rendered
+/// them: focal lengths within 0.5 %, principal point within 1 px.
+fn calibrate_against_truth(
+    views: &[(String, workcell::vision::GreyImage)],
+    board: &Board,
+    truth: &workcell::camera::CameraModel,
+    label: &str,
+) -> workcell::calibrate::camera::Calibration {
+    let c = calibrate(
+        views,
+        board,
+        &Options {
+            fix_k3: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let k = c.camera_matrix;
+    eprintln!(
+        "{label}: fx {} fy {} cx {} cy {} rms {} used {} rejected {:?}",
+        k[0][0],
+        k[1][1],
+        k[0][2],
+        k[1][2],
+        c.rms_px,
+        c.per_view.len(),
+        c.rejected
+    );
+    assert!((k[0][0] / truth.fx_px - 1.0).abs() <= 0.005 && (k[1][1] / truth.fy_px - 1.0).abs() <= 0.005);
+    assert!((k[0][2] - truth.cx_px).abs() <= 1.0 && (k[1][2] - truth.cy_px).abs() <= 1.0);
+    c
+}
+
 #[test]
 fn opencv_chessboard_samples_match_the_published_intrinsics() {
     let dir = root().join("images/reference/opencv_chessboard");
@@ -78,28 +111,7 @@ fn rendered_chessboard_views_recover_known_intrinsics() {
         rows: rows as u32,
         square_m: sq,
     };
-    let c = calibrate(
-        &views,
-        &board,
-        &Options {
-            fix_k3: true,
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    let k = c.camera_matrix;
-    eprintln!(
-        "rendered: fx {} fy {} cx {} cy {} rms {} used {} rejected {:?}",
-        k[0][0],
-        k[1][1],
-        k[0][2],
-        k[1][2],
-        c.rms_px,
-        c.per_view.len(),
-        c.rejected
-    );
-    assert!((k[0][0] / truth.fx_px - 1.0).abs() <= 0.005 && (k[1][1] / truth.fy_px - 1.0).abs() <= 0.005);
-    assert!((k[0][2] - truth.cx_px).abs() <= 1.0 && (k[1][2] - truth.cy_px).abs() <= 1.0);
+    let c = calibrate_against_truth(&views, &board, &truth, "rendered chessboard");
     assert!(
         (c.distortion[0] - truth.distortion[0]).abs() < 0.02,
         "k1 {}",
@@ -383,27 +395,7 @@ fn rendered_apriltag_grid_recovers_intrinsics_and_rms_matches_corner_noise() {
         pitch_m: pitch_cells as f64 * cell_m,
         family: "tag36h11".into(),
     };
-    let c = calibrate(
-        &views,
-        &grid,
-        &Options {
-            fix_k3: true,
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    let k = c.camera_matrix;
-    eprintln!(
-        "tag grid: fx {} fy {} cx {} cy {} rms {} views {}",
-        k[0][0],
-        k[1][1],
-        k[0][2],
-        k[1][2],
-        c.rms_px,
-        c.per_view.len()
-    );
-    assert!((k[0][0] / truth.fx_px - 1.0).abs() <= 0.005 && (k[1][1] / truth.fy_px - 1.0).abs() <= 0.005);
-    assert!((k[0][2] - truth.cx_px).abs() <= 1.0 && (k[1][2] - truth.cy_px).abs() <= 1.0);
+    let c = calibrate_against_truth(&views, &grid, &truth, "tag grid");
     // The calibration RMS should match the corner noise the images carry: measured against the
     // exact projection of the board points (board frame → plane frame is a flip about x).
     let (mut sum, mut n) = (0.0, 0usize);

@@ -13,7 +13,7 @@ use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpStream};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use workcell::cell::Cell;
+use workcell::config::Cell;
 use workcell::http::{router, AppState, Settings};
 
 const WARMUP: usize = 10;
@@ -258,9 +258,9 @@ fn main() {
                     for _ in 0..per_thread {
                         let img = workcell::vision::image::decode_checked(&png, cell.vision.max_pixels)
                             .expect("png");
-                        let plan = workcell::pipeline::plan_pick(&cell, &mut det, &img, &Default::default())
+                        let plan = workcell::pick::plan_pick(&cell, &mut det, &img, &Default::default())
                             .expect("plan");
-                        assert_eq!(plan.status, workcell::pipeline::Status::Ok);
+                        assert_eq!(plan.status, workcell::pick::Status::Ok);
                     }
                 });
             }

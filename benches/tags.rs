@@ -2,10 +2,11 @@
 //! 640×480, 1280×720 and 1920×1080 with 1 and 10 tags.
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::Vector3;
-use workcell::camera::CameraModel;
-use workcell::frames::{rx, Camera, Plane, Transform};
-use workcell::recognition::PartLibrary;
-use workcell::render::{render, Look, RayMap, Stage, TagPlacement};
+use workcell::geometry::camera::CameraModel;
+use workcell::geometry::frames::{rx, Camera, Plane, Transform};
+use workcell::geometry::rays::RayMap;
+use workcell::parts::PartLibrary;
+use workcell::sim::render::{render, Look, Stage, TagPlacement};
 use workcell::vision::tags::{self, PoseConfig};
 use workcell::vision::{DetectorConfig, TagDetector};
 
@@ -47,7 +48,7 @@ fn benches(c: &mut Criterion) {
                     size_m: 0.04,
                     height_m: 0.0,
                 };
-                decals.push(tag.decal("tag36h11").unwrap());
+                decals.push(tag.decal(workcell::vision::TagFamily::Tag36h11).unwrap());
             }
             let stage = Stage {
                 camera: &cam,

@@ -2,8 +2,8 @@
 //! (with plane back-projection and recognition).
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use std::path::Path;
-use workcell::cell::Cell;
-use workcell::render::{random_placements, render, Look, Rng, Stage};
+use workcell::config::Cell;
+use workcell::sim::render::{random_placements, render, Look, Rng, Stage};
 use workcell::vision::{blobs::find_blobs, threshold};
 
 fn benches(c: &mut Criterion) {
@@ -27,7 +27,7 @@ fn benches(c: &mut Criterion) {
         })
     });
     c.bench_function("vision/analyze_1280x720", |b| {
-        b.iter(|| workcell::analyze::analyze(&cell, black_box(&img)).unwrap())
+        b.iter(|| workcell::perception::analyze(&cell, black_box(&img)).unwrap())
     });
 }
 

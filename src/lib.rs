@@ -2,10 +2,15 @@
 //!
 //! A vision-guided robot workcell: camera model → vision → frames → inverse kinematics → gripper.
 //!
+//! # Floors
+//! Each module uses only the modules on the floors below it (checked by `tests/architecture.rs`):
+//! `error`, `geometry` → `vision` → `parts` → `kinematics`, `fuzzy`, `calibrate` → `config` →
+//! `perception` → `pick` → `sim` → `api` (the JSON contract) → the shells `http` and `cli`.
+//!
 //! # Conventions
 //! - Geometry is `f64`, metres and radians inside; degrees only in fields named `_deg`.
-//! - Transforms are [`frames::Transform<Dst, Src>`], named `dst_from_src`, composed right to left:
-//!   `let base_from_object = base_from_camera * camera_from_object;` (Niku ^A T_B, Eq. 2.22).
+//! - Transforms are [`geometry::frames::Transform<Dst, Src>`], named `dst_from_src`, composed right
+//!   to left: `let base_from_object = base_from_camera * camera_from_object;` (Niku ^A T_B, Eq. 2.22).
 //! - 4×4 matrices are row-major with columns n, o, a, p; last row [0 0 0 1].
 //! - Book RPY = Rz(φa)·Ry(φo)·Rx(φn); book Euler = Rz(φ)·Ry(θ)·Rz(ψ); quaternions are `quat_xyzw`.
 //! - Camera frame: OpenCV optical (x right, y down, z forward); pixel centres at integer coordinates.
@@ -13,16 +18,17 @@
 //!   z out of the surface toward the camera.
 //! - DH is the book's standard DH unless a robot file says `modified_dh`.
 
-pub mod analyze;
+pub mod api;
 pub mod calibrate;
-pub mod camera;
-pub mod cell;
-pub mod frames;
+pub mod cli;
+pub mod config;
+pub mod error;
 pub mod fuzzy;
+pub mod geometry;
 pub mod http;
 pub mod kinematics;
-pub mod localize;
-pub mod pipeline;
-pub mod recognition;
-pub mod render;
+pub mod parts;
+pub mod perception;
+pub mod pick;
+pub mod sim;
 pub mod vision;

@@ -6,8 +6,9 @@ use axum::http::{Request, StatusCode};
 use serde_json::Value;
 use std::path::PathBuf;
 use tower::ServiceExt;
-use workcell::cell::Cell;
-use workcell::http::{router, AppState, Settings, ERRORS, ROUTES};
+use workcell::config::Cell;
+use workcell::error::ErrorCode;
+use workcell::http::{router, routes, AppState, Settings};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -271,7 +272,7 @@ async fn corpus_files_get_their_documented_codes() {
         assert_eq!(s.as_u16(), c.status, "{} {}: {v}", c.file, c.route);
         assert_eq!(v["error"]["code"], c.code.as_str(), "{} {}: {v}", c.file, c.route);
         // Every code used is in the error table.
-        assert!(ERRORS.iter().any(|e| e.0 == c.code && e.1 == c.status));
+        assert_eq!(ErrorCode::parse(&c.code).map(|e| e.http_status()), Some(c.status));
     }
     let (s, _) = call(&st, Request::get("/healthz").body(Body::empty()).unwrap()).await;
     assert_eq!(s, StatusCode::OK);
@@ -332,9 +333,9 @@ fn routes_and_errors_match_openapi() {
         .filter(|l| l.starts_with("  /") && l.trim_end().ends_with(':'))
         .map(|l| l.trim().trim_end_matches(':').to_string())
         .collect();
-    let routed: std::collections::BTreeSet<String> = ROUTES.iter().map(|(_, p)| p.to_string()).collect();
+    let routed: std::collections::BTreeSet<String> = routes().iter().map(|(_, p)| p.to_string()).collect();
     assert_eq!(documented, routed, "openapi.yaml paths and the router differ");
-    for (method, path) in ROUTES {
+    for (method, path) in routes() {
         let block = spec.split(&format!("  {path}:\n")).nth(1).unwrap();
         let next = block.find("\n  /").unwrap_or(block.len());
         assert!(
@@ -343,10 +344,39 @@ fn routes_and_errors_match_openapi() {
         );
         assert!(block[..next].contains("example"), "{path} has no example");
     }
-    for (code, status, numeric) in ERRORS {
+    // The error table: every code with its status and number, in openapi.yaml's list and enum and
+    // in the README's table, and nothing else there.
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let enum_line = spec
+        .lines()
+        .find(|l| l.trim_start().starts_with("code: {type: string, enum: ["))
+        .unwrap();
+    let listed: Vec<&str> = enum_line
+        .split('[')
+        .nth(1)
+        .unwrap()
+        .trim_end_matches([']', '}'])
+        .split(',')
+        .map(str::trim)
+        .collect();
+    assert_eq!(listed.len(), ErrorCode::ALL.len(), "openapi.yaml error enum");
+    for c in ErrorCode::ALL {
+        let (code, status, numeric) = (c.as_str(), c.http_status(), c.numeric());
         assert!(
             spec.contains(&format!("{code} ({status}, {numeric})")),
             "error {code} missing from openapi.yaml"
+        );
+        assert!(
+            listed.contains(&code),
+            "{code} missing from the openapi.yaml enum"
+        );
+        let row = readme
+            .lines()
+            .find(|l| l.starts_with(&format!("| {status} |")))
+            .unwrap_or_else(|| panic!("README has no row for {status}"));
+        assert!(
+            row.contains(&format!("{code} {numeric}")),
+            "README: {code} {numeric} not in the {status} row"
         );
     }
 }
@@ -620,4 +650,114 @@ async fn slow_answers_time_out_and_the_pool_keeps_serving() {
     assert_eq!(v["error"]["numeric_code"], 61);
     let (s, _) = call(&st, Request::get("/healthz").body(Body::empty()).unwrap()).await;
     assert_eq!(s, StatusCode::OK);
+}
+
+/// Raw answer bytes of a request.
+async fn call_raw(st: &AppState, req: Request<Body>) -> (StatusCode, String) {
+    let resp = router(st.clone()).oneshot(req).await.unwrap();
+    let status = resp.status();
+    let bytes = axum::body::to_bytes(resp.into_body(), 64 << 20).await.unwrap();
+    (status, String::from_utf8(bytes.to_vec()).unwrap())
+}
+
+/// Equal JSON up to float rounding (relative 1e-9, absolute 1e-12), with `timings_ms` left out.
+fn same_json(a: &Value, b: &Value, at: &str) {
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let keys = |m: &serde_json::Map<String, Value>| {
+                m.keys()
+                    .filter(|k| *k != "timings_ms")
+                    .cloned()
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(keys(x), keys(y), "keys at {at}");
+            for k in keys(x) {
+                same_json(&x[&k], &y[&k], &format!("{at}.{k}"));
+            }
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            assert_eq!(x.len(), y.len(), "length at {at}");
+            for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                same_json(p, q, &format!("{at}[{i}]"));
+            }
+        }
+        (Value::Number(p), Value::Number(q)) => {
+            let (p, q) = (p.as_f64().unwrap(), q.as_f64().unwrap());
+            assert!(
+                (p - q).abs() <= 1e-12 + 1e-9 * p.abs().max(q.abs()),
+                "{at}: {p} vs {q}"
+            );
+        }
+        _ => assert_eq!(a, b, "at {at}"),
+    }
+}
+
+/// The object keys of a JSON text in the order they appear, `timings_ms`'s own keys left out.
+fn key_order(text: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut rest = text;
+    while let Some(i) = rest.find("\":") {
+        let head = &rest[..i];
+        if let Some(j) = head.rfind('"') {
+            out.push(head[j + 1..].to_string());
+        }
+        rest = &rest[i + 2..];
+    }
+    let timing = ["decode", "tags", "parts", "tag_poses", "plan", "total"];
+    out.retain(|k| !timing.contains(&k.as_str()));
+    out
+}
+
+#[tokio::test]
+async fn demo_answers_equal_the_recorded_contract() {
+    // tests/golden/ holds the answers of the service before the reshaping into layers (recorded with
+    // curl against `workcell serve` at commit 1355a8d): the wire types must reproduce them, keys in the
+    // same order, numbers to float rounding, timings aside.
+    let st = state();
+    let png = demo_png();
+    let fk_body = r#"{"joints_deg":[10,20,30,40,50,60]}"#.to_string();
+    let fk_golden: Value =
+        serde_json::from_str(&std::fs::read_to_string(root().join("tests/golden/http_fk.json")).unwrap())
+            .unwrap();
+    let ik_body = format!(
+        r#"{{"matrix": {}, "current_deg": [0,0,0,0,30,0]}}"#,
+        serde_json::to_string(&fk_golden["matrix"]).unwrap()
+    );
+    let cases: Vec<(&str, Request<Body>)> = vec![
+        ("http_pick.json", post("/v1/pick", "image/png", png.clone())),
+        (
+            "http_pick_bracket.json",
+            post(
+                "/v1/pick?target=bracket&current_deg=0,0,0,0,30,0",
+                "image/png",
+                png.clone(),
+            ),
+        ),
+        (
+            "http_pick_unknown.json",
+            post("/v1/pick?target=tag:77", "image/png", png.clone()),
+        ),
+        ("http_locate.json", post("/v1/locate", "image/png", png.clone())),
+        ("http_analyze.json", post("/v1/analyze", "image/png", png.clone())),
+        ("http_fk.json", post("/v1/fk", "application/json", fk_body)),
+        ("http_ik.json", post("/v1/ik", "application/json", ik_body)),
+        (
+            "http_grip.json",
+            post(
+                "/v1/gripper",
+                "application/json",
+                r#"{"width_m":0.04,"mass_kg":0.3,"fragility":0.2,"confidence":0.9}"#,
+            ),
+        ),
+    ];
+    for (file, req) in cases {
+        let golden = std::fs::read_to_string(root().join("tests/golden").join(file)).unwrap();
+        let (_, got) = call_raw(&st, req).await;
+        assert_eq!(key_order(&got), key_order(&golden), "{file}: key order");
+        let (g, e): (Value, Value) = (
+            serde_json::from_str(&got).unwrap(),
+            serde_json::from_str(&golden).unwrap(),
+        );
+        same_json(&g, &e, file);
+    }
 }

@@ -6,9 +6,10 @@ use std::path::PathBuf;
 use workcell::calibrate::camera::{calibrate, Board, Options};
 use workcell::calibrate::file::write_camera;
 use workcell::calibrate::hand_eye::{self, HandEyeError, Mode, Sample};
-use workcell::camera::CameraModel;
-use workcell::frames::{matrix_from_rotvec, rx, ry, rz, Any, Camera, Plane, Transform};
-use workcell::render::{render, Decal, Look, RayMap, Rng, Stage};
+use workcell::geometry::camera::CameraModel;
+use workcell::geometry::frames::{matrix_from_rotvec, rx, ry, rz, Any, Camera, Plane, Transform};
+use workcell::geometry::rays::RayMap;
+use workcell::sim::render::{render, Decal, Look, Rng, Stage};
 use workcell::vision::{decode_grey, GreyImage};
 
 fn root() -> PathBuf {
@@ -20,7 +21,7 @@ fn root() -> PathBuf {
 fn calibrate_against_truth(
     views: &[(String, workcell::vision::GreyImage)],
     board: &Board,
-    truth: &workcell::camera::CameraModel,
+    truth: &workcell::geometry::camera::CameraModel,
     label: &str,
 ) -> workcell::calibrate::camera::Calibration {
     let c = calibrate(
@@ -208,7 +209,7 @@ fn hand_eye_both_modes_within_tolerance() {
     for mode in [Mode::EyeInHand, Mode::EyeToHand] {
         let (samples, x) = synthetic(mode, 25, if mode == Mode::EyeInHand { 1 } else { 2 });
         let he = hand_eye::calibrate(mode, &samples).unwrap();
-        let got = Transform::<Any, Any>::from_rows(&he.matrix).unwrap();
+        let got = he.transform;
         let (dp, dr) = got.distance_to(&x);
         eprintln!(
             "{mode:?}: {} error {:.3} mm {:.4}°, methods disagree {:.3} mm {:.4}°, expected {:.3} mm",
@@ -311,7 +312,7 @@ type RenderedViews = (
 
 /// Renders `n` views of a board image through the demo camera; returns the views and the truth.
 fn render_views(board_img: &GreyImage, side: [f64; 2], n: u64, seed: u64) -> RenderedViews {
-    let lib = workcell::recognition::PartLibrary::load(&root().join("calibration/parts.toml")).unwrap();
+    let lib = workcell::parts::PartLibrary::load(&root().join("calibration/parts.toml")).unwrap();
     let truth = CameraModel::load_yaml(&root().join("calibration/cameras/demo_1280x720.yaml")).unwrap();
     let rays = RayMap::new(&truth).unwrap();
     let mut rng = Rng::new(seed);
@@ -369,7 +370,8 @@ fn rendered_apriltag_grid_recovers_intrinsics_and_rms_matches_corner_noise() {
     );
     let mut board = GreyImage::new(w, h, 255);
     for id in 0..cols * rows {
-        let (tag, _, _) = workcell::vision::tags::tag_image("tag36h11", id as u32).unwrap();
+        let (tag, _, _) =
+            workcell::vision::tags::tag_image(workcell::vision::TagFamily::Tag36h11, id as u32).unwrap();
         let (r, c) = (id / cols, id % cols);
         for y in 0..tag_cells * cell_px {
             for x in 0..tag_cells * cell_px {
@@ -393,13 +395,13 @@ fn rendered_apriltag_grid_recovers_intrinsics_and_rms_matches_corner_noise() {
         rows: rows as u32,
         tag_size_m: 8.0 * cell_m,
         pitch_m: pitch_cells as f64 * cell_m,
-        family: "tag36h11".into(),
+        family: workcell::vision::TagFamily::Tag36h11,
     };
     let c = calibrate_against_truth(&views, &grid, &truth, "tag grid");
     // The calibration RMS should match the corner noise the images carry: measured against the
     // exact projection of the board points (board frame → plane frame is a flip about x).
     let (mut sum, mut n) = (0.0, 0usize);
-    let flip = workcell::frames::rot_x(std::f64::consts::PI);
+    let flip = workcell::geometry::frames::rot_x(std::f64::consts::PI);
     for ((_, img), plane) in views.iter().zip(&planes) {
         let Ok((obj, px)) = workcell::calibrate::camera::find_points(img, &grid).unwrap() else {
             continue;

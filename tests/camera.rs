@@ -6,7 +6,7 @@ use opencv::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::PathBuf;
-use workcell::camera::{CameraError, CameraModel};
+use workcell::geometry::camera::{CameraError, CameraModel};
 
 /// Pixel agreement required by the contract.
 const PX_TOL: f64 = 1e-6;

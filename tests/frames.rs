@@ -4,7 +4,7 @@
 use nalgebra::{Matrix3, Vector3};
 use proptest::prelude::*;
 use std::f64::consts::PI;
-use workcell::frames::*;
+use workcell::geometry::frames::*;
 
 /// Book answers are printed to 3–4 significant figures.
 const BOOK_TOL: f64 = 1e-3;

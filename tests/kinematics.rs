@@ -6,7 +6,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
 use std::path::PathBuf;
-use workcell::frames::{wrap_pi, Base, Flange, Transform};
+use workcell::geometry::frames::{wrap_pi, Base, Flange, Transform};
 use workcell::kinematics::{self, fk, ik, jacobian_base, jacobian_hand, IkOptions, KinError, Robot, Solver};
 
 /// Closed-form roots must reproduce the pose to this (m, rad).

@@ -6,7 +6,7 @@ use axum::body::Body;
 use axum::http::{Request, StatusCode};
 use std::path::PathBuf;
 use tower::ServiceExt;
-use workcell::cell::Cell;
+use workcell::config::Cell;
 use workcell::http::{router, AppState, Settings};
 
 fn root() -> PathBuf {

@@ -7,12 +7,12 @@ use axum::http::{Request, StatusCode};
 use serde_json::Value;
 use std::path::PathBuf;
 use tower::ServiceExt;
-use workcell::cell::{Cell, Mounting};
-use workcell::frames::{Base, Camera, Flange, Object, Tcp, Transform};
+use workcell::config::{Cell, Mounting};
+use workcell::geometry::frames::{Base, Camera, Flange, Object, Tcp, Transform};
 use workcell::http::{router, AppState, Settings};
 use workcell::kinematics::{fk, ik, IkOptions};
-use workcell::pipeline::{plan_pick, PickRequest, Status};
-use workcell::render::{
+use workcell::pick::{plan_pick, PickRequest, Status};
+use workcell::sim::render::{
     random_placements, render, render_with_tags, Look, Placement, Rng, Stage, TagPlacement,
 };
 use workcell::vision::{encode_png, TagDetector};
@@ -165,7 +165,7 @@ fn eye_in_hand_picks_match_the_truth() {
     let img = workcell::vision::GreyImage::new(1280, 720, 60);
     assert!(matches!(
         plan_pick(&c, &mut det, &img, &PickRequest::default()),
-        Err(workcell::pipeline::PipelineError::CurrentRequired)
+        Err(workcell::pick::PipelineError::CurrentRequired)
     ));
     let st = AppState::new(eye_in_hand_cell(), Settings::default()).unwrap();
     let (s, v) = http_pick(&st, encode_png(&img).unwrap(), "");
@@ -182,7 +182,7 @@ fn tagged_plate(
     y: f64,
     th: f64,
     seed: u64,
-) -> (workcell::vision::GreyImage, workcell::render::Truth) {
+) -> (workcell::vision::GreyImage, workcell::sim::render::Truth) {
     let plate = c.parts.get("plate").unwrap();
     let placements = [Placement {
         part: "plate".into(),
@@ -202,7 +202,7 @@ fn tagged_plate(
         &Stage::of(c).unwrap(),
         &placements,
         &[tag],
-        "tag36h11",
+        workcell::vision::TagFamily::Tag36h11,
         &Look::default(),
         seed,
     )
@@ -280,8 +280,8 @@ fn tagged_object_picks_match_the_truth() {
 /// plane) the same image is planned.
 #[test]
 fn ambiguous_tag_pose_is_refused_unless_the_plane_resolves_it() {
-    let fronto: Transform<Camera, workcell::frames::Plane> = Transform::from_parts_unchecked(
-        workcell::frames::rx(std::f64::consts::PI),
+    let fronto: Transform<Camera, workcell::geometry::frames::Plane> = Transform::from_parts_unchecked(
+        workcell::geometry::frames::rx(std::f64::consts::PI),
         nalgebra::Vector3::new(0.0, 0.0, 0.5),
     );
     let make = |on_plane: bool| {
@@ -339,7 +339,7 @@ fn failure_statuses() {
         Status::NoTarget
     );
     // A part the image does not show.
-    let placements = vec![workcell::render::Placement {
+    let placements = vec![workcell::sim::render::Placement {
         part: "bracket".into(),
         x_m: 0.0,
         y_m: 0.0,

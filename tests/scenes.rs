@@ -2,10 +2,10 @@
 //! and recognition over many noisy images.
 
 use std::path::PathBuf;
-use workcell::analyze::analyze;
-use workcell::cell::Cell;
-use workcell::frames::{wrap_pi, Camera, Object, Transform};
-use workcell::render::{random_placements, render, Look, Rng, Stage};
+use workcell::config::Cell;
+use workcell::geometry::frames::{wrap_pi, Camera, Object, Transform};
+use workcell::perception::analyze;
+use workcell::sim::render::{random_placements, render, Look, Rng, Stage};
 
 fn cell() -> Cell {
     Cell::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration/cells/demo.toml")).unwrap()
@@ -56,7 +56,7 @@ fn run(images: usize, seed: u64, vary: bool) -> Stats {
             st.total += 1;
             // The found part whose pixel centroid is nearest the truth.
             let Some(f) = a.parts.iter().min_by(|x, y| {
-                let d = |p: &workcell::analyze::FoundPart| {
+                let d = |p: &workcell::perception::FoundPart| {
                     (p.centroid_px[0] - t.centroid_px[0]).hypot(p.centroid_px[1] - t.centroid_px[1])
                 };
                 d(x).total_cmp(&d(y))
@@ -73,8 +73,7 @@ fn run(images: usize, seed: u64, vary: bool) -> Stats {
                 continue;
             }
             let truth_t = Transform::<Camera, Object>::from_rows(&t.camera_from_object).unwrap();
-            let got = Transform::<Camera, Object>::from_rows(&f.camera_from_object.as_ref().unwrap().matrix)
-                .unwrap();
+            let got = f.camera_from_object.unwrap();
             st.pos_mm
                 .push((got.translation() - truth_t.translation()).norm() * 1e3);
             let part = c.parts.get(&t.part).unwrap();
@@ -123,7 +122,7 @@ fn recognition_over_varied_scenes() {
 
 #[test]
 fn decals_are_drawn_at_their_pose() {
-    use workcell::render::Decal;
+    use workcell::sim::render::Decal;
     use workcell::vision::{blobs::find_blobs, threshold, GreyImage};
     let c = cell();
     let decal = Decal {
@@ -142,7 +141,7 @@ fn decals_are_drawn_at_their_pose() {
     let (mask, _) = threshold::apply(&img, threshold::Method::Otsu, false).unwrap();
     let blobs = find_blobs(&mask, true, 50).unwrap();
     assert_eq!(blobs.len(), 1);
-    let r = workcell::localize::measure(&c.camera, &c.camera_from_plane, &blobs[0], 0.0).unwrap();
+    let r = workcell::perception::measure(&c.camera, &c.camera_from_plane, &blobs[0], 0.0).unwrap();
     assert!(
         (r.centroid_m[0] - 0.01).abs() < 3e-4 && (r.centroid_m[1] + 0.02).abs() < 3e-4,
         "{:?}",

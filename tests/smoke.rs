@@ -86,12 +86,11 @@ fn apriltag_detector_finds_the_published_tags() {
 }
 
 #[test]
-fn unknown_family_is_a_config_error() {
-    let cfg = DetectorConfig {
-        family: "tag99h99".into(),
-        ..Default::default()
-    };
-    assert!(matches!(TagDetector::new(&cfg), Err(VisionError::Detector(_))));
+fn unknown_family_is_refused_with_its_code() {
+    let e = workcell::vision::TagFamily::parse("tag99h99").unwrap_err();
+    assert!(matches!(e, VisionError::UnknownFamily(_)));
+    assert_eq!(e.code(), workcell::error::ErrorCode::UnknownTagFamily);
+    assert!(e.to_string().contains("tag36h11"), "{e}");
 }
 
 #[test]

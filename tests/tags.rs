@@ -3,11 +3,11 @@
 
 use nalgebra::Vector3;
 use std::path::PathBuf;
-use workcell::cell::Cell;
-use workcell::frames::{rx, ry, rz, Camera, Plane, Tag, Transform};
-use workcell::render::{render, Look, Rng, Stage, TagPlacement};
+use workcell::config::Cell;
+use workcell::geometry::frames::{rx, ry, rz, Camera, Plane, Tag, Transform};
+use workcell::sim::render::{render, Look, Rng, Stage, TagPlacement};
 use workcell::vision::tags::{self, mahalanobis2, rotation_error, tag_corners, PoseConfig};
-use workcell::vision::{DetectorConfig, TagDetector};
+use workcell::vision::{DetectorConfig, TagDetector, TagFamily};
 
 fn cell() -> Cell {
     Cell::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration/cells/demo.toml")).unwrap()
@@ -38,7 +38,7 @@ fn render_tag(c: &Cell, plane: &Transform<Camera, Plane>, size_m: f64, look: &Lo
         size_m,
         height_m: 0.0,
     }
-    .decal("tag36h11")
+    .decal(TagFamily::Tag36h11)
     .unwrap();
     let stage = Stage {
         camera: &c.camera,
@@ -91,12 +91,19 @@ fn pct(v: &mut [f64], p: f64) -> f64 {
 
 #[test]
 fn tag_images_and_corner_convention() {
-    let (img, total, border) = tags::tag_image("tag36h11", 0).unwrap();
+    let (img, total, border) = tags::tag_image(TagFamily::Tag36h11, 0).unwrap();
     assert_eq!((img.width, img.height, total, border), (10, 10, 10, 8));
-    assert!(tags::tag_image("tag36h11", 100_000).is_err());
+    assert!(tags::tag_image(TagFamily::Tag36h11, 100_000).is_err());
     for fam in ["tag16h5", "tag25h9", "tagStandard41h12", "tagCircle21h7"] {
-        assert!(tags::tag_image(fam, 0).is_ok(), "{fam}");
+        assert!(
+            tags::tag_image(TagFamily::parse(fam).unwrap(), 0).is_ok(),
+            "{fam}"
+        );
     }
+    assert_eq!(
+        TagFamily::parse("tag36h10").unwrap_err().code(),
+        workcell::error::ErrorCode::UnknownTagFamily
+    );
     let c = cell();
     let mut rng = Rng::new(3);
     let plane = random_plane(&mut rng, 0.4, 25.0);
@@ -140,7 +147,7 @@ fn pose_accuracy_ambiguity_and_covariance_over_rendered_tags() {
         // Re-scale the covariance to the calibrated σ.
         let f = (sigma / p.corner_sigma_px).powi(2);
         p.covariance.iter_mut().flatten().for_each(|v| *v *= f);
-        let est = p.transform();
+        let est = p.camera_from_tag;
         pos_mm.push((est.translation() - s.truth.translation()).norm() * 1e3);
         let re = rotation_error(&est, &s.truth).to_degrees();
         rot_deg.push(re);
@@ -190,14 +197,11 @@ fn near_fronto_parallel_small_tags_never_flip_confidently() {
             continue;
         }
         // A flip: the reported candidate is clearly farther from the truth than the other one.
-        let chosen = rotation_error(&p.transform(), &s.truth).to_degrees();
+        let chosen = rotation_error(&p.camera_from_tag, &s.truth).to_degrees();
         let other = p
             .candidates
             .iter()
-            .map(|cd| {
-                let t = Transform::<Camera, Tag>::from_rows(&cd.camera_from_tag).unwrap();
-                rotation_error(&t, &s.truth).to_degrees()
-            })
+            .map(|cd| rotation_error(&cd.camera_from_tag, &s.truth).to_degrees())
             .fold(f64::INFINITY, f64::min);
         if chosen > 2.0 && chosen > 2.0 * other {
             wrong_confident += 1;
@@ -228,7 +232,7 @@ fn bundle_pose_from_two_tags_and_locate() {
             size_m: 0.03,
             height_m: 0.0,
         };
-        decals.push(tag.decal("tag36h11").unwrap());
+        decals.push(tag.decal(TagFamily::Tag36h11).unwrap());
     }
     let stage = Stage {
         camera: &c.camera,
@@ -247,7 +251,7 @@ fn bundle_pose_from_two_tags_and_locate() {
         .unwrap()
         .unwrap();
     assert_eq!(b.tag_ids, vec![20, 21]);
-    let got = Transform::<Camera, Tag>::from_rows(&b.camera_from_bundle).unwrap();
+    let got: Transform<Camera, Tag> = b.camera_from_bundle.identify_src();
     let truth: Transform<Camera, Tag> = plane.identify_src();
     let dp = (got.translation() - truth.translation()).norm();
     let dr = rotation_error(&got, &truth).to_degrees();
@@ -258,7 +262,7 @@ fn bundle_pose_from_two_tags_and_locate() {
         assert!(b.rotation_sigma_rad <= single.rotation_sigma_rad);
     }
     // locate() reports both tags with poses at the bundle's 30 mm size, and the bundle.
-    let located = workcell::analyze::locate(&c, &mut det, &img).unwrap();
+    let located = workcell::perception::locate(&c, &mut det, &img).unwrap();
     assert_eq!(located.tags.len(), 2);
     assert!(located
         .tags
@@ -269,7 +273,7 @@ fn bundle_pose_from_two_tags_and_locate() {
     let mut bare = cell();
     bare.tags.default_size_m = None;
     bare.tags.bundles.clear();
-    let located = workcell::analyze::locate(&bare, &mut det, &img).unwrap();
+    let located = workcell::perception::locate(&bare, &mut det, &img).unwrap();
     assert!(located.tags.iter().all(|t| t.pose.is_none()));
     assert!(located.warnings.iter().any(|w| w.contains("no size configured")));
 }

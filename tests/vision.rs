@@ -2,8 +2,8 @@
 //! OpenCV, and every bad-input error code.
 #![allow(clippy::needless_range_loop)] // index loops read like the book's (row, col) tables
 
+use workcell::sim::book::{self, masks, Border, Connectivity, Grid};
 use workcell::vision::blobs::{find_blobs, Moments};
-use workcell::vision::book::{self, masks, Border, Connectivity, Grid};
 use workcell::vision::threshold::{self, Method};
 use workcell::vision::{decode_grey, encode_png, GreyImage, VisionError};
 
@@ -308,7 +308,7 @@ fn orientation_of_an_asymmetric_part_is_unambiguous() {
     let a = &find_blobs(&l1, true, 10).unwrap()[0];
     let b = &find_blobs(&l2, true, 10).unwrap()[0];
     assert!(!a.orientation_ambiguous && !b.orientation_ambiguous);
-    let d = workcell::frames::wrap_pi(a.orientation_rad - b.orientation_rad).abs();
+    let d = workcell::geometry::frames::wrap_pi(a.orientation_rad - b.orientation_rad).abs();
     assert!(
         (d - std::f64::consts::PI).abs() < 1e-9,
         "{} vs {}",
@@ -376,7 +376,7 @@ fn every_bad_image_has_its_code() {
 fn grey_png_fast_path_is_lossless_and_checks_crc() {
     // A noisy 1280×720 image (the size the cell's camera delivers): the zune-png path must give back
     // exactly the pixels that were encoded.
-    let mut rng = workcell::render::Rng::new(11);
+    let mut rng = workcell::sim::render::Rng::new(11);
     let img = GreyImage {
         width: 1280,
         height: 720,
@@ -417,8 +417,8 @@ fn labelling_the_foreground_box_equals_labelling_the_whole_mask() {
     assert_eq!(roi.len(), 3);
     assert_eq!(full.len(), 3);
     for (a, b) in roi.iter().zip(&full) {
-        let mut va = serde_json::to_value(a).unwrap();
-        let mut vb = serde_json::to_value(b).unwrap();
+        let mut va = serde_json::to_value(workcell::api::Blob::from(a)).unwrap();
+        let mut vb = serde_json::to_value(workcell::api::Blob::from(b)).unwrap();
         // Label numbers count the corner pixels too; everything else must be identical.
         va["label"] = serde_json::Value::Null;
         vb["label"] = serde_json::Value::Null;

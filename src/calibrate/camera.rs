@@ -1,12 +1,11 @@
 //! Camera intrinsics from views of a planar target (chessboard, AprilTag grid), with the quality
 //! checks: per-view errors, outlier rejection with reasons, intrinsic standard deviations, coverage.
 
-use crate::camera::CameraModel;
+use crate::geometry::camera::CameraModel;
 use crate::vision::{backend, GreyImage, VisionError};
 use opencv::calib3d;
 use opencv::core::{Mat, Point2f, Point3f, Size, TermCriteria, TermCriteria_Type, Vector};
 use opencv::prelude::*;
-use serde::Serialize;
 
 /// A planar calibration target.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,7 +20,7 @@ pub enum Board {
         rows: u32,
         tag_size_m: f64,
         pitch_m: f64,
-        family: String,
+        family: crate::vision::TagFamily,
     },
 }
 
@@ -41,7 +40,7 @@ pub struct Options {
 pub const OUTLIER_MIN_PX: f64 = 1.5;
 
 /// One view's outcome.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct ViewReport {
     pub name: String,
     pub points: usize,
@@ -49,16 +48,15 @@ pub struct ViewReport {
 }
 
 /// A rejected view and why.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct Rejected {
     pub name: String,
     pub reason: String,
 }
 
 /// The calibration result.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct Calibration {
-    #[serde(skip)]
     pub camera: CameraModel,
     pub rms_px: f64,
     pub camera_matrix: [[f64; 3]; 3],
@@ -86,12 +84,12 @@ pub enum CalibError {
 }
 
 impl CalibError {
-    pub fn code(&self) -> &'static str {
+    pub fn code(&self) -> crate::error::ErrorCode {
         match self {
-            CalibError::TooFewViews { .. } => "TOO_FEW_VIEWS",
-            CalibError::MixedSizes(_) => "BAD_INPUT",
+            CalibError::TooFewViews { .. } => crate::error::ErrorCode::TooFewViews,
+            CalibError::MixedSizes(_) => crate::error::ErrorCode::BadInput,
             CalibError::Vision(e) => e.code(),
-            CalibError::BadBoard(_) => "BAD_INPUT",
+            CalibError::BadBoard(_) => crate::error::ErrorCode::BadInput,
         }
     }
 }
@@ -141,7 +139,7 @@ pub fn find_points(img: &GreyImage, board: &Board) -> Result<Result<ViewPoints, 
             family,
         } => {
             let mut det = crate::vision::TagDetector::new(&crate::vision::DetectorConfig {
-                family: family.clone(),
+                family: *family,
                 ..Default::default()
             })?;
             let dets = det.detect(img)?;
@@ -350,7 +348,7 @@ pub fn plane_from_board_view(
     board: &Board,
 ) -> Result<
     (
-        crate::frames::Transform<crate::frames::Camera, crate::frames::Plane>,
+        crate::geometry::frames::Transform<crate::geometry::frames::Camera, crate::geometry::frames::Plane>,
         f64,
     ),
     CalibError,
@@ -381,17 +379,18 @@ pub fn plane_from_board_view(
     )
     .map_err(backend_c)?;
     let g = |m: &Mat, i: i32| m.at::<f64>(i).copied().map_err(backend_c);
-    let r = crate::frames::matrix_from_rotvec([g(&rv, 0)?, g(&rv, 1)?, g(&rv, 2)?])
+    let r = crate::geometry::frames::matrix_from_rotvec([g(&rv, 0)?, g(&rv, 1)?, g(&rv, 2)?])
         .map_err(|e| CalibError::BadBoard(e.to_string()))?;
-    let camera_from_board =
-        crate::frames::Transform::<crate::frames::Camera, crate::frames::Any>::from_parts_unchecked(
-            r,
-            nalgebra::Vector3::new(g(&tv, 0)?, g(&tv, 1)?, g(&tv, 2)?),
-        );
-    let board_from_plane = crate::frames::rot_x(std::f64::consts::PI);
+    let camera_from_board = crate::geometry::frames::Transform::<
+        crate::geometry::frames::Camera,
+        crate::geometry::frames::Any,
+    >::from_parts_unchecked(
+        r, nalgebra::Vector3::new(g(&tv, 0)?, g(&tv, 1)?, g(&tv, 2)?)
+    );
+    let board_from_plane = crate::geometry::frames::rot_x(std::f64::consts::PI);
     let t = (camera_from_board * board_from_plane)
-        .identify_dst::<crate::frames::Camera>()
-        .identify_src::<crate::frames::Plane>();
+        .identify_dst::<crate::geometry::frames::Camera>()
+        .identify_src::<crate::geometry::frames::Plane>();
     let mut s = 0.0;
     for (o, p) in obj.iter().zip(&px) {
         let q = camera
@@ -400,4 +399,37 @@ pub fn plane_from_board_view(
         s += (q.x - p[0]).powi(2) + (q.y - p[1]).powi(2);
     }
     Ok((t, (s / obj.len() as f64).sqrt()))
+}
+
+/// A view that could not be decoded, and why (`CODE: message`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Unreadable {
+    pub name: String,
+    pub reason: String,
+}
+
+/// Calibrates from encoded views (name, file bytes): each is decoded with the header checks and the
+/// pixel limit; views that do not decode are listed as unreadable (the calibration goes on without
+/// them). The one function the CLI (files in a folder) and HTTP (multipart parts) both call.
+pub fn calibrate_encoded(
+    views: Vec<(String, Vec<u8>)>,
+    board: &Board,
+    opts: &Options,
+    max_pixels: u64,
+) -> Result<(Calibration, Vec<Unreadable>), (CalibError, Vec<Unreadable>)> {
+    let mut decoded = Vec::with_capacity(views.len());
+    let mut unreadable = Vec::new();
+    for (name, bytes) in views {
+        match crate::vision::image::decode_checked(&bytes, max_pixels) {
+            Ok(img) => decoded.push((name, img)),
+            Err(e) => unreadable.push(Unreadable {
+                name,
+                reason: format!("{}: {e}", e.code()),
+            }),
+        }
+    }
+    match calibrate(&decoded, board, opts) {
+        Ok(c) => Ok((c, unreadable)),
+        Err(e) => Err((e, unreadable)),
+    }
 }

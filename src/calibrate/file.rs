@@ -1,7 +1,7 @@
 //! Writing calibration files safely: atomically (temporary file + rename), never replacing a better
 //! calibration unless forced, and keeping the previous file as `NAME.bak`.
 
-use crate::camera::CameraModel;
+use crate::geometry::camera::CameraModel;
 use std::path::Path;
 
 /// Errors of writing a calibration.

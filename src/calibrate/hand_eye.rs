@@ -2,16 +2,15 @@
 //! (`base_from_camera`), by OpenCV's five hand-eye methods and the two robot-world/hand-eye methods,
 //! with gating of degenerate sample sets and quality figures as output.
 
-use crate::frames::{rotation_angle, rotvec_from_matrix, Any, Transform};
+use crate::geometry::frames::{rotation_angle, rotvec_from_matrix, Any, Transform};
 use crate::vision::backend;
 use nalgebra::{Matrix3, Vector3};
 use opencv::calib3d;
 use opencv::core::{Mat, Vector};
 use opencv::prelude::*;
-use serde::Serialize;
 
 /// Where the camera is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
     /// Camera on the flange; solves ^flange T_camera.
@@ -43,13 +42,13 @@ pub enum HandEyeError {
 }
 
 impl HandEyeError {
-    pub fn code(&self) -> &'static str {
+    pub fn code(&self) -> crate::error::ErrorCode {
         match self {
-            HandEyeError::TooFewSamples { .. } => "TOO_FEW_SAMPLES",
-            HandEyeError::PureTranslation { .. } => "PURE_TRANSLATION",
-            HandEyeError::SingleRotationAxis { .. } => "SINGLE_ROTATION_AXIS",
-            HandEyeError::NotFinite => "NOT_FINITE",
-            HandEyeError::Solver(_) => "INTERNAL",
+            HandEyeError::TooFewSamples { .. } => crate::error::ErrorCode::TooFewSamples,
+            HandEyeError::PureTranslation { .. } => crate::error::ErrorCode::PureTranslation,
+            HandEyeError::SingleRotationAxis { .. } => crate::error::ErrorCode::SingleRotationAxis,
+            HandEyeError::NotFinite => crate::error::ErrorCode::NotFinite,
+            HandEyeError::Solver(_) => crate::error::ErrorCode::Internal,
         }
     }
 }
@@ -152,17 +151,17 @@ fn from_mats(r: &Mat, t: &Mat) -> Result<Transform<Any, Any>, HandEyeError> {
 }
 
 /// One method's answer.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct MethodResult {
     pub method: &'static str,
-    pub matrix: [[f64; 4]; 4],
+    pub transform: Transform<Any, Any>,
     /// RMS scatter of the implied fixed transform (target in base, or target on flange) over samples.
     pub residual_mm: f64,
     pub residual_deg: f64,
 }
 
 /// A sample's residual under the chosen result.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct SampleResidual {
     pub index: usize,
     pub translation_mm: f64,
@@ -170,11 +169,11 @@ pub struct SampleResidual {
 }
 
 /// The calibration result and its quality.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct HandEye {
     pub mode: Mode,
-    /// flange_from_camera (eye-in-hand) or base_from_camera (eye-to-hand), 4×4 row-major, m.
-    pub matrix: [[f64; 4]; 4],
+    /// flange_from_camera (eye-in-hand) or base_from_camera (eye-to-hand).
+    pub transform: Transform<Any, Any>,
     pub method: &'static str,
     pub methods: Vec<MethodResult>,
     pub per_sample: Vec<SampleResidual>,
@@ -199,6 +198,7 @@ fn scatter(mode: Mode, x: &Transform<Any, Any>, samples: &[Sample]) -> (Vec<Samp
     let imp: Vec<Transform<Any, Any>> = samples.iter().map(|s| implied(mode, x, s)).collect();
     // Reference: the sample whose implied pose is nearest all others (a robust centre).
     let cost = |a: &Transform<Any, Any>| imp.iter().map(|b| a.distance_to(b).0).sum::<f64>();
+    // cannot fire: `gate` refused sets of fewer than 3 samples before any scatter is computed.
     let centre = imp
         .iter()
         .min_by(|a, b| cost(a).total_cmp(&cost(b)))
@@ -282,12 +282,13 @@ pub fn calibrate(mode: Mode, samples: &[Sample]) -> Result<HandEye, HandEyeError
             let (_, t, r) = scatter(mode, x, samples);
             MethodResult {
                 method: name,
-                matrix: x.to_rows(),
+                transform: *x,
                 residual_mm: t,
                 residual_deg: r,
             }
         })
         .collect();
+    // cannot fire: `methods` holds one entry per method of the constant list above.
     let best = methods
         .iter()
         .enumerate()
@@ -307,7 +308,7 @@ pub fn calibrate(mode: Mode, samples: &[Sample]) -> Result<HandEye, HandEyeError
     let sq = (samples.len() as f64).sqrt();
     Ok(HandEye {
         mode,
-        matrix: x.to_rows(),
+        transform: x,
         method: results[best].0,
         methods,
         per_sample,
@@ -328,6 +329,16 @@ pub struct RawSample {
     pub camera_from_target: Vec<Vec<f64>>,
 }
 
+/// A sample file (and the body of `POST /v1/calibrate/hand-eye`): an optional robot name for samples
+/// given as joints, and the samples.
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SampleFile {
+    /// A shipped robot name or a robot file; without it, joints go through the cell's robot.
+    pub robot: Option<String>,
+    pub samples: Vec<RawSample>,
+}
+
 /// Validates raw samples into [`Sample`]s; `robot` is needed for samples given as joints.
 pub fn parse_samples(
     raw: &[RawSample],
@@ -343,17 +354,7 @@ pub fn parse_samples(
                 if q.len() != r.dof() || q.iter().any(|v| !v.is_finite()) {
                     return Err(bad(format!("joints_deg needs {} finite values", r.dof())));
                 }
-                let q: Vec<f64> = q
-                    .iter()
-                    .zip(&r.joints)
-                    .map(|(&v, j)| {
-                        if j.kind == crate::kinematics::JointType::Revolute {
-                            v.to_radians()
-                        } else {
-                            v
-                        }
-                    })
-                    .collect();
+                let q = r.joints_from_user(q);
                 crate::kinematics::fk(r, &q)
                     .map_err(|e| bad(e.to_string()))?
                     .identify_dst()

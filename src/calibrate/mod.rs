@@ -1,5 +1,6 @@
 //! Calibrations: camera intrinsics, hand-eye, and safe calibration files.
 
+pub mod board;
 pub mod camera;
 pub mod file;
 pub mod hand_eye;

@@ -10,7 +10,6 @@
 use super::mf::Mf;
 use super::rules::{Expr, Rule};
 use super::FuzzyError;
-use serde::Serialize;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
@@ -102,14 +101,14 @@ pub struct System {
 pub const DEFAULT_SAMPLES: usize = 1001;
 
 /// Result of an evaluation.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Evaluation {
     pub outputs: Vec<f64>,
     pub warnings: Vec<String>,
 }
 
 /// Everything that produced an output.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Explanation {
     /// Per input: (term, μ).
     pub memberships: Vec<Vec<(String, f64)>>,
@@ -468,6 +467,7 @@ impl System {
                 .iter()
                 .map(|&(w, t)| {
                     let base = pl_on_range(
+                        // cannot fire: this path is taken only after the loader checked the terms are piecewise linear.
                         &out.terms[t].mf.linear_pieces().expect("checked"),
                         out.min,
                         out.max,

@@ -7,13 +7,13 @@
 //! confidence drops).
 
 use super::{FuzzyError, System};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
 pub const INPUTS: [&str; 4] = ["width_m", "mass_kg", "fragility", "confidence"];
 pub const OUTPUTS: [&str; 3] = ["clearance_m", "force_n", "speed_m_s"];
 
 /// The gripper's physical limits.
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Limits {
     /// Largest opening (m).
@@ -34,7 +34,7 @@ pub struct Gripper {
 }
 
 /// A fired rule in the command's explanation.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct FiredRule {
     pub index: usize,
     pub rule: String,
@@ -42,7 +42,7 @@ pub struct FiredRule {
 }
 
 /// What the gripper must do, and why.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct GripCommand {
     pub opening_m: f64,
     pub force_n: f64,
@@ -56,7 +56,7 @@ pub struct GripCommand {
 }
 
 /// Gripper inputs.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 pub struct GripInput {
     pub width_m: f64,
     pub mass_kg: f64,
@@ -74,10 +74,10 @@ pub enum GripError {
 }
 
 impl GripError {
-    pub fn code(&self) -> &'static str {
+    pub fn code(&self) -> crate::error::ErrorCode {
         match self {
             GripError::Fuzzy(e) => e.code(),
-            GripError::PartTooWide { .. } => "PART_TOO_WIDE",
+            GripError::PartTooWide { .. } => crate::error::ErrorCode::PartTooWide,
         }
     }
 }
@@ -126,6 +126,7 @@ impl Gripper {
             )));
         }
         Ok(Gripper {
+            // cannot fire: every index was found (checked just above).
             idx_in: idx_in.map(|i| i.expect("checked")),
             idx_out: idx_out.map(|i| i.expect("checked")),
             system,

@@ -33,10 +33,12 @@ pub enum FuzzyError {
 }
 
 impl FuzzyError {
-    pub fn code(&self) -> &'static str {
+    pub fn code(&self) -> crate::error::ErrorCode {
         match self {
-            FuzzyError::File { .. } | FuzzyError::BadTerm(_) | FuzzyError::Rule { .. } => "BAD_CONFIG",
-            FuzzyError::BadInput(_) => "BAD_INPUT",
+            FuzzyError::File { .. } | FuzzyError::BadTerm(_) | FuzzyError::Rule { .. } => {
+                crate::error::ErrorCode::BadConfig
+            }
+            FuzzyError::BadInput(_) => crate::error::ErrorCode::BadInput,
         }
     }
 }

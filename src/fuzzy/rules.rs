@@ -167,6 +167,7 @@ impl Parser<'_, '_> {
             parts.push(self.conj()?);
         }
         Ok(if parts.len() == 1 {
+            // cannot fire: `parts` has exactly one element in this branch.
             parts.pop().expect("one")
         } else {
             Expr::Or(parts)
@@ -179,6 +180,7 @@ impl Parser<'_, '_> {
             parts.push(self.factor()?);
         }
         Ok(if parts.len() == 1 {
+            // cannot fire: `parts` has exactly one element in this branch.
             parts.pop().expect("one")
         } else {
             Expr::And(parts)

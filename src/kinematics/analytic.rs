@@ -162,10 +162,10 @@ fn niku(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> Result<Vec<([f64; 6], 
             let c5 = s1 * ax - c1 * ay;
             let t5 = 0.0f64.atan2(c5);
             let r1 = link_pose(robot, 0, t1 - robot.joints[0].theta_offset_rad).r;
-            let m = crate::frames::rx(-PI / 2.0)
-                * crate::frames::rz(t5)
-                * crate::frames::rx(PI / 2.0)
-                * crate::frames::rz(theta_ref[5]);
+            let m = crate::geometry::frames::rx(-PI / 2.0)
+                * crate::geometry::frames::rz(t5)
+                * crate::geometry::frames::rx(PI / 2.0)
+                * crate::geometry::frames::rz(theta_ref[5]);
             let nmat = r1.transpose() * r * m.transpose();
             let t234 = nmat[(1, 0)].atan2(nmat[(0, 0)]);
             vec![t234]
@@ -271,7 +271,7 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> Result<Vec<([f64;
     for t1 in t1s {
         if seen_t1
             .iter()
-            .any(|&s| crate::frames::wrap_pi(s - t1).abs() < 1e-12)
+            .any(|&s| crate::geometry::frames::wrap_pi(s - t1).abs() < 1e-12)
         {
             continue; // double root (wrist centre exactly at the offset circle)
         }
@@ -288,7 +288,7 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> Result<Vec<([f64;
         for t3 in t3s {
             if t3_done
                 .iter()
-                .any(|&s| crate::frames::wrap_pi(s - t3).abs() < 1e-12)
+                .any(|&s| crate::geometry::frames::wrap_pi(s - t3).abs() < 1e-12)
             {
                 continue;
             }
@@ -321,10 +321,10 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> Result<Vec<([f64;
                 };
                 let t6 = if wrist_degenerate {
                     // θ6 from the remaining rotation: Rz(θ6) = (Rz(θ4)Rx(α4)Rz(θ5)Rx(α5))ᵀ·M.
-                    let w = crate::frames::rz(t4)
-                        * crate::frames::rx(j[3].alpha_rad)
-                        * crate::frames::rz(t5)
-                        * crate::frames::rx(j[4].alpha_rad);
+                    let w = crate::geometry::frames::rz(t4)
+                        * crate::geometry::frames::rx(j[3].alpha_rad)
+                        * crate::geometry::frames::rz(t5)
+                        * crate::geometry::frames::rx(j[4].alpha_rad);
                     let nmat = w.transpose() * m;
                     nmat[(1, 0)].atan2(nmat[(0, 0)])
                 } else {

@@ -1,7 +1,7 @@
 //! Forward kinematics as the DH product (Niku Eq. 2.53–2.55) and the Jacobian (Ch. 5).
 
 use super::robot::{exact_sin_cos, DhConvention, JointType, Robot};
-use crate::frames::{Base, Flange, LastLink, Transform};
+use crate::geometry::frames::{Base, Flange, LastLink, Transform};
 use nalgebra::{Matrix3, Vector3};
 
 /// A frame as rotation + position (internal, untyped; the public API types it).
@@ -131,6 +131,7 @@ pub(crate) fn jacobian_fixed<const N: usize>(
 /// for the origin of the flange frame. Dynamic width: one column per joint.
 pub fn jacobian_base(robot: &Robot, q: &[f64]) -> nalgebra::DMatrix<f64> {
     let frames = fk_frames(robot, q);
+    // cannot fire: `fk_frames` always returns the base frame first.
     let tip = flange_pose(robot, frames.last().expect("at least one frame")).p;
     jacobian_from_frames(robot, &frames, &tip)
 }
@@ -167,6 +168,7 @@ pub(crate) fn jacobian_from_frames(
 /// blocks expressed in the flange frame's axes.
 pub fn jacobian_hand(robot: &Robot, q: &[f64]) -> nalgebra::DMatrix<f64> {
     let frames = fk_frames(robot, q);
+    // cannot fire: `fk_frames` always returns the base frame first.
     let fl = flange_pose(robot, frames.last().expect("frames"));
     let mut j = jacobian_from_frames(robot, &frames, &fl.p);
     let rt = fl.r.transpose();

@@ -22,9 +22,8 @@ pub mod robot;
 pub use dh::{fk, fk_to_last, jacobian_base, jacobian_hand, manipulability_and_condition};
 pub use robot::{DhConvention, Joint, JointType, Robot};
 
-use crate::frames::{wrap_pi, Base, Flange, Transform};
+use crate::geometry::frames::{wrap_pi, Base, Flange, Transform};
 use dh::Pose;
-use serde::Serialize;
 use std::f64::consts::PI;
 
 /// Errors of the kinematics area.
@@ -53,13 +52,13 @@ pub enum KinError {
 
 impl KinError {
     /// Stable machine-readable code.
-    pub fn code(&self) -> &'static str {
+    pub fn code(&self) -> crate::error::ErrorCode {
         match self {
-            KinError::UnknownRobot { .. } => "UNKNOWN_ROBOT",
-            KinError::RobotFile { .. } => "BAD_CONFIG",
-            KinError::BadJoints { .. } => "BAD_JOINTS",
-            KinError::NotFinite { .. } => "NOT_FINITE",
-            KinError::Unreachable { .. } => "UNREACHABLE",
+            KinError::UnknownRobot { .. } => crate::error::ErrorCode::UnknownRobot,
+            KinError::RobotFile { .. } => crate::error::ErrorCode::BadConfig,
+            KinError::BadJoints { .. } => crate::error::ErrorCode::BadJoints,
+            KinError::NotFinite { .. } => crate::error::ErrorCode::NotFinite,
+            KinError::Unreachable { .. } => crate::error::ErrorCode::Unreachable,
         }
     }
 }
@@ -72,15 +71,14 @@ const DEDUP_TOL: f64 = 1e-6;
 pub const SINGULAR_TOL: f64 = 1e-3;
 
 /// Which solver produced the solutions.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Solver {
     ClosedForm,
     Numeric,
 }
 
 /// Branch labels (closed-form arms only).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Branch {
     /// `front` when the wrist centre is on the +x₁ side of the shoulder, else `back`.
     pub shoulder: &'static str,
@@ -91,7 +89,7 @@ pub struct Branch {
 }
 
 /// One IK solution.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct IkSolution {
     pub joints_rad: Vec<f64>,
     pub joints_deg: Vec<f64>,
@@ -110,7 +108,7 @@ pub struct IkSolution {
 }
 
 /// All IK solutions, ranked.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct IkResult {
     pub solver: Solver,
     pub solutions: Vec<IkSolution>,
@@ -197,7 +195,7 @@ pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> 
         let mut frames = [Pose::IDENTITY; 13];
         dh::frames_fixed(robot, &q, &mut frames);
         let dp = (frames[n].p - goal.p).norm();
-        let dr = crate::frames::rotation_angle(&(frames[n].r.transpose() * goal.r));
+        let dr = crate::geometry::frames::rotation_angle(&(frames[n].r.transpose() * goal.r));
         if !(dp <= ACCEPT_RESIDUAL && dr <= ACCEPT_RESIDUAL) {
             continue;
         }
@@ -338,7 +336,8 @@ fn describe(
         (None, vec![])
     };
     IkSolution {
-        joints_deg: q.iter().map(|v| v.to_degrees()).collect(),
+        // Revolute joints in degrees, prismatic in metres (the field name says deg for the rotary axes).
+        joints_deg: robot.joints_to_user(&q),
         within_limits: margin >= -1e-12,
         limit_margin: margin,
         position_residual_m: dp,
@@ -459,31 +458,5 @@ mod tests {
             ((r * 7 + c * 3) % 11) as f64 - 5.0 + if r == c { 9.0 } else { 0.0 }
         });
         assert!((super::det6(&m) - m.determinant()).abs() < 1e-9 * m.determinant().abs());
-    }
-}
-
-#[derive(Debug, Clone, Serialize)]
-pub struct FkJson {
-    pub matrix: [[f64; 4]; 4],
-    pub position_m: [f64; 3],
-    pub rpy_deg: [f64; 3],
-    pub quat_xyzw: [f64; 4],
-    pub manipulability: f64,
-    pub condition_number: Option<f64>,
-}
-
-impl FkJson {
-    pub fn new(robot: &Robot, q: &[f64]) -> Result<Self, KinError> {
-        let t = fk(robot, q)?;
-        let p = crate::frames::PoseJson::new(&t);
-        let (m, c) = manipulability_and_condition(&jacobian_base(robot, q));
-        Ok(FkJson {
-            matrix: p.matrix,
-            position_m: p.position_m,
-            rpy_deg: p.rpy_deg,
-            quat_xyzw: p.quat_xyzw,
-            manipulability: m,
-            condition_number: c.is_finite().then_some(c),
-        })
     }
 }

@@ -113,7 +113,7 @@ fn same_root(robot: &Robot, a: &[f64], b: &[f64]) -> bool {
     robot.joints.iter().zip(a.iter().zip(b)).all(|(j, (x, y))| {
         let d = x - y;
         match j.kind {
-            JointType::Revolute => crate::frames::wrap_pi(d).abs() < SAME_ROOT_TOL,
+            JointType::Revolute => crate::geometry::frames::wrap_pi(d).abs() < SAME_ROOT_TOL,
             JointType::Prismatic => d.abs() < SAME_ROOT_TOL,
         }
     })
@@ -230,7 +230,7 @@ fn near_known(robot: &Robot, q: &[f64], known: &Known) -> bool {
         robot.joints.iter().zip(q.iter().zip(r)).all(|(j, (x, y))| {
             let d = x - y;
             let d = if j.kind == JointType::Revolute {
-                crate::frames::wrap_pi(d)
+                crate::geometry::frames::wrap_pi(d)
             } else {
                 d
             };

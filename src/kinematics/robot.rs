@@ -1,12 +1,12 @@
 //! Robot description files (`calibration/robots/NAME.toml`) and the validated [`Robot`].
 
 use super::KinError;
-use crate::frames::{Flange, LastLink, Transform};
+use crate::geometry::frames::{Flange, LastLink, Transform};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 /// Joint kind.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum JointType {
     Revolute,
@@ -14,7 +14,7 @@ pub enum JointType {
 }
 
 /// DH convention of the table.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DhConvention {
     /// The book's (standard, distal) DH: A = Rz(θ)·Tz(d)·Tx(a)·Rx(α).
@@ -244,6 +244,31 @@ impl Robot {
     /// Number of joints.
     pub fn dof(&self) -> usize {
         self.joints.len()
+    }
+
+    /// Joint values as users write them (revolute in degrees, prismatic in metres) → internal units
+    /// (radians, metres). Values beyond the chain's joints are dropped; `check_joints` reports the count.
+    pub fn joints_from_user(&self, values: &[f64]) -> Vec<f64> {
+        values
+            .iter()
+            .zip(&self.joints)
+            .map(|(&v, j)| match j.kind {
+                JointType::Revolute => v.to_radians(),
+                JointType::Prismatic => v,
+            })
+            .chain(values.iter().skip(self.dof()).copied())
+            .collect()
+    }
+
+    /// Internal joint values → the user's units (revolute in degrees, prismatic in metres).
+    pub fn joints_to_user(&self, q: &[f64]) -> Vec<f64> {
+        q.iter()
+            .zip(&self.joints)
+            .map(|(&v, j)| match j.kind {
+                JointType::Revolute => v.to_degrees(),
+                JointType::Prismatic => v,
+            })
+            .collect()
     }
 
     /// Checks a joint vector's length and finiteness.

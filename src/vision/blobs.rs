@@ -8,149 +8,11 @@ use super::{backend, GreyImage, VisionError};
 use opencv::core::{Mat, Point, Vector};
 use opencv::imgproc;
 use opencv::prelude::*;
-use serde::Serialize;
 
-/// Normalised skewness |μ'₃₀| / μ'₂₀^1.5 along the principal axis below which the 180° choice is not
-/// trustworthy: the blob is (nearly) symmetric about its minor axis.
-pub const SKEW_AMBIGUOUS: f64 = 0.05;
-/// Principal-axis ratio √(λ₂/λ₁) above which the axis itself is undefined (discs, squares).
-pub const AXIS_ISOTROPIC: f64 = 0.98;
-
-/// Raw moments M_ab for a + b ≤ 3 and central moments μ_ab.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Moments {
-    pub m00: f64,
-    pub m10: f64,
-    pub m01: f64,
-    pub m20: f64,
-    pub m11: f64,
-    pub m02: f64,
-    pub m30: f64,
-    pub m21: f64,
-    pub m12: f64,
-    pub m03: f64,
-    pub mu20: f64,
-    pub mu11: f64,
-    pub mu02: f64,
-    pub mu30: f64,
-    pub mu21: f64,
-    pub mu12: f64,
-    pub mu03: f64,
-}
-
-impl Moments {
-    /// Moments of a pixel set.
-    pub fn from_pixels(pixels: impl IntoIterator<Item = (f64, f64)>) -> Moments {
-        let mut s = [0.0f64; 10];
-        for (x, y) in pixels {
-            let (x2, y2) = (x * x, y * y);
-            s[0] += 1.0;
-            s[1] += x;
-            s[2] += y;
-            s[3] += x2;
-            s[4] += x * y;
-            s[5] += y2;
-            s[6] += x2 * x;
-            s[7] += x2 * y;
-            s[8] += x * y2;
-            s[9] += y2 * y;
-        }
-        Self::from_raw(s)
-    }
-
-    /// From raw sums [m00, m10, m01, m20, m11, m02, m30, m21, m12, m03].
-    pub fn from_raw(s: [f64; 10]) -> Moments {
-        let [m00, m10, m01, m20, m11, m02, m30, m21, m12, m03] = s;
-        let (xc, yc) = if m00 > 0.0 {
-            (m10 / m00, m01 / m00)
-        } else {
-            (0.0, 0.0)
-        };
-        let mu20 = m20 - xc * m10;
-        let mu11 = m11 - xc * m01;
-        let mu02 = m02 - yc * m01;
-        let mu30 = m30 - 3.0 * xc * m20 + 2.0 * xc * xc * m10;
-        let mu21 = m21 - 2.0 * xc * m11 - yc * m20 + 2.0 * xc * xc * m01;
-        let mu12 = m12 - 2.0 * yc * m11 - xc * m02 + 2.0 * yc * yc * m10;
-        let mu03 = m03 - 3.0 * yc * m02 + 2.0 * yc * yc * m01;
-        Moments {
-            m00,
-            m10,
-            m01,
-            m20,
-            m11,
-            m02,
-            m30,
-            m21,
-            m12,
-            m03,
-            mu20,
-            mu11,
-            mu02,
-            mu30,
-            mu21,
-            mu12,
-            mu03,
-        }
-    }
-
-    pub fn centroid(&self) -> (f64, f64) {
-        (self.m10 / self.m00, self.m01 / self.m00)
-    }
-
-    /// Normalised central moments η_pq = μ_pq / μ₀₀^(1 + (p+q)/2): [η20, η11, η02, η30, η21, η12, η03].
-    pub fn eta(&self) -> [f64; 7] {
-        let a = self.m00;
-        let n2 = a * a;
-        let n3 = a.powf(2.5);
-        [
-            self.mu20 / n2,
-            self.mu11 / n2,
-            self.mu02 / n2,
-            self.mu30 / n3,
-            self.mu21 / n3,
-            self.mu12 / n3,
-            self.mu03 / n3,
-        ]
-    }
-
-    /// Hu's seven invariants (φ₁ = the book's MI₁, Eq. 11.30).
-    pub fn hu(&self) -> [f64; 7] {
-        let [n20, n11, n02, n30, n21, n12, n03] = self.eta();
-        let a = n30 + n12;
-        let b = n21 + n03;
-        [
-            n20 + n02,
-            (n20 - n02).powi(2) + 4.0 * n11 * n11,
-            (n30 - 3.0 * n12).powi(2) + (3.0 * n21 - n03).powi(2),
-            a * a + b * b,
-            (n30 - 3.0 * n12) * a * (a * a - 3.0 * b * b) + (3.0 * n21 - n03) * b * (3.0 * a * a - b * b),
-            (n20 - n02) * (a * a - b * b) + 4.0 * n11 * a * b,
-            (3.0 * n21 - n03) * a * (a * a - 3.0 * b * b) - (n30 - 3.0 * n12) * b * (3.0 * a * a - b * b),
-        ]
-    }
-
-    /// Principal axes: (θ of the major axis in (−π/2, π/2], λ₁ ≥ λ₂ eigenvalues of the covariance).
-    pub fn principal(&self) -> (f64, f64, f64) {
-        let (a, b, c) = (self.mu20 / self.m00, self.mu11 / self.m00, self.mu02 / self.m00);
-        let theta = 0.5 * (2.0 * b).atan2(a - c);
-        let d = ((a - c) * (a - c) + 4.0 * b * b).sqrt();
-        (theta, 0.5 * (a + c + d), 0.5 * (a + c - d))
-    }
-
-    /// Third moment along the axis at angle θ (about the centroid): Σ (x')³.
-    pub fn skew_along(&self, theta: f64) -> f64 {
-        let (s, c) = theta.sin_cos();
-        // x' = c·dx + s·dy; (x')³ expands with the central third moments.
-        c * c * c * self.mu30
-            + 3.0 * c * c * s * self.mu21
-            + 3.0 * c * s * s * self.mu12
-            + s * s * s * self.mu03
-    }
-}
+pub use crate::geometry::moments::Moments;
 
 /// Features of one blob.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Blob {
     /// Component label (1-based, in OpenCV's raster order).
     pub label: u32,
@@ -180,9 +42,7 @@ pub struct Blob {
     pub holes: u32,
     /// Outer boundary through boundary-pixel centres (x, y px), counter-clockwise on screen, and the
     /// hole boundaries; not serialised.
-    #[serde(skip)]
     pub outer_contour_px: Vec<[f64; 2]>,
-    #[serde(skip)]
     pub hole_contours_px: Vec<Vec<[f64; 2]>>,
     /// Whether the blob touches the image border (its features are then partial).
     pub touches_border: bool,
@@ -273,7 +133,7 @@ pub fn find_blobs(mask: &GreyImage, eight: bool, min_area_px: u32) -> Result<Vec
         }
         let m = Moments::from_raw(raw);
         let (_, l1, l2) = m.principal();
-        let (_, orientation, _, defined) = crate::recognition::principal_frame(&m);
+        let (_, orientation, _, defined) = crate::geometry::moments::principal_frame(&m);
         let ambiguous = !defined;
         let cf = contour_features(&blob_mask, bw, bh, bx, by)?;
         let (perimeter, rect_w, rect_l, rect_a, holes) = (
@@ -399,7 +259,7 @@ fn contour_features(blob: &[u8], w: i32, h: i32, ox: i32, oy: i32) -> Result<Con
         perimeter,
         rect_w: wd,
         rect_l: ln,
-        rect_angle: crate::frames::wrap_pi(angle),
+        rect_angle: crate::geometry::frames::wrap_pi(angle),
         outer: to_points(&c),
         holes,
     })

@@ -8,8 +8,10 @@
 use opencv::core::{Mat, MatTraitConst, MatTraitConstManual, Vector};
 use opencv::imgcodecs;
 
+pub use family::TagFamily;
+
 pub mod blobs;
-pub mod book;
+pub mod family;
 pub mod image;
 pub mod overlay;
 pub mod tags;
@@ -43,20 +45,23 @@ pub enum VisionError {
     Backend(String),
     #[error("detector could not be built: {0}")]
     Detector(String),
+    #[error("unknown tag family `{0}` (known: {known})", known = TagFamily::names().join(", "))]
+    UnknownFamily(String),
 }
 
 impl VisionError {
-    pub fn code(&self) -> &'static str {
+    pub fn code(&self) -> crate::error::ErrorCode {
         match self {
-            VisionError::EmptyImage => "EMPTY_IMAGE",
-            VisionError::Undecodable => "CORRUPT_IMAGE",
-            VisionError::Truncated => "TRUNCATED_IMAGE",
-            VisionError::Unsupported => "UNSUPPORTED_IMAGE",
-            VisionError::ZeroSize { .. } => "ZERO_SIZE_IMAGE",
-            VisionError::TooLarge { .. } => "IMAGE_TOO_LARGE",
-            VisionError::BadArgument(_) => "BAD_INPUT",
-            VisionError::Backend(_) => "INTERNAL",
-            VisionError::Detector(_) => "BAD_CONFIG",
+            VisionError::EmptyImage => crate::error::ErrorCode::EmptyImage,
+            VisionError::Undecodable => crate::error::ErrorCode::CorruptImage,
+            VisionError::Truncated => crate::error::ErrorCode::TruncatedImage,
+            VisionError::Unsupported => crate::error::ErrorCode::UnsupportedImage,
+            VisionError::ZeroSize { .. } => crate::error::ErrorCode::ZeroSizeImage,
+            VisionError::TooLarge { .. } => crate::error::ErrorCode::ImageTooLarge,
+            VisionError::BadArgument(_) => crate::error::ErrorCode::BadInput,
+            VisionError::Backend(_) => crate::error::ErrorCode::Internal,
+            VisionError::Detector(_) => crate::error::ErrorCode::BadConfig,
+            VisionError::UnknownFamily(_) => crate::error::ErrorCode::UnknownTagFamily,
         }
     }
 }
@@ -161,7 +166,7 @@ pub fn encode_jpeg(img: &GreyImage, quality: u8) -> Result<Vec<u8>, VisionError>
 #[derive(Debug, Clone, PartialEq)]
 pub struct TagDetection {
     pub id: usize,
-    pub family: String,
+    pub family: TagFamily,
     pub hamming: usize,
     pub decision_margin: f32,
     /// Corners in the library's order (counter-clockwise in the image around the tag, starting at the
@@ -176,7 +181,7 @@ pub struct TagDetection {
 /// Detector settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DetectorConfig {
-    pub family: String,
+    pub family: TagFamily,
     pub decimate: f32,
     pub sigma: f32,
     pub refine_edges: bool,
@@ -191,7 +196,7 @@ pub struct DetectorConfig {
 impl Default for DetectorConfig {
     fn default() -> Self {
         DetectorConfig {
-            family: "tag36h11".into(),
+            family: TagFamily::Tag36h11,
             decimate: 1.0,
             sigma: 0.0,
             refine_edges: true,
@@ -205,20 +210,8 @@ impl Default for DetectorConfig {
 /// An AprilTag detector; build once, reuse for every image (not shared between threads).
 pub struct TagDetector {
     inner: apriltag::Detector,
-    family: String,
+    family: TagFamily,
 }
-
-/// Families the bundled library ships.
-pub const FAMILIES: [&str; 8] = [
-    "tag16h5",
-    "tag25h9",
-    "tag36h11",
-    "tagCircle21h7",
-    "tagCircle49h12",
-    "tagCustom48h12",
-    "tagStandard41h12",
-    "tagStandard52h13",
-];
 
 // SAFETY: the C detector keeps no thread-affine state (no thread-locals; its worker pool is created
 // and joined inside each `detect` call). A `TagDetector` is owned and only used through `&mut self`,
@@ -227,21 +220,7 @@ unsafe impl Send for TagDetector {}
 
 impl TagDetector {
     pub fn new(cfg: &DetectorConfig) -> Result<Self, VisionError> {
-        let family: apriltag::Family = match cfg.family.as_str() {
-            "tag16h5" => apriltag::Family::tag_16h5(),
-            "tag25h9" => apriltag::Family::tag_25h9(),
-            "tag36h11" => apriltag::Family::tag_36h11(),
-            "tagCircle21h7" => apriltag::Family::tag_circle_21h7(),
-            "tagCircle49h12" => apriltag::Family::tag_circle_49h12(),
-            "tagCustom48h12" => apriltag::Family::tag_custom_48h12(),
-            "tagStandard41h12" => apriltag::Family::tag_standard_41h12(),
-            "tagStandard52h13" => apriltag::Family::tag_standard_52h13(),
-            other => {
-                return Err(VisionError::Detector(format!(
-                    "unknown tag family `{other}` (known: {FAMILIES:?})"
-                )))
-            }
-        };
+        let family = cfg.family.detector_family();
         if !((1.0..=8.0).contains(&cfg.decimate) && (0.0..=10.0).contains(&cfg.sigma)) {
             return Err(VisionError::Detector(format!(
                 "decimate must be in [1, 8] and sigma in [0, 10], got {} and {}",
@@ -268,7 +247,7 @@ impl TagDetector {
         };
         Ok(TagDetector {
             inner: det,
-            family: cfg.family.clone(),
+            family: cfg.family,
         })
     }
 
@@ -349,7 +328,7 @@ impl TagDetector {
                 TagDetection {
                     homography,
                     id: d.id(),
-                    family: self.family.clone(),
+                    family: self.family,
                     hamming: d.hamming(),
                     decision_margin: d.decision_margin(),
                     corners_px: [shift(c[0]), shift(c[1]), shift(c[2]), shift(c[3])],

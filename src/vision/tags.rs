@@ -6,12 +6,11 @@
 //! i.e. (−s/2, −s/2), (s/2, −s/2), (s/2, s/2), (−s/2, s/2) in our tag frame.
 
 use super::{backend, GreyImage, TagDetection, VisionError};
-use crate::camera::CameraModel;
-use crate::frames::{matrix_from_rotvec, rotation_angle, Camera, Tag, Transform};
-use nalgebra::{Matrix3, SMatrix, SVector, Vector2, Vector3};
+use crate::geometry::camera::CameraModel;
+use crate::geometry::frames::{matrix_from_rotvec, rotation_angle, Camera, Tag, Transform};
+use nalgebra::{SMatrix, SVector, Vector2, Vector3};
 use opencv::core::{Mat, Point2d, Point3d, Vector};
 use opencv::prelude::*;
-use serde::Serialize;
 
 /// Candidates whose reprojection-error ratio best/second is above this are ambiguous: the lower error
 /// does not safely pick the right one.
@@ -23,21 +22,9 @@ pub const AMBIGUITY_SEPARATION_DEG: f64 = 20.0;
 
 /// A tag family's printed image: id's code with its white border, one pixel per bit cell, plus
 /// (total width, black-square width) in cells.
-pub fn tag_image(family: &str, id: u32) -> Result<(GreyImage, u32, u32), VisionError> {
+pub fn tag_image(family: super::TagFamily, id: u32) -> Result<(GreyImage, u32, u32), VisionError> {
     use apriltag_sys as sys;
-    type Create = unsafe extern "C" fn() -> *mut sys::apriltag_family_t;
-    type Destroy = unsafe extern "C" fn(*mut sys::apriltag_family_t);
-    let (create, destroy): (Create, Destroy) = match family {
-        "tag16h5" => (sys::tag16h5_create, sys::tag16h5_destroy),
-        "tag25h9" => (sys::tag25h9_create, sys::tag25h9_destroy),
-        "tag36h11" => (sys::tag36h11_create, sys::tag36h11_destroy),
-        "tagCircle21h7" => (sys::tagCircle21h7_create, sys::tagCircle21h7_destroy),
-        "tagCircle49h12" => (sys::tagCircle49h12_create, sys::tagCircle49h12_destroy),
-        "tagCustom48h12" => (sys::tagCustom48h12_create, sys::tagCustom48h12_destroy),
-        "tagStandard41h12" => (sys::tagStandard41h12_create, sys::tagStandard41h12_destroy),
-        "tagStandard52h13" => (sys::tagStandard52h13_create, sys::tagStandard52h13_destroy),
-        other => return Err(VisionError::Detector(format!("unknown tag family `{other}`"))),
-    };
+    let (create, destroy) = family.c_functions();
     // SAFETY: the family is created and destroyed here; the image is copied before it is freed.
     unsafe {
         let fam = create();
@@ -91,17 +78,15 @@ pub fn tag_corners(s: f64) -> [Vector3<f64>; 4] {
 }
 
 /// One pose candidate.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct Candidate {
-    /// 4×4 row-major, metres.
-    pub camera_from_tag: [[f64; 4]; 4],
+    pub camera_from_tag: Transform<Camera, Tag>,
     /// RMS corner reprojection error (px) through the full camera model.
     pub reprojection_px: f64,
 }
 
 /// Which rule chose the reported pose.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ChosenBy {
     LowerError,
     PlanePrior,
@@ -109,11 +94,11 @@ pub enum ChosenBy {
 }
 
 /// A tag's pose with its alternatives and uncertainty.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct TagPose {
     pub id: usize,
     pub tag_size_m: f64,
-    pub camera_from_tag: [[f64; 4]; 4],
+    pub camera_from_tag: Transform<Camera, Tag>,
     pub reprojection_px: f64,
     /// best / second reprojection error (0 … 1; 1 = indistinguishable).
     pub ambiguity_ratio: f64,
@@ -130,19 +115,6 @@ pub struct TagPose {
     /// √trace of the translation and rotation blocks.
     pub position_sigma_m: f64,
     pub rotation_sigma_rad: f64,
-}
-
-impl TagPose {
-    pub fn transform(&self) -> Transform<Camera, Tag> {
-        Transform::from_parts_unchecked(
-            Matrix3::from_fn(|r, c| self.camera_from_tag[r][c]),
-            Vector3::new(
-                self.camera_from_tag[0][3],
-                self.camera_from_tag[1][3],
-                self.camera_from_tag[2][3],
-            ),
-        )
-    }
 }
 
 fn rms_reprojection(
@@ -170,6 +142,7 @@ fn jacobian(cam: &CameraModel, t: &Transform<Camera, Tag>, obj: &[Vector3<f64>])
         let mut d = [0.0; 6];
         let f = |sign: f64, d: &mut [f64; 6]| {
             d[k] = sign * h;
+            // cannot fire: a perturbation of ±1e-7 is finite.
             let r = matrix_from_rotvec([d[0], d[1], d[2]]).expect("finite") * t.rotation();
             let p = t.translation() + Vector3::new(d[3], d[4], d[5]);
             Transform::<Camera, Tag>::from_parts_unchecked(r, p)
@@ -263,8 +236,14 @@ pub fn estimate(
     let px: Vec<[f64; 2]> = det.corners_px.to_vec();
     let mut cands: Vec<(Transform<Camera, Tag>, f64)> = Vec::new();
     for (rv, tv) in rvecs.iter().zip(tvecs.iter()) {
-        let r: Vec<f64> = (0..3).map(|i| *rv.at::<f64>(i).expect("3×1")).collect();
-        let t: Vec<f64> = (0..3).map(|i| *tv.at::<f64>(i).expect("3×1")).collect();
+        let r: Vec<f64> = (0..3)
+            .map(|i| rv.at::<f64>(i).copied())
+            .collect::<Result<_, _>>()
+            .map_err(backend)?;
+        let t: Vec<f64> = (0..3)
+            .map(|i| tv.at::<f64>(i).copied())
+            .collect::<Result<_, _>>()
+            .map_err(backend)?;
         let rot =
             matrix_from_rotvec([r[0], r[1], r[2]]).map_err(|e| VisionError::BadArgument(e.to_string()))?;
         let tf = Transform::<Camera, Tag>::from_parts_unchecked(rot, Vector3::new(t[0], t[1], t[2]));
@@ -321,7 +300,7 @@ pub fn estimate(
     Ok(TagPose {
         id: det.id,
         tag_size_m,
-        camera_from_tag: tf.to_rows(),
+        camera_from_tag: tf,
         reprojection_px: err,
         ambiguity_ratio: ratio,
         candidate_separation_deg: separation_deg,
@@ -330,7 +309,7 @@ pub fn estimate(
         candidates: cands
             .iter()
             .map(|(t, e)| Candidate {
-                camera_from_tag: t.to_rows(),
+                camera_from_tag: *t,
                 reprojection_px: *e,
             })
             .collect(),
@@ -343,9 +322,9 @@ pub fn estimate(
 
 /// Squared Mahalanobis distance of `truth` from the estimate under its covariance.
 pub fn mahalanobis2(pose: &TagPose, truth: &Transform<Camera, Tag>) -> f64 {
-    let est = pose.transform();
+    let est = pose.camera_from_tag;
     let dr = truth.rotation() * est.rotation().transpose();
-    let w = crate::frames::rotvec_from_matrix(&dr);
+    let w = crate::geometry::frames::rotvec_from_matrix(&dr);
     let dt = truth.translation() - est.translation();
     let e = SVector::<f64, 6>::from_column_slice(&[w[0], w[1], w[2], dt.x, dt.y, dt.z]);
     let cov = SMatrix::<f64, 6, 6>::from_fn(|r, c| pose.covariance[r][c]);
@@ -365,7 +344,7 @@ pub fn rotation_error(a: &Transform<Camera, Tag>, b: &Transform<Camera, Tag>) ->
 pub struct Bundle {
     pub name: String,
     /// (tag id, tag size, ^bundle T_tag).
-    pub tags: Vec<(usize, f64, Transform<crate::frames::Any, Tag>)>,
+    pub tags: Vec<(usize, f64, Transform<crate::geometry::frames::Any, Tag>)>,
 }
 
 /// One pose from every corner of the bundle's detected tags: PnP (Levenberg–Marquardt) on undistorted
@@ -380,7 +359,7 @@ pub fn estimate_bundle(
     let mut obj: Vec<Vector3<f64>> = Vec::new();
     let mut img: Vec<[f64; 2]> = Vec::new();
     let mut norm: Vec<[f64; 2]> = Vec::new();
-    let mut best: Option<(f64, Transform<Camera, crate::frames::Any>)> = None;
+    let mut best: Option<(f64, Transform<Camera, crate::geometry::frames::Any>)> = None;
     let mut used = Vec::new();
     for (id, size, bundle_from_tag) in &bundle.tags {
         let Some(d) = dets.iter().find(|d| d.id == *id) else {
@@ -396,8 +375,8 @@ pub fn estimate_bundle(
             norm.push([n.x, n.y]);
         }
         if let Ok(p) = estimate(cam, d, *size, cfg) {
-            let camera_from_bundle: Transform<Camera, crate::frames::Any> =
-                p.transform() * bundle_from_tag.inverse();
+            let camera_from_bundle: Transform<Camera, crate::geometry::frames::Any> =
+                p.camera_from_tag * bundle_from_tag.inverse();
             if best.as_ref().is_none_or(|b| p.reprojection_px < b.0) {
                 best = Some((p.reprojection_px, camera_from_bundle));
             }
@@ -408,7 +387,7 @@ pub fn estimate_bundle(
     let ip: Vector<Point2d> = norm.iter().map(|n| Point2d::new(n[0], n[1])).collect();
     let k_id =
         Mat::from_slice_2d(&[[1.0f64, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]).map_err(backend)?;
-    let rv0 = crate::frames::rotvec_from_matrix(init.rotation());
+    let rv0 = crate::geometry::frames::rotvec_from_matrix(init.rotation());
     let mut rvec = Mat::from_slice(&rv0)
         .map_err(backend)?
         .try_clone()
@@ -447,7 +426,7 @@ pub fn estimate_bundle(
     Ok(Some(BundlePose {
         name: bundle.name.clone(),
         tag_ids: used,
-        camera_from_bundle: tf.to_rows(),
+        camera_from_bundle: tf.identify_src(),
         reprojection_px: err,
         covariance: cov,
         position_sigma_m,
@@ -456,12 +435,12 @@ pub fn estimate_bundle(
 }
 
 /// The joint pose of a bundle.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct BundlePose {
     pub name: String,
     /// Ids that contributed corners, sorted.
     pub tag_ids: Vec<usize>,
-    pub camera_from_bundle: [[f64; 4]; 4],
+    pub camera_from_bundle: Transform<Camera, crate::geometry::frames::Bundle>,
     pub reprojection_px: f64,
     pub covariance: Vec<Vec<f64>>,
     pub position_sigma_m: f64,

@@ -1,5 +1,5 @@
 //! Image operations with the textbook's exact semantics (Niku ch. 11), in plain Rust on small grids.
-//! The fast paths used on camera images live in [`super::threshold`] and [`super::blobs`] (OpenCV);
+//! The fast paths used on camera images live in [`crate::vision::threshold`] and [`crate::vision::blobs`] (OpenCV);
 //! these reproduce the book's worked examples and define what the fast paths must agree with.
 //!
 //! Grids are row-major, `grid[row][col]`, row 0 at the top (the book's row 1, column a).

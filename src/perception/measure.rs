@@ -7,9 +7,10 @@
 //! (Green's theorem). This is exact for perspective and distortion at the contour vertices, costs
 //! O(contour length) per blob instead of a full-image warp, and needs no resampling.
 
-use crate::camera::CameraModel;
-use crate::frames::{rz, Camera, Object, Plane, Transform};
-use crate::recognition::{principal_frame, region_moments, signature, Signature};
+use crate::geometry::camera::CameraModel;
+use crate::geometry::frames::{rz, Camera, Object, Plane, Transform};
+use crate::geometry::moments::{principal_frame, region_moments};
+use crate::parts::{signature, Signature};
 use crate::vision::blobs::{Blob, Moments};
 use nalgebra::{Vector2, Vector3};
 
@@ -19,7 +20,7 @@ pub enum LocalizeError {
     #[error("a contour ray does not meet the work plane in front of the camera")]
     RayMissesPlane,
     #[error("camera: {0}")]
-    Camera(#[from] crate::camera::CameraError),
+    Camera(#[from] crate::geometry::camera::CameraError),
     #[error("blob has no contour")]
     NoContour,
 }

@@ -2,10 +2,10 @@
 //! This version carries the vision part of a cell: camera, work plane, part library and vision
 //! parameters. Paths are relative to the cell file.
 
-use crate::camera::CameraModel;
-use crate::frames::{Camera, Plane, Transform};
-use crate::recognition::PartLibrary;
-use crate::render::RayMap;
+use crate::geometry::camera::CameraModel;
+use crate::geometry::frames::{Camera, Plane, Transform};
+use crate::geometry::rays::RayMap;
+use crate::parts::PartLibrary;
 use crate::vision::threshold::Method;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -154,10 +154,10 @@ struct RawCell {
 #[derive(Debug, Clone, Copy)]
 pub enum Mounting {
     EyeToHand {
-        base_from_camera: Transform<crate::frames::Base, Camera>,
+        base_from_camera: Transform<crate::geometry::frames::Base, Camera>,
     },
     EyeInHand {
-        flange_from_camera: Transform<crate::frames::Flange, Camera>,
+        flange_from_camera: Transform<crate::geometry::frames::Flange, Camera>,
     },
 }
 
@@ -176,19 +176,19 @@ pub struct Safety {
 pub struct TaggedObject {
     pub tag: usize,
     pub object: String,
-    pub object_from_tag: Transform<crate::frames::Object, crate::frames::Tag>,
+    pub object_from_tag: Transform<crate::geometry::frames::Object, crate::geometry::frames::Tag>,
 }
 
 /// The robot side of a cell (present when the cell can plan picks).
 pub struct RobotCell {
     pub robot: crate::kinematics::Robot,
     pub mounting: Mounting,
-    pub world_from_base: Transform<crate::frames::World, crate::frames::Base>,
-    pub flange_from_tcp: Transform<crate::frames::Flange, crate::frames::Tcp>,
+    pub world_from_base: Transform<crate::geometry::frames::World, crate::geometry::frames::Base>,
+    pub flange_from_tcp: Transform<crate::geometry::frames::Flange, crate::geometry::frames::Tcp>,
     pub gripper: crate::fuzzy::gripper::Gripper,
     pub safety: Safety,
     pub tagged_objects: Vec<TaggedObject>,
-    pub vendor_format: crate::frames::VendorFormat,
+    pub vendor_format: crate::geometry::frames::VendorFormat,
 }
 
 /// AprilTag settings of a cell.
@@ -262,6 +262,12 @@ pub enum CellError {
         key: String,
         reason: String,
     },
+}
+
+impl CellError {
+    pub fn code(&self) -> crate::error::ErrorCode {
+        crate::error::ErrorCode::BadConfig
+    }
 }
 
 /// FNV-1a 64-bit hash, hex: a stable fingerprint of a configuration file.
@@ -355,7 +361,8 @@ impl Cell {
                     }
                 }
                 let detector = crate::vision::DetectorConfig {
-                    family: t.family.clone(),
+                    family: crate::vision::TagFamily::parse(&t.family)
+                        .map_err(|e| key_err("tags.family", e.to_string()))?,
                     decimate: t.decimate,
                     sigma: t.sigma,
                     refine_edges: t.refine_edges,
@@ -455,20 +462,18 @@ impl Cell {
                         "give only the transform of the chosen kind".into(),
                     ));
                 }
-                let tf = |key: &str, v: &Option<Vec<Vec<f64>>>| -> Result<Option<[[f64; 4]; 4]>, CellError> {
-                    match v {
-                        None => Ok(None),
-                        Some(rows) => Transform::<crate::frames::Any, crate::frames::Any>::from_nested(rows)
-                            .map(|t| Some(t.to_rows()))
-                            .map_err(|e| key_err(key, e.to_string())),
+                let world_from_base = match &raw.world_from_base {
+                    None => Transform::identity(),
+                    Some(rows) => {
+                        Transform::from_nested(rows).map_err(|e| key_err("world_from_base", e.to_string()))?
                     }
                 };
-                let world_from_base = tf("world_from_base", &raw.world_from_base)?
-                    .map(|r| Transform::from_rows(&r).expect("validated"))
-                    .unwrap_or_else(Transform::identity);
-                let flange_from_tcp = tf("flange_from_tcp", &raw.flange_from_tcp)?
-                    .map(|r| Transform::from_rows(&r).expect("validated"))
-                    .ok_or_else(|| key_err("flange_from_tcp", "required with `robot`".into()))?;
+                let flange_from_tcp = Transform::from_nested(
+                    raw.flange_from_tcp
+                        .as_ref()
+                        .ok_or_else(|| key_err("flange_from_tcp", "required with `robot`".into()))?,
+                )
+                .map_err(|e| key_err("flange_from_tcp", e.to_string()))?;
                 let gpath = dir.join(
                     raw.gripper
                         .as_ref()
@@ -517,8 +522,8 @@ impl Cell {
                     });
                 }
                 let vendor_format = match &raw.vendor_format {
-                    None => crate::frames::VendorFormat::Abb,
-                    Some(v) => crate::frames::VendorFormat::parse(v).ok_or_else(|| {
+                    None => crate::geometry::frames::VendorFormat::Abb,
+                    Some(v) => crate::geometry::frames::VendorFormat::parse(v).ok_or_else(|| {
                         key_err("vendor_format", format!("`{v}` is not abb, kuka, fanuc or ur"))
                     })?,
                 };
@@ -561,8 +566,14 @@ impl Cell {
         })
     }
 
+    /// The folder of shipped robots beside the cell's folder (`calibration/robots` for
+    /// `calibration/cells/NAME.toml`), where robot names resolve.
+    pub fn robots_dir(&self) -> PathBuf {
+        self.file.parent().unwrap_or(Path::new(".")).join("../robots")
+    }
+
     /// The camera's ray map (built on first use, then shared).
-    pub fn rays(&self) -> Result<&RayMap, crate::camera::CameraError> {
+    pub fn rays(&self) -> Result<&RayMap, crate::geometry::camera::CameraError> {
         if let Some(r) = self.rays.get() {
             return Ok(r);
         }

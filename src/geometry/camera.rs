@@ -13,7 +13,7 @@
 //! This is exactly `cv::projectPoints` for 5 or 8 coefficients.
 
 use nalgebra::{Matrix2, Vector2, Vector3};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use std::path::Path;
 
 /// Undistortion stops when the distortion residual is below this (normalised units; ≈1e-10 px
@@ -43,7 +43,7 @@ pub enum CameraError {
 }
 
 /// Calibrated intrinsics and distortion.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct CameraModel {
     pub fx_px: f64,
     pub fy_px: f64,

@@ -16,7 +16,7 @@
 //! to 0, the remaining angles are solved exactly, one set is returned and `singular` is true.
 
 use nalgebra::{Matrix3, Matrix4, Rotation3, UnitQuaternion, Vector3};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use std::f64::consts::PI;
 use std::fmt;
 use std::marker::PhantomData;
@@ -60,6 +60,8 @@ frames! {
     Tag => "tag",
     /// The work plane: z is the plane normal toward the camera.
     Plane => "plane",
+    /// A rigid bundle of tags: the frame its `bundle_from_tag` transforms are given in.
+    Bundle => "bundle",
     /// An anonymous frame for book exercises and intermediate results.
     Any => "any",
 }
@@ -384,7 +386,7 @@ fn checked_vec(v: [f64; 3], what: &'static str) -> Result<Vector3<f64>, Orientat
 
 /// Solutions of an orientation inverse: one or two angle triples (rad) and whether the rotation was
 /// singular for this convention (then one set, first angle 0).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct AngleSets {
     pub sets_rad: Vec<[f64; 3]>,
     pub singular: bool,
@@ -494,7 +496,7 @@ pub fn matrix_from_rotvec(v: [f64; 3]) -> Result<Matrix3<f64>, OrientationError>
 }
 
 /// The pendant formats integrators type into robot controllers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum VendorFormat {
     /// ABB RAPID robtarget: [x, y, z] mm and quaternion [q1, q2, q3, q4] = (w, x, y, z).
@@ -529,7 +531,7 @@ impl VendorFormat {
 /// A pose in a vendor's pendant format. Field meaning depends on `format` (see [`VendorFormat`]);
 /// `position` is in mm for ABB, KUKA, FANUC and m for UR; `orientation` holds the vendor's numbers in
 /// the vendor's order and unit.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct VendorPose {
     pub format: VendorFormat,
     pub position: [f64; 3],
@@ -602,30 +604,6 @@ impl VendorPose {
             VendorFormat::Ur => (matrix_from_rotvec([o[0], o[1], o[2]])?, pos),
         };
         Ok(Transform::from_parts_unchecked(rot, p_m))
-    }
-}
-
-/// Serialisable pose summary used by CLI and HTTP outputs.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PoseJson {
-    /// 4×4 row-major, metres.
-    pub matrix: [[f64; 4]; 4],
-    pub position_m: [f64; 3],
-    /// Book RPY (φa, φo, φn) in degrees, first solution set.
-    pub rpy_deg: [f64; 3],
-    pub quat_xyzw: [f64; 4],
-}
-
-impl PoseJson {
-    pub fn new<D: Frame, S: Frame>(t: &Transform<D, S>) -> Self {
-        let p = t.translation();
-        let rpy = rpy_sets(t.rotation()).sets_rad[0];
-        PoseJson {
-            matrix: t.to_rows(),
-            position_m: [p.x, p.y, p.z],
-            rpy_deg: [rpy[0].to_degrees(), rpy[1].to_degrees(), rpy[2].to_degrees()],
-            quat_xyzw: t.quat_xyzw(),
-        }
     }
 }
 

@@ -6,53 +6,13 @@
 //! supersampling per pixel. Then illumination gradient, Gaussian blur, Gaussian noise and optional JPEG
 //! compression. Rays come from an undistortion map built once per camera ([`RayMap`]).
 
-use crate::camera::CameraModel;
-use crate::frames::{Camera, Object, Plane, Transform};
-use crate::recognition::{Part, PartLibrary};
-use crate::vision::GreyImage;
-use nalgebra::{Vector2, Vector3};
+use crate::geometry::camera::CameraModel;
+use crate::geometry::frames::{Camera, Object, Plane, Transform};
+use crate::geometry::rays::RayMap;
+use crate::parts::{Part, PartLibrary};
+use crate::vision::{GreyImage, TagFamily};
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
-
-/// Undistorted normalised ray (x, y) at every pixel centre; built once per camera.
-pub struct RayMap {
-    pub width: usize,
-    pub height: usize,
-    xy: Vec<[f64; 2]>,
-}
-
-impl RayMap {
-    pub fn new(camera: &CameraModel) -> Result<Self, crate::camera::CameraError> {
-        let (w, h) = (camera.width_px as usize, camera.height_px as usize);
-        let mut xy = Vec::with_capacity(w * h);
-        for v in 0..h {
-            for u in 0..w {
-                let n = camera.undistort_normalized(Vector2::new(u as f64, v as f64))?;
-                xy.push([n.x, n.y]);
-            }
-        }
-        Ok(RayMap {
-            width: w,
-            height: h,
-            xy,
-        })
-    }
-
-    /// Bilinear ray at sub-pixel (u, v).
-    pub fn at(&self, u: f64, v: f64) -> [f64; 2] {
-        let u = u.clamp(0.0, (self.width - 1) as f64);
-        let v = v.clamp(0.0, (self.height - 1) as f64);
-        let (u0, v0) = (u.floor() as usize, v.floor() as usize);
-        let (u1, v1) = ((u0 + 1).min(self.width - 1), (v0 + 1).min(self.height - 1));
-        let (fu, fv) = (u - u0 as f64, v - v0 as f64);
-        let g = |uu: usize, vv: usize| self.xy[vv * self.width + uu];
-        let (a, b, c, d) = (g(u0, v0), g(u1, v0), g(u0, v1), g(u1, v1));
-        let mut out = [0.0; 2];
-        for k in 0..2 {
-            out[k] = (a[k] * (1.0 - fu) + b[k] * fu) * (1.0 - fv) + (c[k] * (1.0 - fu) + d[k] * fu) * fv;
-        }
-        out
-    }
-}
 
 /// A part placed on the plane.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -81,7 +41,7 @@ pub struct TagPlacement {
 
 impl TagPlacement {
     /// The decal that draws this tag of `family`.
-    pub fn decal(&self, family: &str) -> Result<Decal, RenderError> {
+    pub fn decal(&self, family: TagFamily) -> Result<Decal, RenderError> {
         if !(self.size_m.is_finite() && self.size_m > 0.0) {
             return Err(RenderError::Bad(format!("tag {}: size_m must be > 0", self.id)));
         }
@@ -112,7 +72,7 @@ pub fn render_with_tags(
     stage: &Stage,
     placements: &[Placement],
     tags: &[TagPlacement],
-    family: &str,
+    family: TagFamily,
     look: &Look,
     seed: u64,
 ) -> Result<(GreyImage, Truth), RenderError> {
@@ -180,9 +140,9 @@ pub struct Decal {
 
 impl Decal {
     /// ^plane T_decal: the decal frame (origin at its centre, z out of the plane).
-    pub fn plane_from_decal(&self) -> Transform<Plane, crate::frames::Any> {
+    pub fn plane_from_decal(&self) -> Transform<Plane, crate::geometry::frames::Any> {
         Transform::from_parts_unchecked(
-            crate::frames::rz(self.theta_deg.to_radians()),
+            crate::geometry::frames::rz(self.theta_deg.to_radians()),
             Vector3::new(self.x_m, self.y_m, self.height_m),
         )
     }
@@ -245,7 +205,7 @@ fn pixel_box(
     pts_camera: impl Iterator<Item = Vector3<f64>>,
     w: usize,
     h: usize,
-) -> Result<(usize, usize, usize, usize), crate::camera::CameraError> {
+) -> Result<(usize, usize, usize, usize), crate::geometry::camera::CameraError> {
     let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
     for pc in pts_camera {
         let px = camera.project(&pc)?;
@@ -310,7 +270,7 @@ pub enum RenderError {
     #[error("unknown part `{0}` in the scene")]
     UnknownPart(String),
     #[error("camera: {0}")]
-    Camera(#[from] crate::camera::CameraError),
+    Camera(#[from] crate::geometry::camera::CameraError),
     #[error("image: {0}")]
     Vision(#[from] crate::vision::VisionError),
     #[error("bad scene: {0}")]
@@ -328,7 +288,7 @@ pub struct Stage<'a> {
 
 impl<'a> Stage<'a> {
     /// The stage of a cell (builds the cell's ray map on first use).
-    pub fn of(cell: &'a crate::cell::Cell) -> Result<Self, crate::camera::CameraError> {
+    pub fn of(cell: &'a crate::config::Cell) -> Result<Self, crate::geometry::camera::CameraError> {
         Ok(Stage {
             camera: &cell.camera,
             rays: cell.rays()?,
@@ -388,7 +348,7 @@ pub fn render(
         let (s, c) = th.sin_cos();
         let hgt = part.thickness_m;
         let camera_from_object: Transform<Camera, Object> =
-            crate::localize::camera_from_object(camera_from_plane, [pl.x_m, pl.y_m], th, hgt);
+            crate::perception::camera_from_object(camera_from_plane, [pl.x_m, pl.y_m], th, hgt);
         // Image bounding box from the projected outline.
         let (u0, v0, u1, v1) = pixel_box(
             camera,

@@ -9,14 +9,15 @@
 //! highest first, ties by base-frame (x, y); the first whose grasp is inside the workspace, within joint
 //! limits and not too uncertain is chosen; the others are listed as alternatives with their status.
 
-use crate::analyze::{self, AnalyzeError};
-use crate::cell::{Cell, Mounting, RobotCell};
-use crate::frames::{Base, Camera, Flange, Grasp, Object, PoseJson, Tcp, Transform, VendorPose, World};
+use crate::config::{Cell, Mounting, RobotCell};
 use crate::fuzzy::gripper::{GripCommand, GripInput};
+use crate::geometry::frames::{Base, Camera, Flange, Grasp, Object, Tcp, Transform, World};
 use crate::kinematics::{self, IkOptions, IkSolution};
+use crate::perception::{
+    self as analyze, fuse_with_silhouette, tag_on_plane, AnalyzeError, PART_PIXEL_SIGMA,
+};
 use crate::vision::{GreyImage, TagDetector};
 use nalgebra::Vector3;
-use serde::Serialize;
 use std::time::Instant;
 
 /// What the caller asks for.
@@ -29,8 +30,7 @@ pub struct PickRequest {
 }
 
 /// Plan status: `ok` or why there is no usable joint target.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "SCREAMING_SNAKE_CASE")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Status {
     Ok,
     NoTarget,
@@ -42,30 +42,8 @@ pub enum Status {
     AmbiguousPose,
 }
 
-/// A frame in both notations.
-#[derive(Debug, Clone, Serialize)]
-pub struct FrameOut {
-    pub matrix: [[f64; 4]; 4],
-    pub position_m: [f64; 3],
-    pub quat_xyzw: [f64; 4],
-    pub vendor: VendorPose,
-}
-
-fn frame_out<D: crate::frames::Frame, S: crate::frames::Frame>(
-    t: &Transform<D, S>,
-    rc: &RobotCell,
-) -> FrameOut {
-    let p = PoseJson::new(t);
-    FrameOut {
-        matrix: p.matrix,
-        position_m: p.position_m,
-        quat_xyzw: p.quat_xyzw,
-        vendor: VendorPose::from_transform(t, rc.vendor_format),
-    }
-}
-
 /// One candidate target.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct TargetOut {
     /// "part" or "tag".
     pub kind: &'static str,
@@ -82,7 +60,7 @@ pub struct TargetOut {
 }
 
 /// Joint targets for one hand pose.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct JointTarget {
     pub joints_rad: Vec<f64>,
     pub joints_deg: Vec<f64>,
@@ -90,18 +68,18 @@ pub struct JointTarget {
 }
 
 /// Every frame on the way to the hand pose.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct Frames {
-    pub camera_from_object: FrameOut,
-    pub base_from_object: FrameOut,
-    pub world_from_object: FrameOut,
-    pub base_from_tcp_grasp: FrameOut,
-    pub base_from_flange_grasp: FrameOut,
-    pub base_from_flange_pregrasp: FrameOut,
+    pub camera_from_object: Transform<Camera, Object>,
+    pub base_from_object: Transform<Base, Object>,
+    pub world_from_object: Transform<World, Object>,
+    pub base_from_tcp_grasp: Transform<Base, Tcp>,
+    pub base_from_flange_grasp: Transform<Base, Flange>,
+    pub base_from_flange_pregrasp: Transform<Base, Flange>,
 }
 
 /// The answer.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct PickPlan {
     pub status: Status,
     pub target: Option<TargetOut>,
@@ -114,7 +92,7 @@ pub struct PickPlan {
     pub rotation_sigma_rad: Option<f64>,
     pub warnings: Vec<String>,
     /// Per-stage wall time (ms); the only non-deterministic field.
-    pub timings_ms: crate::analyze::StageTimings,
+    pub timings_ms: crate::perception::StageTimings,
     pub config_hash: String,
 }
 
@@ -132,11 +110,11 @@ pub enum PipelineError {
 }
 
 impl PipelineError {
-    pub fn code(&self) -> &'static str {
+    pub fn code(&self) -> crate::error::ErrorCode {
         match self {
             PipelineError::Analyze(e) => e.code(),
-            PipelineError::NotConfigured => "NOT_CONFIGURED",
-            PipelineError::CurrentRequired => "CURRENT_REQUIRED",
+            PipelineError::NotConfigured => crate::error::ErrorCode::NotConfigured,
+            PipelineError::CurrentRequired => crate::error::ErrorCode::CurrentRequired,
             PipelineError::Kinematics(e) => e.code(),
         }
     }
@@ -153,155 +131,6 @@ struct Candidate {
     position_sigma_m: f64,
     rotation_sigma_rad: f64,
     ambiguous: bool,
-}
-
-/// Per-pixel corner/contour noise assumed for parts' σ (px), from the rendered-scene measurements.
-const PART_PIXEL_SIGMA: f64 = 0.1;
-
-/// A tagged object's pose from its tag's corners and the work plane.
-struct FlatPose {
-    camera_from_object: Transform<Camera, Object>,
-    position_sigma_m: f64,
-    rotation_sigma_rad: f64,
-    /// The object origin on the plane (m) and its angle (rad).
-    plane_xy_m: [f64; 2],
-    plane_angle_rad: f64,
-}
-
-/// A silhouette and a tag agree on one object when their origins are this close on the plane …
-const FUSE_MAX_OFFSET_M: f64 = 3e-3;
-/// … and their axes this close (mod 180° when the silhouette's direction is a convention).
-const FUSE_MAX_ANGLE_RAD: f64 = 0.05;
-
-/// The tagged object's silhouette, when the part analysis found it where the tag says: its pose is
-/// then the silhouette's (contour moments: ~0.02 mm, ~0.03° on rendered scenes, far better than four
-/// corners of a small tag), with the tag choosing between the silhouette's two directions when the
-/// part is symmetric. None when no recognised blob of that part lies at the tag.
-fn fuse_with_silhouette(
-    cell: &Cell,
-    located: &analyze::Located,
-    object: &str,
-    fp: &FlatPose,
-) -> Option<(Transform<Camera, Object>, f64, f64)> {
-    let part = cell.parts.get(object)?;
-    let wrap = crate::frames::wrap_pi;
-    located
-        .parts
-        .iter()
-        .filter(|p| p.recognition.part.as_deref() == Some(object) && p.camera_from_object.is_some())
-        .filter(|p| {
-            (p.plane_xy_m[0] - fp.plane_xy_m[0]).hypot(p.plane_xy_m[1] - fp.plane_xy_m[1])
-                <= FUSE_MAX_OFFSET_M
-        })
-        .find_map(|p| {
-            let angle = if !part.axis_defined {
-                // A disk: the silhouette has no axis; the tag's angle stands.
-                fp.plane_angle_rad
-            } else {
-                // The silhouette's axis, turned by 180° when that is nearer the tag's direction.
-                let a = p.plane_angle_rad;
-                let b = wrap(a + std::f64::consts::PI);
-                let pick = if wrap(a - fp.plane_angle_rad).abs() <= wrap(b - fp.plane_angle_rad).abs() {
-                    a
-                } else {
-                    b
-                };
-                if !p.orientation_ambiguous && (pick - a).abs() > 1e-12 {
-                    // The silhouette's own direction disagrees with the tag's: do not fuse.
-                    return None;
-                }
-                pick
-            };
-            if wrap(angle - fp.plane_angle_rad).abs() > FUSE_MAX_ANGLE_RAD {
-                return None;
-            }
-            let t = crate::localize::camera_from_object(
-                &cell.camera_from_plane,
-                p.plane_xy_m,
-                angle,
-                part.thickness_m,
-            );
-            let z = t.translation().z;
-            let pos_sigma = PART_PIXEL_SIGMA * z / cell.camera.fx_px.min(cell.camera.fy_px);
-            let half_len = part.outer.iter().map(|q| q[0].abs()).fold(1e-6, f64::max);
-            Some((t, pos_sigma, pos_sigma / half_len))
-        })
-}
-
-/// Corners farther than this from the fitted plane pose (RMS) mean the tag does not lie flat.
-const FLAT_TAG_MAX_RMS_M: f64 = 0.5e-3;
-
-/// The pose of a tagged object lying flat on the work plane, from its tag's corners alone: each corner
-/// ray meets the plane at the tag's height (the object's top face plus `object_from_tag`'s z), and a
-/// 2-D rigid fit of the tag's model corners to those points gives x, y and the angle. With the plane
-/// known this has 3 unknowns for 8 measurements, so it is far better conditioned than the tag's own
-/// 6-DOF pose (no depth-from-scale, no face-on ambiguity). None when the tag is not mounted flat
-/// (`object_from_tag` tilts z); Err(rms) when the corners do not fit the plane.
-fn tag_on_plane(
-    cell: &Cell,
-    corners_px: &[[f64; 2]; 4],
-    size_m: f64,
-    obj: &crate::cell::TaggedObject,
-    thickness_m: f64,
-) -> Option<Result<FlatPose, f64>> {
-    let oft = &obj.object_from_tag;
-    if (oft.rotation()[(2, 2)] - 1.0).abs() > 1e-9 {
-        return None;
-    }
-    let h = thickness_m + oft.translation().z;
-    let meas = crate::localize::back_project(&cell.camera, &cell.camera_from_plane, corners_px, h).ok()?;
-    let model: Vec<[f64; 2]> = crate::vision::tags::tag_corners(size_m)
-        .iter()
-        .map(|c| {
-            let p = oft.transform_point(c);
-            [p.x, p.y]
-        })
-        .collect();
-    let mean = |v: &[[f64; 2]]| {
-        [
-            v.iter().map(|p| p[0]).sum::<f64>() / 4.0,
-            v.iter().map(|p| p[1]).sum::<f64>() / 4.0,
-        ]
-    };
-    let (mm, pm) = (mean(&model), mean(&meas));
-    let (mut sc, mut ss, mut r2) = (0.0, 0.0, 0.0);
-    for (m, p) in model.iter().zip(&meas) {
-        let (mx, my, px, py) = (m[0] - mm[0], m[1] - mm[1], p[0] - pm[0], p[1] - pm[1]);
-        sc += mx * px + my * py;
-        ss += mx * py - my * px;
-        r2 += mx * mx + my * my;
-    }
-    let th = ss.atan2(sc);
-    let (s, c) = th.sin_cos();
-    // Plane position of the object origin: p = R m + t with m = 0.
-    let t = [pm[0] - (c * mm[0] - s * mm[1]), pm[1] - (s * mm[0] + c * mm[1])];
-    let rms = (model
-        .iter()
-        .zip(&meas)
-        .map(|(m, p)| {
-            let (qx, qy) = (c * m[0] - s * m[1] + t[0], s * m[0] + c * m[1] + t[1]);
-            (qx - p[0]).powi(2) + (qy - p[1]).powi(2)
-        })
-        .sum::<f64>()
-        / 4.0)
-        .sqrt();
-    if rms > FLAT_TAG_MAX_RMS_M {
-        return Some(Err(rms));
-    }
-    let camera_from_object = crate::localize::camera_from_object(&cell.camera_from_plane, t, th, thickness_m);
-    // Per-corner plane noise from the corner σ at this depth; the centroid of 4 averages it down,
-    // and the angle's least-squares σ is σ / √Σr².
-    let z = camera_from_object.translation().z;
-    let f = cell.camera.fx_px.min(cell.camera.fy_px);
-    let sigma_px = cell.tags.corner_sigma_px.unwrap_or(0.1);
-    let sp = sigma_px * z / f;
-    Some(Ok(FlatPose {
-        camera_from_object,
-        position_sigma_m: sp * std::f64::consts::SQRT_2 / 2.0,
-        rotation_sigma_rad: sp / r2.sqrt().max(1e-9),
-        plane_xy_m: t,
-        plane_angle_rad: th,
-    }))
 }
 
 /// Plans a pick on a decoded image. `detector` is the caller's (one per worker).
@@ -338,10 +167,12 @@ pub fn plan_pick(
         let (Some(name), Some(pose)) = (&p.recognition.part, &p.camera_from_object) else {
             continue;
         };
-        let t =
-            Transform::<Camera, Object>::from_rows(&pose.matrix).expect("pipeline builds rigid transforms");
+        let t = *pose;
         let z = t.translation().z;
-        let part = cell.parts.get(name).expect("recognised part is in the library");
+        let Some(part) = cell.parts.get(name) else {
+            // `recognise` names library parts only.
+            continue;
+        };
         let pos_sigma = PART_PIXEL_SIGMA * z / f;
         let half_len = part.outer.iter().map(|q| q[0].abs()).fold(1e-6, f64::max);
         cands.push(Candidate {
@@ -370,7 +201,7 @@ pub fn plan_pick(
             name: obj.object.clone(),
             tag_id: Some(t.id),
             confidence: if pose.ambiguous { 0.5 } else { 1.0 },
-            camera_from_object: pose.transform() * obj.object_from_tag.inverse(),
+            camera_from_object: pose.camera_from_tag * obj.object_from_tag.inverse(),
             position_sigma_m: pose.position_sigma_m,
             rotation_sigma_rad: pose.rotation_sigma_rad,
             ambiguous: pose.ambiguous,
@@ -532,7 +363,7 @@ fn empty_plan(
 
 fn config_hash(cell: &Cell) -> String {
     let all: String = cell.hashes.iter().map(|(_, h)| h.as_str()).collect();
-    crate::cell::fnv(all.as_bytes())
+    crate::config::fnv(all.as_bytes())
 }
 
 fn joint_target(res: &kinematics::IkResult) -> JointTarget {
@@ -555,6 +386,8 @@ fn plan_one(
     _warnings: &mut [String],
 ) -> PickPlan {
     let mut notes = Vec::new();
+    // cannot fire: candidates are recognised library parts or tagged objects, whose parts the cell
+    // checked against the library at load.
     let part = cell
         .parts
         .get(&c.name)
@@ -577,12 +410,12 @@ fn plan_one(
         target: None,
         alternatives: vec![],
         frames: Some(Frames {
-            camera_from_object: frame_out(&c.camera_from_object, rc),
-            base_from_object: frame_out(&base_from_object, rc),
-            world_from_object: frame_out(&world_from_object, rc),
-            base_from_tcp_grasp: frame_out(&base_from_tcp, rc),
-            base_from_flange_grasp: frame_out(&base_from_flange, rc),
-            base_from_flange_pregrasp: frame_out(&base_from_flange_pre, rc),
+            camera_from_object: c.camera_from_object,
+            base_from_object,
+            world_from_object,
+            base_from_tcp_grasp: base_from_tcp,
+            base_from_flange_grasp: base_from_flange,
+            base_from_flange_pregrasp: base_from_flange_pre,
         }),
         grasp: None,
         pregrasp: None,
@@ -677,4 +510,23 @@ fn plan_one(
     }
     plan.warnings.extend(notes);
     plan
+}
+
+/// Decodes an encoded image (with the cell's pixel limit and header checks) and plans a pick on it;
+/// the decode time is part of the plan's timings. The one call behind `POST /v1/pick` and
+/// `workcell pick`.
+pub fn plan_encoded(
+    cell: &Cell,
+    detector: &mut TagDetector,
+    image_bytes: &[u8],
+    req: &PickRequest,
+) -> Result<PickPlan, PipelineError> {
+    let t = Instant::now();
+    let img = crate::vision::image::decode_checked(image_bytes, cell.vision.max_pixels)
+        .map_err(AnalyzeError::from)?;
+    let decode_ms = t.elapsed().as_secs_f64() * 1e3;
+    let mut plan = plan_pick(cell, detector, &img, req)?;
+    plan.timings_ms.decode = decode_ms;
+    plan.timings_ms.total += decode_ms;
+    Ok(plan)
 }

@@ -6,11 +6,12 @@
 //! third-moment tail, y = z × x, z out of the top face. For shapes whose principal axis or its sign is
 //! undefined (discs, rectangles) the shape's own x is kept and the part is marked symmetric.
 
-use crate::frames::{Grasp, Object, Transform};
-use serde::{Deserialize, Serialize};
+use crate::geometry::frames::{Grasp, Object, Transform};
+use crate::geometry::moments::{principal_frame, region_moments, Moments};
+use serde::Deserialize;
 
 /// A closed outline in a 2-D frame (metres).
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Outline {
     /// Vertices in order (either orientation).
@@ -77,53 +78,8 @@ fn signed_area(p: &[[f64; 2]]) -> f64 {
         .sum::<f64>()
 }
 
-/// Raw area moments of a simple polygon (Green's theorem), [m00, m10, m01, m20, m11, m02, m30, m21,
-/// m12, m03]; negative for clockwise polygons, so holes given clockwise subtract.
-pub fn polygon_moments(p: &[[f64; 2]]) -> [f64; 10] {
-    let n = p.len();
-    let mut m = [0.0f64; 10];
-    for i in 0..n {
-        let [x0, y0] = p[i];
-        let [x1, y1] = p[(i + 1) % n];
-        let a = x0 * y1 - x1 * y0;
-        m[0] += a;
-        m[1] += (x0 + x1) * a;
-        m[2] += (y0 + y1) * a;
-        m[3] += (x0 * x0 + x0 * x1 + x1 * x1) * a;
-        m[4] += (x0 * y1 + 2.0 * x0 * y0 + 2.0 * x1 * y1 + x1 * y0) * a;
-        m[5] += (y0 * y0 + y0 * y1 + y1 * y1) * a;
-        m[6] += (x0 * x0 * x0 + x0 * x0 * x1 + x0 * x1 * x1 + x1 * x1 * x1) * a;
-        m[7] += (x0 * x0 * (3.0 * y0 + y1) + 2.0 * x0 * x1 * (y0 + y1) + x1 * x1 * (y0 + 3.0 * y1)) * a;
-        m[8] += (y0 * y0 * (3.0 * x0 + x1) + 2.0 * y0 * y1 * (x0 + x1) + y1 * y1 * (x0 + 3.0 * x1)) * a;
-        m[9] += (y0 * y0 * y0 + y0 * y0 * y1 + y0 * y1 * y1 + y1 * y1 * y1) * a;
-    }
-    let d = [2.0, 6.0, 6.0, 12.0, 24.0, 12.0, 20.0, 60.0, 60.0, 20.0];
-    for (v, k) in m.iter_mut().zip(d) {
-        *v /= k;
-    }
-    m
-}
-
-/// Moments of a region: outer polygon minus holes (any orientation given).
-pub fn region_moments(outer: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> crate::vision::blobs::Moments {
-    let mut m = polygon_moments(outer);
-    if m[0] < 0.0 {
-        m.iter_mut().for_each(|v| *v = -*v);
-    }
-    for h in holes {
-        let mut hm = polygon_moments(h);
-        if hm[0] < 0.0 {
-            hm.iter_mut().for_each(|v| *v = -*v);
-        }
-        for (a, b) in m.iter_mut().zip(hm) {
-            *a -= b;
-        }
-    }
-    crate::vision::blobs::Moments::from_raw(m)
-}
-
 /// Rotation-, translation- and scale-invariant shape features plus the metric area.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 pub struct Signature {
     pub area_m2: f64,
     /// Hu φ₁ and φ₂.
@@ -138,55 +94,8 @@ pub struct Signature {
     pub holes: u32,
 }
 
-/// Principal frame of a region: (centroid, major-axis angle, axis_defined, sign_defined). The sign
-/// of x points toward the heavier third-moment tail along the major axis; when the region is symmetric
-/// about its minor axis, toward the side that makes the minor-axis tail along +y the heavier one.
-pub fn principal_frame(m: &crate::vision::blobs::Moments) -> ([f64; 2], f64, bool, bool) {
-    let (theta, l1, l2) = m.principal();
-    let axis = l1 > 0.0 && (l2 / l1).sqrt() <= crate::vision::blobs::AXIS_ISOTROPIC;
-    let skew = m.skew_along(theta);
-    let norm = if l1 > 0.0 {
-        skew.abs() / (m.m00 * l1.powf(1.5))
-    } else {
-        0.0
-    };
-    // Minor-axis skew: a part symmetric about its minor axis (a trapezoid) still has a direction.
-    let skew_y = m.skew_along(theta + std::f64::consts::FRAC_PI_2);
-    let norm_y = if l2 > 0.0 {
-        skew_y.abs() / (m.m00 * l2.powf(1.5))
-    } else {
-        0.0
-    };
-    let (angle, sign) = if !axis {
-        (theta, false)
-    } else if norm >= crate::vision::blobs::SKEW_AMBIGUOUS {
-        (
-            if skew < 0.0 {
-                theta + std::f64::consts::PI
-            } else {
-                theta
-            },
-            true,
-        )
-    } else if norm_y >= crate::vision::blobs::SKEW_AMBIGUOUS {
-        // +y toward the heavier minor-axis tail fixes the sign of x.
-        (
-            if skew_y < 0.0 {
-                theta + std::f64::consts::PI
-            } else {
-                theta
-            },
-            true,
-        )
-    } else {
-        (theta, false)
-    };
-    let (cx, cy) = m.centroid();
-    ([cx, cy], crate::frames::wrap_pi(angle), axis, sign)
-}
-
 /// Signature of a region's moments.
-pub fn signature(m: &crate::vision::blobs::Moments, holes: u32) -> Signature {
+pub fn signature(m: &Moments, holes: u32) -> Signature {
     let hu = m.hu();
     let (theta, l1, l2) = m.principal();
     let skew_major = if l1 > 0.0 {
@@ -211,7 +120,7 @@ pub fn signature(m: &crate::vision::blobs::Moments, holes: u32) -> Signature {
 }
 
 /// Per-feature tolerances (one standard deviation of the expected measurement scatter).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Tolerances {
     /// Relative area tolerance.
@@ -477,7 +386,7 @@ pub fn distance(s: &Signature, e: &Signature, t: &Tolerances) -> f64 {
 }
 
 /// The outcome of matching one blob.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Recognition {
     /// The class, or None when rejected (distance above the library's reject distance).
     pub part: Option<String>,

@@ -1,21 +1,20 @@
 //! Image → blobs → recognised parts with `camera_from_object` (the vision half of the pipeline).
 
-use crate::cell::Cell;
-use crate::frames::PoseJson;
-use crate::localize::{self, LocalizeError};
-use crate::recognition::Recognition;
+use super::measure::{self, LocalizeError};
+use crate::config::Cell;
+use crate::geometry::frames::{Camera, Object, Transform};
+use crate::parts::Recognition;
 use crate::vision::blobs::{find_blobs, Blob};
 use crate::vision::{threshold, GreyImage, VisionError};
-use serde::Serialize;
 
 /// A recognised part.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct FoundPart {
     /// Index into `blobs`.
     pub blob: usize,
     pub recognition: Recognition,
     /// Present when the blob was recognised.
-    pub camera_from_object: Option<PoseJson>,
+    pub camera_from_object: Option<Transform<Camera, Object>>,
     /// Centroid and major-axis angle on the plane (m, rad, plane frame) at the part's top face.
     pub plane_xy_m: [f64; 2],
     pub plane_angle_rad: f64,
@@ -25,7 +24,7 @@ pub struct FoundPart {
 }
 
 /// The analysis of one image.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct Analysis {
     pub width_px: usize,
     pub height_px: usize,
@@ -50,10 +49,10 @@ pub enum AnalyzeError {
 }
 
 impl AnalyzeError {
-    pub fn code(&self) -> &'static str {
+    pub fn code(&self) -> crate::error::ErrorCode {
         match self {
             AnalyzeError::Vision(e) => e.code(),
-            AnalyzeError::SizeMismatch { .. } => "IMAGE_SIZE_MISMATCH",
+            AnalyzeError::SizeMismatch { .. } => crate::error::ErrorCode::ImageSizeMismatch,
         }
     }
 }
@@ -66,7 +65,7 @@ pub fn analyze(cell: &Cell, img: &GreyImage) -> Result<Analysis, AnalyzeError> {
     analyze_mask(cell, img, mask, t, &[])
 }
 
-fn check_size(cell: &Cell, img: &GreyImage) -> Result<(), AnalyzeError> {
+pub(super) fn check_size(cell: &Cell, img: &GreyImage) -> Result<(), AnalyzeError> {
     let cam = &cell.camera;
     if img.width != cam.width_px as usize || img.height != cam.height_px as usize {
         return Err(AnalyzeError::SizeMismatch {
@@ -126,7 +125,7 @@ pub const FOREGROUND_MARGIN_PX: usize = 8;
 /// The analysis from a thresholded mask (threshold `t`), with the black squares of detected tags
 /// (`tag_quads`, corners in pixels) filled as foreground first: a tag printed on a part then leaves
 /// the part's silhouette whole instead of cutting it into the tag's cells.
-fn analyze_mask(
+pub(super) fn analyze_mask(
     cell: &Cell,
     img: &GreyImage,
     mut mask: GreyImage,
@@ -148,7 +147,7 @@ fn analyze_mask(
             continue;
         }
         // Pass 1 on the plane itself for the class, pass 2 at the part's top-face height for the pose.
-        let first = match localize::measure(cam, &cell.camera_from_plane, b, 0.0) {
+        let first = match measure::measure(cam, &cell.camera_from_plane, b, 0.0) {
             Ok(r) => r,
             Err(e @ LocalizeError::NoContour)
             | Err(e @ LocalizeError::RayMissesPlane)
@@ -174,8 +173,12 @@ fn analyze_mask(
             });
             continue;
         };
-        let part = cell.parts.get(&name).expect("recognised part is in the library");
-        let region = match localize::measure(cam, &cell.camera_from_plane, b, part.thickness_m) {
+        let Some(part) = cell.parts.get(&name) else {
+            // `recognise` names library parts only; kept as a warning rather than a panic.
+            warnings.push(format!("blob {i}: `{name}` is not in the part library"));
+            continue;
+        };
+        let region = match measure::measure(cam, &cell.camera_from_plane, b, part.thickness_m) {
             Ok(r) => r,
             Err(e) => {
                 warnings.push(format!("blob {i}: {e}"));
@@ -185,7 +188,7 @@ fn analyze_mask(
         // Symmetric parts: the measured axis sign (or the axis) is a convention.
         let ambiguous = !part.direction_defined || !region.direction_defined;
         let angle = if part.axis_defined { region.angle_rad } else { 0.0 };
-        let t = localize::camera_from_object(
+        let t = measure::camera_from_object(
             &cell.camera_from_plane,
             region.centroid_m,
             angle,
@@ -194,7 +197,7 @@ fn analyze_mask(
         parts.push(FoundPart {
             blob: i,
             recognition: rec,
-            camera_from_object: Some(PoseJson::new(&t)),
+            camera_from_object: Some(t),
             plane_xy_m: region.centroid_m,
             plane_angle_rad: angle,
             orientation_ambiguous: ambiguous,
@@ -211,154 +214,32 @@ fn analyze_mask(
     })
 }
 
-/// One detected tag and its pose.
-#[derive(Debug, Clone, Serialize)]
-pub struct LocatedTag {
-    pub id: usize,
-    pub family: String,
-    pub hamming: usize,
-    pub decision_margin: f32,
-    /// OpenCV pixel convention (add 0.5 for the AprilTag library's).
-    pub corners_px: [[f64; 2]; 4],
-    pub center_px: [f64; 2],
-    /// None when the tag has no configured size.
-    pub pose: Option<crate::vision::tags::TagPose>,
+/// Decodes an encoded image (pixel limit, header checks) and analyses it.
+pub fn analyze_encoded(cell: &Cell, image_bytes: &[u8]) -> Result<Analysis, AnalyzeError> {
+    let img = crate::vision::image::decode_checked(image_bytes, cell.vision.max_pixels)?;
+    analyze(cell, &img)
 }
 
-/// Wall time of each stage of one request (ms). `decode` is filled by the caller that decoded the
-/// image (0 when it was given decoded); `total` covers every stage including `decode`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct StageTimings {
-    pub decode: f64,
-    /// AprilTag detection.
-    pub tags: f64,
-    /// Threshold, components, moments, recognition and part poses.
-    pub parts: f64,
-    /// Tag and bundle pose estimation.
-    pub tag_poses: f64,
-    /// Target choice, frames, IK and the gripper command.
-    pub plan: f64,
-    pub total: f64,
-}
-
-impl StageTimings {
-    /// (stage name, ms) for metrics.
-    pub fn stages(&self) -> [(&'static str, f64); 5] {
-        [
-            ("decode", self.decode),
-            ("tags", self.tags),
-            ("parts", self.parts),
-            ("tag_poses", self.tag_poses),
-            ("plan", self.plan),
-        ]
-    }
-}
-
-fn ms_since(t: std::time::Instant) -> f64 {
-    t.elapsed().as_secs_f64() * 1e3
-}
-
-/// Tags, bundles and parts in one image.
-#[derive(Debug, Clone, Serialize)]
-pub struct Located {
-    pub tags: Vec<LocatedTag>,
-    pub bundles: Vec<crate::vision::tags::BundlePose>,
-    pub parts: Vec<FoundPart>,
-    pub warnings: Vec<String>,
-    pub timings_ms: StageTimings,
-}
-
-/// Detects tags (with `detector`, built once by the caller), estimates their poses, and analyses parts.
-pub fn locate(
-    cell: &Cell,
-    detector: &mut crate::vision::TagDetector,
-    img: &GreyImage,
-) -> Result<Located, AnalyzeError> {
-    check_size(cell, img)?;
-    let t0 = std::time::Instant::now();
-    let mut timings = StageTimings::default();
-    let v = &cell.vision;
-    let (mask, thr) = threshold::apply(img, v.threshold, v.invert)?;
-    let t_threshold = ms_since(t0);
-    let t = std::time::Instant::now();
-    let dets = if cell.tags.search_foreground {
-        match crate::vision::blobs::foreground_box(&mask) {
-            // Nothing bright enough to carry a tag.
-            None => Vec::new(),
-            Some((x, y, w, h)) => {
-                let m = FOREGROUND_MARGIN_PX;
-                let (x0, y0) = (x.saturating_sub(m), y.saturating_sub(m));
-                let (x1, y1) = ((x + w + m).min(img.width), (y + h + m).min(img.height));
-                detector.detect_in(img, (x0, y0, x1 - x0, y1 - y0))?
-            }
-        }
-    } else {
-        detector.detect(img)?
-    };
-    timings.tags = ms_since(t);
-    let t = std::time::Instant::now();
-    let quads: Vec<[[f64; 2]; 4]> = dets.iter().map(|d| d.corners_px).collect();
-    let analysis = analyze_mask(cell, img, mask, thr, &quads)?;
-    timings.parts = ms_since(t) + t_threshold;
-    let t = std::time::Instant::now();
-    let mut warnings = analysis.warnings;
-    let plane_normal = cell
-        .tags
-        .on_plane
-        .then(|| cell.camera_from_plane.rotation().column(2).into_owned());
-    let cfg = crate::vision::tags::PoseConfig {
-        corner_sigma_px: cell.tags.corner_sigma_px,
-        plane_normal_camera: plane_normal,
-    };
-    let mut tags = Vec::with_capacity(dets.len());
-    for d in &dets {
-        let pose = match cell.tags.size_of(d.id) {
-            None => {
-                warnings.push(format!(
-                    "tag {}: no size configured (tags.sizes or tags.default_size_m); no pose",
-                    d.id
-                ));
-                None
-            }
-            Some(s) => match crate::vision::tags::estimate(&cell.camera, d, s, &cfg) {
-                Ok(p) => {
-                    if p.ambiguous {
-                        warnings.push(format!(
-                            "tag {}: pose ambiguous (error ratio {:.2}, candidates {:.1}° apart)",
-                            d.id, p.ambiguity_ratio, p.candidate_separation_deg
-                        ));
-                    }
-                    Some(p)
-                }
-                Err(e) => {
-                    warnings.push(format!("tag {}: {e}", d.id));
-                    None
-                }
-            },
-        };
-        tags.push(LocatedTag {
-            id: d.id,
-            family: d.family.clone(),
-            hamming: d.hamming,
-            decision_margin: d.decision_margin,
-            corners_px: d.corners_px,
-            center_px: d.center_px,
-            pose,
-        });
-    }
-    let mut bundles = Vec::new();
-    for b in &cell.tags.bundles {
-        if let Some(bp) = crate::vision::tags::estimate_bundle(&cell.camera, &dets, b, &cfg)? {
-            bundles.push(bp);
-        }
-    }
-    timings.tag_poses = ms_since(t);
-    timings.total = ms_since(t0);
-    Ok(Located {
-        tags,
-        bundles,
-        parts: analysis.parts,
-        warnings,
-        timings_ms: timings,
-    })
+/// The analysis drawn on the image as a PNG: every recognised or rejected part's contour, centroid,
+/// principal axis (when defined) and label (`workcell analyze --overlay`).
+pub fn overlay_png(img: &GreyImage, a: &Analysis) -> Result<Vec<u8>, VisionError> {
+    let marks: Vec<crate::vision::overlay::Mark> = a
+        .parts
+        .iter()
+        .filter_map(|p| {
+            let b = a.blobs.get(p.blob)?;
+            Some(crate::vision::overlay::Mark {
+                contour_px: &b.outer_contour_px,
+                centroid_px: b.centroid_px,
+                axis: (!b.orientation_ambiguous).then_some((b.orientation_rad, 0.5 * b.min_rect_length_px)),
+                label: format!(
+                    "{} {:.2}",
+                    p.recognition.part.as_deref().unwrap_or("?"),
+                    p.recognition.confidence
+                ),
+                ok: p.recognition.part.is_some(),
+            })
+        })
+        .collect();
+    crate::vision::overlay::draw_png(img, &marks)
 }

@@ -1,0 +1,322 @@
+//! Calibration use cases and their wire types: camera intrinsics from board views, hand-eye from
+//! samples, the work plane from one view (`/v1/calibrate/*` and `workcell calibrate *`).
+
+use super::error::Error;
+use crate::calibrate::board::BoardSpec;
+use crate::calibrate::camera::{self as cc, Calibration, Unreadable};
+use crate::calibrate::hand_eye::{self as he, Mode, SampleFile};
+use crate::config::Cell;
+use crate::error::ErrorCode;
+use crate::kinematics::Robot;
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use std::path::Path;
+
+/// The `request` part of `POST /v1/calibrate/camera`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraCalRequest {
+    /// `chessboard` or `apriltag_grid`.
+    pub board: String,
+    /// Inner corners (chessboard) or tags (grid): [columns, rows].
+    pub size: [u32; 2],
+    pub square_m: Option<f64>,
+    pub tag_size_m: Option<f64>,
+    pub pitch_m: Option<f64>,
+    pub family: Option<String>,
+    #[serde(default)]
+    pub fix_aspect_ratio: bool,
+    #[serde(default)]
+    pub zero_tangent: bool,
+    #[serde(default)]
+    pub fix_k3: bool,
+    #[serde(default)]
+    pub rational: bool,
+    /// Write the result to the cell's camera file (atomic, `.bak` kept; refused when the file holds
+    /// a lower RMS unless `force`). The running service keeps its loaded camera until restarted.
+    #[serde(default)]
+    pub write: bool,
+    #[serde(default)]
+    pub force: bool,
+}
+
+impl CameraCalRequest {
+    pub fn board_spec(&self) -> BoardSpec {
+        BoardSpec {
+            kind: self.board.clone(),
+            cols: self.size[0],
+            rows: self.size[1],
+            square_m: self.square_m,
+            tag_size_m: self.tag_size_m,
+            pitch_m: self.pitch_m,
+            family: self.family.clone(),
+        }
+    }
+
+    pub fn options(&self) -> cc::Options {
+        cc::Options {
+            fix_aspect_ratio: self.fix_aspect_ratio,
+            zero_tangent: self.zero_tangent,
+            fix_k3: self.fix_k3,
+            rational: self.rational,
+            outlier_factor: None,
+        }
+    }
+}
+
+/// One used view.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ViewReport {
+    pub name: String,
+    pub points: usize,
+    pub rms_px: f64,
+}
+
+/// A view left out, and why.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Refused {
+    pub name: String,
+    pub reason: String,
+}
+
+/// A camera calibration (fields in alphabetical order, as the answer has always had them).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CameraCalAnswer {
+    pub camera_matrix: [[f64; 3]; 3],
+    pub coverage: f64,
+    pub distortion: Vec<f64>,
+    pub per_view: Vec<ViewReport>,
+    /// Views whose board was not found or whose error was an outlier.
+    pub rejected: Vec<Refused>,
+    pub rms_px: f64,
+    /// σ of fx, fy, cx, cy, then the distortion coefficients.
+    pub std_dev: Vec<f64>,
+    /// Views that did not decode.
+    pub unreadable: Vec<Refused>,
+    pub warnings: Vec<String>,
+    /// The camera file written, when asked to write.
+    pub written: Option<String>,
+}
+
+fn refused(u: &[Unreadable]) -> Vec<Refused> {
+    u.iter()
+        .map(|u| Refused {
+            name: u.name.clone(),
+            reason: u.reason.clone(),
+        })
+        .collect()
+}
+
+impl CameraCalAnswer {
+    fn new(c: &Calibration, unreadable: &[Unreadable], written: Option<String>) -> Self {
+        CameraCalAnswer {
+            camera_matrix: c.camera_matrix,
+            coverage: c.coverage,
+            distortion: c.distortion.clone(),
+            per_view: c
+                .per_view
+                .iter()
+                .map(|v| ViewReport {
+                    name: v.name.clone(),
+                    points: v.points,
+                    rms_px: v.rms_px,
+                })
+                .collect(),
+            rejected: c
+                .rejected
+                .iter()
+                .map(|r| Refused {
+                    name: r.name.clone(),
+                    reason: r.reason.clone(),
+                })
+                .collect(),
+            rms_px: c.rms_px,
+            std_dev: c.std_dev.clone(),
+            unreadable: refused(unreadable),
+            warnings: c.warnings.clone(),
+            written,
+        }
+    }
+}
+
+/// Calibrates from encoded views; with `out`, writes the camera file there (a better existing
+/// calibration is kept unless `force`). Failures carry the unreadable views in `details`.
+pub fn calibrate_camera(
+    views: Vec<(String, Vec<u8>)>,
+    spec: &BoardSpec,
+    opts: &cc::Options,
+    max_pixels: u64,
+    out: Option<&Path>,
+    force: bool,
+) -> Result<CameraCalAnswer, Error> {
+    let board = spec.board()?;
+    let (cal, unreadable) = cc::calibrate_encoded(views, &board, opts, max_pixels)
+        .map_err(|(e, u)| Error::new(e.code(), e.to_string()).with(json!({"unreadable": refused(&u)})))?;
+    let written = match out {
+        Some(path) => {
+            crate::calibrate::file::write_camera(path, &cal.camera, cal.rms_px, force)?;
+            Some(path.display().to_string())
+        }
+        None => None,
+    };
+    Ok(CameraCalAnswer::new(&cal, &unreadable, written))
+}
+
+/// `POST /v1/calibrate/camera`: the views of one request against the cell (its pixel limit, and its
+/// camera file when `write`).
+pub fn calibrate_cell_camera(
+    cell: &Cell,
+    req: &CameraCalRequest,
+    views: Vec<(String, Vec<u8>)>,
+) -> Result<CameraCalAnswer, Error> {
+    let out = req.write.then_some(cell.camera_file.as_path());
+    calibrate_camera(
+        views,
+        &req.board_spec(),
+        &req.options(),
+        cell.vision.max_pixels,
+        out,
+        req.force,
+    )
+}
+
+/// `POST /v1/calibrate/hand-eye`: the mode and a sample file's content.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HandEyeRequest {
+    pub mode: Mode,
+    /// A shipped robot name for samples given as joints (default: the cell's robot).
+    pub robot: Option<String>,
+    pub samples: Vec<he::RawSample>,
+}
+
+/// One method's result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HandEyeMethod {
+    pub method: &'static str,
+    pub matrix: [[f64; 4]; 4],
+    pub residual_mm: f64,
+    pub residual_deg: f64,
+}
+
+/// A sample's residual under the chosen result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SampleResidual {
+    pub index: usize,
+    pub translation_mm: f64,
+    pub rotation_deg: f64,
+}
+
+/// A hand-eye calibration and its quality.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HandEyeAnswer {
+    /// `eye-in-hand` or `eye-to-hand`.
+    pub mode: &'static str,
+    /// flange_from_camera (eye-in-hand) or base_from_camera (eye-to-hand), 4×4 row-major, m.
+    pub matrix: [[f64; 4]; 4],
+    pub method: &'static str,
+    pub methods: Vec<HandEyeMethod>,
+    pub per_sample: Vec<SampleResidual>,
+    pub disagreement_mm: f64,
+    pub disagreement_deg: f64,
+    pub expected_error_mm: f64,
+    pub expected_error_deg: f64,
+}
+
+impl From<&he::HandEye> for HandEyeAnswer {
+    fn from(h: &he::HandEye) -> Self {
+        HandEyeAnswer {
+            mode: match h.mode {
+                Mode::EyeInHand => "eye-in-hand",
+                Mode::EyeToHand => "eye-to-hand",
+            },
+            matrix: h.transform.to_rows(),
+            method: h.method,
+            methods: h
+                .methods
+                .iter()
+                .map(|m| HandEyeMethod {
+                    method: m.method,
+                    matrix: m.transform.to_rows(),
+                    residual_mm: m.residual_mm,
+                    residual_deg: m.residual_deg,
+                })
+                .collect(),
+            per_sample: h
+                .per_sample
+                .iter()
+                .map(|s| SampleResidual {
+                    index: s.index,
+                    translation_mm: s.translation_mm,
+                    rotation_deg: s.rotation_deg,
+                })
+                .collect(),
+            disagreement_mm: h.disagreement_mm,
+            disagreement_deg: h.disagreement_deg,
+            expected_error_mm: h.expected_error_mm,
+            expected_error_deg: h.expected_error_deg,
+        }
+    }
+}
+
+/// Parses the mode as the CLI spells it.
+pub fn hand_eye_mode(s: &str) -> Result<Mode, Error> {
+    match s {
+        "eye-in-hand" => Ok(Mode::EyeInHand),
+        "eye-to-hand" => Ok(Mode::EyeToHand),
+        m => Err(Error::new(
+            ErrorCode::BadArgument,
+            format!("mode `{m}` is not eye-in-hand or eye-to-hand"),
+        )),
+    }
+}
+
+/// Hand-eye from a sample file: a robot named in the file is resolved in `robots_dir` (else
+/// `default_robot` carries the samples given as joints).
+pub fn hand_eye(
+    mode: Mode,
+    file: &SampleFile,
+    robots_dir: &Path,
+    default_robot: Option<&Robot>,
+) -> Result<HandEyeAnswer, Error> {
+    let named = match &file.robot {
+        Some(r) => Some(Robot::resolve(r, robots_dir)?),
+        None => None,
+    };
+    let robot = named.as_ref().or(default_robot);
+    let samples = he::parse_samples(&file.samples, robot).map_err(|e| Error::new(ErrorCode::BadInput, e))?;
+    Ok(HandEyeAnswer::from(&he::calibrate(mode, &samples)?))
+}
+
+/// `POST /v1/calibrate/hand-eye` against the cell (its robot and the shipped robots beside it).
+pub fn calibrate_cell_hand_eye(cell: &Cell, req: HandEyeRequest) -> Result<HandEyeAnswer, Error> {
+    let file = SampleFile {
+        robot: req.robot,
+        samples: req.samples,
+    };
+    hand_eye(
+        req.mode,
+        &file,
+        &cell.robots_dir(),
+        cell.robot.as_ref().map(|r| &r.robot),
+    )
+}
+
+/// The work plane from one board view.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlaneAnswer {
+    pub camera_from_plane: [[f64; 4]; 4],
+    pub reprojection_px: f64,
+}
+
+/// `camera_from_plane` from one encoded image of a board lying on the work surface.
+pub fn calibrate_plane(cell: &Cell, spec: &BoardSpec, image_bytes: &[u8]) -> Result<PlaneAnswer, Error> {
+    let board = spec.board()?;
+    let img = crate::vision::image::decode_checked(image_bytes, cell.vision.max_pixels)?;
+    let (t, rms) = cc::plane_from_board_view(&cell.camera, &img, &board)
+        .map_err(|e| Error::new(e.code(), e.to_string()))?;
+    Ok(PlaneAnswer {
+        camera_from_plane: t.to_rows(),
+        reprojection_px: rms,
+    })
+}

@@ -1,0 +1,56 @@
+//! `GET /v1/cell`: what the service loaded.
+
+use crate::config::Cell;
+use serde::Serialize;
+
+/// The camera's size and focal lengths.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CameraSummary {
+    pub fx_px: f64,
+    pub fy_px: f64,
+    pub height_px: u32,
+    pub width_px: u32,
+}
+
+/// A configuration file and its FNV-1a 64 hash.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FileHash {
+    pub file: String,
+    pub fnv1a64: String,
+}
+
+/// The loaded cell (fields in alphabetical order, as the answer has always had them).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CellSummary {
+    pub camera: CameraSummary,
+    pub file: String,
+    pub files: Vec<FileHash>,
+    pub parts: Vec<String>,
+    pub robot: Option<String>,
+    pub tag_family: &'static str,
+}
+
+impl From<&Cell> for CellSummary {
+    fn from(c: &Cell) -> Self {
+        CellSummary {
+            camera: CameraSummary {
+                fx_px: c.camera.fx_px,
+                fy_px: c.camera.fy_px,
+                height_px: c.camera.height_px,
+                width_px: c.camera.width_px,
+            },
+            file: c.file.display().to_string(),
+            files: c
+                .hashes
+                .iter()
+                .map(|(f, h)| FileHash {
+                    file: f.clone(),
+                    fnv1a64: h.clone(),
+                })
+                .collect(),
+            parts: c.parts.parts.iter().map(|p| p.name.clone()).collect(),
+            robot: c.robot.as_ref().map(|r| r.robot.name.clone()),
+            tag_family: c.tags.detector.family.name(),
+        }
+    }
+}

@@ -1,0 +1,32 @@
+//! The JSON contract and the use cases behind it. The shells (`http`, `cli`) parse their input into
+//! the request types here, call one function, and send the answer type back; domain types below this
+//! floor are not serialisable, so reshaping a domain type cannot change the contract unnoticed
+//! (`tests/golden/` pins the demo answers).
+
+mod calibrate;
+mod cell;
+mod error;
+mod fuzzy;
+mod motion;
+mod perception;
+mod pick;
+mod pose;
+mod request;
+
+pub use calibrate::{
+    calibrate_camera, calibrate_cell_camera, calibrate_cell_hand_eye, calibrate_plane, hand_eye,
+    hand_eye_mode, CameraCalAnswer, CameraCalRequest, HandEyeAnswer, HandEyeRequest, PlaneAnswer,
+};
+pub use cell::CellSummary;
+pub use error::Error;
+pub use fuzzy::{evaluate as evaluate_fuzzy, FuzzyAnswer};
+pub use motion::{
+    fk, fk_joints, fk_of, grip, grip_with, ik, ik_of, FkAnswer, FkRequest, GripAnswer, GripRequest, IkAnswer,
+    IkRequest,
+};
+pub use perception::{AnalyzeAnswer, Blob, LocateAnswer};
+pub use pick::{refusal_code, status_name, PickAnswer};
+pub use pose::{FramePose, Pose, VendorPose};
+pub use request::{
+    cell_robot, current_joints, joints_for, joints_value, number_list, pick_request, PickFields,
+};

@@ -1,0 +1,103 @@
+//! Request fields shared by the HTTP routes and the CLI, parsed once into domain values.
+
+use super::error::Error;
+use crate::config::Cell;
+use crate::error::ErrorCode;
+use crate::kinematics::Robot;
+use serde::Deserialize;
+use serde_json::Value;
+
+/// The fields of a pick request (query string, multipart `request` part, or CLI flags).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PickFields {
+    /// Current joints: revolute in degrees, prismatic in metres; a list, or `"a,b,…"` in a query.
+    pub current_deg: Option<Value>,
+    /// `tag:ID`, a part name, or none for the best target.
+    pub target: Option<String>,
+}
+
+/// The cell's robot, or 500 `NOT_CONFIGURED` for a vision-only cell.
+pub fn cell_robot(cell: &Cell) -> Result<&Robot, Error> {
+    cell.robot
+        .as_ref()
+        .map(|r| &r.robot)
+        .ok_or_else(|| Error::new(ErrorCode::NotConfigured, "the cell has no robot"))
+}
+
+/// Comma-separated numbers (`"0,90,-45"`), each finite, else 400 `BAD_ARGUMENT` naming `what`.
+pub fn number_list(s: &str, what: &str) -> Result<Vec<f64>, Error> {
+    s.split(',')
+        .map(|t| {
+            let t = t.trim();
+            t.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
+                Error::new(
+                    ErrorCode::BadArgument,
+                    format!("{what}: `{t}` is not a finite number"),
+                )
+            })
+        })
+        .collect()
+}
+
+/// Joint values given as a JSON list of numbers or a comma-separated string (user units).
+pub fn joints_value(v: &Value) -> Result<Vec<f64>, Error> {
+    let list: Vec<f64> = match v {
+        Value::String(s) => s
+            .split(',')
+            .map(|t| {
+                t.trim()
+                    .parse::<f64>()
+                    .map_err(|_| Error::new(ErrorCode::BadJoints, format!("`{t}` is not a number")))
+            })
+            .collect::<Result<_, _>>()?,
+        Value::Array(a) => a
+            .iter()
+            .map(|x| {
+                x.as_f64()
+                    .ok_or_else(|| Error::new(ErrorCode::BadJoints, "current_deg must be numbers"))
+            })
+            .collect::<Result<_, _>>()?,
+        _ => {
+            return Err(Error::new(
+                ErrorCode::BadJoints,
+                "current_deg must be a list or a comma-separated string",
+            ))
+        }
+    };
+    if list.iter().any(|x| !x.is_finite()) {
+        return Err(Error::new(
+            ErrorCode::NotFinite,
+            "current_deg has a non-finite value",
+        ));
+    }
+    Ok(list)
+}
+
+/// The robot's current joints in internal units from user values: the count must match the robot.
+pub fn joints_for(robot: &Robot, user: &[f64]) -> Result<Vec<f64>, Error> {
+    if user.len() != robot.dof() {
+        return Err(Error::new(
+            ErrorCode::BadJoints,
+            format!("expected {} joint values, got {}", robot.dof(), user.len()),
+        ));
+    }
+    Ok(robot.joints_from_user(user))
+}
+
+/// `current_deg` of a request → internal joint values.
+pub fn current_joints(robot: &Robot, v: &Value) -> Result<Vec<f64>, Error> {
+    joints_for(robot, &joints_value(v)?)
+}
+
+/// A pick request from its fields.
+pub fn pick_request(cell: &Cell, f: &PickFields) -> Result<crate::pick::PickRequest, Error> {
+    let current = match &f.current_deg {
+        None => None,
+        Some(v) => Some(current_joints(cell_robot(cell)?, v)?),
+    };
+    Ok(crate::pick::PickRequest {
+        current,
+        target: f.target.clone(),
+    })
+}

@@ -1,0 +1,155 @@
+//! The one parser of calibration-board descriptions, shared by the CLI flags and the HTTP request:
+//! a [`BoardSpec`] (strings and optional numbers, as given) → a validated [`Board`].
+
+use super::camera::Board;
+use crate::error::ErrorCode;
+use crate::vision::TagFamily;
+
+/// Board kinds, as spelled on the wire and on the command line.
+pub const BOARD_KINDS: [&str; 2] = ["chessboard", "apriltag_grid"];
+
+/// Inner corners (chessboard) or tags (grid) per side: 2 to this.
+pub const MAX_BOARD_SIDE: u32 = 100;
+
+/// A board as the user describes it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct BoardSpec {
+    /// `chessboard` or `apriltag_grid` (`apriltag-grid` is accepted as the same board).
+    pub kind: String,
+    /// Inner corners (chessboard) or tags (grid): columns, rows.
+    pub cols: u32,
+    pub rows: u32,
+    /// Chessboard square side (m).
+    pub square_m: Option<f64>,
+    /// AprilTag grid: tag side and centre pitch (m), family name.
+    pub tag_size_m: Option<f64>,
+    pub pitch_m: Option<f64>,
+    pub family: Option<String>,
+}
+
+/// Why a board description was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BoardError {
+    #[error("board `{0}`: use chessboard or apriltag_grid")]
+    UnknownBoard(String),
+    #[error("board size {cols}×{rows}: each side must be 2–{MAX_BOARD_SIDE}")]
+    BadSize { cols: u32, rows: u32 },
+    #[error("`{0}` is not COLSxROWS (e.g. 9x6)")]
+    BadSizeText(String),
+    #[error("{0} (m, in (0, 10)) is required for this board")]
+    Missing(&'static str),
+    #[error("{0} must be finite")]
+    NotFinite(&'static str),
+    #[error("{name} must be in (0, 10) m, got {value}")]
+    OutOfRange { name: &'static str, value: f64 },
+    #[error(transparent)]
+    Family(#[from] crate::vision::VisionError),
+}
+
+impl BoardError {
+    pub fn code(&self) -> ErrorCode {
+        match self {
+            BoardError::UnknownBoard(_) => ErrorCode::UnknownBoard,
+            BoardError::Family(e) => e.code(),
+            BoardError::NotFinite(_) => ErrorCode::NotFinite,
+            BoardError::BadSize { .. }
+            | BoardError::BadSizeText(_)
+            | BoardError::Missing(_)
+            | BoardError::OutOfRange { .. } => ErrorCode::BadInput,
+        }
+    }
+}
+
+/// Parses `COLSxROWS` (e.g. `9x6`).
+pub fn parse_size(text: &str) -> Result<(u32, u32), BoardError> {
+    text.split_once('x')
+        .and_then(|(a, b)| Some((a.trim().parse::<u32>().ok()?, b.trim().parse::<u32>().ok()?)))
+        .ok_or_else(|| BoardError::BadSizeText(text.to_string()))
+}
+
+fn length(v: Option<f64>, name: &'static str) -> Result<f64, BoardError> {
+    match v {
+        None => Err(BoardError::Missing(name)),
+        Some(v) if !v.is_finite() => Err(BoardError::NotFinite(name)),
+        Some(v) if v > 0.0 && v < 10.0 => Ok(v),
+        Some(value) => Err(BoardError::OutOfRange { name, value }),
+    }
+}
+
+impl BoardSpec {
+    /// The validated board.
+    pub fn board(&self) -> Result<Board, BoardError> {
+        let (cols, rows) = (self.cols, self.rows);
+        let kind = match self.kind.as_str() {
+            "apriltag-grid" => "apriltag_grid",
+            k => k,
+        };
+        if !BOARD_KINDS.contains(&kind) {
+            return Err(BoardError::UnknownBoard(self.kind.clone()));
+        }
+        if !(2..=MAX_BOARD_SIDE).contains(&cols) || !(2..=MAX_BOARD_SIDE).contains(&rows) {
+            return Err(BoardError::BadSize { cols, rows });
+        }
+        if kind == "chessboard" {
+            return Ok(Board::Chessboard {
+                cols,
+                rows,
+                square_m: length(self.square_m, "square_m")?,
+            });
+        }
+        let family = match &self.family {
+            None => TagFamily::default(),
+            Some(f) => TagFamily::parse(f)?,
+        };
+        Ok(Board::AprilGrid {
+            cols,
+            rows,
+            tag_size_m: length(self.tag_size_m, "tag_size_m")?,
+            pitch_m: length(self.pitch_m, "pitch_m")?,
+            family,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(kind: &str) -> BoardSpec {
+        BoardSpec {
+            kind: kind.into(),
+            cols: 9,
+            rows: 6,
+            square_m: Some(0.025),
+            tag_size_m: Some(0.04),
+            pitch_m: Some(0.05),
+            family: None,
+        }
+    }
+
+    #[test]
+    fn both_spellings_of_the_grid_and_every_refusal_code() {
+        assert!(matches!(
+            spec("chessboard").board(),
+            Ok(Board::Chessboard { cols: 9, rows: 6, .. })
+        ));
+        assert_eq!(spec("apriltag-grid").board(), spec("apriltag_grid").board());
+        assert_eq!(
+            spec("charuco").board().unwrap_err().code(),
+            ErrorCode::UnknownBoard
+        );
+        let mut s = spec("apriltag_grid");
+        s.family = Some("tag99h99".into());
+        assert_eq!(s.board().unwrap_err().code(), ErrorCode::UnknownTagFamily);
+        let mut s = spec("chessboard");
+        s.square_m = Some(f64::NAN);
+        assert_eq!(s.board().unwrap_err().code(), ErrorCode::NotFinite);
+        s.square_m = None;
+        assert_eq!(s.board().unwrap_err().code(), ErrorCode::BadInput);
+        s = spec("chessboard");
+        s.cols = 1;
+        assert_eq!(s.board().unwrap_err().code(), ErrorCode::BadInput);
+        assert_eq!(parse_size("9x6"), Ok((9, 6)));
+        assert!(parse_size("9by6").is_err());
+    }
+}

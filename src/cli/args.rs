@@ -1,0 +1,211 @@
+//! The command line as clap parses it (raw strings and paths; validated by the commands).
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(name = "workcell", version, about = "Vision-guided robot workcell")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+pub enum Cmd {
+    /// Forward kinematics: joint values → ^base T_flange.
+    Fk {
+        /// Shipped robot name (calibration/robots/NAME.toml) or a path to a robot file.
+        #[arg(long)]
+        robot: String,
+        /// Joint values in degrees (prismatic joints in metres), comma-separated.
+        #[arg(long, allow_hyphen_values = true, conflicts_with = "joints_rad")]
+        joints_deg: Option<String>,
+        /// Joint values in radians (prismatic joints in metres), comma-separated.
+        #[arg(long, allow_hyphen_values = true)]
+        joints_rad: Option<String>,
+        /// Folder of shipped robot files.
+        #[arg(long, default_value = "calibration/robots")]
+        robots_dir: PathBuf,
+    },
+    /// Inverse kinematics: ^base T_flange → every joint solution, ranked.
+    Ik {
+        #[arg(long)]
+        robot: String,
+        /// 4×4 row-major matrix in metres, as JSON: '[[...],[...],[...],[...]]'.
+        #[arg(long, allow_hyphen_values = true)]
+        matrix: String,
+        /// Current joint state in degrees (prismatic in metres), for ranking.
+        #[arg(long, allow_hyphen_values = true)]
+        current_deg: Option<String>,
+        /// Use the numeric solver even where a closed form exists.
+        #[arg(long)]
+        numeric: bool,
+        #[arg(long, default_value = "calibration/robots")]
+        robots_dir: PathBuf,
+    },
+    /// Evaluate a fuzzy controller (TOML or MATLAB .fis).
+    Fuzzy {
+        #[arg(long)]
+        rules: PathBuf,
+        /// name=value, once per input.
+        #[arg(long = "input", allow_hyphen_values = true)]
+        inputs: Vec<String>,
+        /// Add memberships, rule strengths and the aggregated output shapes.
+        #[arg(long)]
+        explain: bool,
+    },
+    /// The fuzzy gripper command for a part.
+    Grip {
+        #[arg(long, allow_hyphen_values = true)]
+        width_m: f64,
+        #[arg(long, allow_hyphen_values = true)]
+        mass_kg: f64,
+        #[arg(long, allow_hyphen_values = true)]
+        fragility: f64,
+        #[arg(long, allow_hyphen_values = true)]
+        confidence: f64,
+        #[arg(long, default_value = "calibration/gripper.toml")]
+        gripper: PathBuf,
+    },
+    /// Analyse an image: blobs, recognised parts with camera_from_object, warnings.
+    Analyze {
+        image: PathBuf,
+        #[arg(long, default_value = "calibration/cells/demo.toml")]
+        cell: PathBuf,
+        /// Write an overlay PNG (contours, centroids, principal axes, labels).
+        #[arg(long)]
+        overlay: Option<PathBuf>,
+    },
+    /// Locate tags (poses, ambiguity, σ), tag bundles and parts in an image.
+    Locate {
+        image: PathBuf,
+        #[arg(long, default_value = "calibration/cells/demo.toml")]
+        cell: PathBuf,
+        /// Override the cell's camera (OpenCV YAML).
+        #[arg(long)]
+        camera: Option<PathBuf>,
+        /// Override the tag family.
+        #[arg(long)]
+        family: Option<String>,
+        /// Override the tag size for every id (m).
+        #[arg(long)]
+        tag_size_m: Option<f64>,
+    },
+    /// Render ground-truth scenes: images plus one JSON sidecar each.
+    Render {
+        #[arg(long)]
+        scene: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Number of images with random placements (default: one image of the scene's objects).
+        #[arg(long)]
+        count: Option<usize>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Plan a pick: target, hand pose, joint targets (rad and deg, all ranked solutions), gripper command.
+    Pick {
+        image: PathBuf,
+        #[arg(long, default_value = "calibration/cells/demo.toml")]
+        cell: PathBuf,
+        #[arg(long, allow_hyphen_values = true)]
+        current_deg: Option<String>,
+        /// `tag:ID` or a part name; default: the most confident reachable target.
+        #[arg(long)]
+        target: Option<String>,
+    },
+    /// Calibrations: camera intrinsics, hand-eye, work plane.
+    Calibrate {
+        #[command(subcommand)]
+        what: CalibrateCmd,
+    },
+    /// Serve HTTP.
+    Serve(ServeArgs),
+}
+
+/// `workcell serve`.
+#[derive(clap::Args)]
+pub struct ServeArgs {
+    /// Cell configuration (loaded and validated before the port opens).
+    #[arg(long, default_value = "calibration/cells/demo.toml")]
+    pub cell: PathBuf,
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    pub bind: String,
+    /// CPU workers (default: one per core).
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Requests that may wait for a worker before the service answers 503.
+    #[arg(long)]
+    pub queue: Option<usize>,
+    /// Largest accepted request body, MiB.
+    #[arg(long, default_value_t = 32)]
+    pub body_limit_mib: usize,
+    /// Per-request time limit, seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub timeout_s: f64,
+}
+
+/// A calibration board, as flags.
+#[derive(clap::Args, Clone)]
+pub struct BoardArgs {
+    /// chessboard or apriltag_grid (apriltag-grid is the same board).
+    #[arg(long, default_value = "chessboard")]
+    pub board: String,
+    /// Chessboard inner corners (or AprilTag grid tags) as COLSxROWS.
+    #[arg(long, default_value = "9x6")]
+    pub inner_corners: String,
+    /// Chessboard square side (m).
+    #[arg(long, default_value_t = 0.025)]
+    pub square_m: f64,
+    /// AprilTag grid: tag side and centre pitch (m), family.
+    #[arg(long, default_value_t = 0.04)]
+    pub tag_size_m: f64,
+    #[arg(long, default_value_t = 0.05)]
+    pub pitch_m: f64,
+    #[arg(long, default_value = "tag36h11")]
+    pub family: String,
+}
+
+#[derive(Subcommand)]
+pub enum CalibrateCmd {
+    /// Intrinsics from a folder of images of a board.
+    Camera {
+        #[arg(long)]
+        images: PathBuf,
+        #[command(flatten)]
+        board: BoardArgs,
+        #[arg(long)]
+        fix_aspect_ratio: bool,
+        #[arg(long)]
+        zero_tangent: bool,
+        #[arg(long)]
+        fix_k3: bool,
+        #[arg(long)]
+        rational: bool,
+        /// Output OpenCV YAML (written atomically; a better existing calibration is kept unless --force).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        force: bool,
+    },
+    /// Hand-eye from a JSON sample file (see the README).
+    HandEye {
+        #[arg(long)]
+        samples: PathBuf,
+        #[arg(long)]
+        mode: String,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long, default_value = "calibration/robots")]
+        robots_dir: PathBuf,
+    },
+    /// camera_from_plane from one image of a board on the work surface.
+    Plane {
+        image: PathBuf,
+        #[arg(long, default_value = "calibration/cells/demo.toml")]
+        cell: PathBuf,
+        #[command(flatten)]
+        board: BoardArgs,
+    },
+}

@@ -1,0 +1,267 @@
+//! One function per command: read the files the command names, call one library function, return
+//! the answer to print.
+
+use super::args::{BoardArgs, ServeArgs};
+use super::Output;
+use crate::api::{self, Error};
+use crate::calibrate::board::{parse_size, BoardSpec};
+use crate::config::Cell;
+use crate::error::ErrorCode;
+use crate::kinematics::Robot;
+use serde_json::json;
+use std::path::Path;
+
+/// The file's bytes, or 400-class `BAD_ARGUMENT` naming it.
+fn read(path: &Path) -> Result<Vec<u8>, Error> {
+    std::fs::read(path).map_err(|e| Error::new(ErrorCode::BadArgument, format!("{}: {e}", path.display())))
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    std::fs::write(path, bytes)
+        .map_err(|e| Error::new(ErrorCode::BadArgument, format!("{}: {e}", path.display())))
+}
+
+fn board_spec(b: &BoardArgs) -> Result<BoardSpec, Error> {
+    let (cols, rows) = parse_size(&b.inner_corners)?;
+    Ok(BoardSpec {
+        kind: b.board.clone(),
+        cols,
+        rows,
+        square_m: Some(b.square_m),
+        tag_size_m: Some(b.tag_size_m),
+        pitch_m: Some(b.pitch_m),
+        family: Some(b.family.clone()),
+    })
+}
+
+pub(super) fn fk(
+    robot: &str,
+    deg: Option<&str>,
+    rad: Option<&str>,
+    robots_dir: &Path,
+) -> Result<Output, Error> {
+    let robot = Robot::resolve(robot, robots_dir)?;
+    let deg = deg.map(|d| api::number_list(d, "--joints-deg")).transpose()?;
+    let rad = rad.map(|r| api::number_list(r, "--joints-rad")).transpose()?;
+    let q = api::fk_joints(&robot, deg.as_deref(), rad.as_deref())?;
+    Output::answered(&api::fk_of(&robot, &q)?)
+}
+
+pub(super) fn ik(
+    robot: &str,
+    matrix: &str,
+    current_deg: Option<&str>,
+    numeric: bool,
+    robots_dir: &Path,
+) -> Result<Output, Error> {
+    let robot = Robot::resolve(robot, robots_dir)?;
+    let rows: Vec<Vec<f64>> = serde_json::from_str(matrix).map_err(|e| {
+        Error::new(
+            ErrorCode::BadMatrix,
+            format!("--matrix is not a JSON array of 4 rows of 4 numbers: {e}"),
+        )
+    })?;
+    let target = crate::geometry::frames::Transform::from_nested(&rows)
+        .map_err(|e| Error::new(ErrorCode::BadMatrix, e.to_string()))?;
+    let current = current_deg
+        .map(|c| Ok::<_, Error>(robot.joints_from_user(&api::number_list(c, "--current-deg")?)))
+        .transpose()?;
+    match api::ik_of(&robot, &target, current.as_deref(), numeric) {
+        Ok(answer) => Output::answered(&answer),
+        // No solution for a valid pose: the reason on stdout, exit 1.
+        Err(e) if e.code == ErrorCode::Unreachable => Output::unanswered(
+            &json!({"error": {"code": e.code.as_str(), "message": e.message, "details": e.details}}),
+        ),
+        Err(e) => Err(e),
+    }
+}
+
+pub(super) fn fuzzy(rules: &Path, inputs: &[String], explain: bool) -> Result<Output, Error> {
+    let sys = crate::fuzzy::load(rules)?;
+    Output::answered(&api::evaluate_fuzzy(&sys, inputs, explain)?)
+}
+
+pub(super) fn grip(
+    gripper: &Path,
+    width_m: f64,
+    mass_kg: f64,
+    fragility: f64,
+    confidence: f64,
+) -> Result<Output, Error> {
+    let g = crate::fuzzy::gripper::Gripper::load(gripper)?;
+    let r = api::GripRequest {
+        width_m,
+        mass_kg,
+        fragility,
+        confidence,
+    };
+    match api::grip_with(&g, &r) {
+        Ok(answer) => Output::answered(&answer),
+        Err(e) if e.code == ErrorCode::PartTooWide => {
+            Output::unanswered(&json!({"error": {"code": e.code.as_str(), "message": e.message}}))
+        }
+        Err(e) => Err(e),
+    }
+}
+
+pub(super) fn analyze(image: &Path, cell: &Path, overlay: Option<&Path>) -> Result<Output, Error> {
+    let cell = Cell::load(cell)?;
+    let img = crate::vision::image::decode_checked(&read(image)?, cell.vision.max_pixels)?;
+    let a = crate::perception::analyze(&cell, &img)?;
+    if let Some(path) = overlay {
+        write(path, &crate::perception::overlay_png(&img, &a)?)?;
+    }
+    Output::answered(&api::AnalyzeAnswer::from(&a))
+}
+
+pub(super) fn locate(
+    image: &Path,
+    cell: &Path,
+    camera: Option<&Path>,
+    family: Option<&str>,
+    tag_size_m: Option<f64>,
+) -> Result<Output, Error> {
+    let mut cell = Cell::load(cell)?;
+    if let Some(c) = camera {
+        cell.camera = crate::geometry::camera::CameraModel::load_yaml(c)
+            .map_err(|e| Error::new(ErrorCode::BadConfig, e.to_string()))?;
+    }
+    if let Some(f) = family {
+        cell.tags.detector.family = crate::vision::TagFamily::parse(f)?;
+    }
+    if let Some(s) = tag_size_m {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(Error::new(
+                ErrorCode::BadArgument,
+                format!("--tag-size-m must be > 0, got {s}"),
+            ));
+        }
+        cell.tags.sizes.clear();
+        cell.tags.default_size_m = Some(s);
+    }
+    let mut det = crate::vision::TagDetector::new(&cell.tags.detector)?;
+    let located = crate::perception::locate_encoded(&cell, &mut det, &read(image)?)?;
+    Output::answered(&api::LocateAnswer::from(&located))
+}
+
+pub(super) fn render(scene: &Path, out: &Path, count: Option<usize>, seed: u64) -> Result<Output, Error> {
+    let written = crate::sim::scene_set::render_set(scene, out, count, seed)?;
+    let images: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
+    Output::answered(&json!({"images": images}))
+}
+
+pub(super) fn pick(
+    image: &Path,
+    cell: &Path,
+    current_deg: Option<String>,
+    target: Option<String>,
+) -> Result<Output, Error> {
+    let cell = Cell::load(cell)?;
+    let fields = api::PickFields {
+        current_deg: current_deg.map(serde_json::Value::String),
+        target,
+    };
+    let request = api::pick_request(&cell, &fields)?;
+    let mut det = crate::vision::TagDetector::new(&cell.tags.detector)?;
+    let plan = crate::pick::plan_encoded(&cell, &mut det, &read(image)?, &request)?;
+    let answer = api::PickAnswer::new(&plan, &cell);
+    if plan.status == crate::pick::Status::Ok {
+        Output::answered(&answer)
+    } else {
+        Output::unanswered(&answer)
+    }
+}
+
+pub(super) fn calibrate_camera(
+    images: &Path,
+    board: &BoardArgs,
+    opts: &crate::calibrate::camera::Options,
+    out: Option<&Path>,
+    force: bool,
+) -> Result<Output, Error> {
+    let spec = board_spec(board)?;
+    spec.board()?;
+    let mut names: Vec<std::path::PathBuf> = std::fs::read_dir(images)
+        .map_err(|e| Error::new(ErrorCode::BadArgument, format!("{}: {e}", images.display())))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                ["png", "jpg", "jpeg", "bmp", "pgm", "tif", "tiff"].contains(&e.to_ascii_lowercase().as_str())
+            })
+        })
+        .collect();
+    names.sort();
+    let mut views = Vec::with_capacity(names.len());
+    for p in names {
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        views.push((name, read(&p)?));
+    }
+    let max = crate::vision::image::DEFAULT_MAX_PIXELS;
+    Output::answered(&api::calibrate_camera(views, &spec, opts, max, out, force)?)
+}
+
+pub(super) fn calibrate_hand_eye(
+    samples: &Path,
+    mode: &str,
+    out: Option<&Path>,
+    robots_dir: &Path,
+) -> Result<Output, Error> {
+    let mode = api::hand_eye_mode(mode)?;
+    let file: crate::calibrate::hand_eye::SampleFile = serde_json::from_slice(&read(samples)?)
+        .map_err(|e| Error::new(ErrorCode::BadInput, format!("{}: {e}", samples.display())))?;
+    let answer = api::hand_eye(mode, &file, robots_dir, None)?;
+    if let Some(path) = out {
+        let text = serde_json::to_string_pretty(&answer)?;
+        crate::calibrate::file::write_atomic(path, text.as_bytes())
+            .map_err(|e| Error::new(ErrorCode::BadArgument, format!("{}: {e}", path.display())))?;
+    }
+    Output::answered(&answer)
+}
+
+pub(super) fn calibrate_plane(image: &Path, cell: &Path, board: &BoardArgs) -> Result<Output, Error> {
+    let spec = board_spec(board)?;
+    let cell = Cell::load(cell)?;
+    Output::answered(&api::calibrate_plane(&cell, &spec, &read(image)?)?)
+}
+
+pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
+    let bad = |m: String| Error::new(ErrorCode::BadArgument, m);
+    let addr: std::net::SocketAddr = a
+        .bind
+        .parse()
+        .map_err(|_| bad(format!("--bind `{}` is not an address:port", a.bind)))?;
+    if !(a.timeout_s.is_finite() && a.timeout_s > 0.0) || a.workers == Some(0) || a.body_limit_mib == 0 {
+        return Err(bad(
+            "--workers, --body-limit-mib and --timeout-s must be positive".into(),
+        ));
+    }
+    // The cell is loaded and validated before the port opens.
+    let cell = Cell::load(&a.cell)?;
+    let d = crate::http::Settings::default();
+    let settings = crate::http::Settings {
+        token: std::env::var("WORKCELL_TOKEN").ok().filter(|t| !t.is_empty()),
+        workers: a.workers.unwrap_or(d.workers),
+        queue: a.queue.unwrap_or(d.queue),
+        body_limit_bytes: a.body_limit_mib.saturating_mul(1 << 20),
+        timeout: std::time::Duration::from_secs_f64(a.timeout_s.min(3600.0)),
+        access_log: true,
+    };
+    let state = crate::http::AppState::new(cell, settings)?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| Error::new(ErrorCode::Internal, e.to_string()))?;
+    rt.block_on(async {
+        let listener = tokio::net::TcpListener::bind(addr)
+            .await
+            .map_err(|e| Error::new(ErrorCode::BadArgument, format!("cannot bind {addr}: {e}")))?;
+        eprintln!("workcell listening on http://{addr}");
+        crate::http::serve(listener, state)
+            .await
+            .map_err(|e| Error::new(ErrorCode::Internal, e.to_string()))
+    })?;
+    Output::answered(&json!({"status": "stopped"}))
+}

@@ -1,0 +1,142 @@
+//! The `workcell` command line: parses arguments, runs one command (each calls one library
+//! function), prints JSON on stdout with sorted keys.
+//! Exit codes: 0 ok, 1 no answer for valid input (e.g. unreachable), 2 bad input or configuration
+//! (one line `error: CODE: message` on stderr).
+
+mod args;
+mod commands;
+
+use crate::api::Error;
+use clap::Parser;
+use serde::Serialize;
+use serde_json::Value;
+use std::io::Write;
+use std::process::ExitCode;
+
+/// What a command printed, and whether it answered (exit 0) or not (exit 1).
+pub(crate) struct Output {
+    json: Value,
+    answered: bool,
+}
+
+impl Output {
+    pub(crate) fn answered(v: &impl Serialize) -> Result<Output, Error> {
+        Ok(Output {
+            json: serde_json::to_value(v)?,
+            answered: true,
+        })
+    }
+
+    pub(crate) fn unanswered(v: &impl Serialize) -> Result<Output, Error> {
+        Ok(Output {
+            json: serde_json::to_value(v)?,
+            answered: false,
+        })
+    }
+}
+
+fn run(cli: args::Cli) -> Result<Output, Error> {
+    use args::{CalibrateCmd as C, Cmd};
+    match cli.cmd {
+        Cmd::Fk {
+            robot,
+            joints_deg,
+            joints_rad,
+            robots_dir,
+        } => commands::fk(&robot, joints_deg.as_deref(), joints_rad.as_deref(), &robots_dir),
+        Cmd::Ik {
+            robot,
+            matrix,
+            current_deg,
+            numeric,
+            robots_dir,
+        } => commands::ik(&robot, &matrix, current_deg.as_deref(), numeric, &robots_dir),
+        Cmd::Fuzzy {
+            rules,
+            inputs,
+            explain,
+        } => commands::fuzzy(&rules, &inputs, explain),
+        Cmd::Grip {
+            width_m,
+            mass_kg,
+            fragility,
+            confidence,
+            gripper,
+        } => commands::grip(&gripper, width_m, mass_kg, fragility, confidence),
+        Cmd::Analyze { image, cell, overlay } => commands::analyze(&image, &cell, overlay.as_deref()),
+        Cmd::Locate {
+            image,
+            cell,
+            camera,
+            family,
+            tag_size_m,
+        } => commands::locate(&image, &cell, camera.as_deref(), family.as_deref(), tag_size_m),
+        Cmd::Render {
+            scene,
+            out,
+            count,
+            seed,
+        } => commands::render(&scene, &out, count, seed),
+        Cmd::Pick {
+            image,
+            cell,
+            current_deg,
+            target,
+        } => commands::pick(&image, &cell, current_deg, target),
+        Cmd::Calibrate {
+            what:
+                C::Camera {
+                    images,
+                    board,
+                    fix_aspect_ratio,
+                    zero_tangent,
+                    fix_k3,
+                    rational,
+                    out,
+                    force,
+                },
+        } => {
+            let opts = crate::calibrate::camera::Options {
+                fix_aspect_ratio,
+                zero_tangent,
+                fix_k3,
+                rational,
+                outlier_factor: None,
+            };
+            commands::calibrate_camera(&images, &board, &opts, out.as_deref(), force)
+        }
+        Cmd::Calibrate {
+            what:
+                C::HandEye {
+                    samples,
+                    mode,
+                    out,
+                    robots_dir,
+                },
+        } => commands::calibrate_hand_eye(&samples, &mode, out.as_deref(), &robots_dir),
+        Cmd::Calibrate {
+            what: C::Plane { image, cell, board },
+        } => commands::calibrate_plane(&image, &cell, &board),
+        Cmd::Serve(a) => commands::serve(&a),
+    }
+}
+
+/// Runs the command line; the process's exit code.
+pub fn main() -> ExitCode {
+    match run(args::Cli::parse()) {
+        Ok(out) => {
+            // A closed pipe (`| head`) is not an error worth a panic.
+            let text = serde_json::to_string_pretty(&out.json).unwrap_or_default();
+            let _ = writeln!(std::io::stdout(), "{text}");
+            if out.answered {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {}: {}", e.code, e.message.replace('\n', " "));
+            ExitCode::from(2)
+        }
+    }
+}

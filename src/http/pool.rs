@@ -1,0 +1,143 @@
+//! The CPU pool: a fixed set of worker threads, each owning its tag detector, with a bounded FIFO of
+//! waiting jobs. Handlers hand work over with [`on_pool`]: queued when every worker is busy, 503
+//! `OVERLOADED` when the queue is full, 504 `TIMEOUT` when no answer comes in time.
+
+use super::error::ApiError;
+use super::state::AppState;
+use crate::config::Cell;
+use crate::error::ErrorCode;
+use crate::vision::TagDetector;
+use std::sync::{Arc, Mutex};
+
+/// A unit of CPU work for the pool.
+type Job = Box<dyn FnOnce(&Cell, &mut TagDetector) + Send>;
+
+/// The CPU pool: a bounded FIFO of waiting jobs and a stack of idle workers. A new job goes to the
+/// most recently idle worker (its caches and allocator arena are warm: at low load one worker serves
+/// every request); a worker that finishes takes the next queued job itself, without a round trip
+/// through the async runtime.
+pub(super) struct Pool {
+    state: Mutex<PoolState>,
+    wake: Vec<std::sync::Condvar>,
+    capacity: usize,
+}
+
+struct PoolState {
+    queue: std::collections::VecDeque<Job>,
+    /// Idle workers, most recently idle last.
+    idle: Vec<usize>,
+    /// A job handed straight to an idle worker.
+    slot: Vec<Option<Job>>,
+    closed: bool,
+}
+
+pub(super) enum Submit {
+    Full,
+    Closed,
+}
+
+impl Pool {
+    pub(super) fn new(workers: usize, capacity: usize) -> Pool {
+        Pool {
+            state: Mutex::new(PoolState {
+                queue: std::collections::VecDeque::new(),
+                idle: Vec::new(),
+                slot: (0..workers).map(|_| None).collect(),
+                closed: false,
+            }),
+            wake: (0..workers).map(|_| std::sync::Condvar::new()).collect(),
+            capacity,
+        }
+    }
+
+    pub(super) fn submit(&self, job: Job) -> Result<(), Submit> {
+        let mut s = self.state.lock().map_err(|_| Submit::Closed)?;
+        if s.closed {
+            return Err(Submit::Closed);
+        }
+        if let Some(w) = s.idle.pop() {
+            s.slot[w] = Some(job);
+            self.wake[w].notify_one();
+        } else if s.queue.len() < self.capacity {
+            s.queue.push_back(job);
+        } else {
+            return Err(Submit::Full);
+        }
+        Ok(())
+    }
+
+    /// The next job for worker `w`; None when the pool is closed.
+    pub(super) fn next(&self, w: usize) -> Option<Job> {
+        let mut s = self.state.lock().ok()?;
+        loop {
+            if let Some(j) = s.slot[w].take() {
+                return Some(j);
+            }
+            if s.closed {
+                return None;
+            }
+            if let Some(j) = s.queue.pop_front() {
+                return Some(j);
+            }
+            if !s.idle.contains(&w) {
+                s.idle.push(w);
+            }
+            s = self.wake[w].wait(s).ok()?;
+        }
+    }
+
+    pub(super) fn close(&self) {
+        if let Ok(mut s) = self.state.lock() {
+            s.closed = true;
+        }
+        for c in &self.wake {
+            c.notify_all();
+        }
+    }
+}
+
+/// Pool worker `w`: owns its tag detector; exits when the pool closes.
+pub(super) fn worker(w: usize, cell: Arc<Cell>, mut det: TagDetector, pool: Arc<Pool>) {
+    while let Some(job) = pool.next(w) {
+        let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(&cell, &mut det))).is_ok();
+        if !ok {
+            // The job's answer channel is gone (the handler reports INTERNAL); start from a fresh
+            // detector in case the panic left it half-updated.
+            match TagDetector::new(&cell.tags.detector) {
+                Ok(d) => det = d,
+                Err(_) => return,
+            }
+        }
+    }
+}
+
+/// Runs CPU work on the bounded pool with a worker's tag detector: queued when every worker is
+/// busy, 503 OVERLOADED when the queue is full, 504 TIMEOUT when no answer comes in time.
+pub(super) async fn on_pool<T: Send + 'static>(
+    st: &AppState,
+    work: impl FnOnce(&Cell, &mut TagDetector) -> Result<T, ApiError> + Send + 'static,
+) -> Result<T, ApiError> {
+    let (tx, rx) = tokio::sync::oneshot::channel();
+    let job: Job = Box::new(move |cell, det| {
+        let _ = tx.send(work(cell, det));
+    });
+    st.pool().submit(job).map_err(|e| match e {
+        Submit::Full => ApiError::new(
+            ErrorCode::Overloaded,
+            "all workers are busy and the queue is full; retry later",
+        ),
+        Submit::Closed => ApiError::new(ErrorCode::Internal, "worker pool stopped"),
+    })?;
+    let timeout = st.settings().timeout;
+    match tokio::time::timeout(timeout, rx).await {
+        Ok(Ok(r)) => r,
+        Ok(Err(_)) => Err(ApiError::new(
+            ErrorCode::Internal,
+            "worker failed on this request",
+        )),
+        Err(_) => Err(ApiError::new(
+            ErrorCode::Timeout,
+            format!("no answer within {} s", timeout.as_secs_f64()),
+        )),
+    }
+}

@@ -1,0 +1,77 @@
+//! Calibration over HTTP: `/v1/calibrate/camera` (board views as multipart) and
+//! `/v1/calibrate/hand-eye` (JSON samples); token-guarded when a token is set.
+
+use super::super::error::ApiError;
+use super::super::extract::{content_type, multipart, next_part, parse_json, JsonBody};
+use super::super::pool::on_pool;
+use super::super::state::AppState;
+use crate::api;
+use crate::error::ErrorCode;
+use axum::body::Body;
+use axum::extract::State;
+use axum::http::Request;
+use axum::Json;
+
+routes! {
+    post "/v1/calibrate/camera" => camera,
+    post "/v1/calibrate/hand-eye" => hand_eye,
+}
+
+/// Views one calibration request may carry.
+pub const MAX_VIEWS: usize = 200;
+
+/// Camera intrinsics from uploaded views of a board: multipart with one `request` JSON part and the
+/// views as `image` parts (their file names name the views); with `write` the result replaces the
+/// cell's camera file.
+async fn camera(
+    State(st): State<AppState>,
+    req: Request<Body>,
+) -> Result<Json<api::CameraCalAnswer>, ApiError> {
+    if !content_type(&req).starts_with("multipart/form-data") {
+        return Err(ApiError::new(
+            ErrorCode::UnsupportedMediaType,
+            "send multipart/form-data with a `request` part and `image` parts",
+        ));
+    }
+    let mut mp = multipart(req).await?;
+    let (mut request, mut views): (Option<api::CameraCalRequest>, Vec<(String, Vec<u8>)>) =
+        (None, Vec::new());
+    while let Some((name, file, data)) = next_part(&mut mp).await? {
+        match name.as_str() {
+            "request" => request = Some(parse_json(&data, "request part")?),
+            "image" => {
+                if views.len() >= MAX_VIEWS {
+                    return Err(ApiError::new(
+                        ErrorCode::BadInput,
+                        format!("at most {MAX_VIEWS} views per calibration"),
+                    ));
+                }
+                let view = file.unwrap_or_else(|| format!("view_{:03}", views.len()));
+                views.push((view, data.to_vec()));
+            }
+            other => {
+                return Err(ApiError::new(
+                    ErrorCode::BadArgument,
+                    format!("unexpected multipart part `{other}`"),
+                ))
+            }
+        }
+    }
+    let r = request
+        .ok_or_else(|| ApiError::new(ErrorCode::BadArgument, "multipart form has no `request` part"))?;
+    // Refuse a bad board before any view is decoded.
+    r.board_spec().board()?;
+    let out = on_pool(&st, move |cell, _| api::calibrate_cell_camera(cell, &r, views)).await?;
+    Ok(Json(out))
+}
+
+/// Hand-eye calibration from posted samples (joints through the named or the cell's robot). Answers
+/// the result; writing it into the cell is left to the integrator.
+async fn hand_eye(
+    State(st): State<AppState>,
+    JsonBody(r): JsonBody<api::HandEyeRequest>,
+) -> Result<Json<api::HandEyeAnswer>, ApiError> {
+    Ok(Json(
+        on_pool(&st, move |cell, _| api::calibrate_cell_hand_eye(cell, r)).await?,
+    ))
+}

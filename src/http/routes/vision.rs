@@ -1,0 +1,78 @@
+//! The image routes: `/v1/pick`, `/v1/locate`, `/v1/analyze` (token-guarded when a token is set).
+
+use super::super::error::ApiError;
+use super::super::extract::ImageUpload;
+use super::super::metrics::record_stages;
+use super::super::pool::on_pool;
+use super::super::state::AppState;
+use crate::api;
+use axum::extract::{Query, State};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+
+routes! {
+    post "/v1/pick" => pick,
+    post "/v1/locate" => locate,
+    post "/v1/analyze" => analyze,
+}
+
+type QueryResult = Result<Query<api::PickFields>, axum::extract::rejection::QueryRejection>;
+
+/// The query string's pick fields; the extractor's own rejection is plain text, so it is mapped here
+/// to the common error shape.
+fn query_fields(q: QueryResult) -> Result<api::PickFields, ApiError> {
+    let Query(q) = q.map_err(|e| {
+        ApiError::new(
+            crate::error::ErrorCode::BadArgument,
+            format!("query: {}", e.body_text()),
+        )
+    })?;
+    Ok(q)
+}
+
+async fn pick(
+    State(st): State<AppState>,
+    q: QueryResult,
+    upload: ImageUpload<api::PickFields>,
+) -> Result<Response, ApiError> {
+    let query = query_fields(q)?;
+    let fields = upload.request.unwrap_or(query);
+    let bytes = upload.bytes;
+    let plan = on_pool(&st, move |cell, det| {
+        let request = api::pick_request(cell, &fields)?;
+        Ok(crate::pick::plan_encoded(cell, det, &bytes, &request)?)
+    })
+    .await?;
+    record_stages(&st, &plan.timings_ms);
+    let answer = api::PickAnswer::new(&plan, st.cell());
+    if let Some(code) = api::refusal_code(plan.status) {
+        let msg = plan.warnings.last().cloned().unwrap_or_else(|| code.to_string());
+        return Err(ApiError::new(code, msg).with(serde_json::to_value(&answer)?));
+    }
+    Ok(Json(answer).into_response())
+}
+
+async fn locate(
+    State(st): State<AppState>,
+    upload: ImageUpload<api::PickFields>,
+) -> Result<Json<api::LocateAnswer>, ApiError> {
+    let bytes = upload.bytes;
+    let out = on_pool(&st, move |cell, det| {
+        Ok(crate::perception::locate_encoded(cell, det, &bytes)?)
+    })
+    .await?;
+    record_stages(&st, &out.timings_ms);
+    Ok(Json(api::LocateAnswer::from(&out)))
+}
+
+async fn analyze(
+    State(st): State<AppState>,
+    upload: ImageUpload<api::PickFields>,
+) -> Result<Json<api::AnalyzeAnswer>, ApiError> {
+    let bytes = upload.bytes;
+    let out = on_pool(&st, move |cell, _| {
+        Ok(crate::perception::analyze_encoded(cell, &bytes)?)
+    })
+    .await?;
+    Ok(Json(api::AnalyzeAnswer::from(&out)))
+}

@@ -1,0 +1,106 @@
+//! Service settings and the shared state every handler receives.
+
+use super::error::ApiError;
+use super::metrics::Metrics;
+use super::pool::{worker, Pool};
+use crate::config::Cell;
+use crate::error::ErrorCode;
+use crate::vision::TagDetector;
+use std::sync::atomic::AtomicU64;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// Service settings.
+#[derive(Debug, Clone)]
+pub struct Settings {
+    pub workers: usize,
+    pub queue: usize,
+    pub body_limit_bytes: usize,
+    pub timeout: Duration,
+    pub token: Option<String>,
+    /// One JSON line per request on stderr (request id, route, status, ms).
+    pub access_log: bool,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
+        Settings {
+            workers,
+            // Requests beyond the workers wait here (bodies are already read); beyond it, 503.
+            queue: 128,
+            body_limit_bytes: 32 << 20,
+            timeout: Duration::from_secs(10),
+            token: None,
+            access_log: true,
+        }
+    }
+}
+
+struct Inner {
+    cell: Arc<Cell>,
+    settings: Settings,
+    pool: Arc<Pool>,
+    metrics: Mutex<Metrics>,
+    next_id: AtomicU64,
+}
+
+impl Drop for Inner {
+    fn drop(&mut self) {
+        // The last handle is gone: let the workers finish their job and exit.
+        self.pool.close();
+    }
+}
+
+/// Shared state: the loaded cell, the settings, the worker pool and the metrics.
+#[derive(Clone)]
+pub struct AppState(Arc<Inner>);
+
+impl AppState {
+    /// Starts one worker thread per `settings.workers`, each with its own tag detector.
+    pub fn new(cell: Cell, settings: Settings) -> Result<Self, ApiError> {
+        // The workers are the unit of parallelism (and 1-worker numbers stay meaningful).
+        crate::vision::single_threaded_backend()?;
+        let cell = Arc::new(cell);
+        let workers = settings.workers.max(1);
+        let pool = Arc::new(Pool::new(workers, settings.queue));
+        let mut dets = Vec::with_capacity(workers);
+        for _ in 0..workers {
+            dets.push(TagDetector::new(&cell.tags.detector)?);
+        }
+        for (k, det) in dets.into_iter().enumerate() {
+            let (cell, pool) = (cell.clone(), pool.clone());
+            std::thread::Builder::new()
+                .name(format!("workcell-worker-{k}"))
+                .spawn(move || worker(k, cell, det, pool))
+                .map_err(|e| ApiError::new(ErrorCode::Internal, format!("worker thread: {e}")))?;
+        }
+        Ok(AppState(Arc::new(Inner {
+            cell,
+            settings,
+            pool,
+            metrics: Mutex::new(Metrics::default()),
+            next_id: AtomicU64::new(1),
+        })))
+    }
+
+    pub fn cell(&self) -> &Cell {
+        &self.0.cell
+    }
+
+    pub fn settings(&self) -> &Settings {
+        &self.0.settings
+    }
+
+    pub(super) fn pool(&self) -> &Pool {
+        &self.0.pool
+    }
+
+    pub(super) fn metrics(&self) -> &Mutex<Metrics> {
+        &self.0.metrics
+    }
+
+    pub(super) fn next_id(&self) -> &AtomicU64 {
+        &self.0.next_id
+    }
+}

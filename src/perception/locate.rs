@@ -1,0 +1,173 @@
+//! Tags, tag bundles and parts located in one image: the detector, tag poses and the part analysis.
+
+use super::analysis::{analyze_mask, check_size, AnalyzeError, FoundPart, FOREGROUND_MARGIN_PX};
+use crate::config::Cell;
+use crate::vision::{threshold, GreyImage};
+
+/// One detected tag and its pose.
+#[derive(Debug, Clone)]
+pub struct LocatedTag {
+    pub id: usize,
+    pub family: crate::vision::TagFamily,
+    pub hamming: usize,
+    pub decision_margin: f32,
+    /// OpenCV pixel convention (add 0.5 for the AprilTag library's).
+    pub corners_px: [[f64; 2]; 4],
+    pub center_px: [f64; 2],
+    /// None when the tag has no configured size.
+    pub pose: Option<crate::vision::tags::TagPose>,
+}
+
+/// Wall time of each stage of one request (ms). `decode` is filled by the caller that decoded the
+/// image (0 when it was given decoded); `total` covers every stage including `decode`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimings {
+    pub decode: f64,
+    /// AprilTag detection.
+    pub tags: f64,
+    /// Threshold, components, moments, recognition and part poses.
+    pub parts: f64,
+    /// Tag and bundle pose estimation.
+    pub tag_poses: f64,
+    /// Target choice, frames, IK and the gripper command.
+    pub plan: f64,
+    pub total: f64,
+}
+
+impl StageTimings {
+    /// (stage name, ms) for metrics.
+    pub fn stages(&self) -> [(&'static str, f64); 5] {
+        [
+            ("decode", self.decode),
+            ("tags", self.tags),
+            ("parts", self.parts),
+            ("tag_poses", self.tag_poses),
+            ("plan", self.plan),
+        ]
+    }
+}
+
+fn ms_since(t: std::time::Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Tags, bundles and parts in one image.
+#[derive(Debug, Clone)]
+pub struct Located {
+    pub tags: Vec<LocatedTag>,
+    pub bundles: Vec<crate::vision::tags::BundlePose>,
+    pub parts: Vec<FoundPart>,
+    pub warnings: Vec<String>,
+    pub timings_ms: StageTimings,
+}
+
+/// Detects tags (with `detector`, built once by the caller), estimates their poses, and analyses parts.
+pub fn locate(
+    cell: &Cell,
+    detector: &mut crate::vision::TagDetector,
+    img: &GreyImage,
+) -> Result<Located, AnalyzeError> {
+    check_size(cell, img)?;
+    let t0 = std::time::Instant::now();
+    let mut timings = StageTimings::default();
+    let v = &cell.vision;
+    let (mask, thr) = threshold::apply(img, v.threshold, v.invert)?;
+    let t_threshold = ms_since(t0);
+    let t = std::time::Instant::now();
+    let dets = if cell.tags.search_foreground {
+        match crate::vision::blobs::foreground_box(&mask) {
+            // Nothing bright enough to carry a tag.
+            None => Vec::new(),
+            Some((x, y, w, h)) => {
+                let m = FOREGROUND_MARGIN_PX;
+                let (x0, y0) = (x.saturating_sub(m), y.saturating_sub(m));
+                let (x1, y1) = ((x + w + m).min(img.width), (y + h + m).min(img.height));
+                detector.detect_in(img, (x0, y0, x1 - x0, y1 - y0))?
+            }
+        }
+    } else {
+        detector.detect(img)?
+    };
+    timings.tags = ms_since(t);
+    let t = std::time::Instant::now();
+    let quads: Vec<[[f64; 2]; 4]> = dets.iter().map(|d| d.corners_px).collect();
+    let analysis = analyze_mask(cell, img, mask, thr, &quads)?;
+    timings.parts = ms_since(t) + t_threshold;
+    let t = std::time::Instant::now();
+    let mut warnings = analysis.warnings;
+    let plane_normal = cell
+        .tags
+        .on_plane
+        .then(|| cell.camera_from_plane.rotation().column(2).into_owned());
+    let cfg = crate::vision::tags::PoseConfig {
+        corner_sigma_px: cell.tags.corner_sigma_px,
+        plane_normal_camera: plane_normal,
+    };
+    let mut tags = Vec::with_capacity(dets.len());
+    for d in &dets {
+        let pose = match cell.tags.size_of(d.id) {
+            None => {
+                warnings.push(format!(
+                    "tag {}: no size configured (tags.sizes or tags.default_size_m); no pose",
+                    d.id
+                ));
+                None
+            }
+            Some(s) => match crate::vision::tags::estimate(&cell.camera, d, s, &cfg) {
+                Ok(p) => {
+                    if p.ambiguous {
+                        warnings.push(format!(
+                            "tag {}: pose ambiguous (error ratio {:.2}, candidates {:.1}° apart)",
+                            d.id, p.ambiguity_ratio, p.candidate_separation_deg
+                        ));
+                    }
+                    Some(p)
+                }
+                Err(e) => {
+                    warnings.push(format!("tag {}: {e}", d.id));
+                    None
+                }
+            },
+        };
+        tags.push(LocatedTag {
+            id: d.id,
+            family: d.family,
+            hamming: d.hamming,
+            decision_margin: d.decision_margin,
+            corners_px: d.corners_px,
+            center_px: d.center_px,
+            pose,
+        });
+    }
+    let mut bundles = Vec::new();
+    for b in &cell.tags.bundles {
+        if let Some(bp) = crate::vision::tags::estimate_bundle(&cell.camera, &dets, b, &cfg)? {
+            bundles.push(bp);
+        }
+    }
+    timings.tag_poses = ms_since(t);
+    timings.total = ms_since(t0);
+    Ok(Located {
+        tags,
+        bundles,
+        parts: analysis.parts,
+        warnings,
+        timings_ms: timings,
+    })
+}
+
+/// Decodes an encoded image (pixel limit, header checks) and locates tags and parts in it; the decode
+/// time is part of the timings.
+pub fn locate_encoded(
+    cell: &Cell,
+    detector: &mut crate::vision::TagDetector,
+    image_bytes: &[u8],
+) -> Result<Located, AnalyzeError> {
+    let t = std::time::Instant::now();
+    let img = crate::vision::image::decode_checked(image_bytes, cell.vision.max_pixels)?;
+    let decode_ms = ms_since(t);
+    let mut out = locate(cell, detector, &img)?;
+    out.timings_ms.decode = decode_ms;
+    out.timings_ms.total += decode_ms;
+    Ok(out)
+}

@@ -1,0 +1,13 @@
+//! Perception: a decoded image → located tags, tag bundles and parts in the camera frame (threshold,
+//! blobs, recognition, back-projection onto the work plane, tag-on-plane fits and silhouette fusion).
+//! Uses `vision`, `parts`, `config` and `geometry`; no I/O.
+
+mod analysis;
+mod flat;
+mod locate;
+mod measure;
+
+pub use analysis::{analyze, analyze_encoded, overlay_png, Analysis, AnalyzeError, FoundPart};
+pub use flat::{fuse_with_silhouette, tag_on_plane, FlatPose, PART_PIXEL_SIGMA};
+pub use locate::{locate, locate_encoded, Located, LocatedTag, StageTimings};
+pub use measure::{back_project, camera_from_object, measure, LocalizeError, PlaneRegion};

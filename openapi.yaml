@@ -7,7 +7,8 @@ info:
     solution and the gripper command. Metres and radians unless a field says `_deg`, `_mm` or `_px`;
     4×4 matrices are row-major with columns n, o, a, p.
 
-    Every error has the shape {"error": {"code", "numeric_code", "message", "details"}}.
+    Every error has the shape {"error": {"code", "numeric_code", "message", "details"}}, including
+    unknown paths (404 NOT_FOUND) and methods a route does not take (405 METHOD_NOT_ALLOWED, with Allow).
     Error table — CODE (HTTP status, numeric code):
     - BAD_JSON (400, 10)
     - NOT_FINITE (400, 11)
@@ -107,6 +108,36 @@ paths:
             application/json:
               schema: {type: object}
               example: {robot: irb120, parts: [washer, bracket], files: [{file: calibration/cells/demo.toml, fnv1a64: 0123456789abcdef}]}
+  /v1/cell/check:
+    post:
+      operationId: cellCheck
+      summary: Validate a cell file before deploying it (bearer token when configured)
+      description: |
+        The body is a cell file's TOML text. Its file references resolve from the served cell's folder
+        and must lie inside the calibration folder above it. Nothing is loaded into the service: the
+        answer is the summary of the cell the file would load, or 400 BAD_CONFIG with `details.key`.
+      security:
+        - {}
+        - bearer: []
+      requestBody:
+        required: true
+        content:
+          text/plain:
+            schema: {type: string}
+            example: "camera = \"../cameras/demo_1280x720.yaml\"\nparts = \"../parts.toml\"\ncamera_from_plane = [[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 0.5], [0, 0, 0, 1]]\n[vision]\nthreshold = \"otsu\"\n"
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: The summary of the cell the file would load.
+          content:
+            application/json:
+              schema: {type: object, required: [camera, file, files, parts, robot, tag_family]}
+              example: {camera: {fx_px: 1000.0, fy_px: 1000.0, height_px: 720, width_px: 1280}, file: "calibration/cells/(posted cell).toml", files: [], parts: [washer], robot: null, tag_family: tag36h11}
+        "400":
+          description: A bad key (BAD_CONFIG, with `details.key`), or a body that is not UTF-8.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
   /v1/pick:
     post:
       operationId: pick
@@ -442,6 +473,7 @@ paths:
               required: [mode, samples]
               properties:
                 mode: {type: string, enum: [eye-in-hand, eye-to-hand]}
+                robot: {type: [string, "null"], description: "A shipped robot name for samples given as joints (default: the cell's robot); unknown → 400 UNKNOWN_ROBOT."}
                 samples:
                   type: array
                   items:

@@ -761,3 +761,104 @@ async fn demo_answers_equal_the_recorded_contract() {
         same_json(&g, &e, file);
     }
 }
+
+#[tokio::test]
+async fn unknown_board_family_robot_and_bad_cell_keys_are_4xx_with_their_codes() {
+    let st = state();
+    let camera = |request: &str| {
+        let (ct, body) = multipart(&[("request", None, "application/json", request.as_bytes().to_vec())]);
+        post("/v1/calibrate/camera", &ct, body)
+    };
+    // Unknown board kind.
+    let (s, v) = call(
+        &st,
+        camera(r#"{"board": "charuco", "size": [9, 6], "square_m": 0.025}"#),
+    )
+    .await;
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (400, Some("UNKNOWN_BOARD")),
+        "{v}"
+    );
+    // Unknown tag family of a grid (was 500 BAD_CONFIG).
+    let req = r#"{"board": "apriltag_grid", "size": [6, 4], "tag_size_m": 0.04, "pitch_m": 0.05, "family": "tag99h99"}"#;
+    let (s, v) = call(&st, camera(req)).await;
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (400, Some("UNKNOWN_TAG_FAMILY")),
+        "{v}"
+    );
+    assert_eq!(v["error"]["numeric_code"], 24);
+    // The CLI's spelling of the grid is the same board.
+    let req = r#"{"board": "apriltag-grid", "size": [6, 4], "tag_size_m": 0.04, "pitch_m": 0.05, "family": "tag99h99"}"#;
+    let (_, v) = call(&st, camera(req)).await;
+    assert_eq!(v["error"]["code"], "UNKNOWN_TAG_FAMILY", "{v}");
+    // Unknown robot for hand-eye samples given as joints.
+    let body = r#"{"mode": "eye-in-hand", "robot": "nosuchbot", "samples": []}"#;
+    let (s, v) = call(&st, post("/v1/calibrate/hand-eye", "application/json", body)).await;
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (400, Some("UNKNOWN_ROBOT")),
+        "{v}"
+    );
+    // A cell file checked before deployment: the demo cell's own text passes…
+    let demo = std::fs::read_to_string(root().join("calibration/cells/demo.toml")).unwrap();
+    let (s, v) = call(&st, post("/v1/cell/check", "text/plain", demo.clone())).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(
+        (v["robot"].as_str(), v["tag_family"].as_str()),
+        (Some("irb120"), Some("tag36h11"))
+    );
+    // … a bad key is 400 BAD_CONFIG naming the key …
+    let bad = demo.replace("[vision]", "[vision]\nthresold = 3");
+    let (s, v) = call(&st, post("/v1/cell/check", "text/plain", bad)).await;
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (400, Some("BAD_CONFIG")),
+        "{v}"
+    );
+    assert!(
+        v["error"]["message"].as_str().unwrap().contains("thresold"),
+        "{v}"
+    );
+    let bad = format!("{demo}\n[safety]\n");
+    let (_, v) = call(&st, post("/v1/cell/check", "text/plain", bad)).await;
+    assert_eq!(v["error"]["code"], "BAD_CONFIG", "{v}");
+    // … and files outside the calibration folder are refused, whether they exist or not.
+    for camera in ["/etc/hostname", "../../Cargo.toml"] {
+        let escape = demo.replace("../cameras/demo_1280x720.yaml", camera);
+        assert_ne!(escape, demo);
+        let (s, v) = call(&st, post("/v1/cell/check", "text/plain", escape)).await;
+        assert_eq!(
+            (s.as_u16(), v["error"]["details"]["key"].as_str()),
+            (400, Some("camera")),
+            "{v}"
+        );
+    }
+}
+
+#[tokio::test]
+async fn wrong_methods_get_405_in_the_error_shape_with_allow() {
+    let st = state();
+    let resp = router(st.clone())
+        .oneshot(Request::get("/v1/pick").body(Body::empty()).unwrap())
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::METHOD_NOT_ALLOWED);
+    let allow = resp
+        .headers()
+        .get("allow")
+        .map(|v| v.to_str().unwrap().to_string());
+    assert!(allow.as_deref().is_some_and(|a| a.contains("POST")), "{allow:?}");
+    let bytes = axum::body::to_bytes(resp.into_body(), 1 << 20).await.unwrap();
+    let v: Value = serde_json::from_slice(&bytes).unwrap();
+    assert_eq!(
+        (v["error"]["code"].as_str(), v["error"]["numeric_code"].as_u64()),
+        (Some("METHOD_NOT_ALLOWED"), Some(73))
+    );
+    let (s, v) = call(&st, post("/healthz", "application/json", "{}")).await;
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (405, Some("METHOD_NOT_ALLOWED"))
+    );
+}

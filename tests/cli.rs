@@ -216,3 +216,51 @@ fn fuzzy_and_grip_commands() {
     assert_eq!(out.status.code(), Some(1));
     assert_eq!(json(&out)["error"]["code"], "PART_TOO_WIDE");
 }
+
+#[test]
+fn unknown_family_board_robot_and_bad_cell_keys_exit_2_with_their_codes() {
+    let img = "images/demo/scene_1_0000.png";
+    // A cell with one bad key, beside the shipped ones so its relative paths still resolve.
+    let cells = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration/cells");
+    let demo = std::fs::read_to_string(cells.join("demo.toml")).unwrap();
+    let bad_cell = cells.join(format!("bad-key-{}.toml", std::process::id()));
+    std::fs::write(
+        &bad_cell,
+        demo.replace("threshold = ", "threshold = \"fancy\"\n# was "),
+    )
+    .unwrap();
+    let bad = bad_cell.to_str().unwrap();
+    let cases: [(&[&str], &str); 5] = [
+        (&["locate", img, "--family", "tag99h99"], "UNKNOWN_TAG_FAMILY"),
+        (
+            &["calibrate", "plane", img, "--board", "charuco"],
+            "UNKNOWN_BOARD",
+        ),
+        (
+            &[
+                "calibrate",
+                "plane",
+                img,
+                "--board",
+                "apriltag_grid",
+                "--family",
+                "tag99h99",
+            ],
+            "UNKNOWN_TAG_FAMILY",
+        ),
+        (
+            &["fk", "--robot", "nosuchbot", "--joints-deg", "0,0,0,0,0,0"],
+            "UNKNOWN_ROBOT",
+        ),
+        (&["pick", img, "--cell", bad], "BAD_CONFIG"),
+    ];
+    for (args, code) in cases {
+        let out = workcell(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.starts_with(&format!("error: {code}: ")), "{args:?}: {err}");
+    }
+    let out = workcell(&["pick", img, "--cell", bad]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("vision.threshold"));
+    let _ = std::fs::remove_file(&bad_cell);
+}

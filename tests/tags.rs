@@ -5,7 +5,7 @@ use nalgebra::Vector3;
 use std::path::PathBuf;
 use workcell::config::Cell;
 use workcell::geometry::frames::{rx, ry, rz, Camera, Plane, Tag, Transform};
-use workcell::sim::render::{render, Look, Rng, Stage, TagPlacement};
+use workcell::sim::render::{render, render_in, Look, Rng, Stage, TagPlacement};
 use workcell::vision::tags::{self, mahalanobis2, rotation_error, tag_corners, PoseConfig};
 use workcell::vision::{DetectorConfig, TagDetector, TagFamily};
 
@@ -21,6 +21,39 @@ fn random_plane(rng: &mut Rng, dist: f64, tilt_deg: f64) -> Transform<Camera, Pl
     let r = rx(std::f64::consts::PI) * rz(az) * ry(tilt) * rz(-az) * rz(rng.range(-3.2, 3.2));
     let p = Vector3::new(rng.range(-0.05, 0.05) * dist, rng.range(-0.04, 0.04) * dist, dist);
     Transform::from_parts_unchecked(r, p)
+}
+
+/// Pixels searched around the projected tag (its quiet zone included), and formed beyond that.
+const SEARCH_MARGIN_PX: f64 = 40.0;
+const FORMED_MARGIN_PX: usize = 8;
+
+/// (search window, formed window) as (x, y, width, height) for a tag of side `size_m` at `truth`.
+fn windows(
+    c: &Cell,
+    truth: &Transform<Camera, Tag>,
+    size_m: f64,
+) -> ((usize, usize, usize, usize), (usize, usize, usize, usize)) {
+    let (w, h) = (c.camera.width_px as f64, c.camera.height_px as f64);
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    // The black square is 8 of the tag's 10 cells: the printed tag spans 1.25 × size.
+    for p in tag_corners(size_m * 1.25) {
+        let q = c.camera.project(&truth.transform_point(&p)).unwrap();
+        lo = [lo[0].min(q.x), lo[1].min(q.y)];
+        hi = [hi[0].max(q.x), hi[1].max(q.y)];
+    }
+    let clamp = |v: f64, n: f64| v.clamp(0.0, n) as usize;
+    let (x0, y0) = (
+        clamp(lo[0] - SEARCH_MARGIN_PX, w),
+        clamp(lo[1] - SEARCH_MARGIN_PX, h),
+    );
+    let (x1, y1) = (
+        clamp(hi[0] + SEARCH_MARGIN_PX, w),
+        clamp(hi[1] + SEARCH_MARGIN_PX, h),
+    );
+    let m = FORMED_MARGIN_PX;
+    let (fx0, fy0) = (x0.saturating_sub(m), y0.saturating_sub(m));
+    let (fx1, fy1) = ((x1 + m).min(w as usize), (y1 + m).min(h as usize));
+    ((x0, y0, x1 - x0, y1 - y0), (fx0, fy0, fx1 - fx0, fy1 - fy0))
 }
 
 struct Sample {
@@ -46,10 +79,14 @@ fn render_tag(c: &Cell, plane: &Transform<Camera, Plane>, size_m: f64, look: &Lo
         camera_from_plane: plane,
         library: &c.parts,
     };
-    let (img, _) = render(&stage, &[], &[decal], look, seed).unwrap();
     let truth: Transform<Camera, Tag> = (*plane).identify_src();
+    // Only the tag's neighbourhood is rendered and searched (the frame is full size): the projected
+    // tag with its quiet zone, grown by SEARCH_MARGIN_PX, searched; FORMED_MARGIN_PX more formed, so
+    // the search never sees the unformed edge (blur, the detector's 4-px tile alignment).
+    let (search, formed) = windows(c, &truth, size_m);
+    let (img, _) = render_in(&stage, &[], &[decal], look, seed, Some(formed)).unwrap();
     let mut det = TagDetector::new(&DetectorConfig::default()).unwrap();
-    let found = det.detect(&img).unwrap();
+    let found = det.detect_in(&img, search).unwrap();
     let Some(d) = found.iter().find(|d| d.id == 7) else {
         return Sample {
             truth,

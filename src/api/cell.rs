@@ -54,3 +54,13 @@ impl From<&Cell> for CellSummary {
         }
     }
 }
+
+/// Validates cell text as a sibling of the served cell (its references resolve from the served
+/// cell's folder and must stay inside the calibration folder above it): the summary of the cell it
+/// would load, or `BAD_CONFIG` with the file and key. Nothing is loaded into the service.
+pub fn check_cell(served: &Cell, text: &str) -> Result<CellSummary, super::Error> {
+    let dir = served.file.parent().unwrap_or(std::path::Path::new("."));
+    let root = dir.parent().unwrap_or(dir);
+    let checked = Cell::check_text(text, &dir.join("(posted cell).toml"), root)?;
+    Ok(CellSummary::from(&checked))
+}

@@ -41,7 +41,6 @@ macro_rules! plain_from {
 }
 
 plain_from!(
-    crate::config::CellError,
     crate::fuzzy::FuzzyError,
     crate::sim::scene_set::SetError,
     crate::calibrate::camera::CalibError,
@@ -90,5 +89,14 @@ impl From<serde_json::Error> for Error {
     /// Serialising an answer failed: a fault of the service.
     fn from(e: serde_json::Error) -> Self {
         Error::new(ErrorCode::Internal, format!("answer not serialisable: {e}"))
+    }
+}
+
+impl From<crate::config::CellError> for Error {
+    /// A bad cell: `BAD_CONFIG` with the key in `details`.
+    fn from(e: crate::config::CellError) -> Self {
+        let crate::config::CellError::Key { key, .. } = &e;
+        let details = json!({"key": key});
+        Error::new(e.code(), e.to_string()).with(details)
     }
 }

@@ -17,7 +17,7 @@ pub use calibrate::{
     calibrate_camera, calibrate_cell_camera, calibrate_cell_hand_eye, calibrate_plane, hand_eye,
     hand_eye_mode, CameraCalAnswer, CameraCalRequest, HandEyeAnswer, HandEyeRequest, PlaneAnswer,
 };
-pub use cell::CellSummary;
+pub use cell::{check_cell, CellSummary};
 pub use error::Error;
 pub use fuzzy::{evaluate as evaluate_fuzzy, FuzzyAnswer};
 pub use motion::{

@@ -32,6 +32,7 @@ pub fn routes() -> Vec<(&'static str, &'static str)> {
         routes::vision::ROUTES,
         routes::motion::ROUTES,
         routes::calibrate::ROUTES,
+        routes::cell::ROUTES,
     ]
     .concat()
 }
@@ -47,7 +48,7 @@ async fn method_not_allowed() -> ApiError {
     )
 }
 
-/// Builds the router: open groups (info, motion), token-guarded groups (vision, calibrate), the
+/// Builds the router: open groups (info, motion), token-guarded groups (vision, calibrate, cell), the
 /// JSON 404 and 405 answers, the body limit and the metrics/access-log layer.
 pub fn router(state: AppState) -> Router {
     let guard = || axum::middleware::from_fn_with_state(state.clone(), auth::require_token);
@@ -57,6 +58,7 @@ pub fn router(state: AppState) -> Router {
         .merge(routes::motion::router())
         .merge(routes::vision::router().route_layer(guard()))
         .merge(routes::calibrate::router().route_layer(guard()))
+        .merge(routes::cell::router().route_layer(guard()))
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(axum::extract::DefaultBodyLimit::max(limit))

@@ -306,6 +306,23 @@ pub fn render(
     look: &Look,
     seed: u64,
 ) -> Result<(GreyImage, Truth), RenderError> {
+    render_in(stage, placements, decals, look, seed, None)
+}
+
+/// As [`render`], but only the pixels of `window` = (x, y, width, height) are formed (plane, parts,
+/// decals, noise); the rest of the image stays black. For tests that look at one small object in a
+/// full-size frame: the window's pixels have the statistics of a full render (its noise is another
+/// draw of the same distribution), at a fraction of the cost. Callers keep a margin of a few pixels
+/// between what they analyse and the window's edge (blur reaches across it). `None` renders the
+/// whole frame, byte for byte as [`render`].
+pub fn render_in(
+    stage: &Stage,
+    placements: &[Placement],
+    decals: &[Decal],
+    look: &Look,
+    seed: u64,
+    window: Option<(usize, usize, usize, usize)>,
+) -> Result<(GreyImage, Truth), RenderError> {
     let Stage {
         camera,
         rays,
@@ -326,10 +343,20 @@ pub fn render(
         origin: o,
         n,
     };
+    // Inclusive pixel bounds of the formed region.
+    let (wx0, wy0, wx1, wy1) = match window {
+        None => (0, 0, w - 1, h - 1),
+        Some((x, y, ww, wh)) => {
+            if ww == 0 || wh == 0 || x >= w || y >= h {
+                return Err(RenderError::Bad("render window outside the image".into()));
+            }
+            (x, y, (x + ww - 1).min(w - 1), (y + wh - 1).min(h - 1))
+        }
+    };
     let mut img = vec![0.0f64; w * h];
     // Plane: intersect the pixel-centre ray with z = 0 for the texture.
-    for v in 0..h {
-        for u in 0..w {
+    for v in wy0..=wy1 {
+        for u in wx0..=wx1 {
             let [x, y] = rays.at(u as f64, v as f64);
             let d = rot * Vector3::new(x, y, 1.0);
             let t = -o.z / d.z;
@@ -359,8 +386,8 @@ pub fn render(
             h,
         )?;
         let grey = part.grey as f64;
-        for v in v0..=v1 {
-            for u in u0..=u1 {
+        for v in v0.max(wy0)..=v1.min(wy1) {
+            for u in u0.max(wx0)..=u1.min(wx1) {
                 let mut hits = 0;
                 for (px, py) in plane_samples(&sampler, u, v, hgt) {
                     let (px, py) = (px - pl.x_m, py - pl.y_m);
@@ -406,8 +433,8 @@ pub fn render(
             h,
         )?;
         let (iw, ih) = (dc.image.width as f64, dc.image.height as f64);
-        for v in v0..=v1 {
-            for u in u0..=u1 {
+        for v in v0.max(wy0)..=v1.min(wy1) {
+            for u in u0.max(wx0)..=u1.min(wx1) {
                 let mut acc = 0.0;
                 let mut hits = 0;
                 for (px, py) in plane_samples(&sampler, u, v, dc.height_m) {
@@ -448,10 +475,12 @@ pub fn render(
     }
     if look.noise_sigma > 0.0 {
         let mut rng = Rng::new(seed.wrapping_mul(31).wrapping_add(7));
-        for p in out.data.iter_mut() {
-            *p = (*p as f64 + look.noise_sigma * rng.normal())
-                .round()
-                .clamp(0.0, 255.0) as u8;
+        for v in wy0..=wy1 {
+            for p in &mut out.data[v * w + wx0..=v * w + wx1] {
+                *p = (*p as f64 + look.noise_sigma * rng.normal())
+                    .round()
+                    .clamp(0.0, 255.0) as u8;
+            }
         }
     }
     if look.jpeg_quality > 0 {

@@ -16,6 +16,7 @@ macro_rules! routes {
 }
 
 pub mod calibrate;
+pub mod cell;
 pub mod info;
 pub mod motion;
 pub mod vision;

@@ -1,0 +1,145 @@
+//! The cell file as serde reads it: raw sections, converted into validated types by the sibling
+//! modules (one conversion per section).
+
+use serde::Deserialize;
+use std::path::PathBuf;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawVision {
+    pub threshold: toml::Value,
+    #[serde(default)]
+    pub invert: bool,
+    #[serde(default = "default_min_area")]
+    pub min_area_px: u32,
+    #[serde(default = "default_conn")]
+    pub connectivity: u8,
+    #[serde(default = "default_max_pixels")]
+    pub max_pixels: u64,
+}
+fn default_min_area() -> u32 {
+    300
+}
+fn default_conn() -> u8 {
+    8
+}
+fn default_max_pixels() -> u64 {
+    crate::vision::image::DEFAULT_MAX_PIXELS
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawBundleTag {
+    pub id: usize,
+    pub size_m: f64,
+    pub bundle_from_tag: Vec<Vec<f64>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawBundle {
+    pub name: String,
+    pub tags: Vec<RawBundleTag>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawTags {
+    #[serde(default = "default_family")]
+    pub family: String,
+    #[serde(default = "default_one")]
+    pub decimate: f32,
+    #[serde(default)]
+    pub sigma: f32,
+    #[serde(default = "default_true")]
+    pub refine_edges: bool,
+    #[serde(default = "default_hamming")]
+    pub max_hamming: usize,
+    #[serde(default = "default_threads")]
+    pub threads: u8,
+    #[serde(default = "default_white_black")]
+    pub min_white_black_diff: u8,
+    /// Size for ids not in `sizes`; without it an unlisted id gets no pose (a warning).
+    pub default_size_m: Option<f64>,
+    #[serde(default)]
+    pub sizes: std::collections::BTreeMap<String, f64>,
+    pub corner_sigma_px: Option<f64>,
+    /// Tags lie on the work plane: its normal is the prior for ambiguous poses.
+    #[serde(default)]
+    pub on_plane: bool,
+    /// "image" (default) or "foreground".
+    #[serde(default = "default_search")]
+    pub search: String,
+    #[serde(default)]
+    pub bundles: Vec<RawBundle>,
+}
+fn default_family() -> String {
+    "tag36h11".into()
+}
+fn default_one() -> f32 {
+    1.0
+}
+fn default_true() -> bool {
+    true
+}
+fn default_hamming() -> usize {
+    1
+}
+fn default_threads() -> u8 {
+    1
+}
+fn default_search() -> String {
+    "image".into()
+}
+fn default_white_black() -> u8 {
+    5
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawMounting {
+    /// "eye_to_hand" (needs base_from_camera) or "eye_in_hand" (needs flange_from_camera).
+    pub kind: String,
+    pub base_from_camera: Option<Vec<Vec<f64>>>,
+    pub flange_from_camera: Option<Vec<Vec<f64>>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawSafety {
+    /// Workspace box in the base frame: [[x_min, y_min, z_min], [x_max, y_max, z_max]] (m), for the TCP.
+    pub workspace_box_m: [[f64; 3]; 2],
+    /// Pre-grasp distance along the grasp's −z (m).
+    pub approach_m: f64,
+    /// Largest acceptable hand-pose σ.
+    pub max_position_sigma_m: f64,
+    pub max_rotation_sigma_rad: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawTagged {
+    pub tag: usize,
+    pub object: String,
+    pub object_from_tag: Vec<Vec<f64>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawCell {
+    pub camera: PathBuf,
+    pub parts: PathBuf,
+    pub camera_from_plane: Vec<Vec<f64>>,
+    pub vision: RawVision,
+    pub tags: Option<RawTags>,
+    pub robot: Option<String>,
+    pub mounting: Option<RawMounting>,
+    pub world_from_base: Option<Vec<Vec<f64>>>,
+    pub flange_from_tcp: Option<Vec<Vec<f64>>>,
+    pub gripper: Option<PathBuf>,
+    pub safety: Option<RawSafety>,
+    #[serde(default)]
+    pub tagged_objects: Vec<RawTagged>,
+    /// Vendor pose format in pick plans (abb, kuka, fanuc, ur).
+    pub vendor_format: Option<String>,
+}

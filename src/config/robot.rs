@@ -1,0 +1,146 @@
+//! The robot side of a cell: robot, mounting, world and tool transforms, gripper, safety, tagged
+//! objects, vendor format.
+
+use super::raw::RawCell;
+use super::{fnv, CellError, KeyErr, Mounting, RobotCell, Safety, TaggedObject};
+use crate::geometry::frames::Transform;
+use crate::parts::PartLibrary;
+use std::path::Path;
+
+/// The validated robot side (None for a vision-only cell); the gripper file's hash joins `hashes`.
+pub(super) fn robot_cell(
+    raw: &RawCell,
+    dir: &Path,
+    parts: &PartLibrary,
+    hashes: &mut Vec<(String, String)>,
+    at: &KeyErr,
+) -> Result<Option<RobotCell>, CellError> {
+    let key_err = |key: &str, reason: String| at.err(key, reason);
+    Ok(match &raw.robot {
+        None => None,
+        Some(rname) => {
+            // A name is a shipped robot (calibration/robots); a path is relative to the cell file.
+            let robot = if rname.ends_with(".toml") || rname.contains('/') {
+                at.confined("robot", &dir.join(rname))?;
+                crate::kinematics::Robot::load(&dir.join(rname))
+            } else {
+                crate::kinematics::Robot::resolve(rname, &dir.join("../robots"))
+            }
+            .map_err(|e| key_err("robot", e.to_string()))?;
+            let m = raw
+                .mounting
+                .as_ref()
+                .ok_or_else(|| key_err("mounting", "required with `robot`".into()))?;
+            let mounting = match m.kind.as_str() {
+                "eye_to_hand" => Mounting::EyeToHand {
+                    base_from_camera: Transform::from_nested(m.base_from_camera.as_ref().ok_or_else(
+                        || key_err("mounting.base_from_camera", "required for eye_to_hand".into()),
+                    )?)
+                    .map_err(|e| key_err("mounting.base_from_camera", e.to_string()))?,
+                },
+                "eye_in_hand" => Mounting::EyeInHand {
+                    flange_from_camera: Transform::from_nested(m.flange_from_camera.as_ref().ok_or_else(
+                        || key_err("mounting.flange_from_camera", "required for eye_in_hand".into()),
+                    )?)
+                    .map_err(|e| key_err("mounting.flange_from_camera", e.to_string()))?,
+                },
+                other => {
+                    return Err(key_err(
+                        "mounting.kind",
+                        format!("`{other}` is not eye_to_hand or eye_in_hand"),
+                    ))
+                }
+            };
+            if m.kind == "eye_to_hand" && m.flange_from_camera.is_some()
+                || m.kind == "eye_in_hand" && m.base_from_camera.is_some()
+            {
+                return Err(key_err(
+                    "mounting",
+                    "give only the transform of the chosen kind".into(),
+                ));
+            }
+            let world_from_base = match &raw.world_from_base {
+                None => Transform::identity(),
+                Some(rows) => {
+                    Transform::from_nested(rows).map_err(|e| key_err("world_from_base", e.to_string()))?
+                }
+            };
+            let flange_from_tcp = Transform::from_nested(
+                raw.flange_from_tcp
+                    .as_ref()
+                    .ok_or_else(|| key_err("flange_from_tcp", "required with `robot`".into()))?,
+            )
+            .map_err(|e| key_err("flange_from_tcp", e.to_string()))?;
+            let gpath = dir.join(
+                raw.gripper
+                    .as_ref()
+                    .ok_or_else(|| key_err("gripper", "required with `robot`".into()))?,
+            );
+            at.confined("gripper", &gpath)?;
+            let gripper = crate::fuzzy::gripper::Gripper::load(&gpath)
+                .map_err(|e| key_err("gripper", e.to_string()))?;
+            if let Ok(b) = std::fs::read(&gpath) {
+                hashes.push((gpath.display().to_string(), fnv(&b)));
+            }
+            let sf = raw
+                .safety
+                .as_ref()
+                .ok_or_else(|| key_err("safety", "required with `robot`".into()))?;
+            let [lo, hi] = sf.workspace_box_m;
+            if (0..3).any(|i| !(lo[i].is_finite() && hi[i].is_finite() && lo[i] < hi[i])) {
+                return Err(key_err(
+                    "safety.workspace_box_m",
+                    "needs finite [min, max] with min < max per axis".into(),
+                ));
+            }
+            if !(sf.approach_m.is_finite()
+                && sf.approach_m >= 0.0
+                && sf.max_position_sigma_m > 0.0
+                && sf.max_rotation_sigma_rad > 0.0)
+            {
+                return Err(key_err(
+                    "safety",
+                    "approach_m ≥ 0 and σ limits > 0 are required".into(),
+                ));
+            }
+            let mut tagged = Vec::new();
+            for t in &raw.tagged_objects {
+                if parts.get(&t.object).is_none() {
+                    return Err(key_err(
+                        "tagged_objects.object",
+                        format!("`{}` is not in the part library", t.object),
+                    ));
+                }
+                let ot = Transform::from_nested(&t.object_from_tag)
+                    .map_err(|e| key_err("tagged_objects.object_from_tag", e.to_string()))?;
+                tagged.push(TaggedObject {
+                    tag: t.tag,
+                    object: t.object.clone(),
+                    object_from_tag: ot,
+                });
+            }
+            let vendor_format = match &raw.vendor_format {
+                None => crate::geometry::frames::VendorFormat::Abb,
+                Some(v) => crate::geometry::frames::VendorFormat::parse(v).ok_or_else(|| {
+                    key_err("vendor_format", format!("`{v}` is not abb, kuka, fanuc or ur"))
+                })?,
+            };
+            Some(RobotCell {
+                robot,
+                mounting,
+                world_from_base,
+                flange_from_tcp,
+                gripper,
+                safety: Safety {
+                    workspace_min_m: lo,
+                    workspace_max_m: hi,
+                    approach_m: sf.approach_m,
+                    max_position_sigma_m: sf.max_position_sigma_m,
+                    max_rotation_sigma_rad: sf.max_rotation_sigma_rad,
+                },
+                tagged_objects: tagged,
+                vendor_format,
+            })
+        }
+    })
+}

@@ -1,0 +1,44 @@
+//! `[vision]`: threshold method, polarity, blob size, connectivity, pixel limit.
+
+use super::raw::RawVision;
+use super::{CellError, KeyErr, VisionConfig};
+use crate::vision::threshold::Method;
+
+/// The validated vision settings.
+pub(super) fn vision_config(v: &RawVision, at: &KeyErr) -> Result<VisionConfig, CellError> {
+    let key_err = |key: &str, reason: String| at.err(key, reason);
+    let threshold = match &v.threshold {
+        toml::Value::String(s) => match s.as_str() {
+            "otsu" => Method::Otsu,
+            "valley" => Method::Valley,
+            "adaptive_mean" => Method::AdaptiveMean { block: 51, c: -10.0 },
+            "adaptive_gaussian" => Method::AdaptiveGaussian { block: 51, c: -10.0 },
+            other => {
+                return Err(key_err(
+                    "vision.threshold",
+                    format!("`{other}` is not otsu, valley, adaptive_mean, adaptive_gaussian or 0–255"),
+                ))
+            }
+        },
+        toml::Value::Integer(t) if (0..=255).contains(t) => Method::Fixed(*t as u8),
+        other => {
+            return Err(key_err(
+                "vision.threshold",
+                format!("`{other}` is not a method name or 0–255"),
+            ))
+        }
+    };
+    if v.connectivity != 4 && v.connectivity != 8 {
+        return Err(key_err(
+            "vision.connectivity",
+            format!("must be 4 or 8, got {}", v.connectivity),
+        ));
+    }
+    Ok(VisionConfig {
+        threshold,
+        invert: v.invert,
+        min_area_px: v.min_area_px,
+        eight_connected: v.connectivity == 8,
+        max_pixels: v.max_pixels,
+    })
+}

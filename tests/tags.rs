@@ -27,12 +27,11 @@ fn random_plane(rng: &mut Rng, dist: f64, tilt_deg: f64) -> Transform<Camera, Pl
 const SEARCH_MARGIN_PX: f64 = 40.0;
 const FORMED_MARGIN_PX: usize = 8;
 
-/// (search window, formed window) as (x, y, width, height) for a tag of side `size_m` at `truth`.
-fn windows(
-    c: &Cell,
-    truth: &Transform<Camera, Tag>,
-    size_m: f64,
-) -> ((usize, usize, usize, usize), (usize, usize, usize, usize)) {
+/// A pixel window (x, y, width, height).
+type Window = (usize, usize, usize, usize);
+
+/// (search window, formed window) for a tag of side `size_m` at `truth`.
+fn windows(c: &Cell, truth: &Transform<Camera, Tag>, size_m: f64) -> (Window, Window) {
     let (w, h) = (c.camera.width_px as f64, c.camera.height_px as f64);
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
     // The black square is 8 of the tag's 10 cells: the printed tag spans 1.25 × size.

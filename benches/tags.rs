@@ -53,7 +53,7 @@ fn benches(c: &mut Criterion) {
             let stage = Stage {
                 camera: &cam,
                 rays: &rays,
-                camera_from_plane: &plane,
+                camera_from_plane: plane,
                 library: &lib,
             };
             let (img, _) = render(&stage, &[], &decals, &Look::default(), 1).unwrap();

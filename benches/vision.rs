@@ -27,7 +27,8 @@ fn benches(c: &mut Criterion) {
         })
     });
     c.bench_function("vision/analyze_1280x720", |b| {
-        b.iter(|| workcell::perception::analyze(&cell, black_box(&img)).unwrap())
+        let plane = cell.camera_from_plane(None).unwrap();
+        b.iter(|| workcell::perception::analyze(&cell, black_box(&img), &plane).unwrap())
     });
 }
 

@@ -710,9 +710,9 @@ fn key_order(text: &str) -> Vec<String> {
 
 #[tokio::test]
 async fn demo_answers_equal_the_recorded_contract() {
-    // tests/golden/ holds the answers of the service before the reshaping into layers (recorded with
-    // curl against `workcell serve` at commit 1355a8d): the wire types must reproduce them, keys in the
-    // same order, numbers to float rounding, timings aside.
+    // tests/golden/ holds recorded answers of the demo requests (first recorded with curl against
+    // `workcell serve` before the reshaping into layers, at commit 1355a8d): the wire types must
+    // reproduce them, keys in the same order, numbers to float rounding, timings aside.
     let st = state();
     let png = demo_png();
     let fk_body = r#"{"joints_deg":[10,20,30,40,50,60]}"#.to_string();
@@ -750,9 +750,17 @@ async fn demo_answers_equal_the_recorded_contract() {
             ),
         ),
     ];
+    // WORKCELL_BLESS=1 records the current answers instead (for a deliberate change of an answer;
+    // the diff of tests/golden/ then shows what changed).
+    let bless = std::env::var_os("WORKCELL_BLESS").is_some();
     for (file, req) in cases {
-        let golden = std::fs::read_to_string(root().join("tests/golden").join(file)).unwrap();
+        let path = root().join("tests/golden").join(file);
         let (_, got) = call_raw(&st, req).await;
+        if bless {
+            std::fs::write(&path, &got).unwrap();
+            continue;
+        }
+        let golden = std::fs::read_to_string(&path).unwrap();
         assert_eq!(key_order(&got), key_order(&golden), "{file}: key order");
         let (g, e): (Value, Value) = (
             serde_json::from_str(&got).unwrap(),

@@ -330,7 +330,7 @@ fn render_views(board_img: &GreyImage, side: [f64; 2], n: u64, seed: u64) -> Ren
         let stage = Stage {
             camera: &truth,
             rays: &rays,
-            camera_from_plane: &plane,
+            camera_from_plane: plane,
             library: &lib,
         };
         let decal = Decal {

@@ -7,7 +7,7 @@ use axum::http::{Request, StatusCode};
 use serde_json::Value;
 use std::path::PathBuf;
 use tower::ServiceExt;
-use workcell::config::{Cell, Mounting};
+use workcell::config::{Cell, Mounting, WorkPlane};
 use workcell::geometry::frames::{Base, Camera, Flange, Object, Tcp, Transform};
 use workcell::http::{router, AppState, Settings};
 use workcell::kinematics::{fk, ik, IkOptions};
@@ -73,64 +73,79 @@ fn check(make: impl Fn() -> Cell, current: Option<Vec<f64>>, seed: u64) {
     for k in 0..6 {
         let placements = random_placements(&c.parts, 3, [0.12, 0.07], 0.01, &mut rng);
         let (img, truth) = render(
-            &Stage::of(&c).unwrap(),
+            &Stage::at(&c, current.as_deref()).unwrap(),
             &placements,
             &[],
             &Look::default(),
             seed * 100 + k,
         )
         .unwrap();
-        let (status, plan) = http_pick(&st, encode_png(&img).unwrap(), &query_of(current.as_deref()));
-        assert_eq!(status, StatusCode::OK, "{plan}");
-        assert_eq!(plan["status"], "OK");
-        let target = plan["target"]["name"].as_str().unwrap();
-        let got_tcp =
-            Transform::<Base, Tcp>::from_rows(&matrix(&plan["frames"]["base_from_tcp_grasp"]["matrix"]))
-                .unwrap();
-        // The truth part nearest the planned TCP, through the same chain.
-        let bfc = base_from_camera(&c, current.as_deref());
-        let best = truth
-            .parts
-            .iter()
-            .filter(|t| t.part == target)
-            .map(|t| {
-                let cfo = Transform::<Camera, Object>::from_rows(&t.camera_from_object).unwrap();
-                let part = c.parts.get(&t.part).unwrap();
-                let tcp: Transform<Base, Tcp> = (bfc * cfo * part.grasps[0].object_from_grasp).identify_src();
-                (tcp, part.direction_defined)
-            })
-            .min_by(|a, b| {
-                a.0.distance_to(&got_tcp)
-                    .0
-                    .total_cmp(&b.0.distance_to(&got_tcp).0)
-            })
-            .unwrap();
-        let (dp, dr) = best.0.distance_to(&got_tcp);
-        // Symmetric parts: the x direction is a convention, so compare rotation only when defined.
-        assert!(dp * 1e3 <= 1.0, "hand position error {} mm", dp * 1e3);
-        if best.1 {
-            assert!(dr.to_degrees() <= 0.5, "hand rotation error {}°", dr.to_degrees());
-            // Joint targets equal the IK of the true hand pose within 0.1°.
-            let true_flange: Transform<Base, Flange> = best.0 * rc.flange_from_tcp.inverse();
-            let res = ik(
-                &rc.robot,
-                &true_flange,
-                &IkOptions {
-                    current: current.as_deref(),
-                    force_numeric: false,
-                },
-            )
-            .unwrap();
-            let got: Vec<f64> = serde_json::from_value(plan["grasp"]["joints_deg"].clone()).unwrap();
-            for (a, b) in res.solutions[0].joints_deg.iter().zip(&got) {
-                assert!((a - b).abs() <= 0.1, "joint {a} vs {b}");
-            }
-            checked += 1;
+        let png = encode_png(&img).unwrap();
+        // The default target, then every part of the image by name.
+        let mut queries = vec![query_of(current.as_deref())];
+        let names: std::collections::BTreeSet<&str> = placements.iter().map(|p| p.part.as_str()).collect();
+        for n in names {
+            queries.push(format!("target={n}&{}", query_of(current.as_deref())));
         }
-        assert!(plan["gripper"]["force_n"].as_f64().unwrap() > 0.0);
-        assert_eq!(plan["pregrasp"]["joints_deg"].as_array().unwrap().len(), 6);
+        for query in &queries {
+            let (status, plan) = http_pick(&st, png.clone(), query);
+            assert_eq!(status, StatusCode::OK, "{plan}");
+            assert_eq!(plan["status"], "OK");
+            let target = plan["target"]["name"].as_str().unwrap();
+            let got_tcp =
+                Transform::<Base, Tcp>::from_rows(&matrix(&plan["frames"]["base_from_tcp_grasp"]["matrix"]))
+                    .unwrap();
+            // The truth part nearest the planned TCP, through the same chain.
+            let bfc = base_from_camera(&c, current.as_deref());
+            let best = truth
+                .parts
+                .iter()
+                .filter(|t| t.part == target)
+                .map(|t| {
+                    let cfo = Transform::<Camera, Object>::from_rows(&t.camera_from_object).unwrap();
+                    let part = c.parts.get(&t.part).unwrap();
+                    let tcp: Transform<Base, Tcp> =
+                        (bfc * cfo * part.grasps[0].object_from_grasp).identify_src();
+                    (tcp, part.direction_defined)
+                })
+                .min_by(|a, b| {
+                    a.0.distance_to(&got_tcp)
+                        .0
+                        .total_cmp(&b.0.distance_to(&got_tcp).0)
+                })
+                .unwrap();
+            let (dp, dr) = best.0.distance_to(&got_tcp);
+            // Symmetric parts: the x direction is a convention, so compare rotation only when defined.
+            assert!(dp * 1e3 <= 1.0, "hand position error {} mm", dp * 1e3);
+            if best.1 {
+                assert!(dr.to_degrees() <= 0.5, "hand rotation error {}°", dr.to_degrees());
+                // Joint targets equal the IK of the true hand pose within 0.1°.
+                let true_flange: Transform<Base, Flange> = best.0 * rc.flange_from_tcp.inverse();
+                let res = ik(
+                    &rc.robot,
+                    &true_flange,
+                    &IkOptions {
+                        current: current.as_deref(),
+                        force_numeric: false,
+                    },
+                )
+                .unwrap();
+                let got: Vec<f64> = serde_json::from_value(plan["grasp"]["joints_deg"].clone()).unwrap();
+                for (a, b) in res.solutions[0].joints_deg.iter().zip(&got) {
+                    assert!(
+                        (a - b).abs() <= 0.1,
+                        "{target}: joint {a} vs {b} (hand {:.4} mm, {:.4}°)",
+                        dp * 1e3,
+                        dr.to_degrees()
+                    );
+                }
+                checked += 1;
+            }
+            assert!(plan["gripper"]["force_n"].as_f64().unwrap() > 0.0);
+            assert_eq!(plan["pregrasp"]["joints_deg"].as_array().unwrap().len(), 6);
+        }
     }
-    assert!(checked >= 2, "too few asymmetric targets checked ({checked})");
+    assert!(checked >= 4, "too few asymmetric targets checked ({checked})");
 }
 
 #[test]
@@ -145,9 +160,11 @@ fn current_eih() -> Vec<f64> {
         .collect()
 }
 
-/// The demo cell with its camera carried by the flange: the same camera pose at `current_eih()`.
+/// The demo cell with its camera carried by the flange: the same camera pose at `current_eih()`, and
+/// the demo table fixed in the robot base.
 fn eye_in_hand_cell() -> Cell {
     let mut c = cell();
+    let base_from_plane = c.base_from_camera(None).unwrap() * c.camera_from_plane(None).unwrap();
     let rc = c.robot.as_mut().unwrap();
     let base_from_camera = match rc.mounting {
         Mounting::EyeToHand { base_from_camera } => base_from_camera,
@@ -155,6 +172,7 @@ fn eye_in_hand_cell() -> Cell {
     };
     let flange_from_camera = fk(&rc.robot, &current_eih()).unwrap().inverse() * base_from_camera;
     rc.mounting = Mounting::EyeInHand { flange_from_camera };
+    c.plane = WorkPlane::InBase(base_from_plane);
     c
 }
 
@@ -172,6 +190,239 @@ fn eye_in_hand_picks_match_the_truth() {
     assert_eq!(s, StatusCode::BAD_REQUEST);
     assert_eq!(v["error"]["code"], "CURRENT_REQUIRED");
     check(eye_in_hand_cell, Some(current_eih()), 2);
+}
+
+/// Where the optical axis of the camera at `q` meets the work plane (plane x, y in m), the camera's
+/// height above the plane (m) and the angle between the optical axis and the plane normal (deg).
+fn view_of(c: &Cell, q: &[f64]) -> Option<([f64; 2], f64, f64)> {
+    let plane_from_camera = c.camera_from_plane(Some(q)).ok()?.inverse();
+    let o = *plane_from_camera.translation();
+    let axis = plane_from_camera.rotation().column(2).into_owned();
+    if axis.z >= -1e-6 {
+        return None;
+    }
+    let t = -o.z / axis.z;
+    let tilt = (-axis.z).clamp(-1.0, 1.0).acos().to_degrees();
+    Some(([o.x + t * axis.x, o.y + t * axis.y], o.z, tilt))
+}
+
+/// Half extent (m) of the patch around the view's centre where parts are placed.
+const PATCH_M: [f64; 2] = [0.1, 0.06];
+
+/// Eight joint states around `current_eih()` spread over camera tilts up to 30° and heights ±0.1 m
+/// from the calibration pose, each seeing the whole patch of table around its view centre.
+fn capture_states(c: &Cell) -> Vec<Vec<f64>> {
+    let rc = c.robot.as_ref().unwrap();
+    let q1 = current_eih();
+    let (_, h1, _) = view_of(c, &q1).unwrap();
+    let mut rng = Rng::new(2121);
+    // One state per (tilt 0–10, 10–20, 20–30°) × (height −, 0, +) bucket, at most eight.
+    let mut buckets: std::collections::BTreeMap<(usize, usize), Vec<f64>> = Default::default();
+    for _ in 0..20_000 {
+        if buckets.len() == 8 {
+            break;
+        }
+        let q: Vec<f64> = q1
+            .iter()
+            .map(|&v| v + rng.range(-25.0, 25.0).to_radians())
+            .collect();
+        if rc.robot.limit_margin(&q) < 0.05 {
+            continue;
+        }
+        let Some((centre, h, tilt)) = view_of(c, &q) else {
+            continue;
+        };
+        let dh = h - h1;
+        if tilt > 30.0 || dh.abs() > 0.1 || centre[0].abs() > 0.08 || centre[1].abs() > 0.08 {
+            continue;
+        }
+        // The patch's corners in the image, 60 px inside the border.
+        let cfp = c.camera_from_plane(Some(&q)).unwrap();
+        let inside = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+            .iter()
+            .all(|(sx, sy)| {
+                let p = cfp.transform_point(&nalgebra::Vector3::new(
+                    centre[0] + sx * (PATCH_M[0] + 0.03),
+                    centre[1] + sy * (PATCH_M[1] + 0.03),
+                    0.0,
+                ));
+                c.camera.project(&p).is_ok_and(|px| {
+                    px.x > 60.0
+                        && px.y > 60.0
+                        && px.x < c.camera.width_px as f64 - 60.0
+                        && px.y < c.camera.height_px as f64 - 60.0
+                })
+            });
+        if !inside {
+            continue;
+        }
+        let key = (
+            (tilt / 10.0).min(2.0) as usize,
+            if dh < -0.033 {
+                0
+            } else if dh > 0.033 {
+                2
+            } else {
+                1
+            },
+        );
+        buckets.entry(key).or_insert(q);
+    }
+    buckets.into_values().collect()
+}
+
+/// The pick of `target` at capture state `q`: the hand pose and joint targets against the truth.
+/// Returns (position error m, Some(max joint difference deg) when the part's direction is defined),
+/// or the refusal's answer.
+fn pick_error(
+    st: &AppState,
+    truth_cell: &Cell,
+    q: &[f64],
+    png: &[u8],
+    truth: &workcell::sim::render::Truth,
+    target: &str,
+) -> Result<(f64, Option<f64>), Value> {
+    let rc = truth_cell.robot.as_ref().unwrap();
+    let query = format!("target={target}&{}", query_of(Some(q)));
+    let (status, plan) = http_pick(st, png.to_vec(), &query);
+    if status != StatusCode::OK {
+        return Err(plan);
+    }
+    // The answer says which joint state it placed the camera and plane with.
+    let echoed: Vec<f64> = serde_json::from_value(plan["capture_joints_deg"].clone()).unwrap_or_default();
+    if st.cell().needs_capture_joints() {
+        assert_eq!(echoed.len(), q.len(), "{plan}");
+        for (e, v) in echoed.iter().zip(q) {
+            assert!((e - v.to_degrees()).abs() < 1e-9);
+        }
+    }
+    let got =
+        Transform::<Base, Tcp>::from_rows(&matrix(&plan["frames"]["base_from_tcp_grasp"]["matrix"])).unwrap();
+    let bfc = truth_cell.base_from_camera(Some(q)).unwrap();
+    let part = truth_cell.parts.get(target).unwrap();
+    let want = truth
+        .parts
+        .iter()
+        .filter(|t| t.part == target)
+        .map(|t| {
+            let cfo = Transform::<Camera, Object>::from_rows(&t.camera_from_object).unwrap();
+            let tcp: Transform<Base, Tcp> = (bfc * cfo * part.grasps[0].object_from_grasp).identify_src();
+            tcp
+        })
+        .min_by(|a, b| a.distance_to(&got).0.total_cmp(&b.distance_to(&got).0))
+        .unwrap();
+    let (dp, _) = want.distance_to(&got);
+    if !part.direction_defined {
+        return Ok((dp, None));
+    }
+    let true_flange: Transform<Base, Flange> = want * rc.flange_from_tcp.inverse();
+    let res = ik(
+        &rc.robot,
+        &true_flange,
+        &IkOptions {
+            current: Some(q),
+            force_numeric: false,
+        },
+    )
+    .unwrap();
+    let joints: Vec<f64> = serde_json::from_value(plan["grasp"]["joints_deg"].clone()).unwrap();
+    let dq = res.solutions[0]
+        .joints_deg
+        .iter()
+        .zip(&joints)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    Ok((dp, Some(dq)))
+}
+
+/// Eye-in-hand picks from joint states away from the one the plane was measured at: the work plane is
+/// fixed in the base, so every capture pose sees it through its own FK. The plane held fixed in the
+/// camera frame (the model before `base_from_plane`) is checked on the same images and is millimetres
+/// off, which is what this test exists to catch.
+#[test]
+fn eye_in_hand_picks_from_many_joint_states_match_the_truth() {
+    let c = eye_in_hand_cell();
+    let states = capture_states(&c);
+    let views: Vec<_> = states.iter().map(|q| view_of(&c, q).unwrap()).collect();
+    let (_, h1, _) = view_of(&c, &current_eih()).unwrap();
+    let tilt_max = views.iter().map(|v| v.2).fold(0.0, f64::max);
+    let dh: Vec<f64> = views.iter().map(|v| v.1 - h1).collect();
+    let (dh_lo, dh_hi) = (
+        dh.iter().copied().fold(0.0, f64::min),
+        dh.iter().copied().fold(0.0, f64::max),
+    );
+    println!(
+        "{} capture states: tilt up to {tilt_max:.1}°, height {:+.3} … {:+.3} m",
+        states.len(),
+        dh_lo,
+        dh_hi
+    );
+    assert!(states.len() >= 8, "only {} capture states", states.len());
+    assert!(
+        tilt_max >= 20.0 && dh_hi - dh_lo >= 0.1,
+        "states not spread: tilt {tilt_max}, heights {dh:?}"
+    );
+    let st = AppState::new(eye_in_hand_cell(), Settings::default()).unwrap();
+    // The old model: the plane as seen from current_eih(), held fixed in the camera frame.
+    let mut old = eye_in_hand_cell();
+    old.plane = WorkPlane::InCamera(old.camera_from_plane(Some(&current_eih())).unwrap());
+    let st_old = AppState::new(old, Settings::default()).unwrap();
+    let mut rng = Rng::new(77);
+    let mut joint_checks = 0;
+    let (mut worst_mm, mut worst_deg, mut worst_old_mm, mut old_refused, mut checked) =
+        (0.0f64, 0.0f64, 0.0f64, 0, 0);
+    for (k, q) in states.iter().enumerate() {
+        let (centre, _, _) = view_of(&c, q).unwrap();
+        // Three different parts, so each is picked by name.
+        let mut placements = loop {
+            let p = random_placements(&c.parts, 3, PATCH_M, 0.01, &mut rng);
+            let distinct: std::collections::BTreeSet<&str> = p.iter().map(|p| p.part.as_str()).collect();
+            if distinct.len() == 3 {
+                break p;
+            }
+        };
+        for p in &mut placements {
+            p.x_m += centre[0];
+            p.y_m += centre[1];
+        }
+        let (img, truth) = render(
+            &Stage::at(&c, Some(q)).unwrap(),
+            &placements,
+            &[],
+            &Look::default(),
+            2100 + k as u64,
+        )
+        .unwrap();
+        let png = encode_png(&img).unwrap();
+        let names: std::collections::BTreeSet<&str> = placements.iter().map(|p| p.part.as_str()).collect();
+        for name in names {
+            let (dp, dq) = pick_error(&st, &c, q, &png, &truth, name).unwrap_or_else(|v| panic!("{v}"));
+            worst_mm = worst_mm.max(dp * 1e3);
+            if let Some(d) = dq {
+                worst_deg = worst_deg.max(d);
+                joint_checks += 1;
+            }
+            // The old model misplaces the plane: parts come out at the wrong scale (not recognised)
+            // or in the wrong place.
+            match pick_error(&st_old, &c, q, &png, &truth, name) {
+                Ok((dp_old, _)) => worst_old_mm = worst_old_mm.max(dp_old * 1e3),
+                Err(_) => old_refused += 1,
+            }
+            checked += 1;
+        }
+    }
+    println!("eye-in-hand over {checked} picks: worst hand position {worst_mm:.4} mm, worst joint {worst_deg:.4}° ({joint_checks} parts with a direction); plane fixed in the camera: worst {worst_old_mm:.2} mm, {old_refused} not recognised");
+    assert_eq!(checked, 3 * states.len());
+    assert!(
+        joint_checks >= 6,
+        "only {joint_checks} parts with a defined direction"
+    );
+    assert!(worst_mm <= 0.1, "hand position {worst_mm} mm");
+    assert!(worst_deg <= 0.05, "joint targets {worst_deg}°");
+    assert!(
+        worst_old_mm > 1.0 || old_refused > 0,
+        "the old model should be off by millimetres here: {worst_old_mm} mm"
+    );
 }
 
 /// A plate at (x, y, θ) on the cell's plane with tag 5 (the cell's size for it) printed centred on its
@@ -286,7 +537,7 @@ fn ambiguous_tag_pose_is_refused_unless_the_plane_resolves_it() {
     );
     let make = |on_plane: bool| {
         let mut c = cell();
-        c.camera_from_plane = fronto;
+        c.plane = WorkPlane::InCamera(fronto);
         c.tags.on_plane = on_plane;
         c
     };
@@ -404,4 +655,197 @@ fn failure_statuses() {
     let b = plan_pick(&c, &mut det, &img, &PickRequest::default()).unwrap();
     assert_eq!(a.grasp.unwrap().joints_rad, b.grasp.unwrap().joints_rad);
     assert_eq!(a.config_hash, b.config_hash);
+}
+
+/// A 9×6 chessboard (inner corners) of `square_m` squares with a one-square white margin, as a decal
+/// at the plane origin.
+fn board_decal(square_m: f64) -> workcell::sim::render::Decal {
+    let (cols, rows, px) = (9usize, 6usize, 12usize);
+    let (w, h) = ((cols + 3) * px, (rows + 3) * px);
+    let mut img = workcell::vision::GreyImage::new(w, h, 235);
+    for y in 0..h {
+        for x in 0..w {
+            let (sx, sy) = (x / px, y / px);
+            if (1..=cols + 1).contains(&sx) && (1..=rows + 1).contains(&sy) && (sx + sy) % 2 == 0 {
+                img.set(x, y, 20);
+            }
+        }
+    }
+    workcell::sim::render::Decal {
+        image: img,
+        x_m: 0.0,
+        y_m: 0.0,
+        theta_deg: 0.0,
+        size_m: [(cols + 3) as f64 * square_m, (rows + 3) as f64 * square_m],
+        height_m: 0.0,
+    }
+}
+
+/// `calibrate plane` on an eye-in-hand cell: the same board on the table, seen from two capture
+/// states, gives one `base_from_plane` (the board's plane in the base), while the camera sees it from
+/// different places; without the capture state it is refused.
+#[test]
+fn eye_in_hand_plane_calibration_lands_in_the_base_frame() {
+    let c = eye_in_hand_cell();
+    let square = 0.015;
+    let spec = workcell::calibrate::board::BoardSpec {
+        kind: "chessboard".into(),
+        cols: 9,
+        rows: 6,
+        square_m: Some(square),
+        ..Default::default()
+    };
+    let truth_plane = match c.plane {
+        WorkPlane::InBase(b) => b,
+        WorkPlane::InCamera(_) => unreachable!(),
+    };
+    // The calibration pose and the capture state looking nearest the table's origin.
+    let q1 = current_eih();
+    let q2 = capture_states(&c)
+        .into_iter()
+        .min_by(|a, b| {
+            let d = |q: &Vec<f64>| {
+                view_of(&c, q)
+                    .map(|v| v.0[0].hypot(v.0[1]))
+                    .unwrap_or(f64::INFINITY)
+            };
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap();
+    let mut found = Vec::new();
+    for (k, q) in [q1, q2].iter().enumerate() {
+        let (img, _) = render(
+            &Stage::at(&c, Some(q)).unwrap(),
+            &[],
+            &[board_decal(square)],
+            &Look::default(),
+            40 + k as u64,
+        )
+        .unwrap();
+        let png = encode_png(&img).unwrap();
+        let a = workcell::api::calibrate_plane(&c, &spec, &png, Some(q)).unwrap();
+        let base =
+            Transform::<Base, workcell::geometry::frames::Plane>::from_rows(&a.base_from_plane.unwrap())
+                .unwrap();
+        let cam =
+            Transform::<Camera, workcell::geometry::frames::Plane>::from_rows(&a.camera_from_plane).unwrap();
+        // The board's plane is the table: normals parallel, origin on it.
+        let n_truth = truth_plane.rotation().column(2).into_owned();
+        let tilt = base
+            .rotation()
+            .column(2)
+            .dot(&n_truth)
+            .clamp(-1.0, 1.0)
+            .acos()
+            .to_degrees();
+        let off = (base.translation() - truth_plane.translation()).dot(&n_truth);
+        // Bounds: what one view of this 9×6 board gives (PnP from 54 corners; 0.02–0.12° and
+        // 0.02–0.13 mm on these renders), far below the 33 mm the camera moves between the states.
+        assert!(
+            tilt < 0.25 && off.abs() < 3e-4,
+            "state {k}: normal {tilt}°, off the plane {off} m (rms {} px)",
+            a.reprojection_px
+        );
+        found.push((base, cam));
+    }
+    let (dp, dr) = found[0].0.distance_to(&found[1].0);
+    let (moved, _) = found[0].1.distance_to(&found[1].1);
+    println!(
+        "base_from_plane from two capture states: {:.3} mm, {:.4}° apart; the camera moved {:.0} mm",
+        dp * 1e3,
+        dr.to_degrees(),
+        moved * 1e3
+    );
+    assert!(dp < 3e-4 && dr.to_degrees() < 0.25, "{dp} m, {dr} rad");
+    assert!(moved > 0.02);
+    // Without the capture state an eye-in-hand plane cannot be placed.
+    let (img, _) = render(
+        &Stage::at(&c, Some(&current_eih())).unwrap(),
+        &[],
+        &[board_decal(square)],
+        &Look::default(),
+        1,
+    )
+    .unwrap();
+    let e = workcell::api::calibrate_plane(&c, &spec, &encode_png(&img).unwrap(), None).unwrap_err();
+    assert_eq!(e.code, workcell::error::ErrorCode::CurrentRequired);
+}
+
+/// The plane rules at load: eye-in-hand refuses a plane fixed in the camera; eye-to-hand accepts the
+/// plane in the base alone, and refuses two that disagree.
+#[test]
+fn work_plane_rules_at_load() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration");
+    let demo_text = std::fs::read_to_string(root.join("cells/demo.toml")).unwrap();
+    let demo = cell();
+    let rows = |m: [[f64; 4]; 4]| format!("{:?}", m.map(|r| r.to_vec()));
+    let base_from_plane = demo.base_from_camera(None).unwrap() * demo.camera_from_plane(None).unwrap();
+    let check = |text: String| Cell::check_text(&text, &root.join("cells/x.toml"), &root);
+    let plane_line = demo_text
+        .lines()
+        .find(|l| l.starts_with("camera_from_plane"))
+        .unwrap()
+        .to_string();
+    // Eye-to-hand with the plane in the base only: the same plane in the camera.
+    let only_base = demo_text.replace(
+        &plane_line,
+        &format!("base_from_plane = {}", rows(base_from_plane.to_rows())),
+    );
+    let c = check(only_base).unwrap();
+    let (dp, dr) = c
+        .camera_from_plane(None)
+        .unwrap()
+        .distance_to(&demo.camera_from_plane(None).unwrap());
+    assert!(dp < 1e-9 && dr < 1e-9);
+    // Both, disagreeing by 1 mm.
+    let mut shifted = base_from_plane.to_rows();
+    shifted[2][3] += 1e-3;
+    let both = demo_text.replace(
+        &plane_line,
+        &format!("{plane_line}\nbase_from_plane = {}", rows(shifted)),
+    );
+    let Err(e) = check(both) else {
+        panic!("disagreeing planes accepted")
+    };
+    assert!(
+        e.to_string().contains("base_from_plane") && e.to_string().contains("disagrees"),
+        "{e}"
+    );
+    // Eye-in-hand with only camera_from_plane: refused with the reason.
+    let flange_from_camera = {
+        let rc = demo.robot.as_ref().unwrap();
+        fk(&rc.robot, &current_eih()).unwrap().inverse() * demo.base_from_camera(None).unwrap()
+    };
+    let mounting_start = demo_text.find("[mounting]").unwrap();
+    let mounting_end = mounting_start + demo_text[mounting_start..].find("\n\n").unwrap();
+    let eih_mounting = format!(
+        "[mounting]\nkind = \"eye_in_hand\"\nflange_from_camera = {}",
+        rows(flange_from_camera.to_rows())
+    );
+    let eih = format!(
+        "{}{}{}",
+        &demo_text[..mounting_start],
+        eih_mounting,
+        &demo_text[mounting_end..]
+    );
+    let Err(e) = check(eih.clone()) else {
+        panic!("eye-in-hand camera_from_plane accepted")
+    };
+    assert!(
+        e.to_string().contains("camera_from_plane") && e.to_string().contains("eye-in-hand"),
+        "{e}"
+    );
+    // … and accepted with base_from_plane, needing the capture state.
+    let eih_ok = eih.replace(
+        &plane_line,
+        &format!("base_from_plane = {}", rows(base_from_plane.to_rows())),
+    );
+    let c = check(eih_ok).unwrap();
+    assert!(c.needs_capture_joints());
+    assert!(c.camera_from_plane(None).is_err());
+    let (dp, _) = c
+        .camera_from_plane(Some(&current_eih()))
+        .unwrap()
+        .distance_to(&demo.camera_from_plane(None).unwrap());
+    assert!(dp < 1e-9);
 }

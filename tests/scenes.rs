@@ -51,7 +51,7 @@ fn run(images: usize, seed: u64, vary: bool) -> Stats {
             seed * 1000 + k as u64,
         )
         .unwrap();
-        let a = analyze(&c, &img).unwrap();
+        let a = analyze(&c, &img, &c.camera_from_plane(None).unwrap()).unwrap();
         for t in &truth.parts {
             st.total += 1;
             // The found part whose pixel centroid is nearest the truth.
@@ -141,7 +141,8 @@ fn decals_are_drawn_at_their_pose() {
     let (mask, _) = threshold::apply(&img, threshold::Method::Otsu, false).unwrap();
     let blobs = find_blobs(&mask, true, 50).unwrap();
     assert_eq!(blobs.len(), 1);
-    let r = workcell::perception::measure(&c.camera, &c.camera_from_plane, &blobs[0], 0.0).unwrap();
+    let r = workcell::perception::measure(&c.camera, &c.camera_from_plane(None).unwrap(), &blobs[0], 0.0)
+        .unwrap();
     assert!(
         (r.centroid_m[0] - 0.01).abs() < 3e-4 && (r.centroid_m[1] + 0.02).abs() < 3e-4,
         "{:?}",

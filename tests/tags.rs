@@ -75,7 +75,7 @@ fn render_tag(c: &Cell, plane: &Transform<Camera, Plane>, size_m: f64, look: &Lo
     let stage = Stage {
         camera: &c.camera,
         rays: c.rays().unwrap(),
-        camera_from_plane: plane,
+        camera_from_plane: *plane,
         library: &c.parts,
     };
     let truth: Transform<Camera, Tag> = (*plane).identify_src();
@@ -273,7 +273,7 @@ fn bundle_pose_from_two_tags_and_locate() {
     let stage = Stage {
         camera: &c.camera,
         rays: c.rays().unwrap(),
-        camera_from_plane: &plane,
+        camera_from_plane: plane,
         library: &c.parts,
     };
     let (img, _) = render(&stage, &[], &decals, &Look::default(), 4).unwrap();
@@ -298,7 +298,8 @@ fn bundle_pose_from_two_tags_and_locate() {
         assert!(b.rotation_sigma_rad <= single.rotation_sigma_rad);
     }
     // locate() reports both tags with poses at the bundle's 30 mm size, and the bundle.
-    let located = workcell::perception::locate(&c, &mut det, &img).unwrap();
+    let located =
+        workcell::perception::locate(&c, &mut det, &img, &c.camera_from_plane(None).unwrap()).unwrap();
     assert_eq!(located.tags.len(), 2);
     assert!(located
         .tags
@@ -309,7 +310,8 @@ fn bundle_pose_from_two_tags_and_locate() {
     let mut bare = cell();
     bare.tags.default_size_m = None;
     bare.tags.bundles.clear();
-    let located = workcell::perception::locate(&bare, &mut det, &img).unwrap();
+    let located =
+        workcell::perception::locate(&bare, &mut det, &img, &bare.camera_from_plane(None).unwrap()).unwrap();
     assert!(located.tags.iter().all(|t| t.pose.is_none()));
     assert!(located.warnings.iter().any(|w| w.contains("no size configured")));
 }

@@ -302,21 +302,36 @@ pub fn calibrate_cell_hand_eye(cell: &Cell, req: HandEyeRequest) -> Result<HandE
     )
 }
 
-/// The work plane from one board view.
+/// The work plane from one board view: in the camera at capture, and in the robot base when the
+/// cell has a robot side (eye-in-hand cells store `base_from_plane`, which needs the capture joints).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PlaneAnswer {
     pub camera_from_plane: [[f64; 4]; 4],
+    /// `base_from_camera(capture) · camera_from_plane`; null for a vision-only cell.
+    pub base_from_plane: Option<[[f64; 4]; 4]>,
     pub reprojection_px: f64,
 }
 
-/// `camera_from_plane` from one encoded image of a board lying on the work surface.
-pub fn calibrate_plane(cell: &Cell, spec: &BoardSpec, image_bytes: &[u8]) -> Result<PlaneAnswer, Error> {
+/// The work plane from one encoded image of a board lying on the work surface, taken at joint state
+/// `capture` (rad / m; required for eye-in-hand cells, whose camera pose comes from it).
+pub fn calibrate_plane(
+    cell: &Cell,
+    spec: &BoardSpec,
+    image_bytes: &[u8],
+    capture: Option<&[f64]>,
+) -> Result<PlaneAnswer, Error> {
     let board = spec.board()?;
+    let base_from_camera = match cell.base_from_camera(capture) {
+        Ok(t) => Some(t),
+        Err(crate::config::PlaneError::NoRobot) => None,
+        Err(e) => return Err(Error::new(e.code(), e.to_string())),
+    };
     let img = crate::vision::image::decode_checked(image_bytes, cell.vision.max_pixels)?;
     let (t, rms) = cc::plane_from_board_view(&cell.camera, &img, &board)
         .map_err(|e| Error::new(e.code(), e.to_string()))?;
     Ok(PlaneAnswer {
         camera_from_plane: t.to_rows(),
+        base_from_plane: base_from_camera.map(|b| (b * t).to_rows()),
         reprojection_px: rms,
     })
 }

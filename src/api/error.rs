@@ -41,6 +41,7 @@ macro_rules! plain_from {
 }
 
 plain_from!(
+    crate::config::PlaneError,
     crate::fuzzy::FuzzyError,
     crate::sim::scene_set::SetError,
     crate::calibrate::camera::CalibError,

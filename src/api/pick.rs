@@ -114,6 +114,9 @@ pub struct PickAnswer {
     pub gripper: Option<GripAnswer>,
     pub position_sigma_m: Option<f64>,
     pub rotation_sigma_rad: Option<f64>,
+    /// The joint state the camera pose and work plane were computed for (eye-in-hand: the capture
+    /// pose; null for a fixed camera); revolute in degrees, prismatic in metres.
+    pub capture_joints_deg: Option<Vec<f64>>,
     pub warnings: Vec<String>,
     pub timings_ms: StageTimings,
     pub config_hash: String,
@@ -137,6 +140,10 @@ impl PickAnswer {
             gripper: plan.gripper.as_ref().map(GripAnswer::from),
             position_sigma_m: plan.position_sigma_m,
             rotation_sigma_rad: plan.rotation_sigma_rad,
+            capture_joints_deg: match (&plan.capture_joints, &cell.robot) {
+                (Some(q), Some(rc)) => Some(rc.robot.joints_to_user(q)),
+                _ => None,
+            },
             warnings: plan.warnings.clone(),
             timings_ms: StageTimings::from(&plan.timings_ms),
             config_hash: plan.config_hash.clone(),

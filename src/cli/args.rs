@@ -75,6 +75,9 @@ pub enum Cmd {
         /// Write an overlay PNG (contours, centroids, principal axes, labels).
         #[arg(long)]
         overlay: Option<PathBuf>,
+        /// Joint state at capture, degrees (prismatic in metres): places the plane of an eye-in-hand cell.
+        #[arg(long, allow_hyphen_values = true)]
+        current_deg: Option<String>,
     },
     /// Locate tags (poses, ambiguity, σ), tag bundles and parts in an image.
     Locate {
@@ -90,6 +93,9 @@ pub enum Cmd {
         /// Override the tag size for every id (m).
         #[arg(long)]
         tag_size_m: Option<f64>,
+        /// Joint state at capture, degrees (prismatic in metres): places the plane of an eye-in-hand cell.
+        #[arg(long, allow_hyphen_values = true)]
+        current_deg: Option<String>,
     },
     /// Render ground-truth scenes: images plus one JSON sidecar each.
     Render {
@@ -200,11 +206,15 @@ pub enum CalibrateCmd {
         #[arg(long, default_value = "calibration/robots")]
         robots_dir: PathBuf,
     },
-    /// camera_from_plane from one image of a board on the work surface.
+    /// The work plane from one image of a board on the work surface: camera_from_plane, and
+    /// base_from_plane for a cell with a robot (eye-in-hand: give the joint state at capture).
     Plane {
         image: PathBuf,
         #[arg(long, default_value = "calibration/cells/demo.toml")]
         cell: PathBuf,
+        /// Joint state at capture, degrees (prismatic in metres); required for eye-in-hand cells.
+        #[arg(long, allow_hyphen_values = true)]
+        current_deg: Option<String>,
         #[command(flatten)]
         board: BoardArgs,
     },

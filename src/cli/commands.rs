@@ -104,24 +104,47 @@ pub(super) fn grip(
     }
 }
 
-pub(super) fn analyze(image: &Path, cell: &Path, overlay: Option<&Path>) -> Result<Output, Error> {
+/// The joint state at capture (internal units) from `--current-deg`.
+fn capture(cell: &Cell, current_deg: Option<String>) -> Result<Option<Vec<f64>>, Error> {
+    let fields = api::PickFields {
+        current_deg: current_deg.map(serde_json::Value::String),
+        target: None,
+    };
+    Ok(api::pick_request(cell, &fields)?.current)
+}
+
+pub(super) fn analyze(
+    image: &Path,
+    cell: &Path,
+    overlay: Option<&Path>,
+    current_deg: Option<String>,
+) -> Result<Output, Error> {
     let cell = Cell::load(cell)?;
+    let capture = capture(&cell, current_deg)?;
+    let camera_from_plane = cell.camera_from_plane(capture.as_deref())?;
     let img = crate::vision::image::decode_checked(&read(image)?, cell.vision.max_pixels)?;
-    let a = crate::perception::analyze(&cell, &img)?;
+    let a = crate::perception::analyze(&cell, &img, &camera_from_plane)?;
     if let Some(path) = overlay {
         write(path, &crate::perception::overlay_png(&img, &a)?)?;
     }
     Output::answered(&api::AnalyzeAnswer::from(&a))
 }
 
+/// `workcell locate`'s overrides of the cell's camera and tag settings.
+pub(super) struct LocateOverrides {
+    pub camera: Option<std::path::PathBuf>,
+    pub family: Option<String>,
+    pub tag_size_m: Option<f64>,
+}
+
 pub(super) fn locate(
     image: &Path,
     cell: &Path,
-    camera: Option<&Path>,
-    family: Option<&str>,
-    tag_size_m: Option<f64>,
+    o: &LocateOverrides,
+    current_deg: Option<String>,
 ) -> Result<Output, Error> {
     let mut cell = Cell::load(cell)?;
+    let (camera, family, tag_size_m) = (o.camera.as_deref(), o.family.as_deref(), o.tag_size_m);
     if let Some(c) = camera {
         cell.camera = crate::geometry::camera::CameraModel::load_yaml(c)
             .map_err(|e| Error::new(ErrorCode::BadConfig, e.to_string()))?;
@@ -140,7 +163,8 @@ pub(super) fn locate(
         cell.tags.default_size_m = Some(s);
     }
     let mut det = crate::vision::TagDetector::new(&cell.tags.detector)?;
-    let located = crate::perception::locate_encoded(&cell, &mut det, &read(image)?)?;
+    let capture = capture(&cell, current_deg)?;
+    let located = crate::perception::locate_encoded(&cell, &mut det, &read(image)?, capture.as_deref())?;
     Output::answered(&api::LocateAnswer::from(&located))
 }
 
@@ -221,10 +245,21 @@ pub(super) fn calibrate_hand_eye(
     Output::answered(&answer)
 }
 
-pub(super) fn calibrate_plane(image: &Path, cell: &Path, board: &BoardArgs) -> Result<Output, Error> {
+pub(super) fn calibrate_plane(
+    image: &Path,
+    cell: &Path,
+    board: &BoardArgs,
+    current_deg: Option<String>,
+) -> Result<Output, Error> {
     let spec = board_spec(board)?;
     let cell = Cell::load(cell)?;
-    Output::answered(&api::calibrate_plane(&cell, &spec, &read(image)?)?)
+    let capture = capture(&cell, current_deg)?;
+    Output::answered(&api::calibrate_plane(
+        &cell,
+        &spec,
+        &read(image)?,
+        capture.as_deref(),
+    )?)
 }
 
 pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {

@@ -63,14 +63,27 @@ fn run(cli: args::Cli) -> Result<Output, Error> {
             confidence,
             gripper,
         } => commands::grip(&gripper, width_m, mass_kg, fragility, confidence),
-        Cmd::Analyze { image, cell, overlay } => commands::analyze(&image, &cell, overlay.as_deref()),
+        Cmd::Analyze {
+            image,
+            cell,
+            overlay,
+            current_deg,
+        } => commands::analyze(&image, &cell, overlay.as_deref(), current_deg),
         Cmd::Locate {
             image,
             cell,
             camera,
             family,
             tag_size_m,
-        } => commands::locate(&image, &cell, camera.as_deref(), family.as_deref(), tag_size_m),
+            current_deg,
+        } => {
+            let overrides = commands::LocateOverrides {
+                camera,
+                family,
+                tag_size_m,
+            };
+            commands::locate(&image, &cell, &overrides, current_deg)
+        }
         Cmd::Render {
             scene,
             out,
@@ -115,8 +128,14 @@ fn run(cli: args::Cli) -> Result<Output, Error> {
                 },
         } => commands::calibrate_hand_eye(&samples, &mode, out.as_deref(), &robots_dir),
         Cmd::Calibrate {
-            what: C::Plane { image, cell, board },
-        } => commands::calibrate_plane(&image, &cell, &board),
+            what:
+                C::Plane {
+                    image,
+                    cell,
+                    current_deg,
+                    board,
+                },
+        } => commands::calibrate_plane(&image, &cell, &board, current_deg),
         Cmd::Serve(a) => commands::serve(&a),
     }
 }

@@ -3,12 +3,14 @@
 //! parameters. Paths are relative to the cell file.
 
 use crate::geometry::camera::CameraModel;
-use crate::geometry::frames::{Camera, Plane, Transform};
+use crate::geometry::frames::{Base, Camera, Plane, Transform};
 use crate::geometry::rays::RayMap;
 use crate::parts::PartLibrary;
 use crate::vision::threshold::Method;
+pub use plane::{PlaneError, WorkPlane, PLANE_AGREE_M, PLANE_AGREE_RAD};
 use raw::RawCell;
 
+mod plane;
 mod raw;
 mod robot;
 mod tags;
@@ -54,6 +56,9 @@ pub struct RobotCell {
     pub safety: Safety,
     pub tagged_objects: Vec<TaggedObject>,
     pub vendor_format: crate::geometry::frames::VendorFormat,
+    /// σ of each joint's reading at capture (rad, or m for prismatic joints): enters the hand pose's
+    /// σ for eye-in-hand cells, whose camera pose comes from the joints (`mounting.joint_sigma_deg`).
+    pub joint_sigma: Vec<f64>,
 }
 
 /// AprilTag settings of a cell.
@@ -106,7 +111,8 @@ pub struct Cell {
     /// The camera calibration file the cell names (where `POST /v1/calibrate/camera` writes).
     pub camera_file: PathBuf,
     pub camera: CameraModel,
-    pub camera_from_plane: Transform<Camera, Plane>,
+    /// The work plane, fixed in the camera or in the robot base (see [`WorkPlane`]).
+    pub plane: WorkPlane,
     pub parts: PartLibrary,
     pub vision: VisionConfig,
     pub tags: TagsConfig,
@@ -217,14 +223,6 @@ impl Cell {
         let camera =
             CameraModel::load_yaml(&dir.join(&raw.camera)).map_err(|e| key_err("camera", e.to_string()))?;
         let parts = PartLibrary::load(&dir.join(&raw.parts)).map_err(|e| key_err("parts", e.to_string()))?;
-        let camera_from_plane = Transform::from_nested(&raw.camera_from_plane)
-            .map_err(|e| key_err("camera_from_plane", e.to_string()))?;
-        if camera_from_plane.translation().z <= 0.0 {
-            return Err(key_err(
-                "camera_from_plane",
-                "the plane origin must be in front of the camera (z > 0); is this plane_from_camera?".into(),
-            ));
-        }
         let vision = vision::vision_config(&raw.vision, &at)?;
         let tags = tags::tags_config(raw.tags.take(), &at)?;
         let mut hashes = vec![(file.clone(), fnv(text.as_bytes()))];
@@ -234,6 +232,7 @@ impl Cell {
             }
         }
         let robot = robot::robot_cell(&raw, dir, &parts, &mut hashes, &at)?;
+        let plane = plane::work_plane(&raw, robot.as_ref(), &at)?;
         Ok(Cell {
             camera_file: std::fs::canonicalize(dir.join(&raw.camera))
                 .unwrap_or_else(|_| dir.join(&raw.camera)),
@@ -242,11 +241,41 @@ impl Cell {
             tags,
             file: path.to_path_buf(),
             camera,
-            camera_from_plane,
+            plane,
             parts,
             vision,
             rays: std::sync::OnceLock::new(),
         })
+    }
+
+    /// The work plane in the camera frame for an image taken at joint state `capture` (rad / m):
+    /// fixed for eye-to-hand and vision-only cells; for eye-in-hand cells
+    /// `(base_from_flange(capture) · flange_from_camera)⁻¹ · base_from_plane`.
+    pub fn camera_from_plane(&self, capture: Option<&[f64]>) -> Result<Transform<Camera, Plane>, PlaneError> {
+        match self.plane {
+            WorkPlane::InCamera(t) => Ok(t),
+            WorkPlane::InBase(base_from_plane) => {
+                Ok(self.base_from_camera(capture)?.inverse() * base_from_plane)
+            }
+        }
+    }
+
+    /// The camera in the robot base at joint state `capture`: fixed for eye-to-hand, through FK for
+    /// eye-in-hand (which needs `capture`). `CaptureRequired` for a cell without a robot side.
+    pub fn base_from_camera(&self, capture: Option<&[f64]>) -> Result<Transform<Base, Camera>, PlaneError> {
+        let rc = self.robot.as_ref().ok_or(PlaneError::NoRobot)?;
+        match rc.mounting {
+            Mounting::EyeToHand { base_from_camera } => Ok(base_from_camera),
+            Mounting::EyeInHand { flange_from_camera } => {
+                let q = capture.ok_or(PlaneError::CaptureRequired)?;
+                Ok(crate::kinematics::fk(&rc.robot, q)? * flange_from_camera)
+            }
+        }
+    }
+
+    /// Whether images of this cell need the joint state at capture (eye-in-hand).
+    pub fn needs_capture_joints(&self) -> bool {
+        matches!(self.plane, WorkPlane::InBase(_))
     }
 
     /// The folder of shipped robots beside the cell's folder (`calibration/robots` for

@@ -102,6 +102,9 @@ pub(super) struct RawMounting {
     pub kind: String,
     pub base_from_camera: Option<Vec<Vec<f64>>>,
     pub flange_from_camera: Option<Vec<Vec<f64>>>,
+    /// σ of a joint reading at capture: degrees for revolute joints, mm for prismatic ones (default
+    /// `DEFAULT_JOINT_SIGMA_DEG`).
+    pub joint_sigma_deg: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -129,7 +132,10 @@ pub(super) struct RawTagged {
 pub(super) struct RawCell {
     pub camera: PathBuf,
     pub parts: PathBuf,
-    pub camera_from_plane: Vec<Vec<f64>>,
+    /// The work plane in the camera frame (eye-to-hand and vision-only cells).
+    pub camera_from_plane: Option<Vec<Vec<f64>>>,
+    /// The work plane in the robot base (required for eye-in-hand cells).
+    pub base_from_plane: Option<Vec<Vec<f64>>>,
     pub vision: RawVision,
     pub tags: Option<RawTags>,
     pub robot: Option<String>,

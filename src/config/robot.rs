@@ -7,6 +7,11 @@ use crate::geometry::frames::Transform;
 use crate::parts::PartLibrary;
 use std::path::Path;
 
+/// σ of a joint reading when the cell does not say (deg, or mm for prismatic joints): a 20-bit
+/// absolute encoder resolves 0.0003°, gear backlash and elasticity of a small arm add about ten times
+/// that at the joint.
+pub const DEFAULT_JOINT_SIGMA_DEG: f64 = 0.003;
+
 /// The validated robot side (None for a vision-only cell); the gripper file's hash joins `hashes`.
 pub(super) fn robot_cell(
     raw: &RawCell,
@@ -119,6 +124,21 @@ pub(super) fn robot_cell(
                     object_from_tag: ot,
                 });
             }
+            let sigma_user = m.joint_sigma_deg.unwrap_or(DEFAULT_JOINT_SIGMA_DEG);
+            if !(sigma_user.is_finite() && (0.0..=10.0).contains(&sigma_user)) {
+                return Err(key_err(
+                    "mounting.joint_sigma_deg",
+                    format!("must be in [0, 10] (deg, or mm for prismatic joints), got {sigma_user}"),
+                ));
+            }
+            let joint_sigma = robot
+                .joints
+                .iter()
+                .map(|j| match j.kind {
+                    crate::kinematics::JointType::Revolute => sigma_user.to_radians(),
+                    crate::kinematics::JointType::Prismatic => sigma_user * 1e-3,
+                })
+                .collect();
             let vendor_format = match &raw.vendor_format {
                 None => crate::geometry::frames::VendorFormat::Abb,
                 Some(v) => crate::geometry::frames::VendorFormat::parse(v).ok_or_else(|| {
@@ -140,6 +160,7 @@ pub(super) fn robot_cell(
                 },
                 tagged_objects: tagged,
                 vendor_format,
+                joint_sigma,
             })
         }
     })

@@ -2,7 +2,7 @@
 
 use super::measure::{self, LocalizeError};
 use crate::config::Cell;
-use crate::geometry::frames::{Camera, Object, Transform};
+use crate::geometry::frames::{Camera, Object, Plane, Transform};
 use crate::parts::Recognition;
 use crate::vision::blobs::{find_blobs, Blob};
 use crate::vision::{threshold, GreyImage, VisionError};
@@ -39,6 +39,8 @@ pub struct Analysis {
 pub enum AnalyzeError {
     #[error(transparent)]
     Vision(#[from] VisionError),
+    #[error(transparent)]
+    Plane(#[from] crate::config::PlaneError),
     #[error("image is {got_w}×{got_h} but the camera is calibrated for {want_w}×{want_h}")]
     SizeMismatch {
         got_w: usize,
@@ -52,17 +54,23 @@ impl AnalyzeError {
     pub fn code(&self) -> crate::error::ErrorCode {
         match self {
             AnalyzeError::Vision(e) => e.code(),
+            AnalyzeError::Plane(e) => e.code(),
             AnalyzeError::SizeMismatch { .. } => crate::error::ErrorCode::ImageSizeMismatch,
         }
     }
 }
 
 /// Analyses a decoded image with the cell's camera, plane, parts and vision settings.
-pub fn analyze(cell: &Cell, img: &GreyImage) -> Result<Analysis, AnalyzeError> {
+/// `camera_from_plane` is the work plane as seen in this image ([`Cell::camera_from_plane`]).
+pub fn analyze(
+    cell: &Cell,
+    img: &GreyImage,
+    camera_from_plane: &Transform<Camera, Plane>,
+) -> Result<Analysis, AnalyzeError> {
     check_size(cell, img)?;
     let v = &cell.vision;
     let (mask, t) = threshold::apply(img, v.threshold, v.invert)?;
-    analyze_mask(cell, img, mask, t, &[])
+    analyze_mask(cell, camera_from_plane, img, mask, t, &[])
 }
 
 pub(super) fn check_size(cell: &Cell, img: &GreyImage) -> Result<(), AnalyzeError> {
@@ -127,6 +135,7 @@ pub const FOREGROUND_MARGIN_PX: usize = 8;
 /// the part's silhouette whole instead of cutting it into the tag's cells.
 pub(super) fn analyze_mask(
     cell: &Cell,
+    camera_from_plane: &Transform<Camera, Plane>,
     img: &GreyImage,
     mut mask: GreyImage,
     t: Option<u8>,
@@ -147,7 +156,12 @@ pub(super) fn analyze_mask(
             continue;
         }
         // Pass 1 on the plane itself for the class, pass 2 at the part's top-face height for the pose.
-        let first = match measure::measure(cam, &cell.camera_from_plane, b, 0.0) {
+        // On the sub-pixel edge when the mask came from one global threshold.
+        let measure_at = |h: f64| match t {
+            Some(level) => measure::measure_subpixel(cam, camera_from_plane, b, h, img, level),
+            None => measure::measure(cam, camera_from_plane, b, h),
+        };
+        let first = match measure_at(0.0) {
             Ok(r) => r,
             Err(e @ LocalizeError::NoContour)
             | Err(e @ LocalizeError::RayMissesPlane)
@@ -178,7 +192,7 @@ pub(super) fn analyze_mask(
             warnings.push(format!("blob {i}: `{name}` is not in the part library"));
             continue;
         };
-        let region = match measure::measure(cam, &cell.camera_from_plane, b, part.thickness_m) {
+        let region = match measure_at(part.thickness_m) {
             Ok(r) => r,
             Err(e) => {
                 warnings.push(format!("blob {i}: {e}"));
@@ -188,12 +202,7 @@ pub(super) fn analyze_mask(
         // Symmetric parts: the measured axis sign (or the axis) is a convention.
         let ambiguous = !part.direction_defined || !region.direction_defined;
         let angle = if part.axis_defined { region.angle_rad } else { 0.0 };
-        let t = measure::camera_from_object(
-            &cell.camera_from_plane,
-            region.centroid_m,
-            angle,
-            part.thickness_m,
-        );
+        let t = measure::camera_from_object(camera_from_plane, region.centroid_m, angle, part.thickness_m);
         parts.push(FoundPart {
             blob: i,
             recognition: rec,
@@ -215,9 +224,15 @@ pub(super) fn analyze_mask(
 }
 
 /// Decodes an encoded image (pixel limit, header checks) and analyses it.
-pub fn analyze_encoded(cell: &Cell, image_bytes: &[u8]) -> Result<Analysis, AnalyzeError> {
+/// `capture` is the joint state the image was taken at (needed by eye-in-hand cells).
+pub fn analyze_encoded(
+    cell: &Cell,
+    image_bytes: &[u8],
+    capture: Option<&[f64]>,
+) -> Result<Analysis, AnalyzeError> {
+    let camera_from_plane = cell.camera_from_plane(capture)?;
     let img = crate::vision::image::decode_checked(image_bytes, cell.vision.max_pixels)?;
-    analyze(cell, &img)
+    analyze(cell, &img, &camera_from_plane)
 }
 
 /// The analysis drawn on the image as a PNG: every recognised or rejected part's contour, centroid,

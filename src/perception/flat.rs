@@ -2,7 +2,7 @@
 //! fusion with the object's recognised silhouette.
 
 use crate::config::Cell;
-use crate::geometry::frames::{Camera, Object, Transform};
+use crate::geometry::frames::{Camera, Object, Plane, Transform};
 
 /// Per-pixel corner/contour noise assumed for parts' σ (px), from the rendered-scene measurements.
 pub const PART_PIXEL_SIGMA: f64 = 0.1;
@@ -65,7 +65,7 @@ pub fn fuse_with_silhouette(
                 return None;
             }
             let t = super::measure::camera_from_object(
-                &cell.camera_from_plane,
+                &located.camera_from_plane,
                 p.plane_xy_m,
                 angle,
                 part.thickness_m,
@@ -88,6 +88,7 @@ const FLAT_TAG_MAX_RMS_M: f64 = 0.5e-3;
 /// (`object_from_tag` tilts z); Err(rms) when the corners do not fit the plane.
 pub fn tag_on_plane(
     cell: &Cell,
+    camera_from_plane: &Transform<Camera, Plane>,
     corners_px: &[[f64; 2]; 4],
     size_m: f64,
     obj: &crate::config::TaggedObject,
@@ -98,7 +99,7 @@ pub fn tag_on_plane(
         return None;
     }
     let h = thickness_m + oft.translation().z;
-    let meas = super::measure::back_project(&cell.camera, &cell.camera_from_plane, corners_px, h).ok()?;
+    let meas = super::measure::back_project(&cell.camera, camera_from_plane, corners_px, h).ok()?;
     let model: Vec<[f64; 2]> = crate::vision::tags::tag_corners(size_m)
         .iter()
         .map(|c| {
@@ -137,7 +138,7 @@ pub fn tag_on_plane(
     if rms > FLAT_TAG_MAX_RMS_M {
         return Some(Err(rms));
     }
-    let camera_from_object = super::measure::camera_from_object(&cell.camera_from_plane, t, th, thickness_m);
+    let camera_from_object = super::measure::camera_from_object(camera_from_plane, t, th, thickness_m);
     // Per-corner plane noise from the corner σ at this depth; the centroid of 4 averages it down,
     // and the angle's least-squares σ is σ / √Σr².
     let z = camera_from_object.translation().z;

@@ -2,6 +2,7 @@
 
 use super::analysis::{analyze_mask, check_size, AnalyzeError, FoundPart, FOREGROUND_MARGIN_PX};
 use crate::config::Cell;
+use crate::geometry::frames::{Camera, Plane, Transform};
 use crate::vision::{threshold, GreyImage};
 
 /// One detected tag and its pose.
@@ -59,13 +60,17 @@ pub struct Located {
     pub parts: Vec<FoundPart>,
     pub warnings: Vec<String>,
     pub timings_ms: StageTimings,
+    /// The work plane the parts were measured on.
+    pub camera_from_plane: Transform<Camera, Plane>,
 }
 
 /// Detects tags (with `detector`, built once by the caller), estimates their poses, and analyses parts.
+/// `camera_from_plane` is the work plane as seen in this image ([`Cell::camera_from_plane`]).
 pub fn locate(
     cell: &Cell,
     detector: &mut crate::vision::TagDetector,
     img: &GreyImage,
+    camera_from_plane: &Transform<Camera, Plane>,
 ) -> Result<Located, AnalyzeError> {
     check_size(cell, img)?;
     let t0 = std::time::Instant::now();
@@ -91,14 +96,14 @@ pub fn locate(
     timings.tags = ms_since(t);
     let t = std::time::Instant::now();
     let quads: Vec<[[f64; 2]; 4]> = dets.iter().map(|d| d.corners_px).collect();
-    let analysis = analyze_mask(cell, img, mask, thr, &quads)?;
+    let analysis = analyze_mask(cell, camera_from_plane, img, mask, thr, &quads)?;
     timings.parts = ms_since(t) + t_threshold;
     let t = std::time::Instant::now();
     let mut warnings = analysis.warnings;
     let plane_normal = cell
         .tags
         .on_plane
-        .then(|| cell.camera_from_plane.rotation().column(2).into_owned());
+        .then(|| camera_from_plane.rotation().column(2).into_owned());
     let cfg = crate::vision::tags::PoseConfig {
         corner_sigma_px: cell.tags.corner_sigma_px,
         plane_normal_camera: plane_normal,
@@ -153,20 +158,24 @@ pub fn locate(
         parts: analysis.parts,
         warnings,
         timings_ms: timings,
+        camera_from_plane: *camera_from_plane,
     })
 }
 
 /// Decodes an encoded image (pixel limit, header checks) and locates tags and parts in it; the decode
 /// time is part of the timings.
+/// `capture` is the joint state the image was taken at (needed by eye-in-hand cells).
 pub fn locate_encoded(
     cell: &Cell,
     detector: &mut crate::vision::TagDetector,
     image_bytes: &[u8],
+    capture: Option<&[f64]>,
 ) -> Result<Located, AnalyzeError> {
+    let camera_from_plane = cell.camera_from_plane(capture)?;
     let t = std::time::Instant::now();
     let img = crate::vision::image::decode_checked(image_bytes, cell.vision.max_pixels)?;
     let decode_ms = ms_since(t);
-    let mut out = locate(cell, detector, &img)?;
+    let mut out = locate(cell, detector, &img, &camera_from_plane)?;
     out.timings_ms.decode = decode_ms;
     out.timings_ms.total += decode_ms;
     Ok(out)

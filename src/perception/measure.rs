@@ -12,6 +12,7 @@ use crate::geometry::frames::{rz, Camera, Object, Plane, Transform};
 use crate::geometry::moments::{principal_frame, region_moments};
 use crate::parts::{signature, Signature};
 use crate::vision::blobs::{Blob, Moments};
+use crate::vision::GreyImage;
 use nalgebra::{Vector2, Vector3};
 
 /// Errors of localisation.
@@ -47,6 +48,56 @@ fn offset_contour(c: &[[f64; 2]], d: f64, outer: bool) -> Vec<[f64; 2]> {
             [c[i][0] + sign * d * dy / len, c[i][1] - sign * d * dx / len]
         })
         .collect()
+}
+
+/// The outer or a hole contour moved onto the sub-pixel edge. Each boundary-pixel centre p moves
+/// along its outward normal n to where the grey level crosses the local mid-level between the part
+/// and its surroundings: the levels are read 1.5 px inside and 2.5 px outside (beyond the blur), so
+/// a background that varies across the image (light gradient, texture) does not shift the edge as a
+/// global threshold would; the crossing is interpolated between samples half a pixel apart from
+/// p − n to p + 2n. Where no crossing is found (a neighbouring part, the image border) the point
+/// moves to where the image crosses the global threshold `threshold`, else by the half pixel of the
+/// binary boundary.
+fn subpixel_contour(c: &[[f64; 2]], outer: bool, img: &GreyImage, threshold: f64) -> Vec<[f64; 2]> {
+    let unit = offset_contour(c, 1.0, outer);
+    c.iter()
+        .zip(&unit)
+        .map(|(p, q)| {
+            let n = [q[0] - p[0], q[1] - p[1]];
+            let at = |k: f64| bilinear(img, [p[0] + k * n[0], p[1] + k * n[1]]);
+            let crossing = |level: f64, ks: &[f64]| -> Option<f64> {
+                let vals: Vec<f64> = ks.iter().map(|&k| at(k)).collect::<Option<_>>()?;
+                (0..ks.len() - 1).find_map(|i| {
+                    let (a, b) = (vals[i] - level, vals[i + 1] - level);
+                    (a * b <= 0.0 && (a - b).abs() > 1e-9).then(|| ks[i] + (ks[i + 1] - ks[i]) * a / (a - b))
+                })
+            };
+            let local = match (at(-1.5), at(2.5)) {
+                (Some(inside), Some(outside)) if (inside - threshold) * (outside - threshold) < 0.0 => {
+                    crossing(0.5 * (inside + outside), &[-1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0])
+                }
+                _ => None,
+            };
+            let t = local.or_else(|| crossing(threshold, &[0.0, 1.0])).unwrap_or(0.5);
+            [p[0] + t * n[0], p[1] + t * n[1]]
+        })
+        .collect()
+}
+
+/// Bilinear grey level at (x, y) px (OpenCV convention: pixel centres at integers); None outside.
+fn bilinear(img: &GreyImage, p: [f64; 2]) -> Option<f64> {
+    let (x, y) = (p[0], p[1]);
+    if !(x >= 0.0 && y >= 0.0 && x <= (img.width - 1) as f64 && y <= (img.height - 1) as f64) {
+        return None;
+    }
+    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+    let (x1, y1) = ((x0 + 1).min(img.width - 1), (y0 + 1).min(img.height - 1));
+    let (fx, fy) = (x - x0 as f64, y - y0 as f64);
+    let g = |u: usize, v: usize| img.data[v * img.width + u] as f64;
+    Some(
+        (g(x0, y0) * (1.0 - fx) + g(x1, y0) * fx) * (1.0 - fy)
+            + (g(x0, y1) * (1.0 - fx) + g(x1, y1) * fx) * fy,
+    )
 }
 
 /// Back-projects pixel points onto the plane z = `height_m` of the plane frame; returns plane (x, y).
@@ -87,20 +138,51 @@ pub struct PlaneRegion {
     pub direction_defined: bool,
 }
 
-/// Measures a blob on the plane at `height_m`.
+/// Measures a blob on the plane at `height_m`, its boundary half a pixel outside the boundary pixels'
+/// centres (the binary mask's edge).
 pub fn measure(
     camera: &CameraModel,
     camera_from_plane: &Transform<Camera, Plane>,
     blob: &Blob,
     height_m: f64,
 ) -> Result<PlaneRegion, LocalizeError> {
+    measure_with(camera, camera_from_plane, blob, height_m, None)
+}
+
+/// As [`measure`], the boundary on the sub-pixel edge where `img` crosses the global `threshold` the
+/// mask was made with (see `subpixel_contour`): the orientation of a part is then set by grey
+/// levels, not by which boundary pixels the noise put in or out.
+pub fn measure_subpixel(
+    camera: &CameraModel,
+    camera_from_plane: &Transform<Camera, Plane>,
+    blob: &Blob,
+    height_m: f64,
+    img: &GreyImage,
+    threshold: u8,
+) -> Result<PlaneRegion, LocalizeError> {
+    measure_with(camera, camera_from_plane, blob, height_m, Some((img, threshold)))
+}
+
+fn measure_with(
+    camera: &CameraModel,
+    camera_from_plane: &Transform<Camera, Plane>,
+    blob: &Blob,
+    height_m: f64,
+    edge: Option<(&GreyImage, u8)>,
+) -> Result<PlaneRegion, LocalizeError> {
     if blob.outer_contour_px.len() < 3 {
         return Err(LocalizeError::NoContour);
     }
+    // The mask is v ≥ t (or v < t, inverted): either way the edge is where the grey level crosses
+    // t − ½, between the last level out of the mask and the first in it.
+    let boundary = |c: &[[f64; 2]], outer: bool| match edge {
+        Some((img, t)) => subpixel_contour(c, outer, img, t as f64 - 0.5),
+        None => offset_contour(c, 0.5, outer),
+    };
     let outer = back_project(
         camera,
         camera_from_plane,
-        &offset_contour(&blob.outer_contour_px, 0.5, true),
+        &boundary(&blob.outer_contour_px, true),
         height_m,
     )?;
     let mut holes = Vec::with_capacity(blob.hole_contours_px.len());
@@ -108,7 +190,7 @@ pub fn measure(
         holes.push(back_project(
             camera,
             camera_from_plane,
-            &offset_contour(h, 0.5, false),
+            &boundary(h, false),
             height_m,
         )?);
     }

@@ -13,6 +13,8 @@ use crate::config::{Cell, Mounting, RobotCell};
 use crate::fuzzy::gripper::{GripCommand, GripInput};
 use crate::geometry::frames::{Base, Camera, Flange, Grasp, Object, Tcp, Transform, World};
 use crate::kinematics::{self, IkOptions, IkSolution};
+mod capture;
+
 use crate::perception::{
     self as analyze, fuse_with_silhouette, tag_on_plane, AnalyzeError, PART_PIXEL_SIGMA,
 };
@@ -94,6 +96,9 @@ pub struct PickPlan {
     /// Per-stage wall time (ms); the only non-deterministic field.
     pub timings_ms: crate::perception::StageTimings,
     pub config_hash: String,
+    /// The joint state (rad / m) the camera pose and the work plane were computed for: the capture
+    /// pose of an eye-in-hand camera; None for a fixed camera.
+    pub capture_joints: Option<Vec<f64>>,
 }
 
 /// Errors that are not a plan status (bad input, missing configuration).
@@ -133,8 +138,22 @@ struct Candidate {
     ambiguous: bool,
 }
 
-/// Plans a pick on a decoded image. `detector` is the caller's (one per worker).
+/// Plans a pick on a decoded image. `detector` is the caller's (one per worker). For an eye-in-hand
+/// cell `req.current` is the joint state the image was taken at.
 pub fn plan_pick(
+    cell: &Cell,
+    detector: &mut TagDetector,
+    img: &GreyImage,
+    req: &PickRequest,
+) -> Result<PickPlan, PipelineError> {
+    let mut plan = plan_at_capture(cell, detector, img, req)?;
+    if cell.needs_capture_joints() {
+        plan.capture_joints = req.current.clone();
+    }
+    Ok(plan)
+}
+
+fn plan_at_capture(
     cell: &Cell,
     detector: &mut TagDetector,
     img: &GreyImage,
@@ -145,14 +164,17 @@ pub fn plan_pick(
     if let Some(q) = &req.current {
         rc.robot.check_joints(q)?;
     }
-    let base_from_camera: Transform<Base, Camera> = match rc.mounting {
-        Mounting::EyeToHand { base_from_camera } => base_from_camera,
-        Mounting::EyeInHand { flange_from_camera } => {
-            let q = req.current.as_ref().ok_or(PipelineError::CurrentRequired)?;
-            kinematics::fk(&rc.robot, q)? * flange_from_camera
-        }
+    // The camera and the work plane at capture: fixed for eye-to-hand; for eye-in-hand through the
+    // joint state the image was taken at (the request's current joints).
+    let capture = req.current.as_deref();
+    let plane_err = |e: crate::config::PlaneError| match e {
+        crate::config::PlaneError::CaptureRequired => PipelineError::CurrentRequired,
+        crate::config::PlaneError::NoRobot => PipelineError::NotConfigured,
+        crate::config::PlaneError::Kinematics(k) => PipelineError::Kinematics(k),
     };
-    let located = analyze::locate(cell, detector, img)?;
+    let base_from_camera = cell.base_from_camera(capture).map_err(plane_err)?;
+    let camera_from_plane = cell.camera_from_plane(capture).map_err(plane_err)?;
+    let located = analyze::locate(cell, detector, img, &camera_from_plane)?;
     let t_plan = Instant::now();
     let timings = located.timings_ms;
     let finish = |mut tm: analyze::StageTimings| {
@@ -207,9 +229,16 @@ pub fn plan_pick(
             ambiguous: pose.ambiguous,
         };
         let flat = if cell.tags.on_plane {
-            cell.parts
-                .get(&obj.object)
-                .and_then(|part| tag_on_plane(cell, &t.corners_px, pose.tag_size_m, obj, part.thickness_m))
+            cell.parts.get(&obj.object).and_then(|part| {
+                tag_on_plane(
+                    cell,
+                    &camera_from_plane,
+                    &t.corners_px,
+                    pose.tag_size_m,
+                    obj,
+                    part.thickness_m,
+                )
+            })
         } else {
             None
         };
@@ -243,6 +272,23 @@ pub fn plan_pick(
                 cands.push(ippe);
             }
             None => cands.push(ippe),
+        }
+    }
+    if let (Mounting::EyeInHand { flange_from_camera }, Some(q)) = (rc.mounting, capture) {
+        // The joint readings' σ moves the camera: add it to every candidate's σ.
+        let base_from_plane = base_from_camera * camera_from_plane;
+        for c in &mut cands {
+            let on_plane = c.method != "tag_ippe";
+            let (sp, sr) = capture::joint_sigma(
+                rc,
+                &flange_from_camera,
+                q,
+                &c.camera_from_object,
+                &base_from_plane,
+                on_plane,
+            );
+            c.position_sigma_m = c.position_sigma_m.hypot(sp);
+            c.rotation_sigma_rad = c.rotation_sigma_rad.hypot(sr);
         }
     }
     let base_from_world = rc.world_from_base.inverse();
@@ -358,6 +404,7 @@ fn empty_plan(
         warnings,
         timings_ms,
         config_hash: config_hash(cell),
+        capture_joints: None,
     }
 }
 
@@ -425,6 +472,7 @@ fn plan_one(
         warnings: vec![],
         timings_ms: Default::default(),
         config_hash: config_hash(cell),
+        capture_joints: None,
     };
     let fail = |mut plan: PickPlan, s: Status, why: String| {
         plan.status = s;

@@ -87,7 +87,7 @@ pub fn render_with_tags(
         .map(|(t, d)| TruthTag {
             id: t.id,
             size_m: t.size_m,
-            camera_from_tag: (*stage.camera_from_plane * d.plane_from_decal()).to_rows(),
+            camera_from_tag: (stage.camera_from_plane * d.plane_from_decal()).to_rows(),
         })
         .collect();
     Ok((img, truth))
@@ -282,17 +282,25 @@ pub enum RenderError {
 pub struct Stage<'a> {
     pub camera: &'a CameraModel,
     pub rays: &'a RayMap,
-    pub camera_from_plane: &'a Transform<Camera, Plane>,
+    pub camera_from_plane: Transform<Camera, Plane>,
     pub library: &'a PartLibrary,
 }
 
 impl<'a> Stage<'a> {
-    /// The stage of a cell (builds the cell's ray map on first use).
-    pub fn of(cell: &'a crate::config::Cell) -> Result<Self, crate::geometry::camera::CameraError> {
+    /// The stage of a cell whose work plane is fixed in the camera (builds the cell's ray map on
+    /// first use); an eye-in-hand cell needs [`Stage::at`].
+    pub fn of(cell: &'a crate::config::Cell) -> Result<Self, RenderError> {
+        Stage::at(cell, None)
+    }
+
+    /// The stage of a cell seen at joint state `capture` (rad / m; eye-in-hand cells need it).
+    pub fn at(cell: &'a crate::config::Cell, capture: Option<&[f64]>) -> Result<Self, RenderError> {
         Ok(Stage {
             camera: &cell.camera,
             rays: cell.rays()?,
-            camera_from_plane: &cell.camera_from_plane,
+            camera_from_plane: cell
+                .camera_from_plane(capture)
+                .map_err(|e| RenderError::Bad(e.to_string()))?,
             library: &cell.parts,
         })
     }
@@ -375,7 +383,7 @@ pub fn render_in(
         let (s, c) = th.sin_cos();
         let hgt = part.thickness_m;
         let camera_from_object: Transform<Camera, Object> =
-            crate::perception::camera_from_object(camera_from_plane, [pl.x_m, pl.y_m], th, hgt);
+            crate::perception::camera_from_object(&camera_from_plane, [pl.x_m, pl.y_m], th, hgt);
         // Image bounding box from the projected outline.
         let (u0, v0, u1, v1) = pixel_box(
             camera,
@@ -422,7 +430,7 @@ pub fn render_in(
                 "decal needs a positive size and a non-empty image".into(),
             ));
         }
-        let camera_from_decal = *camera_from_plane * dc.plane_from_decal();
+        let camera_from_decal = camera_from_plane * dc.plane_from_decal();
         let corners = [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)];
         let (u0, v0, u1, v1) = pixel_box(
             camera,

@@ -60,7 +60,7 @@ pub fn render_set(
     })?;
     let cell_path = scene.parent().unwrap_or(Path::new(".")).join(&sf.cell);
     let cell = crate::config::Cell::load(&cell_path)?;
-    let stage = Stage::of(&cell).map_err(RenderError::from)?;
+    let stage = Stage::of(&cell)?;
     std::fs::create_dir_all(out).map_err(io(out))?;
     let mut rng = Rng::new(seed);
     let mut written = Vec::new();

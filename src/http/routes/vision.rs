@@ -52,26 +52,46 @@ async fn pick(
     Ok(Json(answer).into_response())
 }
 
+/// `current_deg` (query or `request` part) is the joint state at capture, required by eye-in-hand
+/// cells; `target` is not used here.
 async fn locate(
     State(st): State<AppState>,
+    q: QueryResult,
     upload: ImageUpload<api::PickFields>,
 ) -> Result<Json<api::LocateAnswer>, ApiError> {
+    let query = query_fields(q)?;
+    let fields = upload.request.unwrap_or(query);
     let bytes = upload.bytes;
     let out = on_pool(&st, move |cell, det| {
-        Ok(crate::perception::locate_encoded(cell, det, &bytes)?)
+        let capture = api::pick_request(cell, &fields)?.current;
+        Ok(crate::perception::locate_encoded(
+            cell,
+            det,
+            &bytes,
+            capture.as_deref(),
+        )?)
     })
     .await?;
     record_stages(&st, &out.timings_ms);
     Ok(Json(api::LocateAnswer::from(&out)))
 }
 
+/// As `locate`: `current_deg` places the work plane of an eye-in-hand cell.
 async fn analyze(
     State(st): State<AppState>,
+    q: QueryResult,
     upload: ImageUpload<api::PickFields>,
 ) -> Result<Json<api::AnalyzeAnswer>, ApiError> {
+    let query = query_fields(q)?;
+    let fields = upload.request.unwrap_or(query);
     let bytes = upload.bytes;
     let out = on_pool(&st, move |cell, _| {
-        Ok(crate::perception::analyze_encoded(cell, &bytes)?)
+        let capture = api::pick_request(cell, &fields)?.current;
+        Ok(crate::perception::analyze_encoded(
+            cell,
+            &bytes,
+            capture.as_deref(),
+        )?)
     })
     .await?;
     Ok(Json(api::AnalyzeAnswer::from(&out)))

@@ -1,0 +1,114 @@
+//! The work plane, stored where it is fixed: in the camera frame when the camera does not move
+//! relative to the table (eye-to-hand, vision-only cells), in the robot base when the camera rides on
+//! the flange (eye-in-hand). Seen from an eye-in-hand camera the plane depends on the joint state at
+//! capture: `camera_from_plane = (base_from_flange(q) · flange_from_camera)⁻¹ · base_from_plane`.
+
+use super::raw::RawCell;
+use super::{CellError, KeyErr, Mounting, RobotCell};
+use crate::error::ErrorCode;
+use crate::geometry::frames::{Base, Camera, Plane, Transform};
+
+/// Where the work plane is fixed.
+#[derive(Debug, Clone, Copy)]
+pub enum WorkPlane {
+    /// Fixed in the camera frame (the camera does not move relative to the table).
+    InCamera(Transform<Camera, Plane>),
+    /// Fixed in the robot base (the camera moves with the flange).
+    InBase(Transform<Base, Plane>),
+}
+
+/// Why the plane could not be placed for an image.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlaneError {
+    #[error("an eye-in-hand cell needs the joint state at capture (current_deg) to place the work plane")]
+    CaptureRequired,
+    #[error("the cell has no robot side, so the camera has no pose in a robot base")]
+    NoRobot,
+    #[error(transparent)]
+    Kinematics(#[from] crate::kinematics::KinError),
+}
+
+impl PlaneError {
+    pub fn code(&self) -> ErrorCode {
+        match self {
+            PlaneError::CaptureRequired => ErrorCode::CurrentRequired,
+            PlaneError::NoRobot => ErrorCode::NotConfigured,
+            PlaneError::Kinematics(e) => e.code(),
+        }
+    }
+}
+
+/// `camera_from_plane` and `base_from_plane` of an eye-to-hand cell agree when they place the plane
+/// origin this close (m) …
+pub const PLANE_AGREE_M: f64 = 1e-4;
+/// … and its axes this close (rad).
+pub const PLANE_AGREE_RAD: f64 = 2e-4;
+
+fn parse<D: crate::geometry::frames::Frame>(
+    rows: &Option<Vec<Vec<f64>>>,
+    key: &str,
+    at: &KeyErr,
+) -> Result<Option<Transform<D, Plane>>, CellError> {
+    rows.as_ref()
+        .map(|r| Transform::from_nested(r).map_err(|e| at.err(key, e.to_string())))
+        .transpose()
+}
+
+/// The cell's work plane from `camera_from_plane` and/or `base_from_plane`, by the mounting.
+pub(super) fn work_plane(
+    raw: &RawCell,
+    robot: Option<&RobotCell>,
+    at: &KeyErr,
+) -> Result<WorkPlane, CellError> {
+    let in_camera: Option<Transform<Camera, Plane>> = parse(&raw.camera_from_plane, "camera_from_plane", at)?;
+    let in_base: Option<Transform<Base, Plane>> = parse(&raw.base_from_plane, "base_from_plane", at)?;
+    if let Some(t) = &in_camera {
+        if t.translation().z <= 0.0 {
+            return Err(at.err(
+                "camera_from_plane",
+                "the plane origin must be in front of the camera (z > 0); is this plane_from_camera?".into(),
+            ));
+        }
+    }
+    let mounting = robot.map(|r| r.mounting);
+    match (mounting, in_camera, in_base) {
+        (None, Some(c), None) => Ok(WorkPlane::InCamera(c)),
+        (None, _, Some(_)) => Err(at.err(
+            "base_from_plane",
+            "a plane in the robot base needs the robot side (robot, mounting)".into(),
+        )),
+        (Some(Mounting::EyeToHand { .. }), Some(c), None) => Ok(WorkPlane::InCamera(c)),
+        (Some(Mounting::EyeToHand { base_from_camera }), c, Some(b)) => {
+            let derived = base_from_camera.inverse() * b;
+            if let Some(c) = c {
+                let (dp, dr) = c.distance_to(&derived);
+                if dp > PLANE_AGREE_M || dr > PLANE_AGREE_RAD {
+                    return Err(at.err(
+                        "base_from_plane",
+                        format!(
+                            "disagrees with camera_from_plane through mounting.base_from_camera by {:.3} mm, {:.4}°",
+                            dp * 1e3,
+                            dr.to_degrees()
+                        ),
+                    ));
+                }
+                return Ok(WorkPlane::InCamera(c));
+            }
+            if derived.translation().z <= 0.0 {
+                return Err(at.err("base_from_plane", "puts the plane behind the camera".into()));
+            }
+            Ok(WorkPlane::InCamera(derived))
+        }
+        (Some(Mounting::EyeInHand { .. }), None, Some(b)) => Ok(WorkPlane::InBase(b)),
+        (Some(Mounting::EyeInHand { .. }), Some(_), _) => Err(at.err(
+            "camera_from_plane",
+            "an eye-in-hand camera moves with the robot, so the plane is not fixed in the camera frame: \
+             give base_from_plane (`workcell calibrate plane --current-deg …` prints it)"
+                .into(),
+        )),
+        (_, None, None) => Err(at.err(
+            "camera_from_plane",
+            "required (or base_from_plane for a cell with a robot)".into(),
+        )),
+    }
+}

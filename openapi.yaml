@@ -534,7 +534,7 @@ components:
           type: [array, string, "null"]
           items: {type: number}
         target:
-          description: A part name, "tag:ID", or absent for the best target.
+          description: A part name, "tag:ID" (ID a decimal u32, nothing around it; anything else is 400 BAD_ARGUMENT), or absent for the best target.
           type: [string, "null"]
     PickPlan:
       type: object

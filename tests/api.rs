@@ -870,3 +870,37 @@ async fn wrong_methods_get_405_in_the_error_shape_with_allow() {
         (405, Some("METHOD_NOT_ALLOWED"))
     );
 }
+
+#[tokio::test]
+async fn tag_targets_are_exact_ids() {
+    // A tag target is `tag:` and a u32, nothing around it; anything else is refused instead of
+    // silently picking an untagged part.
+    let st = state();
+    for bad in [
+        "tag:abc",
+        "tag:-5",
+        "tag:",
+        "tag:5%20",
+        "tag:%205",
+        "tag:99999999999",
+        "tag:+5",
+        "%20bracket",
+    ] {
+        let (s, v) = call(
+            &st,
+            post(&format!("/v1/pick?target={bad}"), "image/png", demo_png()),
+        )
+        .await;
+        assert_eq!(
+            (s.as_u16(), v["error"]["code"].as_str()),
+            (400, Some("BAD_ARGUMENT")),
+            "{bad}: {v}"
+        );
+    }
+    let (s, v) = call(&st, post("/v1/pick?target=tag:5", "image/png", demo_png())).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(
+        (v["target"]["tag_id"].as_u64(), v["target"]["name"].as_str()),
+        (Some(5), Some("plate"))
+    );
+}

@@ -624,4 +624,18 @@ fn prismatic_and_modified_dh_chains_solve_numerically() {
     for s in &res.solutions {
         assert!(s.position_residual_m < NUMERIC_TOL);
     }
+    // `joints_deg` is degrees for the revolute joints and metres for the prismatic one (it once
+    // reported the metre value × 57.3).
+    let s = res.solutions.iter().find(|s| same_q(&s.joints_rad, &q)).unwrap();
+    assert!(
+        (s.joints_deg[0] - s.joints_rad[0]).abs() < 1e-12,
+        "{:?}",
+        s.joints_deg
+    );
+    assert!((s.joints_deg[1] - s.joints_rad[1].to_degrees()).abs() < 1e-9);
+    assert_eq!(r.joints_to_user(&q)[0], 0.2);
+    assert_eq!(
+        r.joints_from_user(&[0.2, 90.0, 0.0])[1],
+        std::f64::consts::FRAC_PI_2
+    );
 }

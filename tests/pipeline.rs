@@ -603,7 +603,7 @@ fn failure_statuses() {
         &img,
         &PickRequest {
             current: None,
-            target: Some("washer".into()),
+            target: Some(workcell::pick::Target::Part("washer".into())),
         },
     )
     .unwrap();

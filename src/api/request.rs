@@ -96,8 +96,11 @@ pub fn pick_request(cell: &Cell, f: &PickFields) -> Result<crate::pick::PickRequ
         None => None,
         Some(v) => Some(current_joints(cell_robot(cell)?, v)?),
     };
-    Ok(crate::pick::PickRequest {
-        current,
-        target: f.target.clone(),
-    })
+    let target = f
+        .target
+        .as_deref()
+        .map(crate::pick::Target::parse)
+        .transpose()
+        .map_err(|m| Error::new(ErrorCode::BadArgument, m))?;
+    Ok(crate::pick::PickRequest { current, target })
 }

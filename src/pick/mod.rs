@@ -27,8 +27,46 @@ use std::time::Instant;
 pub struct PickRequest {
     /// Current joint state (rad / m); required for eye-in-hand.
     pub current: Option<Vec<f64>>,
-    /// `tag:ID`, a part name, or None for the best target.
-    pub target: Option<String>,
+    /// The target asked for, or None for the best one.
+    pub target: Option<Target>,
+}
+
+/// A requested target.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Target {
+    /// The object carrying this tag id (`tag:ID`).
+    Tag(usize),
+    /// A part of the library, by name.
+    Part(String),
+}
+
+impl Target {
+    /// Parses `tag:ID` (a decimal `u32` and nothing else around it) or a part name; the message
+    /// says what is wrong otherwise.
+    pub fn parse(s: &str) -> Result<Target, String> {
+        match s.strip_prefix("tag:") {
+            Some(id) => {
+                let ok = !id.is_empty() && id.bytes().all(|b| b.is_ascii_digit());
+                match id.parse::<u32>() {
+                    Ok(n) if ok => Ok(Target::Tag(n as usize)),
+                    _ => Err(format!("target `{s}`: `tag:` takes a tag id 0–{}", u32::MAX)),
+                }
+            }
+            None if s.is_empty() || s.trim() != s => Err(format!(
+                "target `{s}`: give a part name or tag:ID (no surrounding spaces)"
+            )),
+            None => Ok(Target::Part(s.to_string())),
+        }
+    }
+}
+
+impl std::fmt::Display for Target {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Target::Tag(id) => write!(f, "tag:{id}"),
+            Target::Part(name) => f.write_str(name),
+        }
+    }
 }
 
 /// Plan status: `ok` or why there is no usable joint target.
@@ -302,9 +340,9 @@ fn plan_at_capture(
     if let Some(sel) = &req.target {
         let keep: Vec<Candidate> = cands
             .into_iter()
-            .filter(|c| match sel.strip_prefix("tag:") {
-                Some(id) => id.parse::<usize>().ok() == c.tag_id,
-                None => &c.name == sel,
+            .filter(|c| match sel {
+                Target::Tag(id) => c.tag_id == Some(*id),
+                Target::Part(name) => &c.name == name,
             })
             .collect();
         cands = keep;

@@ -44,6 +44,7 @@ info:
     - PART_TOO_WIDE (422, 57)
     - DEGENERATE_SAMPLES (422, 58)
     - TOO_FEW_VIEWS (422, 59)
+    - UNANALYSABLE_IMAGE (422, 83)
     - TOO_FEW_SAMPLES (422, 80)
     - PURE_TRANSLATION (422, 81)
     - SINGLE_ROTATION_AXIS (422, 82)
@@ -78,12 +79,13 @@ paths:
             application/json:
               schema:
                 type: object
-                required: [status, cell, workers]
+                required: [status, cell, workers, warnings]
                 properties:
                   status: {type: string, enum: [ready]}
-                  cell: {type: string}
+                  cell: {type: string, description: The cell file's name.}
                   workers: {type: integer}
-              example: {status: ready, cell: calibration/cells/demo.toml, workers: 2}
+                  warnings: {type: array, items: {type: string}, description: "What an operator must see, e.g. bound beyond loopback without a token."}
+              example: {status: ready, cell: demo.toml, workers: 2, warnings: []}
   /metrics:
     get:
       operationId: metrics
@@ -107,7 +109,7 @@ paths:
           content:
             application/json:
               schema: {type: object}
-              example: {robot: irb120, parts: [washer, bracket], files: [{file: calibration/cells/demo.toml, fnv1a64: 0123456789abcdef}]}
+              example: {robot: irb120, parts: [washer, bracket], file: demo.toml, files: [{file: demo.toml, fnv1a64: 0123456789abcdef}, {file: ../cameras/demo_1280x720.yaml, fnv1a64: 0123456789abcdef}]}
   /v1/cell/check:
     post:
       operationId: cellCheck
@@ -132,7 +134,7 @@ paths:
           content:
             application/json:
               schema: {type: object, required: [camera, file, files, parts, robot, tag_family]}
-              example: {camera: {fx_px: 1000.0, fy_px: 1000.0, height_px: 720, width_px: 1280}, file: "calibration/cells/(posted cell).toml", files: [], parts: [washer], robot: null, tag_family: tag36h11}
+              example: {camera: {fx_px: 1000.0, fy_px: 1000.0, height_px: 720, width_px: 1280}, file: "(posted cell).toml", files: [], parts: [washer], robot: null, tag_family: tag36h11}
         "400":
           description: A bad key (BAD_CONFIG, with `details.key`), or a body that is not UTF-8.
           content:
@@ -571,7 +573,7 @@ components:
           type: object
           required: [code, numeric_code, message]
           properties:
-            code: {type: string, enum: [BAD_JSON, NOT_FINITE, BAD_JOINTS, BAD_MATRIX, BAD_ARGUMENT, CORRUPT_IMAGE, TRUNCATED_IMAGE, EMPTY_IMAGE, ZERO_SIZE_IMAGE, IMAGE_SIZE_MISMATCH, CURRENT_REQUIRED, BAD_INPUT, BAD_CONFIG, UNKNOWN_ROBOT, UNKNOWN_TAG_FAMILY, UNKNOWN_BOARD, UNAUTHORIZED, NOT_FOUND, METHOD_NOT_ALLOWED, CALIBRATION_NOT_WRITTEN, IMAGE_TOO_LARGE, BODY_TOO_LARGE, UNSUPPORTED_IMAGE, UNSUPPORTED_MEDIA_TYPE, UNREACHABLE, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE, PART_TOO_WIDE, DEGENERATE_SAMPLES, TOO_FEW_VIEWS, TOO_FEW_SAMPLES, PURE_TRANSLATION, SINGLE_ROTATION_AXIS, OVERLOADED, TIMEOUT, NOT_CONFIGURED, INTERNAL]}
+            code: {type: string, enum: [BAD_JSON, NOT_FINITE, BAD_JOINTS, BAD_MATRIX, BAD_ARGUMENT, CORRUPT_IMAGE, TRUNCATED_IMAGE, EMPTY_IMAGE, ZERO_SIZE_IMAGE, IMAGE_SIZE_MISMATCH, CURRENT_REQUIRED, BAD_INPUT, BAD_CONFIG, UNKNOWN_ROBOT, UNKNOWN_TAG_FAMILY, UNKNOWN_BOARD, UNAUTHORIZED, NOT_FOUND, METHOD_NOT_ALLOWED, CALIBRATION_NOT_WRITTEN, IMAGE_TOO_LARGE, BODY_TOO_LARGE, UNSUPPORTED_IMAGE, UNSUPPORTED_MEDIA_TYPE, UNREACHABLE, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE, PART_TOO_WIDE, DEGENERATE_SAMPLES, TOO_FEW_VIEWS, UNANALYSABLE_IMAGE, TOO_FEW_SAMPLES, PURE_TRANSLATION, SINGLE_ROTATION_AXIS, OVERLOADED, TIMEOUT, NOT_CONFIGURED, INTERNAL]}
             numeric_code: {type: integer}
             message: {type: string}
             details: {}

@@ -84,6 +84,9 @@ error_codes! {
     /// Hand-eye samples that cannot determine the transform (the reason is in `details`).
     DegenerateSamples = ("DEGENERATE_SAMPLES", 422, 58),
     TooFewViews = ("TOO_FEW_VIEWS", 422, 59),
+    /// The frame is texture or noise, not parts on a table: too many edges, blobs or holes to analyse
+    /// within the work budget (the limit and the measured value are in the message).
+    UnanalysableImage = ("UNANALYSABLE_IMAGE", 422, 83),
     /// Hand-eye: fewer samples than the methods need.
     TooFewSamples = ("TOO_FEW_SAMPLES", 422, 80),
     /// Hand-eye: the samples do not rotate.

@@ -601,7 +601,8 @@ async fn calibrate_camera_over_http_with_the_opencv_samples() {
     let before = std::fs::read_to_string(&camera_file).unwrap();
     let (s, v) = call(&st, send(true, true)).await;
     assert_eq!(s, StatusCode::OK, "{v}");
-    assert_eq!(v["written"], camera_file.display().to_string());
+    // Named as the cell names it, not by an absolute path.
+    assert_eq!(v["written"], "../cameras/demo_1280x720.yaml");
     let after = std::fs::read_to_string(&camera_file).unwrap();
     assert!(after.contains("avg_reprojection_error") && after != before);
     assert_eq!(
@@ -903,4 +904,188 @@ async fn tag_targets_are_exact_ids() {
         (v["target"]["tag_id"].as_u64(), v["target"]["name"].as_str()),
         (Some(5), Some("plate"))
     );
+}
+
+/// A 1280×720 PNG from a pixel function (generated, not stored).
+fn png_of(f: impl Fn(usize, usize) -> u8) -> Vec<u8> {
+    let mut img = workcell::vision::GreyImage::new(1280, 720, 0);
+    for y in 0..720 {
+        for x in 0..1280 {
+            img.set(x, y, f(x, y));
+        }
+    }
+    workcell::vision::encode_png(&img).unwrap()
+}
+
+#[tokio::test]
+async fn texture_and_noise_frames_are_refused_before_the_expensive_work() {
+    // A one-pixel checkerboard (1.7 KB as PNG) once cost 30 s of worker time: one blob with a hole per
+    // dark pixel. Noise cost 1–10 s. Both are refused as texture (422 UNANALYSABLE_IMAGE) on every
+    // image route; a sieve (a blob with a thousand holes in a plain frame) is analysed within the
+    // budget, its holes counted but not traced, and recognised as nothing.
+    let st = state();
+    let mut seed = 12345u64;
+    let mut noise = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 56) as u8
+    };
+    let noise_px: Vec<u8> = (0..1280 * 720).map(|_| noise()).collect();
+    let frames = [
+        (
+            "checkerboard",
+            png_of(|x, y| if (x + y) % 2 == 0 { 230 } else { 30 }),
+        ),
+        ("noise", png_of(|x, y| noise_px[y * 1280 + x])),
+    ];
+    for (name, png) in &frames {
+        for route in ["/v1/pick", "/v1/locate", "/v1/analyze"] {
+            let (s, v) = call(&st, post(route, "image/png", png.clone())).await;
+            assert_eq!(
+                (s.as_u16(), v["error"]["code"].as_str()),
+                (422, Some("UNANALYSABLE_IMAGE")),
+                "{name} {route}: {v}"
+            );
+        }
+    }
+    let sieve = png_of(|x, y| {
+        let inside = (200..1000).contains(&x) && (100..600).contains(&y);
+        let hole = x % 20 == 10 && y % 20 == 10;
+        if inside && !hole {
+            230
+        } else {
+            30
+        }
+    });
+    let (s, v) = call(&st, post("/v1/analyze", "image/png", sieve.clone())).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(v["blobs"][0]["holes"], 1000);
+    assert!(v["parts"][0]["recognition"]["part"].is_null(), "{v}");
+    let (s, v) = call(&st, post("/v1/pick", "image/png", sieve)).await;
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (422, Some("NO_TARGET")),
+        "{v}"
+    );
+    // The demo image is far below every limit.
+    let (s, _) = call(&st, post("/v1/pick", "image/png", demo_png())).await;
+    assert_eq!(s, StatusCode::OK);
+}
+
+#[tokio::test]
+async fn hand_eye_sample_sets_are_bounded() {
+    // The solvers use every pair of motions (5,000 samples once pinned a worker for 17 CPU-minutes):
+    // more than hand_eye::MAX_SAMPLES is refused before any work, as are kilometre translations.
+    let st = state();
+    let sample = |x: f64| {
+        serde_json::json!({
+            "base_from_flange": [[1.0, 0.0, 0.0, x], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.4], [0.0, 0.0, 0.0, 1.0]],
+            "camera_from_target": [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.4], [0.0, 0.0, 0.0, 1.0]]
+        })
+    };
+    let n = workcell::calibrate::hand_eye::MAX_SAMPLES + 1;
+    let many: Vec<Value> = (0..n).map(|k| sample(0.3 + 1e-3 * k as f64)).collect();
+    let body = serde_json::json!({"mode": "eye-in-hand", "samples": many}).to_string();
+    let (s, v) = call(&st, post("/v1/calibrate/hand-eye", "application/json", body)).await;
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (400, Some("BAD_INPUT")),
+        "{v}"
+    );
+    assert!(v["error"]["message"]
+        .as_str()
+        .unwrap()
+        .contains(&format!("at most {}", n - 1)));
+    let far: Vec<Value> = [0.3, 0.4, 1e200, 0.5].iter().map(|&x| sample(x)).collect();
+    let body = serde_json::json!({"mode": "eye-in-hand", "samples": far}).to_string();
+    let (s, v) = call(&st, post("/v1/calibrate/hand-eye", "application/json", body)).await;
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (400, Some("BAD_INPUT")),
+        "{v}"
+    );
+}
+
+#[tokio::test]
+async fn requests_are_parsed_exactly() {
+    let st = state();
+    let code = |v: &Value| v["error"]["code"].as_str().map(str::to_string);
+    // Bodies are JSON objects with known fields only.
+    let grip = r#"{"width_m": 0.03, "mass_kg": 0.5, "fragility": 0.1, "confidence": 0.9}"#;
+    let (s, _) = call(&st, post("/v1/gripper", "application/json", grip)).await;
+    assert_eq!(s, StatusCode::OK);
+    for bad in [
+        r#"[0.03, 0.5, 0.1, 0.9]"#,
+        r#"{"width_m": 0.03, "mass_kg": 0.5, "fragility": 0.1, "confidence": 0.9, "colour": "red"}"#,
+    ] {
+        let (s, v) = call(&st, post("/v1/gripper", "application/json", bad)).await;
+        assert_eq!(
+            (s.as_u16(), code(&v).as_deref()),
+            (400, Some("BAD_JSON")),
+            "{bad}: {v}"
+        );
+    }
+    let (s, v) = call(
+        &st,
+        post("/v1/fk", "application/json", "[[10, 20, 30, 40, 50, 60], null]"),
+    )
+    .await;
+    assert_eq!((s.as_u16(), code(&v).as_deref()), (400, Some("BAD_JSON")), "{v}");
+    // Current joints outside the robot's limits are refused with the joint named (a unit mistake,
+    // not a state the robot can be in); |q| of 1e308 likewise.
+    for q in ["0,0,0,0,30,1e308", "0,0,0,0,200,0"] {
+        let (s, v) = call(
+            &st,
+            post(&format!("/v1/pick?current_deg={q}"), "image/png", demo_png()),
+        )
+        .await;
+        assert_eq!(
+            (s.as_u16(), code(&v).as_deref()),
+            (400, Some("BAD_JOINTS")),
+            "{q}: {v}"
+        );
+        assert!(v["error"]["message"].as_str().unwrap().contains("joint "), "{v}");
+    }
+    // A multipart request part and a query that disagree, and parts given twice.
+    let part = br#"{"target": "washer"}"#.to_vec();
+    let (ct, body) = multipart(&[
+        ("image", Some("a.png"), "image/png", demo_png()),
+        ("request", None, "application/json", part.clone()),
+    ]);
+    let (s, v) = call(&st, post("/v1/pick?target=bracket", &ct, body.clone())).await;
+    assert_eq!(
+        (s.as_u16(), code(&v).as_deref()),
+        (400, Some("BAD_ARGUMENT")),
+        "{v}"
+    );
+    let (s, v) = call(&st, post("/v1/pick?target=washer", &ct, body.clone())).await;
+    assert_eq!(
+        (s, v["target"]["name"].as_str()),
+        (StatusCode::OK, Some("washer")),
+        "{v}"
+    );
+    let (s, v) = call(&st, post("/v1/pick", &ct, body)).await;
+    assert_eq!(
+        (s, v["target"]["name"].as_str()),
+        (StatusCode::OK, Some("washer")),
+        "{v}"
+    );
+    let (ct, body) = multipart(&[
+        ("image", Some("a.png"), "image/png", demo_png()),
+        ("image", Some("b.png"), "image/png", demo_png()),
+    ]);
+    let (s, v) = call(&st, post("/v1/pick", &ct, body)).await;
+    assert_eq!(
+        (s.as_u16(), code(&v).as_deref()),
+        (400, Some("BAD_ARGUMENT")),
+        "{v}"
+    );
+    // Answers name files relative to the cell, never absolutely.
+    let (_, v) = call(&st, Request::get("/readyz").body(Body::empty()).unwrap()).await;
+    assert_eq!(v["cell"], "demo.toml");
+    assert!(v["warnings"].as_array().unwrap().is_empty());
+    let (_, v) = call(&st, Request::get("/v1/cell").body(Body::empty()).unwrap()).await;
+    assert!(!v.to_string().contains(env!("CARGO_MANIFEST_DIR")), "{v}");
+    assert_eq!(v["files"][1]["file"], "../cameras/demo_1280x720.yaml");
 }

@@ -170,14 +170,27 @@ pub fn calibrate_cell_camera(
     views: Vec<(String, Vec<u8>)>,
 ) -> Result<CameraCalAnswer, Error> {
     let out = req.write.then_some(cell.camera_file.as_path());
-    calibrate_camera(
+    // Answers name the camera file as the cell does, never by its absolute path.
+    let absolute = cell.camera_file.display().to_string();
+    let relative = |s: String| s.replace(&absolute, &cell.camera_ref);
+    let spec = req.board_spec();
+    match calibrate_camera(
         views,
-        &req.board_spec(),
+        &spec,
         &req.options(),
         cell.vision.max_pixels,
         out,
         req.force,
-    )
+    ) {
+        Ok(mut a) => {
+            a.written = a.written.map(relative);
+            Ok(a)
+        }
+        Err(mut e) => {
+            e.message = relative(e.message);
+            Err(e)
+        }
+    }
 }
 
 /// `POST /v1/calibrate/hand-eye`: the mode and a sample file's content.
@@ -279,6 +292,13 @@ pub fn hand_eye(
     robots_dir: &Path,
     default_robot: Option<&Robot>,
 ) -> Result<HandEyeAnswer, Error> {
+    if file.samples.len() > he::MAX_SAMPLES {
+        return Err(he::HandEyeError::TooManySamples {
+            n: file.samples.len(),
+            max: he::MAX_SAMPLES,
+        }
+        .into());
+    }
     let named = match &file.robot {
         Some(r) => Some(Robot::resolve(r, robots_dir)?),
         None => None,

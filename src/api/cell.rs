@@ -39,7 +39,8 @@ impl From<&Cell> for CellSummary {
                 height_px: c.camera.height_px,
                 width_px: c.camera.width_px,
             },
-            file: c.file.display().to_string(),
+            // The cell file's name: answers carry no absolute paths.
+            file: c.file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
             files: c
                 .hashes
                 .iter()

@@ -73,7 +73,7 @@ impl From<crate::calibrate::hand_eye::HandEyeError> for Error {
     /// `details.reason`; non-finite input and solver faults keep their own codes.
     fn from(e: crate::calibrate::hand_eye::HandEyeError) -> Self {
         let code = match e.code() {
-            c @ (ErrorCode::NotFinite | ErrorCode::Internal) => c,
+            c @ (ErrorCode::NotFinite | ErrorCode::Internal | ErrorCode::BadInput) => c,
             _ => ErrorCode::DegenerateSamples,
         };
         Error::new(code, format!("{e} ({})", e.code())).with(json!({"reason": e.code().as_str()}))

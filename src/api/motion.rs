@@ -175,6 +175,7 @@ pub fn ik(cell: &Cell, r: &IkRequest) -> Result<IkAnswer, Error> {
 
 /// `POST /v1/gripper`: the part's width, mass, fragility (0–1) and recognition confidence (0–1).
 #[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct GripRequest {
     pub width_m: f64,
     pub mass_kg: f64,

@@ -8,13 +8,28 @@ use serde::Deserialize;
 use serde_json::Value;
 
 /// The fields of a pick request (query string, multipart `request` part, or CLI flags).
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PickFields {
     /// Current joints: revolute in degrees, prismatic in metres; a list, or `"a,b,…"` in a query.
     pub current_deg: Option<Value>,
     /// `tag:ID`, a part name, or none for the best target.
     pub target: Option<String>,
+}
+
+impl PickFields {
+    /// The fields of a request that may carry them twice (query string and a multipart `request`
+    /// part): either one, or both when they agree; 400 `BAD_ARGUMENT` when they differ.
+    pub fn merged(query: PickFields, part: Option<PickFields>) -> Result<PickFields, Error> {
+        match part {
+            None => Ok(query),
+            Some(p) if query == PickFields::default() || query == p => Ok(p),
+            Some(_) => Err(Error::new(
+                ErrorCode::BadArgument,
+                "the query string and the `request` part disagree; give the fields once",
+            )),
+        }
+    }
 }
 
 /// The cell's robot, or 500 `NOT_CONFIGURED` for a vision-only cell.
@@ -74,7 +89,9 @@ pub fn joints_value(v: &Value) -> Result<Vec<f64>, Error> {
     Ok(list)
 }
 
-/// The robot's current joints in internal units from user values: the count must match the robot.
+/// The robot's current joints in internal units from user values: the count must match the robot
+/// and every joint must be within its limits (a robot cannot stand outside them; a value there is a
+/// unit or ordering mistake), else 400 `BAD_JOINTS` naming the joint.
 pub fn joints_for(robot: &Robot, user: &[f64]) -> Result<Vec<f64>, Error> {
     if user.len() != robot.dof() {
         return Err(Error::new(
@@ -82,7 +99,28 @@ pub fn joints_for(robot: &Robot, user: &[f64]) -> Result<Vec<f64>, Error> {
             format!("expected {} joint values, got {}", robot.dof(), user.len()),
         ));
     }
-    Ok(robot.joints_from_user(user))
+    let q = robot.joints_from_user(user);
+    for (i, (v, j)) in q.iter().zip(&robot.joints).enumerate() {
+        // A thousandth of a degree (or µm) of rounding in what a controller reports is not outside.
+        const SLACK: f64 = 2e-5;
+        if *v < j.min - SLACK || *v > j.max + SLACK {
+            let to = |x: f64| match j.kind {
+                crate::kinematics::JointType::Revolute => x.to_degrees(),
+                crate::kinematics::JointType::Prismatic => x,
+            };
+            return Err(Error::new(
+                ErrorCode::BadJoints,
+                format!(
+                    "joint {} at {} is outside its limits [{}, {}] (degrees, or m for prismatic joints)",
+                    i + 1,
+                    user[i],
+                    to(j.min),
+                    to(j.max)
+                ),
+            ));
+        }
+    }
+    Ok(q)
 }
 
 /// `current_deg` of a request → internal joint values.

@@ -35,6 +35,10 @@ pub enum HandEyeError {
     PureTranslation { max_deg: f64, min_deg: f64 },
     #[error("all robot rotations share one axis (largest angle between motion axes {max_axis_deg:.2}° < {min_axis_deg}°): X is unobservable along it")]
     SingleRotationAxis { max_axis_deg: f64, min_axis_deg: f64 },
+    #[error("{n} samples; at most {max} are taken (the solvers use every pair of motions, so time grows with n²; more samples than this do not improve the result measurably)")]
+    TooManySamples { n: usize, max: usize },
+    #[error("sample {index}: a translation of {metres:.3e} m (more than {MAX_TRANSLATION_M} m is not a robot cell)")]
+    Absurd { index: usize, metres: f64 },
     #[error("a sample is not finite")]
     NotFinite,
     #[error("solver failed: {0}")]
@@ -48,6 +52,9 @@ impl HandEyeError {
             HandEyeError::PureTranslation { .. } => crate::error::ErrorCode::PureTranslation,
             HandEyeError::SingleRotationAxis { .. } => crate::error::ErrorCode::SingleRotationAxis,
             HandEyeError::NotFinite => crate::error::ErrorCode::NotFinite,
+            HandEyeError::TooManySamples { .. } | HandEyeError::Absurd { .. } => {
+                crate::error::ErrorCode::BadInput
+            }
             HandEyeError::Solver(_) => crate::error::ErrorCode::Internal,
         }
     }
@@ -58,10 +65,31 @@ pub const MIN_ROTATION_DEG: f64 = 5.0;
 /// Motion axes must differ by at least this for X to be observable (deg).
 pub const MIN_AXIS_SPREAD_DEG: f64 = 10.0;
 
+/// Samples one calibration takes (the request is refused beyond, before any work).
+pub const MAX_SAMPLES: usize = 64;
+/// Translations longer than this are input errors, not robot cells (m).
+pub const MAX_TRANSLATION_M: f64 = 1000.0;
+
 /// Refuses degenerate sets before solving.
 pub fn gate(samples: &[Sample]) -> Result<(), HandEyeError> {
     if samples.len() < 3 {
         return Err(HandEyeError::TooFewSamples { n: samples.len() });
+    }
+    if samples.len() > MAX_SAMPLES {
+        return Err(HandEyeError::TooManySamples {
+            n: samples.len(),
+            max: MAX_SAMPLES,
+        });
+    }
+    for (index, s) in samples.iter().enumerate() {
+        let metres = s
+            .base_from_flange
+            .translation()
+            .norm()
+            .max(s.camera_from_target.translation().norm());
+        if metres > MAX_TRANSLATION_M {
+            return Err(HandEyeError::Absurd { index, metres });
+        }
     }
     if samples.iter().any(|s| {
         s.base_from_flange

@@ -276,13 +276,25 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
     // The cell is loaded and validated before the port opens.
     let cell = Cell::load(&a.cell)?;
     let d = crate::http::Settings::default();
+    let token = std::env::var("WORKCELL_TOKEN").ok().filter(|t| !t.is_empty());
+    let mut warnings = Vec::new();
+    if token.is_none() && !addr.ip().is_loopback() {
+        warnings.push(format!(
+            "bound to {addr} beyond loopback without WORKCELL_TOKEN: anyone on the network can post picks and calibrations"
+        ));
+    }
+    for w in &warnings {
+        eprintln!("workcell: WARNING: {w}");
+    }
     let settings = crate::http::Settings {
-        token: std::env::var("WORKCELL_TOKEN").ok().filter(|t| !t.is_empty()),
+        token,
+        warnings,
         workers: a.workers.unwrap_or(d.workers),
         queue: a.queue.unwrap_or(d.queue),
         body_limit_bytes: a.body_limit_mib.saturating_mul(1 << 20),
         timeout: std::time::Duration::from_secs_f64(a.timeout_s.min(3600.0)),
         access_log: true,
+        ..d
     };
     let state = crate::http::AppState::new(cell, settings)?;
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -103,6 +103,8 @@ pub struct VisionConfig {
     pub min_area_px: u32,
     pub eight_connected: bool,
     pub max_pixels: u64,
+    /// See `vision.max_edge_density` (`vision::blobs::edge_density`).
+    pub max_edge_density: f64,
 }
 
 /// A loaded cell.
@@ -110,6 +112,8 @@ pub struct Cell {
     pub file: PathBuf,
     /// The camera calibration file the cell names (where `POST /v1/calibrate/camera` writes).
     pub camera_file: PathBuf,
+    /// The camera file as the cell names it (relative to the cell's folder), for answers.
+    pub camera_ref: String,
     pub camera: CameraModel,
     /// The work plane, fixed in the camera or in the robot base (see [`WorkPlane`]).
     pub plane: WorkPlane,
@@ -225,15 +229,22 @@ impl Cell {
         let parts = PartLibrary::load(&dir.join(&raw.parts)).map_err(|e| key_err("parts", e.to_string()))?;
         let vision = vision::vision_config(&raw.vision, &at)?;
         let tags = tags::tags_config(raw.tags.take(), &at)?;
-        let mut hashes = vec![(file.clone(), fnv(text.as_bytes()))];
-        for extra in [dir.join(&raw.camera), dir.join(&raw.parts)] {
-            if let Ok(b) = std::fs::read(&extra) {
-                hashes.push((extra.display().to_string(), fnv(&b)));
+        // Files by the names the cell gives them (relative to its folder): answers carry no
+        // absolute paths.
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or(file);
+        let mut hashes = vec![(name, fnv(text.as_bytes()))];
+        for rel in [&raw.camera, &raw.parts] {
+            if let Ok(b) = std::fs::read(dir.join(rel)) {
+                hashes.push((rel.display().to_string(), fnv(&b)));
             }
         }
         let robot = robot::robot_cell(&raw, dir, &parts, &mut hashes, &at)?;
         let plane = plane::work_plane(&raw, robot.as_ref(), &at)?;
         Ok(Cell {
+            camera_ref: raw.camera.display().to_string(),
             camera_file: std::fs::canonicalize(dir.join(&raw.camera))
                 .unwrap_or_else(|_| dir.join(&raw.camera)),
             robot,

@@ -16,12 +16,19 @@ pub(super) struct RawVision {
     pub connectivity: u8,
     #[serde(default = "default_max_pixels")]
     pub max_pixels: u64,
+    /// Frames whose threshold mask has more edges per pixel pair than this are refused as texture or
+    /// noise (422 UNANALYSABLE_IMAGE) before any blob or tag work.
+    #[serde(default = "default_max_edge_density")]
+    pub max_edge_density: f64,
 }
 fn default_min_area() -> u32 {
     300
 }
 fn default_conn() -> u8 {
     8
+}
+fn default_max_edge_density() -> f64 {
+    0.15
 }
 fn default_max_pixels() -> u64 {
     crate::vision::image::DEFAULT_MAX_PIXELS

@@ -84,8 +84,8 @@ pub(super) fn robot_cell(
             at.confined("gripper", &gpath)?;
             let gripper = crate::fuzzy::gripper::Gripper::load(&gpath)
                 .map_err(|e| key_err("gripper", e.to_string()))?;
-            if let Ok(b) = std::fs::read(&gpath) {
-                hashes.push((gpath.display().to_string(), fnv(&b)));
+            if let (Ok(b), Some(rel)) = (std::fs::read(&gpath), raw.gripper.as_ref()) {
+                hashes.push((rel.display().to_string(), fnv(&b)));
             }
             let sf = raw
                 .safety

@@ -34,11 +34,18 @@ pub(super) fn vision_config(v: &RawVision, at: &KeyErr) -> Result<VisionConfig, 
             format!("must be 4 or 8, got {}", v.connectivity),
         ));
     }
+    if !(v.max_edge_density.is_finite() && v.max_edge_density > 0.0 && v.max_edge_density <= 1.0) {
+        return Err(key_err(
+            "vision.max_edge_density",
+            format!("must be in (0, 1], got {}", v.max_edge_density),
+        ));
+    }
     Ok(VisionConfig {
         threshold,
         invert: v.invert,
         min_area_px: v.min_area_px,
         eight_connected: v.connectivity == 8,
         max_pixels: v.max_pixels,
+        max_edge_density: v.max_edge_density,
     })
 }

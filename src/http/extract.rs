@@ -72,8 +72,16 @@ impl<R: DeserializeOwned + Send> FromRequest<AppState> for ImageUpload<R> {
         if ct.starts_with("multipart/form-data") {
             let mut mp = multipart(req).await?;
             let (mut image, mut request) = (None, None);
+            let duplicate = |n: &str| {
+                ApiError::new(
+                    ErrorCode::BadArgument,
+                    format!("multipart part `{n}` given twice"),
+                )
+            };
             while let Some((name, _, data)) = next_part(&mut mp).await? {
                 match name.as_str() {
+                    "image" if image.is_some() => return Err(duplicate("image")),
+                    "request" if request.is_some() => return Err(duplicate("request")),
                     "image" => image = Some(data.to_vec()),
                     "request" => request = Some(parse_json::<R>(&data, "request part")?),
                     other => {
@@ -108,8 +116,19 @@ pub struct JsonBody<T>(pub T);
 impl<T: DeserializeOwned> FromRequest<AppState> for JsonBody<T> {
     type Rejection = ApiError;
 
+    /// Every JSON body is an object: serde would also read a struct from an array of its fields in
+    /// order, which is not a contract anyone can keep.
     async fn from_request(req: Request<Body>, st: &AppState) -> Result<Self, ApiError> {
         let b = read_body(st, req.into_body()).await?;
-        Ok(JsonBody(parse_json(&b, "request body")?))
+        let v: serde_json::Value = parse_json(&b, "request body")?;
+        if !v.is_object() {
+            return Err(ApiError::new(
+                ErrorCode::BadJson,
+                "request body: must be a JSON object",
+            ));
+        }
+        let t = serde_json::from_value(v)
+            .map_err(|e| ApiError::new(ErrorCode::BadJson, format!("request body: {e}")))?;
+        Ok(JsonBody(t))
     }
 }

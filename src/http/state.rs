@@ -20,6 +20,9 @@ pub struct Settings {
     pub token: Option<String>,
     /// One JSON line per request on stderr (request id, route, status, ms).
     pub access_log: bool,
+    /// Conditions an operator must see (e.g. bound beyond loopback without a token): logged at start
+    /// and listed by `/readyz`.
+    pub warnings: Vec<String>,
 }
 
 impl Default for Settings {
@@ -33,6 +36,7 @@ impl Default for Settings {
             timeout: Duration::from_secs(10),
             token: None,
             access_log: true,
+            warnings: Vec::new(),
         }
     }
 }

@@ -70,6 +70,7 @@ pub fn analyze(
     check_size(cell, img)?;
     let v = &cell.vision;
     let (mask, t) = threshold::apply(img, v.threshold, v.invert)?;
+    check_edges(cell, &mask)?;
     analyze_mask(cell, camera_from_plane, img, mask, t, &[])
 }
 
@@ -82,6 +83,21 @@ pub(super) fn check_size(cell: &Cell, img: &GreyImage) -> Result<(), AnalyzeErro
             want_w: cam.width_px,
             want_h: cam.height_px,
         });
+    }
+    Ok(())
+}
+
+/// Refuses a mask that is texture or noise (`vision.max_edge_density`) before blob or tag work.
+pub(super) fn check_edges(cell: &Cell, mask: &GreyImage) -> Result<(), AnalyzeError> {
+    let d = crate::vision::blobs::edge_density(mask);
+    let max = cell.vision.max_edge_density;
+    if d > max {
+        return Err(VisionError::Unanalysable(format!(
+            "{:.1} % of neighbouring pixels differ in the threshold mask (at most {:.1} %): texture or noise, not parts",
+            d * 100.0,
+            max * 100.0
+        ))
+        .into());
     }
     Ok(())
 }

@@ -1,6 +1,6 @@
 //! Tags, tag bundles and parts located in one image: the detector, tag poses and the part analysis.
 
-use super::analysis::{analyze_mask, check_size, AnalyzeError, FoundPart, FOREGROUND_MARGIN_PX};
+use super::analysis::{analyze_mask, check_edges, check_size, AnalyzeError, FoundPart, FOREGROUND_MARGIN_PX};
 use crate::config::Cell;
 use crate::geometry::frames::{Camera, Plane, Transform};
 use crate::vision::{threshold, GreyImage};
@@ -77,6 +77,7 @@ pub fn locate(
     let mut timings = StageTimings::default();
     let v = &cell.vision;
     let (mask, thr) = threshold::apply(img, v.threshold, v.invert)?;
+    check_edges(cell, &mask)?;
     let t_threshold = ms_since(t0);
     let t = std::time::Instant::now();
     let dets = if cell.tags.search_foreground {

@@ -69,6 +69,34 @@ pub fn foreground_box(mask: &GreyImage) -> Option<(usize, usize, usize, usize)> 
     (y0 != usize::MAX).then(|| (x0, y0, x1 - x0 + 1, y1 - y0 + 1))
 }
 
+/// Connected components of one mask beyond which the frame is texture or noise, not parts: labelling
+/// stays linear, but every component is a loop iteration and a real scene has tens.
+pub const MAX_COMPONENTS: i32 = 20_000;
+/// Holes of one blob beyond which it is texture (a one-pixel checkerboard is one blob with a hole per
+/// dark pixel): beyond, its holes are counted but not kept, so no work downstream scales with them.
+pub const MAX_HOLES: usize = 256;
+
+/// The fraction of horizontally or vertically adjacent pixel pairs that differ in the mask: about
+/// perimeter / area of the foreground, 0.001–0.02 for parts on a table, 0.5 for noise, 1 for a
+/// one-pixel checkerboard. Linear in the image, no allocation.
+pub fn edge_density(mask: &GreyImage) -> f64 {
+    let (w, h) = (mask.width, mask.height);
+    if w < 2 || h < 2 || mask.data.len() != w * h {
+        return 0.0;
+    }
+    let d = &mask.data;
+    let mut changes = 0u64;
+    for y in 0..h {
+        let row = &d[y * w..(y + 1) * w];
+        changes += row.windows(2).filter(|p| p[0] != p[1]).count() as u64;
+        if y + 1 < h {
+            let next = &d[(y + 1) * w..(y + 2) * w];
+            changes += row.iter().zip(next).filter(|(a, b)| a != b).count() as u64;
+        }
+    }
+    changes as f64 / ((w - 1) * h + w * (h - 1)) as f64
+}
+
 pub fn find_blobs(mask: &GreyImage, eight: bool, min_area_px: u32) -> Result<Vec<Blob>, VisionError> {
     if mask.width == 0 || mask.height == 0 || mask.data.len() != mask.width * mask.height {
         return Err(VisionError::BadArgument(
@@ -99,6 +127,12 @@ pub fn find_blobs(mask: &GreyImage, eight: bool, min_area_px: u32) -> Result<Vec
         opencv::core::CV_32S,
     )
     .map_err(backend)?;
+    if n > MAX_COMPONENTS {
+        return Err(VisionError::Unanalysable(format!(
+            "{} connected components in the mask (at most {MAX_COMPONENTS})",
+            n - 1
+        )));
+    }
     let lab: &[i32] = labels.data_typed().map_err(backend)?;
     let (ox, oy) = (ox as i32, oy as i32);
     let mut out = Vec::new();
@@ -141,7 +175,7 @@ pub fn find_blobs(mask: &GreyImage, eight: bool, min_area_px: u32) -> Result<Vec
             cf.rect_w,
             cf.rect_l,
             cf.rect_angle,
-            cf.holes.len() as u32,
+            cf.hole_count as u32,
         );
         let diameter = rect_w.hypot(rect_l);
         out.push(Blob {
@@ -190,6 +224,8 @@ struct ContourFeatures {
     rect_angle: f64,
     outer: Vec<[f64; 2]>,
     holes: Vec<Vec<[f64; 2]>>,
+    /// Every hole, traced or not.
+    hole_count: usize,
 }
 
 fn to_points(c: &Vector<Point>) -> Vec<[f64; 2]> {
@@ -217,6 +253,10 @@ fn contour_features(blob: &[u8], w: i32, h: i32, ox: i32, oy: i32) -> Result<Con
         Point::new(ox - 1, oy - 1),
     )
     .map_err(backend)?;
+    // A blob with more holes than any part (texture, a sieve): its holes are counted, not traced into
+    // the blob, so it costs no more than its outline (and is then recognised as nothing).
+    let trace_holes = hierarchy.len() <= MAX_HOLES + 1;
+    let mut hole_count = 0usize;
     let mut outer: Option<usize> = None;
     let mut holes = Vec::new();
     for (i, hrow) in hierarchy.iter().enumerate() {
@@ -230,7 +270,10 @@ fn contour_features(blob: &[u8], w: i32, h: i32, ox: i32, oy: i32) -> Result<Con
                 outer = Some(i);
             }
         } else {
-            holes.push(to_points(&contours.get(i).map_err(backend)?));
+            hole_count += 1;
+            if trace_holes {
+                holes.push(to_points(&contours.get(i).map_err(backend)?));
+            }
         }
     }
     let Some(o) = outer else {
@@ -241,6 +284,7 @@ fn contour_features(blob: &[u8], w: i32, h: i32, ox: i32, oy: i32) -> Result<Con
             rect_angle: 0.0,
             outer: vec![],
             holes,
+            hole_count,
         });
     };
     let c = contours.get(o).map_err(backend)?;
@@ -262,5 +306,6 @@ fn contour_features(blob: &[u8], w: i32, h: i32, ox: i32, oy: i32) -> Result<Con
         rect_angle: crate::geometry::frames::wrap_pi(angle),
         outer: to_points(&c),
         holes,
+        hole_count,
     })
 }

@@ -47,6 +47,8 @@ pub enum VisionError {
     Detector(String),
     #[error("unknown tag family `{0}` (known: {known})", known = TagFamily::names().join(", "))]
     UnknownFamily(String),
+    #[error("frame not analysable: {0}")]
+    Unanalysable(String),
 }
 
 impl VisionError {
@@ -62,6 +64,7 @@ impl VisionError {
             VisionError::Backend(_) => crate::error::ErrorCode::Internal,
             VisionError::Detector(_) => crate::error::ErrorCode::BadConfig,
             VisionError::UnknownFamily(_) => crate::error::ErrorCode::UnknownTagFamily,
+            VisionError::Unanalysable(_) => crate::error::ErrorCode::UnanalysableImage,
         }
     }
 }

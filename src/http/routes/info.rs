@@ -17,9 +17,17 @@ async fn healthz() -> Json<Value> {
     Json(json!({"status": "ok", "version": env!("CARGO_PKG_VERSION")}))
 }
 
+/// Ready: the cell is loaded. `cell` is the cell file's name (no absolute paths in answers);
+/// `warnings` lists what an operator must see (e.g. exposed without a token).
 async fn readyz(State(st): State<AppState>) -> Json<Value> {
+    let cell = st
+        .cell()
+        .file
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     Json(
-        json!({"status": "ready", "cell": st.cell().file.display().to_string(), "workers": st.settings().workers}),
+        json!({"status": "ready", "cell": cell, "workers": st.settings().workers, "warnings": st.settings().warnings}),
     )
 }
 

@@ -35,8 +35,7 @@ async fn pick(
     q: QueryResult,
     upload: ImageUpload<api::PickFields>,
 ) -> Result<Response, ApiError> {
-    let query = query_fields(q)?;
-    let fields = upload.request.unwrap_or(query);
+    let fields = api::PickFields::merged(query_fields(q)?, upload.request)?;
     let bytes = upload.bytes;
     let plan = on_pool(&st, move |cell, det| {
         let request = api::pick_request(cell, &fields)?;
@@ -59,8 +58,7 @@ async fn locate(
     q: QueryResult,
     upload: ImageUpload<api::PickFields>,
 ) -> Result<Json<api::LocateAnswer>, ApiError> {
-    let query = query_fields(q)?;
-    let fields = upload.request.unwrap_or(query);
+    let fields = api::PickFields::merged(query_fields(q)?, upload.request)?;
     let bytes = upload.bytes;
     let out = on_pool(&st, move |cell, det| {
         let capture = api::pick_request(cell, &fields)?.current;
@@ -82,8 +80,7 @@ async fn analyze(
     q: QueryResult,
     upload: ImageUpload<api::PickFields>,
 ) -> Result<Json<api::AnalyzeAnswer>, ApiError> {
-    let query = query_fields(q)?;
-    let fields = upload.request.unwrap_or(query);
+    let fields = api::PickFields::merged(query_fields(q)?, upload.request)?;
     let bytes = upload.bytes;
     let out = on_pool(&st, move |cell, _| {
         let capture = api::pick_request(cell, &fields)?.current;

@@ -67,6 +67,8 @@ error_codes! {
     NotFound = ("NOT_FOUND", 404, 71),
     /// The route exists, not with this method (the answer has an `Allow` header).
     MethodNotAllowed = ("METHOD_NOT_ALLOWED", 405, 73),
+    /// Calibration writes need a configured token (or `serve --allow-unauthenticated-writes`).
+    WritesDisabled = ("WRITES_DISABLED", 403, 74),
     /// A calibration file was not replaced (a better one is there, or the write failed).
     CalibrationNotWritten = ("CALIBRATION_NOT_WRITTEN", 409, 72),
     ImageTooLarge = ("IMAGE_TOO_LARGE", 413, 30),

@@ -596,23 +596,102 @@ async fn calibrate_camera_over_http_with_the_opencv_samples() {
     assert_eq!(v["per_view"].as_array().unwrap().len(), 13);
     assert_eq!(v["unreadable"][0]["name"], "broken.png");
     assert!(v["written"].is_null());
-    // Written into the cell's camera file (atomically, old file kept as .bak).
-    let camera_file = std::fs::canonicalize(dir.join("cameras/demo_1280x720.yaml")).unwrap();
+    // The write sequence that once replaced a cell's camera with a wrong one. 1: these 640×480 views
+    // are not the demo cell's 1280×720 camera: refused, the file untouched.
+    let demo_camera = std::fs::canonicalize(dir.join("cameras/demo_1280x720.yaml")).unwrap();
+    let demo_before = std::fs::read_to_string(&demo_camera).unwrap();
+    let (s, v) = call(&st, send(true, true)).await;
+    assert_eq!(
+        (s, v["error"]["code"].as_str()),
+        (StatusCode::CONFLICT, Some("CALIBRATION_NOT_WRITTEN")),
+        "{v}"
+    );
+    assert!(v["error"]["message"].as_str().unwrap().contains("640×480"), "{v}");
+    assert_eq!(std::fs::read_to_string(&demo_camera).unwrap(), demo_before);
+    // 2: without a configured token no write is taken at all (403), unless the operator allows it.
+    let open = AppState::new(
+        Cell::load(&dir.join("cells/demo.toml")).unwrap(),
+        Settings::default(),
+    )
+    .unwrap();
+    let (s, v) = call(&open, send(false, true)).await;
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (403, Some("WRITES_DISABLED")),
+        "{v}"
+    );
+    assert_eq!(std::fs::read_to_string(&demo_camera).unwrap(), demo_before);
+    // A cell whose camera is 640×480: the write goes through (atomically, old file kept as .bak).
+    let mut vga = workcell::geometry::camera::CameraModel::load_yaml(&demo_camera).unwrap();
+    (vga.width_px, vga.height_px, vga.cx_px, vga.cy_px) = (640, 480, 320.0, 240.0);
+    std::fs::write(dir.join("cameras/vga_640x480.yaml"), vga.to_yaml()).unwrap();
+    let cell_text = std::fs::read_to_string(dir.join("cells/demo.toml")).unwrap();
+    std::fs::write(
+        dir.join("cells/vga.toml"),
+        cell_text.replace("demo_1280x720.yaml", "vga_640x480.yaml"),
+    )
+    .unwrap();
+    let st = AppState::new(
+        Cell::load(&dir.join("cells/vga.toml")).unwrap(),
+        Settings {
+            token: Some("s3cret".into()),
+            ..Settings::default()
+        },
+    )
+    .unwrap();
+    let camera_file = std::fs::canonicalize(dir.join("cameras/vga_640x480.yaml")).unwrap();
     let before = std::fs::read_to_string(&camera_file).unwrap();
     let (s, v) = call(&st, send(true, true)).await;
     assert_eq!(s, StatusCode::OK, "{v}");
     // Named as the cell names it, not by an absolute path.
-    assert_eq!(v["written"], "../cameras/demo_1280x720.yaml");
+    assert_eq!(v["written"], "../cameras/vga_640x480.yaml");
     let after = std::fs::read_to_string(&camera_file).unwrap();
     assert!(after.contains("avg_reprojection_error") && after != before);
     assert_eq!(
         std::fs::read_to_string(format!("{}.bak", camera_file.display())).unwrap(),
         before
     );
-    // The same views again are not better than what the file now holds: refused, file unchanged.
+    // 3: the same views again are not better than what the file now holds: refused, file unchanged.
     let (s, v) = call(&st, send(true, true)).await;
     assert_eq!(s, StatusCode::CONFLICT, "{v}");
     assert_eq!(v["error"]["code"], "CALIBRATION_NOT_WRITTEN");
+    assert!(
+        !v["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains(&*dir.display().to_string()),
+        "{v}"
+    );
+    assert_eq!(std::fs::read_to_string(&camera_file).unwrap(), after);
+    // 4: one view five times fits itself well (a low RMS) but says nothing: refused by the quality
+    // gates even with `force`, file unchanged.
+    let one = std::fs::read(views.join("left01.jpg")).unwrap();
+    let mut parts = vec![(
+        "request",
+        None,
+        "application/json",
+        br#"{"board": "chessboard", "size": [9, 6], "square_m": 0.025, "write": true, "force": true}"#
+            .to_vec(),
+    )];
+    for name in ["a.jpg", "b.jpg", "c.jpg", "d.jpg", "e.jpg"] {
+        parts.push(("image", Some(name), "image/jpeg", one.clone()));
+    }
+    let (ct, body) = multipart(&parts);
+    let req = Request::post("/v1/calibrate/camera")
+        .header("content-type", ct)
+        .header("authorization", "Bearer s3cret")
+        .body(Body::from(body))
+        .unwrap();
+    let (s, v) = call(&st, req).await;
+    assert_eq!(
+        (s, v["error"]["code"].as_str()),
+        (StatusCode::CONFLICT, Some("CALIBRATION_NOT_WRITTEN")),
+        "{v}"
+    );
+    assert!(
+        v["error"]["message"].as_str().unwrap().contains("distinct view"),
+        "{v}"
+    );
     assert_eq!(std::fs::read_to_string(&camera_file).unwrap(), after);
     // Too few usable views: 422 with the reason.
     let (ct, body) = multipart(&[(

@@ -154,6 +154,14 @@ pub fn calibrate_camera(
         .map_err(|(e, u)| Error::new(e.code(), e.to_string()).with(json!({"unreadable": refused(&u)})))?;
     let written = match out {
         Some(path) => {
+            if !force {
+                cc::write_gate(&cal).map_err(|why| {
+                    Error::new(
+                        ErrorCode::CalibrationNotWritten,
+                        format!("{} not written: {why} (--force writes it anyway)", path.display()),
+                    )
+                })?;
+            }
             crate::calibrate::file::write_camera(path, &cal.camera, cal.rms_px, force)?;
             Some(path.display().to_string())
         }
@@ -169,28 +177,55 @@ pub fn calibrate_cell_camera(
     req: &CameraCalRequest,
     views: Vec<(String, Vec<u8>)>,
 ) -> Result<CameraCalAnswer, Error> {
-    let out = req.write.then_some(cell.camera_file.as_path());
-    // Answers name the camera file as the cell does, never by its absolute path.
-    let absolute = cell.camera_file.display().to_string();
-    let relative = |s: String| s.replace(&absolute, &cell.camera_ref);
-    let spec = req.board_spec();
-    match calibrate_camera(
+    if req.write {
+        return calibrate_and_replace(cell, req, views);
+    }
+    calibrate_camera(
         views,
-        &spec,
+        &req.board_spec(),
         &req.options(),
         cell.vision.max_pixels,
-        out,
-        req.force,
-    ) {
-        Ok(mut a) => {
-            a.written = a.written.map(relative);
-            Ok(a)
-        }
-        Err(mut e) => {
-            e.message = relative(e.message);
-            Err(e)
-        }
+        None,
+        false,
+    )
+}
+
+/// Calibrates and, when the result is for this cell's camera and passes the quality gates, replaces
+/// the cell's camera file (a better existing one kept unless `force`). Every refusal is 409
+/// `CALIBRATION_NOT_WRITTEN` with the reason, the file untouched.
+fn calibrate_and_replace(
+    cell: &Cell,
+    req: &CameraCalRequest,
+    views: Vec<(String, Vec<u8>)>,
+) -> Result<CameraCalAnswer, Error> {
+    let board = req.board_spec().board()?;
+    let (cal, unreadable) = cc::calibrate_encoded(views, &board, &req.options(), cell.vision.max_pixels)
+        .map_err(|(e, u)| Error::new(e.code(), e.to_string()).with(json!({"unreadable": refused(&u)})))?;
+    let refuse = |why: String| {
+        Error::new(
+            ErrorCode::CalibrationNotWritten,
+            format!("{} not replaced: {why}", cell.camera_ref),
+        )
+    };
+    let (w, h) = (cal.camera.width_px, cal.camera.height_px);
+    let (cw, ch) = (cell.camera.width_px, cell.camera.height_px);
+    if (w, h) != (cw, ch) {
+        return Err(refuse(format!(
+            "the views are {w}×{h}, the cell's camera is {cw}×{ch}"
+        )));
     }
+    cc::write_gate(&cal).map_err(refuse)?;
+    crate::calibrate::file::write_camera(&cell.camera_file, &cal.camera, cal.rms_px, req.force).map_err(
+        |e| {
+            let absolute = cell.camera_file.display().to_string();
+            refuse(e.to_string().replace(&absolute, &cell.camera_ref))
+        },
+    )?;
+    Ok(CameraCalAnswer::new(
+        &cal,
+        &unreadable,
+        Some(cell.camera_ref.clone()),
+    ))
 }
 
 /// `POST /v1/calibrate/hand-eye`: the mode and a sample file's content.

@@ -40,7 +40,11 @@ impl From<&Cell> for CellSummary {
                 width_px: c.camera.width_px,
             },
             // The cell file's name: answers carry no absolute paths.
-            file: c.file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+            file: c
+                .file
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
             files: c
                 .hashes
                 .iter()

@@ -68,6 +68,69 @@ pub struct Calibration {
     /// Fraction of an 8×6 grid of image cells that contain at least one corner.
     pub coverage: f64,
     pub warnings: Vec<String>,
+    /// Used views whose corners differ from every other used view's (the same view sent twice
+    /// counts once).
+    pub distinct_views: usize,
+}
+
+/// Two views are the same view when their corners lie within this of each other on average (px).
+pub const SAME_VIEW_PX: f64 = 1.0;
+
+fn distinct(views: &[Vec<[f64; 2]>]) -> usize {
+    let same = |a: &Vec<[f64; 2]>, b: &Vec<[f64; 2]>| {
+        a.len() == b.len()
+            && a.iter()
+                .zip(b)
+                .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+                .sum::<f64>()
+                / (a.len().max(1) as f64)
+                < SAME_VIEW_PX
+    };
+    (0..views.len())
+        .filter(|&i| !(0..i).any(|j| same(&views[i], &views[j])))
+        .count()
+}
+
+/// What a calibration must show before it may replace a cell's camera file (a lower RMS alone is not
+/// quality: one view sent five times fits itself well).
+pub const WRITE_MIN_DISTINCT_VIEWS: usize = 5;
+pub const WRITE_MIN_COVERAGE: f64 = 0.25;
+/// σ of fx and fy relative to their value, and σ of cx and cy (px).
+pub const WRITE_MAX_REL_SIGMA_F: f64 = 0.01;
+pub const WRITE_MAX_SIGMA_C_PX: f64 = 5.0;
+
+/// Why a calibration may not replace a camera file, if it may not.
+pub fn write_gate(c: &Calibration) -> Result<(), String> {
+    if c.distinct_views < WRITE_MIN_DISTINCT_VIEWS {
+        return Err(format!(
+            "{} distinct view(s); at least {WRITE_MIN_DISTINCT_VIEWS} are needed to replace a calibration",
+            c.distinct_views
+        ));
+    }
+    if c.coverage < WRITE_MIN_COVERAGE {
+        return Err(format!(
+            "corners cover {:.0} % of the image; at least {:.0} % are needed",
+            c.coverage * 100.0,
+            WRITE_MIN_COVERAGE * 100.0
+        ));
+    }
+    let [fx, fy] = [c.camera_matrix[0][0], c.camera_matrix[1][1]];
+    let sd = |i: usize| c.std_dev.get(i).copied().unwrap_or(f64::NAN);
+    let rel_f = (sd(0) / fx).max(sd(1) / fy);
+    let sig_c = sd(2).max(sd(3));
+    if !(rel_f.is_finite() && rel_f <= WRITE_MAX_REL_SIGMA_F) {
+        return Err(format!(
+            "σ of the focal length is {:.2} % of it (at most {:.0} %)",
+            rel_f * 100.0,
+            WRITE_MAX_REL_SIGMA_F * 100.0
+        ));
+    }
+    if !(sig_c.is_finite() && sig_c <= WRITE_MAX_SIGMA_C_PX) {
+        return Err(format!(
+            "σ of the principal point is {sig_c:.2} px (at most {WRITE_MAX_SIGMA_C_PX} px)"
+        ));
+    }
+    Ok(())
 }
 
 /// Errors of calibration.
@@ -309,6 +372,7 @@ pub fn calibrate(
             .collect();
         let pts: Vec<Vec<[f64; 2]>> = used.iter().map(|u| u.2.clone()).collect();
         let cov = coverage(&pts, size.0, size.1);
+        let distinct_views = distinct(&pts);
         let mut warnings = Vec::new();
         if cov < 0.6 {
             warnings.push(format!("corners cover only {:.0} % of the image; distortion away from the covered area is extrapolated", cov * 100.0));
@@ -331,6 +395,7 @@ pub fn calibrate(
             rejected,
             coverage: cov,
             warnings,
+            distinct_views,
         });
     }
 }

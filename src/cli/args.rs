@@ -150,6 +150,9 @@ pub struct ServeArgs {
     /// Per-request time limit, seconds.
     #[arg(long, default_value_t = 10.0)]
     pub timeout_s: f64,
+    /// Accept `write: true` calibrations when no WORKCELL_TOKEN is set (off: such writes are 403).
+    #[arg(long)]
+    pub allow_unauthenticated_writes: bool,
 }
 
 /// A calibration board, as flags.

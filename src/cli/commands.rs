@@ -294,6 +294,7 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
         body_limit_bytes: a.body_limit_mib.saturating_mul(1 << 20),
         timeout: std::time::Duration::from_secs_f64(a.timeout_s.min(3600.0)),
         access_log: true,
+        allow_unauthenticated_writes: a.allow_unauthenticated_writes,
     };
     let state = crate::http::AppState::new(cell, settings)?;
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -20,6 +20,9 @@ pub struct Settings {
     pub token: Option<String>,
     /// One JSON line per request on stderr (request id, route, status, ms).
     pub access_log: bool,
+    /// Let `write: true` calibrations through without a configured token
+    /// (`serve --allow-unauthenticated-writes`); off by default.
+    pub allow_unauthenticated_writes: bool,
     /// Conditions an operator must see (e.g. bound beyond loopback without a token): logged at start
     /// and listed by `/readyz`.
     pub warnings: Vec<String>,
@@ -37,6 +40,7 @@ impl Default for Settings {
             token: None,
             access_log: true,
             warnings: Vec::new(),
+            allow_unauthenticated_writes: false,
         }
     }
 }

@@ -61,6 +61,12 @@ async fn camera(
         .ok_or_else(|| ApiError::new(ErrorCode::BadArgument, "multipart form has no `request` part"))?;
     // Refuse a bad board before any view is decoded.
     r.board_spec().board()?;
+    if r.write && st.settings().token.is_none() && !st.settings().allow_unauthenticated_writes {
+        return Err(ApiError::new(
+            ErrorCode::WritesDisabled,
+            "calibration writes need WORKCELL_TOKEN (or serve --allow-unauthenticated-writes)",
+        ));
+    }
     let out = on_pool(&st, move |cell, _| api::calibrate_cell_camera(cell, &r, views)).await?;
     Ok(Json(out))
 }

@@ -117,7 +117,7 @@ struct Source {
     /// Top-level module (`vision` for `src/vision/tags.rs`, `lib`/`main` for those files).
     module: String,
     path: String,
-    /// The non-test code: everything before the first `#[cfg(test)]`.
+    /// The non-test code: the file with its `#[cfg(test)]` items blanked (line numbers hold).
     code: Vec<String>,
     lines: usize,
 }
@@ -147,18 +147,49 @@ fn load(root: &Path) -> Vec<Source> {
             let module = rel.split('/').next().unwrap().trim_end_matches(".rs").to_string();
             let text = std::fs::read_to_string(&p).unwrap();
             let all: Vec<String> = text.lines().map(str::to_string).collect();
-            let end = all
-                .iter()
-                .position(|l| l.trim() == "#[cfg(test)]")
-                .unwrap_or(all.len());
             Source {
                 module,
                 path: format!("src/{rel}"),
                 lines: all.len(),
-                code: all[..end].to_vec(),
+                code: without_test_modules(&all),
             }
         })
         .collect()
+}
+
+/// The lines with every `#[cfg(test)]` item blanked: from the attribute to the brace that closes the
+/// item it is on (code after a test module still counts).
+fn without_test_modules(lines: &[String]) -> Vec<String> {
+    let mut out = lines.to_vec();
+    let mut i = 0;
+    while i < out.len() {
+        if out[i].trim() != "#[cfg(test)]" {
+            i += 1;
+            continue;
+        }
+        let (mut depth, mut opened, mut j) = (0i32, false, i);
+        while j < out.len() {
+            for ch in code_of(&lines[j]).chars() {
+                match ch {
+                    '{' => {
+                        depth += 1;
+                        opened = true;
+                    }
+                    '}' => depth -= 1,
+                    _ => {}
+                }
+            }
+            // An item without a body (`#[cfg(test)] use …;`) ends at its semicolon.
+            let ends = (opened && depth == 0) || (!opened && code_of(&lines[j]).trim_end().ends_with(';'));
+            out[j].clear();
+            j += 1;
+            if ends {
+                break;
+            }
+        }
+        i = j;
+    }
+    out
 }
 
 /// A line without its `//` comment (doc links are not dependencies).
@@ -394,6 +425,20 @@ fn each_rule_catches_a_violation() {
     // An unexplained expect on a request path.
     let broken = with_line(load(), "src/pick/mod.rs", "let x = y.expect(\"hope\");");
     assert_eq!(unwrap_violations(&broken).len(), 1);
+    // Code after a test module counts (the loader once stopped at the first `#[cfg(test)]`).
+    let text = [
+        "fn a() {}",
+        "#[cfg(test)]",
+        "mod tests {",
+        "    fn t() { let x = { 1 }; }",
+        "}",
+        "use axum::Router;",
+    ];
+    let kept = without_test_modules(&text.map(str::to_string));
+    assert_eq!(
+        kept,
+        ["fn a() {}", "", "", "", "", "use axum::Router;"].map(str::to_string)
+    );
     // A fat main.
     let mut broken = load();
     broken.iter_mut().find(|s| s.module == "main").unwrap().lines = 61;

@@ -11,6 +11,11 @@ pub const BOARD_KINDS: [&str; 2] = ["chessboard", "apriltag_grid"];
 /// Inner corners (chessboard) or tags (grid) per side: 2 to this.
 pub const MAX_BOARD_SIDE: u32 = 100;
 
+/// Board lengths (square, tag side, pitch) outside this are typing mistakes, not boards: a 1e-12 m
+/// square was once accepted and gave wrong intrinsics, 1e-300 an OpenCV fault (0.1 mm – 10 m).
+pub const MIN_LENGTH_M: f64 = 1e-4;
+pub const MAX_LENGTH_M: f64 = 10.0;
+
 /// A board as the user describes it.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct BoardSpec {
@@ -36,11 +41,11 @@ pub enum BoardError {
     BadSize { cols: u32, rows: u32 },
     #[error("`{0}` is not COLSxROWS (e.g. 9x6)")]
     BadSizeText(String),
-    #[error("{0} (m, in (0, 10)) is required for this board")]
+    #[error("{0} (m, {MIN_LENGTH_M} to {MAX_LENGTH_M}) is required for this board")]
     Missing(&'static str),
     #[error("{0} must be finite")]
     NotFinite(&'static str),
-    #[error("{name} must be in (0, 10) m, got {value}")]
+    #[error("{name} must be {MIN_LENGTH_M} to {MAX_LENGTH_M} m, got {value}")]
     OutOfRange { name: &'static str, value: f64 },
     #[error(transparent)]
     Family(#[from] crate::vision::VisionError),
@@ -71,7 +76,7 @@ fn length(v: Option<f64>, name: &'static str) -> Result<f64, BoardError> {
     match v {
         None => Err(BoardError::Missing(name)),
         Some(v) if !v.is_finite() => Err(BoardError::NotFinite(name)),
-        Some(v) if v > 0.0 && v < 10.0 => Ok(v),
+        Some(v) if (MIN_LENGTH_M..=MAX_LENGTH_M).contains(&v) => Ok(v),
         Some(value) => Err(BoardError::OutOfRange { name, value }),
     }
 }
@@ -146,6 +151,10 @@ mod tests {
         assert_eq!(s.board().unwrap_err().code(), ErrorCode::NotFinite);
         s.square_m = None;
         assert_eq!(s.board().unwrap_err().code(), ErrorCode::BadInput);
+        for tiny in [1e-300, 1e-12, 5e-5] {
+            s.square_m = Some(tiny);
+            assert_eq!(s.board().unwrap_err().code(), ErrorCode::BadInput, "{tiny}");
+        }
         s = spec("chessboard");
         s.cols = 1;
         assert_eq!(s.board().unwrap_err().code(), ErrorCode::BadInput);

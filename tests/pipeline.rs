@@ -216,15 +216,13 @@ fn capture_states(c: &Cell) -> Vec<Vec<f64>> {
     let q1 = current_eih();
     let (_, h1, _) = view_of(c, &q1).unwrap();
     let mut rng = Rng::new(2121);
-    // One state per (tilt 0–10, 10–20, 20–30°) × (height −, 0, +) bucket, at most eight.
-    let mut buckets: std::collections::BTreeMap<(usize, usize), Vec<f64>> = Default::default();
+    // One state per (tilt 0–10, 10–20, 20–30°) × (height −, 0, +) bucket: in each, the most extreme
+    // candidate (tilt / 30° + |height change| / 0.1 m), so the states span the envelope.
+    let mut buckets: std::collections::BTreeMap<(usize, usize), (f64, Vec<f64>)> = Default::default();
     for _ in 0..20_000 {
-        if buckets.len() == 8 {
-            break;
-        }
         let q: Vec<f64> = q1
             .iter()
-            .map(|&v| v + rng.range(-25.0, 25.0).to_radians())
+            .map(|&v| v + rng.range(-40.0, 40.0).to_radians())
             .collect();
         if rc.robot.limit_margin(&q) < 0.05 {
             continue;
@@ -266,9 +264,12 @@ fn capture_states(c: &Cell) -> Vec<Vec<f64>> {
                 1
             },
         );
-        buckets.entry(key).or_insert(q);
+        let score = tilt / 30.0 + dh.abs() / 0.1;
+        if buckets.get(&key).is_none_or(|b| b.0 < score) {
+            buckets.insert(key, (score, q));
+        }
     }
-    buckets.into_values().collect()
+    buckets.into_values().map(|b| b.1).collect()
 }
 
 /// The pick of `target` at capture state `q`: the hand pose and joint targets against the truth.
@@ -359,7 +360,7 @@ fn eye_in_hand_picks_from_many_joint_states_match_the_truth() {
     );
     assert!(states.len() >= 8, "only {} capture states", states.len());
     assert!(
-        tilt_max >= 20.0 && dh_hi - dh_lo >= 0.1,
+        tilt_max >= 25.0 && dh_hi - dh_lo >= 0.15,
         "states not spread: tilt {tilt_max}, heights {dh:?}"
     );
     let st = AppState::new(eye_in_hand_cell(), Settings::default()).unwrap();

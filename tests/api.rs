@@ -1168,3 +1168,32 @@ async fn requests_are_parsed_exactly() {
     assert!(!v.to_string().contains(env!("CARGO_MANIFEST_DIR")), "{v}");
     assert_eq!(v["files"][1]["file"], "../cameras/demo_1280x720.yaml");
 }
+
+#[tokio::test]
+async fn a_form_that_ends_early_is_a_bad_request_not_too_large() {
+    let st = state();
+    let (ct, body) = multipart(&[("image", Some("a.png"), "image/png", demo_png())]);
+    // Cut before the closing boundary.
+    let cut = body[..body.len() - 40].to_vec();
+    let (s, v) = call(&st, post("/v1/pick", &ct, cut)).await;
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (400, Some("BAD_ARGUMENT")),
+        "{v}"
+    );
+    // Over the body limit is still 413.
+    let small = AppState::new(
+        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
+        Settings {
+            body_limit_bytes: 1000,
+            ..Settings::default()
+        },
+    )
+    .unwrap();
+    let (s, v) = call(&small, post("/v1/pick", &ct, body)).await;
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (413, Some("BODY_TOO_LARGE")),
+        "{v}"
+    );
+}

@@ -33,6 +33,18 @@ pub(super) fn parse_json<T: DeserializeOwned>(b: &[u8], what: &str) -> Result<T,
     serde_json::from_slice(b).map_err(|e| ApiError::new(ErrorCode::BadJson, format!("{what}: {e}")))
 }
 
+/// Whether an error was caused by the body limit (the length-limit error somewhere in its chain).
+fn over_limit(e: &(dyn std::error::Error + 'static)) -> bool {
+    let mut cur: Option<&(dyn std::error::Error + 'static)> = Some(e);
+    while let Some(err) = cur {
+        if err.to_string().contains("length limit exceeded") {
+            return true;
+        }
+        cur = err.source();
+    }
+    false
+}
+
 fn multipart_err(e: impl std::fmt::Display) -> ApiError {
     ApiError::new(ErrorCode::BadArgument, format!("multipart: {e}"))
 }
@@ -46,16 +58,26 @@ pub(super) async fn multipart(req: Request<Body>) -> Result<Multipart, ApiError>
 pub(super) async fn next_part(
     mp: &mut Multipart,
 ) -> Result<Option<(String, Option<String>, axum::body::Bytes)>, ApiError> {
-    let Some(field) = mp.next_field().await.map_err(multipart_err)? else {
+    let Some(field) = mp.next_field().await.map_err(form_err)? else {
         return Ok(None);
     };
     let name = field.name().unwrap_or("").to_string();
     let file = field.file_name().map(str::to_string);
-    let data = field
-        .bytes()
-        .await
-        .map_err(|_| ApiError::new(ErrorCode::BodyTooLarge, "multipart part could not be read"))?;
+    let data = field.bytes().await.map_err(form_err)?;
     Ok(Some((name, file, data)))
+}
+
+/// A form that could not be read: 413 when the body limit stopped it, else 400 (it ends early, has no
+/// closing boundary, a bad chunk): the client's mistake, not "too large".
+fn form_err(e: axum::extract::multipart::MultipartError) -> ApiError {
+    if e.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE || over_limit(&e) {
+        ApiError::new(
+            ErrorCode::BodyTooLarge,
+            format!("multipart form too large: {}", e.body_text()),
+        )
+    } else {
+        multipart_err(e.body_text())
+    }
 }
 
 /// An uploaded image and, from a multipart form, its `request` part parsed as `R`.

@@ -1197,3 +1197,60 @@ async fn a_form_that_ends_early_is_a_bad_request_not_too_large() {
         "{v}"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn slow_clients_are_dropped_and_connections_are_capped() {
+    // On a real listener: clients that never finish their headers lose their connection after
+    // `header_read_timeout`, a connection beyond `max_connections` is closed at once, and capacity is
+    // back afterwards (50 slow-header connections once held the service for 75 s).
+    use std::time::Duration;
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    use tokio::net::TcpStream;
+    let st = AppState::new(
+        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
+        Settings {
+            max_connections: 2,
+            header_read_timeout: Duration::from_millis(500),
+            access_log: false,
+            ..Settings::default()
+        },
+    )
+    .unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    tokio::spawn(workcell::http::serve(listener, st));
+    async fn read_all(s: &mut TcpStream) -> String {
+        let mut b = Vec::new();
+        match tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut b)).await {
+            Ok(_) => String::from_utf8_lossy(&b).into_owned(),
+            Err(_) => panic!("the server kept the connection open"),
+        }
+    }
+    let mut slow = Vec::new();
+    for _ in 0..2 {
+        let mut s = TcpStream::connect(addr).await.unwrap();
+        s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n")
+            .await
+            .unwrap();
+        slow.push(s);
+    }
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let mut third = TcpStream::connect(addr).await.unwrap();
+    let _ = third.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n").await;
+    assert!(
+        !read_all(&mut third).await.contains("200 OK"),
+        "a third connection was served"
+    );
+    for mut s in slow {
+        assert!(!read_all(&mut s).await.contains("200 OK"));
+    }
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        .await
+        .unwrap();
+    let answer = read_all(&mut s).await;
+    assert!(
+        answer.starts_with("HTTP/1.1 200 OK") && answer.contains("\"status\":\"ok\""),
+        "{answer}"
+    );
+}

@@ -105,6 +105,7 @@ const CRATE_HOMES: &[(&str, &[&str])] = &[
     ("axum::", &["http"]),
     ("tower::", &["http"]),
     ("hyper::", &["http"]),
+    ("hyper_util::", &["http"]),
     ("clap::", &["cli"]),
     ("tokio::", &["http", "cli"]),
 ];

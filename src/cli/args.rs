@@ -150,6 +150,12 @@ pub struct ServeArgs {
     /// Per-request time limit, seconds.
     #[arg(long, default_value_t = 10.0)]
     pub timeout_s: f64,
+    /// Open connections at most (one more is closed at once).
+    #[arg(long, default_value_t = 256)]
+    pub max_connections: usize,
+    /// Seconds a client has to send a request's headers before its connection is closed.
+    #[arg(long, default_value_t = 10.0)]
+    pub header_timeout_s: f64,
     /// Accept `write: true` calibrations when no WORKCELL_TOKEN is set (off: such writes are 403).
     #[arg(long)]
     pub allow_unauthenticated_writes: bool,

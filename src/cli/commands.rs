@@ -268,9 +268,15 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
         .bind
         .parse()
         .map_err(|_| bad(format!("--bind `{}` is not an address:port", a.bind)))?;
-    if !(a.timeout_s.is_finite() && a.timeout_s > 0.0) || a.workers == Some(0) || a.body_limit_mib == 0 {
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    if !(positive(a.timeout_s) && positive(a.header_timeout_s))
+        || a.workers == Some(0)
+        || a.body_limit_mib == 0
+        || a.max_connections == 0
+    {
         return Err(bad(
-            "--workers, --body-limit-mib and --timeout-s must be positive".into(),
+            "--workers, --body-limit-mib, --timeout-s, --max-connections and --header-timeout-s must be positive"
+                .into(),
         ));
     }
     // The cell is loaded and validated before the port opens.
@@ -295,6 +301,8 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
         timeout: std::time::Duration::from_secs_f64(a.timeout_s.min(3600.0)),
         access_log: true,
         allow_unauthenticated_writes: a.allow_unauthenticated_writes,
+        max_connections: a.max_connections,
+        header_read_timeout: std::time::Duration::from_secs_f64(a.header_timeout_s.min(3600.0)),
     };
     let state = crate::http::AppState::new(cell, settings)?;
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -20,6 +20,10 @@ pub struct Settings {
     pub token: Option<String>,
     /// One JSON line per request on stderr (request id, route, status, ms).
     pub access_log: bool,
+    /// Open connections at most; one more is closed at once (and counted in the metrics).
+    pub max_connections: usize,
+    /// A client must send a request's headers within this, or its connection is closed.
+    pub header_read_timeout: Duration,
     /// Let `write: true` calibrations through without a configured token
     /// (`serve --allow-unauthenticated-writes`); off by default.
     pub allow_unauthenticated_writes: bool,
@@ -41,6 +45,8 @@ impl Default for Settings {
             access_log: true,
             warnings: Vec::new(),
             allow_unauthenticated_writes: false,
+            max_connections: 256,
+            header_read_timeout: Duration::from_secs(10),
         }
     }
 }

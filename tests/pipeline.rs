@@ -22,13 +22,7 @@ fn cell() -> Cell {
 }
 
 fn base_from_camera(c: &Cell, current: Option<&[f64]>) -> Transform<Base, Camera> {
-    let rc = c.robot.as_ref().unwrap();
-    match rc.mounting {
-        Mounting::EyeToHand { base_from_camera } => base_from_camera,
-        Mounting::EyeInHand { flange_from_camera } => {
-            fk(&rc.robot, current.unwrap()).unwrap() * flange_from_camera
-        }
-    }
+    c.base_from_camera(current).unwrap()
 }
 
 /// POSTs a PNG to `/v1/pick?QUERY` on a service built from `cell`; returns the status and JSON.

@@ -139,6 +139,19 @@ impl CameraCalAnswer {
     }
 }
 
+/// The board, then the calibration of the views that decode; a failure carries the unreadable views
+/// in `details`.
+fn calibrate_views(
+    views: Vec<(String, Vec<u8>)>,
+    spec: &BoardSpec,
+    opts: &cc::Options,
+    max_pixels: u64,
+) -> Result<(Calibration, Vec<Unreadable>), Error> {
+    let board = spec.board()?;
+    cc::calibrate_encoded(views, &board, opts, max_pixels)
+        .map_err(|(e, u)| Error::new(e.code(), e.to_string()).with(json!({"unreadable": refused(&u)})))
+}
+
 /// Calibrates from encoded views; with `out`, writes the camera file there (a better existing
 /// calibration is kept unless `force`). Failures carry the unreadable views in `details`.
 pub fn calibrate_camera(
@@ -149,9 +162,7 @@ pub fn calibrate_camera(
     out: Option<&Path>,
     force: bool,
 ) -> Result<CameraCalAnswer, Error> {
-    let board = spec.board()?;
-    let (cal, unreadable) = cc::calibrate_encoded(views, &board, opts, max_pixels)
-        .map_err(|(e, u)| Error::new(e.code(), e.to_string()).with(json!({"unreadable": refused(&u)})))?;
+    let (cal, unreadable) = calibrate_views(views, spec, opts, max_pixels)?;
     let written = match out {
         Some(path) => {
             if !force {
@@ -198,9 +209,8 @@ fn calibrate_and_replace(
     req: &CameraCalRequest,
     views: Vec<(String, Vec<u8>)>,
 ) -> Result<CameraCalAnswer, Error> {
-    let board = req.board_spec().board()?;
-    let (cal, unreadable) = cc::calibrate_encoded(views, &board, &req.options(), cell.vision.max_pixels)
-        .map_err(|(e, u)| Error::new(e.code(), e.to_string()).with(json!({"unreadable": refused(&u)})))?;
+    let (cal, unreadable) =
+        calibrate_views(views, &req.board_spec(), &req.options(), cell.vision.max_pixels)?;
     let refuse = |why: String| {
         Error::new(
             ErrorCode::CalibrationNotWritten,

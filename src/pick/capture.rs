@@ -30,6 +30,8 @@ pub(super) fn joint_sigma(
     };
     let p_c = *camera_from_object.translation();
     let plane_from_base = base_from_plane.inverse();
+    // The object's height above the plane, as measured from the reading's camera pose.
+    let height = (plane_from_base * c0).transform_point(&p_c).z;
     // The object's pose estimate if the camera were at `c`, for the same pixel ray.
     let estimate = |c: &Transform<Base, Camera>| -> Option<(Vector3<f64>, nalgebra::Matrix3<f64>)> {
         let plane_from_camera = plane_from_base * *c;
@@ -37,7 +39,6 @@ pub(super) fn joint_sigma(
         if !on_plane {
             return Some((plane_from_camera.transform_point(&p_c), rot));
         }
-        let height = (plane_from_base * c0).transform_point(&p_c).z;
         let o = *plane_from_camera.translation();
         let d = plane_from_camera.rotation() * p_c;
         if d.z.abs() < 1e-12 {

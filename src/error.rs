@@ -89,6 +89,9 @@ error_codes! {
     /// The frame is texture or noise, not parts on a table: too many edges, blobs or holes to analyse
     /// within the work budget (the limit and the measured value are in the message).
     UnanalysableImage = ("UNANALYSABLE_IMAGE", 422, 83),
+    /// `vision.damaged_images = "warn"`: the image was analysed, but its data is damaged (the reason
+    /// is in the warnings), so no motion is planned on it.
+    DamagedImage = ("DAMAGED_IMAGE", 422, 84),
     /// Hand-eye: fewer samples than the methods need.
     TooFewSamples = ("TOO_FEW_SAMPLES", 422, 80),
     /// Hand-eye: the samples do not rotate.

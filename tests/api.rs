@@ -1254,3 +1254,59 @@ async fn slow_clients_are_dropped_and_connections_are_capped() {
         "{answer}"
     );
 }
+
+#[tokio::test]
+async fn damaged_images_are_refused_or_analysed_without_a_plan_and_trailing_bytes_pass() {
+    let st = state();
+    let img = workcell::vision::decode_grey(&demo_png()).unwrap();
+    let jpg = workcell::vision::encode_jpeg(&img, 92).unwrap();
+    let (s, v) = call(&st, post("/v1/pick", "image/jpeg", jpg.clone())).await;
+    assert_eq!((s, v["status"].as_str()), (StatusCode::OK, Some("OK")), "{v}");
+    // Cut to 70 % with an end marker appended (the decoder would paint the rest grey).
+    let cut = [&jpg[..jpg.len() * 7 / 10], &[0xFF, 0xD9]].concat();
+    for route in ["/v1/pick", "/v1/locate", "/v1/analyze"] {
+        let (s, v) = call(&st, post(route, "image/jpeg", cut.clone())).await;
+        assert_eq!(
+            (s, v["error"]["code"].as_str()),
+            (StatusCode::BAD_REQUEST, Some("TRUNCATED_IMAGE")),
+            "{route}"
+        );
+    }
+    // A complete image with bytes after its end: answered, with a note (PNG and JPEG).
+    let png_tail = [demo_png().as_slice(), &[7u8; 500]].concat();
+    let (s, v) = call(&st, post("/v1/pick", "image/png", png_tail)).await;
+    assert_eq!((s, v["status"].as_str()), (StatusCode::OK, Some("OK")), "{v}");
+    assert_eq!(
+        v["warnings"][0],
+        "500 bytes after the end of the image data ignored"
+    );
+    let jpg_tail = [jpg.as_slice(), &[7u8; 80]].concat();
+    let (s, v) = call(&st, post("/v1/locate", "image/jpeg", jpg_tail)).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(
+        v["warnings"][0],
+        "80 bytes after the end of the image data ignored"
+    );
+    // `vision.damaged_images = "warn"`: analysed with the damage named, and no motion planned.
+    let mut cell = Cell::load(&root().join("calibration/cells/demo.toml")).unwrap();
+    cell.vision.damaged_images = workcell::vision::image::DamagedImages::Warn;
+    let warn = AppState::new(cell, Settings::default()).unwrap();
+    let (s, v) = call(&warn, post("/v1/pick", "image/jpeg", cut.clone())).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
+    assert_eq!(v["error"]["code"], "DAMAGED_IMAGE");
+    let d = &v["error"]["details"];
+    assert!(d["grasp"].is_null() && d["pregrasp"].is_null(), "{d}");
+    assert!(
+        d["warnings"][0]
+            .as_str()
+            .unwrap()
+            .starts_with("damaged image: JPEG data ends before"),
+        "{d}"
+    );
+    let (s, v) = call(&warn, post("/v1/analyze", "image/jpeg", cut)).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert!(
+        v["warnings"][0].as_str().unwrap().starts_with("damaged image"),
+        "{v}"
+    );
+}

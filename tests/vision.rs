@@ -428,3 +428,105 @@ fn labelling_the_foreground_box_equals_labelling_the_whole_mask() {
     let empty = GreyImage::new(64, 48, 0);
     assert!(find_blobs(&empty, true, 1).unwrap().is_empty());
 }
+
+/// JPEG variants OpenCV (libjpeg) writes: grey and colour (4:2:0), restart intervals, optimised
+/// Huffman tables, progressive.
+fn jpeg_variants(img: &GreyImage) -> Vec<(&'static str, Vec<u8>)> {
+    use opencv::core::{Mat, Vector};
+    use opencv::imgcodecs::*;
+    use opencv::prelude::*;
+    let grey = Mat::new_rows_cols_with_data(img.height as i32, img.width as i32, &img.data)
+        .unwrap()
+        .try_clone()
+        .unwrap();
+    let mut colour = Mat::default();
+    opencv::imgproc::cvt_color(&grey, &mut colour, opencv::imgproc::COLOR_GRAY2BGR, 0).unwrap();
+    // Give the chroma channels content too.
+    let mut chans = Vector::<Mat>::new();
+    opencv::core::split(&colour, &mut chans).unwrap();
+    let mut flipped = Mat::default();
+    opencv::core::flip(&chans.get(0).unwrap(), &mut flipped, 1).unwrap();
+    chans.set(0, flipped).unwrap();
+    opencv::core::merge(&chans, &mut colour).unwrap();
+    let enc = |m: &Mat, p: &[i32]| {
+        let mut out = Vector::<u8>::new();
+        imencode(".jpg", m, &mut out, &Vector::from_slice(p)).unwrap();
+        out.to_vec()
+    };
+    vec![
+        ("grey", enc(&grey, &[IMWRITE_JPEG_QUALITY, 90])),
+        (
+            "grey restart 3",
+            enc(&grey, &[IMWRITE_JPEG_QUALITY, 50, IMWRITE_JPEG_RST_INTERVAL, 3]),
+        ),
+        ("grey optimised", enc(&grey, &[IMWRITE_JPEG_OPTIMIZE, 1])),
+        ("colour 4:2:0", enc(&colour, &[IMWRITE_JPEG_QUALITY, 95])),
+        ("colour restart 1", enc(&colour, &[IMWRITE_JPEG_RST_INTERVAL, 1])),
+        ("grey progressive", enc(&grey, &[IMWRITE_JPEG_PROGRESSIVE, 1])),
+        ("colour progressive", enc(&colour, &[IMWRITE_JPEG_PROGRESSIVE, 1])),
+    ]
+}
+
+#[test]
+fn damaged_jpeg_and_png_data_is_found_and_trailing_bytes_are_allowed() {
+    use workcell::vision::image::{decode_inspected, DamagedImages};
+    use workcell::vision::integrity;
+    let mut rng = workcell::sim::render::Rng::new(5);
+    // 203 × 157: partial MCUs on both axes.
+    let img = GreyImage {
+        width: 203,
+        height: 157,
+        data: (0..203 * 157)
+            .map(|i| ((i % 203) as f64 * 0.8 + rng.normal() * 25.0 + 60.0).clamp(0.0, 255.0) as u8)
+            .collect(),
+    };
+    let code = |b: &[u8]| decode_grey(b).unwrap_err().code().as_str();
+    for (name, jpg) in jpeg_variants(&img) {
+        let whole = integrity::jpeg(&jpg);
+        assert_eq!(
+            whole,
+            integrity::Integrity {
+                trailing_bytes: 0,
+                damage: None
+            },
+            "{name}"
+        );
+        assert_eq!(decode_grey(&jpg).unwrap().width, 203, "{name}");
+        // Bytes after EOI: decoded, with a note.
+        let trailing = [jpg.as_slice(), &[0x5Au8; 100]].concat();
+        let d = decode_inspected(&trailing, 1 << 30, DamagedImages::Reject).unwrap();
+        assert_eq!(
+            d.warnings,
+            ["100 bytes after the end of the image data ignored"],
+            "{name}"
+        );
+        if name.contains("progressive") {
+            continue; // progressive scans get the marker-chain check only
+        }
+        // Cut to 70 % and an end marker appended: libjpeg would fill the rest with grey.
+        let cut = [&jpg[..jpg.len() * 7 / 10], &[0xFF, 0xD9]].concat();
+        assert_eq!(code(&cut), "TRUNCATED_IMAGE", "{name}");
+        let d = decode_inspected(&cut, 1 << 30, DamagedImages::Warn).unwrap();
+        assert!(
+            d.damage.as_deref().unwrap().contains("ends before"),
+            "{name}: {d:?}"
+        );
+        // A frame header that lies about the height, either way.
+        let sof = jpg.windows(2).position(|w| w == [0xFF, 0xC0]).unwrap();
+        for (h, want) in [(300u16, "TRUNCATED_IMAGE"), (60, "CORRUPT_IMAGE")] {
+            let mut lie = jpg.clone();
+            lie[sof + 5..sof + 7].copy_from_slice(&h.to_be_bytes());
+            assert_eq!(code(&lie), want, "{name}: height {h}");
+        }
+    }
+    // PNG: bytes after IEND are a note (they were TRUNCATED_IMAGE), a chunk chain cut short and an
+    // IEND appended is truncated.
+    let png = encode_png(&img).unwrap();
+    let trailing = [png.as_slice(), &[0u8; 200]].concat();
+    let d = decode_inspected(&trailing, 1 << 30, DamagedImages::Reject).unwrap();
+    assert_eq!((d.image, d.warnings.len()), (img.clone(), 1));
+    let iend = [0, 0, 0, 0, b'I', b'E', b'N', b'D', 0xAE, 0x42, 0x60, 0x82];
+    let cut = [&png[..png.len() * 7 / 10], &iend[..]].concat();
+    assert_eq!(code(&cut), "TRUNCATED_IMAGE");
+    assert_eq!(integrity::png(&png).damage, None);
+}

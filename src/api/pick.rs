@@ -28,6 +28,7 @@ pub fn refusal_code(s: Status) -> Option<ErrorCode> {
         Status::OutsideJointLimits => ErrorCode::OutsideJointLimits,
         Status::TooUncertain => ErrorCode::TooUncertain,
         Status::AmbiguousPose => ErrorCode::AmbiguousPose,
+        Status::DamagedImage => ErrorCode::DamagedImage,
     })
 }
 

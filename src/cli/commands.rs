@@ -122,10 +122,11 @@ pub(super) fn analyze(
     let cell = Cell::load(cell)?;
     let capture = capture(&cell, current_deg)?;
     let camera_from_plane = cell.camera_from_plane(capture.as_deref())?;
-    let img = crate::vision::image::decode_checked(&read(image)?, cell.vision.max_pixels)?;
-    let a = crate::perception::analyze(&cell, &img, &camera_from_plane)?;
+    let decoded = crate::perception::decode(&cell, &read(image)?)?;
+    let mut a = crate::perception::analyze(&cell, &decoded.image, &camera_from_plane)?;
+    a.warnings.splice(0..0, decoded.warnings);
     if let Some(path) = overlay {
-        write(path, &crate::perception::overlay_png(&img, &a)?)?;
+        write(path, &crate::perception::overlay_png(&decoded.image, &a)?)?;
     }
     Output::answered(&api::AnalyzeAnswer::from(&a))
 }

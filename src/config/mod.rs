@@ -105,6 +105,8 @@ pub struct VisionConfig {
     pub max_pixels: u64,
     /// See `vision.max_edge_density` (`vision::blobs::edge_density`).
     pub max_edge_density: f64,
+    /// `vision.damaged_images`: what a damaged PNG/JPEG gets (`vision::integrity`).
+    pub damaged_images: crate::vision::image::DamagedImages,
 }
 
 /// A loaded cell.

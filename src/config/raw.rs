@@ -20,6 +20,12 @@ pub(super) struct RawVision {
     /// noise (422 UNANALYSABLE_IMAGE) before any blob or tag work.
     #[serde(default = "default_max_edge_density")]
     pub max_edge_density: f64,
+    /// `reject` (default: a damaged PNG/JPEG is 400) or `warn` (analysed with a warning, no pick).
+    #[serde(default = "default_damaged_images")]
+    pub damaged_images: String,
+}
+fn default_damaged_images() -> String {
+    "reject".into()
 }
 fn default_min_area() -> u32 {
     300

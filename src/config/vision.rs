@@ -40,6 +40,16 @@ pub(super) fn vision_config(v: &RawVision, at: &KeyErr) -> Result<VisionConfig, 
             format!("must be in (0, 1], got {}", v.max_edge_density),
         ));
     }
+    let damaged_images = match v.damaged_images.as_str() {
+        "reject" => crate::vision::image::DamagedImages::Reject,
+        "warn" => crate::vision::image::DamagedImages::Warn,
+        other => {
+            return Err(key_err(
+                "vision.damaged_images",
+                format!("must be `reject` or `warn`, got `{other}`"),
+            ))
+        }
+    };
     Ok(VisionConfig {
         threshold,
         invert: v.invert,
@@ -47,5 +57,6 @@ pub(super) fn vision_config(v: &RawVision, at: &KeyErr) -> Result<VisionConfig, 
         eight_connected: v.connectivity == 8,
         max_pixels: v.max_pixels,
         max_edge_density: v.max_edge_density,
+        damaged_images,
     })
 }

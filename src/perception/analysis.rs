@@ -247,8 +247,10 @@ pub fn analyze_encoded(
     capture: Option<&[f64]>,
 ) -> Result<Analysis, AnalyzeError> {
     let camera_from_plane = cell.camera_from_plane(capture)?;
-    let img = crate::vision::image::decode_checked(image_bytes, cell.vision.max_pixels)?;
-    analyze(cell, &img, &camera_from_plane)
+    let decoded = super::locate::decode(cell, image_bytes)?;
+    let mut a = analyze(cell, &decoded.image, &camera_from_plane)?;
+    a.warnings.splice(0..0, decoded.warnings);
+    Ok(a)
 }
 
 /// The analysis drawn on the image as a PNG: every recognised or rejected part's contour, centroid,

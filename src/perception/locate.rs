@@ -163,6 +163,16 @@ pub fn locate(
     })
 }
 
+/// Decodes an encoded image with the cell's pixel limit and damage policy (`vision.max_pixels`,
+/// `vision.damaged_images`).
+pub fn decode(cell: &Cell, image_bytes: &[u8]) -> Result<crate::vision::image::Decoded, AnalyzeError> {
+    Ok(crate::vision::image::decode_inspected(
+        image_bytes,
+        cell.vision.max_pixels,
+        cell.vision.damaged_images,
+    )?)
+}
+
 /// Decodes an encoded image (pixel limit, header checks) and locates tags and parts in it; the decode
 /// time is part of the timings.
 /// `capture` is the joint state the image was taken at (needed by eye-in-hand cells).
@@ -174,9 +184,10 @@ pub fn locate_encoded(
 ) -> Result<Located, AnalyzeError> {
     let camera_from_plane = cell.camera_from_plane(capture)?;
     let t = std::time::Instant::now();
-    let img = crate::vision::image::decode_checked(image_bytes, cell.vision.max_pixels)?;
+    let decoded = decode(cell, image_bytes)?;
     let decode_ms = ms_since(t);
-    let mut out = locate(cell, detector, &img, &camera_from_plane)?;
+    let mut out = locate(cell, detector, &decoded.image, &camera_from_plane)?;
+    out.warnings.splice(0..0, decoded.warnings);
     out.timings_ms.decode = decode_ms;
     out.timings_ms.total += decode_ms;
     Ok(out)

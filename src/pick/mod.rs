@@ -45,6 +45,8 @@ pub enum Status {
     OutsideJointLimits,
     TooUncertain,
     AmbiguousPose,
+    /// The image data is damaged (`vision.damaged_images = "warn"`): analysed, nothing planned.
+    DamagedImage,
 }
 
 /// One candidate target.
@@ -573,10 +575,16 @@ pub fn plan_encoded(
     req: &PickRequest,
 ) -> Result<PickPlan, PipelineError> {
     let t = Instant::now();
-    let img = crate::vision::image::decode_checked(image_bytes, cell.vision.max_pixels)
-        .map_err(AnalyzeError::from)?;
+    let decoded = crate::perception::decode(cell, image_bytes)?;
     let decode_ms = t.elapsed().as_secs_f64() * 1e3;
-    let mut plan = plan_pick(cell, detector, &img, req)?;
+    let mut plan = plan_pick(cell, detector, &decoded.image, req)?;
+    plan.warnings.splice(0..0, decoded.warnings);
+    if decoded.damage.is_some() {
+        // Analysed for diagnosis, but no motion on pixels the decoder had to invent.
+        plan.status = Status::DamagedImage;
+        plan.grasp = None;
+        plan.pregrasp = None;
+    }
     plan.timings_ms.decode = decode_ms;
     plan.timings_ms.total += decode_ms;
     Ok(plan)

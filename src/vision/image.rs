@@ -181,13 +181,10 @@ fn tiff_size(b: &[u8]) -> Option<(u64, u64)> {
     Some((w?, h?))
 }
 
-/// Structural end-of-data checks that tell a truncated file from a corrupt one.
+/// Structural end-of-data checks that tell a truncated file from a corrupt one (BMP, PNM; PNG and
+/// JPEG are checked by [`super::integrity`]).
 fn looks_truncated(h: &Header, b: &[u8]) -> bool {
     match h.format {
-        Format::Png => !b.windows(4).rev().take(64).any(|w| w == b"IEND"),
-        Format::Jpeg => !b[b.len().saturating_sub(64)..]
-            .windows(2)
-            .any(|w| w == [0xFF, 0xD9]),
         Format::Bmp => le32(b, 2).is_some_and(|size| (size as usize) > b.len()),
         Format::Pnm => match pnm_fields(b) {
             Some((w, hh, maxval, off)) if b[1] == b'5' || b[1] == b'6' => {
@@ -197,8 +194,29 @@ fn looks_truncated(h: &Header, b: &[u8]) -> bool {
             }
             _ => false,
         },
-        Format::Tiff => false,
+        Format::Png | Format::Jpeg | Format::Tiff => false,
     }
+}
+
+/// What to do with a PNG or JPEG whose data is damaged (ends before the image does, or disagrees
+/// with its header): the decoder would fill the missing part with grey.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DamagedImages {
+    /// An error: `TRUNCATED_IMAGE` or `CORRUPT_IMAGE` (400). The default.
+    #[default]
+    Reject,
+    /// Decoded as far as it goes, with a warning; a pick on it is refused (`DAMAGED_IMAGE`).
+    Warn,
+}
+
+/// A decoded image with what the integrity checks found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decoded {
+    pub image: GreyImage,
+    /// Notes for the answer (trailing bytes, the damage under [`DamagedImages::Warn`]).
+    pub warnings: Vec<String>,
+    /// Why the data is damaged (only under [`DamagedImages::Warn`]; `Reject` makes it an error).
+    pub damage: Option<String>,
 }
 
 /// The fast path for the cameras' usual format, 8-bit greyscale PNG (mono8): `zune-png` with CRC and
@@ -224,8 +242,18 @@ fn decode_grey8_png(bytes: &[u8]) -> Option<GreyImage> {
 }
 
 /// Decodes bytes to grey after checking the header: empty, unsupported, zero-sized, too large,
-/// truncated and corrupt inputs each get their own error.
+/// truncated and corrupt inputs each get their own error; damaged PNG/JPEG data is an error, bytes
+/// after the end are ignored.
 pub fn decode_checked(bytes: &[u8], max_pixels: u64) -> Result<GreyImage, VisionError> {
+    decode_inspected(bytes, max_pixels, DamagedImages::Reject).map(|d| d.image)
+}
+
+/// [`decode_checked`] with the damage policy, keeping the notes for the answer.
+pub fn decode_inspected(
+    bytes: &[u8],
+    max_pixels: u64,
+    damaged: DamagedImages,
+) -> Result<Decoded, VisionError> {
     let h = read_header(bytes)?;
     if h.width == 0 || h.height == 0 {
         return Err(VisionError::ZeroSize {
@@ -244,6 +272,40 @@ pub fn decode_checked(bytes: &[u8], max_pixels: u64) -> Result<GreyImage, Vision
     if looks_truncated(&h, bytes) {
         return Err(VisionError::Truncated);
     }
+    let integrity = match h.format {
+        Format::Png => Some(super::integrity::png(bytes)),
+        Format::Jpeg => Some(super::integrity::jpeg(bytes)),
+        _ => None,
+    };
+    let mut warnings = Vec::new();
+    let mut damage = None;
+    if let Some(i) = integrity {
+        if i.trailing_bytes > 0 {
+            warnings.push(format!(
+                "{} bytes after the end of the image data ignored",
+                i.trailing_bytes
+            ));
+        }
+        if let Some(d) = i.damage {
+            match damaged {
+                DamagedImages::Reject if d.truncated => return Err(VisionError::TruncatedAt(d.reason)),
+                DamagedImages::Reject => return Err(VisionError::Damaged(d.reason)),
+                DamagedImages::Warn => {
+                    warnings.push(format!("damaged image: {}", d.reason));
+                    damage = Some(d.reason);
+                }
+            }
+        }
+    }
+    let image = decode_pixels(&h, bytes)?;
+    Ok(Decoded {
+        image,
+        warnings,
+        damage,
+    })
+}
+
+fn decode_pixels(h: &Header, bytes: &[u8]) -> Result<GreyImage, VisionError> {
     if h.format == Format::Png {
         if let Some(img) = decode_grey8_png(bytes) {
             return Ok(img);

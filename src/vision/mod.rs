@@ -13,6 +13,7 @@ pub use family::TagFamily;
 pub mod blobs;
 pub mod family;
 pub mod image;
+pub mod integrity;
 pub mod overlay;
 pub mod tags;
 pub mod threshold;
@@ -29,6 +30,10 @@ pub enum VisionError {
     Undecodable,
     #[error("image data ends early (truncated file)")]
     Truncated,
+    #[error("image data ends early: {0}")]
+    TruncatedAt(String),
+    #[error("image data is damaged: {0}")]
+    Damaged(String),
     #[error("not a supported image format (PNG, JPEG, BMP, PGM/PPM, TIFF)")]
     Unsupported,
     #[error("image header says {width}×{height}: zero-sized")]
@@ -56,7 +61,8 @@ impl VisionError {
         match self {
             VisionError::EmptyImage => crate::error::ErrorCode::EmptyImage,
             VisionError::Undecodable => crate::error::ErrorCode::CorruptImage,
-            VisionError::Truncated => crate::error::ErrorCode::TruncatedImage,
+            VisionError::Truncated | VisionError::TruncatedAt(_) => crate::error::ErrorCode::TruncatedImage,
+            VisionError::Damaged(_) => crate::error::ErrorCode::CorruptImage,
             VisionError::Unsupported => crate::error::ErrorCode::UnsupportedImage,
             VisionError::ZeroSize { .. } => crate::error::ErrorCode::ZeroSizeImage,
             VisionError::TooLarge { .. } => crate::error::ErrorCode::ImageTooLarge,

@@ -511,6 +511,69 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Error"}
+  /v1/calibrations:
+    get:
+      operationId: calibrations
+      summary: The cell's camera file, the camera the service loaded, and the kept versions (newest first; bearer token when configured)
+      security:
+        - {}
+        - bearer: []
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: Current file, loaded camera, versions (each with image size, intrinsics, RMS and whether it fits the cell).
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [current, versions, keep_versions, loaded]
+                properties:
+                  current: {$ref: "#/components/schemas/CalibrationFile"}
+                  loaded: {$ref: "#/components/schemas/CalibrationFile"}
+                  versions: {type: array, items: {$ref: "#/components/schemas/CalibrationFile"}}
+                  keep_versions: {type: integer}
+              example: {current: {file: ../cameras/demo_1280x720.yaml, version: null, replaced_utc: null, width_px: 1280, height_px: 720, fx_px: 900.0, fy_px: 900.0, cx_px: 640.0, cy_px: 360.0, rms_px: 0.21, fits_cell: true, unreadable: null}, versions: [{file: ../cameras/demo_1280x720.20261215T140312.yaml, version: demo_1280x720.20261215T140312.yaml, replaced_utc: "2026-12-15T14:03:12Z", width_px: 1280, height_px: 720, fx_px: 899.2, fy_px: 899.2, cx_px: 641.0, cy_px: 359.5, rms_px: 0.25, fits_cell: true, unreadable: null}], keep_versions: 10}
+  /v1/calibrations/restore:
+    post:
+      operationId: restoreCalibration
+      summary: Put a kept version back as the cell's camera file (the current file kept as a version); a write, so a token is required
+      security:
+        - {}
+        - bearer: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [version]
+              additionalProperties: false
+              properties:
+                version: {type: string, description: "A version name from GET /v1/calibrations (a file name, no path)."}
+            example: {version: demo_1280x720.20261215T140312.yaml}
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: The new listing. The running service keeps the camera it loaded until restarted.
+          content:
+            application/json:
+              schema: {type: object, required: [current, versions]}
+              example: {current: {file: ../cameras/demo_1280x720.yaml, fits_cell: true}, versions: [], keep_versions: 10}
+        "403":
+          description: WRITES_DISABLED (no token configured and unauthenticated writes not allowed).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "404":
+          description: NOT_FOUND (no such version).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "409":
+          description: CALIBRATION_NOT_WRITTEN (the version is for another image size, or not a camera file).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
 components:
   responses:
     Error:
@@ -523,6 +586,22 @@ components:
       type: http
       scheme: bearer
   schemas:
+    CalibrationFile:
+      type: object
+      required: [file, fits_cell]
+      properties:
+        file: {type: string, description: As the cell names it (relative to the cell's folder).}
+        version: {type: [string, "null"]}
+        replaced_utc: {type: [string, "null"]}
+        width_px: {type: [integer, "null"]}
+        height_px: {type: [integer, "null"]}
+        fx_px: {type: [number, "null"]}
+        fy_px: {type: [number, "null"]}
+        cx_px: {type: [number, "null"]}
+        cy_px: {type: [number, "null"]}
+        rms_px: {type: [number, "null"]}
+        fits_cell: {type: boolean}
+        unreadable: {type: [string, "null"]}
     Health:
       type: object
       required: [status, version]

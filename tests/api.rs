@@ -647,10 +647,37 @@ async fn calibrate_camera_over_http_with_the_opencv_samples() {
     assert_eq!(v["written"], "../cameras/vga_640x480.yaml");
     let after = std::fs::read_to_string(&camera_file).unwrap();
     assert!(after.contains("avg_reprojection_error") && after != before);
+    // The replaced file is kept as a version, listed with what it holds.
+    let get = |uri: &str| {
+        Request::get(uri)
+            .header("authorization", "Bearer s3cret")
+            .body(Body::empty())
+            .unwrap()
+    };
+    let (s, list) = call(&st, get("/v1/calibrations")).await;
+    assert_eq!(s, StatusCode::OK, "{list}");
+    assert_eq!(list["current"]["file"], "../cameras/vga_640x480.yaml");
+    assert!(
+        (list["current"]["fx_px"].as_f64().unwrap() - 535.9).abs() < 1.0,
+        "{list}"
+    );
+    assert_eq!(list["versions"].as_array().unwrap().len(), 1, "{list}");
+    let kept = &list["versions"][0];
+    let name = kept["version"].as_str().unwrap().to_string();
+    assert!(
+        name.starts_with("vga_640x480.2") && name.ends_with(".yaml"),
+        "{name}"
+    );
+    assert_eq!(kept["file"], format!("../cameras/{name}"));
     assert_eq!(
-        std::fs::read_to_string(format!("{}.bak", camera_file.display())).unwrap(),
+        (kept["fits_cell"].as_bool(), kept["fx_px"].as_f64()),
+        (Some(true), Some(vga.fx_px))
+    );
+    assert_eq!(
+        std::fs::read_to_string(camera_file.with_file_name(&name)).unwrap(),
         before
     );
+    assert!(!list.to_string().contains(&*dir.display().to_string()), "{list}");
     // 3: the same views again are not better than what the file now holds: refused, file unchanged.
     let (s, v) = call(&st, send(true, true)).await;
     assert_eq!(s, StatusCode::CONFLICT, "{v}");
@@ -693,6 +720,48 @@ async fn calibrate_camera_over_http_with_the_opencv_samples() {
         "{v}"
     );
     assert_eq!(std::fs::read_to_string(&camera_file).unwrap(), after);
+    // Restore: an unknown or path-like version is 404, a version is put back and the file it
+    // replaces is kept in turn; restoring needs the token like every write.
+    let restore = |version: &str, auth: bool| {
+        let mut b = Request::post("/v1/calibrations/restore").header("content-type", "application/json");
+        if auth {
+            b = b.header("authorization", "Bearer s3cret");
+        }
+        b.body(Body::from(serde_json::json!({ "version": version }).to_string()))
+            .unwrap()
+    };
+    for bad in ["nope.yaml", "../cameras/vga_640x480.yaml", "vga_640x480.yaml"] {
+        let (s, v) = call(&st, restore(bad, true)).await;
+        assert_eq!(
+            (s, v["error"]["code"].as_str()),
+            (StatusCode::NOT_FOUND, Some("NOT_FOUND")),
+            "{bad}: {v}"
+        );
+    }
+    let (s, _) = call(&st, restore(&name, false)).await;
+    assert_eq!(s, StatusCode::UNAUTHORIZED);
+    assert_eq!(std::fs::read_to_string(&camera_file).unwrap(), after);
+    let (s, list) = call(&st, restore(&name, true)).await;
+    assert_eq!(s, StatusCode::OK, "{list}");
+    assert_eq!(std::fs::read_to_string(&camera_file).unwrap(), before);
+    assert_eq!(list["versions"].as_array().unwrap().len(), 2, "{list}");
+    let newest = list["versions"][0]["version"].as_str().unwrap();
+    assert_eq!(
+        std::fs::read_to_string(camera_file.with_file_name(newest)).unwrap(),
+        after
+    );
+    // A version of another image size is not restored into this cell.
+    let mut hd = vga.clone();
+    (hd.width_px, hd.height_px) = (1280, 720);
+    let hd_name = "vga_640x480.20200101T000000.yaml";
+    std::fs::write(camera_file.with_file_name(hd_name), hd.to_yaml()).unwrap();
+    let (s, v) = call(&st, restore(hd_name, true)).await;
+    assert_eq!(
+        (s, v["error"]["code"].as_str()),
+        (StatusCode::CONFLICT, Some("CALIBRATION_NOT_WRITTEN")),
+        "{v}"
+    );
+    assert_eq!(std::fs::read_to_string(&camera_file).unwrap(), before);
     // Too few usable views: 422 with the reason.
     let (ct, body) = multipart(&[(
         "request",

@@ -84,6 +84,45 @@ fn opencv_chessboard_samples_match_the_published_intrinsics() {
     assert!(c.rms_px < 0.5);
     assert_eq!(c.std_dev.len(), 9);
     assert!(c.coverage > 0.3);
+    // Odd views among them are rejected with their reasons, not fatal, and change nothing: a 5×5
+    // image (OpenCV's detector asserted on it), a view of another size, a blank view.
+    let mut odd = views.clone();
+    odd.insert(0, ("tiny.png".into(), GreyImage::new(5, 5, 128)));
+    odd.push(("small.png".into(), GreyImage::new(320, 240, 90)));
+    odd.push(("blank.png".into(), GreyImage::new(640, 480, 200)));
+    let d = calibrate(
+        &odd,
+        &board,
+        &Options {
+            fix_aspect_ratio: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(d.camera_matrix, c.camera_matrix);
+    let why = |n: &str| {
+        d.rejected
+            .iter()
+            .find(|r| r.name == n)
+            .map(|r| r.reason.clone())
+            .unwrap()
+    };
+    assert_eq!(why("tiny.png"), "5×5, the other views are 640×480");
+    assert_eq!(why("small.png"), "320×240, the other views are 640×480");
+    assert_eq!(why("blank.png"), "chessboard 9×6 not found");
+    // Views all too small: rejected each with the reason, and TOO_FEW_VIEWS carries them.
+    let tiny: Vec<(String, GreyImage)> = (0..4)
+        .map(|k| (format!("t{k}"), GreyImage::new(12, 9, 0)))
+        .collect();
+    match calibrate(&tiny, &board, &Options::default()) {
+        Err(workcell::calibrate::camera::CalibError::TooFewViews {
+            found: 0, rejected, ..
+        }) => {
+            assert_eq!(rejected.len(), 4);
+            assert!(rejected[0].reason.contains("too small"), "{rejected:?}");
+        }
+        other => panic!("{other:?}"),
+    }
 }
 
 fn chessboard_image(cols: usize, rows: usize, px: usize) -> GreyImage {
@@ -284,10 +323,16 @@ fn calibration_files_are_written_safely() {
     assert_eq!(CameraModel::load_yaml(&path).unwrap(), a);
     write_camera(&path, &b, 0.40, true).unwrap();
     assert_eq!(CameraModel::load_yaml(&path).unwrap(), b);
+    let kept = workcell::calibrate::file::versions(&path).unwrap();
+    assert_eq!(kept.len(), 1);
+    assert!(
+        kept[0].name.starts_with("cam.") && kept[0].name.ends_with(".yml"),
+        "{kept:?}"
+    );
     assert_eq!(
-        CameraModel::load_yaml(&dir.join("cam.yml.bak")).unwrap(),
+        CameraModel::load_yaml(&kept[0].path).unwrap(),
         a,
-        "previous file kept as backup"
+        "previous file kept as a version"
     );
     // An interrupted write (the temporary file cannot be completed) leaves the current file intact.
     std::fs::create_dir_all(dir.join("cam.yml.tmp")).unwrap();
@@ -300,6 +345,37 @@ fn calibration_files_are_written_safely() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("half.yml") && e.contains("key"), "{e}");
+    // Versions: the newest KEEP_VERSIONS, newest first (serials within one second), other files'
+    // versions and look-alike names not listed; restore puts one back and keeps the current file.
+    std::fs::remove_dir_all(dir.join("cam.yml.tmp")).unwrap();
+    std::fs::write(dir.join("cam.x20261215T120000.yml"), "not a version").unwrap();
+    std::fs::write(dir.join("other.20261215T120000.yml"), "another file's version").unwrap();
+    for k in 0..12 {
+        let c = CameraModel::new(900.0 + k as f64, 900.0, 640.0, 360.0, &[0.0; 5], 1280, 720).unwrap();
+        write_camera(&path, &c, 0.5, true).unwrap();
+    }
+    let kept = workcell::calibrate::file::versions(&path).unwrap();
+    assert_eq!(kept.len(), workcell::calibrate::file::KEEP_VERSIONS);
+    // The newest version holds the camera written just before the last one (fx 910).
+    assert_eq!(
+        CameraModel::load_yaml(&kept[0].path).unwrap().fx_px,
+        910.0,
+        "{kept:?}"
+    );
+    assert_eq!(
+        CameraModel::load_yaml(&kept[9].path).unwrap().fx_px,
+        901.0,
+        "{kept:?}"
+    );
+    assert!(kept
+        .iter()
+        .all(|v| v.name.starts_with("cam.2") && v.replaced_utc.ends_with('Z')));
+    let oldest = kept[9].name.clone();
+    workcell::calibrate::file::restore(&path, &oldest).unwrap();
+    assert_eq!(CameraModel::load_yaml(&path).unwrap().fx_px, 901.0);
+    let kept = workcell::calibrate::file::versions(&path).unwrap();
+    assert_eq!(CameraModel::load_yaml(&kept[0].path).unwrap().fx_px, 911.0);
+    assert!(workcell::calibrate::file::restore(&path, "other.20261215T120000.yml").is_err());
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -32,7 +32,7 @@ pub struct CameraCalRequest {
     pub fix_k3: bool,
     #[serde(default)]
     pub rational: bool,
-    /// Write the result to the cell's camera file (atomic, `.bak` kept; refused when the file holds
+    /// Write the result to the cell's camera file (atomic, the old file kept as a version; refused when the file holds
     /// a lower RMS unless `force`). The running service keeps its loaded camera until restarted.
     #[serde(default)]
     pub write: bool,
@@ -148,8 +148,19 @@ fn calibrate_views(
     max_pixels: u64,
 ) -> Result<(Calibration, Vec<Unreadable>), Error> {
     let board = spec.board()?;
-    cc::calibrate_encoded(views, &board, opts, max_pixels)
-        .map_err(|(e, u)| Error::new(e.code(), e.to_string()).with(json!({"unreadable": refused(&u)})))
+    cc::calibrate_encoded(views, &board, opts, max_pixels).map_err(|(e, u)| {
+        let rejected: Vec<Refused> = match &e {
+            cc::CalibError::TooFewViews { rejected, .. } => rejected
+                .iter()
+                .map(|r| Refused {
+                    name: r.name.clone(),
+                    reason: r.reason.clone(),
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
+        Error::new(e.code(), e.to_string()).with(json!({"unreadable": refused(&u), "rejected": rejected}))
+    })
 }
 
 /// Calibrates from encoded views; with `out`, writes the camera file there (a better existing
@@ -399,4 +410,165 @@ pub fn calibrate_plane(
         base_from_plane: base_from_camera.map(|b| (b * t).to_rows()),
         reprojection_px: rms,
     })
+}
+
+/// One camera calibration file: the current one or a kept version.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CalibrationFile {
+    /// As the cell names it (relative to the cell's folder).
+    pub file: String,
+    /// The version's name (what restore takes); null for the current file.
+    pub version: Option<String>,
+    /// When the version was replaced (UTC); null for the current file.
+    pub replaced_utc: Option<String>,
+    pub width_px: Option<u32>,
+    pub height_px: Option<u32>,
+    pub fx_px: Option<f64>,
+    pub fy_px: Option<f64>,
+    pub cx_px: Option<f64>,
+    pub cy_px: Option<f64>,
+    /// `avg_reprojection_error` as written by the calibration.
+    pub rms_px: Option<f64>,
+    /// Its image size equals the cell's camera (only such a version can be restored).
+    pub fits_cell: bool,
+    /// Why the file cannot be read as a camera, when it cannot.
+    pub unreadable: Option<String>,
+}
+
+/// `GET /v1/calibrations`: the cell's camera file and its kept versions, newest first.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CalibrationsAnswer {
+    pub current: CalibrationFile,
+    pub versions: Vec<CalibrationFile>,
+    /// How many versions are kept (older ones are deleted).
+    pub keep_versions: usize,
+    /// The camera the running service uses is the one loaded at start (or last reload).
+    pub loaded: CalibrationFile,
+}
+
+/// `POST /v1/calibrations/restore`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RestoreRequest {
+    /// A version name from `GET /v1/calibrations`.
+    pub version: String,
+}
+
+fn describe(cell: &Cell, file: String, path: &Path, version: Option<(String, String)>) -> CalibrationFile {
+    let cam = crate::geometry::camera::CameraModel::load_yaml(path);
+    let rms_px = std::fs::read_to_string(path).ok().and_then(|t| {
+        t.lines().find_map(|l| {
+            l.trim()
+                .strip_prefix("avg_reprojection_error:")
+                .and_then(|v| v.trim().parse().ok())
+        })
+    });
+    let fits_cell = cam
+        .as_ref()
+        .is_ok_and(|c| (c.width_px, c.height_px) == (cell.camera.width_px, cell.camera.height_px));
+    let (version, replaced_utc) = version.map_or((None, None), |(v, t)| (Some(v), Some(t)));
+    let c = cam.as_ref().ok();
+    CalibrationFile {
+        file,
+        version,
+        replaced_utc,
+        width_px: c.map(|c| c.width_px),
+        height_px: c.map(|c| c.height_px),
+        fx_px: c.map(|c| c.fx_px),
+        fy_px: c.map(|c| c.fy_px),
+        cx_px: c.map(|c| c.cx_px),
+        cy_px: c.map(|c| c.cy_px),
+        rms_px,
+        fits_cell,
+        // The message names the file by absolute path: answers name it as the cell does.
+        unreadable: cam.err().map(|e| {
+            e.to_string()
+                .replace(&path.display().to_string(), &cell.camera_ref)
+        }),
+    }
+}
+
+/// The version's name as the cell would name it: beside the camera file.
+fn version_ref(cell: &Cell, name: &str) -> String {
+    match cell.camera_ref.rsplit_once('/') {
+        Some((dir, _)) => format!("{dir}/{name}"),
+        None => name.to_string(),
+    }
+}
+
+/// `GET /v1/calibrations`.
+pub fn list_calibrations(cell: &Cell) -> Result<CalibrationsAnswer, Error> {
+    let path = &cell.camera_file;
+    let versions = crate::calibrate::file::versions(path)
+        .map_err(|e| Error::new(ErrorCode::Internal, format!("listing versions: {e}")))?;
+    let c = &cell.camera;
+    Ok(CalibrationsAnswer {
+        current: describe(cell, cell.camera_ref.clone(), path, None),
+        versions: versions
+            .into_iter()
+            .map(|v| {
+                let file = version_ref(cell, &v.name);
+                describe(cell, file, &v.path, Some((v.name, v.replaced_utc)))
+            })
+            .collect(),
+        keep_versions: crate::calibrate::file::KEEP_VERSIONS,
+        loaded: CalibrationFile {
+            file: cell.camera_ref.clone(),
+            version: None,
+            replaced_utc: None,
+            width_px: Some(c.width_px),
+            height_px: Some(c.height_px),
+            fx_px: Some(c.fx_px),
+            fy_px: Some(c.fy_px),
+            cx_px: Some(c.cx_px),
+            cy_px: Some(c.cy_px),
+            rms_px: None,
+            fits_cell: true,
+            unreadable: None,
+        },
+    })
+}
+
+/// `POST /v1/calibrations/restore`: puts a kept version back as the cell's camera file (the current
+/// file kept as a version). Refused (409) for a version of another image size or one that does not
+/// read as a camera; 404 for an unknown version.
+pub fn restore_calibration(cell: &Cell, req: &RestoreRequest) -> Result<CalibrationsAnswer, Error> {
+    let listing = list_calibrations(cell)?;
+    let Some(v) = listing
+        .versions
+        .iter()
+        .find(|v| v.version.as_deref() == Some(req.version.as_str()))
+    else {
+        return Err(Error::new(
+            ErrorCode::NotFound,
+            format!(
+                "{} has no version `{}` (GET /v1/calibrations lists them)",
+                cell.camera_ref, req.version
+            ),
+        ));
+    };
+    let refuse = |why: String| {
+        Error::new(
+            ErrorCode::CalibrationNotWritten,
+            format!("{} not restored: {why}", cell.camera_ref),
+        )
+    };
+    if let Some(why) = &v.unreadable {
+        return Err(refuse(format!("{} is not a camera file: {why}", v.file)));
+    }
+    if !v.fits_cell {
+        return Err(refuse(format!(
+            "{} is for {}×{} images, the cell's camera is {}×{}",
+            v.file,
+            v.width_px.unwrap_or(0),
+            v.height_px.unwrap_or(0),
+            cell.camera.width_px,
+            cell.camera.height_px
+        )));
+    }
+    crate::calibrate::file::restore(&cell.camera_file, &req.version).map_err(|e| {
+        let absolute = cell.camera_file.display().to_string();
+        refuse(e.to_string().replace(&absolute, &cell.camera_ref))
+    })?;
+    list_calibrations(cell)
 }

@@ -15,7 +15,8 @@ mod request;
 
 pub use calibrate::{
     calibrate_camera, calibrate_cell_camera, calibrate_cell_hand_eye, calibrate_plane, hand_eye,
-    hand_eye_mode, CameraCalAnswer, CameraCalRequest, HandEyeAnswer, HandEyeRequest, PlaneAnswer,
+    hand_eye_mode, list_calibrations, restore_calibration, CalibrationFile, CalibrationsAnswer,
+    CameraCalAnswer, CameraCalRequest, HandEyeAnswer, HandEyeRequest, PlaneAnswer, RestoreRequest,
 };
 pub use cell::{check_cell, CellSummary};
 pub use error::Error;

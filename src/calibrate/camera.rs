@@ -48,7 +48,7 @@ pub struct ViewReport {
 }
 
 /// A rejected view and why.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Rejected {
     pub name: String,
     pub reason: String,
@@ -137,9 +137,12 @@ pub fn write_gate(c: &Calibration) -> Result<(), String> {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CalibError {
     #[error("only {found} usable view(s); at least {needed} are needed")]
-    TooFewViews { found: usize, needed: usize },
-    #[error("views differ in size: {0}")]
-    MixedSizes(String),
+    TooFewViews {
+        found: usize,
+        needed: usize,
+        /// The views rejected on the way, with their reasons.
+        rejected: Vec<Rejected>,
+    },
     #[error(transparent)]
     Vision(#[from] VisionError),
     #[error("bad board: {0}")]
@@ -150,7 +153,6 @@ impl CalibError {
     pub fn code(&self) -> crate::error::ErrorCode {
         match self {
             CalibError::TooFewViews { .. } => crate::error::ErrorCode::TooFewViews,
-            CalibError::MixedSizes(_) => crate::error::ErrorCode::BadInput,
             CalibError::Vision(e) => e.code(),
             CalibError::BadBoard(_) => crate::error::ErrorCode::BadInput,
         }
@@ -236,7 +238,34 @@ fn coverage(points: &[Vec<[f64; 2]>], w: usize, h: usize) -> f64 {
     cells.iter().flatten().filter(|c| **c).count() as f64 / 48.0
 }
 
-/// Calibrates from named views. Views where the board is not found are rejected with the reason; then
+/// Views smaller than this on either side are rejected (no board fits; OpenCV's detectors assert).
+pub const MIN_VIEW_SIDE_PX: usize = 32;
+
+/// The image size of a calibration: the most common among the views (ties: the larger area, then
+/// the first seen). Views of any other size are rejected with the reason.
+fn view_size(views: &[(String, GreyImage)]) -> Option<(usize, usize)> {
+    let mut counts: Vec<((usize, usize), usize)> = Vec::new();
+    for (_, v) in views {
+        let s = (v.width, v.height);
+        match counts.iter_mut().find(|c| c.0 == s) {
+            Some(c) => c.1 += 1,
+            None => counts.push((s, 1)),
+        }
+    }
+    let mut best: Option<((usize, usize), usize)> = None;
+    for c in counts {
+        let better = match best {
+            None => true,
+            Some(b) => c.1 > b.1 || (c.1 == b.1 && c.0 .0 * c.0 .1 > b.0 .0 * b.0 .1),
+        };
+        if better {
+            best = Some(c);
+        }
+    }
+    best.map(|b| b.0)
+}
+
+/// Calibrates from named views. Views of another size than the most common, too small, or where the board is not found are rejected with the reason; then
 /// outlier views (see [`Options::outlier_factor`]) are rejected and the calibration repeated.
 pub fn calibrate(
     views: &[(String, GreyImage)],
@@ -245,23 +274,35 @@ pub fn calibrate(
 ) -> Result<Calibration, CalibError> {
     let mut rejected = Vec::new();
     let mut used: Vec<UsedView> = Vec::new();
-    let size = views
-        .first()
-        .map(|v| (v.1.width, v.1.height))
-        .ok_or(CalibError::TooFewViews { found: 0, needed: 3 })?;
+    let size = view_size(views).ok_or(CalibError::TooFewViews {
+        found: 0,
+        needed: 3,
+        rejected: Vec::new(),
+    })?;
     for (name, img) in views {
+        let reject = |reason: String| Rejected {
+            name: name.clone(),
+            reason,
+        };
         if (img.width, img.height) != size {
-            return Err(CalibError::MixedSizes(format!(
-                "{name} is {}×{}, the first view {}×{}",
+            rejected.push(reject(format!(
+                "{}×{}, the other views are {}×{}",
                 img.width, img.height, size.0, size.1
             )));
+            continue;
         }
-        match find_points(img, board)? {
-            Ok((o, p)) => used.push((name.clone(), o, p)),
-            Err(reason) => rejected.push(Rejected {
-                name: name.clone(),
-                reason,
-            }),
+        if img.width.min(img.height) < MIN_VIEW_SIDE_PX {
+            rejected.push(reject(format!(
+                "{}×{} is too small to show a board (at least {MIN_VIEW_SIDE_PX} px a side)",
+                img.width, img.height
+            )));
+            continue;
+        }
+        match find_points(img, board) {
+            Ok(Ok((o, p))) => used.push((name.clone(), o, p)),
+            Ok(Err(reason)) => rejected.push(reject(reason)),
+            // The detector failing on one view (an OpenCV exception) rejects that view only.
+            Err(e) => rejected.push(reject(format!("board detection failed: {e}"))),
         }
     }
     let mut flags = 0;
@@ -283,6 +324,7 @@ pub fn calibrate(
             return Err(CalibError::TooFewViews {
                 found: used.len(),
                 needed: 3,
+                rejected: rejected.clone(),
             });
         }
         let obj: Vector<Vector<Point3f>> = used

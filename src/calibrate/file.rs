@@ -1,14 +1,22 @@
 //! Writing calibration files safely: atomically (temporary file + rename), never replacing a better
-//! calibration unless forced, and keeping the previous file as `NAME.bak`.
+//! calibration unless forced, and keeping every replaced file as a version beside it,
+//! `STEM.YYYYmmddTHHMMSS.EXT` (UTC, the moment it was replaced; `-1`, `-2`… when several are replaced
+//! within one second), the newest [`KEEP_VERSIONS`] kept. [`versions`] lists them, [`restore`] puts
+//! one back (the current file becoming a version in turn).
 
 use crate::geometry::camera::CameraModel;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Replaced versions kept per file; older ones are deleted when a new one is made.
+pub const KEEP_VERSIONS: usize = 10;
 
 /// Errors of writing a calibration.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum WriteError {
     #[error("{file}: {reason}")]
     Io { file: String, reason: String },
+    #[error("{file} has no version `{version}` (see the list of versions)")]
+    NoSuchVersion { file: String, version: String },
     #[error("{file} holds a better calibration (RMS {existing_rms_px:.4} px ≤ new {new_rms_px:.4} px); use --force to replace it")]
     WouldReplaceBetter {
         file: String,
@@ -28,7 +36,7 @@ fn existing_rms(path: &Path) -> Option<f64> {
 }
 
 /// Writes `camera` (with its RMS) to `path`: refuses to replace a file with a lower RMS unless `force`;
-/// the old file is kept as `path.bak`; the write goes to `path.tmp` first and is renamed into place, so
+/// the old file is kept as a version (see the module); the write goes to `path.tmp` first and is renamed into place, so
 /// an interrupted write leaves the previous file intact.
 pub fn write_camera(path: &Path, camera: &CameraModel, rms_px: f64, force: bool) -> Result<(), WriteError> {
     let file = path.display().to_string();
@@ -51,7 +59,7 @@ pub fn write_camera(path: &Path, camera: &CameraModel, rms_px: f64, force: bool)
     write_atomic(path, text.as_bytes()).map_err(io)
 }
 
-/// Atomic replace with a backup of the previous content.
+/// Atomic replace; the previous content, if any, is kept as a version (see the module).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     use std::io::Write;
     let tmp = path.with_extension(format!(
@@ -64,11 +72,168 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         f.sync_all()?;
     }
     if path.exists() {
-        let bak = path.with_extension(format!(
-            "{}.bak",
-            path.extension().and_then(|e| e.to_str()).unwrap_or("")
-        ));
-        std::fs::copy(path, bak)?;
+        keep_version(path)?;
     }
     std::fs::rename(&tmp, path)
+}
+
+/// One kept version of a file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Version {
+    /// The file name (no directory): what [`restore`] takes.
+    pub name: String,
+    pub path: PathBuf,
+    /// When it was replaced, `YYYY-mm-ddTHH:MM:SSZ`.
+    pub replaced_utc: String,
+}
+
+fn stem_ext(path: &Path) -> (String, String) {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = path
+        .extension()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    (stem, ext)
+}
+
+/// The `YYYYmmddTHHMMSS[-k]` part of a version name of `path`'s file, if `name` is one.
+fn version_stamp<'a>(path: &Path, name: &'a str) -> Option<&'a str> {
+    let (stem, ext) = stem_ext(path);
+    let mid = name
+        .strip_prefix(&format!("{stem}."))?
+        .strip_suffix(&format!(".{ext}"))?;
+    let (stamp, serial) = match mid.split_once('-') {
+        Some((a, b)) => (a, Some(b)),
+        None => (mid, None),
+    };
+    let b = stamp.as_bytes();
+    let ok = b.len() == 15
+        && b[8] == b'T'
+        && b.iter().enumerate().all(|(i, c)| i == 8 || c.is_ascii_digit())
+        && serial.is_none_or(|s| !s.is_empty() && s.bytes().all(|c| c.is_ascii_digit()));
+    ok.then_some(mid)
+}
+
+/// The kept versions of `path`, newest first.
+pub fn versions(path: &Path) -> std::io::Result<Vec<Version>> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let mut out = Vec::new();
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(out),
+        Err(e) => return Err(e),
+    };
+    for e in entries {
+        let name = e?.file_name().to_string_lossy().into_owned();
+        if let Some(mid) = version_stamp(path, &name) {
+            let s = &mid[..15];
+            let replaced_utc = format!(
+                "{}-{}-{}T{}:{}:{}Z",
+                &s[0..4],
+                &s[4..6],
+                &s[6..8],
+                &s[9..11],
+                &s[11..13],
+                &s[13..15]
+            );
+            out.push(Version {
+                path: dir.join(&name),
+                name,
+                replaced_utc,
+            });
+        }
+    }
+    // Newest first: by stamp, then by serial (`-10` after `-9`).
+    let key = |v: &Version| {
+        let mid = version_stamp(path, &v.name).unwrap_or_default();
+        match mid.split_once('-') {
+            Some((s, k)) => (s.to_string(), k.parse::<u64>().unwrap_or(0)),
+            None => (mid.to_string(), 0),
+        }
+    };
+    out.sort_by_key(|v| std::cmp::Reverse(key(v)));
+    Ok(out)
+}
+
+/// `YYYYmmddTHHMMSS` of a Unix time, UTC (civil-from-days, H. Hinnant).
+fn utc_stamp(unix_s: u64) -> String {
+    let days = (unix_s / 86_400) as i64;
+    let sod = unix_s % 86_400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}T{:02}{:02}{:02}",
+        sod / 3600,
+        sod / 60 % 60,
+        sod % 60
+    )
+}
+
+/// Copies the current `path` to a new version name and deletes versions beyond [`KEEP_VERSIONS`].
+fn keep_version(path: &Path) -> std::io::Result<()> {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let (stem, ext) = stem_ext(path);
+    let stamp = utc_stamp(now);
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    // Within one second: one past the highest serial of that second (never a freed lower one, so
+    // the names keep their order after pruning).
+    let serials: Vec<u64> = versions(path)?
+        .iter()
+        .filter_map(|v| {
+            let mid = version_stamp(path, &v.name)?;
+            match mid.split_once('-') {
+                Some((s, k)) if s == stamp => k.parse().ok(),
+                None if mid == stamp => Some(0),
+                _ => None,
+            }
+        })
+        .collect();
+    let target = match serials.iter().max() {
+        None => dir.join(format!("{stem}.{stamp}.{ext}")),
+        Some(k) => dir.join(format!("{stem}.{stamp}-{}.{ext}", k + 1)),
+    };
+    std::fs::copy(path, &target)?;
+    for old in versions(path)?.into_iter().skip(KEEP_VERSIONS) {
+        std::fs::remove_file(old.path)?;
+    }
+    Ok(())
+}
+
+/// Puts version `name` (one [`versions`] lists) back in place of `path`, atomically; the current file
+/// becomes a version in turn.
+pub fn restore(path: &Path, name: &str) -> Result<(), WriteError> {
+    let file = path.display().to_string();
+    let io = |e: std::io::Error| WriteError::Io {
+        file: file.clone(),
+        reason: e.to_string(),
+    };
+    let v = versions(path)
+        .map_err(io)?
+        .into_iter()
+        .find(|v| v.name == name)
+        .ok_or_else(|| WriteError::NoSuchVersion {
+            file: file.clone(),
+            version: name.to_string(),
+        })?;
+    let bytes = std::fs::read(&v.path).map_err(io)?;
+    write_atomic(path, &bytes).map_err(io)
 }

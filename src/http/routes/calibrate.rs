@@ -15,6 +15,20 @@ use axum::Json;
 routes! {
     post "/v1/calibrate/camera" => camera,
     post "/v1/calibrate/hand-eye" => hand_eye,
+    get "/v1/calibrations" => calibrations,
+    post "/v1/calibrations/restore" => restore,
+}
+
+/// Any write to the cell's files needs a token, unless the service was started with
+/// `--allow-unauthenticated-writes` (the token itself is checked by the group's auth layer).
+fn writes_allowed(st: &AppState) -> Result<(), ApiError> {
+    if st.settings().token.is_none() && !st.settings().allow_unauthenticated_writes {
+        return Err(ApiError::new(
+            ErrorCode::WritesDisabled,
+            "calibration writes need WORKCELL_TOKEN (or serve --allow-unauthenticated-writes)",
+        ));
+    }
+    Ok(())
 }
 
 /// Views one calibration request may carry.
@@ -61,11 +75,8 @@ async fn camera(
         .ok_or_else(|| ApiError::new(ErrorCode::BadArgument, "multipart form has no `request` part"))?;
     // Refuse a bad board before any view is decoded.
     r.board_spec().board()?;
-    if r.write && st.settings().token.is_none() && !st.settings().allow_unauthenticated_writes {
-        return Err(ApiError::new(
-            ErrorCode::WritesDisabled,
-            "calibration writes need WORKCELL_TOKEN (or serve --allow-unauthenticated-writes)",
-        ));
+    if r.write {
+        writes_allowed(&st)?;
     }
     let out = on_pool(&st, move |cell, _| api::calibrate_cell_camera(cell, &r, views)).await?;
     Ok(Json(out))
@@ -79,5 +90,22 @@ async fn hand_eye(
 ) -> Result<Json<api::HandEyeAnswer>, ApiError> {
     Ok(Json(
         on_pool(&st, move |cell, _| api::calibrate_cell_hand_eye(cell, r)).await?,
+    ))
+}
+
+/// The cell's camera file, the camera the service loaded, and the kept versions (newest first).
+async fn calibrations(State(st): State<AppState>) -> Result<Json<api::CalibrationsAnswer>, ApiError> {
+    Ok(Json(on_pool(&st, |cell, _| api::list_calibrations(cell)).await?))
+}
+
+/// Puts a kept version back as the cell's camera file (token required, like every write); answers
+/// the new listing. The running service keeps the camera it loaded.
+async fn restore(
+    State(st): State<AppState>,
+    JsonBody(r): JsonBody<api::RestoreRequest>,
+) -> Result<Json<api::CalibrationsAnswer>, ApiError> {
+    writes_allowed(&st)?;
+    Ok(Json(
+        on_pool(&st, move |cell, _| api::restore_calibration(cell, &r)).await?,
     ))
 }

@@ -4,7 +4,7 @@
 //!
 //! # Floors
 //! Each module uses only the modules on the floors below it (checked by `tests/architecture.rs`):
-//! `error`, `geometry` → `vision` → `parts` → `kinematics`, `fuzzy`, `calibrate` → `config` →
+//! `error`, `budget`, `geometry` → `vision` → `parts` → `kinematics`, `fuzzy`, `calibrate` → `config` →
 //! `perception` → `pick` → `sim` → `api` (the JSON contract) → the shells `http` and `cli`.
 //!
 //! # Conventions
@@ -19,6 +19,7 @@
 //! - DH is the book's standard DH unless a robot file says `modified_dh`.
 
 pub mod api;
+pub mod budget;
 pub mod calibrate;
 pub mod cli;
 pub mod config;

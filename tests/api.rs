@@ -1379,3 +1379,49 @@ async fn damaged_images_are_refused_or_analysed_without_a_plan_and_trailing_byte
         "{v}"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_timed_out_job_gives_its_worker_back() {
+    // One worker, a 1 s limit, and a calibration of 200 views (several seconds of board detection):
+    // the client gets 504, and the job stops at its next view instead of holding the only worker,
+    // so a pick sent right after is answered (it would wait out the whole calibration otherwise).
+    let st = AppState::new(
+        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
+        Settings {
+            timeout: std::time::Duration::from_secs(1),
+            workers: 1,
+            ..Settings::default()
+        },
+    )
+    .unwrap();
+    let dir = root().join("images/reference/opencv_chessboard");
+    let views: Vec<Vec<u8>> = [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14]
+        .iter()
+        .map(|k| std::fs::read(dir.join(format!("left{k:02}.jpg"))).unwrap())
+        .collect();
+    let mut parts = vec![(
+        "request",
+        None,
+        "application/json",
+        br#"{"board": "chessboard", "size": [9, 6], "square_m": 0.025}"#.to_vec(),
+    )];
+    for k in 0..200 {
+        parts.push((
+            "image",
+            Some("v.jpg"),
+            "image/jpeg",
+            views[k % views.len()].clone(),
+        ));
+    }
+    let (ct, body) = multipart(&parts);
+    let t = std::time::Instant::now();
+    let (s, v) = call(&st, post("/v1/calibrate/camera", &ct, body)).await;
+    assert_eq!(
+        (s, v["error"]["code"].as_str()),
+        (StatusCode::GATEWAY_TIMEOUT, Some("TIMEOUT")),
+        "{v}"
+    );
+    let (s, v) = call(&st, post("/v1/pick", "image/png", demo_png())).await;
+    assert_eq!((s, v["status"].as_str()), (StatusCode::OK, Some("OK")), "{v}");
+    eprintln!("calibration 504 then pick 200 after {:?}", t.elapsed());
+}

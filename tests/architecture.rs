@@ -9,12 +9,16 @@ use std::path::{Path, PathBuf};
 /// The floors, bottom up, and what each module may use (`crate::X`).
 const ALLOWED: &[(&str, &[&str])] = &[
     ("error", &[]),
+    ("budget", &["error"]),
     ("geometry", &["error"]),
     ("vision", &["error", "geometry"]),
     ("parts", &["error", "geometry"]),
     ("kinematics", &["error", "geometry"]),
     ("fuzzy", &["error"]),
-    ("calibrate", &["error", "geometry", "vision", "kinematics"]),
+    (
+        "calibrate",
+        &["error", "budget", "geometry", "vision", "kinematics"],
+    ),
     (
         "config",
         &[
@@ -27,11 +31,15 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "calibrate",
         ],
     ),
-    ("perception", &["error", "geometry", "vision", "parts", "config"]),
+    (
+        "perception",
+        &["error", "budget", "geometry", "vision", "parts", "config"],
+    ),
     (
         "pick",
         &[
             "error",
+            "budget",
             "geometry",
             "vision",
             "parts",
@@ -49,6 +57,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
         "api",
         &[
             "error",
+            "budget",
             "geometry",
             "vision",
             "parts",
@@ -65,6 +74,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
         "http",
         &[
             "error",
+            "budget",
             "geometry",
             "vision",
             "parts",
@@ -81,6 +91,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
         "cli",
         &[
             "error",
+            "budget",
             "geometry",
             "vision",
             "parts",
@@ -106,6 +117,7 @@ const CRATE_HOMES: &[(&str, &[&str])] = &[
     ("tower::", &["http"]),
     ("hyper::", &["http"]),
     ("hyper_util::", &["http"]),
+    ("http_body::", &["http"]),
     ("clap::", &["cli"]),
     ("tokio::", &["http", "cli"]),
 ];

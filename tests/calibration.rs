@@ -110,6 +110,34 @@ fn opencv_chessboard_samples_match_the_published_intrinsics() {
     assert_eq!(why("tiny.png"), "5×5, the other views are 640×480");
     assert_eq!(why("small.png"), "320×240, the other views are 640×480");
     assert_eq!(why("blank.png"), "chessboard 9×6 not found");
+    // More views than one solve takes (the solve is cubic in their number): the 40 most diverse
+    // are solved — here every distinct one — and the rest are listed as not needed.
+    let many: Vec<(String, GreyImage)> = (0..45)
+        .map(|k| (format!("{k:02}_{}", views[k % 13].0), views[k % 13].1.clone()))
+        .collect();
+    let m = calibrate(
+        &many,
+        &board,
+        &Options {
+            fix_aspect_ratio: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(m.per_view.len(), workcell::calibrate::camera::MAX_SOLVED_VIEWS);
+    assert_eq!(m.distinct_views, 13, "every distinct pose kept");
+    assert_eq!(
+        m.rejected
+            .iter()
+            .filter(|r| r.reason.starts_with("not needed"))
+            .count(),
+        5
+    );
+    assert!(
+        (m.camera_matrix[0][0] - 535.916).abs() <= 1.0,
+        "{:?}",
+        m.camera_matrix
+    );
     // Views all too small: rejected each with the reason, and TOO_FEW_VIEWS carries them.
     let tiny: Vec<(String, GreyImage)> = (0..4)
         .map(|k| (format!("t{k}"), GreyImage::new(12, 9, 0)))

@@ -118,7 +118,16 @@ pub(super) async fn on_pool<T: Send + 'static>(
     work: impl FnOnce(&Cell, &mut TagDetector) -> Result<T, ApiError> + Send + 'static,
 ) -> Result<T, ApiError> {
     let (tx, rx) = tokio::sync::oneshot::channel();
+    let timeout = st.settings().timeout;
+    // The request's budget runs from now: a job still queued at its deadline is dropped unrun, and
+    // a running one stops at its next stage boundary (`budget`), so a timed-out request never keeps
+    // its worker.
+    let deadline = std::time::Instant::now() + timeout;
     let job: Job = Box::new(move |cell, det| {
+        if tx.is_closed() || std::time::Instant::now() >= deadline {
+            return;
+        }
+        let _budget = crate::budget::start(deadline);
         let _ = tx.send(work(cell, det));
     });
     st.pool().submit(job).map_err(|e| match e {
@@ -128,9 +137,14 @@ pub(super) async fn on_pool<T: Send + 'static>(
         ),
         Submit::Closed => ApiError::new(ErrorCode::Internal, "worker pool stopped"),
     })?;
-    let timeout = st.settings().timeout;
     match tokio::time::timeout(timeout, rx).await {
         Ok(Ok(r)) => r,
+        // The job was dropped unrun at its deadline (the timer lost the race by a hair), or the
+        // worker failed on it.
+        Ok(Err(_)) if std::time::Instant::now() >= deadline => Err(ApiError::new(
+            ErrorCode::Timeout,
+            format!("no answer within {} s", timeout.as_secs_f64()),
+        )),
         Ok(Err(_)) => Err(ApiError::new(
             ErrorCode::Internal,
             "worker failed on this request",

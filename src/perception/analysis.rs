@@ -48,6 +48,8 @@ pub enum AnalyzeError {
         want_w: u32,
         want_h: u32,
     },
+    #[error(transparent)]
+    Budget(#[from] crate::budget::Exceeded),
 }
 
 impl AnalyzeError {
@@ -56,6 +58,7 @@ impl AnalyzeError {
             AnalyzeError::Vision(e) => e.code(),
             AnalyzeError::Plane(e) => e.code(),
             AnalyzeError::SizeMismatch { .. } => crate::error::ErrorCode::ImageSizeMismatch,
+            AnalyzeError::Budget(e) => e.code(),
         }
     }
 }
@@ -167,6 +170,9 @@ pub(super) fn analyze_mask(
     let mut parts = Vec::new();
     let mut warnings = Vec::new();
     for (i, b) in blobs.iter().enumerate() {
+        if i % 32 == 0 {
+            crate::budget::check("part analysis")?;
+        }
         if b.touches_border {
             warnings.push(format!("blob {i} touches the image border; skipped"));
             continue;

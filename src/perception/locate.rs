@@ -78,6 +78,7 @@ pub fn locate(
     let v = &cell.vision;
     let (mask, thr) = threshold::apply(img, v.threshold, v.invert)?;
     check_edges(cell, &mask)?;
+    crate::budget::check("thresholding")?;
     let t_threshold = ms_since(t0);
     let t = std::time::Instant::now();
     let dets = if cell.tags.search_foreground {
@@ -95,6 +96,7 @@ pub fn locate(
         detector.detect(img)?
     };
     timings.tags = ms_since(t);
+    crate::budget::check("tag detection")?;
     let t = std::time::Instant::now();
     let quads: Vec<[[f64; 2]; 4]> = dets.iter().map(|d| d.corners_px).collect();
     let analysis = analyze_mask(cell, camera_from_plane, img, mask, thr, &quads)?;

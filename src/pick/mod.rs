@@ -180,6 +180,7 @@ fn plan_at_capture(
     let base_from_camera = cell.base_from_camera(capture).map_err(plane_err)?;
     let camera_from_plane = cell.camera_from_plane(capture).map_err(plane_err)?;
     let located = analyze::locate(cell, detector, img, &camera_from_plane)?;
+    crate::budget::check("locating").map_err(AnalyzeError::from)?;
     let t_plan = Instant::now();
     let timings = located.timings_ms;
     let finish = |mut tm: analyze::StageTimings| {

@@ -62,6 +62,8 @@ error_codes! {
     UnknownTagFamily = ("UNKNOWN_TAG_FAMILY", 400, 24),
     /// A calibration board kind that does not exist.
     UnknownBoard = ("UNKNOWN_BOARD", 400, 25),
+    /// The request is not parseable HTTP/1.1 (answered by the server loop itself).
+    MalformedRequest = ("MALFORMED_REQUEST", 400, 26),
     /// Bearer token missing or wrong.
     Unauthorized = ("UNAUTHORIZED", 401, 70),
     NotFound = ("NOT_FOUND", 404, 71),
@@ -69,6 +71,12 @@ error_codes! {
     MethodNotAllowed = ("METHOD_NOT_ALLOWED", 405, 73),
     /// Calibration writes need a configured token (or `serve --allow-unauthenticated-writes`).
     WritesDisabled = ("WRITES_DISABLED", 403, 74),
+    /// The request body stopped arriving (nothing for `serve --body-timeout-s`): abandoned.
+    BodyTimeout = ("BODY_TIMEOUT", 408, 75),
+    /// The request target is longer than the server reads (64 KiB).
+    UriTooLong = ("URI_TOO_LONG", 414, 76),
+    /// The header section is larger than the server's read buffer, or has over 100 fields.
+    HeadersTooLarge = ("HEADERS_TOO_LARGE", 431, 77),
     /// A calibration file was not replaced (a better one is there, or the write failed).
     CalibrationNotWritten = ("CALIBRATION_NOT_WRITTEN", 409, 72),
     ImageTooLarge = ("IMAGE_TOO_LARGE", 413, 30),

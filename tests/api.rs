@@ -1425,3 +1425,213 @@ async fn a_timed_out_job_gives_its_worker_back() {
     assert_eq!((s, v["status"].as_str()), (StatusCode::OK, Some("OK")), "{v}");
     eprintln!("calibration 504 then pick 200 after {:?}", t.elapsed());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bodies_are_bounded_in_idle_time_memory_and_framing() {
+    // On a real listener: a body that stops arriving (fixed length or chunked without its end) is
+    // abandoned after `body_idle_timeout` with 408; bodies in flight share one byte budget (503 at
+    // once when a declared length does not fit, the budget back when the request is done); a bad
+    // chunk is 400 and a chunked body over the limit 413 — every one in the JSON error shape.
+    use std::time::Duration;
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    use tokio::net::TcpStream;
+    let st = AppState::new(
+        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
+        Settings {
+            body_idle_timeout: Duration::from_millis(300),
+            max_inflight_body_bytes: 3 << 20,
+            body_limit_bytes: 2 << 20,
+            access_log: false,
+            ..Settings::default()
+        },
+    )
+    .unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    tokio::spawn(workcell::http::serve(listener, st));
+    async fn answer(s: &mut TcpStream) -> (u16, Value) {
+        let mut b = Vec::new();
+        let mut buf = [0u8; 4096];
+        // Read until the JSON body is complete (the connection may stay open).
+        loop {
+            let n = match tokio::time::timeout(Duration::from_secs(5), s.read(&mut buf)).await {
+                Ok(Ok(n)) => n,
+                Ok(Err(_)) => 0,
+                Err(_) => panic!("no answer: {}", String::from_utf8_lossy(&b)),
+            };
+            b.extend_from_slice(&buf[..n]);
+            let text = String::from_utf8_lossy(&b).into_owned();
+            if let Some((head, body)) = text.split_once("\r\n\r\n") {
+                let len: usize = head
+                    .lines()
+                    .find_map(|l| {
+                        l.to_ascii_lowercase()
+                            .strip_prefix("content-length:")
+                            .map(|v| v.trim().parse().unwrap())
+                    })
+                    .unwrap_or(0);
+                if body.len() >= len || n == 0 {
+                    let status = head[9..12].parse().unwrap();
+                    return (
+                        status,
+                        serde_json::from_str(&body[..len.min(body.len())]).unwrap_or(Value::Null),
+                    );
+                }
+            }
+            assert!(n > 0, "connection closed without an answer: {text}");
+        }
+    }
+    let code = |v: &Value| v["error"]["code"].as_str().unwrap_or("").to_string();
+    // 1. A declared body that stops after 10 bytes.
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    s.write_all(b"POST /v1/pick HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nContent-Length: 100000\r\n\r\n0123456789")
+        .await
+        .unwrap();
+    let (status, v) = answer(&mut s).await;
+    assert_eq!((status, code(&v).as_str()), (408, "BODY_TIMEOUT"), "{v}");
+    // 2. A chunked body that never ends.
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    s.write_all(b"POST /v1/fk HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n5\r\n{\"joi\r\n")
+        .await
+        .unwrap();
+    let (status, v) = answer(&mut s).await;
+    assert_eq!((status, code(&v).as_str()), (408, "BODY_TIMEOUT"), "{v}");
+    // 3. A bad chunk size: the client's framing error, 400.
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    s.write_all(b"POST /v1/fk HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\nzz\r\nabc\r\n0\r\n\r\n")
+        .await
+        .unwrap();
+    let (status, v) = answer(&mut s).await;
+    assert_eq!((status, code(&v).as_str()), (400, "BAD_ARGUMENT"), "{v}");
+    // 4. A chunked body over the 2 MiB limit: 413.
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    s.write_all(
+        b"POST /v1/pick HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nTransfer-Encoding: chunked\r\n\r\n",
+    )
+    .await
+    .unwrap();
+    let chunk = [
+        format!("{:x}\r\n", 1 << 20).into_bytes(),
+        vec![b'a'; 1 << 20],
+        b"\r\n".to_vec(),
+    ]
+    .concat();
+    for _ in 0..3 {
+        if s.write_all(&chunk).await.is_err() {
+            break;
+        }
+    }
+    let (status, v) = answer(&mut s).await;
+    assert_eq!((status, code(&v).as_str()), (413, "BODY_TOO_LARGE"), "{v}");
+    // 5. The in-flight budget (3 MiB): one unfinished 2 MiB upload holds 2 MiB, so another declared
+    // 2 MiB is refused at once; when the first is abandoned, the budget is back.
+    let mut held = TcpStream::connect(addr).await.unwrap();
+    held.write_all(b"POST /v1/pick HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nContent-Length: 2000000\r\n\r\n\x89PNG")
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    s.write_all(
+        b"POST /v1/pick HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nContent-Length: 2000000\r\n\r\n",
+    )
+    .await
+    .unwrap();
+    let (status, v) = answer(&mut s).await;
+    assert_eq!((status, code(&v).as_str()), (503, "OVERLOADED"), "{v}");
+    let (status, v) = answer(&mut held).await;
+    assert_eq!((status, code(&v).as_str()), (408, "BODY_TIMEOUT"), "{v}");
+    let png = demo_png();
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    s.write_all(
+        format!(
+            "POST /v1/pick HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nContent-Length: {}\r\n\r\n",
+            png.len()
+        )
+        .as_bytes(),
+    )
+    .await
+    .unwrap();
+    s.write_all(&png).await.unwrap();
+    let (status, v) = answer(&mut s).await;
+    assert_eq!((status, v["status"].as_str()), (200, Some("OK")), "{v}");
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        .await
+        .unwrap();
+    let mut text = String::new();
+    tokio::time::timeout(Duration::from_secs(5), s.read_to_string(&mut text))
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(text.contains("workcell_inflight_body_bytes 0\n"), "{text}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn requests_hyper_cannot_parse_get_the_json_error_shape() {
+    // hyper answers these itself, before any handler; the connection layer gives them the shape.
+    // (hyper checks its 256 KiB head buffer between reads, so a head up to about twice that can
+    // still be read whole: the oversized one here is 2 MB.)
+    use std::time::Duration;
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let st = AppState::new(
+        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
+        Settings {
+            access_log: false,
+            ..Settings::default()
+        },
+    )
+    .unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    tokio::spawn(workcell::http::serve(listener, st));
+    let long_uri = format!("GET /healthz?{} HTTP/1.1\r\nHost: x\r\n\r\n", "a".repeat(70_000));
+    let big_header = format!(
+        "GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: {}\r\n\r\n",
+        "b".repeat(2_000_000)
+    );
+    let many_headers = format!(
+        "GET /healthz HTTP/1.1\r\nHost: x\r\n{}\r\n",
+        (0..150).map(|k| format!("X-H{k}: v\r\n")).collect::<String>()
+    );
+    let cases: Vec<(Vec<u8>, u16, &str)> = vec![
+        (b"GARBAGE\r\n\r\n".to_vec(), 400, "MALFORMED_REQUEST"),
+        (
+            b"GET /healthz HTTP/1.1\r\nHost: x\r\nBad Header\r\n\r\n".to_vec(),
+            400,
+            "MALFORMED_REQUEST",
+        ),
+        (long_uri.into_bytes(), 414, "URI_TOO_LONG"),
+        (big_header.into_bytes(), 431, "HEADERS_TOO_LARGE"),
+        (many_headers.into_bytes(), 431, "HEADERS_TOO_LARGE"),
+    ];
+    for (req, status, code) in cases {
+        let mut s = tokio::net::TcpStream::connect(addr).await.unwrap();
+        let _ = s.write_all(&req).await;
+        let mut b = Vec::new();
+        tokio::time::timeout(Duration::from_secs(5), s.read_to_end(&mut b))
+            .await
+            .unwrap_or_else(|_| panic!("{code}: not answered and closed"))
+            .ok();
+        let text = String::from_utf8_lossy(&b).into_owned();
+        let (head, body) = text.split_once("\r\n\r\n").unwrap_or((&text, ""));
+        assert!(head.starts_with(&format!("HTTP/1.1 {status} ")), "{code}: {text}");
+        let v: Value = serde_json::from_str(body).unwrap_or_else(|e| panic!("{code}: {e}: {text}"));
+        assert_eq!(v["error"]["code"], code, "{text}");
+        assert!(
+            head.to_ascii_lowercase()
+                .contains("content-type: application/json"),
+            "{head}"
+        );
+    }
+    // A well-formed request on a fresh connection is unaffected.
+    let mut s = tokio::net::TcpStream::connect(addr).await.unwrap();
+    s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        .await
+        .unwrap();
+    let mut text = String::new();
+    s.read_to_string(&mut text).await.unwrap();
+    assert!(
+        text.starts_with("HTTP/1.1 200 OK") && text.contains("\"ok\""),
+        "{text}"
+    );
+}

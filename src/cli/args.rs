@@ -156,6 +156,12 @@ pub struct ServeArgs {
     /// Seconds a client has to send a request's headers before its connection is closed.
     #[arg(long, default_value_t = 10.0)]
     pub header_timeout_s: f64,
+    /// Seconds a request body may send nothing before it is abandoned (408 BODY_TIMEOUT).
+    #[arg(long, default_value_t = 10.0)]
+    pub body_timeout_s: f64,
+    /// MiB of request bodies all requests in progress may hold together (503 OVERLOADED beyond).
+    #[arg(long, default_value_t = 256)]
+    pub max_inflight_body_mib: usize,
     /// Accept `write: true` calibrations when no WORKCELL_TOKEN is set (off: such writes are 403).
     #[arg(long)]
     pub allow_unauthenticated_writes: bool,

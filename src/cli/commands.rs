@@ -270,13 +270,14 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
         .parse()
         .map_err(|_| bad(format!("--bind `{}` is not an address:port", a.bind)))?;
     let positive = |v: f64| v.is_finite() && v > 0.0;
-    if !(positive(a.timeout_s) && positive(a.header_timeout_s))
+    if !(positive(a.timeout_s) && positive(a.header_timeout_s) && positive(a.body_timeout_s))
         || a.workers == Some(0)
         || a.body_limit_mib == 0
         || a.max_connections == 0
+        || a.max_inflight_body_mib == 0
     {
         return Err(bad(
-            "--workers, --body-limit-mib, --timeout-s, --max-connections and --header-timeout-s must be positive"
+            "--workers, --body-limit-mib, --timeout-s, --max-connections, --header-timeout-s, --body-timeout-s and --max-inflight-body-mib must be positive"
                 .into(),
         ));
     }
@@ -304,6 +305,8 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
         allow_unauthenticated_writes: a.allow_unauthenticated_writes,
         max_connections: a.max_connections,
         header_read_timeout: std::time::Duration::from_secs_f64(a.header_timeout_s.min(3600.0)),
+        body_idle_timeout: std::time::Duration::from_secs_f64(a.body_timeout_s.min(3600.0)),
+        max_inflight_body_bytes: a.max_inflight_body_mib.saturating_mul(1 << 20),
     };
     let state = crate::http::AppState::new(cell, settings)?;
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -25,7 +25,7 @@ pub(super) async fn read_body(st: &AppState, body: Body) -> Result<axum::body::B
     let limit = st.settings().body_limit_bytes;
     axum::body::to_bytes(body, limit)
         .await
-        .map_err(|_| ApiError::new(ErrorCode::BodyTooLarge, format!("body exceeds {limit} bytes")))
+        .map_err(|e| super::body::read_error(&e, limit))
 }
 
 /// Parses JSON, 400 `BAD_JSON` with serde's message (line, column, field) otherwise.
@@ -70,6 +70,11 @@ pub(super) async fn next_part(
 /// A form that could not be read: 413 when the body limit stopped it, else 400 (it ends early, has no
 /// closing boundary, a bad chunk): the client's mistake, not "too large".
 fn form_err(e: axum::extract::multipart::MultipartError) -> ApiError {
+    // The body guard's own refusals (idle body, in-flight budget) keep their codes.
+    let guarded = super::body::read_error(&e, 0);
+    if [ErrorCode::BodyTimeout, ErrorCode::Overloaded].contains(&guarded.code) {
+        return guarded;
+    }
     if e.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE || over_limit(&e) {
         ApiError::new(
             ErrorCode::BodyTooLarge,

@@ -64,6 +64,10 @@ pub(super) async fn metrics(State(st): State<AppState>) -> Response {
         for (stage, h) in &m.stages {
             histogram_text(&mut out, "workcell_stage_duration_seconds", "stage", stage, h);
         }
+        out += &format!(
+            "# TYPE workcell_inflight_body_bytes gauge\nworkcell_inflight_body_bytes {}\n",
+            st.body_budget().used()
+        );
         out
     });
     (

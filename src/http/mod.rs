@@ -11,6 +11,8 @@
 //! unknown paths (404) and wrong methods (405, with `Allow`).
 
 mod auth;
+mod body;
+mod conn;
 mod error;
 mod extract;
 mod metrics;
@@ -62,12 +64,16 @@ pub fn router(state: AppState) -> Router {
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(axum::extract::DefaultBodyLimit::max(limit))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), body::guard))
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),
             metrics::observe,
         ))
         .with_state(state)
 }
+
+/// Largest request head (request line and headers) read: 256 KiB.
+const MAX_HEAD_BYTES: usize = 256 << 10;
 
 /// How long a shutdown waits for open connections to finish their requests.
 const DRAIN: std::time::Duration = std::time::Duration::from_secs(10);
@@ -105,9 +111,11 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
         tokio::spawn(async move {
             let mut b = hyper::server::conn::http1::Builder::new();
             b.timer(hyper_util::rt::TokioTimer::new())
-                .header_read_timeout(header_timeout);
+                .header_read_timeout(header_timeout)
+                // The request head (line + headers) must fit; beyond it hyper answers 431.
+                .max_buf_size(MAX_HEAD_BYTES);
             let _ = b
-                .serve_connection(hyper_util::rt::TokioIo::new(stream), svc)
+                .serve_connection(hyper_util::rt::TokioIo::new(conn::JsonErrors::new(stream)), svc)
                 .await;
             drop(permit);
         });

@@ -24,6 +24,10 @@ pub struct Settings {
     pub max_connections: usize,
     /// A client must send a request's headers within this, or its connection is closed.
     pub header_read_timeout: Duration,
+    /// A request body that sends nothing for this long is abandoned (408 `BODY_TIMEOUT`).
+    pub body_idle_timeout: Duration,
+    /// Bytes of request bodies all requests in progress may hold together (503 `OVERLOADED` beyond).
+    pub max_inflight_body_bytes: usize,
     /// Let `write: true` calibrations through without a configured token
     /// (`serve --allow-unauthenticated-writes`); off by default.
     pub allow_unauthenticated_writes: bool,
@@ -47,6 +51,9 @@ impl Default for Settings {
             allow_unauthenticated_writes: false,
             max_connections: 256,
             header_read_timeout: Duration::from_secs(10),
+            body_idle_timeout: Duration::from_secs(10),
+            // Eight bodies at the default limit: the queue cannot hold more than this in memory.
+            max_inflight_body_bytes: 256 << 20,
         }
     }
 }
@@ -57,6 +64,7 @@ struct Inner {
     pool: Arc<Pool>,
     metrics: Mutex<Metrics>,
     next_id: AtomicU64,
+    body_budget: Arc<super::body::BodyBudget>,
 }
 
 impl Drop for Inner {
@@ -91,10 +99,11 @@ impl AppState {
         }
         Ok(AppState(Arc::new(Inner {
             cell,
-            settings,
             pool,
             metrics: Mutex::new(Metrics::default()),
             next_id: AtomicU64::new(1),
+            body_budget: Arc::new(super::body::BodyBudget::new(settings.max_inflight_body_bytes)),
+            settings,
         })))
     }
 
@@ -116,5 +125,9 @@ impl AppState {
 
     pub(super) fn next_id(&self) -> &AtomicU64 {
         &self.0.next_id
+    }
+
+    pub(super) fn body_budget(&self) -> Arc<super::body::BodyBudget> {
+        self.0.body_budget.clone()
     }
 }

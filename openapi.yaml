@@ -146,6 +146,30 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Error"}
+  /v1/cell/reload:
+    post:
+      operationId: cellReload
+      summary: Put the served cell's files, as they are on disk now, in effect (bearer token when configured)
+      description: |
+        The cell file and every file it names are loaded again and checked; the new cell serves the next
+        request and requests in flight finish on the old one. A bad file is 400 BAD_CONFIG with the file
+        and `details.key`, and the running cell stays. A calibration write or restore reloads by itself.
+      security:
+        - {}
+        - bearer: []
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: The cell now in effect and the files whose content changed (as the cell names them, sorted).
+          content:
+            application/json:
+              schema: {type: object, required: [cell, changed]}
+              example: {cell: {camera: {fx_px: 1000.0, fy_px: 1000.0, height_px: 720, width_px: 1280}, file: demo.toml, files: [], parts: [washer], robot: irb120, tag_family: tag36h11}, changed: [../cameras/demo_1280x720.yaml]}
+        "400":
+          description: A bad key in the cell or one of its files (BAD_CONFIG, with `details.key`); the running cell stays.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
   /v1/pick:
     post:
       operationId: pick

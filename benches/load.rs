@@ -6,6 +6,8 @@
 //! 2. Throughput: 1 and 2 workers, 4 clients each (enough to keep the pool busy), 5 rounds in
 //!    alternating order → requests/s and the median ratio.
 //! 3. The same pipeline in-process on 1 and 2 threads: the machine's own ceiling for the ratio.
+//! 4. `/v1/pick` latency alone and while the adversarial corpus (`tests/support/adversarial.rs`)
+//!    replays on other connections, 5 passes (`LOAD_ONLY=adversarial` runs this part alone).
 //!
 //! Run with `cargo bench --bench load` (or `make bench`). Prints a table and one JSON line.
 
@@ -15,6 +17,12 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use workcell::config::Cell;
 use workcell::http::{router, AppState, Settings};
+
+#[path = "../tests/support/adversarial.rs"]
+mod adversarial;
+
+/// Passes over the adversarial corpus in section 4 (each about 45 requests).
+const CORPUS_PASSES: usize = 5;
 
 const WARMUP: usize = 10;
 const LATENCY_REQUESTS: usize = 300;
@@ -127,6 +135,84 @@ fn stage_ms(body: &[u8], stage: &str) -> f64 {
         .unwrap_or(0.0)
 }
 
+/// Sends one corpus case on its own connection; returns the status.
+fn send_case(addr: SocketAddr, c: &adversarial::Case) -> u16 {
+    let mut s = TcpStream::connect(addr).expect("connect");
+    s.set_read_timeout(Some(Duration::from_secs(30))).ok();
+    let mut head = format!(
+        "{} {} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\nContent-Length: {}\r\n",
+        c.method,
+        c.uri,
+        c.body.len()
+    );
+    if !c.content_type.is_empty() {
+        head += &format!("Content-Type: {}\r\n", c.content_type);
+    }
+    head += "\r\n";
+    let _ = s.write_all(head.as_bytes());
+    let _ = s.write_all(&c.body);
+    let mut answer = Vec::new();
+    let _ = s.read_to_end(&mut answer);
+    String::from_utf8_lossy(&answer)
+        .split_whitespace()
+        .nth(1)
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
+}
+
+/// Section 4: `/v1/pick` latency alone and while the adversarial corpus replays on other connections (the
+/// issue-12 goal: within 2× of its latency alone). Returns (p50 alone, p50 during, p99 during).
+fn under_adversarial_load(png: &[u8]) -> (f64, f64, f64) {
+    let (addr, rt) = start(2);
+    let cases = adversarial::cases(&root());
+    let mut c = Client::connect(addr);
+    for _ in 0..WARMUP {
+        c.post("/v1/pick", png);
+    }
+    let mut alone = Vec::new();
+    for _ in 0..100 {
+        let t = Instant::now();
+        assert_eq!(c.post("/v1/pick", png).0, 200);
+        alone.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let attacker = {
+        let done = done.clone();
+        std::thread::spawn(move || {
+            for _ in 0..CORPUS_PASSES {
+                for case in &cases {
+                    let s = send_case(addr, case);
+                    assert_eq!(s, case.status, "{}", case.name);
+                }
+            }
+            done.store(true, std::sync::atomic::Ordering::Relaxed);
+        })
+    };
+    let mut during = Vec::new();
+    while !done.load(std::sync::atomic::Ordering::Relaxed) {
+        let t = Instant::now();
+        assert_eq!(c.post("/v1/pick", png).0, 200, "picks keep answering");
+        during.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    attacker.join().expect("corpus");
+    drop(c);
+    rt.shutdown_background();
+    alone.sort_by(f64::total_cmp);
+    during.sort_by(f64::total_cmp);
+    let (a, d, d99) = (
+        percentile(&alone, 0.5),
+        percentile(&during, 0.5),
+        percentile(&during, 0.99),
+    );
+    println!(
+        "/v1/pick under the adversarial corpus ({} cases × {CORPUS_PASSES}, 2 workers): p50 alone {a:.1} ms, during {d:.1} ms ({:.2}×), p99 during {d99:.1} ms over {} picks",
+        adversarial::cases(&root()).len(),
+        d / a,
+        during.len()
+    );
+    (a, d, d99)
+}
+
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
     sorted[i.min(sorted.len() - 1)]
@@ -151,6 +237,11 @@ fn main() {
         return;
     }
     let started = Instant::now();
+    // `LOAD_ONLY=adversarial` runs section 4 alone.
+    if std::env::var("LOAD_ONLY").as_deref() == Ok("adversarial") {
+        under_adversarial_load(&png);
+        return;
+    }
 
     // 1. Latency, sequential.
     let (addr, rt) = start(2);
@@ -282,8 +373,9 @@ fn main() {
         .copied()
         .unwrap_or(rounds[0]);
     println!("throughput ratio 2 workers / 1 worker, per round: {ratios:.2?}; median {ratio:.2}×");
+    let (alone, during, during99) = under_adversarial_load(&png);
     println!(
         "{}",
-        serde_json::json!({"inprocess_ratio": inproc[1] / inproc[0], "p50_ms": p50, "p90_ms": p90, "p99_ms": p99, "rps_1_worker": rps[0], "rps_2_workers": rps[1], "ratio": ratio})
+        serde_json::json!({"inprocess_ratio": inproc[1] / inproc[0], "p50_ms": p50, "p90_ms": p90, "p99_ms": p99, "rps_1_worker": rps[0], "rps_2_workers": rps[1], "ratio": ratio, "adversarial_p50_alone_ms": alone, "adversarial_p50_during_ms": during, "adversarial_p99_during_ms": during99})
     );
 }

@@ -10,6 +10,9 @@ use workcell::config::Cell;
 use workcell::error::ErrorCode;
 use workcell::http::{router, routes, AppState, Settings};
 
+#[path = "support/adversarial.rs"]
+mod adversarial;
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -499,19 +502,7 @@ async fn hand_eye_route_with_token_and_degenerate_sets() {
 
 /// A multipart body from (part name, file name, content type, bytes).
 fn multipart(parts: &[(&str, Option<&str>, &str, Vec<u8>)]) -> (String, Vec<u8>) {
-    let boundary = "WORKCELLBOUNDARY7f3a";
-    let mut body = Vec::new();
-    for (name, file, ct, bytes) in parts {
-        let fname = file.map(|f| format!("; filename=\"{f}\"")).unwrap_or_default();
-        body.extend_from_slice(
-            format!("--{boundary}\r\nContent-Disposition: form-data; name=\"{name}\"{fname}\r\nContent-Type: {ct}\r\n\r\n")
-                .as_bytes(),
-        );
-        body.extend_from_slice(bytes);
-        body.extend_from_slice(b"\r\n");
-    }
-    body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
-    (format!("multipart/form-data; boundary={boundary}"), body)
+    adversarial::form(parts, true)
 }
 
 /// Copies calibration/ to a temporary directory, so a calibration write cannot touch the repository.
@@ -645,6 +636,20 @@ async fn calibrate_camera_over_http_with_the_opencv_samples() {
     assert_eq!(s, StatusCode::OK, "{v}");
     // Named as the cell names it, not by an absolute path.
     assert_eq!(v["written"], "../cameras/vga_640x480.yaml");
+    // In effect at once: the service's camera is the new one, without a restart.
+    let (_, cell) = call(
+        &st,
+        Request::get("/v1/cell")
+            .header("authorization", "Bearer s3cret")
+            .body(Body::empty())
+            .unwrap(),
+    )
+    .await;
+    let fx_now = cell["camera"]["fx_px"].as_f64().unwrap();
+    assert!(
+        (fx_now - v["camera_matrix"][0][0].as_f64().unwrap()).abs() < 1e-9 && fx_now != vga.fx_px,
+        "{cell}"
+    );
     let after = std::fs::read_to_string(&camera_file).unwrap();
     assert!(after.contains("avg_reprojection_error") && after != before);
     // The replaced file is kept as a version, listed with what it holds.
@@ -1056,13 +1061,7 @@ async fn tag_targets_are_exact_ids() {
 
 /// A 1280×720 PNG from a pixel function (generated, not stored).
 fn png_of(f: impl Fn(usize, usize) -> u8) -> Vec<u8> {
-    let mut img = workcell::vision::GreyImage::new(1280, 720, 0);
-    for y in 0..720 {
-        for x in 0..1280 {
-            img.set(x, y, f(x, y));
-        }
-    }
-    workcell::vision::encode_png(&img).unwrap()
+    adversarial::png(1280, 720, f)
 }
 
 #[tokio::test]
@@ -1634,4 +1633,241 @@ async fn requests_hyper_cannot_parse_get_the_json_error_shape() {
         text.starts_with("HTTP/1.1 200 OK") && text.contains("\"ok\""),
         "{text}"
     );
+}
+
+#[tokio::test]
+async fn a_tag_id_seen_twice_is_named_in_the_warnings() {
+    // The demo scene's tag, copied (with its white border) to an empty corner of the table.
+    let st = state();
+    let mut img = workcell::vision::decode_grey(&demo_png()).unwrap();
+    let (s, v) = call(&st, post("/v1/locate", "image/png", demo_png())).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(v["tags"].as_array().unwrap().len(), 1, "{v}");
+    let id = v["tags"][0]["id"].as_u64().unwrap();
+    let corners: Vec<[f64; 2]> = serde_json::from_value(v["tags"][0]["corners_px"].clone()).unwrap();
+    let (x0, x1) = (
+        corners.iter().map(|c| c[0]).fold(f64::MAX, f64::min),
+        corners.iter().map(|c| c[0]).fold(0.0, f64::max),
+    );
+    let (y0, y1) = (
+        corners.iter().map(|c| c[1]).fold(f64::MAX, f64::min),
+        corners.iter().map(|c| c[1]).fold(0.0, f64::max),
+    );
+    let m = 0.4 * (x1 - x0);
+    let (bx, by, bw, bh) = (
+        (x0 - m) as usize,
+        (y0 - m) as usize,
+        (x1 - x0 + 2.0 * m) as usize,
+        (y1 - y0 + 2.0 * m) as usize,
+    );
+    // Paste it at the far side of the image, away from the original.
+    let dx = if bx > img.width / 2 {
+        20
+    } else {
+        img.width - bw - 20
+    };
+    let dy = if by > img.height / 2 {
+        20
+    } else {
+        img.height - bh - 20
+    };
+    let src = img.clone();
+    for r in 0..bh {
+        for c in 0..bw {
+            img.set(dx + c, dy + r, src.get(bx + c, by + r));
+        }
+    }
+    let png = workcell::vision::encode_png(&img).unwrap();
+    let (s, v) = call(&st, post("/v1/locate", "image/png", png)).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(v["tags"].as_array().unwrap().len(), 2, "{v}");
+    let w: Vec<&str> = v["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    assert!(
+        w.iter().any(|w| w.starts_with(&format!("tag {id} seen 2 times"))),
+        "{w:?}"
+    );
+}
+
+fn case_request(c: &adversarial::Case) -> Request<Body> {
+    let mut b = Request::builder().method(c.method).uri(&c.uri);
+    if !c.content_type.is_empty() {
+        b = b.header("content-type", &c.content_type);
+    }
+    b.body(Body::from(c.body.clone())).unwrap()
+}
+
+fn median_ms(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_adversarial_corpus_gets_its_codes_while_picks_keep_answering() {
+    // Every case of issue 12 (tests/support/adversarial.rs, generated by code) is replayed while a
+    // client sends well-formed picks; every case must get its status and code and every pick 200.
+    // The latency ratio is printed, not asserted (a timing; `make bench` measures it: README).
+    let st = AppState::new(
+        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
+        Settings {
+            workers: 2,
+            access_log: false,
+            ..Settings::default()
+        },
+    )
+    .unwrap();
+    let pick = || post("/v1/pick", "image/png", demo_png());
+    let mut alone = Vec::new();
+    for _ in 0..8 {
+        let t = std::time::Instant::now();
+        let (s, _) = call(&st, pick()).await;
+        assert_eq!(s, StatusCode::OK);
+        alone.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let picker = {
+        let (st, stop) = (st.clone(), stop.clone());
+        tokio::spawn(async move {
+            let mut out = Vec::new();
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let t = std::time::Instant::now();
+                let (s, v) = call(&st, post("/v1/pick", "image/png", demo_png())).await;
+                out.push((
+                    s,
+                    v["status"].as_str().map(str::to_string),
+                    t.elapsed().as_secs_f64() * 1e3,
+                ));
+            }
+            out
+        })
+    };
+    let cases = adversarial::cases(&root());
+    assert!(cases.len() >= 40, "{} cases", cases.len());
+    for c in &cases {
+        let (s, v) = call(&st, case_request(c)).await;
+        assert_eq!(s.as_u16(), c.status, "{}: {v}", c.name);
+        assert_eq!(v["error"]["code"].as_str(), c.code, "{}: {v}", c.name);
+        if c.code.is_some() {
+            assert!(
+                v["error"]["message"].is_string() && v["error"]["numeric_code"].is_u64(),
+                "{}: {v}",
+                c.name
+            );
+        }
+    }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let picks = picker.await.unwrap();
+    assert!(!picks.is_empty());
+    for (s, status, _) in &picks {
+        assert_eq!((*s, status.as_deref()), (StatusCode::OK, Some("OK")));
+    }
+    let during: Vec<f64> = picks.iter().map(|p| p.2).collect();
+    eprintln!(
+        "{} cases; pick p50 alone {:.1} ms, during the corpus {:.1} ms over {} picks (ratio {:.2})",
+        cases.len(),
+        median_ms(alone.clone()),
+        median_ms(during.clone()),
+        during.len(),
+        median_ms(during) / median_ms(alone)
+    );
+    // Ten pathological frames at once (more than the two workers) and a pick: the frames are each
+    // refused in milliseconds, so the pick is answered within the time limit.
+    let mut hs = Vec::new();
+    for k in 0..10 {
+        let st = st.clone();
+        let body = if k % 2 == 0 {
+            adversarial::checkerboard()
+        } else {
+            adversarial::noise()
+        };
+        hs.push(tokio::spawn(async move {
+            call(&st, post("/v1/pick", "image/png", body)).await
+        }));
+    }
+    let (s, v) = call(&st, pick()).await;
+    assert_eq!((s, v["status"].as_str()), (StatusCode::OK, Some("OK")), "{v}");
+    for h in hs {
+        let (s, v) = h.await.unwrap();
+        assert_eq!(
+            (s.as_u16(), v["error"]["code"].as_str()),
+            (422, Some("UNANALYSABLE_IMAGE")),
+            "{v}"
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn reload_puts_new_files_in_effect_and_keeps_the_cell_when_one_is_broken() {
+    // A private copy of the calibration folder (scratch_calibration's is another test's).
+    let dir = std::env::temp_dir().join(format!("workcell_api_reload_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for sub in ["cells", "cameras", "robots"] {
+        std::fs::create_dir_all(dir.join(sub)).unwrap();
+        for e in std::fs::read_dir(root().join("calibration").join(sub)).unwrap() {
+            let e = e.unwrap();
+            if e.file_type().unwrap().is_file() {
+                std::fs::copy(e.path(), dir.join(sub).join(e.file_name())).unwrap();
+            }
+        }
+    }
+    for e in std::fs::read_dir(root().join("calibration")).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_file() {
+            std::fs::copy(e.path(), dir.join(e.file_name())).unwrap();
+        }
+    }
+    let st = AppState::new(
+        Cell::load(&dir.join("cells/demo.toml")).unwrap(),
+        Settings::default(),
+    )
+    .unwrap();
+    let get = |u: &str| Request::get(u).body(Body::empty()).unwrap();
+    let reload = || Request::post("/v1/cell/reload").body(Body::empty()).unwrap();
+    let fx = |v: &Value| v["camera"]["fx_px"].as_f64().unwrap();
+    let (_, before) = call(&st, get("/v1/cell")).await;
+    // Nothing changed: reloaded, nothing listed.
+    let (s, v) = call(&st, reload()).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(v["changed"], serde_json::json!([]));
+    // A new camera file: in effect for the next request, and named as changed.
+    let camera = dir.join("cameras/demo_1280x720.yaml");
+    let original = std::fs::read_to_string(&camera).unwrap();
+    let mut cam = workcell::geometry::camera::CameraModel::load_yaml(&camera).unwrap();
+    cam.fx_px += 7.0;
+    std::fs::write(&camera, cam.to_yaml()).unwrap();
+    let (s, v) = call(&st, reload()).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(v["changed"], serde_json::json!(["../cameras/demo_1280x720.yaml"]));
+    let (_, now) = call(&st, get("/v1/cell")).await;
+    assert_eq!(fx(&now), fx(&before) + 7.0);
+    // A broken camera file: refused with the file and key named (no absolute path), the cell in
+    // effect stays and keeps answering picks.
+    std::fs::write(&camera, &original[..original.len() / 3]).unwrap();
+    let (s, v) = call(&st, reload()).await;
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (400, Some("BAD_CONFIG")),
+        "{v}"
+    );
+    let msg = v["error"]["message"].as_str().unwrap();
+    assert!(
+        msg.contains("demo_1280x720.yaml") && !msg.contains(&*dir.display().to_string()),
+        "{msg}"
+    );
+    let (_, still) = call(&st, get("/v1/cell")).await;
+    assert_eq!(fx(&still), fx(&before) + 7.0);
+    let (s, v) = call(&st, post("/v1/pick", "image/png", demo_png())).await;
+    assert_eq!((s, v["status"].as_str()), (StatusCode::OK, Some("OK")), "{v}");
+    // Restored: back to the original.
+    std::fs::write(&camera, &original).unwrap();
+    let (s, _) = call(&st, reload()).await;
+    assert_eq!(s, StatusCode::OK);
+    let (_, back) = call(&st, get("/v1/cell")).await;
+    assert_eq!(fx(&back), fx(&before));
+    let _ = std::fs::remove_dir_all(&dir);
 }

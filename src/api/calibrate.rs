@@ -442,8 +442,9 @@ pub struct CalibrationsAnswer {
     pub versions: Vec<CalibrationFile>,
     /// How many versions are kept (older ones are deleted).
     pub keep_versions: usize,
-    /// The camera the running service uses is the one loaded at start (or last reload).
+    /// The camera the running service uses (loaded at start, or at the last reload or write).
     pub loaded: CalibrationFile,
+    pub warnings: Vec<String>,
 }
 
 /// `POST /v1/calibrations/restore`.
@@ -526,6 +527,7 @@ pub fn list_calibrations(cell: &Cell) -> Result<CalibrationsAnswer, Error> {
             fits_cell: true,
             unreadable: None,
         },
+        warnings: Vec::new(),
     })
 }
 

@@ -69,3 +69,42 @@ pub fn check_cell(served: &Cell, text: &str) -> Result<CellSummary, super::Error
     let checked = Cell::check_text(text, &dir.join("(posted cell).toml"), root)?;
     Ok(CellSummary::from(&checked))
 }
+
+/// `POST /v1/cell/reload`: the cell now in effect and which of its files changed (by hash).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReloadAnswer {
+    pub cell: CellSummary,
+    /// Files (as the cell names them) whose content differs from the cell that was in effect, or
+    /// that the new cell names and the old one did not; sorted.
+    pub changed: Vec<String>,
+}
+
+/// Loads the served cell's file again, with every file it names: the new cell and what changed,
+/// or `BAD_CONFIG` with the file and key (paths relative to the cell's folder) — the caller keeps
+/// the running cell then.
+pub fn reload_cell(current: &Cell) -> Result<(Cell, ReloadAnswer), super::Error> {
+    let new = Cell::load(&current.file).map_err(|e| {
+        let mut err = super::Error::from(e);
+        if let Some(dir) = current.file.parent() {
+            err.message = err.message.replace(&format!("{}/", dir.display()), "");
+        }
+        err
+    })?;
+    let old: std::collections::BTreeMap<&str, &str> = current
+        .hashes
+        .iter()
+        .map(|(f, h)| (f.as_str(), h.as_str()))
+        .collect();
+    let mut changed: Vec<String> = new
+        .hashes
+        .iter()
+        .filter(|(f, h)| old.get(f.as_str()) != Some(&h.as_str()))
+        .map(|(f, _)| f.clone())
+        .collect();
+    changed.sort();
+    let answer = ReloadAnswer {
+        cell: CellSummary::from(&new),
+        changed,
+    };
+    Ok((new, answer))
+}

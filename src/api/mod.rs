@@ -18,7 +18,7 @@ pub use calibrate::{
     hand_eye_mode, list_calibrations, restore_calibration, CalibrationFile, CalibrationsAnswer,
     CameraCalAnswer, CameraCalRequest, HandEyeAnswer, HandEyeRequest, PlaneAnswer, RestoreRequest,
 };
-pub use cell::{check_cell, CellSummary};
+pub use cell::{check_cell, reload_cell, CellSummary, ReloadAnswer};
 pub use error::Error;
 pub use fuzzy::{evaluate as evaluate_fuzzy, FuzzyAnswer};
 pub use motion::{

@@ -46,16 +46,39 @@ pub fn fk_of(robot: &Robot, q: &[f64]) -> Result<FkAnswer, Error> {
     })
 }
 
-/// The internal joint values of an FK request.
+/// Largest |q| FK takes: ten turns for a revolute joint, 1 km for a prismatic one. FK may be asked
+/// about poses outside the joint limits, but not about values no joint can have (a unit mistake).
+pub const MAX_REVOLUTE_RAD: f64 = 20.0 * std::f64::consts::PI;
+pub const MAX_PRISMATIC_M: f64 = 1000.0;
+
+/// The internal joint values of an FK request (400 `BAD_JOINTS` for a physically absurd value).
 pub fn fk_joints(robot: &Robot, deg: Option<&[f64]>, rad: Option<&[f64]>) -> Result<Vec<f64>, Error> {
-    match (deg, rad) {
-        (Some(d), None) => Ok(robot.joints_from_user(d)),
-        (None, Some(q)) => Ok(q.to_vec()),
-        _ => Err(Error::new(
-            ErrorCode::BadArgument,
-            "give exactly one of joints_deg or joints_rad",
-        )),
+    let q = match (deg, rad) {
+        (Some(d), None) => robot.joints_from_user(d),
+        (None, Some(q)) => q.to_vec(),
+        _ => {
+            return Err(Error::new(
+                ErrorCode::BadArgument,
+                "give exactly one of joints_deg or joints_rad",
+            ))
+        }
+    };
+    for (i, (v, j)) in q.iter().zip(&robot.joints).enumerate() {
+        let (max, unit) = match j.kind {
+            kinematics::JointType::Revolute => (MAX_REVOLUTE_RAD, "ten turns"),
+            kinematics::JointType::Prismatic => (MAX_PRISMATIC_M, "1 km"),
+        };
+        if v.abs() > max {
+            return Err(Error::new(
+                ErrorCode::BadJoints,
+                format!(
+                    "joint {} is beyond {unit}: not a joint value (a unit mistake?)",
+                    i + 1
+                ),
+            ));
+        }
     }
+    Ok(q)
 }
 
 /// `POST /v1/fk` on the cell's robot.

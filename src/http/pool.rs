@@ -9,8 +9,25 @@ use crate::error::ErrorCode;
 use crate::vision::TagDetector;
 use std::sync::{Arc, Mutex};
 
-/// A unit of CPU work for the pool.
-type Job = Box<dyn FnOnce(&Cell, &mut TagDetector) + Send>;
+/// A unit of CPU work for the pool: it gets the worker's detectors.
+type Job = Box<dyn FnOnce(&mut Detectors) + Send>;
+
+/// A worker's tag detector, rebuilt only when a job's cell (after a reload) asks for other
+/// detector settings — construction is expensive and stays off the hot path otherwise.
+pub(super) struct Detectors {
+    det: TagDetector,
+    config: crate::vision::DetectorConfig,
+}
+
+impl Detectors {
+    fn for_cell(&mut self, cell: &Cell) -> Result<&mut TagDetector, ApiError> {
+        if self.config != cell.tags.detector {
+            self.det = TagDetector::new(&cell.tags.detector)?;
+            self.config = cell.tags.detector.clone();
+        }
+        Ok(&mut self.det)
+    }
+}
 
 /// The CPU pool: a bounded FIFO of waiting jobs and a stack of idle workers. A new job goes to the
 /// most recently idle worker (its caches and allocator arena are warm: at low load one worker serves
@@ -97,14 +114,15 @@ impl Pool {
 }
 
 /// Pool worker `w`: owns its tag detector; exits when the pool closes.
-pub(super) fn worker(w: usize, cell: Arc<Cell>, mut det: TagDetector, pool: Arc<Pool>) {
+pub(super) fn worker(w: usize, det: TagDetector, config: crate::vision::DetectorConfig, pool: Arc<Pool>) {
+    let mut dets = Detectors { det, config };
     while let Some(job) = pool.next(w) {
-        let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(&cell, &mut det))).is_ok();
+        let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(&mut dets))).is_ok();
         if !ok {
             // The job's answer channel is gone (the handler reports INTERNAL); start from a fresh
             // detector in case the panic left it half-updated.
-            match TagDetector::new(&cell.tags.detector) {
-                Ok(d) => det = d,
+            match TagDetector::new(&dets.config) {
+                Ok(d) => dets.det = d,
                 Err(_) => return,
             }
         }
@@ -123,12 +141,14 @@ pub(super) async fn on_pool<T: Send + 'static>(
     // a running one stops at its next stage boundary (`budget`), so a timed-out request never keeps
     // its worker.
     let deadline = std::time::Instant::now() + timeout;
-    let job: Job = Box::new(move |cell, det| {
+    // The cell in effect when the request came: a reload meanwhile does not change its answer.
+    let cell = st.cell();
+    let job: Job = Box::new(move |dets| {
         if tx.is_closed() || std::time::Instant::now() >= deadline {
             return;
         }
         let _budget = crate::budget::start(deadline);
-        let _ = tx.send(work(cell, det));
+        let _ = tx.send(dets.for_cell(&cell).and_then(|det| work(&cell, det)));
     });
     st.pool().submit(job).map_err(|e| match e {
         Submit::Full => ApiError::new(

@@ -59,7 +59,10 @@ impl Default for Settings {
 }
 
 struct Inner {
-    cell: Arc<Cell>,
+    /// The cell in effect: replaced whole by a reload; each request works on the one it started with.
+    cell: std::sync::RwLock<Arc<Cell>>,
+    /// Serialises reloads (a reload reads files; two at once would race on which one wins).
+    reloading: tokio::sync::Mutex<()>,
     settings: Settings,
     pool: Arc<Pool>,
     metrics: Mutex<Metrics>,
@@ -91,14 +94,15 @@ impl AppState {
             dets.push(TagDetector::new(&cell.tags.detector)?);
         }
         for (k, det) in dets.into_iter().enumerate() {
-            let (cell, pool) = (cell.clone(), pool.clone());
+            let (config, pool) = (cell.tags.detector.clone(), pool.clone());
             std::thread::Builder::new()
                 .name(format!("workcell-worker-{k}"))
-                .spawn(move || worker(k, cell, det, pool))
+                .spawn(move || worker(k, det, config, pool))
                 .map_err(|e| ApiError::new(ErrorCode::Internal, format!("worker thread: {e}")))?;
         }
         Ok(AppState(Arc::new(Inner {
-            cell,
+            cell: std::sync::RwLock::new(cell),
+            reloading: tokio::sync::Mutex::new(()),
             pool,
             metrics: Mutex::new(Metrics::default()),
             next_id: AtomicU64::new(1),
@@ -107,8 +111,27 @@ impl AppState {
         })))
     }
 
-    pub fn cell(&self) -> &Cell {
-        &self.0.cell
+    /// The cell in effect now (a request keeps the one it got, whatever reloads happen meanwhile).
+    pub fn cell(&self) -> Arc<Cell> {
+        // A poisoned lock only means a panic elsewhere while swapping an Arc: the value is whole.
+        match self.0.cell.read() {
+            Ok(c) => c.clone(),
+            Err(p) => p.into_inner().clone(),
+        }
+    }
+
+    /// Puts a new cell in effect; requests in flight finish on the old one.
+    pub fn replace_cell(&self, cell: Cell) {
+        let cell = Arc::new(cell);
+        match self.0.cell.write() {
+            Ok(mut c) => *c = cell,
+            Err(p) => *p.into_inner() = cell,
+        }
+    }
+
+    /// Held while a reload reads and checks the new files.
+    pub(super) async fn reload_lock(&self) -> tokio::sync::MutexGuard<'_, ()> {
+        self.0.reloading.lock().await
     }
 
     pub fn settings(&self) -> &Settings {

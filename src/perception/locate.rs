@@ -111,6 +111,16 @@ pub fn locate(
         corner_sigma_px: cell.tags.corner_sigma_px,
         plane_normal_camera: plane_normal,
     };
+    // A tag id is meant to be unique in a cell: copies make any tag target ambiguous.
+    let mut seen = std::collections::BTreeMap::<usize, usize>::new();
+    for d in &dets {
+        *seen.entry(d.id).or_default() += 1;
+    }
+    for (id, n) in seen.iter().filter(|(_, n)| **n > 1) {
+        warnings.push(format!(
+            "tag {id} seen {n} times in this image: tag ids are meant to be unique (copies, or a reflection?)"
+        ));
+    }
     let mut tags = Vec::with_capacity(dets.len());
     for d in &dets {
         let pose = match cell.tags.size_of(d.id) {

@@ -36,7 +36,7 @@ pub const MAX_VIEWS: usize = 200;
 
 /// Camera intrinsics from uploaded views of a board: multipart with one `request` JSON part and the
 /// views as `image` parts (their file names name the views); with `write` the result replaces the
-/// cell's camera file.
+/// cell's camera file and is in effect for the next request.
 async fn camera(
     State(st): State<AppState>,
     req: Request<Body>,
@@ -78,7 +78,10 @@ async fn camera(
     if r.write {
         writes_allowed(&st)?;
     }
-    let out = on_pool(&st, move |cell, _| api::calibrate_cell_camera(cell, &r, views)).await?;
+    let mut out = on_pool(&st, move |cell, _| api::calibrate_cell_camera(cell, &r, views)).await?;
+    if out.written.is_some() {
+        applied(&st, &mut out.warnings).await;
+    }
     Ok(Json(out))
 }
 
@@ -98,14 +101,28 @@ async fn calibrations(State(st): State<AppState>) -> Result<Json<api::Calibratio
     Ok(Json(on_pool(&st, |cell, _| api::list_calibrations(cell)).await?))
 }
 
-/// Puts a kept version back as the cell's camera file (token required, like every write); answers
-/// the new listing. The running service keeps the camera it loaded.
+/// Puts a kept version back as the cell's camera file (token required, like every write) and puts it
+/// in effect; answers the new listing.
 async fn restore(
     State(st): State<AppState>,
     JsonBody(r): JsonBody<api::RestoreRequest>,
 ) -> Result<Json<api::CalibrationsAnswer>, ApiError> {
     writes_allowed(&st)?;
-    Ok(Json(
-        on_pool(&st, move |cell, _| api::restore_calibration(cell, &r)).await?,
-    ))
+    let mut out = on_pool(&st, move |cell, _| api::restore_calibration(cell, &r)).await?;
+    applied(&st, &mut out.warnings).await;
+    if out.warnings.is_empty() {
+        out.loaded = out.current.clone();
+    }
+    Ok(Json(out))
+}
+
+/// After a write: the cell is reloaded so the new camera serves the next request; a reload that
+/// fails (another file broken meanwhile) leaves the running cell and says so.
+async fn applied(st: &AppState, warnings: &mut Vec<String>) {
+    if let Err(e) = super::cell::reload_now(st).await {
+        warnings.push(format!(
+            "written, but the cell was not reloaded (the running cell stays): {}",
+            e.message
+        ));
+    }
 }

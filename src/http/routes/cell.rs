@@ -1,4 +1,5 @@
-//! `POST /v1/cell/check`: validate a cell file before deploying it (token-guarded when a token is set).
+//! `POST /v1/cell/check`: validate a cell file before deploying it; `POST /v1/cell/reload`: put the
+//! cell's files, as they are now on disk, in effect (both token-guarded when a token is set).
 
 use super::super::error::ApiError;
 use super::super::extract::read_body;
@@ -13,6 +14,25 @@ use axum::Json;
 
 routes! {
     post "/v1/cell/check" => check,
+    post "/v1/cell/reload" => reload,
+}
+
+/// Reloads the served cell file and every file it names, atomically: the new cell serves the next
+/// request, requests in flight finish on the old one; a bad file is 400 `BAD_CONFIG` with the file
+/// and key, and the running cell stays.
+async fn reload(State(st): State<AppState>) -> Result<Json<api::ReloadAnswer>, ApiError> {
+    Ok(Json(reload_now(&st).await?))
+}
+
+/// The reload itself (also run after a calibration write, so the new camera is in effect at once).
+pub(in crate::http) async fn reload_now(st: &AppState) -> Result<api::ReloadAnswer, ApiError> {
+    let _one_at_a_time = st.reload_lock().await;
+    let current = st.cell();
+    let (cell, answer) = tokio::task::spawn_blocking(move || api::reload_cell(&current))
+        .await
+        .map_err(|e| ApiError::new(ErrorCode::Internal, format!("reload: {e}")))??;
+    st.replace_cell(cell);
+    Ok(answer)
 }
 
 /// The body is the cell's TOML text (any content type); its files resolve from the served cell's

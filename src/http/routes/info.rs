@@ -32,5 +32,5 @@ async fn readyz(State(st): State<AppState>) -> Json<Value> {
 }
 
 async fn cell(State(st): State<AppState>) -> Json<api::CellSummary> {
-    Json(api::CellSummary::from(st.cell()))
+    Json(api::CellSummary::from(&*st.cell()))
 }

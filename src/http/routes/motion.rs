@@ -18,7 +18,7 @@ async fn fk(
     State(st): State<AppState>,
     JsonBody(r): JsonBody<api::FkRequest>,
 ) -> Result<Json<api::FkAnswer>, ApiError> {
-    Ok(Json(api::fk(st.cell(), &r)?))
+    Ok(Json(api::fk(&st.cell(), &r)?))
 }
 
 async fn ik(
@@ -32,5 +32,5 @@ async fn gripper(
     State(st): State<AppState>,
     JsonBody(r): JsonBody<api::GripRequest>,
 ) -> Result<Json<api::GripAnswer>, ApiError> {
-    Ok(Json(api::grip(st.cell(), &r)?))
+    Ok(Json(api::grip(&st.cell(), &r)?))
 }

@@ -37,13 +37,16 @@ async fn pick(
 ) -> Result<Response, ApiError> {
     let fields = api::PickFields::merged(query_fields(q)?, upload.request)?;
     let bytes = upload.bytes;
-    let plan = on_pool(&st, move |cell, det| {
+    // The answer is built on the worker, with the cell the plan was made with (a reload meanwhile
+    // must not change its vendor format or names).
+    let (plan, answer) = on_pool(&st, move |cell, det| {
         let request = api::pick_request(cell, &fields)?;
-        Ok(crate::pick::plan_encoded(cell, det, &bytes, &request)?)
+        let plan = crate::pick::plan_encoded(cell, det, &bytes, &request)?;
+        let answer = api::PickAnswer::new(&plan, cell);
+        Ok((plan, answer))
     })
     .await?;
     record_stages(&st, &plan.timings_ms);
-    let answer = api::PickAnswer::new(&plan, st.cell());
     if let Some(code) = api::refusal_code(plan.status) {
         let msg = plan.warnings.last().cloned().unwrap_or_else(|| code.to_string());
         return Err(ApiError::new(code, msg).with(serde_json::to_value(&answer)?));

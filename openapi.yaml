@@ -34,6 +34,7 @@ info:
     - BODY_TIMEOUT (408, 75)
     - URI_TOO_LONG (414, 76)
     - HEADERS_TOO_LARGE (431, 77)
+    - UNKNOWN_CAMERA (404, 78)
     - CALIBRATION_NOT_WRITTEN (409, 72)
     - IMAGE_TOO_LARGE (413, 30)
     - BODY_TOO_LARGE (413, 31)
@@ -56,6 +57,9 @@ info:
     - SINGLE_ROTATION_AXIS (422, 82)
     - OVERLOADED (503, 60)
     - TIMEOUT (504, 61)
+    - NO_FRAME (503, 62)
+    - STALE_FRAME (503, 63)
+    - CAMERA_DOWN (503, 64)
     - NOT_CONFIGURED (500, 91)
     - INTERNAL (500, 90)
 servers:
@@ -602,6 +606,76 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Error"}
+  /v1/cameras:
+    get:
+      operationId: cameras
+      summary: The cell's camera sources and their state (bearer token when configured)
+      security:
+        - {}
+        - bearer: []
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: Each camera of `[[cameras]]`, in the cell's order.
+          content:
+            application/json:
+              schema: {type: object, required: [cameras]}
+              example: {cameras: [{id: demo, source: folder, connected: true, frames_total: 12, errors_total: 0, last_error: null, last_seq: 12, last_frame_age_ms: 130.5, keep: 4, max_frame_age_ms: null}]}
+  /v1/cameras/{id}/frame:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}, example: station}
+    put:
+      operationId: pushFrame
+      summary: A frame for a push camera (any image body the image routes take; its header is checked)
+      security:
+        - {}
+        - bearer: []
+      requestBody:
+        required: true
+        content:
+          image/png:
+            schema: {type: string, format: binary}
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: The stored frame.
+          content:
+            application/json:
+              schema: {type: object, required: [camera, seq]}
+              example: {camera: station, seq: 1, width_px: 1280, height_px: 720, bytes: 424118, received_unix_ms: 1797330000000}
+        "400":
+          description: Not an image (BAD_ARGUMENT), or not a push camera.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "404":
+          description: UNKNOWN_CAMERA.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+    get:
+      operationId: latestFrame
+      summary: What the camera sees now, as PNG (its latest frame, whatever its age)
+      security:
+        - {}
+        - bearer: []
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: The latest frame; headers x-frame-seq and x-frame-age-ms.
+          content:
+            image/png:
+              schema: {type: string, format: binary}
+        "404":
+          description: UNKNOWN_CAMERA.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "503":
+          description: NO_FRAME (nothing delivered yet).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
 components:
   responses:
     Error:
@@ -682,7 +756,7 @@ components:
           type: object
           required: [code, numeric_code, message]
           properties:
-            code: {type: string, enum: [BAD_JSON, NOT_FINITE, BAD_JOINTS, BAD_MATRIX, BAD_ARGUMENT, CORRUPT_IMAGE, TRUNCATED_IMAGE, EMPTY_IMAGE, ZERO_SIZE_IMAGE, IMAGE_SIZE_MISMATCH, CURRENT_REQUIRED, BAD_INPUT, BAD_CONFIG, UNKNOWN_ROBOT, UNKNOWN_TAG_FAMILY, UNKNOWN_BOARD, MALFORMED_REQUEST, UNAUTHORIZED, NOT_FOUND, METHOD_NOT_ALLOWED, WRITES_DISABLED, BODY_TIMEOUT, URI_TOO_LONG, HEADERS_TOO_LARGE, CALIBRATION_NOT_WRITTEN, IMAGE_TOO_LARGE, BODY_TOO_LARGE, UNSUPPORTED_IMAGE, UNSUPPORTED_MEDIA_TYPE, UNREACHABLE, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE, PART_TOO_WIDE, DEGENERATE_SAMPLES, TOO_FEW_VIEWS, UNANALYSABLE_IMAGE, DAMAGED_IMAGE, TOO_FEW_SAMPLES, PURE_TRANSLATION, SINGLE_ROTATION_AXIS, OVERLOADED, TIMEOUT, NOT_CONFIGURED, INTERNAL]}
+            code: {type: string, enum: [BAD_JSON, NOT_FINITE, BAD_JOINTS, BAD_MATRIX, BAD_ARGUMENT, CORRUPT_IMAGE, TRUNCATED_IMAGE, EMPTY_IMAGE, ZERO_SIZE_IMAGE, IMAGE_SIZE_MISMATCH, CURRENT_REQUIRED, BAD_INPUT, BAD_CONFIG, UNKNOWN_ROBOT, UNKNOWN_TAG_FAMILY, UNKNOWN_BOARD, MALFORMED_REQUEST, UNAUTHORIZED, NOT_FOUND, METHOD_NOT_ALLOWED, WRITES_DISABLED, BODY_TIMEOUT, URI_TOO_LONG, HEADERS_TOO_LARGE, UNKNOWN_CAMERA, CALIBRATION_NOT_WRITTEN, IMAGE_TOO_LARGE, BODY_TOO_LARGE, UNSUPPORTED_IMAGE, UNSUPPORTED_MEDIA_TYPE, UNREACHABLE, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE, PART_TOO_WIDE, DEGENERATE_SAMPLES, TOO_FEW_VIEWS, UNANALYSABLE_IMAGE, DAMAGED_IMAGE, TOO_FEW_SAMPLES, PURE_TRANSLATION, SINGLE_ROTATION_AXIS, OVERLOADED, TIMEOUT, NO_FRAME, STALE_FRAME, CAMERA_DOWN, NOT_CONFIGURED, INTERNAL]}
             numeric_code: {type: integer}
             message: {type: string}
             details: {}

@@ -77,6 +77,8 @@ error_codes! {
     UriTooLong = ("URI_TOO_LONG", 414, 76),
     /// The header section is larger than the server's read buffer, or has over 100 fields.
     HeadersTooLarge = ("HEADERS_TOO_LARGE", 431, 77),
+    /// No camera of that id in the cell's `[[cameras]]`.
+    UnknownCamera = ("UNKNOWN_CAMERA", 404, 78),
     /// A calibration file was not replaced (a better one is there, or the write failed).
     CalibrationNotWritten = ("CALIBRATION_NOT_WRITTEN", 409, 72),
     ImageTooLarge = ("IMAGE_TOO_LARGE", 413, 30),
@@ -109,6 +111,12 @@ error_codes! {
     /// Every worker is busy and the queue is full.
     Overloaded = ("OVERLOADED", 503, 60),
     Timeout = ("TIMEOUT", 504, 61),
+    /// The camera has delivered no frame yet.
+    NoFrame = ("NO_FRAME", 503, 62),
+    /// The camera's latest frame is older than its `max_frame_age_ms`.
+    StaleFrame = ("STALE_FRAME", 503, 63),
+    /// The camera is not connected (the reason is in the message).
+    CameraDown = ("CAMERA_DOWN", 503, 64),
     /// The route needs a part of the cell this cell does not have (e.g. a robot).
     NotConfigured = ("NOT_CONFIGURED", 500, 91),
     /// A fault of the service (logged with its cause).

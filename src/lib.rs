@@ -5,7 +5,7 @@
 //! # Floors
 //! Each module uses only the modules on the floors below it (checked by `tests/architecture.rs`):
 //! `error`, `budget`, `geometry` → `vision` → `parts` → `kinematics`, `fuzzy`, `calibrate` → `config` →
-//! `perception` → `pick` → `sim` → `api` (the JSON contract) → the shells `http` and `cli`.
+//! `perception` → `pick` → `sim`, `sources` (camera sources) → `api` (the JSON contract) → the shells `http` and `cli`.
 //!
 //! # Conventions
 //! - Geometry is `f64`, metres and radians inside; degrees only in fields named `_deg`.
@@ -32,4 +32,5 @@ pub mod parts;
 pub mod perception;
 pub mod pick;
 pub mod sim;
+pub mod sources;
 pub mod vision;

@@ -1871,3 +1871,171 @@ async fn reload_puts_new_files_in_effect_and_keeps_the_cell_when_one_is_broken()
     assert_eq!(fx(&back), fx(&before));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn camera_sources_folder_and_push() {
+    let st = state();
+    let get = |u: &str| Request::get(u).body(Body::empty()).unwrap();
+    let put = |u: &str, ct: &str, b: Vec<u8>| {
+        Request::put(u)
+            .header("content-type", ct)
+            .body(Body::from(b))
+            .unwrap()
+    };
+    // The demo cell's folder camera replays images/demo: its first frame arrives at once.
+    let mut v = Value::Null;
+    for _ in 0..50 {
+        v = call(&st, get("/v1/cameras")).await.1;
+        if v["cameras"][0]["frames_total"].as_u64() >= Some(1) {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    let cams = v["cameras"].as_array().unwrap();
+    assert_eq!(cams.len(), 2, "{v}");
+    assert_eq!(
+        (cams[0]["id"].as_str(), cams[0]["source"].as_str()),
+        (Some("demo"), Some("folder"))
+    );
+    assert_eq!(
+        (cams[0]["connected"].as_bool(), cams[0]["last_error"].is_null()),
+        (Some(true), true),
+        "{v}"
+    );
+    assert_eq!(
+        (cams[1]["id"].as_str(), cams[1]["source"].as_str()),
+        (Some("station"), Some("push"))
+    );
+    assert_eq!(cams[1]["max_frame_age_ms"], 5000);
+    // What the folder camera sees: its latest frame as PNG.
+    let resp = router(st.clone())
+        .oneshot(get("/v1/cameras/demo/frame"))
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::OK);
+    assert_eq!(resp.headers()["content-type"], "image/png");
+    assert!(
+        resp.headers()["x-frame-seq"]
+            .to_str()
+            .unwrap()
+            .parse::<u64>()
+            .unwrap()
+            >= 1
+    );
+    let png = axum::body::to_bytes(resp.into_body(), 64 << 20).await.unwrap();
+    let img = workcell::vision::decode_grey(&png).unwrap();
+    assert_eq!((img.width, img.height), (1280, 720));
+    // The push camera: no frame yet, a refused non-image, a stored frame, then served.
+    let code = |v: &Value| v["error"]["code"].as_str().map(str::to_string);
+    let (s, v) = call(&st, get("/v1/cameras/station/frame")).await;
+    assert_eq!((s.as_u16(), code(&v).as_deref()), (503, Some("NO_FRAME")), "{v}");
+    let (s, v) = call(
+        &st,
+        put("/v1/cameras/station/frame", "image/png", b"not an image".to_vec()),
+    )
+    .await;
+    assert_eq!(
+        (s.as_u16(), code(&v).as_deref()),
+        (400, Some("BAD_ARGUMENT")),
+        "{v}"
+    );
+    let (s, v) = call(&st, put("/v1/cameras/station/frame", "image/png", demo_png())).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(
+        (v["seq"].as_u64(), v["width_px"].as_u64()),
+        (Some(1), Some(1280)),
+        "{v}"
+    );
+    let (s, _) = call(&st, get("/v1/cameras/station/frame")).await;
+    assert_eq!(s, StatusCode::OK);
+    let (_, v) = call(&st, get("/v1/cameras")).await;
+    assert_eq!(
+        (
+            v["cameras"][1]["frames_total"].as_u64(),
+            v["cameras"][1]["errors_total"].as_u64()
+        ),
+        (Some(1), Some(1)),
+        "{v}"
+    );
+    // Frames go to push cameras only; unknown ids are 404.
+    let (s, v) = call(&st, put("/v1/cameras/demo/frame", "image/png", demo_png())).await;
+    assert_eq!(
+        (s.as_u16(), code(&v).as_deref()),
+        (400, Some("BAD_ARGUMENT")),
+        "{v}"
+    );
+    let (s, v) = call(&st, get("/v1/cameras/nope/frame")).await;
+    assert_eq!(
+        (s.as_u16(), code(&v).as_deref()),
+        (404, Some("UNKNOWN_CAMERA")),
+        "{v}"
+    );
+    // Readiness and metrics carry the cameras.
+    let (_, v) = call(&st, get("/readyz")).await;
+    assert_eq!(v["cameras"][1]["connected"], true, "{v}");
+    let (_, v) = call(&st, get("/metrics")).await;
+    assert!(
+        v.as_str()
+            .unwrap()
+            .contains("workcell_camera_frames_total{camera=\"station\"} 1"),
+        "{v}"
+    );
+}
+
+#[test]
+fn camera_sources_go_stale_down_and_recover() {
+    use workcell::config::cameras::{CameraSource, SourceKind};
+    use workcell::sources::Sources;
+    let dir = std::env::temp_dir().join(format!("workcell_folder_cam_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let cams = [
+        CameraSource {
+            id: "push".into(),
+            kind: SourceKind::Push,
+            keep: 2,
+            max_frame_age: Some(std::time::Duration::from_millis(50)),
+        },
+        CameraSource {
+            id: "dir".into(),
+            kind: SourceKind::Folder {
+                path: dir.clone(),
+                interval: std::time::Duration::from_millis(20),
+                looping: true,
+            },
+            keep: 2,
+            max_frame_age: None,
+        },
+    ];
+    let sources = Sources::start(&cams);
+    let push = sources.get("push").unwrap();
+    assert_eq!(push.fresh().unwrap_err().code(), "NO_FRAME");
+    for _ in 0..3 {
+        push.push(demo_png()).unwrap();
+    }
+    let f = push.fresh().unwrap();
+    assert_eq!(f.seq, 3);
+    assert_eq!(push.status().frames_total, 3);
+    std::thread::sleep(std::time::Duration::from_millis(80));
+    assert_eq!(push.fresh().unwrap_err().code(), "STALE_FRAME");
+    // An empty folder is a camera that is down; it comes up when images appear.
+    let folder = sources.get("dir").unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(50));
+    let e = folder.fresh().unwrap_err();
+    assert_eq!(e.code(), "CAMERA_DOWN", "{e}");
+    assert!(e.to_string().contains("no images"), "{e}");
+    std::fs::write(dir.join("b.png"), demo_png()).unwrap();
+    std::fs::write(dir.join("a.png"), demo_png()).unwrap();
+    let t = std::time::Instant::now();
+    while folder.fresh().is_err() && t.elapsed() < std::time::Duration::from_secs(10) {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let f = folder.fresh().unwrap();
+    assert!(
+        f.name.as_deref() == Some("a.png") || f.name.as_deref() == Some("b.png"),
+        "{:?}",
+        f.name
+    );
+    drop(sources);
+    let _ = std::fs::remove_dir_all(&dir);
+}

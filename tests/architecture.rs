@@ -49,6 +49,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "perception",
         ],
     ),
+    ("sources", &["error", "vision", "config"]),
     (
         "sim",
         &["error", "geometry", "vision", "parts", "config", "perception"],
@@ -68,6 +69,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "perception",
             "pick",
             "sim",
+            "sources",
         ],
     ),
     (
@@ -84,6 +86,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "config",
             "perception",
             "pick",
+            "sources",
             "api",
         ],
     ),
@@ -102,6 +105,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "perception",
             "pick",
             "sim",
+            "sources",
             "api",
             "http",
         ],

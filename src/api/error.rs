@@ -49,7 +49,8 @@ plain_from!(
     crate::perception::AnalyzeError,
     crate::pick::PipelineError,
     crate::calibrate::board::BoardError,
-    crate::fuzzy::gripper::GripError
+    crate::fuzzy::gripper::GripError,
+    crate::sources::SourceError
 );
 
 impl From<crate::kinematics::KinError> for Error {

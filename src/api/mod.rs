@@ -4,6 +4,7 @@
 //! (`tests/golden/` pins the demo answers).
 
 mod calibrate;
+mod cameras;
 mod cell;
 mod error;
 mod fuzzy;
@@ -18,6 +19,7 @@ pub use calibrate::{
     hand_eye_mode, list_calibrations, restore_calibration, CalibrationFile, CalibrationsAnswer,
     CameraCalAnswer, CameraCalRequest, HandEyeAnswer, HandEyeRequest, PlaneAnswer, RestoreRequest,
 };
+pub use cameras::{CameraState, CamerasAnswer, FrameStored};
 pub use cell::{check_cell, reload_cell, CellSummary, ReloadAnswer};
 pub use error::Error;
 pub use fuzzy::{evaluate as evaluate_fuzzy, FuzzyAnswer};

@@ -10,6 +10,7 @@ use crate::vision::threshold::Method;
 pub use plane::{PlaneError, WorkPlane, PLANE_AGREE_M, PLANE_AGREE_RAD};
 use raw::RawCell;
 
+pub mod cameras;
 mod plane;
 mod raw;
 mod robot;
@@ -128,6 +129,8 @@ pub struct Cell {
     pub hashes: Vec<(String, String)>,
     /// Undistortion map of the camera, built once at load (used by the renderer).
     pub rays: std::sync::OnceLock<RayMap>,
+    /// Camera sources (`[[cameras]]`), in file order.
+    pub cameras: Vec<cameras::CameraSource>,
 }
 
 /// Errors of cell loading: the file, the key and what is wrong.
@@ -245,7 +248,9 @@ impl Cell {
         }
         let robot = robot::robot_cell(&raw, dir, &parts, &mut hashes, &at)?;
         let plane = plane::work_plane(&raw, robot.as_ref(), &at)?;
+        let cameras = cameras::camera_sources(&raw.cameras, dir, &at)?;
         Ok(Cell {
+            cameras,
             camera_ref: raw.camera.display().to_string(),
             camera_file: std::fs::canonicalize(dir.join(&raw.camera))
                 .unwrap_or_else(|_| dir.join(&raw.camera)),

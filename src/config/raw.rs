@@ -161,4 +161,28 @@ pub(super) struct RawCell {
     pub tagged_objects: Vec<RawTagged>,
     /// Vendor pose format in pick plans (abb, kuka, fanuc, ur).
     pub vendor_format: Option<String>,
+    #[serde(default)]
+    pub cameras: Vec<RawCameraSource>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawCameraSource {
+    pub id: String,
+    pub source: String,
+    pub path: Option<PathBuf>,
+    #[serde(default = "default_interval_ms")]
+    pub interval_ms: u64,
+    #[serde(default = "default_true", rename = "loop")]
+    pub looping: bool,
+    #[serde(default = "default_keep")]
+    pub keep: usize,
+    #[serde(default)]
+    pub max_frame_age_ms: u64,
+}
+fn default_interval_ms() -> u64 {
+    100
+}
+fn default_keep() -> usize {
+    4
 }

@@ -68,6 +68,17 @@ pub(super) async fn metrics(State(st): State<AppState>) -> Response {
             "# TYPE workcell_inflight_body_bytes gauge\nworkcell_inflight_body_bytes {}\n",
             st.body_budget().used()
         );
+        let cams = st.sources().statuses();
+        out += "# TYPE workcell_camera_frames_total counter\n# TYPE workcell_camera_errors_total counter\n# TYPE workcell_camera_connected gauge\n# TYPE workcell_camera_frame_age_seconds gauge\n";
+        for c in &cams {
+            let id = &c.id;
+            out += &format!("workcell_camera_frames_total{{camera=\"{id}\"}} {}\n", c.frames_total);
+            out += &format!("workcell_camera_errors_total{{camera=\"{id}\"}} {}\n", c.errors_total);
+            out += &format!("workcell_camera_connected{{camera=\"{id}\"}} {}\n", u8::from(c.connected));
+            if let Some(age) = c.last_frame_age_ms {
+                out += &format!("workcell_camera_frame_age_seconds{{camera=\"{id}\"}} {}\n", age / 1e3);
+            }
+        }
         out
     });
     (

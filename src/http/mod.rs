@@ -35,6 +35,7 @@ pub fn routes() -> Vec<(&'static str, &'static str)> {
         routes::motion::ROUTES,
         routes::calibrate::ROUTES,
         routes::cell::ROUTES,
+        routes::cameras::ROUTES,
     ]
     .concat()
 }
@@ -61,6 +62,7 @@ pub fn router(state: AppState) -> Router {
         .merge(routes::vision::router().route_layer(guard()))
         .merge(routes::calibrate::router().route_layer(guard()))
         .merge(routes::cell::router().route_layer(guard()))
+        .merge(routes::cameras::router().route_layer(guard()))
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(axum::extract::DefaultBodyLimit::max(limit))

@@ -61,6 +61,8 @@ impl Default for Settings {
 struct Inner {
     /// The cell in effect: replaced whole by a reload; each request works on the one it started with.
     cell: std::sync::RwLock<Arc<Cell>>,
+    /// The cell's camera sources (rebuilt by a reload that changes `[[cameras]]`).
+    sources: std::sync::RwLock<Arc<crate::sources::Sources>>,
     /// Serialises reloads (a reload reads files; two at once would race on which one wins).
     reloading: tokio::sync::Mutex<()>,
     settings: Settings,
@@ -100,7 +102,9 @@ impl AppState {
                 .spawn(move || worker(k, det, config, pool))
                 .map_err(|e| ApiError::new(ErrorCode::Internal, format!("worker thread: {e}")))?;
         }
+        let sources = Arc::new(crate::sources::Sources::start(&cell.cameras));
         Ok(AppState(Arc::new(Inner {
+            sources: std::sync::RwLock::new(sources),
             cell: std::sync::RwLock::new(cell),
             reloading: tokio::sync::Mutex::new(()),
             pool,
@@ -120,8 +124,24 @@ impl AppState {
         }
     }
 
-    /// Puts a new cell in effect; requests in flight finish on the old one.
+    /// The camera sources in effect.
+    pub fn sources(&self) -> Arc<crate::sources::Sources> {
+        match self.0.sources.read() {
+            Ok(s) => s.clone(),
+            Err(p) => p.into_inner().clone(),
+        }
+    }
+
+    /// Puts a new cell in effect; requests in flight finish on the old one. The camera sources are
+    /// restarted only when `[[cameras]]` changed (their frames and counters are kept otherwise).
     pub fn replace_cell(&self, cell: Cell) {
+        if self.sources().configs() != cell.cameras {
+            let fresh = Arc::new(crate::sources::Sources::start(&cell.cameras));
+            match self.0.sources.write() {
+                Ok(mut s) => *s = fresh,
+                Err(p) => *p.into_inner() = fresh,
+            }
+        }
         let cell = Arc::new(cell);
         match self.0.cell.write() {
             Ok(mut c) => *c = cell,

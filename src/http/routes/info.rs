@@ -26,8 +26,16 @@ async fn readyz(State(st): State<AppState>) -> Json<Value> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
+    // Cameras: up or not, and how old their latest frame is (a down camera is not a service
+    // failure: the image routes still serve posted images).
+    let cameras: Vec<Value> = st
+        .sources()
+        .statuses()
+        .iter()
+        .map(|c| json!({"id": c.id, "connected": c.connected, "last_frame_age_ms": c.last_frame_age_ms}))
+        .collect();
     Json(
-        json!({"status": "ready", "cell": cell, "workers": st.settings().workers, "warnings": st.settings().warnings}),
+        json!({"status": "ready", "cell": cell, "workers": st.settings().workers, "warnings": st.settings().warnings, "cameras": cameras}),
     )
 }
 

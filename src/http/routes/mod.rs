@@ -16,6 +16,7 @@ macro_rules! routes {
 }
 
 pub mod calibrate;
+pub mod cameras;
 pub mod cell;
 pub mod info;
 pub mod motion;

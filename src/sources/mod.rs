@@ -1,0 +1,353 @@
+//! Camera sources at run time: one thread per `folder` camera reading its directory, a store of the
+//! latest frames per camera (pushed frames land there too), and each camera's state for `/readyz`,
+//! `/metrics` and `GET /v1/cameras`. A slow or dead camera never blocks a request: requests only
+//! read the store, and a missing, stale or down camera is an error with its own code.
+//!
+//! Frames are kept encoded (as the camera or client sent them) and decoded by the request that uses
+//! them, with the same checks as a posted image.
+
+use crate::config::cameras::{CameraSource, SourceKind};
+use crate::error::ErrorCode;
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant, SystemTime};
+
+/// One frame as it arrived.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// Per camera, from 1, in arrival order.
+    pub seq: u64,
+    pub received: Instant,
+    /// Milliseconds since the Unix epoch when it arrived.
+    pub received_unix_ms: u64,
+    pub bytes: Arc<Vec<u8>>,
+    /// The file it came from (folder cameras).
+    pub name: Option<String>,
+    pub width_px: u64,
+    pub height_px: u64,
+}
+
+impl Frame {
+    pub fn age(&self) -> Duration {
+        self.received.elapsed()
+    }
+}
+
+/// Why no frame can be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SourceError {
+    #[error("no camera `{0}` in the cell")]
+    Unknown(String),
+    #[error("camera `{0}` has delivered no frame yet")]
+    NoFrame(String),
+    #[error("camera `{id}`: the latest frame is {age_ms} ms old, more than max_frame_age_ms {max_ms}")]
+    Stale { id: String, age_ms: u64, max_ms: u64 },
+    #[error("camera `{id}` is down: {reason}")]
+    Down { id: String, reason: String },
+    #[error("camera `{0}` is not a push camera; frames cannot be sent to it")]
+    NotPush(String),
+    #[error("frame refused: {0}")]
+    BadFrame(String),
+}
+
+impl SourceError {
+    pub fn code(&self) -> ErrorCode {
+        match self {
+            SourceError::Unknown(_) => ErrorCode::UnknownCamera,
+            SourceError::NoFrame(_) => ErrorCode::NoFrame,
+            SourceError::Stale { .. } => ErrorCode::StaleFrame,
+            SourceError::Down { .. } => ErrorCode::CameraDown,
+            SourceError::NotPush(_) => ErrorCode::BadArgument,
+            SourceError::BadFrame(_) => ErrorCode::BadArgument,
+        }
+    }
+}
+
+/// A camera's state, as `GET /v1/cameras` shows it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SourceStatus {
+    pub id: String,
+    pub source: &'static str,
+    pub connected: bool,
+    pub frames_total: u64,
+    pub errors_total: u64,
+    pub last_error: Option<String>,
+    pub last_seq: Option<u64>,
+    pub last_frame_age_ms: Option<f64>,
+    pub keep: usize,
+    pub max_frame_age_ms: Option<u64>,
+}
+
+#[derive(Default)]
+struct State {
+    frames: VecDeque<Frame>,
+    next_seq: u64,
+    connected: bool,
+    frames_total: u64,
+    errors_total: u64,
+    last_error: Option<String>,
+}
+
+/// One camera: its settings, its latest frames and its state.
+pub struct Source {
+    pub config: CameraSource,
+    state: Mutex<State>,
+    /// Set when the source is being shut down; the reader thread waits on `wake`.
+    stop: AtomicBool,
+    stop_lock: Mutex<()>,
+    wake: Condvar,
+}
+
+impl Source {
+    fn new(config: CameraSource) -> Source {
+        let connected = matches!(config.kind, SourceKind::Push);
+        Source {
+            config,
+            state: Mutex::new(State {
+                connected,
+                ..State::default()
+            }),
+            stop: AtomicBool::new(false),
+            stop_lock: Mutex::new(()),
+            wake: Condvar::new(),
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, State> {
+        // A poisoned lock means a panic while updating counters: the state is still usable.
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Stores a frame after checking its header (format and size; the pixels are checked when used).
+    fn store(&self, bytes: Vec<u8>, name: Option<String>) -> Result<Frame, SourceError> {
+        let h = match crate::vision::image::read_header(&bytes) {
+            Ok(h) if h.width > 0 && h.height > 0 => h,
+            Ok(_) => return Err(self.failed("zero-sized image".into())),
+            Err(e) => return Err(self.failed(format!("{}: {e}", e.code()))),
+        };
+        let mut s = self.lock();
+        s.next_seq += 1;
+        let frame = Frame {
+            seq: s.next_seq,
+            received: Instant::now(),
+            received_unix_ms: SystemTime::now()
+                .duration_since(SystemTime::UNIX_EPOCH)
+                .map(|d| d.as_millis() as u64)
+                .unwrap_or(0),
+            bytes: Arc::new(bytes),
+            name,
+            width_px: h.width,
+            height_px: h.height,
+        };
+        s.frames.push_back(frame.clone());
+        while s.frames.len() > self.config.keep {
+            s.frames.pop_front();
+        }
+        s.frames_total += 1;
+        s.connected = true;
+        Ok(frame)
+    }
+
+    fn failed(&self, reason: String) -> SourceError {
+        let mut s = self.lock();
+        s.errors_total += 1;
+        s.last_error = Some(reason.clone());
+        SourceError::BadFrame(reason)
+    }
+
+    fn down(&self, reason: String) {
+        let mut s = self.lock();
+        s.connected = false;
+        s.errors_total += 1;
+        s.last_error = Some(reason);
+    }
+
+    /// A frame sent to a push camera.
+    pub fn push(&self, bytes: Vec<u8>) -> Result<Frame, SourceError> {
+        if !matches!(self.config.kind, SourceKind::Push) {
+            return Err(SourceError::NotPush(self.config.id.clone()));
+        }
+        self.store(bytes, None)
+    }
+
+    /// The latest frame, whatever its age.
+    pub fn latest(&self) -> Option<Frame> {
+        self.lock().frames.back().cloned()
+    }
+
+    /// The latest frame if it may be used now: the camera is up, has a frame, and the frame is not
+    /// older than `max_frame_age_ms`.
+    pub fn fresh(&self) -> Result<Frame, SourceError> {
+        let s = self.lock();
+        let id = self.config.id.clone();
+        if !s.connected {
+            let reason = s.last_error.clone().unwrap_or_else(|| "not connected".into());
+            return Err(SourceError::Down { id, reason });
+        }
+        let f = s.frames.back().cloned().ok_or(SourceError::NoFrame(id.clone()))?;
+        if let Some(max) = self.config.max_frame_age {
+            let age = f.age();
+            if age > max {
+                return Err(SourceError::Stale {
+                    id,
+                    age_ms: age.as_millis() as u64,
+                    max_ms: max.as_millis() as u64,
+                });
+            }
+        }
+        Ok(f)
+    }
+
+    pub fn status(&self) -> SourceStatus {
+        let s = self.lock();
+        SourceStatus {
+            id: self.config.id.clone(),
+            source: self.config.kind_name(),
+            connected: s.connected,
+            frames_total: s.frames_total,
+            errors_total: s.errors_total,
+            last_error: s.last_error.clone(),
+            last_seq: s.frames.back().map(|f| f.seq),
+            last_frame_age_ms: s.frames.back().map(|f| f.age().as_secs_f64() * 1e3),
+            keep: self.config.keep,
+            max_frame_age_ms: self.config.max_frame_age.map(|d| d.as_millis() as u64),
+        }
+    }
+
+    /// Sleeps up to `d`; true when the source is being stopped.
+    fn sleep(&self, d: Duration) -> bool {
+        let guard = self.stop_lock.lock().unwrap_or_else(|p| p.into_inner());
+        if self.stop.load(Ordering::Acquire) {
+            return true;
+        }
+        let _ = self.wake.wait_timeout(guard, d);
+        self.stop.load(Ordering::Acquire)
+    }
+
+    fn shut(&self) {
+        let _g = self.stop_lock.lock().unwrap_or_else(|p| p.into_inner());
+        self.stop.store(true, Ordering::Release);
+        self.wake.notify_all();
+    }
+}
+
+/// Image files a folder camera replays (by extension).
+const IMAGE_EXTENSIONS: [&str; 8] = ["png", "jpg", "jpeg", "bmp", "pgm", "ppm", "tif", "tiff"];
+
+/// The image files of a folder, sorted by name.
+fn folder_images(dir: &std::path::Path) -> std::io::Result<Vec<std::path::PathBuf>> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.is_file()
+                && p.extension()
+                    .and_then(|e| e.to_str())
+                    .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+        })
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+/// A folder camera's thread: replays the images, re-reading the folder each pass; an empty or
+/// unreadable folder is "down" and retried with back-off (0.1 s doubling to 5 s).
+fn run_folder(src: Arc<Source>, dir: std::path::PathBuf, interval: Duration, looping: bool) {
+    let mut backoff = Duration::from_millis(100);
+    loop {
+        let files = match folder_images(&dir) {
+            Ok(f) if !f.is_empty() => f,
+            Ok(_) => {
+                src.down("the folder holds no images".into());
+                if src.sleep(backoff) {
+                    return;
+                }
+                backoff = (backoff * 2).min(Duration::from_secs(5));
+                continue;
+            }
+            Err(e) => {
+                src.down(format!("the folder cannot be read: {e}"));
+                if src.sleep(backoff) {
+                    return;
+                }
+                backoff = (backoff * 2).min(Duration::from_secs(5));
+                continue;
+            }
+        };
+        backoff = Duration::from_millis(100);
+        for f in files {
+            let name = f.file_name().map(|n| n.to_string_lossy().into_owned());
+            match std::fs::read(&f) {
+                Ok(bytes) => {
+                    let _ = src.store(bytes, name);
+                }
+                Err(e) => {
+                    let _ = src.failed(format!("{}: {e}", name.unwrap_or_default()));
+                }
+            }
+            if src.sleep(interval) {
+                return;
+            }
+        }
+        if !looping {
+            // The last frame stays (and ages); the thread's work is done.
+            return;
+        }
+    }
+}
+
+/// Every camera of a cell, started.
+pub struct Sources {
+    list: Vec<Arc<Source>>,
+}
+
+impl Sources {
+    /// Starts a reader thread per folder camera; push cameras wait for frames.
+    pub fn start(cameras: &[CameraSource]) -> Sources {
+        let mut list = Vec::new();
+        for c in cameras {
+            let src = Arc::new(Source::new(c.clone()));
+            if let SourceKind::Folder {
+                path,
+                interval,
+                looping,
+            } = &c.kind
+            {
+                let (s, p, i, l) = (src.clone(), path.clone(), *interval, *looping);
+                let spawned = std::thread::Builder::new()
+                    .name(format!("workcell-camera-{}", c.id))
+                    .spawn(move || run_folder(s, p, i, l));
+                if let Err(e) = spawned {
+                    src.down(format!("reader thread: {e}"));
+                }
+            }
+            list.push(src);
+        }
+        Sources { list }
+    }
+
+    pub fn get(&self, id: &str) -> Result<&Arc<Source>, SourceError> {
+        self.list
+            .iter()
+            .find(|s| s.config.id == id)
+            .ok_or_else(|| SourceError::Unknown(id.to_string()))
+    }
+
+    /// Every camera's state, in the cell's order.
+    pub fn statuses(&self) -> Vec<SourceStatus> {
+        self.list.iter().map(|s| s.status()).collect()
+    }
+
+    pub fn configs(&self) -> Vec<CameraSource> {
+        self.list.iter().map(|s| s.config.clone()).collect()
+    }
+}
+
+impl Drop for Sources {
+    /// Stops the reader threads (each wakes from its sleep at once).
+    fn drop(&mut self) {
+        for s in &self.list {
+            s.shut();
+        }
+    }
+}

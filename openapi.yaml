@@ -180,6 +180,7 @@ paths:
       summary: Plan a pick from an image
       parameters:
         - {name: current_deg, in: query, required: false, schema: {type: string}, example: "0,10,-20,0,60,0"}
+        - {name: camera, in: query, required: false, schema: {type: string}, description: "A camera of the cell: work on its latest fresh frame instead of an image (send no body; with a body 400; 404 UNKNOWN_CAMERA; 503 NO_FRAME, STALE_FRAME, CAMERA_DOWN). The answer then carries x-frame-camera, x-frame-seq, x-frame-age-ms."}
         - {name: target, in: query, required: false, schema: {type: string}, example: bracket}
       requestBody:
         required: true
@@ -721,11 +722,14 @@ components:
         target:
           description: A part name, "tag:ID" (ID a decimal u32, nothing around it; anything else is 400 BAD_ARGUMENT), or absent for the best target.
           type: [string, "null"]
+        camera:
+          description: A camera of the cell (see the camera query parameter).
+          type: [string, "null"]
     PickPlan:
       type: object
       required: [status, alternatives, warnings, timings_ms, config_hash]
       properties:
-        status: {type: string, enum: [OK, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, UNREACHABLE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE]}
+        status: {type: string, enum: [OK, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, UNREACHABLE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE, DAMAGED_IMAGE]}
         target: {type: [object, "null"]}
         alternatives: {type: array}
         frames: {type: [object, "null"]}

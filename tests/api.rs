@@ -1970,6 +1970,40 @@ async fn camera_sources_folder_and_push() {
         (404, Some("UNKNOWN_CAMERA")),
         "{v}"
     );
+    // Picks (and locate) on a camera's frame instead of a posted image; the frame is named in the
+    // answer's headers.
+    let empty = |u: &str| Request::post(u).body(Body::empty()).unwrap();
+    let resp = router(st.clone())
+        .oneshot(empty("/v1/pick?camera=demo"))
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::OK);
+    assert_eq!(resp.headers()["x-frame-camera"], "demo");
+    let resp = router(st.clone())
+        .oneshot(empty("/v1/pick?camera=station&target=washer"))
+        .await
+        .unwrap();
+    assert_eq!(
+        (resp.status(), resp.headers()["x-frame-seq"].to_str().unwrap()),
+        (StatusCode::OK, "1")
+    );
+    let body = axum::body::to_bytes(resp.into_body(), 64 << 20).await.unwrap();
+    let v: Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(v["target"]["name"], "washer", "{v}");
+    let (s, v) = call(&st, empty("/v1/locate?camera=demo")).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    let (s, v) = call(&st, post("/v1/pick?camera=demo", "image/png", demo_png())).await;
+    assert_eq!(
+        (s.as_u16(), code(&v).as_deref()),
+        (400, Some("BAD_ARGUMENT")),
+        "{v}"
+    );
+    let (s, v) = call(&st, empty("/v1/pick?camera=nope")).await;
+    assert_eq!(
+        (s.as_u16(), code(&v).as_deref()),
+        (404, Some("UNKNOWN_CAMERA")),
+        "{v}"
+    );
     // Readiness and metrics carry the cameras.
     let (_, v) = call(&st, get("/readyz")).await;
     assert_eq!(v["cameras"][1]["connected"], true, "{v}");
@@ -2018,6 +2052,26 @@ fn camera_sources_go_stale_down_and_recover() {
     assert_eq!(push.status().frames_total, 3);
     std::thread::sleep(std::time::Duration::from_millis(80));
     assert_eq!(push.fresh().unwrap_err().code(), "STALE_FRAME");
+    // Over HTTP: a pick on a stale frame is 503 STALE_FRAME, never an old answer.
+    let mut cell = Cell::load(&root().join("calibration/cells/demo.toml")).unwrap();
+    cell.cameras = vec![cams[0].clone()];
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let st = AppState::new(cell, Settings::default()).unwrap();
+    st.sources().get("push").unwrap().push(demo_png()).unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(80));
+    let (s, v) = rt.block_on(call(
+        &st,
+        Request::post("/v1/pick?camera=push").body(Body::empty()).unwrap(),
+    ));
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (503, Some("STALE_FRAME")),
+        "{v}"
+    );
+    assert_eq!(v["error"]["numeric_code"], 63);
     // An empty folder is a camera that is down; it comes up when images appear.
     let folder = sources.get("dir").unwrap();
     std::thread::sleep(std::time::Duration::from_millis(50));

@@ -15,6 +15,9 @@ pub struct PickFields {
     pub current_deg: Option<Value>,
     /// `tag:ID`, a part name, or none for the best target.
     pub target: Option<String>,
+    /// A camera of the cell (`[[cameras]]`): work on its latest fresh frame instead of a posted
+    /// image (the request then has no body).
+    pub camera: Option<String>,
 }
 
 impl PickFields {

@@ -109,6 +109,7 @@ fn capture(cell: &Cell, current_deg: Option<String>) -> Result<Option<Vec<f64>>,
     let fields = api::PickFields {
         current_deg: current_deg.map(serde_json::Value::String),
         target: None,
+        camera: None,
     };
     Ok(api::pick_request(cell, &fields)?.current)
 }
@@ -185,6 +186,7 @@ pub(super) fn pick(
     let fields = api::PickFields {
         current_deg: current_deg.map(serde_json::Value::String),
         target,
+        camera: None,
     };
     let request = api::pick_request(&cell, &fields)?;
     let mut det = crate::vision::TagDetector::new(&cell.tags.detector)?;

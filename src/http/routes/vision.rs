@@ -20,6 +20,56 @@ type QueryResult = Result<Query<api::PickFields>, axum::extract::rejection::Quer
 
 /// The query string's pick fields; the extractor's own rejection is plain text, so it is mapped here
 /// to the common error shape.
+/// The image to work on: the posted one, or with `camera` (and no body) that camera's latest frame
+/// if it is fresh (503 `NO_FRAME`, `STALE_FRAME`, `CAMERA_DOWN` otherwise; 404 `UNKNOWN_CAMERA`).
+fn image_or_frame(
+    st: &AppState,
+    fields: &api::PickFields,
+    posted: Vec<u8>,
+) -> Result<(std::sync::Arc<Vec<u8>>, Option<crate::sources::Frame>), ApiError> {
+    let Some(id) = &fields.camera else {
+        return Ok((std::sync::Arc::new(posted), None));
+    };
+    if !posted.is_empty() {
+        return Err(ApiError::new(
+            crate::error::ErrorCode::BadArgument,
+            format!("both an image and camera `{id}` given: send one"),
+        ));
+    }
+    let frame = st.sources().get(id)?.fresh()?;
+    Ok((frame.bytes.clone(), Some(frame)))
+}
+
+/// `x-frame-camera`, `x-frame-seq` and `x-frame-age-ms` for an answer made from a camera's frame.
+fn frame_headers(
+    frame: &Option<crate::sources::Frame>,
+    camera: &Option<String>,
+) -> Vec<(axum::http::HeaderName, String)> {
+    let (Some(f), Some(c)) = (frame, camera) else {
+        return Vec::new();
+    };
+    vec![
+        (axum::http::HeaderName::from_static("x-frame-camera"), c.clone()),
+        (
+            axum::http::HeaderName::from_static("x-frame-seq"),
+            f.seq.to_string(),
+        ),
+        (
+            axum::http::HeaderName::from_static("x-frame-age-ms"),
+            f.age().as_millis().to_string(),
+        ),
+    ]
+}
+
+fn with_headers(mut resp: Response, headers: Vec<(axum::http::HeaderName, String)>) -> Response {
+    for (k, v) in headers {
+        if let Ok(v) = axum::http::HeaderValue::from_str(&v) {
+            resp.headers_mut().insert(k, v);
+        }
+    }
+    resp
+}
+
 fn query_fields(q: QueryResult) -> Result<api::PickFields, ApiError> {
     let Query(q) = q.map_err(|e| {
         ApiError::new(
@@ -36,7 +86,8 @@ async fn pick(
     upload: ImageUpload<api::PickFields>,
 ) -> Result<Response, ApiError> {
     let fields = api::PickFields::merged(query_fields(q)?, upload.request)?;
-    let bytes = upload.bytes;
+    let (bytes, frame) = image_or_frame(&st, &fields, upload.bytes)?;
+    let camera = fields.camera.clone();
     // The answer is built on the worker, with the cell the plan was made with (a reload meanwhile
     // must not change its vendor format or names).
     let (plan, answer) = on_pool(&st, move |cell, det| {
@@ -47,11 +98,13 @@ async fn pick(
     })
     .await?;
     record_stages(&st, &plan.timings_ms);
+    let headers = frame_headers(&frame, &camera);
     if let Some(code) = api::refusal_code(plan.status) {
         let msg = plan.warnings.last().cloned().unwrap_or_else(|| code.to_string());
-        return Err(ApiError::new(code, msg).with(serde_json::to_value(&answer)?));
+        let err = ApiError::new(code, msg).with(serde_json::to_value(&answer)?);
+        return Ok(with_headers(err.into_response(), headers));
     }
-    Ok(Json(answer).into_response())
+    Ok(with_headers(Json(answer).into_response(), headers))
 }
 
 /// `current_deg` (query or `request` part) is the joint state at capture, required by eye-in-hand
@@ -60,9 +113,10 @@ async fn locate(
     State(st): State<AppState>,
     q: QueryResult,
     upload: ImageUpload<api::PickFields>,
-) -> Result<Json<api::LocateAnswer>, ApiError> {
+) -> Result<Response, ApiError> {
     let fields = api::PickFields::merged(query_fields(q)?, upload.request)?;
-    let bytes = upload.bytes;
+    let (bytes, frame) = image_or_frame(&st, &fields, upload.bytes)?;
+    let camera = fields.camera.clone();
     let out = on_pool(&st, move |cell, det| {
         let capture = api::pick_request(cell, &fields)?.current;
         Ok(crate::perception::locate_encoded(
@@ -74,7 +128,8 @@ async fn locate(
     })
     .await?;
     record_stages(&st, &out.timings_ms);
-    Ok(Json(api::LocateAnswer::from(&out)))
+    let answer = Json(api::LocateAnswer::from(&out)).into_response();
+    Ok(with_headers(answer, frame_headers(&frame, &camera)))
 }
 
 /// As `locate`: `current_deg` places the work plane of an eye-in-hand cell.
@@ -82,9 +137,10 @@ async fn analyze(
     State(st): State<AppState>,
     q: QueryResult,
     upload: ImageUpload<api::PickFields>,
-) -> Result<Json<api::AnalyzeAnswer>, ApiError> {
+) -> Result<Response, ApiError> {
     let fields = api::PickFields::merged(query_fields(q)?, upload.request)?;
-    let bytes = upload.bytes;
+    let (bytes, frame) = image_or_frame(&st, &fields, upload.bytes)?;
+    let camera = fields.camera.clone();
     let out = on_pool(&st, move |cell, _| {
         let capture = api::pick_request(cell, &fields)?.current;
         Ok(crate::perception::analyze_encoded(
@@ -94,5 +150,6 @@ async fn analyze(
         )?)
     })
     .await?;
-    Ok(Json(api::AnalyzeAnswer::from(&out)))
+    let answer = Json(api::AnalyzeAnswer::from(&out)).into_response();
+    Ok(with_headers(answer, frame_headers(&frame, &camera)))
 }

@@ -1481,26 +1481,20 @@ async fn bodies_are_bounded_in_idle_time_memory_and_framing() {
         }
     }
     let code = |v: &Value| v["error"]["code"].as_str().unwrap_or("").to_string();
+    // One request on a new connection, written at once, and its answer.
+    let exchange = |bytes: &'static [u8]| async move {
+        let mut s = TcpStream::connect(addr).await.unwrap();
+        s.write_all(bytes).await.unwrap();
+        answer(&mut s).await
+    };
     // 1. A declared body that stops after 10 bytes.
-    let mut s = TcpStream::connect(addr).await.unwrap();
-    s.write_all(b"POST /v1/pick HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nContent-Length: 100000\r\n\r\n0123456789")
-        .await
-        .unwrap();
-    let (status, v) = answer(&mut s).await;
+    let (status, v) = exchange(b"POST /v1/pick HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nContent-Length: 100000\r\n\r\n0123456789").await;
     assert_eq!((status, code(&v).as_str()), (408, "BODY_TIMEOUT"), "{v}");
     // 2. A chunked body that never ends.
-    let mut s = TcpStream::connect(addr).await.unwrap();
-    s.write_all(b"POST /v1/fk HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n5\r\n{\"joi\r\n")
-        .await
-        .unwrap();
-    let (status, v) = answer(&mut s).await;
+    let (status, v) = exchange(b"POST /v1/fk HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n5\r\n{\"joi\r\n").await;
     assert_eq!((status, code(&v).as_str()), (408, "BODY_TIMEOUT"), "{v}");
     // 3. A bad chunk size: the client's framing error, 400.
-    let mut s = TcpStream::connect(addr).await.unwrap();
-    s.write_all(b"POST /v1/fk HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\nzz\r\nabc\r\n0\r\n\r\n")
-        .await
-        .unwrap();
-    let (status, v) = answer(&mut s).await;
+    let (status, v) = exchange(b"POST /v1/fk HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\nzz\r\nabc\r\n0\r\n\r\n").await;
     assert_eq!((status, code(&v).as_str()), (400, "BAD_ARGUMENT"), "{v}");
     // 4. A chunked body over the 2 MiB limit: 413.
     let mut s = TcpStream::connect(addr).await.unwrap();

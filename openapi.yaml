@@ -621,7 +621,7 @@ paths:
           content:
             application/json:
               schema: {type: object, required: [cameras]}
-              example: {cameras: [{id: demo, source: folder, connected: true, frames_total: 12, errors_total: 0, last_error: null, last_seq: 12, last_frame_age_ms: 130.5, keep: 4, max_frame_age_ms: null}]}
+              example: {cameras: [{id: demo, source: folder, connected: true, frames_total: 12, errors_total: 0, last_error: null, last_seq: 12, last_frame_age_ms: 130.5, keep: 4, max_frame_age_ms: null, frames_kept: 4, bytes_kept: 1696472}]}
   /v1/cameras/{id}/frame:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}, example: station}

@@ -2087,3 +2087,28 @@ fn camera_sources_go_stale_down_and_recover() {
     drop(sources);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_push_camera_keeps_bounded_bytes() {
+    use workcell::config::cameras::{CameraSource, SourceKind};
+    // keep = 64 frames of 3 MB would be 192 MB: the store keeps at most KEPT_BYTES (64 MiB).
+    let sources = workcell::sources::Sources::start(&[CameraSource {
+        id: "big".into(),
+        kind: SourceKind::Push,
+        keep: 64,
+        max_frame_age: None,
+    }]);
+    let src = sources.get("big").unwrap();
+    let mut frame = demo_png();
+    frame.resize(3_000_000, 0);
+    for _ in 0..64 {
+        src.push(frame.clone()).unwrap();
+    }
+    let kept = workcell::sources::KEPT_BYTES / 3_000_000;
+    assert_eq!(src.status().frames_total, 64);
+    assert_eq!(src.latest().unwrap().seq, 64);
+    // What is kept: the newest frames that fit.
+    let s = src.status();
+    assert_eq!((s.frames_kept, s.bytes_kept), (kept, kept * 3_000_000), "{s:?}");
+    assert!(s.bytes_kept <= workcell::sources::KEPT_BYTES);
+}

@@ -19,6 +19,9 @@ pub struct CameraState {
     pub keep: usize,
     /// Older frames are refused with `STALE_FRAME` (null: no limit).
     pub max_frame_age_ms: Option<u64>,
+    /// Frames and bytes held now (at most `keep` frames and 64 MiB).
+    pub frames_kept: usize,
+    pub bytes_kept: usize,
 }
 
 impl From<&SourceStatus> for CameraState {
@@ -34,6 +37,8 @@ impl From<&SourceStatus> for CameraState {
             last_frame_age_ms: s.last_frame_age_ms,
             keep: s.keep,
             max_frame_age_ms: s.max_frame_age_ms,
+            frames_kept: s.frames_kept,
+            bytes_kept: s.bytes_kept,
         }
     }
 }

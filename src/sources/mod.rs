@@ -13,6 +13,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant, SystemTime};
 
+/// Bytes of frames one camera keeps at most (oldest dropped first; the latest frame always stays):
+/// `keep` × the body limit could otherwise hold gigabytes.
+pub const KEPT_BYTES: usize = 64 << 20;
+
 /// One frame as it arrived.
 #[derive(Debug, Clone)]
 pub struct Frame {
@@ -77,6 +81,9 @@ pub struct SourceStatus {
     pub last_frame_age_ms: Option<f64>,
     pub keep: usize,
     pub max_frame_age_ms: Option<u64>,
+    /// Frames and bytes held now.
+    pub frames_kept: usize,
+    pub bytes_kept: usize,
 }
 
 #[derive(Default)]
@@ -141,7 +148,10 @@ impl Source {
             height_px: h.height,
         };
         s.frames.push_back(frame.clone());
-        while s.frames.len() > self.config.keep {
+        // `keep` frames at most, and never more than KEPT_BYTES of them (the latest always stays).
+        while s.frames.len() > self.config.keep
+            || (s.frames.len() > 1 && s.frames.iter().map(|f| f.bytes.len()).sum::<usize>() > KEPT_BYTES)
+        {
             s.frames.pop_front();
         }
         s.frames_total += 1;
@@ -212,6 +222,8 @@ impl Source {
             last_frame_age_ms: s.frames.back().map(|f| f.age().as_secs_f64() * 1e3),
             keep: self.config.keep,
             max_frame_age_ms: self.config.max_frame_age.map(|d| d.as_millis() as u64),
+            frames_kept: s.frames.len(),
+            bytes_kept: s.frames.iter().map(|f| f.bytes.len()).sum(),
         }
     }
 

@@ -1863,6 +1863,21 @@ async fn reload_puts_new_files_in_effect_and_keeps_the_cell_when_one_is_broken()
     assert_eq!(s, StatusCode::OK);
     let (_, back) = call(&st, get("/v1/cell")).await;
     assert_eq!(fx(&back), fx(&before));
+    // `serve --watch-s`: a changed file is picked up without a request.
+    let watcher = tokio::spawn(workcell::http::watch(
+        st.clone(),
+        std::time::Duration::from_millis(50),
+    ));
+    cam.fx_px += 3.0;
+    std::fs::write(&camera, cam.to_yaml()).unwrap();
+    let t = std::time::Instant::now();
+    let mut seen = fx(&back);
+    while seen == fx(&before) && t.elapsed() < std::time::Duration::from_secs(10) {
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+        seen = fx(&call(&st, get("/v1/cell")).await.1);
+    }
+    assert_eq!(seen, fx(&before) + 10.0);
+    watcher.abort();
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -165,6 +165,10 @@ pub struct ServeArgs {
     /// Accept `write: true` calibrations when no WORKCELL_TOKEN is set (off: such writes are 403).
     #[arg(long)]
     pub allow_unauthenticated_writes: bool,
+    /// Watch the cell's files: every this many seconds their hashes are compared and, on a change,
+    /// the cell is reloaded (a broken file is logged and the running cell kept). 0: off.
+    #[arg(long, default_value_t = 0.0)]
+    pub watch_s: f64,
 }
 
 /// A calibration board, as flags.

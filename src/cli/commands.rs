@@ -320,6 +320,10 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
             .await
             .map_err(|e| Error::new(ErrorCode::BadArgument, format!("cannot bind {addr}: {e}")))?;
         eprintln!("workcell listening on http://{addr}");
+        if a.watch_s.is_finite() && a.watch_s > 0.0 {
+            let period = std::time::Duration::from_secs_f64(a.watch_s.clamp(0.05, 3600.0));
+            tokio::spawn(crate::http::watch(state.clone(), period));
+        }
         crate::http::serve(listener, state)
             .await
             .map_err(|e| Error::new(ErrorCode::Internal, e.to_string()))

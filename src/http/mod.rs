@@ -126,6 +126,54 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
     Ok(())
 }
 
+/// Whether any file of the cell differs from what was loaded (by FNV-1a hash; a file that cannot be
+/// read counts as changed, so the reload reports it).
+fn cell_files_changed(cell: &crate::config::Cell) -> bool {
+    let dir = cell.file.parent().unwrap_or(std::path::Path::new("."));
+    cell.hashes
+        .iter()
+        .any(|(name, hash)| match std::fs::read(dir.join(name)) {
+            Ok(b) => crate::config::fnv(&b) != *hash,
+            Err(_) => true,
+        })
+}
+
+/// `serve --watch-s S`: every `period`, reloads the cell when one of its files changed. A failed
+/// reload is logged once per change and the running cell stays.
+pub async fn watch(state: AppState, period: std::time::Duration) {
+    let mut failed_on: Option<Vec<(String, String)>> = None;
+    loop {
+        tokio::time::sleep(period).await;
+        let cell = state.cell();
+        let changed = tokio::task::spawn_blocking(move || cell_files_changed(&cell))
+            .await
+            .unwrap_or(false);
+        if !changed {
+            continue;
+        }
+        match routes::cell::reload_now(&state).await {
+            Ok(a) => {
+                failed_on = None;
+                eprintln!(
+                    "{}",
+                    serde_json::json!({"level": "info", "event": "cell reloaded", "changed": a.changed})
+                );
+            }
+            Err(e) => {
+                // Log a broken file once, not every period.
+                let now = state.cell().hashes.clone();
+                if failed_on.as_ref() != Some(&now) {
+                    eprintln!(
+                        "{}",
+                        serde_json::json!({"level": "warn", "event": "cell reload refused", "code": e.code.as_str(), "message": e.message})
+                    );
+                    failed_on = Some(now);
+                }
+            }
+        }
+    }
+}
+
 /// Ctrl-C or SIGTERM.
 async fn shutdown_signal() {
     let ctrl_c = async {

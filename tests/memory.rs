@@ -66,15 +66,20 @@ async fn hundred_concurrent_picks_complete_without_memory_growth() {
         round(&st, &png).await;
         rss.push(rss_kib() as f64 / 1024.0);
     }
-    // RSS moves up and down with the allocator; compare the peaks of the two halves.
-    let peak = |r: &[f64]| r.iter().cloned().fold(0.0, f64::max);
-    let (p1, p2) = (peak(&rss[..8]), peak(&rss[8..]));
+    // RSS moves up and down with the allocator (a round's 100 bodies in flight are ~42 MB, and a
+    // spike of 20 MiB in single rounds was seen on CI, back down the round after); a leak raises
+    // the level steadily. So the medians of rounds 5–8 and 13–16 are compared: robust to a spike,
+    // and a leak of 10 kB per request (800 requests apart: 8 MiB) fails.
+    let median = |r: &[f64]| {
+        let mut v = r.to_vec();
+        v.sort_by(f64::total_cmp);
+        0.5 * (v[v.len() / 2 - 1] + v[v.len() / 2])
+    };
+    let (m1, m2) = (median(&rss[4..8]), median(&rss[12..]));
     println!(
         "RSS after each round (MiB): {:?}",
         rss.iter().map(|v| v.round()).collect::<Vec<_>>()
     );
-    println!("peak of rounds 1–8: {p1:.1} MiB, of rounds 9–16: {p2:.1} MiB");
-    // A leak of one decoded image per request (0.9 MB) would add ~700 MiB between the halves; of
-    // 20 kB per request, 16 MiB.
-    assert!(p2 - p1 < 16.0, "RSS keeps growing: {rss:?}");
+    println!("median of rounds 5–8: {m1:.1} MiB, of rounds 13–16: {m2:.1} MiB");
+    assert!(m2 - m1 < 8.0, "RSS keeps growing: {rss:?}");
 }

@@ -13,6 +13,15 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// Bytes the program holds in live allocations (glibc `mallinfo2`: in-use arena bytes plus mmapped
+/// blocks), which, unlike the resident size, does not include memory the allocator keeps after it
+/// was freed (per-thread arenas grow in steps and stay).
+fn in_use_mib() -> f64 {
+    // SAFETY: mallinfo2 takes no arguments and only reads the allocator's counters.
+    let m = unsafe { libc::mallinfo2() };
+    (m.uordblks + m.hblkhd) as f64 / (1024.0 * 1024.0)
+}
+
 /// Resident set size (KiB) from /proc/self/status.
 fn rss_kib() -> u64 {
     let s = std::fs::read_to_string("/proc/self/status").unwrap();
@@ -61,25 +70,26 @@ async fn hundred_concurrent_picks_complete_without_memory_growth() {
     let png = std::fs::read(root().join("images/demo/scene_1_0000.png")).unwrap();
     // 16 rounds of 100: the allocator's high-water mark settles within the first rounds (arenas,
     // fragmentation); a leak instead grows by the same amount every round.
-    let mut rss = Vec::new();
+    let (mut rss, mut used) = (Vec::new(), Vec::new());
     for _ in 0..16 {
         round(&st, &png).await;
         rss.push(rss_kib() as f64 / 1024.0);
+        used.push(in_use_mib());
     }
-    // RSS moves up and down with the allocator (a round's 100 bodies in flight are ~42 MB, and a
-    // spike of 20 MiB in single rounds was seen on CI, back down the round after); a leak raises
-    // the level steadily. So the medians of rounds 5–8 and 13–16 are compared: robust to a spike,
-    // and a leak of 10 kB per request (800 requests apart: 8 MiB) fails.
+    // The resident size moves with the allocator (a round's 100 bodies in flight are ~42 MB; on a
+    // clean CI clone it stepped 91 → 107 MiB once and stayed, with per-thread arenas), so it is
+    // printed, not judged. The bytes in live allocations after each round are judged: the medians of
+    // rounds 5–8 and 13–16 must agree within 8 MiB — a leak of 10 kB per request (800 requests
+    // apart) fails.
     let median = |r: &[f64]| {
         let mut v = r.to_vec();
         v.sort_by(f64::total_cmp);
         0.5 * (v[v.len() / 2 - 1] + v[v.len() / 2])
     };
-    let (m1, m2) = (median(&rss[4..8]), median(&rss[12..]));
-    println!(
-        "RSS after each round (MiB): {:?}",
-        rss.iter().map(|v| v.round()).collect::<Vec<_>>()
-    );
-    println!("median of rounds 5–8: {m1:.1} MiB, of rounds 13–16: {m2:.1} MiB");
-    assert!(m2 - m1 < 8.0, "RSS keeps growing: {rss:?}");
+    let round1 = |v: &[f64]| v.iter().map(|x| (x * 10.0).round() / 10.0).collect::<Vec<_>>();
+    println!("RSS after each round (MiB): {:?}", round1(&rss));
+    println!("in live allocations after each round (MiB): {:?}", round1(&used));
+    let (m1, m2) = (median(&used[4..8]), median(&used[12..]));
+    println!("in use, median of rounds 5–8: {m1:.2} MiB, of rounds 13–16: {m2:.2} MiB");
+    assert!(m2 - m1 < 8.0, "memory in use keeps growing: {used:?}");
 }

@@ -32,8 +32,9 @@ pub struct CameraCalRequest {
     pub fix_k3: bool,
     #[serde(default)]
     pub rational: bool,
-    /// Write the result to the cell's camera file (atomic, the old file kept as a version; refused when the file holds
-    /// a lower RMS unless `force`). The running service keeps its loaded camera until restarted.
+    /// Write the result to the cell's camera file (atomic, the old file kept as a version; refused
+    /// when the file holds a lower RMS unless `force`). Over HTTP the cell is then reloaded, so the
+    /// new camera serves the next request.
     #[serde(default)]
     pub write: bool,
     #[serde(default)]

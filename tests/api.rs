@@ -17,6 +17,15 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The demo cell served with `settings`.
+fn state_with(settings: Settings) -> AppState {
+    AppState::new(
+        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
+        settings,
+    )
+    .unwrap()
+}
+
 fn state() -> AppState {
     AppState::new(
         Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
@@ -237,14 +246,10 @@ async fn bad_request_corpus_gets_documented_codes_and_the_server_keeps_serving()
     let (s, _) = call(&st, Request::get("/healthz").body(Body::empty()).unwrap()).await;
     assert_eq!(s, StatusCode::OK);
     // Body limit.
-    let small = AppState::new(
-        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
-        Settings {
-            body_limit_bytes: 1000,
-            ..Settings::default()
-        },
-    )
-    .unwrap();
+    let small = state_with(Settings {
+        body_limit_bytes: 1000,
+        ..Settings::default()
+    });
     let (s, v) = call(&small, post("/v1/pick", "image/png", png)).await;
     assert_eq!(s, StatusCode::PAYLOAD_TOO_LARGE, "{v}");
 }
@@ -410,15 +415,11 @@ async fn hundred_concurrent_requests() {
         assert_eq!(h.await.unwrap(), StatusCode::OK);
     }
     // And with a tiny queue the excess is told to come back: 503, never a crash.
-    let tiny = AppState::new(
-        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
-        Settings {
-            workers: 1,
-            queue: 0,
-            ..Settings::default()
-        },
-    )
-    .unwrap();
+    let tiny = state_with(Settings {
+        workers: 1,
+        queue: 0,
+        ..Settings::default()
+    });
     let mut hs = Vec::new();
     for _ in 0..8 {
         let st = tiny.clone();
@@ -789,15 +790,11 @@ async fn calibrate_camera_over_http_with_the_opencv_samples() {
 async fn slow_answers_time_out_and_the_pool_keeps_serving() {
     // A 1 ms limit: a pick takes longer, so the caller gets 504 TIMEOUT with the error shape, and the
     // service keeps answering.
-    let st = AppState::new(
-        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
-        Settings {
-            timeout: std::time::Duration::from_millis(1),
-            workers: 1,
-            ..Settings::default()
-        },
-    )
-    .unwrap();
+    let st = state_with(Settings {
+        timeout: std::time::Duration::from_millis(1),
+        workers: 1,
+        ..Settings::default()
+    });
     let (s, v) = call(&st, post("/v1/pick", "image/png", demo_png())).await;
     assert_eq!(s, StatusCode::GATEWAY_TIMEOUT, "{v}");
     assert_eq!(v["error"]["code"], "TIMEOUT");
@@ -1250,14 +1247,10 @@ async fn a_form_that_ends_early_is_a_bad_request_not_too_large() {
         "{v}"
     );
     // Over the body limit is still 413.
-    let small = AppState::new(
-        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
-        Settings {
-            body_limit_bytes: 1000,
-            ..Settings::default()
-        },
-    )
-    .unwrap();
+    let small = state_with(Settings {
+        body_limit_bytes: 1000,
+        ..Settings::default()
+    });
     let (s, v) = call(&small, post("/v1/pick", &ct, body)).await;
     assert_eq!(
         (s.as_u16(), v["error"]["code"].as_str()),
@@ -1274,16 +1267,12 @@ async fn slow_clients_are_dropped_and_connections_are_capped() {
     use std::time::Duration;
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     use tokio::net::TcpStream;
-    let st = AppState::new(
-        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
-        Settings {
-            max_connections: 2,
-            header_read_timeout: Duration::from_millis(500),
-            access_log: false,
-            ..Settings::default()
-        },
-    )
-    .unwrap();
+    let st = state_with(Settings {
+        max_connections: 2,
+        header_read_timeout: Duration::from_millis(500),
+        access_log: false,
+        ..Settings::default()
+    });
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     tokio::spawn(workcell::http::serve(listener, st));
@@ -1384,15 +1373,11 @@ async fn a_timed_out_job_gives_its_worker_back() {
     // One worker, a 1 s limit, and a calibration of 200 views (several seconds of board detection):
     // the client gets 504, and the job stops at its next view instead of holding the only worker,
     // so a pick sent right after is answered (it would wait out the whole calibration otherwise).
-    let st = AppState::new(
-        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
-        Settings {
-            timeout: std::time::Duration::from_secs(1),
-            workers: 1,
-            ..Settings::default()
-        },
-    )
-    .unwrap();
+    let st = state_with(Settings {
+        timeout: std::time::Duration::from_secs(1),
+        workers: 1,
+        ..Settings::default()
+    });
     let dir = root().join("images/reference/opencv_chessboard");
     let views: Vec<Vec<u8>> = [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14]
         .iter()
@@ -1434,17 +1419,13 @@ async fn bodies_are_bounded_in_idle_time_memory_and_framing() {
     use std::time::Duration;
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     use tokio::net::TcpStream;
-    let st = AppState::new(
-        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
-        Settings {
-            body_idle_timeout: Duration::from_millis(300),
-            max_inflight_body_bytes: 3 << 20,
-            body_limit_bytes: 2 << 20,
-            access_log: false,
-            ..Settings::default()
-        },
-    )
-    .unwrap();
+    let st = state_with(Settings {
+        body_idle_timeout: Duration::from_millis(300),
+        max_inflight_body_bytes: 3 << 20,
+        body_limit_bytes: 2 << 20,
+        access_log: false,
+        ..Settings::default()
+    });
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     tokio::spawn(workcell::http::serve(listener, st));
@@ -1566,14 +1547,10 @@ async fn requests_hyper_cannot_parse_get_the_json_error_shape() {
     // still be read whole: the oversized one here is 2 MB.)
     use std::time::Duration;
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
-    let st = AppState::new(
-        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
-        Settings {
-            access_log: false,
-            ..Settings::default()
-        },
-    )
-    .unwrap();
+    let st = state_with(Settings {
+        access_log: false,
+        ..Settings::default()
+    });
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     tokio::spawn(workcell::http::serve(listener, st));
@@ -1705,15 +1682,11 @@ async fn the_adversarial_corpus_gets_its_codes_while_picks_keep_answering() {
     // Every case of issue 12 (tests/support/adversarial.rs, generated by code) is replayed while a
     // client sends well-formed picks; every case must get its status and code and every pick 200.
     // The latency ratio is printed, not asserted (a timing; `make bench` measures it: README).
-    let st = AppState::new(
-        Cell::load(&root().join("calibration/cells/demo.toml")).unwrap(),
-        Settings {
-            workers: 2,
-            access_log: false,
-            ..Settings::default()
-        },
-    )
-    .unwrap();
+    let st = state_with(Settings {
+        workers: 2,
+        access_log: false,
+        ..Settings::default()
+    });
     let pick = || post("/v1/pick", "image/png", demo_png());
     let mut alone = Vec::new();
     for _ in 0..8 {

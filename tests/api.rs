@@ -506,8 +506,9 @@ fn multipart(parts: &[(&str, Option<&str>, &str, Vec<u8>)]) -> (String, Vec<u8>)
     adversarial::form(parts, true)
 }
 
-/// Copies calibration/ to a temporary directory, so a calibration write cannot touch the repository.
-fn scratch_calibration() -> PathBuf {
+/// Copies calibration/ to a temporary directory of its own for test `tag`, so a calibration write
+/// or an edited file cannot touch the repository.
+fn scratch_copy(tag: &str) -> PathBuf {
     fn copy(from: &std::path::Path, to: &std::path::Path) {
         std::fs::create_dir_all(to).unwrap();
         for e in std::fs::read_dir(from).unwrap() {
@@ -520,7 +521,7 @@ fn scratch_calibration() -> PathBuf {
             }
         }
     }
-    let dir = std::env::temp_dir().join(format!("workcell_api_cal_{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("workcell_api_{tag}_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     copy(&root().join("calibration"), &dir);
     dir
@@ -528,7 +529,7 @@ fn scratch_calibration() -> PathBuf {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn calibrate_camera_over_http_with_the_opencv_samples() {
-    let dir = scratch_calibration();
+    let dir = scratch_copy("cal");
     let st = AppState::new(
         Cell::load(&dir.join("cells/demo.toml")).unwrap(),
         Settings {
@@ -1769,25 +1770,8 @@ async fn the_adversarial_corpus_gets_its_codes_while_picks_keep_answering() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn reload_puts_new_files_in_effect_and_keeps_the_cell_when_one_is_broken() {
-    // A private copy of the calibration folder (scratch_calibration's is another test's).
-    let dir = std::env::temp_dir().join(format!("workcell_api_reload_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    for sub in ["cells", "cameras", "robots"] {
-        std::fs::create_dir_all(dir.join(sub)).unwrap();
-        for e in std::fs::read_dir(root().join("calibration").join(sub)).unwrap() {
-            let e = e.unwrap();
-            if e.file_type().unwrap().is_file() {
-                std::fs::copy(e.path(), dir.join(sub).join(e.file_name())).unwrap();
-            }
-        }
-    }
-    for e in std::fs::read_dir(root().join("calibration")).unwrap() {
-        let e = e.unwrap();
-        if e.file_type().unwrap().is_file() {
-            std::fs::copy(e.path(), dir.join(e.file_name())).unwrap();
-        }
-    }
+    // A private copy of the calibration folder (the calibration test has its own).
+    let dir = scratch_copy("reload");
     let st = AppState::new(
         Cell::load(&dir.join("cells/demo.toml")).unwrap(),
         Settings::default(),

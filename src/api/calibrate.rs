@@ -458,13 +458,7 @@ pub struct RestoreRequest {
 
 fn describe(cell: &Cell, file: String, path: &Path, version: Option<(String, String)>) -> CalibrationFile {
     let cam = crate::geometry::camera::CameraModel::load_yaml(path);
-    let rms_px = std::fs::read_to_string(path).ok().and_then(|t| {
-        t.lines().find_map(|l| {
-            l.trim()
-                .strip_prefix("avg_reprojection_error:")
-                .and_then(|v| v.trim().parse().ok())
-        })
-    });
+    let rms_px = crate::calibrate::file::existing_rms(path);
     let fits_cell = cam
         .as_ref()
         .is_ok_and(|c| (c.width_px, c.height_px) == (cell.camera.width_px, cell.camera.height_px));

@@ -26,7 +26,7 @@ pub enum WriteError {
 }
 
 /// Reads the `avg_reprojection_error` of an existing OpenCV calibration file, if any.
-fn existing_rms(path: &Path) -> Option<f64> {
+pub fn existing_rms(path: &Path) -> Option<f64> {
     let text = std::fs::read_to_string(path).ok()?;
     text.lines().find_map(|l| {
         l.trim()

@@ -51,13 +51,7 @@ fn hyper_error(buf: &[u8]) -> Option<(ErrorCode, &'static str)> {
 
 /// `buf`'s head with a JSON body for `code`.
 fn with_body(buf: &[u8], code: ErrorCode, message: &str) -> Vec<u8> {
-    let body = serde_json::json!({"error": {
-        "code": code.as_str(),
-        "numeric_code": code.numeric(),
-        "message": message,
-        "details": null,
-    }})
-    .to_string();
+    let body = super::error::error_body(code, message, serde_json::Value::Null).to_string();
     let head = String::from_utf8_lossy(&buf[..buf.len() - 4]);
     let mut out = String::new();
     for line in head.split("\r\n") {

@@ -24,12 +24,20 @@ impl IntoResponse for ApiError {
                 json!({"level": "error", "code": self.code.as_str(), "cause": self.message})
             );
         }
-        let body = json!({"error": {
-            "code": self.code.as_str(),
-            "numeric_code": self.code.numeric(),
-            "message": self.message,
-            "details": self.details,
-        }});
-        (status, Json(body)).into_response()
+        (status, Json(error_body(self.code, &self.message, self.details))).into_response()
     }
+}
+
+/// The error answer's JSON, `{"error": {"code", "numeric_code", "message", "details"}}`.
+pub(super) fn error_body(
+    code: crate::error::ErrorCode,
+    message: &str,
+    details: serde_json::Value,
+) -> serde_json::Value {
+    json!({"error": {
+        "code": code.as_str(),
+        "numeric_code": code.numeric(),
+        "message": message,
+        "details": details,
+    }})
 }

@@ -33,18 +33,6 @@ pub(super) fn parse_json<T: DeserializeOwned>(b: &[u8], what: &str) -> Result<T,
     serde_json::from_slice(b).map_err(|e| ApiError::new(ErrorCode::BadJson, format!("{what}: {e}")))
 }
 
-/// Whether an error was caused by the body limit (the length-limit error somewhere in its chain).
-fn over_limit(e: &(dyn std::error::Error + 'static)) -> bool {
-    let mut cur: Option<&(dyn std::error::Error + 'static)> = Some(e);
-    while let Some(err) = cur {
-        if err.to_string().contains("length limit exceeded") {
-            return true;
-        }
-        cur = err.source();
-    }
-    false
-}
-
 fn multipart_err(e: impl std::fmt::Display) -> ApiError {
     ApiError::new(ErrorCode::BadArgument, format!("multipart: {e}"))
 }
@@ -70,12 +58,13 @@ pub(super) async fn next_part(
 /// A form that could not be read: 413 when the body limit stopped it, else 400 (it ends early, has no
 /// closing boundary, a bad chunk): the client's mistake, not "too large".
 fn form_err(e: axum::extract::multipart::MultipartError) -> ApiError {
-    // The body guard's own refusals (idle body, in-flight budget) keep their codes.
+    // The body guard's own refusals (idle body, in-flight budget) keep their codes; the size limit
+    // (found in the error chain by the same walk) is 413.
     let guarded = super::body::read_error(&e, 0);
     if [ErrorCode::BodyTimeout, ErrorCode::Overloaded].contains(&guarded.code) {
         return guarded;
     }
-    if e.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE || over_limit(&e) {
+    if e.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE || guarded.code == ErrorCode::BodyTooLarge {
         ApiError::new(
             ErrorCode::BodyTooLarge,
             format!("multipart form too large: {}", e.body_text()),

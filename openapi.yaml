@@ -60,6 +60,7 @@ info:
     - NO_FRAME (503, 62)
     - STALE_FRAME (503, 63)
     - CAMERA_DOWN (503, 64)
+    - BUSY (409, 65)
     - NOT_CONFIGURED (500, 91)
     - INTERNAL (500, 90)
 servers:
@@ -677,6 +678,85 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Error"}
+  /v1/plc/pick:
+    post:
+      operationId: plcPick
+      summary: A pick for a cell PLC, from a camera's frame; a flat, fixed-order answer of at most 254 bytes
+      description: >-
+        The fields come from a JSON object body whatever the Content-Type says (text/html from a Beckhoff
+        client is fine), from a form body (seq=1&camera=demo), or from the query string: `seq` (1-65535,
+        required), `camera` (default the cell's first camera), `target` (tag:ID or a part name), `current_deg`,
+        and `fresh` (0/1: wait for a newer frame than the latest, triggered capture). Every answer is HTTP 200
+        with the flat body (`st` 0 = OK, else the numeric code of the error table; 401 is the one exception,
+        with WWW-Authenticate Basic). A repeated seq returns the first answer byte for byte; a new seq while
+        one runs is st 65 BUSY. With a token, the key may also come as X-API-Key, ?key= or Basic auth
+        (password = token). Keys of the flat answer: see the README.
+      security:
+        - {}
+        - bearer: []
+      parameters:
+        - {name: seq, in: query, required: false, schema: {}, description: "1-65535", example: "1"}
+        - {name: camera, in: query, required: false, schema: {}, example: demo}
+        - {name: target, in: query, required: false, schema: {}}
+        - {name: current_deg, in: query, required: false, schema: {}}
+        - {name: key, in: query, required: false, schema: {}, description: "the API key (the service token)"}
+      requestBody:
+        required: false
+        content:
+          application/json:
+            schema: {}
+            example: {seq: 1, camera: demo}
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: The flat answer (OK or not; `st` says which).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/PlcAnswer"}
+              example: {st: 0, seq: 1, j1: -0.53, j2: 30.48, j3: 12.32, j4: 0.0, j5: 47.2, j6: -0.53, x: 350.12, y: -3.2, z: 40.02, q1: 0.0, q2: 0.0, q3: 1.0, q4: 0.0, ap: 50, gw: 42.5, gf: 61, gv: 110, fa: 130, nc: 3, ms: 12, m: ""}
+  /v1/plc/result:
+    get:
+      operationId: plcResult
+      summary: The stored answer of a seq, byte for byte (st BUSY while it runs, NOT_FOUND when not kept)
+      security:
+        - {}
+        - bearer: []
+      parameters:
+        - {name: seq, in: query, required: false, schema: {}, example: "1"}
+        - {name: key, in: query, required: false, schema: {}}
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: The flat answer.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/PlcAnswer"}
+  /v1/plc/status:
+    get:
+      operationId: plcStatus
+      summary: Ready (state 0), busy (1) or error (2), the last answered seq and its st, the longest answer's bytes
+      security:
+        - {}
+        - bearer: []
+      parameters:
+        - {name: key, in: query, required: false, schema: {}}
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: Flat status.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [st, state, seq, last, bytes, m]
+                properties:
+                  st: {type: integer}
+                  state: {type: integer, enum: [0, 1, 2]}
+                  seq: {type: integer}
+                  last: {type: integer}
+                  bytes: {type: integer}
+                  m: {type: string}
+              example: {st: 0, state: 0, seq: 12, last: 0, bytes: 254, m: ready}
 components:
   responses:
     Error:
@@ -689,6 +769,18 @@ components:
       type: http
       scheme: bearer
   schemas:
+    PlcAnswer:
+      type: object
+      description: >-
+        Flat PLC answer, keys in this order: st, seq, j1..jN (deg; prismatic mm), x, y, z (mm), the orientation
+        (ABB q1..q4; KUKA a, b, c; FANUC w, p, r; UR rx, ry, rz), ap (approach mm), gw (mm), gf (N), gv (mm/s),
+        fa (frame age ms), nc (candidates), ms, m (message: "" or the code's name).
+      required: [st, seq, ap, gw, gf, gv, fa, nc, ms, m]
+      properties:
+        st: {type: integer}
+        seq: {type: integer}
+        m: {type: string}
+      additionalProperties: {type: number}
     CalibrationFile:
       type: object
       required: [file, fits_cell]
@@ -760,7 +852,7 @@ components:
           type: object
           required: [code, numeric_code, message]
           properties:
-            code: {type: string, enum: [BAD_JSON, NOT_FINITE, BAD_JOINTS, BAD_MATRIX, BAD_ARGUMENT, CORRUPT_IMAGE, TRUNCATED_IMAGE, EMPTY_IMAGE, ZERO_SIZE_IMAGE, IMAGE_SIZE_MISMATCH, CURRENT_REQUIRED, BAD_INPUT, BAD_CONFIG, UNKNOWN_ROBOT, UNKNOWN_TAG_FAMILY, UNKNOWN_BOARD, MALFORMED_REQUEST, UNAUTHORIZED, NOT_FOUND, METHOD_NOT_ALLOWED, WRITES_DISABLED, BODY_TIMEOUT, URI_TOO_LONG, HEADERS_TOO_LARGE, UNKNOWN_CAMERA, CALIBRATION_NOT_WRITTEN, IMAGE_TOO_LARGE, BODY_TOO_LARGE, UNSUPPORTED_IMAGE, UNSUPPORTED_MEDIA_TYPE, UNREACHABLE, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE, PART_TOO_WIDE, DEGENERATE_SAMPLES, TOO_FEW_VIEWS, UNANALYSABLE_IMAGE, DAMAGED_IMAGE, TOO_FEW_SAMPLES, PURE_TRANSLATION, SINGLE_ROTATION_AXIS, OVERLOADED, TIMEOUT, NO_FRAME, STALE_FRAME, CAMERA_DOWN, NOT_CONFIGURED, INTERNAL]}
+            code: {type: string, enum: [BAD_JSON, NOT_FINITE, BAD_JOINTS, BAD_MATRIX, BAD_ARGUMENT, CORRUPT_IMAGE, TRUNCATED_IMAGE, EMPTY_IMAGE, ZERO_SIZE_IMAGE, IMAGE_SIZE_MISMATCH, CURRENT_REQUIRED, BAD_INPUT, BAD_CONFIG, UNKNOWN_ROBOT, UNKNOWN_TAG_FAMILY, UNKNOWN_BOARD, MALFORMED_REQUEST, UNAUTHORIZED, NOT_FOUND, METHOD_NOT_ALLOWED, WRITES_DISABLED, BODY_TIMEOUT, URI_TOO_LONG, HEADERS_TOO_LARGE, UNKNOWN_CAMERA, CALIBRATION_NOT_WRITTEN, IMAGE_TOO_LARGE, BODY_TOO_LARGE, UNSUPPORTED_IMAGE, UNSUPPORTED_MEDIA_TYPE, UNREACHABLE, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE, PART_TOO_WIDE, DEGENERATE_SAMPLES, TOO_FEW_VIEWS, UNANALYSABLE_IMAGE, DAMAGED_IMAGE, TOO_FEW_SAMPLES, PURE_TRANSLATION, SINGLE_ROTATION_AXIS, OVERLOADED, TIMEOUT, NO_FRAME, STALE_FRAME, CAMERA_DOWN, BUSY, NOT_CONFIGURED, INTERNAL]}
             numeric_code: {type: integer}
             message: {type: string}
             details: {}

@@ -11,6 +11,7 @@ mod fuzzy;
 mod motion;
 mod perception;
 mod pick;
+mod plc;
 mod pose;
 mod request;
 
@@ -29,6 +30,10 @@ pub use motion::{
 };
 pub use perception::{AnalyzeAnswer, Blob, LocateAnswer};
 pub use pick::{refusal_code, status_name, PickAnswer};
+pub use plc::{
+    longest_answer, plc_request, status_answer, Flat, Layout, PlcRequest, MS_SATURATE, PLC_STRING_BYTES,
+    SEQ_MAX,
+};
 pub use pose::{FramePose, Pose, VendorPose};
 pub use request::{
     cell_robot, current_joints, joints_for, joints_value, number_list, pick_request, PickFields,

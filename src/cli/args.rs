@@ -169,6 +169,10 @@ pub struct ServeArgs {
     /// the cell is reloaded (a broken file is logged and the running cell kept). 0: off.
     #[arg(long, default_value_t = 0.0)]
     pub watch_s: f64,
+    /// Milliseconds a PLC pick (`/v1/plc/pick`) may take, frame wait included (1–9999; `st` TIMEOUT
+    /// beyond).
+    #[arg(long, default_value_t = 5000)]
+    pub plc_timeout_ms: u64,
 }
 
 /// A calibration board, as flags.

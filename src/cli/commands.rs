@@ -283,6 +283,13 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
                 .into(),
         ));
     }
+    if !(1..=crate::api::MS_SATURATE).contains(&a.plc_timeout_ms) {
+        return Err(bad(format!(
+            "--plc-timeout-ms must be 1–{}, got {}",
+            crate::api::MS_SATURATE,
+            a.plc_timeout_ms
+        )));
+    }
     // The cell is loaded and validated before the port opens.
     let cell = Cell::load(&a.cell)?;
     let d = crate::http::Settings::default();
@@ -309,6 +316,7 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
         header_read_timeout: std::time::Duration::from_secs_f64(a.header_timeout_s.min(3600.0)),
         body_idle_timeout: std::time::Duration::from_secs_f64(a.body_timeout_s.min(3600.0)),
         max_inflight_body_bytes: a.max_inflight_body_mib.saturating_mul(1 << 20),
+        plc_timeout: std::time::Duration::from_millis(a.plc_timeout_ms),
     };
     let state = crate::http::AppState::new(cell, settings)?;
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -36,6 +36,7 @@ pub fn routes() -> Vec<(&'static str, &'static str)> {
         routes::calibrate::ROUTES,
         routes::cell::ROUTES,
         routes::cameras::ROUTES,
+        routes::plc::ROUTES,
     ]
     .concat()
 }
@@ -63,6 +64,12 @@ pub fn router(state: AppState) -> Router {
         .merge(routes::calibrate::router().route_layer(guard()))
         .merge(routes::cell::router().route_layer(guard()))
         .merge(routes::cameras::router().route_layer(guard()))
+        .merge(
+            routes::plc::router().route_layer(axum::middleware::from_fn_with_state(
+                state.clone(),
+                routes::plc::require_key,
+            )),
+        )
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(axum::extract::DefaultBodyLimit::max(limit))

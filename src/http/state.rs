@@ -28,6 +28,9 @@ pub struct Settings {
     pub body_idle_timeout: Duration,
     /// Bytes of request bodies all requests in progress may hold together (503 `OVERLOADED` beyond).
     pub max_inflight_body_bytes: usize,
+    /// A PLC pick (`/v1/plc/pick`) answers within this, frame wait included (`TIMEOUT` beyond);
+    /// at most 9999 ms, the width of the answer's `ms` field.
+    pub plc_timeout: Duration,
     /// Let `write: true` calibrations through without a configured token
     /// (`serve --allow-unauthenticated-writes`); off by default.
     pub allow_unauthenticated_writes: bool,
@@ -50,6 +53,7 @@ impl Default for Settings {
             warnings: Vec::new(),
             allow_unauthenticated_writes: false,
             max_connections: 256,
+            plc_timeout: Duration::from_secs(5),
             header_read_timeout: Duration::from_secs(10),
             body_idle_timeout: Duration::from_secs(10),
             // Eight bodies at the default limit: the queue cannot hold more than this in memory.
@@ -70,6 +74,7 @@ struct Inner {
     metrics: Mutex<Metrics>,
     next_id: AtomicU64,
     body_budget: Arc<super::body::BodyBudget>,
+    plc: super::routes::plc::PlcStore,
 }
 
 impl Drop for Inner {
@@ -111,6 +116,7 @@ impl AppState {
             metrics: Mutex::new(Metrics::default()),
             next_id: AtomicU64::new(1),
             body_budget: Arc::new(super::body::BodyBudget::new(settings.max_inflight_body_bytes)),
+            plc: Default::default(),
             settings,
         })))
     }
@@ -168,6 +174,10 @@ impl AppState {
 
     pub(super) fn next_id(&self) -> &AtomicU64 {
         &self.0.next_id
+    }
+
+    pub(super) fn plc(&self) -> &super::routes::plc::PlcStore {
+        &self.0.plc
     }
 
     pub(super) fn body_budget(&self) -> Arc<super::body::BodyBudget> {

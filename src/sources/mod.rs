@@ -49,6 +49,8 @@ pub enum SourceError {
     Stale { id: String, age_ms: u64, max_ms: u64 },
     #[error("camera `{id}` is down: {reason}")]
     Down { id: String, reason: String },
+    #[error("camera `{id}` delivered no new frame within {waited_ms} ms")]
+    NoNewFrame { id: String, waited_ms: u64 },
     #[error("camera `{0}` is not a push camera; frames cannot be sent to it")]
     NotPush(String),
     #[error("frame refused: {0}")]
@@ -59,7 +61,7 @@ impl SourceError {
     pub fn code(&self) -> ErrorCode {
         match self {
             SourceError::Unknown(_) => ErrorCode::UnknownCamera,
-            SourceError::NoFrame(_) => ErrorCode::NoFrame,
+            SourceError::NoFrame(_) | SourceError::NoNewFrame { .. } => ErrorCode::NoFrame,
             SourceError::Stale { .. } => ErrorCode::StaleFrame,
             SourceError::Down { .. } => ErrorCode::CameraDown,
             SourceError::NotPush(_) => ErrorCode::BadArgument,
@@ -104,6 +106,8 @@ pub struct Source {
     stop: AtomicBool,
     stop_lock: Mutex<()>,
     wake: Condvar,
+    /// Notified (with `state`) whenever a frame is stored or the camera goes down.
+    arrived: Condvar,
 }
 
 impl Source {
@@ -118,6 +122,7 @@ impl Source {
             stop: AtomicBool::new(false),
             stop_lock: Mutex::new(()),
             wake: Condvar::new(),
+            arrived: Condvar::new(),
         }
     }
 
@@ -156,6 +161,8 @@ impl Source {
         }
         s.frames_total += 1;
         s.connected = true;
+        drop(s);
+        self.arrived.notify_all();
         Ok(frame)
     }
 
@@ -171,6 +178,42 @@ impl Source {
         s.connected = false;
         s.errors_total += 1;
         s.last_error = Some(reason);
+        drop(s);
+        self.arrived.notify_all();
+    }
+
+    /// The sequence number of the latest frame (0 before the first).
+    pub fn last_seq(&self) -> u64 {
+        self.lock().frames.back().map(|f| f.seq).unwrap_or(0)
+    }
+
+    /// Triggered capture: waits (blocking, up to `timeout`) for a frame newer than `after` and
+    /// returns it; `NO_FRAME` when none arrives in time, `CAMERA_DOWN` when the camera is down.
+    /// Software-triggered sources are triggered first.
+    pub fn wait_newer(&self, after: u64, timeout: Duration) -> Result<Frame, SourceError> {
+        let id = self.config.id.clone();
+        let deadline = Instant::now() + timeout;
+        let mut s = self.lock();
+        loop {
+            if let Some(f) = s.frames.back().filter(|f| f.seq > after) {
+                return Ok(f.clone());
+            }
+            if !s.connected {
+                let reason = s.last_error.clone().unwrap_or_else(|| "not connected".into());
+                return Err(SourceError::Down { id, reason });
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Err(SourceError::NoNewFrame {
+                    id,
+                    waited_ms: timeout.as_millis() as u64,
+                });
+            }
+            s = match self.arrived.wait_timeout(s, deadline - now) {
+                Ok((g, _)) => g,
+                Err(p) => p.into_inner().0,
+            };
+        }
     }
 
     /// A frame sent to a push camera.

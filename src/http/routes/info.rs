@@ -34,8 +34,16 @@ async fn readyz(State(st): State<AppState>) -> Json<Value> {
         .iter()
         .map(|c| json!({"id": c.id, "connected": c.connected, "last_frame_age_ms": c.last_frame_age_ms}))
         .collect();
+    let mut warnings = st.settings().warnings.clone();
+    let longest = api::longest_answer(&st.cell()).len();
+    if longest > api::PLC_STRING_BYTES {
+        warnings.push(format!(
+            "the longest /v1/plc/pick answer of this cell is {longest} bytes, more than a PLC string's {} (joint limits, workspace box or gripper limits with more digits)",
+            api::PLC_STRING_BYTES
+        ));
+    }
     Json(
-        json!({"status": "ready", "cell": cell, "workers": st.settings().workers, "warnings": st.settings().warnings, "cameras": cameras}),
+        json!({"status": "ready", "cell": cell, "workers": st.settings().workers, "warnings": warnings, "cameras": cameras}),
     )
 }
 

@@ -20,4 +20,5 @@ pub mod cameras;
 pub mod cell;
 pub mod info;
 pub mod motion;
+pub mod plc;
 pub mod vision;

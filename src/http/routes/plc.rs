@@ -1,0 +1,435 @@
+//! The PLC routes: `POST /v1/plc/pick` (a pick from a camera's frame, answered synchronously in the
+//! flat format of `api::plc`), `GET /v1/plc/result?seq=N` (a stored answer), `GET /v1/plc/status`.
+//!
+//! Every answer is HTTP 200 with the flat body — `st` carries the outcome — because PLC HTTP
+//! clients report other statuses as transport faults and some drop their body; the one exception is
+//! 401 (with `WWW-Authenticate: Basic`), which Basic-auth clients need to send their credentials.
+//!
+//! Retry safety: the answer of each `seq` is stored (the last `KEPT_ANSWERS`); the same `seq` again
+//! returns those bytes, never a second motion. While a pick runs, its own `seq` waits for its answer
+//! and any other `seq` is answered `BUSY` (and not stored: it can be sent again). The pick runs in
+//! its own task, so a PLC that gives up on the connection still finds the answer on its retry.
+
+use super::super::pool::on_pool;
+use super::super::state::AppState;
+use crate::api;
+use crate::error::ErrorCode;
+use axum::body::Bytes;
+use axum::extract::{Query, State};
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+routes! {
+    post "/v1/plc/pick" => pick,
+    get "/v1/plc/result" => result,
+    get "/v1/plc/status" => status,
+}
+
+/// Answers kept for retries and `GET /v1/plc/result`.
+pub const KEPT_ANSWERS: usize = 64;
+
+/// Largest PLC request body (its fields are a few dozen bytes).
+const MAX_BODY: usize = 8 << 10;
+
+#[derive(Default)]
+struct Inner {
+    /// The seq being picked now.
+    running: Option<u64>,
+    answers: VecDeque<(u64, Arc<str>)>,
+    /// The last answered seq and its status.
+    last: Option<(u64, u32)>,
+}
+
+/// The PLC answers: the running pick and the stored answers.
+#[derive(Default)]
+pub struct PlcStore {
+    inner: Mutex<Inner>,
+    done: tokio::sync::Notify,
+}
+
+impl PlcStore {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
+        self.inner.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn stored(&self, seq: u64) -> Option<Arc<str>> {
+        self.lock()
+            .answers
+            .iter()
+            .find(|(s, _)| *s == seq)
+            .map(|(_, a)| a.clone())
+    }
+
+    fn finish(&self, seq: u64, status: u32, answer: Arc<str>) {
+        let mut g = self.lock();
+        g.answers.retain(|(s, _)| *s != seq);
+        g.answers.push_back((seq, answer));
+        while g.answers.len() > KEPT_ANSWERS {
+            g.answers.pop_front();
+        }
+        g.last = Some((seq, status));
+        if g.running == Some(seq) {
+            g.running = None;
+        }
+        drop(g);
+        self.done.notify_waiters();
+    }
+}
+
+/// What a pick request finds in the store.
+enum Slot {
+    Stored(Arc<str>),
+    /// This seq is running: wait for its answer.
+    Running,
+    /// Another seq is running.
+    Busy,
+    /// Ours to run.
+    Start,
+}
+
+fn flat(body: impl Into<String>) -> Response {
+    (
+        StatusCode::OK,
+        [(header::CONTENT_TYPE, "application/json")],
+        body.into(),
+    )
+        .into_response()
+}
+
+fn refusal(st: &AppState, code: ErrorCode, seq: u64) -> String {
+    let cell = st.cell();
+    let layout = api::Layout::of(&cell);
+    api::Flat::refusal(&layout, code, seq).render(&layout)
+}
+
+/// The query pairs, the API key (`key`) taken out.
+fn pairs(q: Vec<(String, String)>) -> Vec<(String, String)> {
+    q.into_iter().filter(|(k, _)| k != "key").collect()
+}
+
+async fn pick(State(st): State<AppState>, Query(q): Query<Vec<(String, String)>>, body: Bytes) -> Response {
+    let started = Instant::now();
+    if body.len() > MAX_BODY {
+        return flat(refusal(&st, ErrorCode::BodyTooLarge, 0));
+    }
+    let req = match api::plc_request(pairs(q), &body) {
+        Ok(r) => r,
+        Err(e) => return flat(refusal(&st, e.code, 0)),
+    };
+    let seq = req.seq;
+    let store = st.plc();
+    let slot = {
+        let mut g = store.lock();
+        if let Some(a) = g.answers.iter().find(|(s, _)| *s == seq) {
+            Slot::Stored(a.1.clone())
+        } else {
+            match g.running {
+                Some(r) if r == seq => Slot::Running,
+                Some(_) => Slot::Busy,
+                None => {
+                    g.running = Some(seq);
+                    Slot::Start
+                }
+            }
+        }
+    };
+    match slot {
+        Slot::Stored(a) => return flat(a.to_string()),
+        Slot::Busy => return flat(refusal(&st, ErrorCode::Busy, seq)),
+        Slot::Running => {}
+        Slot::Start => {
+            let st2 = st.clone();
+            tokio::spawn(async move {
+                let (status, answer) = run(&st2, req, started).await;
+                st2.plc().finish(seq, status, answer.into());
+            });
+        }
+    }
+    // Wait for this seq's answer (ours, or the first call's when this is a retry).
+    let wait = st.settings().plc_timeout + std::time::Duration::from_secs(1);
+    let until = tokio::time::Instant::now() + wait;
+    loop {
+        let notified = store.done.notified();
+        tokio::pin!(notified);
+        notified.as_mut().enable();
+        if let Some(a) = store.stored(seq) {
+            return flat(a.to_string());
+        }
+        if tokio::time::timeout_at(until, notified).await.is_err() {
+            // The pick task bounds itself by plc_timeout; this is a last resort.
+            return flat(refusal(&st, ErrorCode::Timeout, seq));
+        }
+    }
+}
+
+/// One PLC pick: the frame (the latest fresh one, or with `fresh` the next one, waited for up to
+/// 80 % of the timeout), the plan on the pool, the flat answer; the whole within `serve --plc-timeout-ms` (else `TIMEOUT`).
+async fn run(st: &AppState, req: api::PlcRequest, started: Instant) -> (u32, String) {
+    let cell = st.cell();
+    let layout = api::Layout::of(&cell);
+    let seq = req.seq;
+    let timeout = st.settings().plc_timeout;
+    let work = async {
+        let sources = st.sources();
+        let id = match req
+            .camera
+            .clone()
+            .or_else(|| cell.cameras.first().map(|c| c.id.clone()))
+        {
+            Some(id) => id,
+            None => {
+                return Err(api::Error::new(
+                    ErrorCode::NotConfigured,
+                    "the cell has no camera",
+                ))
+            }
+        };
+        let src = sources.get(&id)?.clone();
+        let frame = if req.fresh {
+            // 80 % of the time for the frame, the rest for the pick.
+            let (after, src, wait) = (src.last_seq(), src.clone(), timeout.mul_f64(0.8));
+            tokio::task::spawn_blocking(move || src.wait_newer(after, wait))
+                .await
+                .map_err(|e| api::Error::new(ErrorCode::Internal, format!("frame wait: {e}")))??
+        } else {
+            src.fresh()?
+        };
+        let fields = api::PickFields {
+            current_deg: req.current_deg.clone(),
+            target: req.target.clone(),
+            camera: Some(id),
+        };
+        let bytes = frame.bytes.clone();
+        let lay = layout.clone();
+        let (mut flat, timings) = on_pool(st, move |cell, det| {
+            let request = api::pick_request(cell, &fields)?;
+            let plan = crate::pick::plan_encoded(cell, det, &bytes, &request)?;
+            Ok((api::Flat::of_plan(&plan, cell, &lay, seq), plan.timings_ms))
+        })
+        .await?;
+        super::super::metrics::record_stages(st, &timings);
+        flat.frame_age_ms = frame.age().as_millis() as u64;
+        Ok(flat)
+    };
+    let mut flat = match tokio::time::timeout(timeout, work).await {
+        Ok(Ok(f)) => f,
+        Ok(Err(e)) => api::Flat::refusal(&layout, e.code, seq),
+        Err(_) => api::Flat::refusal(&layout, ErrorCode::Timeout, seq),
+    };
+    flat.ms = started.elapsed().as_millis() as u64;
+    (flat.status, flat.render(&layout))
+}
+
+/// A stored answer, byte for byte; `BUSY` while that seq runs, `NOT_FOUND` when it is not stored.
+async fn result(State(st): State<AppState>, Query(q): Query<Vec<(String, String)>>) -> Response {
+    let mut seq = None;
+    for (k, v) in q {
+        match k.as_str() {
+            "seq" => {
+                seq = v
+                    .trim()
+                    .parse::<u64>()
+                    .ok()
+                    .filter(|s| (1..=api::SEQ_MAX).contains(s))
+            }
+            "key" => {}
+            _ => return flat(refusal(&st, ErrorCode::BadArgument, 0)),
+        }
+    }
+    let Some(seq) = seq else {
+        return flat(refusal(&st, ErrorCode::BadArgument, 0));
+    };
+    let store = st.plc();
+    if let Some(a) = store.stored(seq) {
+        return flat(a.to_string());
+    }
+    let running = store.lock().running == Some(seq);
+    flat(refusal(
+        &st,
+        if running {
+            ErrorCode::Busy
+        } else {
+            ErrorCode::NotFound
+        },
+        seq,
+    ))
+}
+
+/// Ready, busy or error, the last answered seq, and the longest answer this cell can give.
+async fn status(State(st): State<AppState>) -> Response {
+    let cell = st.cell();
+    let (running, last) = {
+        let g = st.plc().lock();
+        (g.running.is_some(), g.last)
+    };
+    let problem = if cell.robot.is_none() {
+        Some(ErrorCode::NotConfigured)
+    } else {
+        match cell.cameras.first() {
+            None => Some(ErrorCode::NotConfigured),
+            Some(c) => st
+                .sources()
+                .get(&c.id)
+                .ok()
+                .and_then(|s| s.fresh().err())
+                .map(|e| e.code()),
+        }
+    };
+    let state = if running {
+        1
+    } else if problem.is_some() {
+        2
+    } else {
+        0
+    };
+    flat(api::status_answer(
+        state,
+        problem,
+        last,
+        api::longest_answer(&cell).len(),
+    ))
+}
+
+/// Whether a PLC request carries the token: as a bearer token, an `X-API-Key` header, a `key`
+/// query parameter, or the password of Basic auth (any user name). Always true without a token.
+pub(in crate::http) fn plc_authorized(token: Option<&str>, headers: &HeaderMap, query: Option<&str>) -> bool {
+    let Some(t) = token else { return true };
+    if super::super::auth::authorized(Some(t), headers) {
+        return true;
+    }
+    let eq = |got: &[u8]| super::super::auth::constant_time_eq(got, t.as_bytes());
+    if headers
+        .get("x-api-key")
+        .is_some_and(|v| eq(v.as_bytes().trim_ascii()))
+    {
+        return true;
+    }
+    if let Some(q) = query {
+        let found = q
+            .split('&')
+            .filter_map(|p| p.split_once('='))
+            .any(|(k, v)| k == "key" && eq(percent_decode(v).as_bytes()));
+        if found {
+            return true;
+        }
+    }
+    headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| basic_password(v.as_bytes()))
+        .is_some_and(|p| eq(&p))
+}
+
+/// `%XX` and `+` decoded (a query value).
+fn percent_decode(s: &str) -> String {
+    let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        match b[i] {
+            b'+' => out.push(b' '),
+            b'%' if i + 2 < b.len() && b[i + 1].is_ascii_hexdigit() && b[i + 2].is_ascii_hexdigit() => {
+                let hex = |c: u8| (c as char).to_digit(16).unwrap_or(0) as u8;
+                out.push(hex(b[i + 1]) * 16 + hex(b[i + 2]));
+                i += 2;
+            }
+            c => out.push(c),
+        }
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// The password of `Basic base64(user:password)`.
+fn basic_password(v: &[u8]) -> Option<Vec<u8>> {
+    let (scheme, rest) = (v.get(..6)?, v.get(6..)?);
+    if !scheme.eq_ignore_ascii_case(b"basic ") {
+        return None;
+    }
+    let decoded = base64_decode(rest.trim_ascii())?;
+    let colon = decoded.iter().position(|&c| c == b':')?;
+    Some(decoded[colon + 1..].to_vec())
+}
+
+/// Standard base64 (RFC 4648, with or without padding).
+fn base64_decode(s: &[u8]) -> Option<Vec<u8>> {
+    let val = |c: u8| -> Option<u32> {
+        Some(match c {
+            b'A'..=b'Z' => c - b'A',
+            b'a'..=b'z' => c - b'a' + 26,
+            b'0'..=b'9' => c - b'0' + 52,
+            b'+' => 62,
+            b'/' => 63,
+            _ => return None,
+        } as u32)
+    };
+    let s: Vec<u8> = s.iter().copied().filter(|&c| c != b'=').collect();
+    if s.len() % 4 == 1 || s.len() > 4096 {
+        return None;
+    }
+    let mut out = Vec::with_capacity(s.len() * 3 / 4);
+    for chunk in s.chunks(4) {
+        let mut n = 0u32;
+        for (i, &c) in chunk.iter().enumerate() {
+            n |= val(c)? << (18 - 6 * i);
+        }
+        let bytes = [(n >> 16) as u8, (n >> 8) as u8, n as u8];
+        out.extend_from_slice(&bytes[..chunk.len() - 1]);
+    }
+    Some(out)
+}
+
+/// The PLC routes' guard: 401 with the flat body and `WWW-Authenticate: Basic` unless
+/// [`plc_authorized`].
+pub(in crate::http) async fn require_key(
+    State(st): State<AppState>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    if plc_authorized(st.settings().token.as_deref(), req.headers(), req.uri().query()) {
+        return next.run(req).await;
+    }
+    (
+        StatusCode::UNAUTHORIZED,
+        [
+            (header::CONTENT_TYPE, "application/json"),
+            (header::WWW_AUTHENTICATE, "Basic realm=\"workcell\""),
+        ],
+        refusal(&st, ErrorCode::Unauthorized, 0),
+    )
+        .into_response()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn basic_auth_and_keys() {
+        // "plc:s3cret"
+        assert_eq!(
+            basic_password(b"Basic cGxjOnMzY3JldA==").as_deref(),
+            Some(&b"s3cret"[..])
+        );
+        assert_eq!(
+            basic_password(b"basic cGxjOnMzY3JldA").as_deref(),
+            Some(&b"s3cret"[..])
+        );
+        assert_eq!(basic_password(b"Bearer cGxjOnMzY3JldA=="), None);
+        assert_eq!(basic_password(b"Basic !!!!"), None);
+        let mut h = HeaderMap::new();
+        assert!(plc_authorized(None, &h, None));
+        assert!(!plc_authorized(Some("s3cret"), &h, None));
+        assert!(plc_authorized(Some("s3cret"), &h, Some("seq=1&key=s3cret")));
+        assert!(plc_authorized(Some("s 3"), &h, Some("key=s%203")));
+        assert!(!plc_authorized(Some("s3cret"), &h, Some("key=s3cre")));
+        h.insert("x-api-key", "s3cret".parse().unwrap());
+        assert!(plc_authorized(Some("s3cret"), &h, None));
+        let mut h = HeaderMap::new();
+        h.insert(header::AUTHORIZATION, "Basic cGxjOnMzY3JldA==".parse().unwrap());
+        assert!(plc_authorized(Some("s3cret"), &h, None));
+        assert!(!plc_authorized(Some("other"), &h, None));
+    }
+}

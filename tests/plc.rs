@@ -1,0 +1,388 @@
+//! The cell network's side: a client that behaves like a PLC (raw TCP, HTTP/1.0 or 1.1 keep-alive, no
+//! `Host`, `Content-Type: text/html`, retries with the same `seq`) against a real listener, with
+//! `folder` and `push` cameras; the flat answer's size and order; busy, stale, no frame, camera down;
+//! the API key and Basic auth.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::TcpStream;
+use workcell::config::Cell;
+use workcell::error::ErrorCode;
+use workcell::http::{AppState, Settings};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn demo_png() -> Vec<u8> {
+    std::fs::read(root().join("images/demo/scene_1_0000.png")).unwrap()
+}
+
+/// calibration/ copied for test `tag`, the demo cell's `[[cameras]]` replaced by `cameras` (TOML).
+fn cell_with_cameras(tag: &str, cameras: &str) -> PathBuf {
+    fn copy(from: &Path, to: &Path) {
+        std::fs::create_dir_all(to).unwrap();
+        for e in std::fs::read_dir(from).unwrap() {
+            let e = e.unwrap();
+            let dst = to.join(e.file_name());
+            if e.file_type().unwrap().is_dir() {
+                copy(&e.path(), &dst);
+            } else {
+                std::fs::copy(e.path(), dst).unwrap();
+            }
+        }
+    }
+    let dir = std::env::temp_dir().join(format!("workcell_plc_{tag}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    copy(&root().join("calibration"), &dir);
+    let file = dir.join("cells/demo.toml");
+    let text = std::fs::read_to_string(&file).unwrap();
+    let cut = text.find("[[cameras]]").unwrap();
+    std::fs::write(&file, format!("{}{cameras}", &text[..cut])).unwrap();
+    file
+}
+
+/// Serves `cell` on a loopback port; returns the address.
+async fn serve(cell: &Path, settings: Settings) -> std::net::SocketAddr {
+    let st = AppState::new(Cell::load(cell).unwrap(), settings).unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    tokio::spawn(workcell::http::serve(listener, st));
+    addr
+}
+
+fn quiet() -> Settings {
+    Settings {
+        access_log: false,
+        plc_timeout: Duration::from_millis(1500),
+        ..Settings::default()
+    }
+}
+
+/// One HTTP answer read off a stream: status line, headers (lower-case names), body by
+/// Content-Length.
+struct Answer {
+    status: u16,
+    headers: Vec<(String, String)>,
+    body: Vec<u8>,
+}
+
+impl Answer {
+    fn header(&self, k: &str) -> Option<&str> {
+        self.headers.iter().find(|(n, _)| n == k).map(|(_, v)| v.as_str())
+    }
+    fn json(&self) -> Value {
+        serde_json::from_slice(&self.body)
+            .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&self.body)))
+    }
+    fn text(&self) -> String {
+        String::from_utf8_lossy(&self.body).into_owned()
+    }
+}
+
+async fn read_answer(s: &mut TcpStream) -> Answer {
+    let mut buf = Vec::new();
+    let mut tmp = [0u8; 4096];
+    let head_end = loop {
+        if let Some(i) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
+            break i + 4;
+        }
+        let n = tokio::time::timeout(Duration::from_secs(10), s.read(&mut tmp))
+            .await
+            .expect("no answer within 10 s")
+            .unwrap();
+        assert!(
+            n > 0,
+            "connection closed before the head: {}",
+            String::from_utf8_lossy(&buf)
+        );
+        buf.extend_from_slice(&tmp[..n]);
+    };
+    let head = String::from_utf8_lossy(&buf[..head_end]).into_owned();
+    let mut lines = head.split("\r\n");
+    let status: u16 = lines.next().unwrap().split(' ').nth(1).unwrap().parse().unwrap();
+    let headers: Vec<(String, String)> = lines
+        .filter_map(|l| l.split_once(':'))
+        .map(|(k, v)| (k.trim().to_ascii_lowercase(), v.trim().to_string()))
+        .collect();
+    let len: usize = headers
+        .iter()
+        .find(|(k, _)| k == "content-length")
+        .map(|(_, v)| v.parse().unwrap())
+        .expect("a PLC answer has Content-Length");
+    let mut body = buf[head_end..].to_vec();
+    while body.len() < len {
+        let n = tokio::time::timeout(Duration::from_secs(10), s.read(&mut tmp))
+            .await
+            .unwrap()
+            .unwrap();
+        assert!(n > 0);
+        body.extend_from_slice(&tmp[..n]);
+    }
+    body.truncate(len);
+    Answer {
+        status,
+        headers,
+        body,
+    }
+}
+
+/// What a PLC sends: HTTP/1.0 (or 1.1), no Host, `text/html`, the JSON as the body.
+fn plc_request(version: &str, path: &str, body: &str, extra: &str) -> Vec<u8> {
+    format!(
+        "POST {path} HTTP/{version}\r\nContent-Type: text/html\r\n{extra}Content-Length: {}\r\n\r\n{body}",
+        body.len()
+    )
+    .into_bytes()
+}
+
+/// One request on a fresh HTTP/1.0 connection.
+async fn plc(addr: std::net::SocketAddr, path: &str, body: &str, extra: &str) -> Answer {
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    s.write_all(&plc_request("1.0", path, body, extra)).await.unwrap();
+    read_answer(&mut s).await
+}
+
+async fn get(addr: std::net::SocketAddr, path: &str) -> Answer {
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    s.write_all(format!("GET {path} HTTP/1.0\r\n\r\n").as_bytes())
+        .await
+        .unwrap();
+    read_answer(&mut s).await
+}
+
+async fn push(addr: std::net::SocketAddr, camera: &str, png: &[u8]) {
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    let mut req = format!(
+        "PUT /v1/cameras/{camera}/frame HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+        png.len()
+    )
+    .into_bytes();
+    req.extend_from_slice(png);
+    s.write_all(&req).await.unwrap();
+    let a = read_answer(&mut s).await;
+    assert_eq!(a.status, 200, "{}", a.text());
+}
+
+/// The keys of a flat answer in the order they appear.
+fn key_order(text: &str) -> Vec<String> {
+    text.trim_matches(|c| c == '{' || c == '}')
+        .split(',')
+        .map(|kv| kv.split(':').next().unwrap().trim_matches('"').to_string())
+        .collect()
+}
+
+const ABB_KEYS: [&str; 23] = [
+    "st", "seq", "j1", "j2", "j3", "j4", "j5", "j6", "x", "y", "z", "q1", "q2", "q3", "q4", "ap", "gw", "gf",
+    "gv", "fa", "nc", "ms", "m",
+];
+
+fn st(a: &Answer) -> u64 {
+    a.json()["st"].as_u64().unwrap()
+}
+
+#[test]
+fn the_longest_possible_answer_fits_an_s7_string() {
+    // Every field at its bound for the demo cell (6-axis IRB 120, ABB quaternion): joint limits, the
+    // workspace box, the gripper's limits, saturated timings, seq 65535.
+    let cell = Cell::load(&root().join("calibration/cells/demo.toml")).unwrap();
+    let longest = workcell::api::longest_answer(&cell);
+    assert!(
+        longest.len() <= workcell::api::PLC_STRING_BYTES,
+        "{} bytes: {longest}",
+        longest.len()
+    );
+    assert_eq!(key_order(&longest), ABB_KEYS);
+    assert!(longest.is_ascii());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_plc_client_picks_from_push_and_folder_cameras_and_retries_get_the_same_bytes() {
+    let frames = std::env::temp_dir().join(format!("workcell_plc_frames_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&frames);
+    std::fs::create_dir_all(&frames).unwrap();
+    std::fs::write(frames.join("a.png"), demo_png()).unwrap();
+    let cell = cell_with_cameras(
+        "cams",
+        &format!(
+            r#"
+[[cameras]]
+id = "station"
+source = "push"
+max_frame_age_ms = 400
+
+[[cameras]]
+id = "table"
+source = "folder"
+path = "{}"
+interval_ms = 50
+
+[[cameras]]
+id = "gone"
+source = "folder"
+path = "no/such/folder"
+"#,
+            frames.display()
+        ),
+    );
+    let addr = serve(&cell, quiet()).await;
+
+    // No frame yet on the push camera: NO_FRAME, as a number, over HTTP 200 with Content-Length.
+    let a = plc(addr, "/v1/plc/pick", r#"{"seq":1,"camera":"station"}"#, "").await;
+    assert_eq!(a.status, 200);
+    assert_eq!(st(&a), ErrorCode::NoFrame.numeric() as u64, "{}", a.text());
+    assert_eq!(a.json()["m"], "NO_FRAME");
+    assert_eq!(key_order(&a.text()), ABB_KEYS);
+    assert_eq!(a.header("content-type"), Some("application/json"));
+
+    // A folder that does not exist: the camera is down.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let a = plc(addr, "/v1/plc/pick", r#"{"seq":2,"camera":"gone"}"#, "").await;
+    assert_eq!(st(&a), ErrorCode::CameraDown.numeric() as u64, "{}", a.text());
+
+    // A pushed frame: a pick; the same seq again (a PLC retry) is the same bytes, `ms` included.
+    push(addr, "station", &demo_png()).await;
+    let first = plc(addr, "/v1/plc/pick", r#"{"seq":3,"camera":"station"}"#, "").await;
+    assert_eq!(st(&first), 0, "{}", first.text());
+    assert!(
+        first.body.len() <= workcell::api::PLC_STRING_BYTES,
+        "{}",
+        first.text()
+    );
+    let v = first.json();
+    assert_eq!(v["seq"], 3);
+    assert_eq!(v["m"], "");
+    assert!(v["gw"].as_f64().unwrap() > 0.0 && v["gf"].as_f64().unwrap() > 0.0);
+    assert!(v["nc"].as_u64().unwrap() >= 1);
+    let q: Vec<f64> = ["q1", "q2", "q3", "q4"]
+        .iter()
+        .map(|k| v[*k].as_f64().unwrap())
+        .collect();
+    assert!(q[0] >= 0.0 && (q.iter().map(|x| x * x).sum::<f64>().sqrt() - 1.0).abs() < 3e-4);
+    let retry = plc(addr, "/v1/plc/pick", r#"{"seq":3,"camera":"station"}"#, "").await;
+    assert_eq!(
+        retry.body, first.body,
+        "a retried seq must return the first answer byte for byte"
+    );
+    // …also when sent from the query string on HTTP/1.1 keep-alive, twice on one connection.
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    for _ in 0..2 {
+        s.write_all(&plc_request("1.1", "/v1/plc/pick?seq=3&camera=station", "", ""))
+            .await
+            .unwrap();
+        let again = read_answer(&mut s).await;
+        assert_eq!(again.body, first.body);
+    }
+    let stored = get(addr, "/v1/plc/result?seq=3").await;
+    assert_eq!(stored.body, first.body);
+
+    // The same joints as the main API on the same image (to the answer's 0.01°).
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    let png = demo_png();
+    let mut req = format!(
+        "POST /v1/pick HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+        png.len()
+    )
+    .into_bytes();
+    req.extend_from_slice(&png);
+    s.write_all(&req).await.unwrap();
+    let main = read_answer(&mut s).await.json();
+    for (i, j) in main["grasp"]["joints_deg"].as_array().unwrap().iter().enumerate() {
+        let flat = v[format!("j{}", i + 1)].as_f64().unwrap();
+        assert!(
+            (flat - j.as_f64().unwrap()).abs() <= 0.005 + 1e-9,
+            "j{}: {flat} vs {j}",
+            i + 1
+        );
+    }
+    let pos = &main["frames"]["base_from_tcp_grasp"]["position_m"];
+    for (i, k) in ["x", "y", "z"].iter().enumerate() {
+        let mm = pos[i].as_f64().unwrap() * 1e3;
+        assert!((v[*k].as_f64().unwrap() - mm).abs() <= 0.005 + 1e-9, "{k}");
+    }
+
+    // The frame ages past max_frame_age_ms: STALE_FRAME.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let a = plc(addr, "/v1/plc/pick", r#"{"seq":4,"camera":"station"}"#, "").await;
+    assert_eq!(st(&a), ErrorCode::StaleFrame.numeric() as u64, "{}", a.text());
+
+    // A folder camera.
+    let a = plc(addr, "/v1/plc/pick", "seq=5&camera=table", "").await;
+    assert_eq!(st(&a), 0, "{}", a.text());
+    assert_eq!(a.json()["j1"], v["j1"]);
+
+    // Bad requests are flat answers too.
+    let a = plc(addr, "/v1/plc/pick", r#"{"camera":"table"}"#, "").await;
+    assert_eq!(st(&a), ErrorCode::BadArgument.numeric() as u64);
+    let a = plc(addr, "/v1/plc/pick", r#"{"seq":6,"camera":"nope"}"#, "").await;
+    assert_eq!(st(&a), ErrorCode::UnknownCamera.numeric() as u64);
+    let a = get(addr, "/v1/plc/result?seq=999").await;
+    assert_eq!(st(&a), ErrorCode::NotFound.numeric() as u64);
+    let status = get(addr, "/v1/plc/status").await.json();
+    assert_eq!(
+        (status["seq"].as_u64(), status["state"].as_u64()),
+        (Some(6), Some(2))
+    );
+    std::fs::remove_dir_all(&frames).ok();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_new_seq_while_a_pick_runs_is_busy_and_the_waiting_pick_completes() {
+    let cell = cell_with_cameras("busy", "[[cameras]]\nid = \"station\"\nsource = \"push\"\n");
+    let addr = serve(&cell, quiet()).await;
+    // seq 1 asks for a fresh frame (triggered capture): it waits for the next push.
+    let waiting = tokio::spawn(async move { plc(addr, "/v1/plc/pick", r#"{"seq":1,"fresh":1}"#, "").await });
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let busy = plc(addr, "/v1/plc/pick", r#"{"seq":2}"#, "").await;
+    assert_eq!(st(&busy), ErrorCode::Busy.numeric() as u64, "{}", busy.text());
+    let status = get(addr, "/v1/plc/status").await.json();
+    assert_eq!(status["state"], 1);
+    assert_eq!(status["m"], "busy");
+    push(addr, "station", &demo_png()).await;
+    let done = waiting.await.unwrap();
+    assert_eq!(st(&done), 0, "{}", done.text());
+    // BUSY was not stored: seq 2 can run now. A fresh pick with no new frame gives NO_FRAME in time.
+    let a = plc(addr, "/v1/plc/pick", r#"{"seq":2}"#, "").await;
+    assert_eq!(st(&a), 0, "{}", a.text());
+    let a = plc(addr, "/v1/plc/pick", r#"{"seq":3,"fresh":1}"#, "").await;
+    assert_eq!(st(&a), ErrorCode::NoFrame.numeric() as u64, "{}", a.text());
+    // It waited 80 % of the PLC timeout for the frame (the rest is the pick's).
+    assert!(a.json()["ms"].as_u64().unwrap() >= 1200, "{}", a.text());
+    let status = get(addr, "/v1/plc/status").await.json();
+    assert_eq!(
+        (status["state"].as_u64(), status["seq"].as_u64()),
+        (Some(0), Some(3))
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn plc_routes_take_an_api_key_or_basic_auth() {
+    let cell = cell_with_cameras("auth", "[[cameras]]\nid = \"station\"\nsource = \"push\"\n");
+    let addr = serve(
+        &cell,
+        Settings {
+            token: Some("s3cret".into()),
+            ..quiet()
+        },
+    )
+    .await;
+    let a = plc(addr, "/v1/plc/pick", r#"{"seq":1}"#, "").await;
+    assert_eq!(a.status, 401);
+    assert_eq!(a.header("www-authenticate"), Some("Basic realm=\"workcell\""));
+    assert_eq!(st(&a), ErrorCode::Unauthorized.numeric() as u64);
+    for (path, extra) in [
+        ("/v1/plc/pick?key=s3cret", ""),
+        ("/v1/plc/pick", "X-API-Key: s3cret\r\n"),
+        // plc:s3cret
+        ("/v1/plc/pick", "Authorization: Basic cGxjOnMzY3JldA==\r\n"),
+        ("/v1/plc/pick", "Authorization: Bearer s3cret\r\n"),
+    ] {
+        let a = plc(addr, path, r#"{"seq":1}"#, extra).await;
+        assert_eq!(a.status, 200, "{path} {extra}");
+        assert_eq!(st(&a), ErrorCode::NoFrame.numeric() as u64, "{}", a.text());
+    }
+    let a = plc(addr, "/v1/plc/pick?key=wrong", r#"{"seq":1}"#, "").await;
+    assert_eq!(a.status, 401);
+}

@@ -124,6 +124,7 @@ const CRATE_HOMES: &[(&str, &[&str])] = &[
     ("http_body::", &["http"]),
     ("clap::", &["cli"]),
     ("tokio::", &["http", "cli"]),
+    ("aravis::", &["sources"]),
 ];
 
 /// Lines of the shells' files at most, and of `main.rs`.

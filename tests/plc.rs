@@ -386,3 +386,158 @@ async fn plc_routes_take_an_api_key_or_basic_auth() {
     let a = plc(addr, "/v1/plc/pick?key=wrong", r#"{"seq":1}"#, "").await;
     assert_eq!(a.status, 401);
 }
+
+/// Aravis's simulated GigE Vision camera on loopback (`arv-fake-gv-camera-0.8` from Debian's
+/// aravis-tools), stopped when dropped. One at a time: they all listen on GVCP port 3956.
+struct FakeCamera(std::process::Child);
+
+impl FakeCamera {
+    fn start() -> FakeCamera {
+        let child = std::process::Command::new("arv-fake-gv-camera-0.8")
+            .args(["-i", "127.0.0.1", "-s", "WCTEST"])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("arv-fake-gv-camera-0.8 (Debian's aravis-tools; scripts/install-deps.sh installs it)");
+        FakeCamera(child)
+    }
+}
+
+impl Drop for FakeCamera {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+static SIMULATOR: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
+/// The camera's `frames_total` and `connected` from `GET /v1/cameras`.
+async fn camera_state(addr: std::net::SocketAddr, id: &str) -> (u64, bool) {
+    let v = get(addr, "/v1/cameras").await.json();
+    let c = v["cameras"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["id"] == id)
+        .unwrap()
+        .clone();
+    (
+        c["frames_total"].as_u64().unwrap(),
+        c["connected"].as_bool().unwrap(),
+    )
+}
+
+/// Polls `f` every 100 ms for up to `secs`; panics with `what` when it never holds.
+async fn within<F, Fut>(secs: u64, what: &str, mut f: F)
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = bool>,
+{
+    let until = std::time::Instant::now() + Duration::from_secs(secs);
+    while std::time::Instant::now() < until {
+        if f().await {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    panic!("not within {secs} s: {what}");
+}
+
+const CAMERA_STATES: [ErrorCode; 4] = [
+    ErrorCode::NoFrame,
+    ErrorCode::StaleFrame,
+    ErrorCode::CameraDown,
+    ErrorCode::Timeout,
+];
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_genicam_camera_streams_goes_down_when_killed_and_recovers() {
+    let _one = SIMULATOR.lock().await;
+    let sim = FakeCamera::start();
+    let cell = cell_with_cameras(
+        "gige",
+        "[[cameras]]\nid = \"gige\"\nsource = \"genicam\"\ndevice = \"127.0.0.1\"\nregion_px = [0, 0, 1280, 720]\nframe_rate_hz = 10.0\nmax_frame_age_ms = 2000\n",
+    );
+    let addr = serve(&cell, quiet()).await;
+    within(15, "frames from the simulated camera", || async {
+        camera_state(addr, "gige").await.0 >= 2
+    })
+    .await;
+    // What the camera sees: a 1280×720 grey frame through the GigE Vision stack.
+    let png = get(addr, "/v1/cameras/gige/frame").await;
+    assert_eq!(png.status, 200);
+    assert_eq!(&png.body[..8], b"\x89PNG\r\n\x1a\n");
+    assert_eq!(u32::from_be_bytes(png.body[16..20].try_into().unwrap()), 1280);
+    assert_eq!(u32::from_be_bytes(png.body[20..24].try_into().unwrap()), 720);
+    // A pick answer on its frame: the simulator's test pattern holds no part, so a plan status, not
+    // a camera state.
+    let a = plc(addr, "/v1/plc/pick", r#"{"seq":1,"camera":"gige"}"#, "").await;
+    let code = st(&a);
+    assert!(
+        !CAMERA_STATES.iter().any(|c| c.numeric() as u64 == code),
+        "{}",
+        a.text()
+    );
+    assert!(a.json()["fa"].as_u64().unwrap() < 2000);
+
+    // The camera dies: down (CAMERA_DOWN), never an old frame.
+    drop(sim);
+    within(10, "camera down after the simulator was killed", || async {
+        !camera_state(addr, "gige").await.1
+    })
+    .await;
+    let a = plc(addr, "/v1/plc/pick", r#"{"seq":2,"camera":"gige"}"#, "").await;
+    assert_eq!(st(&a), ErrorCode::CameraDown.numeric() as u64, "{}", a.text());
+
+    // It comes back: frames again, and picks.
+    let _sim = FakeCamera::start();
+    let before = camera_state(addr, "gige").await.0;
+    within(20, "frames again after the simulator restarted", || async {
+        let (n, up) = camera_state(addr, "gige").await;
+        up && n > before
+    })
+    .await;
+    let a = plc(addr, "/v1/plc/pick", r#"{"seq":3,"camera":"gige"}"#, "").await;
+    assert!(
+        !CAMERA_STATES.iter().any(|c| c.numeric() as u64 == st(&a)),
+        "{}",
+        a.text()
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_software_triggered_genicam_camera_takes_a_frame_per_fresh_pick() {
+    let _one = SIMULATOR.lock().await;
+    let _sim = FakeCamera::start();
+    let cell = cell_with_cameras(
+        "trig",
+        "[[cameras]]\nid = \"gige\"\nsource = \"genicam\"\ndevice = \"127.0.0.1\"\nregion_px = [0, 0, 1280, 720]\ntrigger = \"software\"\n",
+    );
+    let addr = serve(&cell, quiet()).await;
+    within(15, "the triggered camera connects", || async {
+        camera_state(addr, "gige").await.1
+    })
+    .await;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    // No trigger, no frame.
+    assert_eq!(camera_state(addr, "gige").await.0, 0);
+    let a = plc(addr, "/v1/plc/pick", r#"{"seq":1,"camera":"gige"}"#, "").await;
+    assert_eq!(st(&a), ErrorCode::NoFrame.numeric() as u64, "{}", a.text());
+    // A fresh pick triggers one frame and waits for it.
+    for seq in 2..4 {
+        let a = plc(
+            addr,
+            "/v1/plc/pick",
+            &format!(r#"{{"seq":{seq},"camera":"gige","fresh":1}}"#),
+            "",
+        )
+        .await;
+        assert!(
+            !CAMERA_STATES.iter().any(|c| c.numeric() as u64 == st(&a)),
+            "{}",
+            a.text()
+        );
+        assert_eq!(camera_state(addr, "gige").await.0, seq - 1);
+    }
+}

@@ -7,7 +7,7 @@ use serde::Serialize;
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CameraState {
     pub id: String,
-    /// `push` or `folder`.
+    /// `push`, `folder` or `genicam`.
     pub source: &'static str,
     pub connected: bool,
     pub frames_total: u64,

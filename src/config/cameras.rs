@@ -1,6 +1,6 @@
 //! `[[cameras]]`: the cell's camera sources — where frames come from when a request does not post
 //! an image. `push`: frames are `PUT` to the service; `folder`: a directory of images replayed in
-//! name order (demos, dry runs, tests).
+//! name order (demos, dry runs, tests); `genicam`: a GigE Vision / USB3 Vision camera through Aravis.
 
 use super::raw::RawCameraSource;
 use super::{CellError, KeyErr};
@@ -23,6 +23,57 @@ pub enum SourceKind {
         interval: Duration,
         looping: bool,
     },
+    /// A GigE Vision / USB3 Vision camera through Aravis.
+    Genicam(Genicam),
+}
+
+/// How a genicam camera's frames are triggered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Trigger {
+    /// Free-running at `frame_rate_hz` (or the camera's rate).
+    Free,
+    /// One frame per software trigger: a request that asks for a fresh frame triggers it.
+    Software,
+    /// One frame per pulse on the camera's `Line0`.
+    Hardware,
+}
+
+/// The sensor's pixel format: 8-bit mono, or an 8-bit Bayer mosaic turned grey.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PixelFormat {
+    Mono8,
+    BayerRg8,
+    BayerGr8,
+    BayerGb8,
+    BayerBg8,
+}
+
+impl PixelFormat {
+    pub fn parse(s: &str) -> Option<PixelFormat> {
+        Some(match s.to_ascii_lowercase().as_str() {
+            "mono8" => PixelFormat::Mono8,
+            "bayer_rg8" | "bayerrg8" => PixelFormat::BayerRg8,
+            "bayer_gr8" | "bayergr8" => PixelFormat::BayerGr8,
+            "bayer_gb8" | "bayergb8" => PixelFormat::BayerGb8,
+            "bayer_bg8" | "bayerbg8" => PixelFormat::BayerBg8,
+            _ => return None,
+        })
+    }
+}
+
+/// A genicam camera's settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Genicam {
+    /// Aravis device id (`Vendor-Serial`) or IP address; None: the first camera found.
+    pub device: Option<String>,
+    pub pixel_format: PixelFormat,
+    pub exposure_us: Option<f64>,
+    pub gain_db: Option<f64>,
+    pub trigger: Trigger,
+    pub frame_rate_hz: Option<f64>,
+    /// Sensor region [x, y, width, height] in pixels (None: the camera's); it must match the
+    /// calibrated camera.
+    pub region_px: Option<[u32; 4]>,
 }
 
 /// One camera source.
@@ -42,6 +93,7 @@ impl CameraSource {
         match self.kind {
             SourceKind::Push => "push",
             SourceKind::Folder { .. } => "folder",
+            SourceKind::Genicam(_) => "genicam",
         }
     }
 }
@@ -95,8 +147,28 @@ pub(super) fn camera_sources(
                 }
             }
             ("folder", None) => return Err(at.err(&key("path"), "a folder camera needs `path`".into())),
-            (other, _) => return Err(at.err(&key("source"), format!("`{other}`: one of push, folder"))),
+            ("genicam", None) => SourceKind::Genicam(genicam(c, &key, at)?),
+            ("genicam", Some(_)) => {
+                return Err(at.err(&key("path"), "a genicam camera has `device`, not `path`".into()))
+            }
+            (other, _) => {
+                return Err(at.err(&key("source"), format!("`{other}`: one of push, folder, genicam")))
+            }
         };
+        let genicam_keys = [
+            ("device", c.device.is_some()),
+            ("pixel_format", c.pixel_format.is_some()),
+            ("exposure_us", c.exposure_us.is_some()),
+            ("gain_db", c.gain_db.is_some()),
+            ("trigger", c.trigger.is_some()),
+            ("frame_rate_hz", c.frame_rate_hz.is_some()),
+            ("region_px", c.region_px.is_some()),
+        ];
+        if !matches!(kind, SourceKind::Genicam(_)) {
+            if let Some((k, _)) = genicam_keys.iter().find(|(_, set)| *set) {
+                return Err(at.err(&key(k), format!("only a genicam camera has `{k}`")));
+            }
+        }
         out.push(CameraSource {
             id: c.id.clone(),
             kind,
@@ -105,4 +177,59 @@ pub(super) fn camera_sources(
         });
     }
     Ok(out)
+}
+
+/// A genicam entry's settings, checked.
+fn genicam(c: &RawCameraSource, key: &dyn Fn(&str) -> String, at: &KeyErr) -> Result<Genicam, CellError> {
+    let pixel_format = match c.pixel_format.as_deref() {
+        None => PixelFormat::Mono8,
+        Some(p) => PixelFormat::parse(p).ok_or_else(|| {
+            at.err(
+                &key("pixel_format"),
+                format!("`{p}`: one of mono8, bayer_rg8, bayer_gr8, bayer_gb8, bayer_bg8"),
+            )
+        })?,
+    };
+    let trigger = match c.trigger.as_deref() {
+        None | Some("free") => Trigger::Free,
+        Some("software") => Trigger::Software,
+        Some("hardware") => Trigger::Hardware,
+        Some(t) => return Err(at.err(&key("trigger"), format!("`{t}`: one of free, software, hardware"))),
+    };
+    let positive = |k: &str, v: Option<f64>, max: f64| match v {
+        Some(x) if !(x.is_finite() && x > 0.0 && x <= max) => {
+            Err(at.err(&key(k), format!("must be in (0, {max}], got {x}")))
+        }
+        _ => Ok(v),
+    };
+    let gain_db = match c.gain_db {
+        Some(g) if !(g.is_finite() && (0.0..=48.0).contains(&g)) => {
+            return Err(at.err(&key("gain_db"), format!("must be 0–48 dB, got {g}")))
+        }
+        g => g,
+    };
+    let device = match c.device.as_deref().map(str::trim) {
+        None | Some("") => None,
+        Some(d) if d.len() > 128 || d.chars().any(|ch| ch.is_control()) => {
+            return Err(at.err(&key("device"), "at most 128 printable characters".into()))
+        }
+        Some(d) => Some(d.to_string()),
+    };
+    Ok(Genicam {
+        device,
+        pixel_format,
+        exposure_us: positive("exposure_us", c.exposure_us, 10_000_000.0)?,
+        gain_db,
+        trigger,
+        frame_rate_hz: positive("frame_rate_hz", c.frame_rate_hz, 1000.0)?,
+        region_px: match c.region_px {
+            Some([x, y, w, h]) if w == 0 || h == 0 || x.max(y).max(w).max(h) > 65_535 => {
+                return Err(at.err(
+                    &key("region_px"),
+                    "[x, y, width, height]: width and height > 0, all ≤ 65535".into(),
+                ))
+            }
+            r => r,
+        },
+    })
 }

@@ -179,6 +179,18 @@ pub(super) struct RawCameraSource {
     pub keep: usize,
     #[serde(default)]
     pub max_frame_age_ms: u64,
+    /// genicam: the Aravis device id, or an IP address; none: the first camera found.
+    pub device: Option<String>,
+    /// genicam: `mono8` or a Bayer 8-bit format (turned grey).
+    pub pixel_format: Option<String>,
+    pub exposure_us: Option<f64>,
+    pub gain_db: Option<f64>,
+    /// genicam: `free` (default), `software` or `hardware`.
+    pub trigger: Option<String>,
+    /// genicam: free-running frame rate (default: the camera's).
+    pub frame_rate_hz: Option<f64>,
+    /// genicam: sensor region [x, y, width, height] (default: the camera's).
+    pub region_px: Option<[u32; 4]>,
 }
 fn default_interval_ms() -> u64 {
     100

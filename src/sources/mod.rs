@@ -1,4 +1,5 @@
-//! Camera sources at run time: one thread per `folder` camera reading its directory, a store of the
+//! Camera sources at run time: one thread per `folder` camera reading its directory and per
+//! `genicam` camera streaming from it (`genicam.rs`), a store of the
 //! latest frames per camera (pushed frames land there too), and each camera's state for `/readyz`,
 //! `/metrics` and `GET /v1/cameras`. A slow or dead camera never blocks a request: requests only
 //! read the store, and a missing, stale or down camera is an error with its own code.
@@ -6,7 +7,9 @@
 //! Frames are kept encoded (as the camera or client sent them) and decoded by the request that uses
 //! them, with the same checks as a posted image.
 
-use crate::config::cameras::{CameraSource, SourceKind};
+mod genicam;
+
+use crate::config::cameras::{CameraSource, SourceKind, Trigger};
 use crate::error::ErrorCode;
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -108,6 +111,8 @@ pub struct Source {
     wake: Condvar,
     /// Notified (with `state`) whenever a frame is stored or the camera goes down.
     arrived: Condvar,
+    /// A software trigger asked for and not yet sent (software-triggered genicam cameras).
+    trigger: AtomicBool,
 }
 
 impl Source {
@@ -123,6 +128,7 @@ impl Source {
             stop_lock: Mutex::new(()),
             wake: Condvar::new(),
             arrived: Condvar::new(),
+            trigger: AtomicBool::new(false),
         }
     }
 
@@ -182,6 +188,25 @@ impl Source {
         self.arrived.notify_all();
     }
 
+    /// Connected (a camera that answers), before its first frame.
+    fn set_connected(&self) {
+        self.lock().connected = true;
+    }
+
+    fn stopping(&self) -> bool {
+        self.stop.load(Ordering::Acquire)
+    }
+
+    /// Takes a pending software trigger request.
+    fn take_trigger(&self) -> bool {
+        self.trigger.swap(false, Ordering::AcqRel)
+    }
+
+    /// Whether frames come only when triggered by software (then a fresh-frame request triggers).
+    pub fn software_triggered(&self) -> bool {
+        matches!(&self.config.kind, SourceKind::Genicam(g) if g.trigger == Trigger::Software)
+    }
+
     /// The sequence number of the latest frame (0 before the first).
     pub fn last_seq(&self) -> u64 {
         self.lock().frames.back().map(|f| f.seq).unwrap_or(0)
@@ -193,6 +218,9 @@ impl Source {
     pub fn wait_newer(&self, after: u64, timeout: Duration) -> Result<Frame, SourceError> {
         let id = self.config.id.clone();
         let deadline = Instant::now() + timeout;
+        if self.software_triggered() {
+            self.trigger.store(true, Ordering::Release);
+        }
         let mut s = self.lock();
         loop {
             if let Some(f) = s.frames.back().filter(|f| f.seq > after) {
@@ -362,16 +390,26 @@ impl Sources {
         let mut list = Vec::new();
         for c in cameras {
             let src = Arc::new(Source::new(c.clone()));
-            if let SourceKind::Folder {
-                path,
-                interval,
-                looping,
-            } = &c.kind
-            {
-                let (s, p, i, l) = (src.clone(), path.clone(), *interval, *looping);
+            let s = src.clone();
+            let reader: Option<Box<dyn FnOnce() + Send>> = match &c.kind {
+                SourceKind::Push => None,
+                SourceKind::Folder {
+                    path,
+                    interval,
+                    looping,
+                } => {
+                    let (p, i, l) = (path.clone(), *interval, *looping);
+                    Some(Box::new(move || run_folder(s, p, i, l)))
+                }
+                SourceKind::Genicam(g) => {
+                    let g = g.clone();
+                    Some(Box::new(move || genicam::run(s, g)))
+                }
+            };
+            if let Some(reader) = reader {
                 let spawned = std::thread::Builder::new()
                     .name(format!("workcell-camera-{}", c.id))
-                    .spawn(move || run_folder(s, p, i, l));
+                    .spawn(reader);
                 if let Err(e) = spawned {
                     src.down(format!("reader thread: {e}"));
                 }

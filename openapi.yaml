@@ -657,14 +657,17 @@ paths:
               schema: {$ref: "#/components/schemas/Error"}
     get:
       operationId: latestFrame
-      summary: What the camera sees now, as PNG (its latest frame, whatever its age)
+      summary: What the camera sees now, as PNG (its latest frame, whatever its age), optionally with the part analysis drawn on it
       security:
         - {}
         - bearer: []
+      parameters:
+        - {name: overlay, in: query, required: false, schema: {type: string, enum: ["0", "1", "true", "false"]}, description: "1: contours, centroids, principal axes and labels of the part analysis drawn on the frame"}
+        - {name: current_deg, in: query, required: false, schema: {type: string}, description: "eye-in-hand cells: joints at capture (places the work plane for the overlay)"}
       responses:
         default: {$ref: "#/components/responses/Error"}
         "200":
-          description: The latest frame; headers x-frame-seq and x-frame-age-ms.
+          description: The latest frame; headers x-frame-camera, x-frame-seq and x-frame-age-ms.
           content:
             image/png:
               schema: {type: string, format: binary}

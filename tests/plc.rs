@@ -275,8 +275,27 @@ path = "no/such/folder"
         let again = read_answer(&mut s).await;
         assert_eq!(again.body, first.body);
     }
+    // …and on HTTP/1.0 with `Connection: keep-alive` (CODESYS clients), twice on one connection.
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    for _ in 0..2 {
+        s.write_all(&plc_request("1.0", "/v1/plc/pick", r#"{"seq":3}"#, "Connection: keep-alive\r\n"))
+            .await
+            .unwrap();
+        let again = read_answer(&mut s).await;
+        assert_eq!(again.body, first.body);
+    }
     let stored = get(addr, "/v1/plc/result?seq=3").await;
     assert_eq!(stored.body, first.body);
+
+    // What the camera sees, and with the analysis drawn on it.
+    let plain = get(addr, "/v1/cameras/station/frame").await;
+    let drawn = get(addr, "/v1/cameras/station/frame?overlay=1").await;
+    assert_eq!((plain.status, drawn.status), (200, 200));
+    assert_eq!(drawn.header("content-type"), Some("image/png"));
+    assert_eq!(drawn.header("x-frame-camera"), Some("station"));
+    assert_eq!(&drawn.body[16..24], &plain.body[16..24], "same size");
+    assert_ne!(drawn.body, plain.body, "the overlay draws on the frame");
+    assert_eq!(get(addr, "/v1/cameras/station/frame?overlay=2").await.status, 400);
 
     // The same joints as the main API on the same image (to the answer's 0.01°).
     let mut s = TcpStream::connect(addr).await.unwrap();
@@ -540,4 +559,32 @@ async fn a_software_triggered_genicam_camera_takes_a_frame_per_fresh_pick() {
         );
         assert_eq!(camera_state(addr, "gige").await.0, seq - 1);
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_video_camera_replays_a_file_written_by_opencv() {
+    // Three frames of the demo scene, written as MJPEG AVI by OpenCV's VideoWriter.
+    let dir = std::env::temp_dir().join(format!("workcell_plc_avi_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("scene.avi");
+    let img = workcell::vision::decode_grey(&demo_png()).unwrap();
+    workcell::vision::video::write_mjpeg_avi(&file, &[img.clone(), img.clone(), img], 20.0).unwrap();
+    let cell = cell_with_cameras(
+        "video",
+        &format!(
+            "[[cameras]]\nid = \"cam\"\nsource = \"video\"\nurl = \"{}\"\nloop = false\n",
+            file.display()
+        ),
+    );
+    let addr = serve(&cell, quiet()).await;
+    within(10, "the video's three frames", || async {
+        camera_state(addr, "cam").await.0 == 3
+    })
+    .await;
+    let a = plc(addr, "/v1/plc/pick", r#"{"seq":1,"camera":"cam"}"#, "").await;
+    assert_eq!(st(&a), 0, "{}", a.text());
+    // Played once: the last frame stays, nothing more arrives.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert_eq!(camera_state(addr, "cam").await, (3, true));
+    std::fs::remove_dir_all(&dir).ok();
 }

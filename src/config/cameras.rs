@@ -25,6 +25,23 @@ pub enum SourceKind {
     },
     /// A GigE Vision / USB3 Vision camera through Aravis.
     Genicam(Genicam),
+    /// OpenCV `VideoCapture`: a device index, a video file (replayed at its frame rate or one frame
+    /// per `interval`, from the start again when `looping`), an RTSP/HTTP URL or a GStreamer pipeline.
+    Video {
+        input: VideoInput,
+        interval: Option<Duration>,
+        looping: bool,
+    },
+}
+
+/// What a video camera opens.
+#[derive(Debug, Clone, PartialEq)]
+pub enum VideoInput {
+    Device(u32),
+    /// A video file (resolved against the cell file's folder).
+    File(PathBuf),
+    /// A URL (`rtsp://…`, `http://…`) or a GStreamer pipeline.
+    Stream(String),
 }
 
 /// How a genicam camera's frames are triggered.
@@ -94,6 +111,7 @@ impl CameraSource {
             SourceKind::Push => "push",
             SourceKind::Folder { .. } => "folder",
             SourceKind::Genicam(_) => "genicam",
+            SourceKind::Video { .. } => "video",
         }
     }
 }
@@ -134,25 +152,47 @@ pub(super) fn camera_sources(
                 // makes the camera down, retried, not the cell invalid. Checking a posted cell
                 // never reads it.
                 let path = dir.join(p);
-                if !(1..=3_600_000).contains(&c.interval_ms) {
-                    return Err(at.err(
-                        &key("interval_ms"),
-                        format!("must be 1 ms – 1 h, got {}", c.interval_ms),
-                    ));
-                }
                 SourceKind::Folder {
                     path,
-                    interval: Duration::from_millis(c.interval_ms),
+                    interval: interval(c, &key, at)?.unwrap_or(Duration::from_millis(100)),
                     looping: c.looping,
                 }
             }
             ("folder", None) => return Err(at.err(&key("path"), "a folder camera needs `path`".into())),
             ("genicam", None) => SourceKind::Genicam(genicam(c, &key, at)?),
+            ("video", None) => {
+                let input = match (&c.url, c.device_index) {
+                    (Some(u), None) if is_stream(u) => VideoInput::Stream(u.clone()),
+                    (Some(u), None) if !u.trim().is_empty() => VideoInput::File(dir.join(u)),
+                    (None, Some(i)) if i < 1024 => VideoInput::Device(i),
+                    (None, Some(i)) => {
+                        return Err(at.err(&key("device_index"), format!("must be 0–1023, got {i}")))
+                    }
+                    _ => {
+                        return Err(at.err(
+                            &key("url"),
+                            "a video camera needs one of `url` (file, URL or GStreamer pipeline) and `device_index`"
+                                .into(),
+                        ))
+                    }
+                };
+                SourceKind::Video {
+                    input,
+                    interval: interval(c, &key, at)?,
+                    looping: c.looping,
+                }
+            }
+            ("video", Some(_)) => {
+                return Err(at.err(&key("path"), "a video camera has `url`, not `path`".into()))
+            }
             ("genicam", Some(_)) => {
                 return Err(at.err(&key("path"), "a genicam camera has `device`, not `path`".into()))
             }
             (other, _) => {
-                return Err(at.err(&key("source"), format!("`{other}`: one of push, folder, genicam")))
+                return Err(at.err(
+                    &key("source"),
+                    format!("`{other}`: one of push, folder, video, genicam"),
+                ))
             }
         };
         let genicam_keys = [
@@ -164,6 +204,21 @@ pub(super) fn camera_sources(
             ("frame_rate_hz", c.frame_rate_hz.is_some()),
             ("region_px", c.region_px.is_some()),
         ];
+        let video_keys = [
+            ("url", c.url.is_some()),
+            ("device_index", c.device_index.is_some()),
+        ];
+        if !matches!(kind, SourceKind::Video { .. }) {
+            if let Some((k, _)) = video_keys.iter().find(|(_, set)| *set) {
+                return Err(at.err(&key(k), format!("only a video camera has `{k}`")));
+            }
+        }
+        if c.interval_ms.is_some() && !matches!(kind, SourceKind::Folder { .. } | SourceKind::Video { .. }) {
+            return Err(at.err(
+                &key("interval_ms"),
+                "only folder and video cameras have `interval_ms`".into(),
+            ));
+        }
         if !matches!(kind, SourceKind::Genicam(_)) {
             if let Some((k, _)) = genicam_keys.iter().find(|(_, set)| *set) {
                 return Err(at.err(&key(k), format!("only a genicam camera has `{k}`")));
@@ -232,4 +287,22 @@ fn genicam(c: &RawCameraSource, key: &dyn Fn(&str) -> String, at: &KeyErr) -> Re
             r => r,
         },
     })
+}
+
+/// `interval_ms`, checked (1 ms – 1 h).
+fn interval(
+    c: &RawCameraSource,
+    key: &dyn Fn(&str) -> String,
+    at: &KeyErr,
+) -> Result<Option<Duration>, CellError> {
+    match c.interval_ms {
+        None => Ok(None),
+        Some(ms) if (1..=3_600_000).contains(&ms) => Ok(Some(Duration::from_millis(ms))),
+        Some(ms) => Err(at.err(&key("interval_ms"), format!("must be 1 ms – 1 h, got {ms}"))),
+    }
+}
+
+/// A URL or a GStreamer pipeline rather than a file path.
+fn is_stream(u: &str) -> bool {
+    u.contains("://") || u.contains('!')
 }

@@ -171,8 +171,8 @@ pub(super) struct RawCameraSource {
     pub id: String,
     pub source: String,
     pub path: Option<PathBuf>,
-    #[serde(default = "default_interval_ms")]
-    pub interval_ms: u64,
+    /// folder: one frame per interval; video files: the pace (default: the file's frame rate).
+    pub interval_ms: Option<u64>,
     #[serde(default = "default_true", rename = "loop")]
     pub looping: bool,
     #[serde(default = "default_keep")]
@@ -191,9 +191,10 @@ pub(super) struct RawCameraSource {
     pub frame_rate_hz: Option<f64>,
     /// genicam: sensor region [x, y, width, height] (default: the camera's).
     pub region_px: Option<[u32; 4]>,
-}
-fn default_interval_ms() -> u64 {
-    100
+    /// video: a file path (relative to the cell file), an RTSP/HTTP URL or a GStreamer pipeline.
+    pub url: Option<String>,
+    /// video: a camera device index (`/dev/videoN`).
+    pub device_index: Option<u32>,
 }
 fn default_keep() -> usize {
     4

@@ -379,6 +379,84 @@ fn run_folder(src: Arc<Source>, dir: std::path::PathBuf, interval: Duration, loo
     }
 }
 
+/// A video camera's thread: opens the input (retried with back-off, 0.1 s doubling to 5 s, while it
+/// cannot be opened) and stores its frames as grey PGM. A file is replayed at its frame rate (or one
+/// frame per `interval`), from the start again when `looping`, else its last frame stays; a device or
+/// stream that stops delivering is down and reopened.
+fn run_video(
+    src: Arc<Source>,
+    input: crate::config::cameras::VideoInput,
+    interval: Option<Duration>,
+    looping: bool,
+) {
+    use crate::config::cameras::VideoInput as In;
+    use crate::vision::video::{VideoInput, VideoReader};
+    let (open_as, is_file) = match &input {
+        In::Device(i) => (VideoInput::Device(*i), false),
+        In::File(p) => (VideoInput::Url(p.to_string_lossy().into_owned()), true),
+        In::Stream(u) => (VideoInput::Url(u.clone()), false),
+    };
+    let mut backoff = Duration::from_millis(100);
+    loop {
+        let mut reader = match VideoReader::open(&open_as) {
+            Ok(r) => r,
+            Err(e) => {
+                src.down(format!("video: {e}"));
+                if src.sleep(backoff) {
+                    return;
+                }
+                backoff = (backoff * 2).min(Duration::from_secs(5));
+                continue;
+            }
+        };
+        backoff = Duration::from_millis(100);
+        // Files are paced (their frames would otherwise come as fast as they decode).
+        let pace = interval.or_else(|| {
+            (is_file && reader.fps > 0.0).then(|| Duration::from_secs_f64(1.0 / reader.fps.min(1000.0)))
+        });
+        let (mut delivered, mut failures) = (0u64, 0u32);
+        loop {
+            match reader.read_grey() {
+                Ok(Some(g)) => {
+                    (delivered, failures) = (delivered + 1, 0);
+                    let _ = src.store(genicam::pgm(&g.data, g.width, g.height), None);
+                }
+                Ok(None) if is_file && looping && delivered > 0 => {
+                    if !reader.rewind() {
+                        break; // reopened below
+                    }
+                    delivered = 0;
+                    continue;
+                }
+                // The end of a file played once: its last frame stays.
+                Ok(None) if is_file && !looping && delivered > 0 => return,
+                Ok(None) => {
+                    src.down("video: the source delivers no frames".into());
+                    break;
+                }
+                Err(e) => {
+                    let _ = src.failed(format!("video: {e}"));
+                    failures += 1;
+                    if failures >= 10 {
+                        src.down(format!("video: 10 frames in a row refused ({e})"));
+                        break;
+                    }
+                }
+            }
+            if let Some(p) = pace {
+                if src.sleep(p) {
+                    return;
+                }
+            } else if src.stopping() {
+                return;
+            }
+        }
+        if src.sleep(backoff) {
+            return;
+        }
+    }
+}
+
 /// Every camera of a cell, started.
 pub struct Sources {
     list: Vec<Arc<Source>>,
@@ -404,6 +482,14 @@ impl Sources {
                 SourceKind::Genicam(g) => {
                     let g = g.clone();
                     Some(Box::new(move || genicam::run(s, g)))
+                }
+                SourceKind::Video {
+                    input,
+                    interval,
+                    looping,
+                } => {
+                    let (i, d, l) = (input.clone(), *interval, *looping);
+                    Some(Box::new(move || run_video(s, i, d, l)))
                 }
             };
             if let Some(reader) = reader {

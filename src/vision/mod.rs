@@ -17,6 +17,7 @@ pub mod integrity;
 pub mod overlay;
 pub mod tags;
 pub mod threshold;
+pub mod video;
 
 /// Added to AprilTag library coordinates to get OpenCV pixel coordinates.
 pub const APRILTAG_TO_OPENCV_PX: f64 = -0.5;

@@ -35,31 +35,75 @@ async fn push(
     Ok(Json(api::FrameStored::of(&id, &frame)))
 }
 
-/// What the camera sees now: its latest frame (whatever its age) decoded and sent as PNG, with
-/// `x-frame-seq` and `x-frame-age-ms` headers.
-async fn latest(State(st): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+/// `x-frame-camera`, `x-frame-seq` and `x-frame-age-ms` of an answer made from a camera's frame.
+pub(super) fn frame_headers(camera: &str, f: &crate::sources::Frame) -> Vec<(header::HeaderName, String)> {
+    vec![
+        (
+            header::HeaderName::from_static("x-frame-camera"),
+            camera.to_string(),
+        ),
+        (header::HeaderName::from_static("x-frame-seq"), f.seq.to_string()),
+        (
+            header::HeaderName::from_static("x-frame-age-ms"),
+            f.age().as_millis().to_string(),
+        ),
+    ]
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FrameQuery {
+    /// `1`/`true`: draw the part analysis (contours, centroids, principal axes, labels) on it.
+    overlay: Option<String>,
+    /// Eye-in-hand cells: the joints at capture, which place the work plane for the overlay.
+    current_deg: Option<String>,
+}
+
+/// What the camera sees now: its latest frame (whatever its age) decoded and sent as PNG, with the
+/// frame headers; with `overlay=1` the part analysis drawn on it.
+async fn latest(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+    q: Result<axum::extract::Query<FrameQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Response, ApiError> {
+    let axum::extract::Query(q) = q.map_err(|e| {
+        ApiError::new(
+            crate::error::ErrorCode::BadArgument,
+            format!("query: {}", e.body_text()),
+        )
+    })?;
+    let overlay = match q.overlay.as_deref() {
+        None | Some("0") | Some("false") => false,
+        Some("1") | Some("true") => true,
+        Some(o) => {
+            return Err(ApiError::new(
+                crate::error::ErrorCode::BadArgument,
+                format!("overlay must be 0 or 1, got `{o}`"),
+            ))
+        }
+    };
     let sources = st.sources();
     let src = sources.get(&id)?;
     let frame = src
         .latest()
         .ok_or_else(|| crate::sources::SourceError::NoFrame(id.clone()))?;
-    let age_ms = frame.age().as_millis().to_string();
     let bytes = frame.bytes.clone();
+    let fields = api::PickFields {
+        current_deg: q.current_deg.map(serde_json::Value::String),
+        target: None,
+        camera: None,
+    };
     let png = on_pool(&st, move |cell, _| {
         let d = crate::perception::decode(cell, &bytes)?;
-        Ok(crate::vision::encode_png(&d.image)?)
+        if !overlay {
+            return Ok(crate::vision::encode_png(&d.image)?);
+        }
+        let capture = api::pick_request(cell, &fields)?.current;
+        let camera_from_plane = cell.camera_from_plane(capture.as_deref())?;
+        let a = crate::perception::analyze(cell, &d.image, &camera_from_plane)?;
+        Ok(crate::perception::overlay_png(&d.image, &a)?)
     })
     .await?;
-    Ok((
-        [
-            (header::CONTENT_TYPE, "image/png".to_string()),
-            (
-                header::HeaderName::from_static("x-frame-seq"),
-                frame.seq.to_string(),
-            ),
-            (header::HeaderName::from_static("x-frame-age-ms"), age_ms),
-        ],
-        png,
-    )
-        .into_response())
+    let resp = ([(header::CONTENT_TYPE, "image/png")], png).into_response();
+    Ok(super::vision::with_headers(resp, frame_headers(&id, &frame)))
 }

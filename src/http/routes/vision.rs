@@ -40,28 +40,18 @@ fn image_or_frame(
     Ok((frame.bytes.clone(), Some(frame)))
 }
 
-/// `x-frame-camera`, `x-frame-seq` and `x-frame-age-ms` for an answer made from a camera's frame.
+/// The frame headers of an answer made from a camera's frame (none for a posted image).
 fn frame_headers(
     frame: &Option<crate::sources::Frame>,
     camera: &Option<String>,
 ) -> Vec<(axum::http::HeaderName, String)> {
-    let (Some(f), Some(c)) = (frame, camera) else {
-        return Vec::new();
-    };
-    vec![
-        (axum::http::HeaderName::from_static("x-frame-camera"), c.clone()),
-        (
-            axum::http::HeaderName::from_static("x-frame-seq"),
-            f.seq.to_string(),
-        ),
-        (
-            axum::http::HeaderName::from_static("x-frame-age-ms"),
-            f.age().as_millis().to_string(),
-        ),
-    ]
+    match (frame, camera) {
+        (Some(f), Some(c)) => super::cameras::frame_headers(c, f),
+        _ => Vec::new(),
+    }
 }
 
-fn with_headers(mut resp: Response, headers: Vec<(axum::http::HeaderName, String)>) -> Response {
+pub(super) fn with_headers(mut resp: Response, headers: Vec<(axum::http::HeaderName, String)>) -> Response {
     for (k, v) in headers {
         if let Ok(v) = axum::http::HeaderValue::from_str(&v) {
             resp.headers_mut().insert(k, v);

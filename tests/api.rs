@@ -2084,3 +2084,81 @@ fn a_push_camera_keeps_bounded_bytes() {
     assert_eq!((s.frames_kept, s.bytes_kept), (kept, kept * 3_000_000), "{s:?}");
     assert!(s.bytes_kept <= workcell::sources::KEPT_BYTES);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_recorded_service_replays_to_the_same_answers_and_stays_under_its_size() {
+    use std::sync::atomic::AtomicBool;
+    let dir = std::env::temp_dir().join(format!("workcell_api_record_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let st = state_with(Settings {
+        record_dir: Some(dir.clone()),
+        access_log: false,
+        ..Settings::default()
+    });
+    let png = demo_png();
+    for q in ["", "?target=tag:5", "?target=washer", "?target=tag:99"] {
+        let (status, _) = call(&st, post(&format!("/v1/pick{q}"), "image/png", png.clone())).await;
+        assert!(status == StatusCode::OK || status == StatusCode::UNPROCESSABLE_ENTITY);
+    }
+    let count = |d: &std::path::Path, ext: &str| {
+        std::fs::read_dir(d)
+            .unwrap()
+            .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == ext))
+            .count()
+    };
+    for _ in 0..100 {
+        if count(&dir, "json") == 4 {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    assert_eq!((count(&dir, "png"), count(&dir, "json")), (4, 4));
+    // Replayed by the batch runner: every answer the same (the refusal included).
+    let set = workcell::api::batch::load_set(&dir, None).unwrap();
+    let cell = Cell::load(&set.cell_file).unwrap();
+    let stop = AtomicBool::new(false);
+    let lines =
+        workcell::api::batch::run(&cell, &set.items, &set.tolerances, 2, false, &stop, |_| {}).unwrap();
+    assert_eq!(lines.len(), 4);
+    for l in &lines {
+        assert!(l.pass, "{l:?}");
+    }
+    assert_eq!(lines.iter().filter(|l| l.status == "UNKNOWN_TARGET").count(), 1);
+    // A recorded answer that differs is reported.
+    let side = set.items[0].sidecar.clone().unwrap();
+    let mut v: Value = serde_json::from_str(&std::fs::read_to_string(&side).unwrap()).unwrap();
+    v["recorded"]["joints_deg"][0] =
+        serde_json::json!(v["recorded"]["joints_deg"][0].as_f64().unwrap() + 0.5);
+    std::fs::write(&side, v.to_string()).unwrap();
+    let lines =
+        workcell::api::batch::run(&cell, &set.items, &set.tolerances, 1, false, &stop, |_| {}).unwrap();
+    assert!(
+        !lines[0].pass && lines[0].failures[0].starts_with("answer changed"),
+        "{:?}",
+        lines[0]
+    );
+    std::fs::remove_dir_all(&dir).ok();
+
+    // Bounded: a folder of at most 600 kB keeps only the newest record of these 420 kB images.
+    let small = std::env::temp_dir().join(format!("workcell_api_record_small_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&small);
+    let st = state_with(Settings {
+        record_dir: Some(small.clone()),
+        record_max_bytes: 600_000,
+        access_log: false,
+        ..Settings::default()
+    });
+    for _ in 0..3 {
+        call(&st, post("/v1/pick", "image/png", png.clone())).await;
+    }
+    tokio::time::sleep(std::time::Duration::from_millis(500)).await;
+    assert_eq!(count(&small, "png"), 1);
+    let (_, m) = call(&st, Request::get("/metrics").body(Body::empty()).unwrap()).await;
+    assert!(
+        m.as_str()
+            .unwrap()
+            .contains("workcell_record_total{result=\"written\"} 3"),
+        "{m}"
+    );
+    std::fs::remove_dir_all(&small).ok();
+}

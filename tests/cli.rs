@@ -264,3 +264,248 @@ fn unknown_family_board_robot_and_bad_cell_keys_exit_2_with_their_codes() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("vision.threshold"));
     let _ = std::fs::remove_file(&bad_cell);
 }
+
+/// A scratch directory for test `tag`.
+fn scratch(tag: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("workcell_cli_{tag}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn the_regression_set_meets_the_accuracy_targets_whatever_the_jobs_and_shards() {
+    // images/regression: 51 rendered images with truth (two random-placement looks, the tagged
+    // plate), three requests that must be refused with their status.
+    let d = scratch("batch");
+    let p = |n: &str| d.join(n).display().to_string();
+    let one = workcell(&[
+        "batch",
+        "images/regression",
+        "--jobs",
+        "1",
+        "--no-timings",
+        "--out",
+        &p("j1.jsonl"),
+    ]);
+    assert!(
+        one.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&one.stdout),
+        String::from_utf8_lossy(&one.stderr)
+    );
+    let s = json(&one);
+    assert!(s["images"].as_u64().unwrap() >= 50);
+    assert_eq!(s["failed"], 0, "{s}");
+    assert!(s["position_error_mm"]["max"].as_f64().unwrap() <= 1.0);
+    assert!(s["rotation_error_deg"]["max"].as_f64().unwrap() <= 0.5);
+    assert!(s["rotation_error_deg"]["n"].as_u64().unwrap() >= 5);
+    assert_eq!(s["recognition_accuracy"], 1.0);
+    assert_eq!(s["by_status"]["UNKNOWN_TARGET"], 2);
+    assert_eq!(s["by_status"]["BAD_JOINTS"], 1);
+    // Two jobs: the same bytes.
+    let two = workcell(&[
+        "batch",
+        "images/regression",
+        "--jobs",
+        "2",
+        "--no-timings",
+        "--out",
+        &p("j2.jsonl"),
+    ]);
+    assert!(two.status.success());
+    let j1 = std::fs::read(p("j1.jsonl")).unwrap();
+    assert_eq!(
+        j1,
+        std::fs::read(p("j2.jsonl")).unwrap(),
+        "--jobs changed the lines"
+    );
+    // Three shards merged: the single run, byte for byte.
+    for k in 0..3 {
+        let out = workcell(&[
+            "batch",
+            "images/regression",
+            "--jobs",
+            "1",
+            "--no-timings",
+            "--shard",
+            &format!("{k}/3"),
+            "--out",
+            &p(&format!("s{k}.jsonl")),
+        ]);
+        assert!(out.status.success());
+    }
+    let merged = workcell(&[
+        "batch",
+        "--merge",
+        &p("s0.jsonl"),
+        &p("s1.jsonl"),
+        &p("s2.jsonl"),
+        "--out",
+        &p("m.jsonl"),
+    ]);
+    assert!(
+        merged.status.success(),
+        "{}",
+        String::from_utf8_lossy(&merged.stderr)
+    );
+    assert!(
+        std::fs::read(p("m.jsonl")).unwrap() == j1,
+        "merged shards differ from the single run"
+    );
+    let mut single = s.clone();
+    for k in ["jobs", "stopped"] {
+        single.as_object_mut().unwrap().remove(k);
+    }
+    assert_eq!(json(&merged), single, "the merged summary is the single run's");
+    // A run compared with itself: nothing changed; with an image made to fail: a regression, exit 1.
+    let same = workcell(&["batch", "--compare", &p("j1.jsonl"), &p("j2.jsonl")]);
+    assert!(same.status.success());
+    assert_eq!(json(&same)["changes"].as_array().unwrap().len(), 0);
+    let text = String::from_utf8(j1).unwrap();
+    let first = text
+        .lines()
+        .next()
+        .unwrap()
+        .replacen("\"pass\":true", "\"pass\":false", 1);
+    let worse: String = std::iter::once(first.as_str())
+        .chain(text.lines().skip(1))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(p("worse.jsonl"), worse).unwrap();
+    let reg = workcell(&["batch", "--compare", &p("j1.jsonl"), &p("worse.jsonl")]);
+    assert_eq!(reg.status.code(), Some(1));
+    assert_eq!(json(&reg)["regressions"], 1);
+    // A bad set is exit 2.
+    let bad = workcell(&["batch", &p("nothing-here")]);
+    assert_eq!(bad.status.code(), Some(2));
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn a_batch_line_fails_on_a_wrong_expectation_and_the_run_exits_1() {
+    let d = scratch("expect");
+    for f in ["scene_11_0000.jpg", "scene_11_0000.json"] {
+        std::fs::copy(format!("images/regression/{f}"), d.join(f)).unwrap();
+    }
+    let cell = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration/cells/demo.toml");
+    std::fs::write(
+        d.join("set.toml"),
+        format!(
+            "cell = \"{}\"\n[[images]]\nname = \"scene_11_0000.jpg\"\nexpect = \"NO_TARGET\"\n",
+            cell.display()
+        ),
+    )
+    .unwrap();
+    let out = workcell(&[
+        "batch",
+        d.to_str().unwrap(),
+        "--out",
+        d.join("r.jsonl").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let line: serde_json::Value = serde_json::from_str(
+        std::fs::read_to_string(d.join("r.jsonl"))
+            .unwrap()
+            .lines()
+            .next()
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(line["pass"], false);
+    assert_eq!(line["failures"][0], "status OK (expected NO_TARGET)");
+    // With timings: each stage's time per image, and in the summary.
+    assert!(line["timings_ms"]["total"].as_f64().unwrap() > 0.0);
+    assert!(json(&out)["time_ms"]["total"]["median"].as_f64().is_some());
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn the_batch_report_opens_in_headless_chromium_with_its_plots_drawn() {
+    // A small set with one failure (a wrong expectation) so the report has every section.
+    let d = scratch("report");
+    for f in ["scene_11_0000", "scene_11_0006", "scene_12_0003"] {
+        for ext in ["jpg", "json"] {
+            std::fs::copy(
+                format!("images/regression/{f}.{ext}"),
+                d.join(format!("{f}.{ext}")),
+            )
+            .unwrap();
+        }
+    }
+    let cell = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration/cells/demo.toml");
+    std::fs::write(
+        d.join("set.toml"),
+        format!(
+            "cell = \"{}\"\n[[images]]\nname = \"scene_11_0006.jpg\"\nexpect = \"NO_TARGET\"\n",
+            cell.display()
+        ),
+    )
+    .unwrap();
+    let report = d.join("report.html");
+    let out = workcell(&["batch", d.to_str().unwrap(), "--report", report.to_str().unwrap()]);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let html = std::fs::read_to_string(&report).unwrap();
+    // Self-contained: no script, nothing fetched.
+    for needle in ["<script", "http://", "https://", "src=\"/", "url("] {
+        assert!(!html.contains(needle), "the report has `{needle}`");
+    }
+    assert_eq!(
+        html.matches("<svg").count(),
+        3,
+        "position and rotation histograms, stage times"
+    );
+    assert!(
+        html.matches("data:image/png;base64,").count() >= 3,
+        "thumbnails of the failure and the largest errors"
+    );
+    assert!(html.contains("status OK (expected NO_TARGET)"));
+    // Headless Chromium (Debian's): no console errors, and the plots are drawn: the screenshot has
+    // far more pixels of the bar fill than the same page with its SVGs cut out.
+    let with = bar_pixels(&report, &d.join("shot.png"));
+    let mut bare = html.clone();
+    while let (Some(a), Some(b)) = (bare.find("<svg"), bare.find("</svg>")) {
+        bare.replace_range(a..b + 6, "");
+    }
+    let bare_path = d.join("bare.html");
+    std::fs::write(&bare_path, bare).unwrap();
+    let without = bar_pixels(&bare_path, &d.join("bare.png"));
+    assert!(
+        with > without + 2000,
+        "plots blank: {with} bar pixels with them, {without} without"
+    );
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Pixels of the report's bar fill (#1f5fa8, grey ≈ 84 by the BT.601 weights) on a headless Chromium
+/// screenshot of `page`; fails on console output.
+fn bar_pixels(page: &std::path::Path, shot: &std::path::Path) -> usize {
+    let run = Command::new("chromium")
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--enable-logging=stderr",
+            "--v=0",
+            "--hide-scrollbars",
+            "--window-size=1200,1400",
+            &format!("--screenshot={}", shot.display()),
+            &format!("file://{}", page.display()),
+        ])
+        .output()
+        .expect("chromium (Debian's; scripts/install-deps.sh installs it)");
+    let log = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        !log.contains("CONSOLE") && !log.contains("Uncaught"),
+        "console output: {log}"
+    );
+    let png = std::fs::read(shot).unwrap_or_else(|e| panic!("no screenshot ({e}): {log}"));
+    let img = workcell::vision::decode_grey(&png).unwrap();
+    assert_eq!((img.width, img.height), (1200, 1400));
+    img.data.iter().filter(|&&g| (82..=86).contains(&g)).count()
+}

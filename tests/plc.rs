@@ -278,9 +278,14 @@ path = "no/such/folder"
     // …and on HTTP/1.0 with `Connection: keep-alive` (CODESYS clients), twice on one connection.
     let mut s = TcpStream::connect(addr).await.unwrap();
     for _ in 0..2 {
-        s.write_all(&plc_request("1.0", "/v1/plc/pick", r#"{"seq":3}"#, "Connection: keep-alive\r\n"))
-            .await
-            .unwrap();
+        s.write_all(&plc_request(
+            "1.0",
+            "/v1/plc/pick",
+            r#"{"seq":3}"#,
+            "Connection: keep-alive\r\n",
+        ))
+        .await
+        .unwrap();
         let again = read_answer(&mut s).await;
         assert_eq!(again.body, first.body);
     }

@@ -3,6 +3,8 @@
 //! floor are not serialisable, so reshaping a domain type cannot change the contract unnoticed
 //! (`tests/golden/` pins the demo answers).
 
+pub mod batch;
+pub mod batch_report;
 mod calibrate;
 mod cameras;
 mod cell;

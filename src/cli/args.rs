@@ -110,6 +110,39 @@ pub enum Cmd {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Run an image set: every image planned and compared with its truth; one JSON line per image
+    /// (--out), a summary on stdout. Exit 0 when every image meets its tolerances, 1 when some do not,
+    /// 2 on a bad set or cell. With --merge: join shard outputs; with --compare: what changed.
+    Batch {
+        /// The set folder: images, optional NAME.json truth sidecars, optional set.toml.
+        set: Option<PathBuf>,
+        /// The cell (default: `cell` of set.toml).
+        #[arg(long)]
+        cell: Option<PathBuf>,
+        /// Where the JSON lines go (written in name order as they complete).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// One self-contained HTML report: summary, error histograms, stage times, confusion matrix,
+        /// overlay thumbnails of failures and of the largest errors.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// Worker threads, one tag detector each (0: one per core).
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+        /// Leave the timing fields out (then the lines are the same bytes on every run).
+        #[arg(long)]
+        no_timings: bool,
+        /// `K/N`: every N-th image from K (0-based), for running a set on N machines.
+        #[arg(long)]
+        shard: Option<String>,
+        /// Shard outputs to join into the lines one run gives (written to --out).
+        #[arg(long, num_args = 1.., conflicts_with_all = ["set", "compare"])]
+        merge: Vec<PathBuf>,
+        /// OLD.jsonl NEW.jsonl: status changes, pose moves beyond the tolerances; exit 1 on a
+        /// regression.
+        #[arg(long, num_args = 2, conflicts_with = "set")]
+        compare: Vec<PathBuf>,
+    },
     /// Plan a pick: target, hand pose, joint targets (rad and deg, all ranked solutions), gripper command.
     Pick {
         image: PathBuf,
@@ -173,6 +206,13 @@ pub struct ServeArgs {
     /// beyond).
     #[arg(long, default_value_t = 5000)]
     pub plc_timeout_ms: u64,
+    /// Save every image pick (image, request, answer) into this folder as a set `workcell batch`
+    /// replays; never blocks or fails a request.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// The recording folder's size at most, MiB (oldest records deleted first).
+    #[arg(long, default_value_t = 1024)]
+    pub record_max_mib: u64,
 }
 
 /// A calibration board, as flags.

@@ -317,6 +317,8 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
         body_idle_timeout: std::time::Duration::from_secs_f64(a.body_timeout_s.min(3600.0)),
         max_inflight_body_bytes: a.max_inflight_body_mib.saturating_mul(1 << 20),
         plc_timeout: std::time::Duration::from_millis(a.plc_timeout_ms),
+        record_dir: a.record.clone(),
+        record_max_bytes: a.record_max_mib.saturating_mul(1 << 20),
     };
     let state = crate::http::AppState::new(cell, settings)?;
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -4,6 +4,7 @@
 //! (one line `error: CODE: message` on stderr).
 
 mod args;
+mod batch;
 mod commands;
 
 use crate::api::Error;
@@ -90,6 +91,42 @@ fn run(cli: args::Cli) -> Result<Output, Error> {
             count,
             seed,
         } => commands::render(&scene, &out, count, seed),
+        Cmd::Batch {
+            set,
+            cell,
+            out,
+            report,
+            jobs,
+            no_timings,
+            shard,
+            merge,
+            compare,
+        } => {
+            if !merge.is_empty() {
+                batch::merge(&merge, out.as_deref())
+            } else if compare.len() == 2 {
+                batch::compare(&compare[0], &compare[1])
+            } else {
+                let set = set.ok_or_else(|| {
+                    Error::new(
+                        crate::error::ErrorCode::BadArgument,
+                        "give a set folder, --merge or --compare",
+                    )
+                })?;
+                let outputs = batch::Outputs {
+                    lines: out.as_deref(),
+                    report: report.as_deref(),
+                };
+                batch::run(
+                    &set,
+                    cell.as_deref(),
+                    outputs,
+                    jobs,
+                    !no_timings,
+                    shard.as_deref(),
+                )
+            }
+        }
         Cmd::Pick {
             image,
             cell,

@@ -79,6 +79,12 @@ pub(super) async fn metrics(State(st): State<AppState>) -> Response {
                 out += &format!("workcell_camera_frame_age_seconds{{camera=\"{id}\"}} {}\n", age / 1e3);
             }
         }
+        if let Some(r) = st.recorder() {
+            let (w, d, f) = r.counts();
+            out += &format!(
+                "# TYPE workcell_record_total counter\nworkcell_record_total{{result=\"written\"}} {w}\nworkcell_record_total{{result=\"dropped\"}} {d}\nworkcell_record_total{{result=\"failed\"}} {f}\n"
+            );
+        }
         out
     });
     (

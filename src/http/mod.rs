@@ -17,6 +17,7 @@ mod error;
 mod extract;
 mod metrics;
 mod pool;
+mod record;
 mod routes;
 mod state;
 

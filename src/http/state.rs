@@ -31,6 +31,10 @@ pub struct Settings {
     /// A PLC pick (`/v1/plc/pick`) answers within this, frame wait included (`TIMEOUT` beyond);
     /// at most 9999 ms, the width of the answer's `ms` field.
     pub plc_timeout: Duration,
+    /// `serve --record DIR`: every image pick saved as a replayable set (None: off).
+    pub record_dir: Option<std::path::PathBuf>,
+    /// The recording folder's size at most (oldest records dropped first).
+    pub record_max_bytes: u64,
     /// Let `write: true` calibrations through without a configured token
     /// (`serve --allow-unauthenticated-writes`); off by default.
     pub allow_unauthenticated_writes: bool,
@@ -54,6 +58,8 @@ impl Default for Settings {
             allow_unauthenticated_writes: false,
             max_connections: 256,
             plc_timeout: Duration::from_secs(5),
+            record_dir: None,
+            record_max_bytes: 1 << 30,
             header_read_timeout: Duration::from_secs(10),
             body_idle_timeout: Duration::from_secs(10),
             // Eight bodies at the default limit: the queue cannot hold more than this in memory.
@@ -75,6 +81,7 @@ struct Inner {
     next_id: AtomicU64,
     body_budget: Arc<super::body::BodyBudget>,
     plc: super::routes::plc::PlcStore,
+    recorder: Option<super::record::Recorder>,
 }
 
 impl Drop for Inner {
@@ -108,7 +115,16 @@ impl AppState {
                 .map_err(|e| ApiError::new(ErrorCode::Internal, format!("worker thread: {e}")))?;
         }
         let sources = Arc::new(crate::sources::Sources::start(&cell.cameras));
+        let recorder = match &settings.record_dir {
+            None => None,
+            Some(d) => Some(
+                super::record::Recorder::start(d, settings.record_max_bytes, &cell.file).map_err(|e| {
+                    ApiError::new(ErrorCode::BadArgument, format!("--record {}: {e}", d.display()))
+                })?,
+            ),
+        };
         Ok(AppState(Arc::new(Inner {
+            recorder,
             sources: std::sync::RwLock::new(sources),
             cell: std::sync::RwLock::new(cell),
             reloading: tokio::sync::Mutex::new(()),
@@ -174,6 +190,10 @@ impl AppState {
 
     pub(super) fn next_id(&self) -> &AtomicU64 {
         &self.0.next_id
+    }
+
+    pub(super) fn recorder(&self) -> Option<&super::record::Recorder> {
+        self.0.recorder.as_ref()
     }
 
     pub(super) fn plc(&self) -> &super::routes::plc::PlcStore {

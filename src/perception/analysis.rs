@@ -262,6 +262,15 @@ pub fn analyze_encoded(
 /// The analysis drawn on the image as a PNG: every recognised or rejected part's contour, centroid,
 /// principal axis (when defined) and label (`workcell analyze --overlay`).
 pub fn overlay_png(img: &GreyImage, a: &Analysis) -> Result<Vec<u8>, VisionError> {
+    overlay_png_at_most(img, a, usize::MAX)
+}
+
+/// As [`overlay_png`], at most `max_width_px` wide (report thumbnails).
+pub fn overlay_png_at_most(
+    img: &GreyImage,
+    a: &Analysis,
+    max_width_px: usize,
+) -> Result<Vec<u8>, VisionError> {
     let marks: Vec<crate::vision::overlay::Mark> = a
         .parts
         .iter()
@@ -280,5 +289,5 @@ pub fn overlay_png(img: &GreyImage, a: &Analysis) -> Result<Vec<u8>, VisionError
             })
         })
         .collect();
-    crate::vision::overlay::draw_png(img, &marks)
+    crate::vision::overlay::draw_png_at_most(img, &marks, max_width_px)
 }

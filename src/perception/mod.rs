@@ -7,7 +7,9 @@ mod flat;
 mod locate;
 mod measure;
 
-pub use analysis::{analyze, analyze_encoded, overlay_png, Analysis, AnalyzeError, FoundPart};
+pub use analysis::{
+    analyze, analyze_encoded, overlay_png, overlay_png_at_most, Analysis, AnalyzeError, FoundPart,
+};
 pub use flat::{fuse_with_silhouette, tag_on_plane, FlatPose, PART_PIXEL_SIGMA};
 pub use locate::{decode, locate, locate_encoded, Located, LocatedTag, StageTimings};
 pub use measure::{back_project, camera_from_object, measure, LocalizeError, PlaneRegion};

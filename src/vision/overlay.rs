@@ -17,6 +17,15 @@ pub struct Mark<'a> {
 
 /// Draws the marks and encodes a PNG.
 pub fn draw_png(img: &GreyImage, marks: &[Mark]) -> Result<Vec<u8>, VisionError> {
+    draw_png_at_most(img, marks, usize::MAX)
+}
+
+/// As [`draw_png`], scaled down (area interpolation) to at most `max_width_px` wide: thumbnails.
+pub fn draw_png_at_most(
+    img: &GreyImage,
+    marks: &[Mark],
+    max_width_px: usize,
+) -> Result<Vec<u8>, VisionError> {
     let grey = img.as_mat()?;
     let mut bgr = Mat::default();
     imgproc::cvt_color_def(&grey, &mut bgr, imgproc::COLOR_GRAY2BGR).map_err(backend)?;
@@ -74,6 +83,20 @@ pub fn draw_png(img: &GreyImage, marks: &[Mark]) -> Result<Vec<u8>, VisionError>
             false,
         )
         .map_err(backend)?;
+    }
+    if img.width > max_width_px.max(1) {
+        let f = max_width_px.max(1) as f64 / img.width as f64;
+        let mut small = Mat::default();
+        imgproc::resize(
+            &bgr,
+            &mut small,
+            opencv::core::Size::new(0, 0),
+            f,
+            f,
+            imgproc::INTER_AREA,
+        )
+        .map_err(backend)?;
+        bgr = small;
     }
     let mut out = Vector::<u8>::new();
     opencv::imgcodecs::imencode(".png", &bgr, &mut out, &Vector::new()).map_err(backend)?;

@@ -35,6 +35,7 @@ async fn readyz(State(st): State<AppState>) -> Json<Value> {
         .map(|c| json!({"id": c.id, "connected": c.connected, "last_frame_age_ms": c.last_frame_age_ms}))
         .collect();
     let mut warnings = st.settings().warnings.clone();
+    warnings.extend(st.recorder().and_then(|r| r.warning()));
     let longest = api::longest_answer(&st.cell()).len();
     if longest > api::PLC_STRING_BYTES {
         warnings.push(format!(

@@ -78,6 +78,7 @@ async fn pick(
     let fields = api::PickFields::merged(query_fields(q)?, upload.request)?;
     let (bytes, frame) = image_or_frame(&st, &fields, upload.bytes)?;
     let camera = fields.camera.clone();
+    let recorded = st.recorder().map(|_| (bytes.clone(), fields.clone()));
     // The answer is built on the worker, with the cell the plan was made with (a reload meanwhile
     // must not change its vendor format or names).
     let (plan, answer) = on_pool(&st, move |cell, det| {
@@ -88,6 +89,20 @@ async fn pick(
     })
     .await?;
     record_stages(&st, &plan.timings_ms);
+    if let (Some(rec), Some((image, f))) = (st.recorder(), recorded) {
+        rec.record(super::super::record::Record {
+            image,
+            sidecar: serde_json::json!({
+                "route": "/v1/pick",
+                "request": {"target": f.target, "current_deg": f.current_deg, "camera": f.camera},
+                "recorded": {
+                    "status": answer.status,
+                    "target": answer.target.as_ref().map(|t| &t.name),
+                    "joints_deg": answer.grasp.as_ref().map(|g| &g.joints_deg),
+                },
+            }),
+        });
+    }
     let headers = frame_headers(&frame, &camera);
     if let Some(code) = api::refusal_code(plan.status) {
         let msg = plan.warnings.last().cloned().unwrap_or_else(|| code.to_string());

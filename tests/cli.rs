@@ -376,6 +376,22 @@ fn the_regression_set_meets_the_accuracy_targets_whatever_the_jobs_and_shards() 
     let reg = workcell(&["batch", "--compare", &p("j1.jsonl"), &p("worse.jsonl")]);
     assert_eq!(reg.status.code(), Some(1));
     assert_eq!(json(&reg)["regressions"], 1);
+    // The eye-in-hand part: 16 images from two capture poses (the sidecars' capture joints).
+    let eih = workcell(&[
+        "batch",
+        "images/regression/eye_in_hand",
+        "--jobs",
+        "2",
+        "--no-timings",
+    ]);
+    assert!(eih.status.success(), "{}", String::from_utf8_lossy(&eih.stdout));
+    let e = json(&eih);
+    assert!(e["images"].as_u64().unwrap() >= 16);
+    assert_eq!(e["failed"], 0);
+    assert!(e["position_error_mm"]["max"].as_f64().unwrap() <= 1.0);
+    assert!(e["rotation_error_deg"]["max"].as_f64().unwrap_or(0.0) <= 0.5);
+    assert_eq!(e["recognition_accuracy"], 1.0);
+    assert_eq!(e["by_status"]["BAD_JOINTS"], 1);
     // A bad set is exit 2.
     let bad = workcell(&["batch", &p("nothing-here")]);
     assert_eq!(bad.status.code(), Some(2));

@@ -25,7 +25,18 @@ struct Stats {
 }
 
 fn run(images: usize, seed: u64, vary: bool) -> Stats {
-    let c = cell();
+    run_in(&cell(), images, seed, |look, rng, k| {
+        if vary {
+            look.blur_sigma_px = rng.range(0.5, 1.2);
+            look.gradient = rng.range(-40.0, 40.0);
+            look.plane_grey = rng.range(40.0, 90.0);
+            look.jpeg_quality = if k % 3 == 0 { 85 } else { 0 };
+        }
+    })
+}
+
+/// Renders `images` random scenes of `c` (each look set by `vary`) and measures every true part.
+fn run_in(c: &Cell, images: usize, seed: u64, mut vary: impl FnMut(&mut Look, &mut Rng, usize)) -> Stats {
     let mut rng = Rng::new(seed);
     let mut st = Stats {
         pos_mm: vec![],
@@ -37,21 +48,23 @@ fn run(images: usize, seed: u64, vary: bool) -> Stats {
     for k in 0..images {
         let placements = random_placements(&c.parts, 4, [0.14, 0.08], 0.01, &mut rng);
         let mut look = Look::default();
-        if vary {
-            look.blur_sigma_px = rng.range(0.5, 1.2);
-            look.gradient = rng.range(-40.0, 40.0);
-            look.plane_grey = rng.range(40.0, 90.0);
-            look.jpeg_quality = if k % 3 == 0 { 85 } else { 0 };
-        }
+        vary(&mut look, &mut rng, k);
         let (img, truth) = render(
-            &Stage::of(&c).unwrap(),
+            &Stage::of(c).unwrap(),
             &placements,
             &[],
             &look,
             seed * 1000 + k as u64,
         )
         .unwrap();
-        let a = analyze(&c, &img, &c.camera_from_plane(None).unwrap()).unwrap();
+        // A frame the threshold turns into noise is refused: its parts count as missed.
+        let a = match analyze(c, &img, &c.camera_from_plane(None).unwrap()) {
+            Ok(a) => a,
+            Err(_) => {
+                st.total += truth.parts.len();
+                continue;
+            }
+        };
         for t in &truth.parts {
             st.total += 1;
             // The found part whose pixel centroid is nearest the truth.
@@ -159,4 +172,35 @@ fn decals_are_drawn_at_their_pose() {
         "angle {}",
         r.angle_rad.to_degrees()
     );
+}
+
+#[test]
+fn uneven_light_and_low_contrast_parts_with_the_auto_threshold() {
+    // Light over everything changing ±60 grey levels across the image, vignetting, parts only 25–40
+    // grey levels above the table: the demo's global Otsu loses parts; `auto` flattens the light.
+    let scene = |look: &mut Look, rng: &mut Rng, k: usize| {
+        look.gradient = 0.0;
+        look.light_gradient = if k.is_multiple_of(2) { 120.0 } else { -120.0 };
+        look.vignetting = rng.range(0.0, 30.0);
+        look.plane_grey = rng.range(70.0, 100.0);
+        look.part_contrast = Some(rng.range(25.0, 40.0));
+    };
+    let mut c = cell();
+    let otsu = run_in(&c, 16, 41, scene);
+    c.vision.threshold = workcell::vision::threshold::Method::Auto { radius_px: 64 };
+    let mut auto = run_in(&c, 16, 41, scene);
+    let (p50, pmax) = (pct(&mut auto.pos_mm, 0.5), pct(&mut auto.pos_mm, 1.0));
+    let rmax = pct(&mut auto.rot_deg, 1.0);
+    eprintln!(
+        "otsu: {}/{} recognised; auto: {}/{}, position median {p50:.3} max {pmax:.3} mm, rotation max {rmax:.3}°",
+        otsu.correct, otsu.total, auto.correct, auto.total
+    );
+    assert!(
+        otsu.correct < otsu.total,
+        "the scenes must defeat a global threshold"
+    );
+    assert_eq!(auto.correct, auto.total, "every part found and recognised");
+    assert_eq!(auto.confident_wrong, 0);
+    assert!(p50 <= 0.1 && pmax <= 0.3, "position median {p50} max {pmax} mm");
+    assert!(rmax <= 0.3, "rotation max {rmax}°");
 }

@@ -198,6 +198,8 @@ struct Sidecar {
     request: Option<SidecarRequest>,
     /// A recorded answer: the replay must give the same.
     recorded: Option<Recorded>,
+    /// The joints at capture the renderer placed the camera with (eye-in-hand scenes), deg.
+    capture_deg: Option<Vec<f64>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -323,7 +325,13 @@ fn evaluate(
                 .current_deg
                 .as_ref()
                 .map(|q| serde_json::json!(q))
-                .or_else(|| side_req.as_ref().and_then(|r| r.current_deg.clone())),
+                .or_else(|| side_req.as_ref().and_then(|r| r.current_deg.clone()))
+                .or_else(|| {
+                    truth
+                        .as_ref()
+                        .and_then(|t| t.capture_deg.as_ref())
+                        .map(|q| serde_json::json!(q))
+                }),
             target: item
                 .spec
                 .target
@@ -386,8 +394,8 @@ fn evaluate(
         }
     }
     if let Some(truth) = &truth {
-        compare_hand(cell, &plan, truth, item, &mut line);
-        line.recognition = recognition(cell, item, truth);
+        compare_hand(cell, &plan, truth, &mut line);
+        line.recognition = recognition(cell, item, truth, plan.capture_joints.as_deref());
     }
     if let Some(e) = line.position_error_mm.filter(|e| *e > tol.position_mm) {
         line.failures
@@ -416,7 +424,7 @@ fn evaluate(
 
 /// The plan's hand pose against the true one: the TCP the chosen part's truth (nearest of its class,
 /// over its grasps) asks for, and the IK of that pose.
-fn compare_hand(cell: &Cell, plan: &crate::pick::PickPlan, truth: &Sidecar, item: &Item, line: &mut Line) {
+fn compare_hand(cell: &Cell, plan: &crate::pick::PickPlan, truth: &Sidecar, line: &mut Line) {
     let (Some(rc), Some(frames), Some(target)) = (&cell.robot, &plan.frames, &plan.target) else {
         return;
     };
@@ -426,11 +434,8 @@ fn compare_hand(cell: &Cell, plan: &crate::pick::PickPlan, truth: &Sidecar, item
     let Some(part) = cell.parts.get(&target.name) else {
         return;
     };
-    let capture = item
-        .spec
-        .current_deg
-        .as_ref()
-        .map(|q| rc.robot.joints_from_user(q));
+    // The joints the plan placed the camera with (eye-in-hand), whichever source gave them.
+    let capture = plan.capture_joints.clone();
     let Ok(bfc) = cell.base_from_camera(capture.as_deref()) else {
         return;
     };
@@ -483,15 +488,11 @@ fn compare_hand(cell: &Cell, plan: &crate::pick::PickPlan, truth: &Sidecar, item
 }
 
 /// Each true part and what the analysis recognised at its centroid.
-fn recognition(cell: &Cell, item: &Item, truth: &Sidecar) -> Vec<LineRecognition> {
+fn recognition(cell: &Cell, item: &Item, truth: &Sidecar, capture: Option<&[f64]>) -> Vec<LineRecognition> {
     let Ok(bytes) = std::fs::read(&item.image) else {
         return Vec::new();
     };
-    let capture = match (&cell.robot, &item.spec.current_deg) {
-        (Some(rc), Some(q)) => Some(rc.robot.joints_from_user(q)),
-        _ => None,
-    };
-    let found = crate::perception::analyze_encoded(cell, &bytes, capture.as_deref())
+    let found = crate::perception::analyze_encoded(cell, &bytes, capture)
         .map(|a| a.parts)
         .unwrap_or_default();
     // A part that carries one of the image's tags is located by it, not by its silhouette (the
@@ -616,7 +617,20 @@ fn internal_line(item: &Item) -> Line {
 /// cannot be decoded or analysed.
 pub fn thumbnail(cell: &Cell, item: &Item, line: &Line) -> Option<super::batch_report::Thumb> {
     let bytes = std::fs::read(&item.image).ok()?;
-    let capture = match (&cell.robot, &item.spec.current_deg) {
+    // The joints at capture: set.toml's, else the sidecar's request or renderer capture.
+    let side: Option<Sidecar> = item
+        .sidecar
+        .as_ref()
+        .and_then(|p| std::fs::read_to_string(p).ok())
+        .and_then(|t| serde_json::from_str(&t).ok());
+    let user: Option<Vec<f64>> = item.spec.current_deg.clone().or_else(|| {
+        let s = side?;
+        s.request
+            .and_then(|r| r.current_deg)
+            .and_then(|v| super::joints_value(&v).ok())
+            .or(s.capture_deg)
+    });
+    let capture = match (&cell.robot, &user) {
         (Some(rc), Some(q)) => Some(rc.robot.joints_from_user(q)),
         _ => None,
     };

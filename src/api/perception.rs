@@ -154,6 +154,9 @@ pub struct AnalyzeAnswer {
     pub width_px: usize,
     pub height_px: usize,
     pub threshold: Option<u8>,
+    /// The segmentation that made the mask (`vision.threshold = "auto"` says which it chose:
+    /// `otsu` or `flatten`); `threshold` is its level (for `flatten`, on the flattened image).
+    pub segmentation: &'static str,
     pub blobs: Vec<Blob>,
     pub parts: Vec<FoundPart>,
     pub warnings: Vec<String>,
@@ -165,6 +168,7 @@ impl From<&crate::perception::Analysis> for AnalyzeAnswer {
             width_px: a.width_px,
             height_px: a.height_px,
             threshold: a.threshold,
+            segmentation: a.segmentation,
             blobs: a.blobs.iter().map(Blob::from).collect(),
             parts: a.parts.iter().map(FoundPart::from).collect(),
             warnings: a.warnings.clone(),

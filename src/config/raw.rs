@@ -23,6 +23,13 @@ pub(super) struct RawVision {
     /// `reject` (default: a damaged PNG/JPEG is 400) or `warn` (analysed with a warning, no pick).
     #[serde(default = "default_damaged_images")]
     pub damaged_images: String,
+    /// `flatten` / `auto`: half the side of the square the illumination is estimated with (px);
+    /// wider than the widest part seen in the image.
+    #[serde(default = "default_flatten_radius")]
+    pub flatten_radius_px: u32,
+}
+fn default_flatten_radius() -> u32 {
+    64
 }
 fn default_damaged_images() -> String {
     "reject".into()

@@ -13,12 +13,18 @@ pub(super) fn vision_config(v: &RawVision, at: &KeyErr) -> Result<VisionConfig, 
             "valley" => Method::Valley,
             "adaptive_mean" => Method::AdaptiveMean { block: 51, c: -10.0 },
             "adaptive_gaussian" => Method::AdaptiveGaussian { block: 51, c: -10.0 },
-            other => {
-                return Err(key_err(
-                    "vision.threshold",
-                    format!("`{other}` is not otsu, valley, adaptive_mean, adaptive_gaussian or 0–255"),
-                ))
-            }
+            "flatten" => Method::Flatten {
+                radius_px: v.flatten_radius_px,
+            },
+            "auto" => Method::Auto {
+                radius_px: v.flatten_radius_px,
+            },
+            other => return Err(key_err(
+                "vision.threshold",
+                format!(
+                    "`{other}` is not otsu, valley, adaptive_mean, adaptive_gaussian, flatten, auto or 0–255"
+                ),
+            )),
         },
         toml::Value::Integer(t) if (0..=255).contains(t) => Method::Fixed(*t as u8),
         other => {
@@ -28,6 +34,15 @@ pub(super) fn vision_config(v: &RawVision, at: &KeyErr) -> Result<VisionConfig, 
             ))
         }
     };
+    if !(8..=1024).contains(&v.flatten_radius_px) {
+        return Err(key_err(
+            "vision.flatten_radius_px",
+            format!(
+                "must be 8–1024 px (wider than the widest part), got {}",
+                v.flatten_radius_px
+            ),
+        ));
+    }
     if v.connectivity != 4 && v.connectivity != 8 {
         return Err(key_err(
             "vision.connectivity",

@@ -29,6 +29,8 @@ pub struct Analysis {
     pub width_px: usize,
     pub height_px: usize,
     pub threshold: Option<u8>,
+    /// The segmentation method used (`auto` says which it chose: `otsu` or `flatten`).
+    pub segmentation: &'static str,
     pub blobs: Vec<Blob>,
     pub parts: Vec<FoundPart>,
     pub warnings: Vec<String>,
@@ -72,9 +74,13 @@ pub fn analyze(
 ) -> Result<Analysis, AnalyzeError> {
     check_size(cell, img)?;
     let v = &cell.vision;
-    let (mask, t) = threshold::apply(img, v.threshold, v.invert)?;
-    check_edges(cell, &mask)?;
-    analyze_mask(cell, camera_from_plane, img, mask, t, &[])
+    let seg = threshold::segment(img, v.threshold, v.invert)?;
+    check_edges(cell, &seg.mask)?;
+    // Sub-pixel edges at the level, on the image the level was found on (flattened or not).
+    let level_img = seg.flattened.as_ref().unwrap_or(img);
+    let mut a = analyze_mask(cell, camera_from_plane, level_img, seg.mask, seg.level, &[])?;
+    a.segmentation = seg.method;
+    Ok(a)
 }
 
 pub(super) fn check_size(cell: &Cell, img: &GreyImage) -> Result<(), AnalyzeError> {
@@ -239,6 +245,7 @@ pub(super) fn analyze_mask(
         width_px: img.width,
         height_px: img.height,
         threshold: t,
+        segmentation: "",
         blobs,
         parts,
         warnings,

@@ -109,6 +109,16 @@ pub struct Look {
     pub jpeg_quality: u8,
     /// n×n samples per pixel.
     pub supersample: u32,
+    /// Uneven light on everything (plane and parts): grey-level change from the left to the right
+    /// image edge (90 = ±45 about the centre). `gradient` above shades the plane only.
+    #[serde(default)]
+    pub light_gradient: f64,
+    /// Vignetting: grey levels lost at the image corners (quadratic in the distance from the centre).
+    #[serde(default)]
+    pub vignetting: f64,
+    /// When set, every part's grey is the plane's plus this (low-contrast parts), not the library's.
+    #[serde(default)]
+    pub part_contrast: Option<f64>,
 }
 
 impl Default for Look {
@@ -121,6 +131,9 @@ impl Default for Look {
             blur_sigma_px: 0.7,
             jpeg_quality: 0,
             supersample: 3,
+            light_gradient: 0.0,
+            vignetting: 0.0,
+            part_contrast: None,
         }
     }
 }
@@ -169,6 +182,9 @@ pub struct Truth {
     /// Filled by [`render_with_tags`]; empty for bare decals.
     pub tags: Vec<TruthTag>,
     pub seed: u64,
+    /// The joints at capture the image was rendered for (eye-in-hand scenes; absent otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub capture_deg: Option<Vec<f64>>,
 }
 
 /// A deterministic random source (SplitMix64 + Box–Muller), so scenes need no extra crates.
@@ -393,7 +409,10 @@ pub fn render_in(
             w,
             h,
         )?;
-        let grey = part.grey as f64;
+        let grey = look
+            .part_contrast
+            .map(|c| look.plane_grey + c)
+            .unwrap_or(part.grey as f64);
         for v in v0.max(wy0)..=v1.min(wy1) {
             for u in u0.max(wx0)..=u1.min(wx1) {
                 let mut hits = 0;
@@ -466,6 +485,18 @@ pub fn render_in(
             }
         }
     }
+    if look.light_gradient != 0.0 || look.vignetting != 0.0 {
+        // The light falls on everything: added after the plane, parts and decals are drawn.
+        let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+        let r2max = cx * cx + cy * cy;
+        for v in wy0..=wy1 {
+            for u in wx0..=wx1 {
+                let (dx, dy) = (u as f64 - cx, v as f64 - cy);
+                img[v * w + u] += look.light_gradient * (u as f64 / (w - 1).max(1) as f64 - 0.5)
+                    - look.vignetting * (dx * dx + dy * dy) / r2max.max(1.0);
+            }
+        }
+    }
     let mut out = GreyImage {
         width: w,
         height: h,
@@ -502,6 +533,7 @@ pub fn render_in(
             parts: truth,
             tags: vec![],
             seed,
+            capture_deg: None,
         },
     ))
 }
@@ -558,6 +590,9 @@ pub struct SceneFile {
     pub tags: Vec<TagPlacement>,
     #[serde(default)]
     pub random: RandomSpec,
+    /// Eye-in-hand cells: the joints at capture (revolute deg, prismatic m), which place the camera;
+    /// written to each sidecar as `capture_deg`.
+    pub capture_deg: Option<Vec<f64>>,
 }
 
 /// Random placements.

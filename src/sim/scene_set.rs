@@ -60,7 +60,20 @@ pub fn render_set(
     })?;
     let cell_path = scene.parent().unwrap_or(Path::new(".")).join(&sf.cell);
     let cell = crate::config::Cell::load(&cell_path)?;
-    let stage = Stage::of(&cell)?;
+    let capture = match (&sf.capture_deg, &cell.robot) {
+        (Some(q), Some(rc)) if q.len() == rc.robot.dof() => Some(rc.robot.joints_from_user(q)),
+        (Some(q), _) => {
+            return Err(SetError::Scene {
+                file: scene.display().to_string(),
+                reason: format!(
+                    "capture_deg has {} values; the cell's robot has other joints",
+                    q.len()
+                ),
+            })
+        }
+        (None, _) => None,
+    };
+    let stage = Stage::at(&cell, capture.as_deref())?;
     std::fs::create_dir_all(out).map_err(io(out))?;
     let mut rng = Rng::new(seed);
     let mut written = Vec::new();
@@ -76,7 +89,7 @@ pub fn render_set(
         } else {
             sf.objects.clone()
         };
-        let (img, truth) = render_with_tags(
+        let (img, mut truth) = render_with_tags(
             &stage,
             &placements,
             &sf.tags,
@@ -84,6 +97,7 @@ pub fn render_set(
             &sf.look,
             seed * 1_000_003 + k as u64,
         )?;
+        truth.capture_deg = sf.capture_deg.clone();
         let (ext, bytes) = if sf.look.jpeg_quality > 0 {
             ("jpg", crate::vision::encode_jpeg(&img, sf.look.jpeg_quality))
         } else {

@@ -19,6 +19,154 @@ pub enum Method {
     AdaptiveMean { block: u32, c: f64 },
     /// Local Gaussian-weighted mean minus `c`.
     AdaptiveGaussian { block: u32, c: f64 },
+    /// Background flattening, then Otsu: the illumination is estimated by a grey opening (bright
+    /// parts on a dark table; a closing when inverted) with a square of side 2·`radius_px` + 1 —
+    /// wider than any part, so parts vanish from it and the light's slow change stays — and
+    /// subtracted (its mean added back). For uneven light: window light, vignetting, a gradient.
+    Flatten { radius_px: u32 },
+    /// Per image: `Flatten` when the estimated illumination varies by more than
+    /// `AUTO_FLATTEN_RANGE` grey levels over the image, else Otsu.
+    Auto { radius_px: u32 },
+}
+
+/// `Auto` flattens when the illumination estimate's 2nd–98th percentile range exceeds this.
+pub const AUTO_FLATTEN_RANGE: u8 = 16;
+
+/// The illumination under the parts: a grey opening (a closing when `invert`) with a square of side
+/// 2·`radius_px` + 1, computed at ¼ scale (the light changes slowly) and smoothed back to full size.
+pub fn background(img: &GreyImage, radius_px: u32, invert: bool) -> Result<GreyImage, VisionError> {
+    use opencv::core::{Point, Size, BORDER_REPLICATE};
+    let scale = 4;
+    let (w, h) = (
+        (img.width / scale).max(1) as i32,
+        (img.height / scale).max(1) as i32,
+    );
+    let mut small = Mat::default();
+    imgproc::resize(
+        &img.as_mat()?,
+        &mut small,
+        Size::new(w, h),
+        0.0,
+        0.0,
+        imgproc::INTER_AREA,
+    )
+    .map_err(backend)?;
+    let r = (radius_px as i32 / scale as i32).max(1);
+    let kernel = imgproc::get_structuring_element(
+        imgproc::MORPH_RECT,
+        Size::new(2 * r + 1, 2 * r + 1),
+        Point::new(-1, -1),
+    )
+    .map_err(backend)?;
+    let op = if invert {
+        imgproc::MORPH_CLOSE
+    } else {
+        imgproc::MORPH_OPEN
+    };
+    let mut bg = Mat::default();
+    imgproc::morphology_ex(
+        &small,
+        &mut bg,
+        op,
+        &kernel,
+        Point::new(-1, -1),
+        1,
+        BORDER_REPLICATE,
+        imgproc::morphology_default_border_value().map_err(backend)?,
+    )
+    .map_err(backend)?;
+    // The opening's flat plateaus, smoothed so the subtraction leaves no steps.
+    let mut smooth = Mat::default();
+    imgproc::blur(
+        &bg,
+        &mut smooth,
+        Size::new(2 * r + 1, 2 * r + 1),
+        Point::new(-1, -1),
+        BORDER_REPLICATE,
+    )
+    .map_err(backend)?;
+    let mut full = Mat::default();
+    imgproc::resize(
+        &smooth,
+        &mut full,
+        Size::new(img.width as i32, img.height as i32),
+        0.0,
+        0.0,
+        imgproc::INTER_LINEAR,
+    )
+    .map_err(backend)?;
+    mat_to_grey_pub(&full)
+}
+
+/// The 2nd–98th percentile range of an image's grey levels.
+fn spread(img: &GreyImage) -> u8 {
+    let hist = histogram(img);
+    let n: u64 = hist.iter().sum();
+    let at = |q: f64| {
+        let target = (q * n as f64) as u64;
+        let mut acc = 0;
+        for (v, c) in hist.iter().enumerate() {
+            acc += c;
+            if acc > target {
+                return v as u8;
+            }
+        }
+        255
+    };
+    at(0.98).saturating_sub(at(0.02))
+}
+
+/// The grey level halfway between parts and table, read off the edges: the median grey of the
+/// strongest-gradient pixels (the top 0.5 % by Sobel magnitude after a σ = 1 px blur), which lie on
+/// part boundaries, where the blurred edge passes through the half level. Unlike Otsu it does not
+/// need the parts to be a sizeable share of the pixels. None when the image has no edges clearly
+/// above its texture and noise (the strongest are under 4× the median gradient).
+pub fn edge_half_level(img: &GreyImage) -> Result<Option<u8>, VisionError> {
+    let blurred = gaussian_blur(img, 1.0)?;
+    let m = blurred.as_mat()?;
+    let (mut gx, mut gy) = (Mat::default(), Mat::default());
+    imgproc::sobel_def(&m, &mut gx, opencv::core::CV_32F, 1, 0).map_err(backend)?;
+    imgproc::sobel_def(&m, &mut gy, opencv::core::CV_32F, 0, 1).map_err(backend)?;
+    use opencv::core::MatTraitConstManual;
+    let (gx, gy) = (
+        gx.data_typed::<f32>().map_err(backend)?,
+        gy.data_typed::<f32>().map_err(backend)?,
+    );
+    let mag: Vec<f32> = gx.iter().zip(gy).map(|(a, b)| (a * a + b * b).sqrt()).collect();
+    if mag.is_empty() {
+        return Ok(None);
+    }
+    let mut sorted = mag.clone();
+    sorted.sort_by(f32::total_cmp);
+    let at = |q: f64| sorted[((sorted.len() - 1) as f64 * q) as usize];
+    let (median, strong) = (at(0.5), at(0.995));
+    if strong <= 4.0 * median.max(0.5) {
+        return Ok(None);
+    }
+    let mut greys: Vec<u8> = mag
+        .iter()
+        .zip(&blurred.data)
+        .filter(|(g, _)| **g >= strong)
+        .map(|(_, v)| *v)
+        .collect();
+    greys.sort_unstable();
+    Ok(greys.get(greys.len() / 2).copied())
+}
+
+/// `img` minus its illumination estimate, the estimate's mean added back (clamped to 0–255).
+pub fn flatten(img: &GreyImage, bg: &GreyImage) -> GreyImage {
+    let mean = bg.data.iter().map(|&v| v as u64).sum::<u64>() as f64 / bg.data.len().max(1) as f64;
+    let data = img
+        .data
+        .iter()
+        .zip(&bg.data)
+        .map(|(&v, &b)| (v as f64 - b as f64 + mean).round().clamp(0.0, 255.0) as u8)
+        .collect();
+    GreyImage {
+        width: img.width,
+        height: img.height,
+        data,
+    }
 }
 
 /// Histogram of an image.
@@ -89,6 +237,61 @@ pub fn valley(hist: &[u64; 256]) -> Option<u8> {
     None
 }
 
+/// A segmentation: the mask, the global level (None for adaptive), the image the level applies to
+/// when it is not the input (the flattened image), and the method that made it.
+pub struct Segmented {
+    pub mask: GreyImage,
+    pub level: Option<u8>,
+    /// `flatten` (or `auto` that flattened): the input minus its illumination — sub-pixel edges are
+    /// found on it at `level`.
+    pub flattened: Option<GreyImage>,
+    /// `fixed`, `otsu`, `valley`, `adaptive_mean`, `adaptive_gaussian` or `flatten`.
+    pub method: &'static str,
+}
+
+/// Segments `img`: [`apply`] and what the level refers to.
+pub fn segment(img: &GreyImage, method: Method, invert: bool) -> Result<Segmented, VisionError> {
+    let name = match method {
+        Method::Fixed(_) => "fixed",
+        Method::Otsu => "otsu",
+        Method::Valley => "valley",
+        Method::AdaptiveMean { .. } => "adaptive_mean",
+        Method::AdaptiveGaussian { .. } => "adaptive_gaussian",
+        Method::Flatten { .. } | Method::Auto { .. } => "flatten",
+    };
+    if let Method::Flatten { radius_px } | Method::Auto { radius_px } = method {
+        let bg = background(img, radius_px, invert)?;
+        if !(matches!(method, Method::Auto { .. }) && spread(&bg) <= AUTO_FLATTEN_RANGE) {
+            let flat = flatten(img, &bg);
+            // The edges' half level; Otsu when the image has no clear edges.
+            let (mask, level) = match edge_half_level(&flat)? {
+                Some(t) => apply(&flat, Method::Fixed(t), invert)?,
+                None => apply(&flat, Method::Otsu, invert)?,
+            };
+            return Ok(Segmented {
+                mask,
+                level,
+                flattened: Some(flat),
+                method: name,
+            });
+        }
+        let (mask, level) = apply(img, Method::Otsu, invert)?;
+        return Ok(Segmented {
+            mask,
+            level,
+            flattened: None,
+            method: "otsu",
+        });
+    }
+    let (mask, level) = apply(img, method, invert)?;
+    Ok(Segmented {
+        mask,
+        level,
+        flattened: None,
+        method: name,
+    })
+}
+
 /// Applies a threshold; returns the mask (255 on) and the global threshold used (None for adaptive).
 pub fn apply(img: &GreyImage, method: Method, invert: bool) -> Result<(GreyImage, Option<u8>), VisionError> {
     let fixed = |t: u8| {
@@ -108,6 +311,11 @@ pub fn apply(img: &GreyImage, method: Method, invert: bool) -> Result<(GreyImage
         )
     };
     match method {
+        Method::Flatten { .. } | Method::Auto { .. } => {
+            // The level is the flattened image's (see `segment`).
+            let s = segment(img, method, invert)?;
+            Ok((s.mask, s.level))
+        }
         Method::Fixed(t) => Ok(fixed(t)),
         Method::Otsu => {
             // OpenCV's Otsu puts grey > t in the upper class: that is ≥ t + 1 here.

@@ -12,6 +12,8 @@ use workcell::http::{router, routes, AppState, Settings};
 
 #[path = "support/adversarial.rs"]
 mod adversarial;
+#[path = "support/scratch.rs"]
+mod scratch;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -506,25 +508,10 @@ fn multipart(parts: &[(&str, Option<&str>, &str, Vec<u8>)]) -> (String, Vec<u8>)
     adversarial::form(parts, true)
 }
 
-/// Copies calibration/ to a temporary directory of its own for test `tag`, so a calibration write
-/// or an edited file cannot touch the repository.
+/// calibration/ copied for test `tag` (a calibration write or an edited file cannot touch the
+/// repository).
 fn scratch_copy(tag: &str) -> PathBuf {
-    fn copy(from: &std::path::Path, to: &std::path::Path) {
-        std::fs::create_dir_all(to).unwrap();
-        for e in std::fs::read_dir(from).unwrap() {
-            let e = e.unwrap();
-            let dst = to.join(e.file_name());
-            if e.file_type().unwrap().is_dir() {
-                copy(&e.path(), &dst);
-            } else {
-                std::fs::copy(e.path(), dst).unwrap();
-            }
-        }
-    }
-    let dir = std::env::temp_dir().join(format!("workcell_api_{tag}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    copy(&root().join("calibration"), &dir);
-    dir
+    scratch::calibration_copy("api", tag)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -12,6 +12,9 @@ use workcell::config::Cell;
 use workcell::error::ErrorCode;
 use workcell::http::{AppState, Settings};
 
+#[path = "support/scratch.rs"]
+mod scratch;
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -22,21 +25,7 @@ fn demo_png() -> Vec<u8> {
 
 /// calibration/ copied for test `tag`, the demo cell's `[[cameras]]` replaced by `cameras` (TOML).
 fn cell_with_cameras(tag: &str, cameras: &str) -> PathBuf {
-    fn copy(from: &Path, to: &Path) {
-        std::fs::create_dir_all(to).unwrap();
-        for e in std::fs::read_dir(from).unwrap() {
-            let e = e.unwrap();
-            let dst = to.join(e.file_name());
-            if e.file_type().unwrap().is_dir() {
-                copy(&e.path(), &dst);
-            } else {
-                std::fs::copy(e.path(), dst).unwrap();
-            }
-        }
-    }
-    let dir = std::env::temp_dir().join(format!("workcell_plc_{tag}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    copy(&root().join("calibration"), &dir);
+    let dir = scratch::calibration_copy("plc", tag);
     let file = dir.join("cells/demo.toml");
     let text = std::fs::read_to_string(&file).unwrap();
     let cut = text.find("[[cameras]]").unwrap();

@@ -279,10 +279,9 @@ fn evaluate(
     tol: &Tolerances,
     timings: bool,
 ) -> Line {
-    let truth: Option<Sidecar> = match item.sidecar.as_ref().map(std::fs::read_to_string) {
-        None => None,
-        Some(Ok(t)) => serde_json::from_str(&t).map_err(|e| e.to_string()).ok(),
-        Some(Err(_)) => None,
+    let (truth, sidecar_error) = match read_sidecar(item) {
+        Ok(t) => (t, None),
+        Err(e) => (None, Some(e)),
     };
     let recorded = truth.as_ref().and_then(|t| t.recorded.clone());
     let expected = item
@@ -291,47 +290,13 @@ fn evaluate(
         .clone()
         .or_else(|| recorded.as_ref().map(|r| r.status.clone()))
         .unwrap_or_else(|| "OK".into());
-    let mut line = Line {
-        image: item.name.clone(),
-        status: String::new(),
-        expected: expected.clone(),
-        pass: false,
-        failures: Vec::new(),
-        message: None,
-        target: None,
-        position_error_mm: None,
-        rotation_error_deg: None,
-        joint_error_deg: None,
-        recognition: Vec::new(),
-        timings_ms: None,
-    };
-    if let Some(Err(e)) = item.sidecar.as_ref().map(|p| {
-        std::fs::read_to_string(p)
-            .map_err(|e| e.to_string())
-            .and_then(|t| {
-                serde_json::from_str::<Sidecar>(&t)
-                    .map(|_| ())
-                    .map_err(|e| e.to_string())
-            })
-    }) {
-        line.failures.push(format!("sidecar: {e}"));
-    }
+    let mut line = Line::empty(&item.name, "", &expected);
+    line.failures.extend(sidecar_error);
     let side_req = truth.as_ref().and_then(|t| t.request.clone());
     let outcome = (|| -> Result<crate::pick::PickPlan, Error> {
         let bytes = std::fs::read(&item.image).map_err(|e| bad(format!("{}: {e}", item.name)))?;
         let fields = super::PickFields {
-            current_deg: item
-                .spec
-                .current_deg
-                .as_ref()
-                .map(|q| serde_json::json!(q))
-                .or_else(|| side_req.as_ref().and_then(|r| r.current_deg.clone()))
-                .or_else(|| {
-                    truth
-                        .as_ref()
-                        .and_then(|t| t.capture_deg.as_ref())
-                        .map(|q| serde_json::json!(q))
-                }),
+            current_deg: current_deg(item, truth.as_ref()),
             target: item
                 .spec
                 .target
@@ -597,39 +562,67 @@ pub fn run(
 }
 
 fn internal_line(item: &Item) -> Line {
-    Line {
-        image: item.name.clone(),
-        status: ErrorCode::Internal.as_str().into(),
-        expected: item.spec.expect.clone().unwrap_or_else(|| "OK".into()),
-        pass: false,
-        failures: vec!["the evaluation failed (a fault of the service)".into()],
-        message: None,
-        target: None,
-        position_error_mm: None,
-        rotation_error_deg: None,
-        joint_error_deg: None,
-        recognition: Vec::new(),
-        timings_ms: None,
+    let expected = item.spec.expect.clone().unwrap_or_else(|| "OK".into());
+    let mut l = Line::empty(&item.name, ErrorCode::Internal.as_str(), &expected);
+    l.failures
+        .push("the evaluation failed (a fault of the service)".into());
+    l
+}
+
+impl Line {
+    /// A line with no results yet.
+    fn empty(image: &str, status: &str, expected: &str) -> Line {
+        Line {
+            image: image.to_string(),
+            status: status.to_string(),
+            expected: expected.to_string(),
+            pass: false,
+            failures: Vec::new(),
+            message: None,
+            target: None,
+            position_error_mm: None,
+            rotation_error_deg: None,
+            joint_error_deg: None,
+            recognition: Vec::new(),
+            timings_ms: None,
+        }
     }
+}
+
+/// An item's sidecar: None without one, the reason when it cannot be read or parsed.
+fn read_sidecar(item: &Item) -> Result<Option<Sidecar>, String> {
+    let Some(p) = &item.sidecar else {
+        return Ok(None);
+    };
+    let text = std::fs::read_to_string(p).map_err(|e| format!("sidecar: {e}"))?;
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| format!("sidecar: {e}"))
+}
+
+/// The joints at capture of an item (user units): set.toml's, else the sidecar's recorded request,
+/// else the renderer's capture joints.
+fn current_deg(item: &Item, side: Option<&Sidecar>) -> Option<serde_json::Value> {
+    item.spec
+        .current_deg
+        .as_ref()
+        .map(|q| serde_json::json!(q))
+        .or_else(|| {
+            side.and_then(|s| s.request.as_ref())
+                .and_then(|r| r.current_deg.clone())
+        })
+        .or_else(|| {
+            side.and_then(|s| s.capture_deg.as_ref())
+                .map(|q| serde_json::json!(q))
+        })
 }
 
 /// The overlay thumbnail (at most 320 px wide) of an item, for the report; None when the image
 /// cannot be decoded or analysed.
 pub fn thumbnail(cell: &Cell, item: &Item, line: &Line) -> Option<super::batch_report::Thumb> {
     let bytes = std::fs::read(&item.image).ok()?;
-    // The joints at capture: set.toml's, else the sidecar's request or renderer capture.
-    let side: Option<Sidecar> = item
-        .sidecar
-        .as_ref()
-        .and_then(|p| std::fs::read_to_string(p).ok())
-        .and_then(|t| serde_json::from_str(&t).ok());
-    let user: Option<Vec<f64>> = item.spec.current_deg.clone().or_else(|| {
-        let s = side?;
-        s.request
-            .and_then(|r| r.current_deg)
-            .and_then(|v| super::joints_value(&v).ok())
-            .or(s.capture_deg)
-    });
+    let side = read_sidecar(item).ok().flatten();
+    let user = current_deg(item, side.as_ref()).and_then(|v| super::joints_value(&v).ok());
     let capture = match (&cell.robot, &user) {
         (Some(rc), Some(q)) => Some(rc.robot.joints_from_user(q)),
         _ => None,

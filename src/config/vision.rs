@@ -4,6 +4,9 @@ use super::raw::RawVision;
 use super::{CellError, KeyErr, VisionConfig};
 use crate::vision::threshold::Method;
 
+/// The threshold methods a cell may name.
+const METHODS: &str = "one of otsu, valley, adaptive_mean, adaptive_gaussian, flatten, auto, or 0–255";
+
 /// The validated vision settings.
 pub(super) fn vision_config(v: &RawVision, at: &KeyErr) -> Result<VisionConfig, CellError> {
     let key_err = |key: &str, reason: String| at.err(key, reason);
@@ -19,12 +22,7 @@ pub(super) fn vision_config(v: &RawVision, at: &KeyErr) -> Result<VisionConfig, 
             "auto" => Method::Auto {
                 radius_px: v.flatten_radius_px,
             },
-            other => return Err(key_err(
-                "vision.threshold",
-                format!(
-                    "`{other}` is not otsu, valley, adaptive_mean, adaptive_gaussian, flatten, auto or 0–255"
-                ),
-            )),
+            other => return Err(key_err("vision.threshold", format!("`{other}`: {METHODS}"))),
         },
         toml::Value::Integer(t) if (0..=255).contains(t) => Method::Fixed(*t as u8),
         other => {

@@ -204,3 +204,50 @@ fn uneven_light_and_low_contrast_parts_with_the_auto_threshold() {
     assert!(p50 <= 0.1 && pmax <= 0.3, "position median {p50} max {pmax} mm");
     assert!(rmax <= 0.3, "rotation max {rmax}°");
 }
+
+#[test]
+fn touching_parts_never_give_a_confident_wrong_pose() {
+    // Pairs that touch or nearly touch (their silhouettes merge into one blob): two washers, two plates
+    // side by side and end to end, a washer against a plate, a bar against a bracket. Every part the
+    // analysis recognises must be a true part of that class at its true place; a merged blob may be
+    // refused, never recognised as something it is not.
+    use workcell::sim::render::Placement;
+    let p = |part: &str, x: f64, y: f64, th: f64| Placement {
+        part: part.into(),
+        x_m: x,
+        y_m: y,
+        theta_deg: th,
+    };
+    let scenes = [
+        vec![p("washer", -0.015, 0.0, 0.0), p("washer", 0.015, 0.0, 0.0)],
+        vec![p("plate", 0.0, -0.015, 0.0), p("plate", 0.0, 0.015, 0.0)],
+        vec![p("plate", -0.03, 0.0, 0.0), p("plate", 0.03, 0.0, 0.0)],
+        vec![p("washer", -0.045, 0.0, 0.0), p("plate", 0.0, 0.0, 0.0)],
+        vec![p("slotted_bar", 0.0, 0.0, 0.0), p("bracket", -0.035, 0.0125, 0.0)],
+        vec![p("wedge", -0.03, 0.0, 0.0), p("wedge", 0.03, 0.0, 180.0)],
+    ];
+    let c = cell();
+    let mut refused = 0;
+    for (k, placements) in scenes.iter().enumerate() {
+        let look = Look::default();
+        let (img, truth) = render(&Stage::of(&c).unwrap(), placements, &[], &look, 900 + k as u64).unwrap();
+        let a = analyze(&c, &img, &c.camera_from_plane(None).unwrap()).unwrap();
+        let recognised: Vec<_> = a.parts.iter().filter(|f| f.recognition.part.is_some()).collect();
+        refused += truth.parts.len().saturating_sub(recognised.len());
+        for f in recognised {
+            let name = f.recognition.part.as_deref().unwrap();
+            let got = f.camera_from_object.unwrap();
+            let near = truth.parts.iter().any(|t| {
+                let want = Transform::<Camera, Object>::from_rows(&t.camera_from_object).unwrap();
+                t.part == name && (got.translation() - want.translation()).norm() <= 1e-3
+            });
+            assert!(
+                near,
+                "scene {k}: recognised {name} (confidence {:.3}) at {:?}, which is no true {name}",
+                f.recognition.confidence,
+                got.translation()
+            );
+        }
+    }
+    eprintln!("touching pairs: {refused} of 12 parts refused, none at a wrong pose");
+}

@@ -293,8 +293,12 @@ fn evaluate(
     let mut line = Line::empty(&item.name, "", &expected);
     line.failures.extend(sidecar_error);
     let side_req = truth.as_ref().and_then(|t| t.request.clone());
+    // Read once: the plan and the recognition check both work on these bytes.
+    let bytes = std::fs::read(&item.image).map_err(|e| bad(format!("{}: {e}", item.name)));
     let outcome = (|| -> Result<crate::pick::PickPlan, Error> {
-        let bytes = std::fs::read(&item.image).map_err(|e| bad(format!("{}: {e}", item.name)))?;
+        let bytes = bytes
+            .as_ref()
+            .map_err(|e| Error::new(e.code, e.message.clone()))?;
         let fields = super::PickFields {
             current_deg: current_deg(item, truth.as_ref()),
             target: item
@@ -305,7 +309,7 @@ fn evaluate(
             camera: None,
         };
         let request = super::pick_request(cell, &fields)?;
-        Ok(crate::pick::plan_encoded(cell, det, &bytes, &request)?)
+        Ok(crate::pick::plan_encoded(cell, det, bytes, &request)?)
     })();
     let plan = match outcome {
         Ok(p) => p,
@@ -360,7 +364,9 @@ fn evaluate(
     }
     if let Some(truth) = &truth {
         compare_hand(cell, &plan, truth, &mut line);
-        line.recognition = recognition(cell, item, truth, plan.capture_joints.as_deref());
+        if let Ok(bytes) = &bytes {
+            line.recognition = recognition(cell, bytes, truth, plan.capture_joints.as_deref());
+        }
     }
     if let Some(e) = line.position_error_mm.filter(|e| *e > tol.position_mm) {
         line.failures
@@ -453,11 +459,8 @@ fn compare_hand(cell: &Cell, plan: &crate::pick::PickPlan, truth: &Sidecar, line
 }
 
 /// Each true part and what the analysis recognised at its centroid.
-fn recognition(cell: &Cell, item: &Item, truth: &Sidecar, capture: Option<&[f64]>) -> Vec<LineRecognition> {
-    let Ok(bytes) = std::fs::read(&item.image) else {
-        return Vec::new();
-    };
-    let found = crate::perception::analyze_encoded(cell, &bytes, capture)
+fn recognition(cell: &Cell, bytes: &[u8], truth: &Sidecar, capture: Option<&[f64]>) -> Vec<LineRecognition> {
+    let found = crate::perception::analyze_encoded(cell, bytes, capture)
         .map(|a| a.parts)
         .unwrap_or_default();
     // A part that carries one of the image's tags is located by it, not by its silhouette (the

@@ -145,20 +145,18 @@ fn frame_bytes(b: &aravis::Buffer, format: PixelFormat) -> Result<Vec<u8>, Strin
 
 /// The camera thread: connect, stream, store; down and reconnect on loss; stops with the source.
 pub(super) fn run(src: Arc<Source>, cfg: Genicam) {
-    let mut backoff = Duration::from_millis(100);
+    let mut backoff = super::Backoff::new();
     loop {
         let open = match open(&cfg) {
             Ok(o) => o,
             Err(e) => {
-                src.down(format!("genicam: {e}"));
-                if src.sleep(backoff) {
+                if backoff.fail(&src, format!("genicam: {e}")) {
                     return;
                 }
-                backoff = (backoff * 2).min(Duration::from_secs(5));
                 continue;
             }
         };
-        backoff = Duration::from_millis(100);
+        backoff.reset();
         src.set_connected();
         let reason = stream_frames(&src, &open, &cfg);
         // Down first: closing a camera that went away waits for its control timeouts.
@@ -166,7 +164,7 @@ pub(super) fn run(src: Arc<Source>, cfg: Genicam) {
             src.down(format!("genicam: {r}"));
         }
         drop(open);
-        if reason.is_none() || src.sleep(backoff) {
+        if reason.is_none() || backoff.wait(&src) {
             return;
         }
     }

@@ -315,6 +315,37 @@ impl Source {
     }
 }
 
+/// The reader threads' retry delay: 0.1 s, doubling after each failure to 5 s, back to 0.1 s after a
+/// success.
+struct Backoff(Duration);
+
+impl Backoff {
+    const FIRST: Duration = Duration::from_millis(100);
+    const MAX: Duration = Duration::from_secs(5);
+
+    fn new() -> Backoff {
+        Backoff(Backoff::FIRST)
+    }
+
+    fn reset(&mut self) {
+        self.0 = Backoff::FIRST;
+    }
+
+    /// Marks `src` down for `reason`, waits the current delay and doubles it; true when the source is
+    /// being stopped.
+    fn fail(&mut self, src: &Source, reason: String) -> bool {
+        src.down(reason);
+        let stopped = src.sleep(self.0);
+        self.0 = (self.0 * 2).min(Backoff::MAX);
+        stopped
+    }
+
+    /// Waits the current delay (after a connection was lost); true when the source is being stopped.
+    fn wait(&self, src: &Source) -> bool {
+        src.sleep(self.0)
+    }
+}
+
 /// Image files a folder camera replays (by extension).
 const IMAGE_EXTENSIONS: [&str; 8] = ["png", "jpg", "jpeg", "bmp", "pgm", "ppm", "tif", "tiff"];
 
@@ -336,28 +367,23 @@ fn folder_images(dir: &std::path::Path) -> std::io::Result<Vec<std::path::PathBu
 /// A folder camera's thread: replays the images, re-reading the folder each pass; an empty or
 /// unreadable folder is "down" and retried with back-off (0.1 s doubling to 5 s).
 fn run_folder(src: Arc<Source>, dir: std::path::PathBuf, interval: Duration, looping: bool) {
-    let mut backoff = Duration::from_millis(100);
+    let mut backoff = Backoff::new();
     loop {
-        let files = match folder_images(&dir) {
-            Ok(f) if !f.is_empty() => f,
-            Ok(_) => {
-                src.down("the folder holds no images".into());
-                if src.sleep(backoff) {
+        let failure = match folder_images(&dir) {
+            Ok(f) if !f.is_empty() => Ok(f),
+            Ok(_) => Err("the folder holds no images".to_string()),
+            Err(e) => Err(format!("the folder cannot be read: {e}")),
+        };
+        let files = match failure {
+            Ok(f) => f,
+            Err(reason) => {
+                if backoff.fail(&src, reason) {
                     return;
                 }
-                backoff = (backoff * 2).min(Duration::from_secs(5));
-                continue;
-            }
-            Err(e) => {
-                src.down(format!("the folder cannot be read: {e}"));
-                if src.sleep(backoff) {
-                    return;
-                }
-                backoff = (backoff * 2).min(Duration::from_secs(5));
                 continue;
             }
         };
-        backoff = Duration::from_millis(100);
+        backoff.reset();
         for f in files {
             let name = f.file_name().map(|n| n.to_string_lossy().into_owned());
             match std::fs::read(&f) {
@@ -396,20 +422,18 @@ fn run_video(
         In::File(p) => (VideoInput::Url(p.to_string_lossy().into_owned()), true),
         In::Stream(u) => (VideoInput::Url(u.clone()), false),
     };
-    let mut backoff = Duration::from_millis(100);
+    let mut backoff = Backoff::new();
     loop {
         let mut reader = match VideoReader::open(&open_as) {
             Ok(r) => r,
             Err(e) => {
-                src.down(format!("video: {e}"));
-                if src.sleep(backoff) {
+                if backoff.fail(&src, format!("video: {e}")) {
                     return;
                 }
-                backoff = (backoff * 2).min(Duration::from_secs(5));
                 continue;
             }
         };
-        backoff = Duration::from_millis(100);
+        backoff.reset();
         // Files are paced (their frames would otherwise come as fast as they decode).
         let pace = interval.or_else(|| {
             (is_file && reader.fps > 0.0).then(|| Duration::from_secs_f64(1.0 / reader.fps.min(1000.0)))
@@ -451,7 +475,7 @@ fn run_video(
                 return;
             }
         }
-        if src.sleep(backoff) {
+        if backoff.wait(&src) {
             return;
         }
     }

@@ -93,6 +93,9 @@ error_codes! {
     TooUncertain = ("TOO_UNCERTAIN", 422, 55),
     AmbiguousPose = ("AMBIGUOUS_POSE", 422, 56),
     PartTooWide = ("PART_TOO_WIDE", 422, 57),
+    /// The requested part (or, with no target, every candidate) is only in a blob of touching or
+    /// overlapping parts that could not be split into recognisable parts: not picked at a guessed pose.
+    TouchingParts = ("TOUCHING_PARTS", 422, 85),
     /// Hand-eye samples that cannot determine the transform (the reason is in `details`).
     DegenerateSamples = ("DEGENERATE_SAMPLES", 422, 58),
     TooFewViews = ("TOO_FEW_VIEWS", 422, 59),

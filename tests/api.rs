@@ -1083,7 +1083,8 @@ async fn texture_and_noise_frames_are_refused_before_the_expensive_work() {
     }
     let sieve = png_of(|x, y| {
         let inside = (200..1000).contains(&x) && (100..600).contains(&y);
-        let hole = x % 20 == 10 && y % 20 == 10;
+        // 6×6 px holes: larger than `vision.min_hole_area_px`, so they count.
+        let hole = (8..14).contains(&(x % 20)) && (8..14).contains(&(y % 20));
         if inside && !hole {
             230
         } else {

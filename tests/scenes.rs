@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 use workcell::config::Cell;
 use workcell::geometry::frames::{wrap_pi, Camera, Object, Transform};
-use workcell::perception::analyze;
-use workcell::sim::render::{random_placements, render, Look, Rng, Stage};
+use workcell::perception::{analyze, Verdict};
+use workcell::sim::render::{random_placements, render, Look, Rng, Shadow, Stage};
 
 fn cell() -> Cell {
     Cell::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration/cells/demo.toml")).unwrap()
@@ -18,6 +18,8 @@ fn pct(v: &mut [f64], p: f64) -> f64 {
 
 struct Stats {
     pos_mm: Vec<f64>,
+    /// The same parts measured on the binary mask's boundary (no sub-pixel refinement).
+    pos_binary_mm: Vec<f64>,
     rot_deg: Vec<f64>,
     correct: usize,
     total: usize,
@@ -25,7 +27,7 @@ struct Stats {
 }
 
 fn run(images: usize, seed: u64, vary: bool) -> Stats {
-    run_in(&cell(), images, seed, |look, rng, k| {
+    run_in(&mut cell(), images, seed, false, |look, rng, k| {
         if vary {
             look.blur_sigma_px = rng.range(0.5, 1.2);
             look.gradient = rng.range(-40.0, 40.0);
@@ -36,10 +38,19 @@ fn run(images: usize, seed: u64, vary: bool) -> Stats {
 }
 
 /// Renders `images` random scenes of `c` (each look set by `vary`) and measures every true part.
-fn run_in(c: &Cell, images: usize, seed: u64, mut vary: impl FnMut(&mut Look, &mut Rng, usize)) -> Stats {
+/// With `reference`, each image gets a reference of its empty table first (the mean of four frames
+/// of it under the same light, as `workcell calibrate background` makes one).
+fn run_in(
+    c: &mut Cell,
+    images: usize,
+    seed: u64,
+    reference: bool,
+    mut vary: impl FnMut(&mut Look, &mut Rng, usize),
+) -> Stats {
     let mut rng = Rng::new(seed);
     let mut st = Stats {
         pos_mm: vec![],
+        pos_binary_mm: vec![],
         rot_deg: vec![],
         correct: 0,
         total: 0,
@@ -49,6 +60,23 @@ fn run_in(c: &Cell, images: usize, seed: u64, mut vary: impl FnMut(&mut Look, &m
         let placements = random_placements(&c.parts, 4, [0.14, 0.08], 0.01, &mut rng);
         let mut look = Look::default();
         vary(&mut look, &mut rng, k);
+        if reference {
+            let frames: Vec<_> = (0..4)
+                .map(|f| {
+                    render(
+                        &Stage::of(c).unwrap(),
+                        &[],
+                        &[],
+                        &look,
+                        7_000_000 + seed * 1000 + k as u64 * 10 + f,
+                    )
+                    .unwrap()
+                    .0
+                })
+                .collect();
+            let mean = workcell::vision::threshold::average_frames(&frames).unwrap();
+            c.vision.background = Some(std::sync::Arc::new(mean));
+        }
         let (img, truth) = render(
             &Stage::of(c).unwrap(),
             &placements,
@@ -83,6 +111,13 @@ fn run_in(c: &Cell, images: usize, seed: u64, mut vary: impl FnMut(&mut Look, &m
                 st.confident_wrong += 1;
             }
             if name != t.part {
+                if std::env::var("SCENES_DEBUG").is_ok() {
+                    let v = &a.verdicts[f.blob];
+                    eprintln!(
+                        "image {k}: {} at {:?} → {:?} {:?} (seg {})",
+                        t.part, t.centroid_px, v.verdict, v.reason, a.segmentation
+                    );
+                }
                 continue;
             }
             let truth_t = Transform::<Camera, Object>::from_rows(&t.camera_from_object).unwrap();
@@ -90,6 +125,12 @@ fn run_in(c: &Cell, images: usize, seed: u64, mut vary: impl FnMut(&mut Look, &m
             st.pos_mm
                 .push((got.translation() - truth_t.translation()).norm() * 1e3);
             let part = c.parts.get(&t.part).unwrap();
+            let cfp = c.camera_from_plane(None).unwrap();
+            let binary =
+                workcell::perception::measure(&c.camera, &cfp, &a.blobs[f.blob], part.thickness_m).unwrap();
+            let at = workcell::perception::camera_from_object(&cfp, binary.centroid_m, 0.0, part.thickness_m);
+            st.pos_binary_mm
+                .push((at.translation() - truth_t.translation()).norm() * 1e3);
             if part.direction_defined {
                 st.rot_deg.push(
                     wrap_pi(f.plane_angle_rad - t.theta_deg.to_radians())
@@ -178,31 +219,60 @@ fn decals_are_drawn_at_their_pose() {
 fn uneven_light_and_low_contrast_parts_with_the_auto_threshold() {
     // Light over everything changing ±60 grey levels across the image, vignetting, parts only 25–40
     // grey levels above the table: the demo's global Otsu loses parts; `auto` flattens the light.
+    // Every third image also has a soft shadow band (a robot arm) losing 25–30 % of the light, its
+    // parts then 36–45 grey levels above the table outside it and still ≥ 25 inside it.
     let scene = |look: &mut Look, rng: &mut Rng, k: usize| {
         look.gradient = 0.0;
         look.light_gradient = if k.is_multiple_of(2) { 120.0 } else { -120.0 };
         look.vignetting = rng.range(0.0, 30.0);
         look.plane_grey = rng.range(70.0, 100.0);
         look.part_contrast = Some(rng.range(25.0, 40.0));
+        if k % 3 == 1 {
+            look.part_contrast = Some(rng.range(36.0, 45.0));
+            look.shadow = Some(Shadow {
+                depth: rng.range(0.25, 0.3),
+                center_px: [rng.range(400.0, 880.0), rng.range(250.0, 470.0)],
+                angle_deg: rng.range(0.0, 180.0),
+                width_px: rng.range(150.0, 250.0),
+                softness_px: rng.range(40.0, 80.0),
+            });
+        }
     };
+    use workcell::vision::threshold::Method;
     let mut c = cell();
-    let otsu = run_in(&c, 16, 41, scene);
-    c.vision.threshold = workcell::vision::threshold::Method::Auto { radius_px: 64 };
-    let mut auto = run_in(&c, 16, 41, scene);
-    let (p50, pmax) = (pct(&mut auto.pos_mm, 0.5), pct(&mut auto.pos_mm, 1.0));
-    let rmax = pct(&mut auto.rot_deg, 1.0);
-    eprintln!(
-        "otsu: {}/{} recognised; auto: {}/{}, position median {p50:.3} max {pmax:.3} mm, rotation max {rmax:.3}°",
-        otsu.correct, otsu.total, auto.correct, auto.total
-    );
+    let otsu = run_in(&mut c, 24, 41, false, scene);
+    eprintln!("otsu: {}/{} recognised", otsu.correct, otsu.total);
     assert!(
         otsu.correct < otsu.total,
         "the scenes must defeat a global threshold"
     );
-    assert_eq!(auto.correct, auto.total, "every part found and recognised");
-    assert_eq!(auto.confident_wrong, 0);
-    assert!(p50 <= 0.1 && pmax <= 0.3, "position median {p50} max {pmax} mm");
-    assert!(rmax <= 0.3, "rotation max {rmax}°");
+    // `auto` (which flattens here), `edges`, and `auto` with a reference of the empty table (which
+    // then segments by difference).
+    for (name, method, reference) in [
+        ("auto", Method::Auto { radius_px: 64 }, false),
+        ("edges", Method::Edges { radius_px: 64 }, false),
+        ("auto + reference", Method::Auto { radius_px: 64 }, true),
+    ] {
+        c.vision.threshold = method;
+        c.vision.background = None;
+        let mut st = run_in(&mut c, 24, 41, reference, scene);
+        let (p50, pmax) = (pct(&mut st.pos_mm, 0.5), pct(&mut st.pos_mm, 1.0));
+        let (b50, bmax) = (pct(&mut st.pos_binary_mm, 0.5), pct(&mut st.pos_binary_mm, 1.0));
+        let rmax = pct(&mut st.rot_deg, 1.0);
+        eprintln!(
+            "{name}: {}/{}, position median {p50:.3} max {pmax:.3} mm (binary boundary: median {b50:.3} max {bmax:.3} mm), rotation max {rmax:.3}°",
+            st.correct, st.total
+        );
+        // The sub-pixel boundary is what makes the position independent of the level.
+        assert!(p50 < b50, "{name}: refined median {p50} mm, binary {b50} mm");
+        assert_eq!(st.correct, st.total, "{name}: every part found and recognised");
+        assert_eq!(st.confident_wrong, 0, "{name}");
+        assert!(
+            p50 <= 0.1 && pmax <= 0.3,
+            "{name}: position median {p50} max {pmax} mm"
+        );
+        assert!(rmax <= 0.3, "{name}: rotation max {rmax}°");
+    }
 }
 
 #[test]
@@ -227,13 +297,14 @@ fn touching_parts_never_give_a_confident_wrong_pose() {
         vec![p("wedge", -0.03, 0.0, 0.0), p("wedge", 0.03, 0.0, 180.0)],
     ];
     let c = cell();
-    let mut refused = 0;
+    let (mut refused, mut split) = (0, 0);
     for (k, placements) in scenes.iter().enumerate() {
         let look = Look::default();
         let (img, truth) = render(&Stage::of(&c).unwrap(), placements, &[], &look, 900 + k as u64).unwrap();
         let a = analyze(&c, &img, &c.camera_from_plane(None).unwrap()).unwrap();
         let recognised: Vec<_> = a.parts.iter().filter(|f| f.recognition.part.is_some()).collect();
         refused += truth.parts.len().saturating_sub(recognised.len());
+        split += recognised.iter().filter(|f| f.touching).count();
         for f in recognised {
             let name = f.recognition.part.as_deref().unwrap();
             let got = f.camera_from_object.unwrap();
@@ -248,6 +319,75 @@ fn touching_parts_never_give_a_confident_wrong_pose() {
                 got.translation()
             );
         }
+        // Whatever was not recognised is reported as touching parts (the documented refusal), not
+        // as an unknown shape.
+        for (i, v) in a.verdicts.iter().enumerate() {
+            assert!(
+                matches!(v.verdict, Verdict::Part | Verdict::Split | Verdict::Touching),
+                "scene {k}: blob {i} is {:?}: {:?}",
+                v.verdict,
+                v.reason
+            );
+        }
     }
-    eprintln!("touching pairs: {refused} of 12 parts refused, none at a wrong pose");
+    assert!(split >= 2, "two washers touching are split and recognised");
+    eprintln!("touching pairs: {split} of 12 parts split and recognised, {refused} refused as touching, none at a wrong pose");
+}
+
+#[test]
+fn a_pick_among_touching_parts_is_refused_with_its_status() {
+    // Two plates side by side are one convex blob (no neck to split at): asking for a plate answers
+    // TOUCHING_PARTS, with no joint target; a lone wedge beside them is still picked.
+    use workcell::pick::{plan_pick, PickRequest, Status, Target};
+    use workcell::sim::render::Placement;
+    use workcell::vision::TagDetector;
+    let p = |part: &str, x: f64, y: f64| Placement {
+        part: part.into(),
+        x_m: x,
+        y_m: y,
+        theta_deg: 0.0,
+    };
+    let c = cell();
+    let mut det = TagDetector::new(&c.tags.detector).unwrap();
+    let placements = [
+        p("plate", 0.0, -0.015),
+        p("plate", 0.0, 0.015),
+        p("wedge", 0.09, 0.0),
+    ];
+    let (img, _) = render(&Stage::of(&c).unwrap(), &placements, &[], &Look::default(), 77).unwrap();
+    let mut ask = |target: Option<Target>| {
+        plan_pick(
+            &c,
+            &mut det,
+            &img,
+            &PickRequest {
+                current: None,
+                target,
+            },
+        )
+        .unwrap()
+    };
+    let plate = ask(Some(Target::Part("plate".into())));
+    assert_eq!(plate.status, Status::TouchingParts);
+    assert!(plate.grasp.is_none());
+    let t = plate.target.unwrap();
+    assert_eq!((t.name.as_str(), t.status), ("plate", Status::TouchingParts));
+    let any = ask(None);
+    assert_eq!(any.status, Status::Ok);
+    assert_eq!(any.target.unwrap().name, "wedge");
+    assert!(any
+        .alternatives
+        .iter()
+        .any(|a| a.name == "plate" && a.status == Status::TouchingParts));
+    // Nothing but the touching plates: the status says why nothing was picked.
+    let (img, _) = render(
+        &Stage::of(&c).unwrap(),
+        &placements[..2],
+        &[],
+        &Look::default(),
+        78,
+    )
+    .unwrap();
+    let plan = plan_pick(&c, &mut det, &img, &PickRequest::default()).unwrap();
+    assert_eq!(plan.status, Status::TouchingParts);
 }

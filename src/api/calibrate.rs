@@ -413,6 +413,78 @@ pub fn calibrate_plane(
     })
 }
 
+/// A reference image of the empty table, averaged from several frames.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BackgroundAnswer {
+    pub frames: usize,
+    pub width_px: usize,
+    pub height_px: usize,
+    /// Mean grey of the reference.
+    pub mean_grey: f64,
+    /// The frames' noise: the median over pixels of their standard deviation across frames (grey
+    /// levels; null for one frame). The reference's own noise is this / √frames.
+    pub frame_noise_sigma: Option<f64>,
+    /// Where it was written (null when not written).
+    pub written: Option<String>,
+}
+
+/// Frames needed for a reference image (more frames, less noise in it: σ / √n).
+pub const MIN_BACKGROUND_FRAMES: usize = 1;
+
+/// Averages encoded frames of the empty table (same size, same light) into the reference image of
+/// `vision.background` (`threshold = "difference"`); the PNG and its report. At most `max_pixels`
+/// per frame.
+pub fn background(
+    frames: &[(String, Vec<u8>)],
+    max_pixels: u64,
+) -> Result<(Vec<u8>, BackgroundAnswer), Error> {
+    if frames.len() < MIN_BACKGROUND_FRAMES {
+        return Err(Error::new(
+            ErrorCode::BadArgument,
+            "no frames of the empty table given",
+        ));
+    }
+    let mut imgs = Vec::with_capacity(frames.len());
+    for (name, bytes) in frames {
+        let img = crate::vision::image::decode_checked(bytes, max_pixels)
+            .map_err(|e| Error::new(e.code(), format!("{name}: {e}")))?;
+        if let Some(first) = imgs.first() {
+            let first: &crate::vision::GreyImage = first;
+            if (img.width, img.height) != (first.width, first.height) {
+                return Err(Error::new(
+                    ErrorCode::BadArgument,
+                    format!(
+                        "{name} is {}×{}, the first frame {}×{}: every frame must come from the same camera",
+                        img.width, img.height, first.width, first.height
+                    ),
+                ));
+            }
+        }
+        imgs.push(img);
+    }
+    let mean = crate::vision::threshold::average_frames(&imgs)?;
+    let n = imgs.len();
+    let frame_noise_sigma = (n >= 2).then(|| {
+        let mut sd: Vec<f64> = (0..mean.data.len())
+            .map(|i| {
+                let m = imgs.iter().map(|f| f.data[i] as f64).sum::<f64>() / n as f64;
+                (imgs.iter().map(|f| (f.data[i] as f64 - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
+            })
+            .collect();
+        let k = sd.len() / 2;
+        *sd.select_nth_unstable_by(k, f64::total_cmp).1
+    });
+    let answer = BackgroundAnswer {
+        frames: n,
+        width_px: mean.width,
+        height_px: mean.height,
+        mean_grey: mean.data.iter().map(|&v| v as f64).sum::<f64>() / mean.data.len().max(1) as f64,
+        frame_noise_sigma,
+        written: None,
+    };
+    Ok((crate::vision::encode_png(&mean)?, answer))
+}
+
 /// One camera calibration file: the current one or a kept version.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CalibrationFile {

@@ -18,9 +18,10 @@ mod pose;
 mod request;
 
 pub use calibrate::{
-    calibrate_camera, calibrate_cell_camera, calibrate_cell_hand_eye, calibrate_plane, hand_eye,
-    hand_eye_mode, list_calibrations, restore_calibration, CalibrationFile, CalibrationsAnswer,
-    CameraCalAnswer, CameraCalRequest, HandEyeAnswer, HandEyeRequest, PlaneAnswer, RestoreRequest,
+    background, calibrate_camera, calibrate_cell_camera, calibrate_cell_hand_eye, calibrate_plane, hand_eye,
+    hand_eye_mode, list_calibrations, restore_calibration, BackgroundAnswer, CalibrationFile,
+    CalibrationsAnswer, CameraCalAnswer, CameraCalRequest, HandEyeAnswer, HandEyeRequest, PlaneAnswer,
+    RestoreRequest,
 };
 pub use cameras::{CameraState, CamerasAnswer, FrameStored};
 pub use cell::{check_cell, reload_cell, CellSummary, ReloadAnswer};

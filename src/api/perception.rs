@@ -72,11 +72,25 @@ pub struct Blob {
     pub thinness_d_a: f64,
     pub holes: u32,
     pub touches_border: bool,
+    /// `part`, `split` (touching parts split into the blobs that follow), `touching` (refused),
+    /// `unrecognised`, `border` or `not_measurable` (`unexamined` outside an analysis).
+    pub verdict: &'static str,
+    /// Why, unless the blob is a whole recognised part.
+    pub reason: Option<String>,
 }
 
 impl From<&crate::vision::blobs::Blob> for Blob {
+    /// A blob on its own, before any analysis (`verdict` "unexamined").
     fn from(b: &crate::vision::blobs::Blob) -> Self {
+        Blob::new(b, None)
+    }
+}
+
+impl Blob {
+    pub fn new(b: &crate::vision::blobs::Blob, v: Option<&crate::perception::BlobVerdict>) -> Self {
         Blob {
+            verdict: v.map_or("unexamined", |v| v.verdict.as_str()),
+            reason: v.and_then(|v| v.reason.clone()),
             label: b.label,
             area_px: b.area_px,
             centroid_px: b.centroid_px,
@@ -132,6 +146,8 @@ pub struct FoundPart {
     pub plane_angle_rad: f64,
     pub orientation_ambiguous: bool,
     pub centroid_px: [f64; 2],
+    /// One of touching parts (split from their blob), or a refused blob of touching parts.
+    pub touching: bool,
 }
 
 impl From<&crate::perception::FoundPart> for FoundPart {
@@ -144,6 +160,7 @@ impl From<&crate::perception::FoundPart> for FoundPart {
             plane_angle_rad: p.plane_angle_rad,
             orientation_ambiguous: p.orientation_ambiguous,
             centroid_px: p.centroid_px,
+            touching: p.touching,
         }
     }
 }
@@ -169,7 +186,12 @@ impl From<&crate::perception::Analysis> for AnalyzeAnswer {
             height_px: a.height_px,
             threshold: a.threshold,
             segmentation: a.segmentation,
-            blobs: a.blobs.iter().map(Blob::from).collect(),
+            blobs: a
+                .blobs
+                .iter()
+                .enumerate()
+                .map(|(i, b)| Blob::new(b, a.verdicts.get(i)))
+                .collect(),
             parts: a.parts.iter().map(FoundPart::from).collect(),
             warnings: a.warnings.clone(),
         }

@@ -29,6 +29,7 @@ pub fn refusal_code(s: Status) -> Option<ErrorCode> {
         Status::TooUncertain => ErrorCode::TooUncertain,
         Status::AmbiguousPose => ErrorCode::AmbiguousPose,
         Status::DamagedImage => ErrorCode::DamagedImage,
+        Status::TouchingParts => ErrorCode::TouchingParts,
     })
 }
 

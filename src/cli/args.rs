@@ -269,6 +269,16 @@ pub enum CalibrateCmd {
         #[arg(long, default_value = "calibration/robots")]
         robots_dir: PathBuf,
     },
+    /// A reference image of the empty table for `vision.background` (`threshold = "difference"`):
+    /// the mean of several frames taken under the cell's working light, nothing on the table.
+    Background {
+        /// Frames of the empty table (same camera, same light).
+        #[arg(required = true)]
+        images: Vec<PathBuf>,
+        /// The PNG to write (atomically); without it the report only.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// The work plane from one image of a board on the work surface: camera_from_plane, and
     /// base_from_plane for a cell with a robot (eye-in-hand: give the joint state at capture).
     Plane {

@@ -248,6 +248,23 @@ pub(super) fn calibrate_hand_eye(
     Output::answered(&answer)
 }
 
+pub(super) fn calibrate_background(
+    images: &[std::path::PathBuf],
+    out: Option<&Path>,
+) -> Result<Output, Error> {
+    let mut frames = Vec::with_capacity(images.len());
+    for p in images {
+        frames.push((p.display().to_string(), read(p)?));
+    }
+    let (png, mut answer) = api::background(&frames, crate::vision::image::DEFAULT_MAX_PIXELS)?;
+    if let Some(out) = out {
+        crate::calibrate::file::write_atomic(out, &png)
+            .map_err(|e| Error::new(ErrorCode::BadArgument, format!("{}: {e}", out.display())))?;
+        answer.written = Some(out.display().to_string());
+    }
+    Output::answered(&answer)
+}
+
 pub(super) fn calibrate_plane(
     image: &Path,
     cell: &Path,

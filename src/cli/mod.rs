@@ -173,6 +173,9 @@ fn run(cli: args::Cli) -> Result<Output, Error> {
                     board,
                 },
         } => commands::calibrate_plane(&image, &cell, &board, current_deg),
+        Cmd::Calibrate {
+            what: C::Background { images, out },
+        } => commands::calibrate_background(&images, out.as_deref()),
         Cmd::Serve(a) => commands::serve(&a),
     }
 }

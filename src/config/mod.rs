@@ -102,12 +102,16 @@ pub struct VisionConfig {
     pub threshold: Method,
     pub invert: bool,
     pub min_area_px: u32,
+    /// Holes enclosing less than this (px²) are taken for noise and filled.
+    pub min_hole_area_px: f64,
     pub eight_connected: bool,
     pub max_pixels: u64,
     /// See `vision.max_edge_density` (`vision::blobs::edge_density`).
     pub max_edge_density: f64,
     /// `vision.damaged_images`: what a damaged PNG/JPEG gets (`vision::integrity`).
     pub damaged_images: crate::vision::image::DamagedImages,
+    /// `vision.background`: the camera's reference image of the empty table, decoded at load.
+    pub background: Option<std::sync::Arc<crate::vision::GreyImage>>,
 }
 
 /// A loaded cell.
@@ -232,7 +236,7 @@ impl Cell {
         let camera =
             CameraModel::load_yaml(&dir.join(&raw.camera)).map_err(|e| key_err("camera", e.to_string()))?;
         let parts = PartLibrary::load(&dir.join(&raw.parts)).map_err(|e| key_err("parts", e.to_string()))?;
-        let vision = vision::vision_config(&raw.vision, &at)?;
+        let mut vision = vision::vision_config(&raw.vision, &at)?;
         let tags = tags::tags_config(raw.tags.take(), &at)?;
         // Files by the names the cell gives them (relative to its folder): answers carry no
         // absolute paths.
@@ -245,6 +249,29 @@ impl Cell {
             if let Ok(b) = std::fs::read(dir.join(rel)) {
                 hashes.push((rel.display().to_string(), fnv(&b)));
             }
+        }
+        if let Some(rel) = &raw.vision.background {
+            let p = dir.join(rel);
+            at.confined("vision.background", &p)?;
+            let bytes = std::fs::read(&p).map_err(|e| key_err("vision.background", e.to_string()))?;
+            let img = crate::vision::image::decode_checked(&bytes, vision.max_pixels)
+                .map_err(|e| key_err("vision.background", e.to_string()))?;
+            if img.width != camera.width_px as usize || img.height != camera.height_px as usize {
+                return Err(key_err(
+                    "vision.background",
+                    format!(
+                        "the reference image is {}×{}, the camera {}×{}",
+                        img.width, img.height, camera.width_px, camera.height_px
+                    ),
+                ));
+            }
+            hashes.push((rel.display().to_string(), fnv(&bytes)));
+            vision.background = Some(std::sync::Arc::new(img));
+        } else if vision.threshold == Method::Difference {
+            return Err(key_err(
+                "vision.threshold",
+                "`difference` needs a reference image of the empty table: vision.background (see `workcell calibrate background`)".into(),
+            ));
         }
         let robot = robot::robot_cell(&raw, dir, &parts, &mut hashes, &at)?;
         let plane = plane::work_plane(&raw, robot.as_ref(), &at)?;

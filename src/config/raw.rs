@@ -27,6 +27,16 @@ pub(super) struct RawVision {
     /// wider than the widest part seen in the image.
     #[serde(default = "default_flatten_radius")]
     pub flatten_radius_px: u32,
+    /// Holes enclosing less than this (px²) are noise, filled (a real hole is far larger).
+    #[serde(default = "default_min_hole_area")]
+    pub min_hole_area_px: f64,
+    /// A reference image of the empty table (PNG or JPEG, relative to the cell file), written by
+    /// `workcell calibrate background`: `threshold = "difference"` needs it, `auto` uses it.
+    #[serde(default)]
+    pub background: Option<PathBuf>,
+}
+fn default_min_hole_area() -> f64 {
+    20.0
 }
 fn default_flatten_radius() -> u32 {
     64

@@ -5,7 +5,8 @@ use super::{CellError, KeyErr, VisionConfig};
 use crate::vision::threshold::Method;
 
 /// The threshold methods a cell may name.
-const METHODS: &str = "one of otsu, valley, adaptive_mean, adaptive_gaussian, flatten, auto, or 0–255";
+const METHODS: &str =
+    "one of otsu, valley, adaptive_mean, adaptive_gaussian, flatten, difference, edges, auto, or 0–255";
 
 /// The validated vision settings.
 pub(super) fn vision_config(v: &RawVision, at: &KeyErr) -> Result<VisionConfig, CellError> {
@@ -20,6 +21,10 @@ pub(super) fn vision_config(v: &RawVision, at: &KeyErr) -> Result<VisionConfig, 
                 radius_px: v.flatten_radius_px,
             },
             "auto" => Method::Auto {
+                radius_px: v.flatten_radius_px,
+            },
+            "difference" => Method::Difference,
+            "edges" => Method::Edges {
                 radius_px: v.flatten_radius_px,
             },
             other => return Err(key_err("vision.threshold", format!("`{other}`: {METHODS}"))),
@@ -39,6 +44,12 @@ pub(super) fn vision_config(v: &RawVision, at: &KeyErr) -> Result<VisionConfig, 
                 "must be 8–1024 px (wider than the widest part), got {}",
                 v.flatten_radius_px
             ),
+        ));
+    }
+    if !(v.min_hole_area_px.is_finite() && v.min_hole_area_px >= 0.0) {
+        return Err(key_err(
+            "vision.min_hole_area_px",
+            format!("must be ≥ 0, got {}", v.min_hole_area_px),
         ));
     }
     if v.connectivity != 4 && v.connectivity != 8 {
@@ -67,9 +78,11 @@ pub(super) fn vision_config(v: &RawVision, at: &KeyErr) -> Result<VisionConfig, 
         threshold,
         invert: v.invert,
         min_area_px: v.min_area_px,
+        min_hole_area_px: v.min_hole_area_px,
         eight_connected: v.connectivity == 8,
         max_pixels: v.max_pixels,
         max_edge_density: v.max_edge_density,
         damaged_images,
+        background: None,
     })
 }

@@ -1,10 +1,11 @@
 //! Image → blobs → recognised parts with `camera_from_object` (the vision half of the pipeline).
 
-use super::measure::{self, LocalizeError};
+use super::measure;
 use crate::config::Cell;
 use crate::geometry::frames::{Camera, Object, Plane, Transform};
 use crate::parts::Recognition;
-use crate::vision::blobs::{find_blobs, Blob};
+use crate::vision::blobs;
+use crate::vision::blobs::{find_blobs_ignoring_holes, Blob};
 use crate::vision::{threshold, GreyImage, VisionError};
 
 /// A recognised part.
@@ -21,6 +22,10 @@ pub struct FoundPart {
     /// The x direction of the object frame is a convention, not measured (symmetric part).
     pub orientation_ambiguous: bool,
     pub centroid_px: [f64; 2],
+    /// Part of a blob of touching parts: a piece split from it (recognised), or the whole blob
+    /// (refused, `touching_likely` the parts whose areas add up to it, sorted).
+    pub touching: bool,
+    pub touching_likely: Vec<String>,
 }
 
 /// The analysis of one image.
@@ -31,7 +36,12 @@ pub struct Analysis {
     pub threshold: Option<u8>,
     /// The segmentation method used (`auto` says which it chose: `otsu` or `flatten`).
     pub segmentation: &'static str,
+    /// Every blob found, then the pieces split from touching ones.
     pub blobs: Vec<Blob>,
+    /// What became of each blob (parallel to `blobs`).
+    pub verdicts: Vec<BlobVerdict>,
+    /// The segmentation's mask (255 = foreground, tag squares filled), for overlays.
+    pub mask: Option<GreyImage>,
     pub parts: Vec<FoundPart>,
     pub warnings: Vec<String>,
 }
@@ -74,11 +84,20 @@ pub fn analyze(
 ) -> Result<Analysis, AnalyzeError> {
     check_size(cell, img)?;
     let v = &cell.vision;
-    let seg = threshold::segment(img, v.threshold, v.invert)?;
+    let seg = threshold::segment(img, v.threshold, v.invert, v.background.as_deref())?;
     check_edges(cell, &seg.mask)?;
     // Sub-pixel edges at the level, on the image the level was found on (flattened or not).
     let level_img = seg.flattened.as_ref().unwrap_or(img);
-    let mut a = analyze_mask(cell, camera_from_plane, level_img, seg.mask, seg.level, &[])?;
+    let refine = Refine::of(&seg);
+    let mut a = analyze_mask(
+        cell,
+        camera_from_plane,
+        level_img,
+        seg.mask,
+        seg.level,
+        refine,
+        &[],
+    )?;
     a.segmentation = seg.method;
     Ok(a)
 }
@@ -164,82 +183,90 @@ pub(super) fn analyze_mask(
     img: &GreyImage,
     mut mask: GreyImage,
     t: Option<u8>,
+    refine: Refine,
     tag_quads: &[[[f64; 2]; 4]],
 ) -> Result<Analysis, AnalyzeError> {
-    let cam = &cell.camera;
     let v = &cell.vision;
     for q in tag_quads {
         // 1.5 px more than the black square covers its blurred edge.
         fill_quad(&mut mask, &grow(q, 1.5));
     }
-    let blobs = find_blobs(&mask, v.eight_connected, v.min_area_px)?;
+    let mut blobs = find_blobs_ignoring_holes(&mask, v.eight_connected, v.min_area_px, v.min_hole_area_px)?;
     let mut parts = Vec::new();
     let mut warnings = Vec::new();
-    for (i, b) in blobs.iter().enumerate() {
+    let mut verdicts = Vec::with_capacity(blobs.len());
+    let originals = blobs.len();
+    for i in 0..originals {
         if i % 32 == 0 {
             crate::budget::check("part analysis")?;
         }
-        if b.touches_border {
-            warnings.push(format!("blob {i} touches the image border; skipped"));
-            continue;
+        let b = &blobs[i];
+        match examine(cell, camera_from_plane, img, refine, b)? {
+            Examined::Recognised(p) => {
+                parts.push(FoundPart { blob: i, ..p });
+                verdicts.push(BlobVerdict::new(Verdict::Part, None));
+            }
+            Examined::Skipped(verdict, reason) => {
+                warnings.push(format!("blob {i}: {reason}"));
+                verdicts.push(BlobVerdict::new(verdict, Some(reason)));
+            }
+            Examined::Unrecognised(p, sig) => {
+                let rec = &p.recognition;
+                let why = unrecognised_reason(cell, rec, &sig);
+                let area_m2 = sig.area_m2;
+                match touching(cell, camera_from_plane, img, refine, b, area_m2)? {
+                    Some(Touching::Split(pieces)) => {
+                        let first = blobs.len();
+                        let k = pieces.len();
+                        warnings.push(format!(
+                            "blob {i}: {k} touching parts, split into blobs {first}–{}",
+                            first + k - 1
+                        ));
+                        verdicts.push(BlobVerdict::new(
+                            Verdict::Split,
+                            Some(format!(
+                                "{k} touching parts: split into blobs {first}–{}",
+                                first + k - 1
+                            )),
+                        ));
+                        for (piece, found) in pieces {
+                            parts.push(FoundPart {
+                                blob: blobs.len(),
+                                touching: true,
+                                ..found
+                            });
+                            blobs.push(piece);
+                            verdicts.push(BlobVerdict::new(
+                                Verdict::Part,
+                                Some(format!("split from blob {i}")),
+                            ));
+                        }
+                    }
+                    Some(Touching::Refused { likely }) => {
+                        let reason = format!(
+                            "larger than any part: touching or overlapping parts (area as of {}) or a foreign object; not split into recognisable parts, not picked",
+                            likely.join(" + ")
+                        );
+                        warnings.push(format!("blob {i}: {reason}"));
+                        verdicts.push(BlobVerdict::new(Verdict::Touching, Some(reason)));
+                        parts.push(FoundPart {
+                            blob: i,
+                            touching: true,
+                            touching_likely: likely,
+                            ..p
+                        });
+                    }
+                    None => {
+                        warnings.push(format!(
+                            "blob {i}: no part within the reject distance (nearest `{}` at {:.2})",
+                            rec.nearest, rec.distance
+                        ));
+                        verdicts.push(BlobVerdict::new(Verdict::Unrecognised, Some(why)));
+                        parts.push(FoundPart { blob: i, ..p });
+                    }
+                }
+            }
         }
-        // Pass 1 on the plane itself for the class, pass 2 at the part's top-face height for the pose.
-        // On the sub-pixel edge when the mask came from one global threshold.
-        let measure_at = |h: f64| match t {
-            Some(level) => measure::measure_subpixel(cam, camera_from_plane, b, h, img, level),
-            None => measure::measure(cam, camera_from_plane, b, h),
-        };
-        let first = match measure_at(0.0) {
-            Ok(r) => r,
-            Err(e @ LocalizeError::NoContour)
-            | Err(e @ LocalizeError::RayMissesPlane)
-            | Err(e @ LocalizeError::Camera(_)) => {
-                warnings.push(format!("blob {i}: {e}"));
-                continue;
-            }
-        };
-        let rec = cell.parts.recognise(&first.signature);
-        let Some(name) = rec.part.clone() else {
-            warnings.push(format!(
-                "blob {i}: no part within the reject distance (nearest `{}` at {:.2})",
-                rec.nearest, rec.distance
-            ));
-            parts.push(FoundPart {
-                blob: i,
-                recognition: rec,
-                camera_from_object: None,
-                plane_xy_m: first.centroid_m,
-                plane_angle_rad: first.angle_rad,
-                orientation_ambiguous: !first.direction_defined,
-                centroid_px: b.centroid_px,
-            });
-            continue;
-        };
-        let Some(part) = cell.parts.get(&name) else {
-            // `recognise` names library parts only; kept as a warning rather than a panic.
-            warnings.push(format!("blob {i}: `{name}` is not in the part library"));
-            continue;
-        };
-        let region = match measure_at(part.thickness_m) {
-            Ok(r) => r,
-            Err(e) => {
-                warnings.push(format!("blob {i}: {e}"));
-                continue;
-            }
-        };
-        // Symmetric parts: the measured axis sign (or the axis) is a convention.
-        let ambiguous = !part.direction_defined || !region.direction_defined;
-        let angle = if part.axis_defined { region.angle_rad } else { 0.0 };
-        let t = measure::camera_from_object(camera_from_plane, region.centroid_m, angle, part.thickness_m);
-        parts.push(FoundPart {
-            blob: i,
-            recognition: rec,
-            camera_from_object: Some(t),
-            plane_xy_m: region.centroid_m,
-            plane_angle_rad: angle,
-            orientation_ambiguous: ambiguous,
-            centroid_px: b.centroid_px,
-        });
     }
     Ok(Analysis {
         width_px: img.width,
@@ -247,11 +274,168 @@ pub(super) fn analyze_mask(
         threshold: t,
         segmentation: "",
         blobs,
+        verdicts,
         parts,
         warnings,
+        mask: Some(mask),
     })
 }
 
+/// How blob boundaries are moved onto the image's edge before measuring.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Refine {
+    /// To the local half level, checked against the global level the mask was made with.
+    Level(u8),
+    /// To the local half level alone (an edge-based mask).
+    Local,
+    /// Half a pixel outside the boundary pixels (adaptive masks).
+    Binary,
+}
+
+impl Refine {
+    pub(super) fn of(seg: &threshold::Segmented) -> Refine {
+        match (seg.level, seg.method) {
+            (Some(t), _) => Refine::Level(t),
+            (None, "edges") => Refine::Local,
+            _ => Refine::Binary,
+        }
+    }
+}
+
+/// What became of one blob.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// Recognised as a library part.
+    Part,
+    /// Touching parts, split into pieces that were each recognised (the pieces follow as blobs of
+    /// their own).
+    Split,
+    /// Larger than one part and not splittable into recognisable parts: touching or overlapping parts
+    /// (or a foreign object). Refused: a pick of the part it most likely holds answers `TOUCHING_PARTS`.
+    Touching,
+    /// No library part within the reject distance (the reason names the feature that is furthest off).
+    Unrecognised,
+    /// Touches the image border: its shape is partial.
+    Border,
+    /// Its contour is degenerate or does not meet the work plane.
+    NotMeasurable,
+}
+
+impl Verdict {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Verdict::Part => "part",
+            Verdict::Split => "split",
+            Verdict::Touching => "touching",
+            Verdict::Unrecognised => "unrecognised",
+            Verdict::Border => "border",
+            Verdict::NotMeasurable => "not_measurable",
+        }
+    }
+}
+
+/// A blob's verdict and, unless it is a whole recognised part, the reason.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BlobVerdict {
+    pub verdict: Verdict,
+    pub reason: Option<String>,
+}
+
+impl BlobVerdict {
+    fn new(verdict: Verdict, reason: Option<String>) -> Self {
+        BlobVerdict { verdict, reason }
+    }
+}
+
+enum Examined {
+    Recognised(FoundPart),
+    /// Rejected by the library; its signature on the plane.
+    Unrecognised(FoundPart, crate::parts::Signature),
+    Skipped(Verdict, String),
+}
+
+/// Measures and recognises one blob (`blob` index left 0 for the caller).
+fn examine(
+    cell: &Cell,
+    camera_from_plane: &Transform<Camera, Plane>,
+    img: &GreyImage,
+    refine: Refine,
+    b: &Blob,
+) -> Result<Examined, AnalyzeError> {
+    let cam = &cell.camera;
+    if b.touches_border {
+        return Ok(Examined::Skipped(
+            Verdict::Border,
+            "touches the image border; skipped".into(),
+        ));
+    }
+    // Pass 1 on the plane itself for the class, pass 2 at the part's top-face height for the pose.
+    // On the sub-pixel edge when the mask came from one global threshold.
+    let measure_at = |h: f64| match refine {
+        Refine::Level(level) => measure::measure_subpixel(cam, camera_from_plane, b, h, img, level),
+        Refine::Local => measure::measure_local(cam, camera_from_plane, b, h, img),
+        Refine::Binary => measure::measure(cam, camera_from_plane, b, h),
+    };
+    let first = match measure_at(0.0) {
+        Ok(r) => r,
+        Err(e) => return Ok(Examined::Skipped(Verdict::NotMeasurable, e.to_string())),
+    };
+    let rec = cell.parts.recognise(&first.signature);
+    let Some(name) = rec.part.clone() else {
+        return Ok(Examined::Unrecognised(
+            FoundPart {
+                blob: 0,
+                recognition: rec,
+                camera_from_object: None,
+                plane_xy_m: first.centroid_m,
+                plane_angle_rad: first.angle_rad,
+                orientation_ambiguous: !first.direction_defined,
+                centroid_px: b.centroid_px,
+                touching: false,
+                touching_likely: Vec::new(),
+            },
+            first.signature,
+        ));
+    };
+    let Some(part) = cell.parts.get(&name) else {
+        // `recognise` names library parts only; kept as a verdict rather than a panic.
+        return Ok(Examined::Skipped(
+            Verdict::NotMeasurable,
+            format!("`{name}` is not in the part library"),
+        ));
+    };
+    let region = match measure_at(part.thickness_m) {
+        Ok(r) => r,
+        Err(e) => return Ok(Examined::Skipped(Verdict::NotMeasurable, e.to_string())),
+    };
+    // Symmetric parts: the measured axis sign (or the axis) is a convention.
+    let ambiguous = !part.direction_defined || !region.direction_defined;
+    let angle = if part.axis_defined { region.angle_rad } else { 0.0 };
+    let pose = measure::camera_from_object(camera_from_plane, region.centroid_m, angle, part.thickness_m);
+    Ok(Examined::Recognised(FoundPart {
+        blob: 0,
+        recognition: rec,
+        camera_from_object: Some(pose),
+        plane_xy_m: region.centroid_m,
+        plane_angle_rad: angle,
+        orientation_ambiguous: ambiguous,
+        centroid_px: b.centroid_px,
+        touching: false,
+        touching_likely: Vec::new(),
+    }))
+}
+
+/// Why the library rejected a blob: the feature furthest from the nearest part, in tolerances.
+fn unrecognised_reason(cell: &Cell, rec: &Recognition, sig: &crate::parts::Signature) -> String {
+    let Some(part) = cell.parts.get(&rec.nearest) else {
+        return format!("nearest `{}` at distance {:.2}", rec.nearest, rec.distance);
+    };
+    let (feature, sd) = crate::parts::worst_feature(sig, &part.signature, &part.tolerances);
+    format!(
+        "nearest `{}` at distance {:.2} (reject above {:.2}); furthest off: {feature} ({sd:+.1} tolerances)",
+        rec.nearest, rec.distance, cell.parts.reject_distance
+    )
+}
 /// Decodes an encoded image (pixel limit, header checks) and analyses it.
 /// `capture` is the joint state the image was taken at (needed by eye-in-hand cells).
 pub fn analyze_encoded(
@@ -283,18 +467,130 @@ pub fn overlay_png_at_most(
         .iter()
         .filter_map(|p| {
             let b = a.blobs.get(p.blob)?;
+            let verdict = a.verdicts.get(p.blob).map_or("?", |v| v.verdict.as_str());
             Some(crate::vision::overlay::Mark {
                 contour_px: &b.outer_contour_px,
                 centroid_px: b.centroid_px,
                 axis: (!b.orientation_ambiguous).then_some((b.orientation_rad, 0.5 * b.min_rect_length_px)),
-                label: format!(
-                    "{} {:.2}",
-                    p.recognition.part.as_deref().unwrap_or("?"),
-                    p.recognition.confidence
-                ),
+                label: match &p.recognition.part {
+                    Some(name) if p.touching => format!("{name} {:.2} (split)", p.recognition.confidence),
+                    Some(name) => format!("{name} {:.2}", p.recognition.confidence),
+                    None => format!("{verdict} (nearest {})", p.recognition.nearest),
+                },
                 ok: p.recognition.part.is_some(),
             })
         })
         .collect();
-    crate::vision::overlay::draw_png_at_most(img, &marks, max_width_px)
+    let level = a.threshold.map(|t| format!(" level {t}")).unwrap_or_default();
+    let recognised = a.parts.iter().filter(|p| p.recognition.part.is_some()).count();
+    let header = format!(
+        "{}{level}: {} blobs, {recognised} parts",
+        a.segmentation,
+        a.blobs.len()
+    );
+    crate::vision::overlay::draw_png_with(img, &marks, a.mask.as_ref(), Some(&header), max_width_px)
+}
+
+/// A rejected blob that is larger than one part.
+enum Touching {
+    /// Split into recognised pieces (each piece's blob and part).
+    Split(Vec<(Blob, FoundPart)>),
+    /// Not splittable into recognisable parts; `likely` are the parts it most likely holds.
+    Refused { likely: Vec<String> },
+}
+
+/// The 2–4 library parts (repeats allowed) whose areas add up to `area_m2`: the fewest parts whose
+/// sum is within 10 % of it, else the nearest sum of any count; ties: library order. Names sorted.
+fn likely_parts(cell: &Cell, area_m2: f64) -> Vec<String> {
+    let lib = &cell.parts.parts;
+    let mut best: Option<(f64, Vec<usize>)> = None;
+    for count in 2..=4usize {
+        let mut idx = vec![0usize; count];
+        let mut best_here: Option<(f64, Vec<usize>)> = None;
+        // Non-decreasing index tuples: every multiset of `count` parts once.
+        loop {
+            let sum: f64 = idx.iter().map(|&i| lib[i].signature.area_m2).sum();
+            let misfit = (area_m2 / sum - 1.0).abs();
+            if best_here.as_ref().is_none_or(|(m, _)| misfit < *m) {
+                best_here = Some((misfit, idx.clone()));
+            }
+            let Some(pos) = (0..count).rev().find(|&p| idx[p] + 1 < lib.len()) else {
+                break;
+            };
+            let v = idx[pos] + 1;
+            idx[pos..].iter_mut().for_each(|x| *x = v);
+        }
+        let Some(here) = best_here else { continue };
+        if here.0 <= 0.1 {
+            best = Some(here);
+            break;
+        }
+        if best.as_ref().is_none_or(|(m, _)| here.0 < *m) {
+            best = Some(here);
+        }
+    }
+    let mut names: Vec<String> = best
+        .map(|(_, idx)| idx.iter().map(|&i| lib[i].name.clone()).collect())
+        .unwrap_or_default();
+    names.sort();
+    names
+}
+
+/// A rejected blob at least this multiple of the smallest library part's area is tried for a split.
+pub const SPLIT_AREA_RATIO: f64 = 1.5;
+/// A rejected blob that cannot be split and is at least this multiple of the largest library part's
+/// area is refused as touching parts (smaller ones stay `unrecognised`).
+pub const TOUCHING_AREA_RATIO: f64 = 1.15;
+/// At most this many parts are looked for in one blob; a blob above this many times the largest
+/// part's area (with [`AREA_SLACK`] three times over) is a foreign object: `unrecognised`.
+pub const MAX_PARTS_IN_BLOB: usize = 4;
+const AREA_SLACK: f64 = 0.05;
+
+/// The touching-parts rule for a rejected blob of plane area `area_m2`: when it is at least
+/// [`SPLIT_AREA_RATIO`] times the smallest part's area, it is split into k = 2, 3, … pieces (up to its
+/// area over the smallest part's, at most 4; [`blobs::split`]) and the first k whose pieces are all
+/// recognised wins; else, when it is at least [`TOUCHING_AREA_RATIO`] times the largest part's area,
+/// it is refused as touching. None otherwise: an unknown shape the size of one part, or one larger
+/// than [`MAX_PARTS_IN_BLOB`] parts (a foreign object; never split, so its cost stays bounded).
+fn touching(
+    cell: &Cell,
+    camera_from_plane: &Transform<Camera, Plane>,
+    img: &GreyImage,
+    refine: Refine,
+    b: &Blob,
+    area_m2: f64,
+) -> Result<Option<Touching>, AnalyzeError> {
+    let lib = &cell.parts.parts;
+    let areas = lib.iter().map(|p| p.signature.area_m2);
+    let smallest = areas.clone().fold(f64::INFINITY, f64::min);
+    let largest = areas.fold(0.0, f64::max);
+    if !(area_m2.is_finite() && smallest.is_finite() && area_m2 >= SPLIT_AREA_RATIO * smallest) {
+        return Ok(None);
+    }
+    if area_m2 > MAX_PARTS_IN_BLOB as f64 * (1.0 + 3.0 * AREA_SLACK) * largest {
+        // More than four parts' worth: a foreign object (or a heap), neither split nor "touching".
+        return Ok(None);
+    }
+    let k_max = ((area_m2 / smallest + 0.25).floor() as usize).clamp(2, MAX_PARTS_IN_BLOB);
+    let splitter = blobs::Splitter::new(b, cell.vision.eight_connected)?;
+    'k: for k in 2..=k_max {
+        crate::budget::check("splitting touching parts")?;
+        let Some(pieces) = splitter.as_ref().map(|s| s.pieces(k)).transpose()?.flatten() else {
+            continue;
+        };
+        let mut found = Vec::with_capacity(k);
+        for piece in pieces {
+            match examine(cell, camera_from_plane, img, refine, &piece)? {
+                Examined::Recognised(p) => found.push((piece, p)),
+                _ => continue 'k,
+            }
+        }
+        return Ok(Some(Touching::Split(found)));
+    }
+    if area_m2 < TOUCHING_AREA_RATIO * largest {
+        return Ok(None);
+    }
+    Ok(Some(Touching::Refused {
+        likely: likely_parts(cell, area_m2),
+    }))
 }

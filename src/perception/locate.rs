@@ -76,7 +76,8 @@ pub fn locate(
     let t0 = std::time::Instant::now();
     let mut timings = StageTimings::default();
     let v = &cell.vision;
-    let seg = threshold::segment(img, v.threshold, v.invert)?;
+    let seg = threshold::segment(img, v.threshold, v.invert, v.background.as_deref())?;
+    let refine = super::analysis::Refine::of(&seg);
     let (mask, thr) = (seg.mask, seg.level);
     check_edges(cell, &mask)?;
     crate::budget::check("thresholding")?;
@@ -101,7 +102,7 @@ pub fn locate(
     let t = std::time::Instant::now();
     let quads: Vec<[[f64; 2]; 4]> = dets.iter().map(|d| d.corners_px).collect();
     let level_img = seg.flattened.as_ref().unwrap_or(img);
-    let mut analysis = analyze_mask(cell, camera_from_plane, level_img, mask, thr, &quads)?;
+    let mut analysis = analyze_mask(cell, camera_from_plane, level_img, mask, thr, refine, &quads)?;
     analysis.segmentation = seg.method;
     timings.parts = ms_since(t) + t_threshold;
     let t = std::time::Instant::now();

@@ -58,7 +58,14 @@ fn offset_contour(c: &[[f64; 2]], d: f64, outer: bool) -> Vec<[f64; 2]> {
 /// p − n to p + 2n. Where no crossing is found (a neighbouring part, the image border) the point
 /// moves to where the image crosses the global threshold `threshold`, else by the half pixel of the
 /// binary boundary.
-fn subpixel_contour(c: &[[f64; 2]], outer: bool, img: &GreyImage, threshold: f64) -> Vec<[f64; 2]> {
+///
+/// Without a global threshold (`None`: an edge-based mask, whose boundary pixels may lie up to two
+/// pixels inside the edge) the levels are read 1.5 px inside and 3.5 px outside, the crossing is
+/// searched from p − n to p + 3n, it counts where the two levels differ by at least
+/// [`MIN_LOCAL_STEP`], and the fallback is the half pixel.
+fn subpixel_contour(c: &[[f64; 2]], outer: bool, img: &GreyImage, threshold: Option<f64>) -> Vec<[f64; 2]> {
+    const NEAR: [f64; 7] = [-1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0];
+    const WIDE: [f64; 9] = [-1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0];
     let unit = offset_contour(c, 1.0, outer);
     c.iter()
         .zip(&unit)
@@ -72,17 +79,34 @@ fn subpixel_contour(c: &[[f64; 2]], outer: bool, img: &GreyImage, threshold: f64
                     (a * b <= 0.0 && (a - b).abs() > 1e-9).then(|| ks[i] + (ks[i + 1] - ks[i]) * a / (a - b))
                 })
             };
-            let local = match (at(-1.5), at(2.5)) {
-                (Some(inside), Some(outside)) if (inside - threshold) * (outside - threshold) < 0.0 => {
-                    crossing(0.5 * (inside + outside), &[-1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0])
+            let t = match threshold {
+                Some(threshold) => {
+                    let local = match (at(-1.5), at(2.5)) {
+                        (Some(inside), Some(outside))
+                            if (inside - threshold) * (outside - threshold) < 0.0 =>
+                        {
+                            crossing(0.5 * (inside + outside), &NEAR)
+                        }
+                        _ => None,
+                    };
+                    local.or_else(|| crossing(threshold, &[0.0, 1.0])).unwrap_or(0.5)
                 }
-                _ => None,
+                None => match (at(-1.5), at(3.5)) {
+                    (Some(inside), Some(outside)) if (inside - outside).abs() >= MIN_LOCAL_STEP => {
+                        crossing(0.5 * (inside + outside), &WIDE)
+                    }
+                    _ => None,
+                }
+                .unwrap_or(0.5),
             };
-            let t = local.or_else(|| crossing(threshold, &[0.0, 1.0])).unwrap_or(0.5);
             [p[0] + t * n[0], p[1] + t * n[1]]
         })
         .collect()
 }
+
+/// Grey levels between a part and its surroundings below which an edge-based boundary point is
+/// not refined (noise would place it).
+pub const MIN_LOCAL_STEP: f64 = 8.0;
 
 /// Bilinear grey level at (x, y) px (OpenCV convention: pixel centres at integers); None outside.
 fn bilinear(img: &GreyImage, p: [f64; 2]) -> Option<f64> {
@@ -160,7 +184,25 @@ pub fn measure_subpixel(
     img: &GreyImage,
     threshold: u8,
 ) -> Result<PlaneRegion, LocalizeError> {
-    measure_with(camera, camera_from_plane, blob, height_m, Some((img, threshold)))
+    measure_with(
+        camera,
+        camera_from_plane,
+        blob,
+        height_m,
+        Some((img, Some(threshold))),
+    )
+}
+
+/// As [`measure`], each boundary point refined to the local half level between the part and its
+/// surroundings, with no global threshold (a mask from edges: `vision.threshold = "edges"`).
+pub fn measure_local(
+    camera: &CameraModel,
+    camera_from_plane: &Transform<Camera, Plane>,
+    blob: &Blob,
+    height_m: f64,
+    img: &GreyImage,
+) -> Result<PlaneRegion, LocalizeError> {
+    measure_with(camera, camera_from_plane, blob, height_m, Some((img, None)))
 }
 
 fn measure_with(
@@ -168,7 +210,7 @@ fn measure_with(
     camera_from_plane: &Transform<Camera, Plane>,
     blob: &Blob,
     height_m: f64,
-    edge: Option<(&GreyImage, u8)>,
+    edge: Option<(&GreyImage, Option<u8>)>,
 ) -> Result<PlaneRegion, LocalizeError> {
     if blob.outer_contour_px.len() < 3 {
         return Err(LocalizeError::NoContour);
@@ -176,7 +218,7 @@ fn measure_with(
     // The mask is v ≥ t (or v < t, inverted): either way the edge is where the grey level crosses
     // t − ½, between the last level out of the mask and the first in it.
     let boundary = |c: &[[f64; 2]], outer: bool| match edge {
-        Some((img, t)) => subpixel_contour(c, outer, img, t as f64 - 0.5),
+        Some((img, t)) => subpixel_contour(c, outer, img, t.map(|t| t as f64 - 0.5)),
         None => offset_contour(c, 0.5, outer),
     };
     let outer = back_project(

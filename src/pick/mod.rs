@@ -47,6 +47,9 @@ pub enum Status {
     AmbiguousPose,
     /// The image data is damaged (`vision.damaged_images = "warn"`): analysed, nothing planned.
     DamagedImage,
+    /// The target is among touching or overlapping parts that could not be split (see
+    /// `perception::Verdict::Touching`).
+    TouchingParts,
 }
 
 /// One candidate target.
@@ -297,6 +300,34 @@ fn plan_at_capture(
             c.rotation_sigma_rad = c.rotation_sigma_rad.hypot(sr);
         }
     }
+    // Blobs of touching parts that could not be split: refusals, never candidates.
+    let mut likely: Vec<&String> = located
+        .parts
+        .iter()
+        .filter(|p| p.recognition.part.is_none())
+        .flat_map(|p| &p.touching_likely)
+        .collect();
+    likely.sort();
+    likely.dedup();
+    let touching: Vec<TargetOut> = likely
+        .into_iter()
+        .map(|name| TargetOut {
+            kind: "part",
+            method: "part_moments",
+            name: name.clone(),
+            tag_id: None,
+            confidence: 0.0,
+            status: Status::TouchingParts,
+            reason: Some(format!(
+                "touching or overlapping `{name}` parts that could not be split: not picked"
+            )),
+        })
+        .filter(|t| match &req.target {
+            Some(Target::Part(n)) => &t.name == n,
+            Some(Target::Tag(_)) => false,
+            None => true,
+        })
+        .collect();
     let base_from_world = rc.world_from_base.inverse();
     let pos_of = |c: &Candidate| (base_from_camera * c.camera_from_object).translation().xy();
     cands.sort_by(|a, b| {
@@ -314,6 +345,9 @@ fn plan_at_capture(
             })
             .collect();
         cands = keep;
+        if cands.is_empty() && !touching.is_empty() {
+            return Ok(touching_plan(cell, warnings, touching, finish(timings)));
+        }
         if cands.is_empty() {
             return Ok(empty_plan(
                 Status::UnknownTarget,
@@ -323,6 +357,9 @@ fn plan_at_capture(
                 finish(timings),
             ));
         }
+    }
+    if cands.is_empty() && !touching.is_empty() {
+        return Ok(touching_plan(cell, warnings, touching, finish(timings)));
     }
     if cands.is_empty() {
         return Ok(empty_plan(
@@ -372,6 +409,7 @@ fn plan_at_capture(
                 status: Status::Ok,
                 reason: None,
             });
+            alternatives.extend(touching);
             plan.alternatives = alternatives;
             plan.warnings = warnings;
             plan.timings_ms = finish(timings);
@@ -383,10 +421,25 @@ fn plan_at_capture(
             let status = first.status;
             let mut plan = empty_plan(status, cell, warnings, vec![], finish(timings));
             plan.target = Some(first);
+            alternatives.extend(touching);
             plan.alternatives = alternatives;
             Ok(plan)
         }
     }
+}
+
+/// Only touching parts hold the target: `TOUCHING_PARTS`, the first refusal as the target.
+fn touching_plan(
+    cell: &Cell,
+    warnings: Vec<String>,
+    mut touching: Vec<TargetOut>,
+    timings: analyze::StageTimings,
+) -> PickPlan {
+    let first = touching.remove(0);
+    let mut plan = empty_plan(Status::TouchingParts, cell, warnings, vec![], timings);
+    plan.target = Some(first);
+    plan.alternatives = touching;
+    plan
 }
 
 fn empty_plan(

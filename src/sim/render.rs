@@ -119,6 +119,42 @@ pub struct Look {
     /// When set, every part's grey is the plane's plus this (low-contrast parts), not the library's.
     #[serde(default)]
     pub part_contrast: Option<f64>,
+    /// A soft shadow over everything (the robot's arm, a person): a band of lost light.
+    #[serde(default)]
+    pub shadow: Option<Shadow>,
+}
+
+/// A straight band of shadow across the image, with soft edges.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Shadow {
+    /// Fraction of the light lost in the band's core (0–1): every grey there is scaled by 1 − depth.
+    pub depth: f64,
+    /// A point on the band's centre line (px).
+    pub center_px: [f64; 2],
+    /// Direction of the band (deg, from image +x toward +y).
+    pub angle_deg: f64,
+    /// Full width of the core (px).
+    pub width_px: f64,
+    /// Width of each soft edge, over which the shadow fades out (raised cosine, px).
+    pub softness_px: f64,
+}
+
+impl Shadow {
+    /// The fraction of the light lost at pixel (u, v).
+    fn at(&self, u: f64, v: f64) -> f64 {
+        let (s, c) = self.angle_deg.to_radians().sin_cos();
+        // Distance from the centre line (its normal is (−sin, cos)).
+        let d = (-(u - self.center_px[0]) * s + (v - self.center_px[1]) * c).abs() - 0.5 * self.width_px;
+        let f = if d <= 0.0 {
+            1.0
+        } else if d >= self.softness_px {
+            0.0
+        } else {
+            0.5 * (1.0 + (std::f64::consts::PI * d / self.softness_px.max(1e-9)).cos())
+        };
+        self.depth.clamp(0.0, 1.0) * f
+    }
 }
 
 impl Default for Look {
@@ -134,6 +170,7 @@ impl Default for Look {
             light_gradient: 0.0,
             vignetting: 0.0,
             part_contrast: None,
+            shadow: None,
         }
     }
 }
@@ -494,6 +531,13 @@ pub fn render_in(
                 let (dx, dy) = (u as f64 - cx, v as f64 - cy);
                 img[v * w + u] += look.light_gradient * (u as f64 / (w - 1).max(1) as f64 - 0.5)
                     - look.vignetting * (dx * dx + dy * dy) / r2max.max(1.0);
+            }
+        }
+    }
+    if let Some(sh) = &look.shadow {
+        for v in wy0..=wy1 {
+            for u in wx0..=wx1 {
+                img[v * w + u] *= 1.0 - sh.at(u as f64, v as f64);
             }
         }
     }

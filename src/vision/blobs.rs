@@ -98,6 +98,17 @@ pub fn edge_density(mask: &GreyImage) -> f64 {
 }
 
 pub fn find_blobs(mask: &GreyImage, eight: bool, min_area_px: u32) -> Result<Vec<Blob>, VisionError> {
+    find_blobs_ignoring_holes(mask, eight, min_area_px, 0.0)
+}
+
+/// As [`find_blobs`], with holes enclosing less than `min_hole_area_px` (the area inside the hole's
+/// contour, px²) taken for noise: neither traced nor counted, so the plane measurement fills them.
+pub fn find_blobs_ignoring_holes(
+    mask: &GreyImage,
+    eight: bool,
+    min_area_px: u32,
+    min_hole_area_px: f64,
+) -> Result<Vec<Blob>, VisionError> {
     if mask.width == 0 || mask.height == 0 || mask.data.len() != mask.width * mask.height {
         return Err(VisionError::BadArgument(
             "mask size does not match its data".into(),
@@ -169,7 +180,7 @@ pub fn find_blobs(mask: &GreyImage, eight: bool, min_area_px: u32) -> Result<Vec
         let (_, l1, l2) = m.principal();
         let (_, orientation, _, defined) = crate::geometry::moments::principal_frame(&m);
         let ambiguous = !defined;
-        let cf = contour_features(&blob_mask, bw, bh, bx, by)?;
+        let cf = contour_features(&blob_mask, bw, bh, bx, by, min_hole_area_px)?;
         let (perimeter, rect_w, rect_l, rect_a, holes) = (
             cf.perimeter,
             cf.rect_w,
@@ -233,7 +244,14 @@ fn to_points(c: &Vector<Point>) -> Vec<[f64; 2]> {
 }
 
 /// Perimeter, minimum-area rectangle (width ≤ length, angle) and the contours, from the blob's own mask.
-fn contour_features(blob: &[u8], w: i32, h: i32, ox: i32, oy: i32) -> Result<ContourFeatures, VisionError> {
+fn contour_features(
+    blob: &[u8],
+    w: i32,
+    h: i32,
+    ox: i32,
+    oy: i32,
+    min_hole_area_px: f64,
+) -> Result<ContourFeatures, VisionError> {
     // Pad by one pixel so contours never touch the ROI edge.
     let (pw, ph) = (w + 2, h + 2);
     let mut padded = vec![0u8; (pw * ph) as usize];
@@ -270,6 +288,12 @@ fn contour_features(blob: &[u8], w: i32, h: i32, ox: i32, oy: i32) -> Result<Con
                 outer = Some(i);
             }
         } else {
+            if min_hole_area_px > 0.0 {
+                let c = contours.get(i).map_err(backend)?;
+                if imgproc::contour_area(&c, false).map_err(backend)? < min_hole_area_px {
+                    continue;
+                }
+            }
             hole_count += 1;
             if trace_holes {
                 holes.push(to_points(&contours.get(i).map_err(backend)?));
@@ -308,4 +332,267 @@ fn contour_features(blob: &[u8], w: i32, h: i32, ox: i32, oy: i32) -> Result<Con
         holes,
         hole_count,
     })
+}
+
+/// Splits a blob that is `k` touching parts into `k` pieces (distance transform + watershed): seeds
+/// are the components of the distance transform above a level, the level lowered from 95 % of its
+/// maximum in 5 % steps until exactly `k` components of at least 4 px appear; every blob pixel then
+/// goes to the seed it is reached from first by a flood that runs down the distance transform
+/// (ties: the lower pixel index). None when no level gives `k` seeds (a convex union, such as two
+/// rectangles side by side, has one ridge and never splits). The pieces are measured as blobs of their
+/// own (labels 0), largest first; `eight` is the connectivity the mask was labelled with.
+/// Cost: one distance transform and one sort of the blob's pixels, then one flood per k.
+pub struct Splitter {
+    w: usize,
+    h: usize,
+    /// Window origin in the image (px).
+    ox: i32,
+    oy: i32,
+    on: Vec<bool>,
+    d: Vec<f32>,
+    /// Maxima of the distance transform by persistence (largest first): (persistence, pixel).
+    lives: Vec<(f32, usize)>,
+    eight: bool,
+}
+
+impl Splitter {
+    /// The distance transform of `blob` and its maxima ranked by persistence (once per blob; then
+    /// [`Splitter::pieces`] for each k). None for a blob without a contour or with more holes than
+    /// [`MAX_HOLES`] (texture).
+    pub fn new(blob: &Blob, eight: bool) -> Result<Option<Splitter>, VisionError> {
+        use std::cmp::Reverse;
+        if blob.outer_contour_px.len() < 3 || blob.holes as usize > MAX_HOLES {
+            return Ok(None);
+        }
+        // The blob re-drawn from its contours in its box, padded by one pixel of background.
+        let [bx, by, bw, bh] = blob.bbox_px;
+        let (pw, ph) = (bw as i32 + 2, bh as i32 + 2);
+        let (ox, oy) = (bx as i32 - 1, by as i32 - 1);
+        let to_vec = |c: &[[f64; 2]]| -> Vector<Point> {
+            c.iter()
+                .map(|p| Point::new(p[0].round() as i32 - ox, p[1].round() as i32 - oy))
+                .collect()
+        };
+        let mut local =
+            Mat::new_rows_cols_with_default(ph, pw, opencv::core::CV_8UC1, opencv::core::Scalar::all(0.0))
+                .map_err(backend)?;
+        let mut outer: Vector<Vector<Point>> = Vector::new();
+        outer.push(to_vec(&blob.outer_contour_px));
+        let fill = |m: &mut Mat, cs: &Vector<Vector<Point>>, v: f64| {
+            imgproc::draw_contours(
+                m,
+                cs,
+                -1,
+                opencv::core::Scalar::all(v),
+                imgproc::FILLED,
+                imgproc::LINE_8,
+                &opencv::core::no_array(),
+                i32::MAX,
+                Point::new(0, 0),
+            )
+            .map_err(backend)
+        };
+        fill(&mut local, &outer, 255.0)?;
+        let holes: Vector<Vector<Point>> = blob.hole_contours_px.iter().map(|h| to_vec(h)).collect();
+        if !holes.is_empty() {
+            // A hole's interior is background; its boundary pixels (on the contour) belong to the blob.
+            fill(&mut local, &holes, 0.0)?;
+            imgproc::draw_contours(
+                &mut local,
+                &holes,
+                -1,
+                opencv::core::Scalar::all(255.0),
+                1,
+                imgproc::LINE_8,
+                &opencv::core::no_array(),
+                i32::MAX,
+                Point::new(0, 0),
+            )
+            .map_err(backend)?;
+        }
+        let mut dist = Mat::default();
+        imgproc::distance_transform(&local, &mut dist, imgproc::DIST_L2, 5, opencv::core::CV_32F)
+            .map_err(backend)?;
+        let on: Vec<bool> = local
+            .data_bytes()
+            .map_err(backend)?
+            .iter()
+            .map(|&v| v != 0)
+            .collect();
+        let d: Vec<f32> = dist.data_typed::<f32>().map_err(backend)?.to_vec();
+        let (w, h) = (pw as usize, ph as usize);
+        let max = d.iter().copied().fold(0.0f32, f32::max);
+        if max <= 1.0 {
+            return Ok(None);
+        }
+        let neighbours = |i: usize| {
+            let (x, y) = (i % w, i / w);
+            [
+                (x > 0).then(|| i - 1),
+                (x + 1 < w).then(|| i + 1),
+                (y > 0).then(|| i - w),
+                (y + 1 < h).then(|| i + w),
+            ]
+        };
+        // Seeds: the k most persistent maxima of the distance transform. Pixels join in decreasing
+        // distance (ties: lower index) with a union-find; where two components meet, the one with the
+        // lower peak dies, its persistence its peak minus the meeting distance; the last one lives for
+        // ever. A part's core is one persistent maximum; the small bumps along a ridge are not.
+        let mut order: Vec<usize> = (0..w * h).filter(|&i| on[i]).collect();
+        order.sort_by(|&a, &b| d[b].total_cmp(&d[a]).then(a.cmp(&b)));
+        let mut parent: Vec<usize> = (0..w * h).collect();
+        let peak: Vec<usize> = (0..w * h).collect();
+        let mut done = vec![false; w * h];
+        let mut dead: Vec<(f32, usize)> = Vec::new();
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        for &p in &order {
+            done[p] = true;
+            for q in neighbours(p).into_iter().flatten() {
+                if !done[q] {
+                    continue;
+                }
+                let (rp, rq) = (root(&mut parent, p), root(&mut parent, q));
+                if rp == rq {
+                    continue;
+                }
+                // The higher peak survives (ties: the lower peak index).
+                let (keep, die) = if (d[peak[rp]], Reverse(peak[rp])) >= (d[peak[rq]], Reverse(peak[rq])) {
+                    (rp, rq)
+                } else {
+                    (rq, rp)
+                };
+                if peak[die] != p {
+                    dead.push((d[peak[die]] - d[p], peak[die]));
+                }
+                parent[die] = keep;
+            }
+        }
+        let mut lives: Vec<(f32, usize)> = Vec::new();
+        for &p in &order {
+            if root(&mut parent, p) == p {
+                lives.push((f32::INFINITY, peak[p]));
+            }
+        }
+        lives.extend(dead);
+        lives.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        Ok(Some(Splitter {
+            w,
+            h,
+            ox,
+            oy,
+            on,
+            d,
+            lives,
+            eight,
+        }))
+    }
+
+    /// The blob split into `k` pieces, or None when it has fewer than `k` persistent maxima.
+    pub fn pieces(&self, k: usize) -> Result<Option<Vec<Blob>>, VisionError> {
+        use std::cmp::Reverse;
+        use std::collections::BinaryHeap;
+        let (w, h, d, on) = (self.w, self.h, &self.d, &self.on);
+        let (ox, oy, eight) = (self.ox, self.oy, self.eight);
+        let lives = &self.lives;
+        if k < 2 {
+            return Ok(None);
+        }
+        let neighbours = |i: usize| {
+            let (x, y) = (i % w, i / w);
+            [
+                (x > 0).then(|| i - 1),
+                (x + 1 < w).then(|| i + 1),
+                (y > 0).then(|| i - w),
+                (y + 1 < h).then(|| i + w),
+            ]
+        };
+        // The k-th must stand at least 2 px and a quarter of its own height above where it meets a
+        // stronger one: a real part's core, not a bump on a ridge.
+        let Some(&(pers, pk)) = lives.get(k - 1) else {
+            return Ok(None);
+        };
+        if pers < 2.0f32.max(0.25 * d[pk]) {
+            return Ok(None);
+        }
+        let mut lab = vec![0i32; w * h];
+        for (n, &(_, pk)) in lives.iter().take(k).enumerate() {
+            lab[pk] = n as i32 + 1;
+        }
+        // Flood down the distance transform from the seeds.
+        let mut heap: BinaryHeap<(u32, Reverse<usize>)> = BinaryHeap::new();
+        for i in 0..w * h {
+            if lab[i] > 0 {
+                heap.push((d[i].to_bits(), Reverse(i)));
+            }
+        }
+        while let Some((_, Reverse(i))) = heap.pop() {
+            for j in neighbours(i).into_iter().flatten() {
+                if on[j] && lab[j] == 0 {
+                    lab[j] = lab[i];
+                    heap.push((d[j].to_bits(), Reverse(j)));
+                }
+            }
+        }
+        let mut pieces = Vec::with_capacity(k);
+        for piece in 1..=k as i32 {
+            let data = lab.iter().map(|&v| if v == piece { 255 } else { 0 }).collect();
+            let mask = GreyImage {
+                width: w,
+                height: h,
+                data,
+            };
+            let Some(mut b) = find_blobs(&mask, eight, 1)?.into_iter().next() else {
+                return Ok(None);
+            };
+            shift(&mut b, ox as f64, oy as f64);
+            b.label = 0;
+            b.touches_border = false;
+            pieces.push(b);
+        }
+        pieces.sort_by(|a, b| {
+            b.area_px
+                .total_cmp(&a.area_px)
+                .then(a.centroid_px[0].total_cmp(&b.centroid_px[0]))
+                .then(a.centroid_px[1].total_cmp(&b.centroid_px[1]))
+        });
+        Ok(Some(pieces))
+    }
+}
+
+/// Moves a blob measured in a window whose origin is (`dx`, `dy`) px into image coordinates.
+fn shift(b: &mut Blob, dx: f64, dy: f64) {
+    let m = &b.moments;
+    let n = m.m00;
+    let (x, y) = (dx, dy);
+    // Raw moments of the shifted points (x′ = x + dx, y′ = y + dy), binomially.
+    let raw = [
+        n,
+        m.m10 + x * n,
+        m.m01 + y * n,
+        m.m20 + 2.0 * x * m.m10 + x * x * n,
+        m.m11 + x * m.m01 + y * m.m10 + x * y * n,
+        m.m02 + 2.0 * y * m.m01 + y * y * n,
+        m.m30 + 3.0 * x * m.m20 + 3.0 * x * x * m.m10 + x * x * x * n,
+        m.m21 + 2.0 * x * m.m11 + x * x * m.m01 + y * m.m20 + 2.0 * x * y * m.m10 + x * x * y * n,
+        m.m12 + 2.0 * y * m.m11 + y * y * m.m10 + x * m.m02 + 2.0 * x * y * m.m01 + x * y * y * n,
+        m.m03 + 3.0 * y * m.m02 + 3.0 * y * y * m.m01 + y * y * y * n,
+    ];
+    b.moments = Moments::from_raw(raw);
+    b.centroid_px = [b.centroid_px[0] + dx, b.centroid_px[1] + dy];
+    b.bbox_px[0] = (b.bbox_px[0] as f64 + dx) as u32;
+    b.bbox_px[1] = (b.bbox_px[1] as f64 + dy) as u32;
+    for p in b
+        .outer_contour_px
+        .iter_mut()
+        .chain(b.hole_contours_px.iter_mut().flatten())
+    {
+        p[0] += dx;
+        p[1] += dy;
+    }
 }

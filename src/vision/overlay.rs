@@ -3,6 +3,7 @@
 use super::{backend, GreyImage, VisionError};
 use opencv::core::{Mat, Point, Scalar, Vector};
 use opencv::imgproc;
+use opencv::prelude::*;
 
 /// One thing to draw.
 pub struct Mark<'a> {
@@ -26,9 +27,52 @@ pub fn draw_png_at_most(
     marks: &[Mark],
     max_width_px: usize,
 ) -> Result<Vec<u8>, VisionError> {
+    draw_png_with(img, marks, None, None, max_width_px)
+}
+
+/// As [`draw_png_at_most`], the segmentation `mask` (255 = foreground) tinted orange under the marks
+/// and a `header` line (the method and level) in the top-left corner.
+pub fn draw_png_with(
+    img: &GreyImage,
+    marks: &[Mark],
+    mask: Option<&GreyImage>,
+    header: Option<&str>,
+    max_width_px: usize,
+) -> Result<Vec<u8>, VisionError> {
     let grey = img.as_mat()?;
     let mut bgr = Mat::default();
     imgproc::cvt_color_def(&grey, &mut bgr, imgproc::COLOR_GRAY2BGR).map_err(backend)?;
+    if let Some(mask) = mask.filter(|m| m.width == img.width && m.height == img.height) {
+        // 35 % orange over the foreground.
+        let mut tinted = Mat::default();
+        let orange = Mat::new_rows_cols_with_default(
+            img.height as i32,
+            img.width as i32,
+            opencv::core::CV_8UC3,
+            Scalar::new(0.0, 140.0, 255.0, 0.0),
+        )
+        .map_err(backend)?;
+        opencv::core::add_weighted_def(&bgr, 0.65, &orange, 0.35, 0.0, &mut tinted).map_err(backend)?;
+        tinted
+            .copy_to_masked(&mut bgr, &mask.as_mat()?)
+            .map_err(backend)?;
+    }
+    if let Some(text) = header {
+        for (colour, thickness) in [(Scalar::all(0.0), 3), (Scalar::all(255.0), 1)] {
+            imgproc::put_text(
+                &mut bgr,
+                text,
+                Point::new(8, 20),
+                imgproc::FONT_HERSHEY_SIMPLEX,
+                0.55,
+                colour,
+                thickness,
+                imgproc::LINE_AA,
+                false,
+            )
+            .map_err(backend)?;
+        }
+    }
     for m in marks {
         let color = if m.ok {
             Scalar::new(0.0, 220.0, 0.0, 0.0)

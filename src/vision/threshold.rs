@@ -24,9 +24,21 @@ pub enum Method {
     /// wider than any part, so parts vanish from it and the light's slow change stays — and
     /// subtracted (its mean added back). For uneven light: window light, vignetting, a gradient.
     Flatten { radius_px: u32 },
-    /// Per image: `Flatten` when the estimated illumination varies by more than
-    /// `AUTO_FLATTEN_RANGE` grey levels over the image, else Otsu.
+    /// Per image: `Difference` when the camera has a reference image of the empty table, else
+    /// `Flatten` when the estimated illumination varies by more than `AUTO_FLATTEN_RANGE` grey levels
+    /// over the image, else Otsu.
     Auto { radius_px: u32 },
+    /// Difference against a reference image of the empty table (`workcell calibrate background`):
+    /// the image minus the reference (its mean added back), then the edges' half level. Removes the
+    /// light's pattern, the table's texture and fixed shadows at once; needs a fixed camera, fixed
+    /// lights and a reference that is current.
+    Difference,
+    /// Edge-based: Canny edges (σ = 1 px blur; thresholds from the image's own gradient statistics),
+    /// the regions they enclose, and of these the ones that differ from the local table level
+    /// (the `Flatten` estimate with this radius) by more than the noise allows; holes stay holes.
+    /// For scenes whose light changes too fast for a background model; boundaries are then refined
+    /// locally (no global level).
+    Edges { radius_px: u32 },
 }
 
 /// `Auto` flattens when the illumination estimate's 2nd–98th percentile range exceeds this.
@@ -122,17 +134,7 @@ fn spread(img: &GreyImage) -> u8 {
 /// need the parts to be a sizeable share of the pixels. None when the image has no edges clearly
 /// above its texture and noise (the strongest are under 4× the median gradient).
 pub fn edge_half_level(img: &GreyImage) -> Result<Option<u8>, VisionError> {
-    let blurred = gaussian_blur(img, 1.0)?;
-    let m = blurred.as_mat()?;
-    let (mut gx, mut gy) = (Mat::default(), Mat::default());
-    imgproc::sobel_def(&m, &mut gx, opencv::core::CV_32F, 1, 0).map_err(backend)?;
-    imgproc::sobel_def(&m, &mut gy, opencv::core::CV_32F, 0, 1).map_err(backend)?;
-    use opencv::core::MatTraitConstManual;
-    let (gx, gy) = (
-        gx.data_typed::<f32>().map_err(backend)?,
-        gy.data_typed::<f32>().map_err(backend)?,
-    );
-    let mag: Vec<f32> = gx.iter().zip(gy).map(|(a, b)| (a * a + b * b).sqrt()).collect();
+    let (mag, blurred) = gradient(img)?;
     if mag.is_empty() {
         return Ok(None);
     }
@@ -151,6 +153,146 @@ pub fn edge_half_level(img: &GreyImage) -> Result<Option<u8>, VisionError> {
         .collect();
     greys.sort_unstable();
     Ok(greys.get(greys.len() / 2).copied())
+}
+
+/// Gradient magnitudes (3×3 Sobel, L2) of `img` after a σ = 1 px blur, and the blurred image.
+fn gradient(img: &GreyImage) -> Result<(Vec<f32>, GreyImage), VisionError> {
+    let blurred = gaussian_blur(img, 1.0)?;
+    let m = blurred.as_mat()?;
+    let (mut gx, mut gy) = (Mat::default(), Mat::default());
+    imgproc::sobel_def(&m, &mut gx, opencv::core::CV_32F, 1, 0).map_err(backend)?;
+    imgproc::sobel_def(&m, &mut gy, opencv::core::CV_32F, 0, 1).map_err(backend)?;
+    use opencv::core::MatTraitConstManual;
+    let (gx, gy) = (
+        gx.data_typed::<f32>().map_err(backend)?,
+        gy.data_typed::<f32>().map_err(backend)?,
+    );
+    Ok((
+        gx.iter().zip(gy).map(|(a, b)| (a * a + b * b).sqrt()).collect(),
+        blurred,
+    ))
+}
+
+/// The value at quantile `q` of `v` (sorted copy; 0 when empty).
+fn quantile(v: &[f32], q: f64) -> f32 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let k = ((v.len() - 1) as f64 * q) as usize;
+    let mut c = v.to_vec();
+    let (_, x, _) = c.select_nth_unstable_by(k, f32::total_cmp);
+    *x
+}
+
+/// Canny's hysteresis thresholds for `img`, from its gradient statistics: the median gradient
+/// magnitude m (on a camera image most pixels are table, so m measures noise and texture):
+/// high = max(6 m, 8), low = high / 2, on the L2 Sobel magnitude after a σ = 1 px blur.
+pub fn canny_thresholds(img: &GreyImage) -> Result<(f64, f64), VisionError> {
+    let (mag, _) = gradient(img)?;
+    let m = quantile(&mag, 0.5) as f64;
+    let high = (6.0 * m).max(8.0);
+    Ok((0.5 * high, high))
+}
+
+/// The `Edges` mask: Canny edges (thresholds from [`canny_thresholds`]), closed by a 3×3 dilation;
+/// the 4-connected regions they leave that do not touch the image border; of these, the ones whose
+/// mean differs from the local table level ([`background`] with `radius_px`) by more than
+/// max(6, 4 σ) grey levels toward the parts' side (σ: the noise, from the median absolute
+/// deviation of image − table), each grown back by one pixel over the edge band. A part's hole is a
+/// region at the table's level, so it stays a hole.
+pub fn edge_regions(img: &GreyImage, radius_px: u32, invert: bool) -> Result<GreyImage, VisionError> {
+    use opencv::core::{Point, Size, BORDER_CONSTANT};
+    let (low, high) = canny_thresholds(img)?;
+    let blurred = gaussian_blur(img, 1.0)?;
+    let mut edges = Mat::default();
+    imgproc::canny(&blurred.as_mat()?, &mut edges, low, high, 3, true).map_err(backend)?;
+    let k3 = imgproc::get_structuring_element(imgproc::MORPH_RECT, Size::new(3, 3), Point::new(-1, -1))
+        .map_err(backend)?;
+    let border = imgproc::morphology_default_border_value().map_err(backend)?;
+    let mut closed = Mat::default();
+    imgproc::dilate(
+        &edges,
+        &mut closed,
+        &k3,
+        Point::new(-1, -1),
+        1,
+        BORDER_CONSTANT,
+        border,
+    )
+    .map_err(backend)?;
+    let mut free = Mat::default();
+    opencv::core::bitwise_not_def(&closed, &mut free).map_err(backend)?;
+    let mut labels = Mat::default();
+    let mut stats = Mat::default();
+    let mut cents = Mat::default();
+    let n = imgproc::connected_components_with_stats(
+        &free,
+        &mut labels,
+        &mut stats,
+        &mut cents,
+        4,
+        opencv::core::CV_32S,
+    )
+    .map_err(backend)?;
+    if n > super::blobs::MAX_COMPONENTS {
+        return Err(VisionError::Unanalysable(format!(
+            "{} regions between the edges (at most {})",
+            n - 1,
+            super::blobs::MAX_COMPONENTS
+        )));
+    }
+    use opencv::core::{MatTraitConst, MatTraitConstManual};
+    let lab: &[i32] = labels.data_typed().map_err(backend)?;
+    let table = background(img, radius_px, invert)?;
+    // Signed contrast toward the parts' side, per pixel.
+    let sign = if invert { -1.0 } else { 1.0 };
+    let diff: Vec<f32> = img
+        .data
+        .iter()
+        .zip(&table.data)
+        .map(|(&v, &t)| sign * (v as f32 - t as f32))
+        .collect();
+    let med = quantile(&diff, 0.5);
+    let dev: Vec<f32> = diff.iter().map(|d| (d - med).abs()).collect();
+    let sigma = 1.4826 * quantile(&dev, 0.5) as f64;
+    let min_contrast = (4.0 * sigma).max(6.0);
+    let (w, h) = (img.width, img.height);
+    let mut sum = vec![0.0f64; n as usize];
+    let mut count = vec![0u64; n as usize];
+    for (l, d) in lab.iter().zip(&diff) {
+        sum[*l as usize] += *d as f64;
+        count[*l as usize] += 1;
+    }
+    let mut keep = vec![false; n as usize];
+    for l in 1..n {
+        let g = |k: i32| -> Result<i32, VisionError> { stats.at_2d::<i32>(l, k).copied().map_err(backend) };
+        let (bx, by, bw, bh) = (g(0)?, g(1)?, g(2)?, g(3)?);
+        let on_border = bx == 0 || by == 0 || (bx + bw) as usize >= w || (by + bh) as usize >= h;
+        let c = count[l as usize].max(1) as f64;
+        keep[l as usize] = !on_border && sum[l as usize] / c > min_contrast;
+    }
+    let regions: Vec<u8> = lab
+        .iter()
+        .map(|&l| if keep[l as usize] { 255 } else { 0 })
+        .collect();
+    let regions = GreyImage {
+        width: w,
+        height: h,
+        data: regions,
+    };
+    // Grown back over the dilated edge band.
+    let mut grown = Mat::default();
+    imgproc::dilate(
+        &regions.as_mat()?,
+        &mut grown,
+        &k3,
+        Point::new(-1, -1),
+        1,
+        BORDER_CONSTANT,
+        border,
+    )
+    .map_err(backend)?;
+    mat_to_grey_pub(&grown)
 }
 
 /// `img` minus its illumination estimate, the estimate's mean added back (clamped to 0–255).
@@ -237,20 +379,27 @@ pub fn valley(hist: &[u64; 256]) -> Option<u8> {
     None
 }
 
-/// A segmentation: the mask, the global level (None for adaptive), the image the level applies to
-/// when it is not the input (the flattened image), and the method that made it.
+/// A segmentation: the mask, the global level (None for adaptive and edges), the image the level
+/// applies to when it is not the input (the flattened image), and the method that made it.
 pub struct Segmented {
     pub mask: GreyImage,
     pub level: Option<u8>,
     /// `flatten` (or `auto` that flattened): the input minus its illumination — sub-pixel edges are
     /// found on it at `level`.
     pub flattened: Option<GreyImage>,
-    /// `fixed`, `otsu`, `valley`, `adaptive_mean`, `adaptive_gaussian` or `flatten`.
+    /// `fixed`, `otsu`, `valley`, `adaptive_mean`, `adaptive_gaussian`, `flatten`, `difference` or
+    /// `edges`.
     pub method: &'static str,
 }
 
-/// Segments `img`: [`apply`] and what the level refers to.
-pub fn segment(img: &GreyImage, method: Method, invert: bool) -> Result<Segmented, VisionError> {
+/// Segments `img`: [`apply`] and what the level refers to. `reference` is the camera's image of the
+/// empty table, when it has one (`Difference` needs it; `Auto` uses it when present).
+pub fn segment(
+    img: &GreyImage,
+    method: Method,
+    invert: bool,
+    reference: Option<&GreyImage>,
+) -> Result<Segmented, VisionError> {
     let name = match method {
         Method::Fixed(_) => "fixed",
         Method::Otsu => "otsu",
@@ -258,7 +407,42 @@ pub fn segment(img: &GreyImage, method: Method, invert: bool) -> Result<Segmente
         Method::AdaptiveMean { .. } => "adaptive_mean",
         Method::AdaptiveGaussian { .. } => "adaptive_gaussian",
         Method::Flatten { .. } | Method::Auto { .. } => "flatten",
+        Method::Difference => "difference",
+        Method::Edges { .. } => "edges",
     };
+    if let Method::Edges { radius_px } = method {
+        return Ok(Segmented {
+            mask: edge_regions(img, radius_px, invert)?,
+            level: None,
+            flattened: None,
+            method: name,
+        });
+    }
+    if matches!(method, Method::Difference) || (matches!(method, Method::Auto { .. }) && reference.is_some())
+    {
+        let bg = reference.ok_or_else(|| {
+            VisionError::BadArgument(
+                "the `difference` threshold needs a reference image (vision.background)".into(),
+            )
+        })?;
+        if bg.width != img.width || bg.height != img.height {
+            return Err(VisionError::BadArgument(format!(
+                "the reference image is {}×{}, the image {}×{}",
+                bg.width, bg.height, img.width, img.height
+            )));
+        }
+        let flat = flatten(img, bg);
+        let (mask, level) = match edge_half_level(&flat)? {
+            Some(t) => apply(&flat, Method::Fixed(t), invert)?,
+            None => apply(&flat, Method::Otsu, invert)?,
+        };
+        return Ok(Segmented {
+            mask,
+            level,
+            flattened: Some(flat),
+            method: "difference",
+        });
+    }
     if let Method::Flatten { radius_px } | Method::Auto { radius_px } = method {
         let bg = background(img, radius_px, invert)?;
         if !(matches!(method, Method::Auto { .. }) && spread(&bg) <= AUTO_FLATTEN_RANGE) {
@@ -311,9 +495,9 @@ pub fn apply(img: &GreyImage, method: Method, invert: bool) -> Result<(GreyImage
         )
     };
     match method {
-        Method::Flatten { .. } | Method::Auto { .. } => {
-            // The level is the flattened image's (see `segment`).
-            let s = segment(img, method, invert)?;
+        Method::Flatten { .. } | Method::Auto { .. } | Method::Edges { .. } | Method::Difference => {
+            // The level is the flattened image's (see `segment`); no reference here.
+            let s = segment(img, method, invert, None)?;
             Ok((s.mask, s.level))
         }
         Method::Fixed(t) => Ok(fixed(t)),

@@ -298,6 +298,11 @@ paths:
     post:
       operationId: analyze
       summary: Blobs and recognised parts with camera_from_object
+      description: >-
+        `segmentation` names the method that made the mask (`auto` says which it chose). Every blob has a
+        `verdict` (part, split, touching, unrecognised, border, not_measurable) and, unless it is a whole
+        recognised part, a `reason`; pieces split from touching parts follow the original blobs, and their
+        parts have `touching: true`.
       requestBody:
         required: true
         content:

@@ -30,6 +30,45 @@ fn benches(c: &mut Criterion) {
         let plane = cell.camera_from_plane(None).unwrap();
         b.iter(|| workcell::perception::analyze(&cell, black_box(&img), &plane).unwrap())
     });
+    // Uneven light (±60 grey levels across the image, vignetting, parts 30 levels above the table),
+    // 8 parts: the full analysis with each segmentation that handles it.
+    let look = Look {
+        gradient: 0.0,
+        light_gradient: 120.0,
+        vignetting: 20.0,
+        plane_grey: 85.0,
+        part_contrast: Some(30.0),
+        ..Look::default()
+    };
+    let mut rng = Rng::new(9);
+    let placements = random_placements(&cell.parts, 8, [0.14, 0.08], 0.01, &mut rng);
+    let stage = Stage::of(&cell).unwrap();
+    let (uneven, _) = render(&stage, &placements, &[], &look, 9).unwrap();
+    let frames: Vec<_> = (0..4)
+        .map(|k| render(&stage, &[], &[], &look, 100 + k).unwrap().0)
+        .collect();
+    let reference = std::sync::Arc::new(threshold::average_frames(&frames).unwrap());
+    let plane = cell.camera_from_plane(None).unwrap();
+    for (name, method, with_reference) in [
+        ("otsu", threshold::Method::Otsu, false),
+        ("flatten", threshold::Method::Flatten { radius_px: 64 }, false),
+        ("edges", threshold::Method::Edges { radius_px: 64 }, false),
+        ("difference", threshold::Method::Difference, true),
+    ] {
+        let mut c2 =
+            Cell::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration/cells/demo.toml")).unwrap();
+        c2.vision.threshold = method;
+        c2.vision.background = with_reference.then(|| reference.clone());
+        let a = workcell::perception::analyze(&c2, &uneven, &plane).unwrap();
+        let n = a.parts.iter().filter(|p| p.recognition.part.is_some()).count();
+        eprintln!(
+            "uneven scene, {name}: {n} of {} parts recognised",
+            placements.len()
+        );
+        c.bench_function(&format!("vision/analyze_uneven_{name}_1280x720"), |b| {
+            b.iter(|| workcell::perception::analyze(&c2, black_box(&uneven), &plane).unwrap())
+        });
+    }
 }
 
 criterion_group! {

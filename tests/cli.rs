@@ -1,6 +1,10 @@
 //! The `workcell` binary: JSON on stdout, exit codes (0 ok, 1 no answer, 2 bad input), and the
 //! HTTP liveness route through the router and a real listener.
 
+#[path = "support/scratch.rs"]
+#[allow(dead_code)]
+mod scratch;
+
 use std::io::{Read, Write};
 use std::process::{Command, Output};
 
@@ -524,4 +528,154 @@ fn bar_pixels(page: &std::path::Path, shot: &std::path::Path) -> usize {
     let img = workcell::vision::decode_grey(&png).unwrap();
     assert_eq!((img.width, img.height), (1200, 1400));
     img.data.iter().filter(|&&g| (82..=86).contains(&g)).count()
+}
+
+#[test]
+fn a_reference_of_the_empty_table_makes_difference_segmentation_and_the_overlay_shows_it() {
+    // Frames of the empty table under uneven light → `calibrate background` → a cell with
+    // `threshold = "difference"` → `analyze --overlay`: every part recognised, the method named, the
+    // mask tinted in the overlay.
+    use workcell::sim::render::{render, Look, Placement, Stage};
+    let d = scratch("background");
+    let cal = d.join("calibration");
+    scratch::copy_tree(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration"),
+        &cal,
+    );
+    let demo = cal.join("cells/demo.toml");
+    let cell = workcell::config::Cell::load(&demo).unwrap();
+    let stage = Stage::of(&cell).unwrap();
+    let look = Look {
+        gradient: 0.0,
+        light_gradient: 110.0,
+        vignetting: 20.0,
+        plane_grey: 85.0,
+        part_contrast: Some(30.0),
+        ..Look::default()
+    };
+    let mut frames = Vec::new();
+    for k in 0..3u64 {
+        let (img, _) = render(&stage, &[], &[], &look, 500 + k).unwrap();
+        let p = d.join(format!("empty_{k}.png"));
+        std::fs::write(&p, workcell::vision::encode_png(&img).unwrap()).unwrap();
+        frames.push(p.display().to_string());
+    }
+    let bg = cal.join("cells/background.png");
+    let mut args = vec!["calibrate", "background"];
+    args.extend(frames.iter().map(String::as_str));
+    let bg_s = bg.display().to_string();
+    args.extend(["--out", &bg_s]);
+    let out = workcell(&args);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v = json(&out);
+    assert_eq!(
+        (v["frames"].as_u64(), v["width_px"].as_u64()),
+        (Some(3), Some(1280))
+    );
+    // The renderer's noise is σ = 2 grey levels (quantised, then blurred by 0.7 px).
+    let sigma = v["frame_noise_sigma"].as_f64().unwrap();
+    assert!((0.5..2.5).contains(&sigma), "frame noise {sigma}");
+    assert!(bg.exists());
+    let text = std::fs::read_to_string(&demo).unwrap().replace(
+        "threshold = \"otsu\"",
+        "threshold = \"difference\"\nbackground = \"background.png\"",
+    );
+    let diff_cell = cal.join("cells/difference.toml");
+    std::fs::write(&diff_cell, text).unwrap();
+    let p = |part: &str, x: f64, y: f64, th: f64| Placement {
+        part: part.into(),
+        x_m: x,
+        y_m: y,
+        theta_deg: th,
+    };
+    let placements = [
+        p("bracket", -0.05, 0.02, 20.0),
+        p("washer", 0.04, -0.02, 0.0),
+        p("wedge", 0.0, -0.04, 75.0),
+    ];
+    let (img, _) = render(&stage, &placements, &[], &look, 600).unwrap();
+    let image = d.join("scene.png");
+    std::fs::write(&image, workcell::vision::encode_png(&img).unwrap()).unwrap();
+    let overlay = d.join("overlay.png");
+    let out = workcell(&[
+        "analyze",
+        &image.display().to_string(),
+        "--cell",
+        &diff_cell.display().to_string(),
+        "--overlay",
+        &overlay.display().to_string(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v = json(&out);
+    assert_eq!(v["segmentation"], "difference");
+    let mut names: Vec<&str> = v["parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|p| p["recognition"]["part"].as_str())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["bracket", "washer", "wedge"], "{v}");
+    assert!(
+        v["blobs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|b| b["verdict"] == "part"),
+        "{v}"
+    );
+    // The overlay tints the mask orange (B < G < R): about the parts' area in pixels.
+    let png = std::fs::read(&overlay).unwrap();
+    let mut dec = zune_png::PngDecoder::new(zune_png::zune_core::bytestream::ZCursor::new(&png[..]));
+    let rgb = dec.decode_raw().unwrap();
+    assert_eq!(rgb.len(), 1280 * 720 * 3, "an RGB overlay");
+    let tinted = rgb
+        .chunks_exact(3)
+        .filter(|p| p[0] as i32 > p[1] as i32 + 15 && p[1] as i32 > p[2] as i32 + 15)
+        .count();
+    let area: f64 = v["blobs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["area_px"].as_f64().unwrap())
+        .sum();
+    assert!(
+        (tinted as f64) > 0.8 * area && (tinted as f64) < 1.3 * area,
+        "{tinted} tinted pixels for {area} px of blobs"
+    );
+    // A reference of another size, and `difference` without one, are configuration errors.
+    std::fs::write(
+        &bg,
+        workcell::vision::encode_png(&workcell::vision::GreyImage::new(64, 48, 80)).unwrap(),
+    )
+    .unwrap();
+    let out = workcell(&[
+        "analyze",
+        &image.display().to_string(),
+        "--cell",
+        &diff_cell.display().to_string(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("vision.background"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&diff_cell)
+        .unwrap()
+        .replace("background = \"background.png\"\n", "");
+    std::fs::write(&diff_cell, text).unwrap();
+    let out = workcell(&[
+        "analyze",
+        &image.display().to_string(),
+        "--cell",
+        &diff_cell.display().to_string(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("BAD_CONFIG"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&d);
 }

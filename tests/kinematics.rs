@@ -639,3 +639,37 @@ fn prismatic_and_modified_dh_chains_solve_numerically() {
         std::f64::consts::FRAC_PI_2
     );
 }
+
+#[test]
+fn closed_form_manipulability_equals_the_full_jacobian_determinant() {
+    // The closed form's |det J| (factored at the wrist centre for spherical wrists) against the 6×6
+    // Jacobian at the flange, for every solution of many poses.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration/robots");
+    let mut checked = 0;
+    for name in ["puma560", "irb120", "niku6"] {
+        let r = workcell::kinematics::Robot::resolve(name, &dir).unwrap();
+        for k in 0..40 {
+            let q: Vec<f64> = (0..6)
+                .map(|i| ((k * 7 + i * 13) % 17) as f64 * 0.37 - 2.9)
+                .map(|v: f64| v.clamp(-2.5, 2.5))
+                .collect();
+            let t = workcell::kinematics::fk(&r, &q).unwrap();
+            let Ok(res) = workcell::kinematics::ik(&r, &t, &workcell::kinematics::IkOptions::default())
+            else {
+                continue;
+            };
+            for s in &res.solutions {
+                let j = workcell::kinematics::jacobian_base(&r, &s.joints_rad);
+                let full = j.determinant().abs();
+                assert!(
+                    (s.manipulability - full).abs() <= 1e-9 * full.max(1e-6),
+                    "{name} {:?}: {} vs {full}",
+                    s.joints_rad,
+                    s.manipulability
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 500, "{checked} solutions checked");
+}

@@ -341,6 +341,10 @@ pub fn rotation_angle(r: &Matrix3<f64>) -> f64 {
     );
     let s = 0.5 * skew.norm();
     let c = 0.5 * (r.trace() - 1.0);
+    if c > 0.0 && s < 1e-6 {
+        // atan(s/c) = s/c − (s/c)³/3 + …: below 1e-6 the cubic term is under 4e-19 (residual checks).
+        return s / c;
+    }
     s.atan2(c)
 }
 

@@ -95,9 +95,19 @@ pub struct NoRoot {
     pub reach_max_m: f64,
 }
 
+/// The standard-DH link transform A_i from the sine and cosine of its DH angle θ (offset included).
+fn dh_link(robot: &Robot, i: usize, st: f64, ct: f64) -> Pose {
+    let j = &robot.joints[i];
+    let (sa, ca) = (j.sin_alpha, j.cos_alpha);
+    Pose {
+        r: Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca),
+        p: Vector3::new(j.a_m * ct, j.a_m * st, j.d_m),
+    }
+}
+
 /// Solves A·sinθ + B·cosθ = C (App. A.3, Method 1): both roots, or None when |C| > √(A²+B²).
 fn sin_cos_eq(a: f64, b: f64, c: f64) -> Option<[f64; 2]> {
-    let d = a.hypot(b);
+    let d = (a * a + b * b).sqrt(); // lengths in metres: no overflow for hypot to guard
     if d < DEGENERATE_TOL {
         return None;
     }
@@ -234,7 +244,7 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> Result<Vec<([f64;
     let pw = t.p - d6 * a_axis;
     let lateral = d2 + d3 + ca3 * d4; // wrist-centre z in frame 1
     let b = sa3 * d4;
-    let forearm = a3.hypot(b);
+    let forearm = (a3 * a3 + b * b).sqrt();
     let reach_min = (a2.abs() - forearm).abs();
     let reach_max = a2.abs() + forearm;
     let mut out = Vec::with_capacity(8);
@@ -243,39 +253,35 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> Result<Vec<([f64;
 
     // θ1: sα1·px·s1 − sα1·py·c1 = lateral − cα1(pz − d1)
     let (aa, bb, cc) = (sa1 * pw.x, -sa1 * pw.y, lateral - ca1 * (pw.z - d1));
-    let shoulder_degenerate = aa.hypot(bb) < DEGENERATE_TOL;
-    let t1s: Vec<f64> = if shoulder_degenerate {
+    let shoulder_degenerate = (aa * aa + bb * bb).sqrt() < DEGENERATE_TOL;
+    let t1s: &[f64] = &if shoulder_degenerate {
         if cc.abs() > 1e-9 {
             shoulder_reason = Some(format!(
                 "wrist centre on the base axis but the shoulder offset is {:.6} m",
                 lateral
             ));
-            vec![]
+            [f64::NAN; 2]
         } else {
-            vec![theta_ref[0], theta_ref[0] + PI]
+            [theta_ref[0], theta_ref[0] + PI]
         }
     } else {
         match sin_cos_eq(aa, bb, cc) {
-            Some(r) => r.to_vec(),
+            Some(r) => r,
             None => {
                 shoulder_reason = Some(format!(
                     "wrist centre is {:.6} m from the base axis, inside the shoulder offset {:.6} m",
                     pw.x.hypot(pw.y),
                     lateral.abs()
                 ));
-                vec![]
+                [f64::NAN; 2]
             }
         }
     };
-    let mut seen_t1: Vec<f64> = Vec::new();
-    for t1 in t1s {
-        if seen_t1
-            .iter()
-            .any(|&s| crate::geometry::frames::wrap_pi(s - t1).abs() < 1e-12)
-        {
-            continue; // double root (wrist centre exactly at the offset circle)
+    let same = |a: f64, b: f64| crate::geometry::frames::wrap_pi(a - b).abs() < 1e-12;
+    for (i1, &t1) in t1s.iter().enumerate() {
+        if t1.is_nan() || (i1 == 1 && same(t1s[0], t1)) {
+            continue; // no root, or a double root (wrist centre exactly at the offset circle)
         }
-        seen_t1.push(t1);
         let (s1, c1) = t1.sin_cos();
         let y0 = -s1 * pw.x + c1 * pw.y;
         let x1 = c1 * pw.x + s1 * pw.y - a1;
@@ -284,35 +290,32 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> Result<Vec<([f64;
         dist_seen = r2.sqrt();
         let u = (r2 - a2 * a2 - a3 * a3 - b * b) / (2.0 * a2);
         let Some(t3s) = sin_cos_eq(b, a3, u) else { continue };
-        let mut t3_done: Vec<f64> = Vec::new();
-        for t3 in t3s {
-            if t3_done
-                .iter()
-                .any(|&s| crate::geometry::frames::wrap_pi(s - t3).abs() < 1e-12)
-            {
+        let a01 = dh_link(robot, 0, s1, c1);
+        for (i3, &t3) in t3s.iter().enumerate() {
+            if i3 == 1 && same(t3s[0], t3) {
                 continue;
             }
-            t3_done.push(t3);
             let (s3, c3) = t3.sin_cos();
             let uu = c3 * a3 + s3 * b;
             let vv = s3 * a3 - c3 * b;
             let t2 = y1.atan2(x1) - vv.atan2(a2 + uu);
-            let q3 = [t1, t2, t3];
-            let mut r03 = Pose::IDENTITY;
-            for (i, &th) in q3.iter().enumerate() {
-                r03 = r03.mul(&link_pose(robot, i, th - j[i].theta_offset_rad));
-            }
+            let (s2, c2) = t2.sin_cos();
+            let r03 = a01
+                .mul(&dh_link(robot, 1, s2, c2))
+                .mul(&dh_link(robot, 2, s3, c3));
             let m: Matrix3<f64> = r03.r.transpose() * t.r;
             let c5 = (-m[(2, 2)] * sa4 * sa5).clamp(-1.0, 1.0);
             let s5abs = (1.0 - c5 * c5).sqrt();
             let wrist_degenerate = s5abs < DEGENERATE_TOL;
-            let s5s: Vec<f64> = if wrist_degenerate {
-                vec![0.0]
+            let s5s: &[f64] = if wrist_degenerate {
+                &[0.0]
             } else {
-                vec![s5abs, -s5abs]
+                &[s5abs, -s5abs]
             };
-            for s5 in s5s {
-                let t5 = s5.atan2(c5);
+            // atan2 is odd in y: the flipped wrist's θ5 is exactly −θ5.
+            let t5_up = s5abs.atan2(c5);
+            for &s5 in s5s {
+                let t5 = if s5 >= 0.0 { t5_up } else { -t5_up };
                 let t4 = if wrist_degenerate {
                     theta_ref[3]
                 } else {

@@ -97,9 +97,34 @@ pub fn fk(robot: &Robot, q: &[f64]) -> Result<Transform<Base, Flange>, super::Ki
 
 /// Frames ^0T_0..^0T_n on the stack (n ≤ 12).
 pub(crate) fn frames_fixed(robot: &Robot, q: &[f64], out: &mut [Pose; 13]) {
-    out[0] = Pose::IDENTITY;
-    for (i, &qi) in q.iter().enumerate() {
-        out[i + 1] = out[i].mul(&link_pose(robot, i, qi));
+    frames_fixed_from(robot, q, out, 0);
+}
+
+/// As [`frames_fixed`], `out[0..=keep]` already holding the frames of a `q` whose first `keep` joint
+/// values are these.
+pub(crate) fn frames_fixed_from(robot: &Robot, q: &[f64], out: &mut [Pose; 13], keep: usize) {
+    if keep == 0 {
+        out[0] = Pose::IDENTITY;
+    }
+    for (i, &qi) in q.iter().enumerate().skip(keep) {
+        let j = &robot.joints[i];
+        out[i + 1] = if robot.convention == DhConvention::StandardDh && j.kind == JointType::Revolute {
+            // R·A_i with A_i's structure: x' = c·x + s·y, y' = cα·(−s·x + c·y) + sα·z,
+            // z' = sα·(s·x − c·y) + cα·z, p' = p + a·x' + d·z (x, y, z the columns of R).
+            let (st, ct) = (qi + j.theta_offset_rad).sin_cos();
+            let f = &out[i];
+            let (x, y, z) = (f.r.column(0), f.r.column(1), f.r.column(2));
+            let x1 = x * ct + y * st;
+            let w = y * ct - x * st;
+            let y1 = w * j.cos_alpha + z * j.sin_alpha;
+            let z1 = z * j.cos_alpha - w * j.sin_alpha;
+            Pose {
+                p: f.p + x1 * j.a_m + z * j.d_m,
+                r: Matrix3::from_columns(&[x1, y1, z1]),
+            }
+        } else {
+            out[i].mul(&link_pose(robot, i, qi))
+        };
     }
 }
 

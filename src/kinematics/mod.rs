@@ -140,13 +140,13 @@ fn check_target(t: &Transform<Base, Flange>) -> Result<(), KinError> {
 pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> Result<IkResult, KinError> {
     check_target(target)?;
     let n = robot.dof();
-    let reference: Vec<f64> = match opts.current {
-        Some(c) => {
-            robot.check_joints(c)?;
-            c.to_vec()
-        }
-        None => vec![0.0; n],
-    };
+    // On the stack: a robot has at most 12 joints (checked at load).
+    let mut reference_buf = [0.0f64; 12];
+    if let Some(c) = opts.current {
+        robot.check_joints(c)?;
+        reference_buf[..n].copy_from_slice(c);
+    }
+    let reference = &reference_buf[..n];
     let base_from_last = *target * robot.flange_from_last;
     let goal = Pose {
         r: *base_from_last.rotation(),
@@ -181,36 +181,42 @@ pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> 
             }
         }
         None => {
-            let roots = numeric::solve_all(robot, &goal, &reference);
+            let roots = numeric::solve_all(robot, &goal, reference);
             (Solver::Numeric, roots, false)
         }
     };
 
-    let mut sols: Vec<IkSolution> = Vec::new();
+    let mut sols: Vec<IkSolution> = Vec::with_capacity(raw.len());
+    let mut frames = [Pose::IDENTITY; 13];
+    // Closed-form roots come in pairs that differ only in the wrist: the frames of the joints
+    // they share are kept from the previous root (FK is most of the verification's cost).
+    let mut prev = [f64::NAN; 12];
     for q in raw {
         if q.iter().any(|v| !v.is_finite()) {
             continue;
         }
         let n = robot.dof();
-        let mut frames = [Pose::IDENTITY; 13];
-        dh::frames_fixed(robot, &q, &mut frames);
+        let shared = prev
+            .iter()
+            .zip(&q)
+            .take_while(|(a, b)| a.to_bits() == b.to_bits())
+            .count()
+            .min(n.saturating_sub(1));
+        dh::frames_fixed_from(robot, &q, &mut frames, shared);
+        prev[..n].copy_from_slice(&q);
         let dp = (frames[n].p - goal.p).norm();
         let dr = crate::geometry::frames::rotation_angle(&(frames[n].r.transpose() * goal.r));
         if !(dp <= ACCEPT_RESIDUAL && dr <= ACCEPT_RESIDUAL) {
             continue;
         }
         let mut q = q;
-        choose_variant(robot, &mut q, &reference);
+        choose_variant(robot, &mut q, reference);
         // Same root as one already kept: every joint equal modulo 2π (revolute) within DEDUP_TOL.
         let dup = sols.iter().any(|s| {
             s.joints_rad.iter().zip(&q).zip(&robot.joints).all(|((a, b), j)| {
                 let d = a - b;
-                let d = if j.kind == JointType::Revolute {
-                    wrap_pi(d)
-                } else {
-                    d
-                };
                 d.abs() < DEDUP_TOL
+                    || (j.kind == JointType::Revolute && d.abs() > PI && wrap_pi(d).abs() < DEDUP_TOL)
             })
         });
         if dup {
@@ -221,8 +227,9 @@ pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> 
             q,
             &frames,
             (dp, dr),
-            &reference,
+            reference,
             structure.is_some(),
+            structure == Some(analytic::Structure::SphericalWrist),
         ));
     }
     if sols.is_empty() {
@@ -251,27 +258,56 @@ pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> 
     })
 }
 
-/// Ranks solutions in place (see the module docs).
+/// Ranks solutions in place (see the module docs). The order is found on indices and applied once,
+/// so the solutions themselves are moved at most once each.
 pub fn rank(sols: &mut [IkSolution]) {
-    sols.sort_by(|a, b| {
-        b.within_limits
-            .cmp(&a.within_limits)
-            .then_with(|| {
-                if (a.distance_to_reference - b.distance_to_reference).abs() <= 1e-9 {
-                    std::cmp::Ordering::Equal
-                } else {
-                    a.distance_to_reference.total_cmp(&b.distance_to_reference)
-                }
-            })
-            .then_with(|| {
-                a.joints_rad
-                    .iter()
-                    .zip(&b.joints_rad)
-                    .map(|(x, y)| x.total_cmp(y))
-                    .find(|o| o.is_ne())
-                    .unwrap_or(std::cmp::Ordering::Equal)
-            })
-    });
+    let mut order: [usize; 64] = std::array::from_fn(|i| i);
+    if sols.len() > order.len() {
+        return rank_slow(sols);
+    }
+    let order = &mut order[..sols.len()];
+    order.sort_by(|&i, &j| compare(&sols[i], &sols[j]));
+    // Apply the permutation by cycles: position k takes the solution at order[k].
+    let mut done = [false; 64];
+    for start in 0..order.len() {
+        if done[start] || order[start] == start {
+            continue;
+        }
+        let mut k = start;
+        loop {
+            done[k] = true;
+            let next = order[k];
+            if next == start {
+                break;
+            }
+            sols.swap(k, next);
+            k = next;
+        }
+    }
+}
+
+fn rank_slow(sols: &mut [IkSolution]) {
+    sols.sort_by(compare);
+}
+
+fn compare(a: &IkSolution, b: &IkSolution) -> std::cmp::Ordering {
+    b.within_limits
+        .cmp(&a.within_limits)
+        .then_with(|| {
+            if (a.distance_to_reference - b.distance_to_reference).abs() <= 1e-9 {
+                std::cmp::Ordering::Equal
+            } else {
+                a.distance_to_reference.total_cmp(&b.distance_to_reference)
+            }
+        })
+        .then_with(|| {
+            a.joints_rad
+                .iter()
+                .zip(&b.joints_rad)
+                .map(|(x, y)| x.total_cmp(y))
+                .find(|o| o.is_ne())
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
 }
 
 /// Picks, per revolute joint, the 2π variant within limits nearest to the reference.
@@ -283,19 +319,24 @@ fn choose_variant(robot: &Robot, q: &mut [f64], reference: &[f64]) {
                 continue;
             }
             let base = wrap_pi(v);
-            let mut best: Option<f64> = None;
-            let kmin = ((j.min - base) / (2.0 * PI)).floor() as i64 - 1;
-            let kmax = ((j.max - base) / (2.0 * PI)).ceil() as i64 + 1;
-            for k in kmin..=kmax {
-                let c = base + 2.0 * PI * k as f64;
-                if c >= j.min - 1e-12
-                    && c <= j.max + 1e-12
-                    && best.is_none_or(|b| (c - r).abs() < (b - r).abs())
-                {
-                    best = Some(c);
+            if j.max - j.min < 2.0 * PI && base >= j.min - 1e-12 && base <= j.max + 1e-12 {
+                // The range holds at most one turn's variant, and this is it.
+                base
+            } else {
+                let mut best: Option<f64> = None;
+                let kmin = ((j.min - base) / (2.0 * PI)).floor() as i64 - 1;
+                let kmax = ((j.max - base) / (2.0 * PI)).ceil() as i64 + 1;
+                for k in kmin..=kmax {
+                    let c = base + 2.0 * PI * k as f64;
+                    if c >= j.min - 1e-12
+                        && c <= j.max + 1e-12
+                        && best.is_none_or(|b| (c - r).abs() < (b - r).abs())
+                    {
+                        best = Some(c);
+                    }
                 }
+                best.unwrap_or(base)
             }
-            best.unwrap_or(base)
         };
     }
 }
@@ -319,9 +360,12 @@ fn describe(
     (dp, dr): (f64, f64),
     reference: &[f64],
     closed_form: bool,
+    spherical_wrist: bool,
 ) -> IkSolution {
     let n = robot.dof();
-    let m = if n == 6 && robot.flange_from_last == Transform::identity() {
+    let m = if spherical_wrist {
+        spherical_det(frames).abs()
+    } else if n == 6 && robot.flange_from_last == Transform::identity() {
         // Fast path: stack-allocated 6×6 Jacobian at the last frame (= the flange).
         det6(&dh::jacobian_fixed::<6>(robot, frames)).abs()
     } else {
@@ -348,6 +392,18 @@ fn describe(
         distance_to_reference: weighted_distance(robot, &q, reference),
         joints_rad: q,
     }
+}
+
+/// det J of a 6R arm whose last three axes meet at the wrist centre (the origin of frame 5): taken
+/// about the wrist centre — det J does not depend on the reference point — J is block triangular,
+/// so det J = det[z_i × (w − o_i)]_{i=0..2} · z₃·(z₄ × z₅). Equal to the 6×6 elimination to round-off,
+/// at a fraction of its cost.
+fn spherical_det(frames: &[Pose; 13]) -> f64 {
+    let w = frames[5].p;
+    let z = |i: usize| -> nalgebra::Vector3<f64> { frames[i].r.column(2).into_owned() };
+    let c = |i: usize| z(i).cross(&(w - frames[i].p));
+    let upper = nalgebra::Matrix3::from_columns(&[c(0), c(1), c(2)]).determinant();
+    upper * z(3).dot(&z(4).cross(&z(5)))
 }
 
 /// Determinant of a 6×6 matrix by Gaussian elimination with partial pivoting on the stack
@@ -433,7 +489,7 @@ fn branch_and_singularities(
     let upper = flat(elbow_pt - shoulder);
     let fore = flat(wc - elbow_pt);
     let sin_elbow = upper.cross(&fore).norm() / (upper.norm() * fore.norm()).max(1e-300);
-    let base_axis_dist = wc.x.hypot(wc.y);
+    let base_axis_dist = (wc.x * wc.x + wc.y * wc.y).sqrt();
     // Shoulder: the wrist centre on the base axis (offset arms: on the offset cylinder).
     let offset = robot.joints[1].d_m + robot.joints[2].d_m + robot.joints[2].cos_alpha * robot.joints[3].d_m;
     if (base_axis_dist - offset.abs()).abs() < SINGULAR_TOL * robot.reach_bound_m().max(1e-3) {

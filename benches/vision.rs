@@ -26,6 +26,11 @@ fn benches(c: &mut Criterion) {
             find_blobs(&mask, true, 300).unwrap()
         })
     });
+    let demo =
+        std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("images/demo/scene_1_0000.png")).unwrap();
+    c.bench_function("vision/decode_png_demo_1280x720", |b| {
+        b.iter(|| workcell::vision::image::decode_checked(black_box(&demo), 40_000_000).unwrap())
+    });
     c.bench_function("vision/analyze_1280x720", |b| {
         let plane = cell.camera_from_plane(None).unwrap();
         b.iter(|| workcell::perception::analyze(&cell, black_box(&img), &plane).unwrap())

@@ -626,8 +626,10 @@ fn a_reference_of_the_empty_table_makes_difference_segmentation_and_the_overlay_
     );
     // The overlay tints the mask orange (B < G < R): about the parts' area in pixels.
     let png = std::fs::read(&overlay).unwrap();
-    let mut dec = zune_png::PngDecoder::new(zune_png::zune_core::bytestream::ZCursor::new(&png[..]));
-    let rgb = dec.decode_raw().unwrap();
+    let mut reader = png::Decoder::new(&png[..]).read_info().unwrap();
+    let mut rgb = vec![0u8; reader.output_buffer_size()];
+    reader.next_frame(&mut rgb).unwrap();
+    assert_eq!(reader.info().color_type, png::ColorType::Rgb);
     assert_eq!(rgb.len(), 1280 * 720 * 3, "an RGB overlay");
     let tinted = rgb
         .chunks_exact(3)

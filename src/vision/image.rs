@@ -219,25 +219,28 @@ pub struct Decoded {
     pub damage: Option<String>,
 }
 
-/// The fast path for the cameras' usual format, 8-bit greyscale PNG (mono8): `zune-png` with CRC and
-/// Adler-32 checks, ~1.5× faster than OpenCV's libpng path and bit-identical (PNG is lossless and no
+/// The fast path for the cameras' usual format, 8-bit greyscale PNG (mono8): the `png` crate (fdeflate)
+/// with CRC and Adler-32 checks, ~4× faster than OpenCV's libpng path and bit-identical (PNG is lossless and no
 /// colour conversion is involved). Anything else (colour, 16-bit, palette, animation) or any error
 /// returns None and takes the OpenCV path, which also classifies the errors.
 fn decode_grey8_png(bytes: &[u8]) -> Option<GreyImage> {
-    use zune_png::zune_core::{
-        bit_depth::BitDepth, bytestream::ZCursor, colorspace::ColorSpace, options::DecoderOptions,
-    };
-    let opts = DecoderOptions::default()
-        .png_set_confirm_crc(true)
-        .inflate_set_confirm_adler(true)
-        .set_strict_mode(true);
-    let mut d = zune_png::PngDecoder::new_with_options(ZCursor::new(bytes), opts);
-    d.decode_headers().ok()?;
-    if d.colorspace()? != ColorSpace::Luma || d.depth()? != BitDepth::Eight || d.is_animated() {
+    let mut opts = png::DecodeOptions::default();
+    opts.set_ignore_crc(false);
+    opts.set_ignore_adler32(false);
+    let mut dec = png::Decoder::new_with_options(bytes, opts);
+    dec.set_transformations(png::Transformations::IDENTITY);
+    let mut reader = dec.read_info().ok()?;
+    let info = reader.info();
+    if info.color_type != png::ColorType::Grayscale
+        || info.bit_depth != png::BitDepth::Eight
+        || info.animation_control.is_some()
+    {
         return None;
     }
-    let (width, height) = d.dimensions()?;
-    let data = d.decode_raw().ok()?;
+    let (width, height) = (info.width as usize, info.height as usize);
+    let mut data = vec![0u8; reader.output_buffer_size()];
+    let frame = reader.next_frame(&mut data).ok()?;
+    data.truncate(frame.buffer_size());
     (data.len() == width * height).then_some(GreyImage { width, height, data })
 }
 
@@ -316,4 +319,59 @@ fn decode_pixels(h: &Header, bytes: &[u8]) -> Result<GreyImage, VisionError> {
         return Err(VisionError::Undecodable);
     }
     Ok(img)
+}
+
+#[cfg(test)]
+mod fast_png_tests {
+    use super::*;
+
+    /// The fast grey path decodes exactly what OpenCV's libpng decodes, whatever the row filters
+    /// (each of PNG's five, and the encoder's adaptive choice), and refuses a flipped CRC.
+    #[test]
+    fn the_fast_grey_png_path_equals_opencv_for_every_filter() {
+        let (w, h) = (331usize, 97usize);
+        let mut seed = 12345u64;
+        let data: Vec<u8> = (0..w * h)
+            .map(|i| {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                // Smooth ramps plus noise: every filter has something to predict.
+                ((i % w) as u64 / 2 + (i / w) as u64 + (seed >> 60)) as u8
+            })
+            .collect();
+        let filters = [
+            (png::FilterType::NoFilter, false),
+            (png::FilterType::Sub, false),
+            (png::FilterType::Up, false),
+            (png::FilterType::Avg, false),
+            (png::FilterType::Paeth, false),
+            (png::FilterType::Sub, true),
+        ];
+        for (filter, adaptive) in filters {
+            let mut bytes = Vec::new();
+            {
+                let mut enc = png::Encoder::new(&mut bytes, w as u32, h as u32);
+                enc.set_color(png::ColorType::Grayscale);
+                enc.set_depth(png::BitDepth::Eight);
+                enc.set_filter(filter);
+                enc.set_adaptive_filter(if adaptive {
+                    png::AdaptiveFilterType::Adaptive
+                } else {
+                    png::AdaptiveFilterType::NonAdaptive
+                });
+                enc.write_header().unwrap().write_image_data(&data).unwrap();
+            }
+            let fast = decode_grey8_png(&bytes).expect("fast path takes grey PNG");
+            let cv = crate::vision::decode_grey_unchecked(&bytes).unwrap();
+            assert_eq!((fast.width, fast.height), (w, h));
+            assert_eq!(fast.data, cv.data, "{filter:?} adaptive {adaptive}");
+            assert_eq!(fast.data, data);
+            // A flipped bit in the image data breaks its CRC: the fast path refuses it.
+            let mut bad = bytes.clone();
+            let at = bad.len() - 20;
+            bad[at] ^= 0x10;
+            assert!(decode_grey8_png(&bad).is_none(), "{filter:?}");
+        }
+    }
 }

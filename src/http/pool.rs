@@ -103,6 +103,11 @@ impl Pool {
         }
     }
 
+    /// Workers waiting for work now.
+    pub(super) fn idle_workers(&self) -> usize {
+        self.state.lock().map(|s| s.idle.len()).unwrap_or(0)
+    }
+
     pub(super) fn close(&self) {
         if let Ok(mut s) = self.state.lock() {
             s.closed = true;
@@ -116,7 +121,15 @@ impl Pool {
 /// Pool worker `w`: owns its tag detector; exits when the pool closes.
 pub(super) fn worker(w: usize, det: TagDetector, config: crate::vision::DetectorConfig, pool: Arc<Pool>) {
     let mut dets = Detectors { det, config };
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     while let Some(job) = pool.next(w) {
+        // An idle machine lends this request the cores of the idle workers (the detector's threads);
+        // under load every worker detects on its own thread, so throughput still scales by worker.
+        let spare = pool
+            .idle_workers()
+            .min(cores.saturating_sub(1))
+            .min(u8::MAX as usize) as u8;
+        dets.det.lend_threads(spare);
         let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(&mut dets))).is_ok();
         if !ok {
             // The job's answer channel is gone (the handler reports INTERNAL); start from a fresh

@@ -221,10 +221,14 @@ impl Default for DetectorConfig {
 pub struct TagDetector {
     inner: apriltag::Detector,
     family: TagFamily,
+    /// The configured thread count (`tags.threads`) and the one in use now.
+    base_threads: u8,
+    threads: u8,
 }
 
-// SAFETY: the C detector keeps no thread-affine state (no thread-locals; its worker pool is created
-// and joined inside each `detect` call). A `TagDetector` is owned and only used through `&mut self`,
+// SAFETY: the C detector keeps no thread-affine state (no thread-locals; with more than one thread
+// its worker threads are its own, started on first use and joined when it is destroyed or its thread
+// count changes, and they only run inside `detect`). A `TagDetector` is owned and only used through `&mut self`,
 // so moving it to another thread (a worker pool) never lets two threads use it at once. It is not Sync.
 unsafe impl Send for TagDetector {}
 
@@ -258,7 +262,25 @@ impl TagDetector {
         Ok(TagDetector {
             inner: det,
             family: cfg.family,
+            base_threads: cfg.threads.max(1),
+            threads: cfg.threads.max(1),
         })
+    }
+
+    /// Lets the next detections use `spare` more threads than configured (an idle machine: one
+    /// request may use the cores nobody else is using), or none (`0`: under load). The C detector
+    /// keeps its worker threads until the count changes.
+    pub fn lend_threads(&mut self, spare: u8) {
+        let n = self.base_threads.saturating_add(spare).max(1);
+        if n != self.threads {
+            self.inner.set_thread_number(n);
+            self.threads = n;
+        }
+    }
+
+    /// The thread count the next detection uses.
+    pub fn threads(&self) -> u8 {
+        self.threads
     }
 
     /// Detects tags inside the window (x, y, width, height) of `img` only; coordinates and

@@ -3,7 +3,7 @@ CARGO ?= cargo
 BIND ?= 127.0.0.1:8080
 CELL ?= calibration/cells/demo.toml
 
-.PHONY: deps build run test bench lint fmt
+.PHONY: deps build run test bench bench-python lint fmt
 
 deps:
 	@./scripts/install-deps.sh
@@ -22,6 +22,15 @@ test: deps
 
 bench: deps
 	$(CARGO) bench
+
+# workcell against a Python pipeline and the bare AprilTag detector (benches/vs_python/compare.py):
+# a venv with the pinned PyPI packages, then one run of alternating rounds on loopback.
+PYBENCH_VENV ?= target/vs-python-venv
+bench-python: deps
+	$(CARGO) build --release
+	test -x $(PYBENCH_VENV)/bin/python || python3 -m venv $(PYBENCH_VENV)
+	$(PYBENCH_VENV)/bin/pip install -q -r benches/vs_python/requirements.txt
+	$(PYBENCH_VENV)/bin/python benches/vs_python/compare.py
 
 lint: deps
 	$(CARGO) fmt --check

@@ -35,6 +35,25 @@ fn benches(c: &mut Criterion) {
         let plane = cell.camera_from_plane(None).unwrap();
         b.iter(|| workcell::perception::analyze(&cell, black_box(&img), &plane).unwrap())
     });
+    // A light textured table with twelve dark parts (the kind of scene the vs-Python bench calls
+    // `cluttered`): the demo cell with `invert`.
+    let light = Look {
+        plane_grey: 185.0,
+        gradient: 15.0,
+        texture: 14.0,
+        part_contrast: Some(-120.0),
+        ..Look::default()
+    };
+    let mut rng = Rng::new(21);
+    let placements_light = random_placements(&cell.parts, 12, [0.15, 0.09], 0.006, &mut rng);
+    let (light_img, _) = render(&Stage::of(&cell).unwrap(), &placements_light, &[], &light, 21).unwrap();
+    let mut inv =
+        Cell::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration/cells/demo.toml")).unwrap();
+    inv.vision.invert = true;
+    let plane0 = inv.camera_from_plane(None).unwrap();
+    c.bench_function("vision/analyze_light_table_12_dark_parts_1280x720", |b| {
+        b.iter(|| workcell::perception::analyze(&inv, black_box(&light_img), &plane0).unwrap())
+    });
     // Uneven light (±60 grey levels across the image, vignetting, parts 30 levels above the table),
     // 8 parts: the full analysis with each segmentation that handles it.
     let look = Look {

@@ -391,3 +391,63 @@ fn a_pick_among_touching_parts_is_refused_with_its_status() {
     let plan = plan_pick(&c, &mut det, &img, &PickRequest::default()).unwrap();
     assert_eq!(plan.status, Status::TouchingParts);
 }
+
+#[test]
+fn touching_washers_at_any_angle_are_split_at_their_true_poses() {
+    // Two washers (30 mm) 30–31 mm apart, the pair turned 0–157.5° in 22.5° steps: the closer ones'
+    // silhouettes merge at a neck, which the distance-transform watershed splits; the farther ones
+    // stay apart. Every washer is recognised, at its true place.
+    use workcell::sim::render::Placement;
+    let c = cell();
+    let (mut split, mut found, mut total) = (0, 0, 0);
+    for k in 0..8 {
+        let a = (22.5 * k as f64).to_radians();
+        let half = 0.5 * (0.030 + 0.00015 * k as f64);
+        let placements = [
+            Placement {
+                part: "washer".into(),
+                x_m: -half * a.cos(),
+                y_m: -half * a.sin(),
+                theta_deg: 0.0,
+            },
+            Placement {
+                part: "washer".into(),
+                x_m: half * a.cos(),
+                y_m: half * a.sin(),
+                theta_deg: 0.0,
+            },
+        ];
+        let (img, truth) = render(
+            &Stage::of(&c).unwrap(),
+            &placements,
+            &[],
+            &Look::default(),
+            950 + k,
+        )
+        .unwrap();
+        let a = analyze(&c, &img, &c.camera_from_plane(None).unwrap()).unwrap();
+        total += 2;
+        for f in a.parts.iter().filter(|f| f.recognition.part.is_some()) {
+            let got = f.camera_from_object.unwrap();
+            let err_mm = truth
+                .parts
+                .iter()
+                .map(|t| {
+                    let want = Transform::<Camera, Object>::from_rows(&t.camera_from_object).unwrap();
+                    (got.translation() - want.translation()).norm() * 1e3
+                })
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                err_mm <= 0.5,
+                "pair {k}: a washer {err_mm:.3} mm from the nearest true one"
+            );
+            found += 1;
+            if f.touching {
+                split += 1;
+            }
+        }
+    }
+    eprintln!("touching washers: {found} of {total} recognised, {split} of them split from a merged blob");
+    assert_eq!(found, total);
+    assert!(split >= 8, "{split} split");
+}

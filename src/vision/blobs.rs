@@ -364,6 +364,11 @@ impl Splitter {
         if blob.outer_contour_px.len() < 3 || blob.holes as usize > MAX_HOLES {
             return Ok(None);
         }
+        // Touching parts leave a notch where they meet: a nearly convex blob (two rectangles side
+        // by side, a tag's square) has one core, so it is not worth a distance transform.
+        if solidity(&blob.outer_contour_px)? > MAX_SPLIT_SOLIDITY {
+            return Ok(None);
+        }
         // The blob re-drawn from its contours in its box, padded by one pixel of background.
         let [bx, by, bw, bh] = blob.bbox_px;
         let (pw, ph) = (bw as i32 + 2, bh as i32 + 2);
@@ -563,6 +568,23 @@ impl Splitter {
         });
         Ok(Some(pieces))
     }
+}
+
+/// Blobs more convex than this (area ÷ convex hull area of the outer contour) are not split: two
+/// discs overlapping by a fifth of their diameter are 0.94.
+pub const MAX_SPLIT_SOLIDITY: f64 = 0.97;
+
+/// Area of a closed contour ÷ the area of its convex hull (1 for a convex shape).
+fn solidity(c: &[[f64; 2]]) -> Result<f64, VisionError> {
+    let pts: Vector<opencv::core::Point2f> = c
+        .iter()
+        .map(|p| opencv::core::Point2f::new(p[0] as f32, p[1] as f32))
+        .collect();
+    let mut hull: Vector<opencv::core::Point2f> = Vector::new();
+    imgproc::convex_hull(&pts, &mut hull, false, true).map_err(backend)?;
+    let a = imgproc::contour_area(&pts, false).map_err(backend)?;
+    let h = imgproc::contour_area(&hull, false).map_err(backend)?;
+    Ok(if h > 0.0 { a / h } else { 1.0 })
 }
 
 /// Moves a blob measured in a window whose origin is (`dx`, `dy`) px into image coordinates.

@@ -651,33 +651,22 @@ fn a_reference_of_the_empty_table_makes_difference_segmentation_and_the_overlay_
         workcell::vision::encode_png(&workcell::vision::GreyImage::new(64, 48, 80)).unwrap(),
     )
     .unwrap();
-    let out = workcell(&[
-        "analyze",
-        &image.display().to_string(),
-        "--cell",
-        &diff_cell.display().to_string(),
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(
-        String::from_utf8_lossy(&out.stderr).contains("vision.background"),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let refused = |needle: &str| {
+        let out = workcell(&[
+            "analyze",
+            &image.display().to_string(),
+            "--cell",
+            &diff_cell.display().to_string(),
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains(needle), "{err}");
+    };
+    refused("vision.background");
     let text = std::fs::read_to_string(&diff_cell)
         .unwrap()
         .replace("background = \"background.png\"\n", "");
     std::fs::write(&diff_cell, text).unwrap();
-    let out = workcell(&[
-        "analyze",
-        &image.display().to_string(),
-        "--cell",
-        &diff_cell.display().to_string(),
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(
-        String::from_utf8_lossy(&out.stderr).contains("BAD_CONFIG"),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    refused("BAD_CONFIG");
     let _ = std::fs::remove_dir_all(&d);
 }

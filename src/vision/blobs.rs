@@ -430,15 +430,7 @@ impl Splitter {
         if max <= 1.0 {
             return Ok(None);
         }
-        let neighbours = |i: usize| {
-            let (x, y) = (i % w, i / w);
-            [
-                (x > 0).then(|| i - 1),
-                (x + 1 < w).then(|| i + 1),
-                (y > 0).then(|| i - w),
-                (y + 1 < h).then(|| i + w),
-            ]
-        };
+        let neighbours = |i: usize| neighbours4(i, w, h);
         // Seeds: the k most persistent maxima of the distance transform. Pixels join in decreasing
         // distance (ties: lower index) with a union-find; where two components meet, the one with the
         // lower peak dies, its persistence its peak minus the meeting distance; the last one lives for
@@ -508,15 +500,7 @@ impl Splitter {
         if k < 2 {
             return Ok(None);
         }
-        let neighbours = |i: usize| {
-            let (x, y) = (i % w, i / w);
-            [
-                (x > 0).then(|| i - 1),
-                (x + 1 < w).then(|| i + 1),
-                (y > 0).then(|| i - w),
-                (y + 1 < h).then(|| i + w),
-            ]
-        };
+        let neighbours = |i: usize| neighbours4(i, w, h);
         // The k-th must stand at least 2 px and a quarter of its own height above where it meets a
         // stronger one: a real part's core, not a bump on a ridge.
         let Some(&(pers, pk)) = lives.get(k - 1) else {
@@ -568,6 +552,17 @@ impl Splitter {
         });
         Ok(Some(pieces))
     }
+}
+
+/// The 4-neighbours of pixel `i` of a `w`×`h` raster (None beyond the border).
+fn neighbours4(i: usize, w: usize, h: usize) -> [Option<usize>; 4] {
+    let (x, y) = (i % w, i / w);
+    [
+        (x > 0).then(|| i - 1),
+        (x + 1 < w).then(|| i + 1),
+        (y > 0).then(|| i - w),
+        (y + 1 < h).then(|| i + w),
+    ]
 }
 
 /// Blobs more convex than this (area ÷ convex hull area of the outer contour) are not split: two

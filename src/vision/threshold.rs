@@ -431,33 +431,12 @@ pub fn segment(
                 bg.width, bg.height, img.width, img.height
             )));
         }
-        let flat = flatten(img, bg);
-        let (mask, level) = match edge_half_level(&flat)? {
-            Some(t) => apply(&flat, Method::Fixed(t), invert)?,
-            None => apply(&flat, Method::Otsu, invert)?,
-        };
-        return Ok(Segmented {
-            mask,
-            level,
-            flattened: Some(flat),
-            method: "difference",
-        });
+        return level_of_flattened(flatten(img, bg), invert, "difference");
     }
     if let Method::Flatten { radius_px } | Method::Auto { radius_px } = method {
         let bg = background(img, radius_px, invert)?;
         if !(matches!(method, Method::Auto { .. }) && spread(&bg) <= AUTO_FLATTEN_RANGE) {
-            let flat = flatten(img, &bg);
-            // The edges' half level; Otsu when the image has no clear edges.
-            let (mask, level) = match edge_half_level(&flat)? {
-                Some(t) => apply(&flat, Method::Fixed(t), invert)?,
-                None => apply(&flat, Method::Otsu, invert)?,
-            };
-            return Ok(Segmented {
-                mask,
-                level,
-                flattened: Some(flat),
-                method: name,
-            });
+            return level_of_flattened(flatten(img, &bg), invert, name);
         }
         let (mask, level) = apply(img, Method::Otsu, invert)?;
         return Ok(Segmented {
@@ -473,6 +452,21 @@ pub fn segment(
         level,
         flattened: None,
         method: name,
+    })
+}
+
+/// A flattened image (illumination or reference removed) thresholded at its edges' half level, or
+/// by Otsu when it has no clear edges.
+fn level_of_flattened(flat: GreyImage, invert: bool, method: &'static str) -> Result<Segmented, VisionError> {
+    let (mask, level) = match edge_half_level(&flat)? {
+        Some(t) => apply(&flat, Method::Fixed(t), invert)?,
+        None => apply(&flat, Method::Otsu, invert)?,
+    };
+    Ok(Segmented {
+        mask,
+        level,
+        flattened: Some(flat),
+        method,
     })
 }
 

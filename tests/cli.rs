@@ -670,3 +670,40 @@ fn a_reference_of_the_empty_table_makes_difference_segmentation_and_the_overlay_
     refused("BAD_CONFIG");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn tune_reports_the_fastest_detector_settings_that_still_find_every_tag() {
+    // The demo image: one 20 mm tag on a plate, on a dark textured table.
+    let out = workcell(&[
+        "tune",
+        "images/demo/scene_1_0000.png",
+        "--cell",
+        "calibration/cells/demo.toml",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v = json(&out);
+    assert_eq!(v["reference_tags"], 1);
+    let cands = v["candidates"].as_array().unwrap();
+    assert_eq!(cands.len(), 40, "5 decimations × 4 contrasts × 2 searches");
+    let ms: Vec<f64> = cands.iter().map(|c| c["tags_ms"].as_f64().unwrap()).collect();
+    assert!(ms.windows(2).all(|w| w[0] <= w[1]), "fastest first: {ms:?}");
+    let rec = &v["recommended"];
+    assert_eq!(rec["finds_every_tag"], true, "{v}");
+    assert!(rec["max_corner_diff_px"].as_f64().unwrap() <= 0.1);
+    // The first candidate that finds every tag is the recommendation; the demo cell's own settings
+    // find the tag too, and the recommendation is no slower than them.
+    let first_ok = cands.iter().find(|c| c["finds_every_tag"] == true).unwrap();
+    assert_eq!(first_ok, rec);
+    assert_eq!(v["current"]["finds_every_tag"], true);
+    assert_eq!(v["current"]["search"], "foreground");
+    assert!(rec["tags_ms"].as_f64().unwrap() <= v["reference"]["tags_ms"].as_f64().unwrap());
+    // Bad input: no images is a usage error; a tolerance of 0 is BAD_ARGUMENT.
+    let out = workcell(&[
+        "tune",
+        "images/demo/scene_1_0000.png",
+        "--corner-tolerance-px",
+        "0",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("BAD_ARGUMENT"));
+}

@@ -16,6 +16,8 @@ mod pick;
 mod plc;
 mod pose;
 mod request;
+mod tune;
+pub use tune::{tune, TuneAnswer, TuneCandidate};
 
 pub use calibrate::{
     background, calibrate_camera, calibrate_cell_camera, calibrate_cell_hand_eye, calibrate_plane, hand_eye,

@@ -143,6 +143,17 @@ pub enum Cmd {
         #[arg(long, num_args = 2, conflicts_with = "set")]
         compare: Vec<PathBuf>,
     },
+    /// The fastest tag-detector settings that still find every tag at the same corners on these
+    /// images of the cell (against decimate 1, min_white_black_diff 5, the whole image).
+    Tune {
+        #[arg(required = true)]
+        images: Vec<PathBuf>,
+        #[arg(long, default_value = "calibration/cells/demo.toml")]
+        cell: PathBuf,
+        /// Largest corner difference (px) that still counts as the same corners.
+        #[arg(long, default_value_t = 0.1)]
+        corner_tolerance_px: f64,
+    },
     /// Plan a pick: target, hand pose, joint targets (rad and deg, all ranked solutions), gripper command.
     Pick {
         image: PathBuf,

@@ -265,6 +265,21 @@ pub(super) fn calibrate_background(
     Output::answered(&answer)
 }
 
+pub(super) fn tune(
+    images: &[std::path::PathBuf],
+    cell: &Path,
+    corner_tolerance_px: f64,
+) -> Result<Output, Error> {
+    let c = Cell::load(cell)?;
+    let mut decoded = Vec::with_capacity(images.len());
+    for p in images {
+        let img = crate::vision::image::decode_checked(&read(p)?, c.vision.max_pixels)
+            .map_err(|e| Error::new(e.code(), format!("{}: {e}", p.display())))?;
+        decoded.push(img);
+    }
+    Output::answered(&api::tune(cell, &decoded, corner_tolerance_px)?)
+}
+
 pub(super) fn calibrate_plane(
     image: &Path,
     cell: &Path,

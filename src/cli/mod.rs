@@ -176,6 +176,11 @@ fn run(cli: args::Cli) -> Result<Output, Error> {
         Cmd::Calibrate {
             what: C::Background { images, out },
         } => commands::calibrate_background(&images, out.as_deref()),
+        Cmd::Tune {
+            images,
+            cell,
+            corner_tolerance_px,
+        } => commands::tune(&images, &cell, corner_tolerance_px),
         Cmd::Serve(a) => commands::serve(&a),
     }
 }

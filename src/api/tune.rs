@@ -1,0 +1,171 @@
+//! `workcell tune`: the fastest tag-detector settings that still find every tag the most thorough
+//! settings find, at the same corners, on a cell's own images.
+
+use super::error::Error;
+use crate::config::Cell;
+use crate::error::ErrorCode;
+use crate::vision::{GreyImage, TagDetector};
+use serde::Serialize;
+
+/// One detector setting tried.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TuneCandidate {
+    pub decimate: f32,
+    pub min_white_black_diff: u8,
+    /// `image` (whole image) or `foreground` (around the threshold's foreground).
+    pub search: &'static str,
+    /// Median over the images of the detection stage's time (the best of three runs each), ms.
+    pub tags_ms: f64,
+    /// Every reference tag found (same id) with its corners within `corner_tolerance_px`.
+    pub finds_every_tag: bool,
+    /// The largest corner difference to the reference over every matched tag (px).
+    pub max_corner_diff_px: f64,
+    /// Reference tags missed, over all images.
+    pub missed: usize,
+}
+
+/// The answer of `workcell tune`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TuneAnswer {
+    pub images: usize,
+    /// Tags the reference settings find over all images.
+    pub reference_tags: usize,
+    pub corner_tolerance_px: f64,
+    /// The reference (decimate 1, `min_white_black_diff` 5, the whole image) and the cell's own
+    /// settings, as candidates.
+    pub reference: TuneCandidate,
+    pub current: TuneCandidate,
+    /// The fastest candidate that finds every tag (ties: the earlier in `candidates`); null when
+    /// none but the reference does.
+    pub recommended: Option<TuneCandidate>,
+    /// Every candidate, fastest first.
+    pub candidates: Vec<TuneCandidate>,
+}
+
+type Corners = Vec<(usize, [[f64; 2]; 4])>;
+
+/// Runs the cell's locate stage with the detector settings of `c` on `img`: the tags and the
+/// detection time (best of three).
+fn detect_with(cell: &Cell, det: &mut TagDetector, img: &GreyImage) -> Result<(Corners, f64), Error> {
+    let plane = cell
+        .camera_from_plane(None)
+        .map_err(|e| Error::new(e.code(), e.to_string()))?;
+    let mut best = f64::INFINITY;
+    let mut tags = Vec::new();
+    for _ in 0..3 {
+        let l = crate::perception::locate(cell, det, img, &plane)
+            .map_err(|e| Error::new(e.code(), e.to_string()))?;
+        best = best.min(l.timings_ms.tags);
+        tags = l.tags.iter().map(|t| (t.id, t.corners_px)).collect();
+    }
+    tags.sort_by(|a, b| a.0.cmp(&b.0).then(a.1[0][0].total_cmp(&b.1[0][0])));
+    Ok((tags, best))
+}
+
+/// Tries decimate ∈ {1, 1.5, 2, 3, 4} × `min_white_black_diff` ∈ {5, 10, 20, 40} × search ∈ {image,
+/// foreground} on `images` (decoded, the cell's size) and reports them against the reference.
+/// Eye-in-hand cells are refused (their plane needs a capture pose per image).
+pub fn tune(
+    cell_path: &std::path::Path,
+    images: &[GreyImage],
+    corner_tolerance_px: f64,
+) -> Result<TuneAnswer, Error> {
+    if images.is_empty() {
+        return Err(Error::new(ErrorCode::BadArgument, "no images given"));
+    }
+    if !(corner_tolerance_px.is_finite() && corner_tolerance_px > 0.0) {
+        return Err(Error::new(
+            ErrorCode::BadArgument,
+            "--corner-tolerance-px must be > 0",
+        ));
+    }
+    let load = || Cell::load(cell_path).map_err(|e| Error::new(e.code(), e.to_string()));
+    let base = load()?;
+    if base.needs_capture_joints() {
+        return Err(Error::new(
+            ErrorCode::BadArgument,
+            "tune needs a fixed camera (an eye-in-hand cell's plane depends on each image's capture pose)",
+        ));
+    }
+    let run = |decimate: f32, wbd: u8, foreground: bool| -> Result<(Vec<Corners>, f64), Error> {
+        let mut cell = load()?;
+        cell.tags.detector.decimate = decimate;
+        cell.tags.detector.min_white_black_diff = wbd;
+        cell.tags.detector.threads = 1;
+        cell.tags.search_foreground = foreground;
+        let mut det =
+            TagDetector::new(&cell.tags.detector).map_err(|e| Error::new(e.code(), e.to_string()))?;
+        let mut all = Vec::with_capacity(images.len());
+        let mut times = Vec::with_capacity(images.len());
+        for img in images {
+            crate::budget::check("tuning").map_err(|e| Error::new(e.code(), e.to_string()))?;
+            let (tags, ms) = detect_with(&cell, &mut det, img)?;
+            all.push(tags);
+            times.push(ms);
+        }
+        times.sort_by(f64::total_cmp);
+        Ok((all, times[times.len() / 2]))
+    };
+    let (reference_tags, reference_ms) = run(1.0, 5, false)?;
+    let judge = |decimate: f32, wbd: u8, foreground: bool, found: &[Corners], ms: f64| {
+        let (mut missed, mut worst) = (0usize, 0.0f64);
+        for (want, got) in reference_tags.iter().zip(found) {
+            for (id, corners) in want {
+                let best = got
+                    .iter()
+                    .filter(|(g, _)| g == id)
+                    .map(|(_, c)| {
+                        (0..4)
+                            .map(|k| (c[k][0] - corners[k][0]).hypot(c[k][1] - corners[k][1]))
+                            .fold(0.0, f64::max)
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                if best.is_finite() {
+                    worst = worst.max(best);
+                }
+                if best > corner_tolerance_px {
+                    missed += 1;
+                }
+            }
+        }
+        TuneCandidate {
+            decimate,
+            min_white_black_diff: wbd,
+            search: if foreground { "foreground" } else { "image" },
+            tags_ms: ms,
+            finds_every_tag: missed == 0,
+            max_corner_diff_px: worst,
+            missed,
+        }
+    };
+    let reference = judge(1.0, 5, false, &reference_tags, reference_ms);
+    let mut candidates = Vec::new();
+    for decimate in [1.0f32, 1.5, 2.0, 3.0, 4.0] {
+        for wbd in [5u8, 10, 20, 40] {
+            for foreground in [false, true] {
+                let (found, ms) = run(decimate, wbd, foreground)?;
+                candidates.push(judge(decimate, wbd, foreground, &found, ms));
+            }
+        }
+    }
+    let d = &base.tags.detector;
+    let (found, ms) = run(d.decimate, d.min_white_black_diff, base.tags.search_foreground)?;
+    let current = judge(
+        d.decimate,
+        d.min_white_black_diff,
+        base.tags.search_foreground,
+        &found,
+        ms,
+    );
+    candidates.sort_by(|a, b| a.tags_ms.total_cmp(&b.tags_ms));
+    let recommended = candidates.iter().find(|c| c.finds_every_tag).cloned();
+    Ok(TuneAnswer {
+        images: images.len(),
+        reference_tags: reference_tags.iter().map(Vec::len).sum(),
+        corner_tolerance_px,
+        reference,
+        current,
+        recommended,
+        candidates,
+    })
+}

@@ -501,26 +501,38 @@ enum Touching {
 
 /// The 2–4 library parts (repeats allowed) whose areas add up to `area_m2`: the fewest parts whose
 /// sum is within 10 % of it, else the nearest sum of any count; ties: library order. Names sorted.
+/// The `count` library parts (repeats allowed) whose areas add up nearest to `area_m2`: the relative
+/// misfit |area / sum − 1| and the parts' indices (ties: library order).
+fn nearest_sum(cell: &Cell, area_m2: f64, count: usize) -> Option<(f64, Vec<usize>)> {
+    let lib = &cell.parts.parts;
+    if lib.is_empty() || count == 0 {
+        return None;
+    }
+    let mut idx = vec![0usize; count];
+    let mut best: Option<(f64, Vec<usize>)> = None;
+    // Non-decreasing index tuples: every multiset of `count` parts once.
+    loop {
+        let sum: f64 = idx.iter().map(|&i| lib[i].signature.area_m2).sum();
+        let misfit = (area_m2 / sum - 1.0).abs();
+        if best.as_ref().is_none_or(|(m, _)| misfit < *m) {
+            best = Some((misfit, idx.clone()));
+        }
+        let Some(pos) = (0..count).rev().find(|&p| idx[p] + 1 < lib.len()) else {
+            break;
+        };
+        let v = idx[pos] + 1;
+        idx[pos..].iter_mut().for_each(|x| *x = v);
+    }
+    best
+}
+
 fn likely_parts(cell: &Cell, area_m2: f64) -> Vec<String> {
     let lib = &cell.parts.parts;
     let mut best: Option<(f64, Vec<usize>)> = None;
     for count in 2..=4usize {
-        let mut idx = vec![0usize; count];
-        let mut best_here: Option<(f64, Vec<usize>)> = None;
-        // Non-decreasing index tuples: every multiset of `count` parts once.
-        loop {
-            let sum: f64 = idx.iter().map(|&i| lib[i].signature.area_m2).sum();
-            let misfit = (area_m2 / sum - 1.0).abs();
-            if best_here.as_ref().is_none_or(|(m, _)| misfit < *m) {
-                best_here = Some((misfit, idx.clone()));
-            }
-            let Some(pos) = (0..count).rev().find(|&p| idx[p] + 1 < lib.len()) else {
-                break;
-            };
-            let v = idx[pos] + 1;
-            idx[pos..].iter_mut().for_each(|x| *x = v);
-        }
-        let Some(here) = best_here else { continue };
+        let Some(here) = nearest_sum(cell, area_m2, count) else {
+            continue;
+        };
         if here.0 <= 0.1 {
             best = Some(here);
             break;
@@ -538,6 +550,9 @@ fn likely_parts(cell: &Cell, area_m2: f64) -> Vec<String> {
 
 /// A rejected blob at least this multiple of the smallest library part's area is tried for a split.
 pub const SPLIT_AREA_RATIO: f64 = 1.5;
+/// …and split into k pieces only when its area is within this (relative) of the sum of some k
+/// library parts' areas.
+pub const SPLIT_AREA_SLACK: f64 = 0.15;
 /// A rejected blob that cannot be split and is at least this multiple of the largest library part's
 /// area is refused as touching parts (smaller ones stay `unrecognised`).
 pub const TOUCHING_AREA_RATIO: f64 = 1.15;
@@ -572,10 +587,25 @@ fn touching(
         return Ok(None);
     }
     let k_max = ((area_m2 / smallest + 0.25).floor() as usize).clamp(2, MAX_PARTS_IN_BLOB);
-    let splitter = blobs::Splitter::new(b, cell.vision.eight_connected)?;
+    // Built on the first k worth trying (its distance transform is the expensive part).
+    let mut splitter: Option<Option<blobs::Splitter>> = None;
     'k: for k in 2..=k_max {
+        // Only a blob whose area is that of some k parts (within 15 %: blur, noise, a little overlap)
+        // is worth splitting into k; this keeps unknown shapes from costing a watershed each.
+        if nearest_sum(cell, area_m2, k).is_none_or(|(misfit, _)| misfit > SPLIT_AREA_SLACK) {
+            continue;
+        }
         crate::budget::check("splitting touching parts")?;
-        let Some(pieces) = splitter.as_ref().map(|s| s.pieces(k)).transpose()?.flatten() else {
+        if splitter.is_none() {
+            splitter = Some(blobs::Splitter::new(b, cell.vision.eight_connected)?);
+        }
+        let Some(pieces) = splitter
+            .as_ref()
+            .and_then(Option::as_ref)
+            .map(|s| s.pieces(k))
+            .transpose()?
+            .flatten()
+        else {
             continue;
         };
         let mut found = Vec::with_capacity(k);

@@ -492,8 +492,6 @@ impl Splitter {
 
     /// The blob split into `k` pieces, or None when it has fewer than `k` persistent maxima.
     pub fn pieces(&self, k: usize) -> Result<Option<Vec<Blob>>, VisionError> {
-        use std::cmp::Reverse;
-        use std::collections::BinaryHeap;
         let (w, h, d, on) = (self.w, self.h, &self.d, &self.on);
         let (ox, oy, eight) = (self.ox, self.oy, self.eight);
         let lives = &self.lives;
@@ -513,18 +511,31 @@ impl Splitter {
         for (n, &(_, pk)) in lives.iter().take(k).enumerate() {
             lab[pk] = n as i32 + 1;
         }
-        // Flood down the distance transform from the seeds.
-        let mut heap: BinaryHeap<(u32, Reverse<usize>)> = BinaryHeap::new();
-        for i in 0..w * h {
-            if lab[i] > 0 {
-                heap.push((d[i].to_bits(), Reverse(i)));
-            }
+        // Flood down the distance transform from the seeds: a bucket queue on d quantised to 1/8 px
+        // (linear in the blob; the highest bucket first, within a bucket the last pushed first).
+        let key = |i: usize| (d[i].max(0.0) * 8.0) as usize;
+        let mut buckets: Vec<Vec<usize>> =
+            vec![Vec::new(); key(pk).max(lives.first().map_or(0, |l| key(l.1))) + 1];
+        let mut top = 0;
+        for (i, _) in lab.iter().enumerate().filter(|(_, &l)| l > 0) {
+            let b = key(i).min(buckets.len() - 1);
+            buckets[b].push(i);
+            top = top.max(b);
         }
-        while let Some((_, Reverse(i))) = heap.pop() {
+        loop {
+            let Some(i) = buckets[top].pop() else {
+                if top == 0 {
+                    break;
+                }
+                top -= 1;
+                continue;
+            };
             for j in neighbours(i).into_iter().flatten() {
                 if on[j] && lab[j] == 0 {
                     lab[j] = lab[i];
-                    heap.push((d[j].to_bits(), Reverse(j)));
+                    let b = key(j).min(buckets.len() - 1);
+                    buckets[b].push(j);
+                    top = top.max(b);
                 }
             }
         }

@@ -13,7 +13,7 @@
 //! wrist centre is on the base axis, θ₆ resp. θ₄ when the wrist axes align) is held at the reference
 //! value (current joint state, else 0) and the result is flagged degenerate.
 
-use super::dh::{link_pose, Pose};
+use super::dh::{link_pose, standard_link, Pose};
 use super::robot::{DhConvention, JointType, Robot};
 use nalgebra::{Matrix3, Vector3};
 use std::f64::consts::PI;
@@ -93,16 +93,6 @@ pub struct NoRoot {
     pub wrist_distance_m: f64,
     pub reach_min_m: f64,
     pub reach_max_m: f64,
-}
-
-/// The standard-DH link transform A_i from the sine and cosine of its DH angle θ (offset included).
-fn dh_link(robot: &Robot, i: usize, st: f64, ct: f64) -> Pose {
-    let j = &robot.joints[i];
-    let (sa, ca) = (j.sin_alpha, j.cos_alpha);
-    Pose {
-        r: Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca),
-        p: Vector3::new(j.a_m * ct, j.a_m * st, j.d_m),
-    }
 }
 
 /// Solves A·sinθ + B·cosθ = C (App. A.3, Method 1): both roots, or None when |C| > √(A²+B²).
@@ -290,7 +280,7 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> Result<Vec<([f64;
         dist_seen = r2.sqrt();
         let u = (r2 - a2 * a2 - a3 * a3 - b * b) / (2.0 * a2);
         let Some(t3s) = sin_cos_eq(b, a3, u) else { continue };
-        let a01 = dh_link(robot, 0, s1, c1);
+        let a01 = standard_link(&j[0], s1, c1, j[0].d_m);
         for (i3, &t3) in t3s.iter().enumerate() {
             if i3 == 1 && same(t3s[0], t3) {
                 continue;
@@ -301,8 +291,8 @@ fn spherical(robot: &Robot, t: &Pose, theta_ref: &[f64; 6]) -> Result<Vec<([f64;
             let t2 = y1.atan2(x1) - vv.atan2(a2 + uu);
             let (s2, c2) = t2.sin_cos();
             let r03 = a01
-                .mul(&dh_link(robot, 1, s2, c2))
-                .mul(&dh_link(robot, 2, s3, c3));
+                .mul(&standard_link(&j[1], s2, c2, j[1].d_m))
+                .mul(&standard_link(&j[2], s3, c3, j[2].d_m));
             let m: Matrix3<f64> = r03.r.transpose() * t.r;
             let c5 = (-m[(2, 2)] * sa4 * sa5).clamp(-1.0, 1.0);
             let s5abs = (1.0 - c5 * c5).sqrt();

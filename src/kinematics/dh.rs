@@ -25,6 +25,17 @@ impl Pose {
     }
 }
 
+/// A standard-DH link transform from the sine and cosine of its DH angle θ (offset included) and its
+/// offset d along z.
+#[inline]
+pub(crate) fn standard_link(j: &super::robot::Joint, st: f64, ct: f64, d: f64) -> Pose {
+    let (sa, ca) = (j.sin_alpha, j.cos_alpha);
+    Pose {
+        r: Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca),
+        p: Vector3::new(j.a_m * ct, j.a_m * st, d),
+    }
+}
+
 /// The link transform A_i for joint `i` at joint value `q`.
 #[inline]
 pub(crate) fn link_pose(robot: &Robot, i: usize, q: f64) -> Pose {
@@ -41,10 +52,7 @@ pub(crate) fn link_pose(robot: &Robot, i: usize, q: f64) -> Pose {
     let (sa, ca) = (j.sin_alpha, j.cos_alpha);
     let a = j.a_m;
     match robot.convention {
-        DhConvention::StandardDh => Pose {
-            r: Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca),
-            p: Vector3::new(a * ct, a * st, d),
-        },
+        DhConvention::StandardDh => standard_link(j, st, ct, d),
         DhConvention::ModifiedDh => Pose {
             r: Matrix3::new(ct, -st, 0.0, st * ca, ct * ca, -sa, st * sa, ct * sa, ca),
             p: Vector3::new(a, -sa * d, ca * d),

@@ -371,24 +371,9 @@ impl PartLibrary {
     }
 }
 
-/// Normalised feature distance.
-pub fn distance(s: &Signature, e: &Signature, t: &Tolerances) -> f64 {
-    let terms = [
-        (s.area_m2 / e.area_m2 - 1.0) / t.area_rel,
-        (s.hu1 - e.hu1) / t.hu1,
-        (s.hu2 - e.hu2) / t.hu2,
-        (s.aspect - e.aspect) / t.aspect,
-        (s.skew_major - e.skew_major) / t.skew,
-        (s.skew_minor - e.skew_minor) / t.skew,
-        (s.holes as f64 - e.holes as f64) / t.holes,
-    ];
-    terms.iter().map(|v| v * v).sum::<f64>().sqrt()
-}
-
-/// The feature of `s` furthest from `e` in tolerances (its signed deviation): which of area, Hu
-/// invariants, aspect, skew or holes made a distance large.
-pub fn worst_feature(s: &Signature, e: &Signature, t: &Tolerances) -> (&'static str, f64) {
-    let terms = [
+/// Each feature's deviation of `s` from `e`, in tolerances, by name.
+fn deviations(s: &Signature, e: &Signature, t: &Tolerances) -> [(&'static str, f64); 7] {
+    [
         ("area", (s.area_m2 / e.area_m2 - 1.0) / t.area_rel),
         ("hu1", (s.hu1 - e.hu1) / t.hu1),
         ("hu2", (s.hu2 - e.hu2) / t.hu2),
@@ -396,8 +381,18 @@ pub fn worst_feature(s: &Signature, e: &Signature, t: &Tolerances) -> (&'static 
         ("skew_major", (s.skew_major - e.skew_major) / t.skew),
         ("skew_minor", (s.skew_minor - e.skew_minor) / t.skew),
         ("holes", (s.holes as f64 - e.holes as f64) / t.holes),
-    ];
-    terms.into_iter().fold(
+    ]
+}
+
+/// Normalised feature distance.
+pub fn distance(s: &Signature, e: &Signature, t: &Tolerances) -> f64 {
+    deviations(s, e, t).iter().map(|(_, v)| v * v).sum::<f64>().sqrt()
+}
+
+/// The feature of `s` furthest from `e` in tolerances (its signed deviation): which of area, Hu
+/// invariants, aspect, skew or holes made a distance large.
+pub fn worst_feature(s: &Signature, e: &Signature, t: &Tolerances) -> (&'static str, f64) {
+    deviations(s, e, t).into_iter().fold(
         ("area", 0.0),
         |best, (n, v)| if v.abs() > best.1.abs() { (n, v) } else { best },
     )

@@ -89,15 +89,7 @@ pub fn analyze(
     // Sub-pixel edges at the level, on the image the level was found on (flattened or not).
     let level_img = seg.flattened.as_ref().unwrap_or(img);
     let refine = Refine::of(&seg);
-    let mut a = analyze_mask(
-        cell,
-        camera_from_plane,
-        level_img,
-        seg.mask,
-        seg.level,
-        refine,
-        &[],
-    )?;
+    let mut a = analyze_mask(cell, camera_from_plane, level_img, seg.mask, refine, &[])?;
     a.segmentation = seg.method;
     Ok(a)
 }
@@ -182,7 +174,6 @@ pub(super) fn analyze_mask(
     camera_from_plane: &Transform<Camera, Plane>,
     img: &GreyImage,
     mut mask: GreyImage,
-    t: Option<u8>,
     refine: Refine,
     tag_quads: &[[[f64; 2]; 4]],
 ) -> Result<Analysis, AnalyzeError> {
@@ -212,23 +203,14 @@ pub(super) fn analyze_mask(
             }
             Examined::Unrecognised(p, sig) => {
                 let rec = &p.recognition;
-                let why = unrecognised_reason(cell, rec, &sig);
-                let area_m2 = sig.area_m2;
-                match touching(cell, camera_from_plane, img, refine, b, area_m2)? {
+                match touching(cell, camera_from_plane, img, refine, b, sig.area_m2)? {
                     Some(Touching::Split(pieces)) => {
                         let first = blobs.len();
                         let k = pieces.len();
-                        warnings.push(format!(
-                            "blob {i}: {k} touching parts, split into blobs {first}–{}",
-                            first + k - 1
-                        ));
-                        verdicts.push(BlobVerdict::new(
-                            Verdict::Split,
-                            Some(format!(
-                                "{k} touching parts: split into blobs {first}–{}",
-                                first + k - 1
-                            )),
-                        ));
+                        let reason =
+                            format!("{k} touching parts: split into blobs {first}–{}", first + k - 1);
+                        warnings.push(format!("blob {i}: {reason}"));
+                        verdicts.push(BlobVerdict::new(Verdict::Split, Some(reason)));
                         for (piece, found) in pieces {
                             parts.push(FoundPart {
                                 blob: blobs.len(),
@@ -261,6 +243,7 @@ pub(super) fn analyze_mask(
                             "blob {i}: no part within the reject distance (nearest `{}` at {:.2})",
                             rec.nearest, rec.distance
                         ));
+                        let why = unrecognised_reason(cell, rec, &sig);
                         verdicts.push(BlobVerdict::new(Verdict::Unrecognised, Some(why)));
                         parts.push(FoundPart { blob: i, ..p });
                     }
@@ -271,7 +254,10 @@ pub(super) fn analyze_mask(
     Ok(Analysis {
         width_px: img.width,
         height_px: img.height,
-        threshold: t,
+        threshold: match refine {
+            Refine::Level(t) => Some(t),
+            Refine::Local | Refine::Binary => None,
+        },
         segmentation: "",
         blobs,
         verdicts,
@@ -281,7 +267,8 @@ pub(super) fn analyze_mask(
     })
 }
 
-/// How blob boundaries are moved onto the image's edge before measuring.
+/// How blob boundaries are moved onto the image's edge before measuring; `Level` carries the
+/// segmentation's global level (the analysis's `threshold`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) enum Refine {
     /// To the local half level, checked against the global level the mask was made with.
@@ -499,8 +486,6 @@ enum Touching {
     Refused { likely: Vec<String> },
 }
 
-/// The 2–4 library parts (repeats allowed) whose areas add up to `area_m2`: the fewest parts whose
-/// sum is within 10 % of it, else the nearest sum of any count; ties: library order. Names sorted.
 /// The `count` library parts (repeats allowed) whose areas add up nearest to `area_m2`: the relative
 /// misfit |area / sum − 1| and the parts' indices (ties: library order).
 fn nearest_sum(cell: &Cell, area_m2: f64, count: usize) -> Option<(f64, Vec<usize>)> {
@@ -526,10 +511,13 @@ fn nearest_sum(cell: &Cell, area_m2: f64, count: usize) -> Option<(f64, Vec<usiz
     best
 }
 
+/// The 2–[`MAX_PARTS_IN_BLOB`] library parts (repeats allowed) whose areas add up to `area_m2`: the
+/// fewest parts whose sum is within 10 % of it, else the nearest sum of any count; ties: library
+/// order. Names sorted.
 fn likely_parts(cell: &Cell, area_m2: f64) -> Vec<String> {
     let lib = &cell.parts.parts;
     let mut best: Option<(f64, Vec<usize>)> = None;
-    for count in 2..=4usize {
+    for count in 2..=MAX_PARTS_IN_BLOB {
         let Some(here) = nearest_sum(cell, area_m2, count) else {
             continue;
         };
@@ -563,8 +551,9 @@ const AREA_SLACK: f64 = 0.05;
 
 /// The touching-parts rule for a rejected blob of plane area `area_m2`: when it is at least
 /// [`SPLIT_AREA_RATIO`] times the smallest part's area, it is split into k = 2, 3, … pieces (up to its
-/// area over the smallest part's, at most 4; [`blobs::split`]) and the first k whose pieces are all
-/// recognised wins; else, when it is at least [`TOUCHING_AREA_RATIO`] times the largest part's area,
+/// area over the smallest part's, at most [`MAX_PARTS_IN_BLOB`], each k only when the area is within
+/// [`SPLIT_AREA_SLACK`] of some k parts' areas; [`blobs::Splitter`]) and the first k whose pieces are
+/// all recognised wins; else, when it is at least [`TOUCHING_AREA_RATIO`] times the largest part's area,
 /// it is refused as touching. None otherwise: an unknown shape the size of one part, or one larger
 /// than [`MAX_PARTS_IN_BLOB`] parts (a foreign object; never split, so its cost stays bounded).
 fn touching(
@@ -587,35 +576,31 @@ fn touching(
         return Ok(None);
     }
     let k_max = ((area_m2 / smallest + 0.25).floor() as usize).clamp(2, MAX_PARTS_IN_BLOB);
-    // Built on the first k worth trying (its distance transform is the expensive part).
-    let mut splitter: Option<Option<blobs::Splitter>> = None;
-    'k: for k in 2..=k_max {
-        // Only a blob whose area is that of some k parts (within 15 %: blur, noise, a little overlap)
-        // is worth splitting into k; this keeps unknown shapes from costing a watershed each.
-        if nearest_sum(cell, area_m2, k).is_none_or(|(misfit, _)| misfit > SPLIT_AREA_SLACK) {
-            continue;
-        }
-        crate::budget::check("splitting touching parts")?;
-        if splitter.is_none() {
-            splitter = Some(blobs::Splitter::new(b, cell.vision.eight_connected)?);
-        }
-        let Some(pieces) = splitter
-            .as_ref()
-            .and_then(Option::as_ref)
-            .map(|s| s.pieces(k))
-            .transpose()?
-            .flatten()
-        else {
-            continue;
-        };
-        let mut found = Vec::with_capacity(k);
-        for piece in pieces {
-            match examine(cell, camera_from_plane, img, refine, &piece)? {
-                Examined::Recognised(p) => found.push((piece, p)),
-                _ => continue 'k,
+    // Only a blob whose area is that of some k parts (within 15 %: blur, noise, a little overlap)
+    // is worth splitting into k; this keeps unknown shapes from costing a watershed each.
+    let ks: Vec<usize> = (2..=k_max)
+        .filter(|&k| nearest_sum(cell, area_m2, k).is_some_and(|(misfit, _)| misfit <= SPLIT_AREA_SLACK))
+        .collect();
+    let splitter = if ks.is_empty() {
+        None
+    } else {
+        blobs::Splitter::new(b, cell.vision.eight_connected)?
+    };
+    if let Some(splitter) = &splitter {
+        'k: for &k in &ks {
+            crate::budget::check("splitting touching parts")?;
+            let Some(pieces) = splitter.pieces(k)? else {
+                continue;
+            };
+            let mut found = Vec::with_capacity(k);
+            for piece in pieces {
+                match examine(cell, camera_from_plane, img, refine, &piece)? {
+                    Examined::Recognised(p) => found.push((piece, p)),
+                    _ => continue 'k,
+                }
             }
+            return Ok(Some(Touching::Split(found)));
         }
-        return Ok(Some(Touching::Split(found)));
     }
     if area_m2 < TOUCHING_AREA_RATIO * largest {
         return Ok(None);

@@ -78,7 +78,7 @@ pub fn locate(
     let v = &cell.vision;
     let seg = threshold::segment(img, v.threshold, v.invert, v.background.as_deref())?;
     let refine = super::analysis::Refine::of(&seg);
-    let (mask, thr) = (seg.mask, seg.level);
+    let mask = seg.mask;
     check_edges(cell, &mask)?;
     crate::budget::check("thresholding")?;
     let t_threshold = ms_since(t0);
@@ -102,7 +102,7 @@ pub fn locate(
     let t = std::time::Instant::now();
     let quads: Vec<[[f64; 2]; 4]> = dets.iter().map(|d| d.corners_px).collect();
     let level_img = seg.flattened.as_ref().unwrap_or(img);
-    let mut analysis = analyze_mask(cell, camera_from_plane, level_img, mask, thr, refine, &quads)?;
+    let mut analysis = analyze_mask(cell, camera_from_plane, level_img, mask, refine, &quads)?;
     analysis.segmentation = seg.method;
     timings.parts = ms_since(t) + t_threshold;
     let t = std::time::Instant::now();

@@ -334,14 +334,13 @@ fn contour_features(
     })
 }
 
-/// Splits a blob that is `k` touching parts into `k` pieces (distance transform + watershed): seeds
-/// are the components of the distance transform above a level, the level lowered from 95 % of its
-/// maximum in 5 % steps until exactly `k` components of at least 4 px appear; every blob pixel then
-/// goes to the seed it is reached from first by a flood that runs down the distance transform
-/// (ties: the lower pixel index). None when no level gives `k` seeds (a convex union, such as two
-/// rectangles side by side, has one ridge and never splits). The pieces are measured as blobs of their
+/// Splits a blob that is touching parts into `k` pieces (distance transform + watershed): the seeds
+/// are the `k` most persistent maxima of the blob's distance transform (see [`Splitter::new`]);
+/// every blob pixel then goes to the seed a flood running down the distance transform reaches it
+/// from first. None when the blob has fewer than `k` persistent maxima (a convex union, such as two
+/// rectangles side by side, has one core and never splits). The pieces are measured as blobs of their
 /// own (labels 0), largest first; `eight` is the connectivity the mask was labelled with.
-/// Cost: one distance transform and one sort of the blob's pixels, then one flood per k.
+/// Cost: one distance transform and one sort of the blob's pixels, then one linear flood per k.
 pub struct Splitter {
     w: usize,
     h: usize,
@@ -437,8 +436,9 @@ impl Splitter {
         // ever. A part's core is one persistent maximum; the small bumps along a ridge are not.
         let mut order: Vec<usize> = (0..w * h).filter(|&i| on[i]).collect();
         order.sort_by(|&a, &b| d[b].total_cmp(&d[a]).then(a.cmp(&b)));
+        // A component's root is its peak: pixels join in decreasing distance, and the root with the
+        // higher peak is the one kept.
         let mut parent: Vec<usize> = (0..w * h).collect();
-        let peak: Vec<usize> = (0..w * h).collect();
         let mut done = vec![false; w * h];
         let mut dead: Vec<(f32, usize)> = Vec::new();
         fn root(parent: &mut [usize], mut i: usize) -> usize {
@@ -459,13 +459,13 @@ impl Splitter {
                     continue;
                 }
                 // The higher peak survives (ties: the lower peak index).
-                let (keep, die) = if (d[peak[rp]], Reverse(peak[rp])) >= (d[peak[rq]], Reverse(peak[rq])) {
+                let (keep, die) = if (d[rp], Reverse(rp)) >= (d[rq], Reverse(rq)) {
                     (rp, rq)
                 } else {
                     (rq, rp)
                 };
-                if peak[die] != p {
-                    dead.push((d[peak[die]] - d[p], peak[die]));
+                if die != p {
+                    dead.push((d[die] - d[p], die));
                 }
                 parent[die] = keep;
             }
@@ -473,7 +473,7 @@ impl Splitter {
         let mut lives: Vec<(f32, usize)> = Vec::new();
         for &p in &order {
             if root(&mut parent, p) == p {
-                lives.push((f32::INFINITY, peak[p]));
+                lives.push((f32::INFINITY, p));
             }
         }
         lives.extend(dead);
@@ -513,14 +513,13 @@ impl Splitter {
         }
         // Flood down the distance transform from the seeds: a bucket queue on d quantised to 1/8 px
         // (linear in the blob; the highest bucket first, within a bucket the last pushed first).
+        // The first-ranked maximum is the blob's highest distance, so its bucket is the top one.
         let key = |i: usize| (d[i].max(0.0) * 8.0) as usize;
-        let mut buckets: Vec<Vec<usize>> =
-            vec![Vec::new(); key(pk).max(lives.first().map_or(0, |l| key(l.1))) + 1];
+        let mut buckets: Vec<Vec<usize>> = vec![Vec::new(); key(lives[0].1) + 1];
         let mut top = 0;
         for (i, _) in lab.iter().enumerate().filter(|(_, &l)| l > 0) {
-            let b = key(i).min(buckets.len() - 1);
-            buckets[b].push(i);
-            top = top.max(b);
+            buckets[key(i)].push(i);
+            top = top.max(key(i));
         }
         loop {
             let Some(i) = buckets[top].pop() else {
@@ -533,9 +532,8 @@ impl Splitter {
             for j in neighbours(i).into_iter().flatten() {
                 if on[j] && lab[j] == 0 {
                     lab[j] = lab[i];
-                    let b = key(j).min(buckets.len() - 1);
-                    buckets[b].push(j);
-                    top = top.max(b);
+                    buckets[key(j)].push(j);
+                    top = top.max(key(j));
                 }
             }
         }

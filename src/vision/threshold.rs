@@ -138,10 +138,7 @@ pub fn edge_half_level(img: &GreyImage) -> Result<Option<u8>, VisionError> {
     if mag.is_empty() {
         return Ok(None);
     }
-    let mut sorted = mag.clone();
-    sorted.sort_by(f32::total_cmp);
-    let at = |q: f64| sorted[((sorted.len() - 1) as f64 * q) as usize];
-    let (median, strong) = (at(0.5), at(0.995));
+    let (median, strong) = (quantile(&mag, 0.5), quantile(&mag, 0.995));
     if strong <= 4.0 * median.max(0.5) {
         return Ok(None);
     }
@@ -186,12 +183,13 @@ fn quantile(v: &[f32], q: f64) -> f32 {
 
 /// Canny's hysteresis thresholds for `img`, from its gradient statistics: the median gradient
 /// magnitude m (on a camera image most pixels are table, so m measures noise and texture):
-/// high = max(6 m, 8), low = high / 2, on the L2 Sobel magnitude after a σ = 1 px blur.
-pub fn canny_thresholds(img: &GreyImage) -> Result<(f64, f64), VisionError> {
-    let (mag, _) = gradient(img)?;
+/// high = max(6 m, 8), low = high / 2, on the L2 Sobel magnitude after a σ = 1 px blur; and that
+/// blurred image, which Canny runs on.
+fn canny_thresholds(img: &GreyImage) -> Result<((f64, f64), GreyImage), VisionError> {
+    let (mag, blurred) = gradient(img)?;
     let m = quantile(&mag, 0.5) as f64;
     let high = (6.0 * m).max(8.0);
-    Ok((0.5 * high, high))
+    Ok(((0.5 * high, high), blurred))
 }
 
 /// The `Edges` mask: Canny edges (thresholds from [`canny_thresholds`]), closed by a 3×3 dilation;
@@ -202,8 +200,7 @@ pub fn canny_thresholds(img: &GreyImage) -> Result<(f64, f64), VisionError> {
 /// region at the table's level, so it stays a hole.
 pub fn edge_regions(img: &GreyImage, radius_px: u32, invert: bool) -> Result<GreyImage, VisionError> {
     use opencv::core::{Point, Size, BORDER_CONSTANT};
-    let (low, high) = canny_thresholds(img)?;
-    let blurred = gaussian_blur(img, 1.0)?;
+    let ((low, high), blurred) = canny_thresholds(img)?;
     let mut edges = Mat::default();
     imgproc::canny(&blurred.as_mat()?, &mut edges, low, high, 3, true).map_err(backend)?;
     let k3 = imgproc::get_structuring_element(imgproc::MORPH_RECT, Size::new(3, 3), Point::new(-1, -1))

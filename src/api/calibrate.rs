@@ -428,9 +428,6 @@ pub struct BackgroundAnswer {
     pub written: Option<String>,
 }
 
-/// Frames needed for a reference image (more frames, less noise in it: σ / √n).
-pub const MIN_BACKGROUND_FRAMES: usize = 1;
-
 /// Averages encoded frames of the empty table (same size, same light) into the reference image of
 /// `vision.background` (`threshold = "difference"`); the PNG and its report. At most `max_pixels`
 /// per frame.
@@ -438,7 +435,8 @@ pub fn background(
     frames: &[(String, Vec<u8>)],
     max_pixels: u64,
 ) -> Result<(Vec<u8>, BackgroundAnswer), Error> {
-    if frames.len() < MIN_BACKGROUND_FRAMES {
+    // One frame will do; more frames, less noise in the reference (σ / √n).
+    if frames.is_empty() {
         return Err(Error::new(
             ErrorCode::BadArgument,
             "no frames of the empty table given",

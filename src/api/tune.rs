@@ -65,11 +65,7 @@ fn detect_with(cell: &Cell, det: &mut TagDetector, img: &GreyImage) -> Result<(C
 /// Tries decimate ∈ {1, 1.5, 2, 3, 4} × `min_white_black_diff` ∈ {5, 10, 20, 40} × search ∈ {image,
 /// foreground} on `images` (decoded, the cell's size) and reports them against the reference.
 /// Eye-in-hand cells are refused (their plane needs a capture pose per image).
-pub fn tune(
-    cell_path: &std::path::Path,
-    images: &[GreyImage],
-    corner_tolerance_px: f64,
-) -> Result<TuneAnswer, Error> {
+pub fn tune(mut cell: Cell, images: &[GreyImage], corner_tolerance_px: f64) -> Result<TuneAnswer, Error> {
     if images.is_empty() {
         return Err(Error::new(ErrorCode::BadArgument, "no images given"));
     }
@@ -79,16 +75,19 @@ pub fn tune(
             "--corner-tolerance-px must be > 0",
         ));
     }
-    let load = || Cell::load(cell_path).map_err(|e| Error::new(e.code(), e.to_string()));
-    let base = load()?;
-    if base.needs_capture_joints() {
+    if cell.needs_capture_joints() {
         return Err(Error::new(
             ErrorCode::BadArgument,
             "tune needs a fixed camera (an eye-in-hand cell's plane depends on each image's capture pose)",
         ));
     }
-    let run = |decimate: f32, wbd: u8, foreground: bool| -> Result<(Vec<Corners>, f64), Error> {
-        let mut cell = load()?;
+    // The cell's own settings, before the candidates overwrite them.
+    let own = (
+        cell.tags.detector.decimate,
+        cell.tags.detector.min_white_black_diff,
+        cell.tags.search_foreground,
+    );
+    let mut run = |decimate: f32, wbd: u8, foreground: bool| -> Result<(Vec<Corners>, f64), Error> {
         cell.tags.detector.decimate = decimate;
         cell.tags.detector.min_white_black_diff = wbd;
         cell.tags.detector.threads = 1;
@@ -148,15 +147,8 @@ pub fn tune(
             }
         }
     }
-    let d = &base.tags.detector;
-    let (found, ms) = run(d.decimate, d.min_white_black_diff, base.tags.search_foreground)?;
-    let current = judge(
-        d.decimate,
-        d.min_white_black_diff,
-        base.tags.search_foreground,
-        &found,
-        ms,
-    );
+    let (found, ms) = run(own.0, own.1, own.2)?;
+    let current = judge(own.0, own.1, own.2, &found, ms);
     candidates.sort_by(|a, b| a.tags_ms.total_cmp(&b.tags_ms));
     let recommended = candidates.iter().find(|c| c.finds_every_tag).cloned();
     Ok(TuneAnswer {

@@ -277,7 +277,7 @@ pub(super) fn tune(
             .map_err(|e| Error::new(e.code(), format!("{}: {e}", p.display())))?;
         decoded.push(img);
     }
-    Output::answered(&api::tune(cell, &decoded, corner_tolerance_px)?)
+    Output::answered(&api::tune(c, &decoded, corner_tolerance_px)?)
 }
 
 pub(super) fn calibrate_plane(

@@ -114,6 +114,10 @@ paths:
     get:
       operationId: cell
       summary: Cell summary and a hash of each configuration file
+      description: >-
+        `tag_search` is where tags are searched (`image`, `foreground` or `candidates`: `tags.search = "auto"`
+        resolved at load), `tag_coarse_decimate` the two-pass search's coarse decimation (null otherwise),
+        `tag_search_note` why.
       responses:
         default: {$ref: "#/components/responses/Error"}
         "200":
@@ -121,7 +125,7 @@ paths:
           content:
             application/json:
               schema: {type: object}
-              example: {robot: irb120, parts: [washer, bracket], file: demo.toml, files: [{file: demo.toml, fnv1a64: 0123456789abcdef}, {file: ../cameras/demo_1280x720.yaml, fnv1a64: 0123456789abcdef}]}
+              example: {robot: irb120, parts: [washer, bracket], file: demo.toml, files: [{file: demo.toml, fnv1a64: 0123456789abcdef}, {file: ../cameras/demo_1280x720.yaml, fnv1a64: 0123456789abcdef}], tag_family: tag36h11, tag_search: foreground, tag_coarse_decimate: null, tag_search_note: "tags.search = \"foreground\""}
   /v1/cell/check:
     post:
       operationId: cellCheck
@@ -145,8 +149,8 @@ paths:
           description: The summary of the cell the file would load.
           content:
             application/json:
-              schema: {type: object, required: [camera, file, files, parts, robot, tag_family]}
-              example: {camera: {fx_px: 1000.0, fy_px: 1000.0, height_px: 720, width_px: 1280}, file: "(posted cell).toml", files: [], parts: [washer], robot: null, tag_family: tag36h11}
+              schema: {type: object, required: [camera, file, files, parts, robot, tag_family, tag_search, tag_coarse_decimate, tag_search_note]}
+              example: {camera: {fx_px: 1000.0, fy_px: 1000.0, height_px: 720, width_px: 1280}, file: "(posted cell).toml", files: [], parts: [washer], robot: null, tag_family: tag36h11, tag_search: image, tag_coarse_decimate: null, tag_search_note: "auto: the whole image (no tags.default_size_m: an unlisted tag could be any size)"}
         "400":
           description: A bad key (BAD_CONFIG, with `details.key`), or a body that is not UTF-8.
           content:
@@ -170,7 +174,7 @@ paths:
           content:
             application/json:
               schema: {type: object, required: [cell, changed]}
-              example: {cell: {camera: {fx_px: 1000.0, fy_px: 1000.0, height_px: 720, width_px: 1280}, file: demo.toml, files: [], parts: [washer], robot: irb120, tag_family: tag36h11}, changed: [../cameras/demo_1280x720.yaml]}
+              example: {cell: {camera: {fx_px: 1000.0, fy_px: 1000.0, height_px: 720, width_px: 1280}, file: demo.toml, files: [], parts: [washer], robot: irb120, tag_family: tag36h11, tag_search: foreground, tag_coarse_decimate: null, tag_search_note: "tags.search = \"foreground\""}, changed: [../cameras/demo_1280x720.yaml]}
         "400":
           description: A bad key in the cell or one of its files (BAD_CONFIG, with `details.key`); the running cell stays.
           content:
@@ -300,7 +304,7 @@ paths:
       summary: Blobs and recognised parts with camera_from_object
       description: >-
         `segmentation` names the method that made the mask (`auto` says which it chose). Every blob has a
-        `verdict` (part, split, touching, unrecognised, border, not_measurable) and, unless it is a whole
+        `verdict` (part, split, touching, unrecognised, border, not_measurable, tag) and, unless it is a whole
         recognised part, a `reason`; pieces split from touching parts follow the original blobs, and their
         parts have `touching: true`.
       requestBody:

@@ -48,6 +48,12 @@ pub fn check(stage: &'static str) -> Result<(), Exceeded> {
     }
 }
 
+/// This thread's deadline, for a helper thread that works on the same request
+/// (`start(deadline)` there).
+pub fn deadline() -> Option<Instant> {
+    DEADLINE.with(Cell::get)
+}
+
 /// Whether this thread's deadline has passed.
 pub fn exceeded() -> bool {
     check("").is_err()

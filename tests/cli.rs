@@ -684,7 +684,18 @@ fn tune_reports_the_fastest_detector_settings_that_still_find_every_tag() {
     let v = json(&out);
     assert_eq!(v["reference_tags"], 1);
     let cands = v["candidates"].as_array().unwrap();
-    assert_eq!(cands.len(), 40, "5 decimations × 4 contrasts × 2 searches");
+    // 5 decimations × 4 contrasts × (image, foreground, and two passes with a coarse pass at 4, 6
+    // or 8 where that is at least twice the decimation: 3, 3, 3, 2, 1).
+    assert_eq!(cands.len(), 4 * (5 * 2 + 3 + 3 + 3 + 2 + 1));
+    let two_pass: Vec<_> = cands.iter().filter(|c| c["search"] == "candidates").collect();
+    assert_eq!(two_pass.len(), 4 * 12);
+    assert!(two_pass
+        .iter()
+        .all(|c| c["coarse_decimate"].as_f64().unwrap() >= 2.0 * c["decimate"].as_f64().unwrap()));
+    assert!(cands
+        .iter()
+        .filter(|c| c["search"] != "candidates")
+        .all(|c| c["coarse_decimate"].is_null()));
     let ms: Vec<f64> = cands.iter().map(|c| c["tags_ms"].as_f64().unwrap()).collect();
     assert!(ms.windows(2).all(|w| w[0] <= w[1]), "fastest first: {ms:?}");
     let rec = &v["recommended"];

@@ -451,3 +451,91 @@ fn touching_washers_at_any_angle_are_split_at_their_true_poses() {
     assert_eq!(found, total);
     assert!(split >= 8, "{split} split");
 }
+
+#[test]
+fn tags_and_parts_in_parallel_give_the_one_thread_answer() {
+    // A request with a thread to spare detects tags on one and analyses parts on the other, then
+    // re-examines only the blobs the tags' squares change: the answer must be the one-thread answer.
+    // Light textured table, dark parts (`invert`), four 40 mm tags on white paper (their black
+    // squares are foreground blobs: verdict `tag`, never parts); and the demo's dark table with the
+    // tags' paper as foreground. Whole-image search and the two-pass search both.
+    use workcell::config::TagSearch;
+    use workcell::sim::render::TagPlacement;
+    let mut rng = Rng::new(61);
+    let mut compared = 0;
+    for (light, search) in [
+        (true, TagSearch::Image),
+        (true, TagSearch::Candidates),
+        (false, TagSearch::Image),
+    ] {
+        let mut c = cell();
+        c.vision.invert = light;
+        c.tags.search = search;
+        c.tags.detector.decimate = 2.0;
+        c.tags.detector.min_white_black_diff = 5;
+        c.tags.detector.coarse_decimate = (search == TagSearch::Candidates).then_some(4.0);
+        c.tags.default_size_m = Some(0.04);
+        c.tags.sizes.clear();
+        let mut one = workcell::vision::TagDetector::new(&c.tags.detector).unwrap();
+        let mut two = workcell::vision::TagDetector::new(&c.tags.detector).unwrap();
+        two.lend_threads(1);
+        assert_eq!((one.threads(), two.threads()), (1, 2));
+        let plane = c.camera_from_plane(None).unwrap();
+        for k in 0..3 {
+            let placements = random_placements(&c.parts, 4, [0.09, 0.05], 0.01, &mut rng);
+            let decals: Vec<_> = [(-0.15, 0.085), (0.15, 0.085), (-0.15, -0.095), (0.15, -0.095)]
+                .iter()
+                .enumerate()
+                .map(|(i, &(x, y))| {
+                    TagPlacement {
+                        id: i as u32,
+                        x_m: x,
+                        y_m: y,
+                        theta_deg: 20.0 * i as f64 + 7.0 * k as f64,
+                        size_m: 0.04,
+                        height_m: 0.0,
+                    }
+                    .decal(workcell::vision::TagFamily::Tag36h11)
+                    .unwrap()
+                })
+                .collect();
+            let look = if light {
+                Look {
+                    plane_grey: 185.0,
+                    gradient: 15.0,
+                    texture: 8.0,
+                    part_contrast: Some(-120.0),
+                    supersample: 2,
+                    ..Look::default()
+                }
+            } else {
+                Look {
+                    supersample: 2,
+                    ..Look::default()
+                }
+            };
+            let (img, _) = render(&Stage::of(&c).unwrap(), &placements, &decals, &look, 900 + k).unwrap();
+            let a = workcell::perception::locate(&c, &mut one, &img, &plane).unwrap();
+            let b = workcell::perception::locate(&c, &mut two, &img, &plane).unwrap();
+            let answer = |l: &workcell::perception::Located| {
+                format!("{:?} {:?} {:?} {:?}", l.tags, l.bundles, l.parts, l.warnings)
+            };
+            assert_eq!(answer(&a), answer(&b), "light {light}, {search:?}, image {k}");
+            assert_eq!(a.tags.len(), 4, "light {light}, {search:?}, image {k}");
+            // The tags' squares are not parts: every part found is a placed one, recognised.
+            assert_eq!(
+                a.parts.len(),
+                placements.len(),
+                "light {light}, image {k}: {:?}",
+                a.warnings
+            );
+            assert!(
+                a.parts.iter().all(|p| p.recognition.part.is_some()),
+                "{:?}",
+                a.warnings
+            );
+            compared += 1;
+        }
+    }
+    assert_eq!(compared, 9);
+}

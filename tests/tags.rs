@@ -315,3 +315,268 @@ fn bundle_pose_from_two_tags_and_locate() {
     assert!(located.tags.iter().all(|t| t.pose.is_none()));
     assert!(located.warnings.iter().any(|w| w.contains("no size configured")));
 }
+
+/// `n` tags of side `size_m` at random places and rotations on the demo plane (apart, clear of the
+/// image border), on a dark table (the demo's) or a light textured one: the two polarities a tag's
+/// white paper meets.
+fn tag_scene(c: &Cell, light: bool, size_m: f64, n: usize, seed: u64) -> workcell::vision::GreyImage {
+    let mut rng = Rng::new(seed);
+    let mut placed: Vec<(f64, f64)> = Vec::new();
+    let mut decals = Vec::new();
+    while placed.len() < n {
+        let (x, y) = (rng.range(-0.17, 0.17), rng.range(-0.1, 0.1));
+        if placed
+            .iter()
+            .any(|p| (p.0 - x).hypot(p.1 - y) < 1.6 * size_m + 0.01)
+        {
+            continue;
+        }
+        placed.push((x, y));
+        let t = TagPlacement {
+            id: placed.len() as u32,
+            x_m: x,
+            y_m: y,
+            theta_deg: rng.range(-180.0, 180.0),
+            size_m,
+            height_m: 0.0,
+        };
+        decals.push(t.decal(TagFamily::Tag36h11).unwrap());
+    }
+    let look = if light {
+        Look {
+            plane_grey: 185.0,
+            gradient: 15.0,
+            texture: 10.0,
+            supersample: 2,
+            ..Look::default()
+        }
+    } else {
+        Look {
+            supersample: 2,
+            ..Look::default()
+        }
+    };
+    let stage = Stage {
+        camera: &c.camera,
+        rays: c.rays().unwrap(),
+        camera_from_plane: c.camera_from_plane(None).unwrap(),
+        library: &c.parts,
+    };
+    render(&stage, &[], &decals, &look, seed).unwrap().0
+}
+
+/// The largest corner distance (px) between two detections of a tag.
+fn corner_diff(a: &workcell::vision::TagDetection, b: &workcell::vision::TagDetection) -> f64 {
+    (0..4)
+        .map(|k| (a.corners_px[k][0] - b.corners_px[k][0]).hypot(a.corners_px[k][1] - b.corners_px[k][1]))
+        .fold(0.0, f64::max)
+}
+
+/// Compares a two-pass detector against the whole-image one on `img`: (tags the rule guarantees,
+/// of those missed, tags found by both, the worst corner difference, the worst over guaranteed
+/// tags). Every tag the two-pass search reports must be one the whole-image search found.
+fn two_pass_against_whole(
+    img: &workcell::vision::GreyImage,
+    whole: &mut TagDetector,
+    two_pass: &mut TagDetector,
+    coarse: f32,
+) -> (usize, usize, usize, f64, f64) {
+    let all = whole.detect(img).unwrap();
+    let found = two_pass.detect(img).unwrap();
+    let near = |a: &workcell::vision::TagDetection, b: &workcell::vision::TagDetection| {
+        a.id == b.id && (a.center_px[0] - b.center_px[0]).hypot(a.center_px[1] - b.center_px[1]) < 2.0
+    };
+    for f in &found {
+        assert!(
+            all.iter().any(|a| near(a, f)),
+            "tag {} at {:?}: not in the whole image's",
+            f.id,
+            f.center_px
+        );
+    }
+    let need_px = 8.0 * f64::from(coarse) * workcell::config::COARSE_MIN_CELL_PX;
+    let (mut guaranteed, mut missed, mut matched, mut worst, mut worst_guaranteed) =
+        (0, 0, 0, 0.0f64, 0.0f64);
+    for a in &all {
+        let side = (0..4)
+            .map(|k| {
+                let (p, q) = (a.corners_px[k], a.corners_px[(k + 1) % 4]);
+                (p[0] - q[0]).hypot(p[1] - q[1])
+            })
+            .fold(f64::INFINITY, f64::min);
+        let got = found.iter().find(|f| near(a, f));
+        if side >= need_px {
+            guaranteed += 1;
+            missed += usize::from(got.is_none());
+        }
+        if let Some(f) = got {
+            matched += 1;
+            let d = corner_diff(a, f);
+            if d > 1e-3 {
+                println!("tag {} ({side:.1} px) at {:?}: {d:.2e} px", a.id, a.center_px);
+            }
+            worst = worst.max(d);
+            if side >= need_px {
+                worst_guaranteed = worst_guaranteed.max(d);
+            }
+        }
+    }
+    (guaranteed, missed, matched, worst, worst_guaranteed)
+}
+
+#[test]
+fn the_two_pass_search_finds_the_whole_images_tags_at_the_same_corners() {
+    // Rendered sets of both polarities (white paper on a dark table, and on a light textured one),
+    // tag sizes 20–45 mm (34–95 px), eight tags an image, the demo camera; fine pass at decimate 2
+    // with the library's default quad contrast (the settings), coarse passes at 4 and 6.
+    // Every tag large enough for the coarse pass by the rule `auto` uses (cells ≥ 1.5 coarse px)
+    // is found, at the whole image's corners to float rounding (full-height columns on the tile
+    // grid); every other tag found (a smaller one inside a column) within 0.05 px — the worst, a
+    // 36 px tag on the noisy dark table, is 0.049 px off: near the detector's limit a column's edge
+    // can change how the tag's broken white border connects.
+    let c = cell();
+    let fine = DetectorConfig {
+        decimate: 2.0,
+        ..DetectorConfig::default()
+    };
+    let mut whole = TagDetector::new(&fine).unwrap();
+    let mut report = Vec::new();
+    let (mut guaranteed, mut matched, mut worst, mut worst_g) = (0, 0, 0.0f64, 0.0f64);
+    for coarse in [4.0f32, 6.0] {
+        let mut two_pass = TagDetector::new(&DetectorConfig {
+            coarse_decimate: Some(coarse),
+            ..fine.clone()
+        })
+        .unwrap();
+        for light in [false, true] {
+            for (k, size) in [0.02, 0.03, 0.045].into_iter().enumerate() {
+                let img = tag_scene(&c, light, size, 8, 100 + k as u64 + 10 * u64::from(light));
+                let (g, missed, m, w, wg) = two_pass_against_whole(&img, &mut whole, &mut two_pass, coarse);
+                assert_eq!(
+                    missed, 0,
+                    "coarse {coarse}, light {light}, {size} m: {missed} of {g} guaranteed tags missed"
+                );
+                guaranteed += g;
+                matched += m;
+                worst = worst.max(w);
+                worst_g = worst_g.max(wg);
+                report.push(format!(
+                    "D{coarse} light={light} {size}: {g} guaranteed, {m} found"
+                ));
+            }
+        }
+    }
+    println!(
+        "{}\nguaranteed {guaranteed}, found {matched}, worst corner difference {worst:.2e} px (guaranteed tags {worst_g:.2e})",
+        report.join("\n")
+    );
+    // 45 mm tags pass the rule at both decimations, 30 mm at 4 (48 tags): the test is not vacuous.
+    assert!(guaranteed >= 40, "only {guaranteed} guaranteed tags");
+    assert!(
+        worst_g <= 1e-3,
+        "guaranteed tags' corners {worst_g} px from the whole image's"
+    );
+    assert!(worst <= 0.05, "corners {worst} px from the whole image's");
+}
+
+#[test]
+fn the_two_pass_search_on_the_reference_photos() {
+    // The published photos (tags of 10–40 px, decimate 1 as the library's own tests): a coarse pass
+    // at 2 finds every tag the rule guarantees (≥ 24 px), and every tag found is within 0.05 px of
+    // the whole image's corners. Measured worst 0.049 px (a 16 px tag), 0.044 px for a 26 px one:
+    // in these dense mosaics of tags at the detector's limit, how a tag's thin white border
+    // connects to its neighbours depends on the column's edges (and changes chaotically with the
+    // margin), so the photos are not exact to float rounding as the renders are.
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("images/reference/apriltag_photos");
+    let mut photos: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "jpg"))
+        .collect();
+    photos.sort();
+    assert_eq!(photos.len(), 3);
+    let fine = DetectorConfig::default();
+    let mut whole = TagDetector::new(&fine).unwrap();
+    let mut two_pass = TagDetector::new(&DetectorConfig {
+        coarse_decimate: Some(2.0),
+        ..fine.clone()
+    })
+    .unwrap();
+    let (mut guaranteed, mut worst, mut worst_g) = (0, 0.0f64, 0.0f64);
+    for p in &photos {
+        let img = workcell::vision::decode_grey(&std::fs::read(p).unwrap()).unwrap();
+        let (g, missed, m, w, wg) = two_pass_against_whole(&img, &mut whole, &mut two_pass, 2.0);
+        println!("{}: {g} guaranteed, {m} found, worst {w:.2e} px", p.display());
+        assert_eq!(
+            missed,
+            0,
+            "{}: {missed} of {g} guaranteed tags missed",
+            p.display()
+        );
+        guaranteed += g;
+        worst = worst.max(w);
+        worst_g = worst_g.max(wg);
+    }
+    println!("worst {worst:.2e} px, over tags the rule guarantees {worst_g:.2e} px");
+    assert!(guaranteed >= 10, "only {guaranteed} guaranteed tags");
+    assert!(worst <= 0.05, "corners {worst} px from the whole image's");
+}
+
+#[test]
+fn auto_search_follows_the_cells_geometry() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration/cells");
+    let demo = std::fs::read_to_string(root.join("demo.toml")).unwrap();
+    // Checked as a sibling of the demo cell (its references resolve from there); nothing written.
+    let load = |edit: &dyn Fn(String) -> String| {
+        Cell::check_text(
+            &edit(demo.clone()),
+            &root.join("(test).toml"),
+            root.parent().unwrap(),
+        )
+    };
+    let tags_40mm = |t: String| {
+        let t = t
+            .replace("decimate = 1.0", "decimate = 2.0")
+            .replace("default_size_m = 0.05", "default_size_m = 0.04")
+            .replace("sizes = { \"3\" = 0.03, \"5\" = 0.02 }", "sizes = {}")
+            .replace("search = \"foreground\"", "search = \"auto\"");
+        // No 30 mm bundle.
+        let a = t.find("[[tags.bundles]]").unwrap();
+        let b = a + t[a..].find("\n]\n").unwrap() + 3;
+        format!("{}{}", &t[..a], &t[b..])
+    };
+    let c = load(&tags_40mm).unwrap();
+    // The coarse decimation is the smallest projected tag's side over 8 cells × 1.5 px.
+    let side =
+        workcell::config::smallest_tag_px(&c.camera, &c.camera_from_plane(None).unwrap(), 0.04).unwrap();
+    let want = (side / 8.0 / workcell::config::COARSE_MIN_CELL_PX).floor() as f32;
+    assert!(want >= 4.0, "{side} px");
+    assert_eq!(
+        c.tags.search,
+        workcell::config::TagSearch::Candidates,
+        "{}",
+        c.tags.search_note
+    );
+    assert_eq!(c.tags.detector.coarse_decimate, Some(want));
+    // The demo's 20 mm tag is too small for a coarse pass twice as coarse as decimate 2.
+    let c = load(&|t: String| tags_40mm(t).replace("sizes = {}", "sizes = { \"5\" = 0.02 }")).unwrap();
+    assert_eq!(
+        c.tags.search,
+        workcell::config::TagSearch::Image,
+        "{}",
+        c.tags.search_note
+    );
+    assert!(c.tags.search_note.contains("20 mm"), "{}", c.tags.search_note);
+    // Unknown sizes, or tags not on the plane: the whole image.
+    let c = load(&|t: String| tags_40mm(t).replace("default_size_m = 0.04", "")).unwrap();
+    assert_eq!(c.tags.search, workcell::config::TagSearch::Image);
+    let c = load(&|t: String| tags_40mm(t).replace("on_plane = true", "on_plane = false")).unwrap();
+    assert_eq!(c.tags.search, workcell::config::TagSearch::Image);
+    // A coarse decimation only with `candidates`.
+    let Err(e) =
+        load(&|t: String| tags_40mm(t).replace("decimate = 2.0", "decimate = 2.0\ncoarse_decimate = 4.0"))
+    else {
+        panic!("a coarse decimation with search = \"auto\" loaded");
+    };
+    assert!(e.to_string().contains("tags.coarse_decimate"), "{e}");
+}

@@ -9,7 +9,8 @@ Scenes (rendered by `workcell render`, 1280×720, the demo camera):
   cluttered  light table, twelve dark parts, four tags, stronger texture
 For `light` and `cluttered` the cell is the demo cell with the detector at the issue's settings:
 decimate 2, 1 thread, refine edges, the library's default quad contrast (min_white_black_diff 5),
-the whole image searched, dark parts (invert).
+dark parts (invert); the bare detector searches the whole image, the pick where the cell's
+`tags.search = "auto"` says (two passes where the geometry guarantees every tag is found).
 
 Measures, in alternating rounds:
   pick      POST /v1/pick over HTTP/1.1 keep-alive, at 1 and at 2 workers (separate servers)
@@ -43,7 +44,12 @@ def cell_text(light):
         t = re.sub(r"^invert = .*$", "invert = true", t, flags=re.M)
         t = re.sub(r"^decimate = .*$", "decimate = 2.0", t, flags=re.M)
         t = re.sub(r"^min_white_black_diff = .*$", "min_white_black_diff = 5", t, flags=re.M)
-        t = re.sub(r"^search = .*$", 'search = "image"', t, flags=re.M)
+        # The cell's own search (`auto`): the bare detector searches the whole image, the pick
+        # as the cell's geometry allows. The scene's tags are 40 mm: say so (and no 30 mm bundle).
+        t = re.sub(r"^search = .*$", 'search = "auto"', t, flags=re.M)
+        t = re.sub(r"^default_size_m = .*$", "default_size_m = 0.04", t, flags=re.M)
+        t = re.sub(r"^sizes = .*$", "sizes = {}", t, flags=re.M)
+        t = re.sub(r"\[\[tags\.bundles\]\].*?\n\]\n", "", t, flags=re.S)
     return t
 
 

@@ -28,6 +28,13 @@ pub struct CellSummary {
     pub parts: Vec<String>,
     pub robot: Option<String>,
     pub tag_family: &'static str,
+    /// Where tags are searched for: `image`, `foreground` or `candidates` (`tags.search = "auto"`
+    /// resolved at load).
+    pub tag_search: &'static str,
+    /// The coarse pass's decimation of `candidates`; null otherwise.
+    pub tag_coarse_decimate: Option<f32>,
+    /// Why the search is what it is.
+    pub tag_search_note: String,
 }
 
 impl From<&Cell> for CellSummary {
@@ -56,6 +63,9 @@ impl From<&Cell> for CellSummary {
             parts: c.parts.parts.iter().map(|p| p.name.clone()).collect(),
             robot: c.robot.as_ref().map(|r| r.robot.name.clone()),
             tag_family: c.tags.detector.family.name(),
+            tag_search: c.tags.search.name(),
+            tag_coarse_decimate: c.tags.detector.coarse_decimate,
+            tag_search_note: c.tags.search_note.clone(),
         }
     }
 }

@@ -2,7 +2,7 @@
 //! settings find, at the same corners, on a cell's own images.
 
 use super::error::Error;
-use crate::config::Cell;
+use crate::config::{Cell, TagSearch};
 use crate::error::ErrorCode;
 use crate::vision::{GreyImage, TagDetector};
 use serde::Serialize;
@@ -12,8 +12,10 @@ use serde::Serialize;
 pub struct TuneCandidate {
     pub decimate: f32,
     pub min_white_black_diff: u8,
-    /// `image` (whole image) or `foreground` (around the threshold's foreground).
+    /// `image` (whole image), `foreground` (around the threshold's foreground) or `candidates`
+    /// (columns around the tags of a coarse pass at `coarse_decimate`).
     pub search: &'static str,
+    pub coarse_decimate: Option<f32>,
     /// Median over the images of the detection stage's time (the best of three runs each), ms.
     pub tags_ms: f64,
     /// Every reference tag found (same id) with its corners within `corner_tolerance_px`.
@@ -44,6 +46,15 @@ pub struct TuneAnswer {
 
 type Corners = Vec<(usize, [[f64; 2]; 4])>;
 
+/// One detector setting: decimation, quad contrast, search and the coarse pass's decimation.
+#[derive(Debug, Clone, Copy)]
+struct Setting {
+    decimate: f32,
+    wbd: u8,
+    search: TagSearch,
+    coarse: Option<f32>,
+}
+
 /// Runs the cell's locate stage with the detector settings of `c` on `img`: the tags and the
 /// detection time (best of three).
 fn detect_with(cell: &Cell, det: &mut TagDetector, img: &GreyImage) -> Result<(Corners, f64), Error> {
@@ -63,7 +74,7 @@ fn detect_with(cell: &Cell, det: &mut TagDetector, img: &GreyImage) -> Result<(C
 }
 
 /// Tries decimate ∈ {1, 1.5, 2, 3, 4} × `min_white_black_diff` ∈ {5, 10, 20, 40} × search ∈ {image,
-/// foreground} on `images` (decoded, the cell's size) and reports them against the reference.
+/// foreground, candidates with a coarse pass at 4, 6 or 8 (at least twice the decimation)} on `images` (decoded, the cell's size) and reports them against the reference.
 /// Eye-in-hand cells are refused (their plane needs a capture pose per image).
 pub fn tune(mut cell: Cell, images: &[GreyImage], corner_tolerance_px: f64) -> Result<TuneAnswer, Error> {
     if images.is_empty() {
@@ -82,16 +93,18 @@ pub fn tune(mut cell: Cell, images: &[GreyImage], corner_tolerance_px: f64) -> R
         ));
     }
     // The cell's own settings, before the candidates overwrite them.
-    let own = (
-        cell.tags.detector.decimate,
-        cell.tags.detector.min_white_black_diff,
-        cell.tags.search_foreground,
-    );
-    let mut run = |decimate: f32, wbd: u8, foreground: bool| -> Result<(Vec<Corners>, f64), Error> {
-        cell.tags.detector.decimate = decimate;
-        cell.tags.detector.min_white_black_diff = wbd;
+    let own = Setting {
+        decimate: cell.tags.detector.decimate,
+        wbd: cell.tags.detector.min_white_black_diff,
+        search: cell.tags.search,
+        coarse: cell.tags.detector.coarse_decimate,
+    };
+    let mut run = |s: Setting| -> Result<(Vec<Corners>, f64), Error> {
+        cell.tags.detector.decimate = s.decimate;
+        cell.tags.detector.min_white_black_diff = s.wbd;
         cell.tags.detector.threads = 1;
-        cell.tags.search_foreground = foreground;
+        cell.tags.detector.coarse_decimate = s.coarse;
+        cell.tags.search = s.search;
         let mut det =
             TagDetector::new(&cell.tags.detector).map_err(|e| Error::new(e.code(), e.to_string()))?;
         let mut all = Vec::with_capacity(images.len());
@@ -105,8 +118,14 @@ pub fn tune(mut cell: Cell, images: &[GreyImage], corner_tolerance_px: f64) -> R
         times.sort_by(f64::total_cmp);
         Ok((all, times[times.len() / 2]))
     };
-    let (reference_tags, reference_ms) = run(1.0, 5, false)?;
-    let judge = |decimate: f32, wbd: u8, foreground: bool, found: &[Corners], ms: f64| {
+    let thorough = Setting {
+        decimate: 1.0,
+        wbd: 5,
+        search: TagSearch::Image,
+        coarse: None,
+    };
+    let (reference_tags, reference_ms) = run(thorough)?;
+    let judge = |s: Setting, found: &[Corners], ms: f64| {
         let (mut missed, mut worst) = (0usize, 0.0f64);
         for (want, got) in reference_tags.iter().zip(found) {
             for (id, corners) in want {
@@ -128,27 +147,40 @@ pub fn tune(mut cell: Cell, images: &[GreyImage], corner_tolerance_px: f64) -> R
             }
         }
         TuneCandidate {
-            decimate,
-            min_white_black_diff: wbd,
-            search: if foreground { "foreground" } else { "image" },
+            decimate: s.decimate,
+            min_white_black_diff: s.wbd,
+            search: s.search.name(),
+            coarse_decimate: s.coarse,
             tags_ms: ms,
             finds_every_tag: missed == 0,
             max_corner_diff_px: worst,
             missed,
         }
     };
-    let reference = judge(1.0, 5, false, &reference_tags, reference_ms);
+    let reference = judge(thorough, &reference_tags, reference_ms);
     let mut candidates = Vec::new();
     for decimate in [1.0f32, 1.5, 2.0, 3.0, 4.0] {
         for wbd in [5u8, 10, 20, 40] {
-            for foreground in [false, true] {
-                let (found, ms) = run(decimate, wbd, foreground)?;
-                candidates.push(judge(decimate, wbd, foreground, &found, ms));
+            let mut searches = vec![(TagSearch::Image, None), (TagSearch::Foreground, None)];
+            for coarse in [4.0f32, 6.0, 8.0] {
+                if coarse >= 2.0 * decimate {
+                    searches.push((TagSearch::Candidates, Some(coarse)));
+                }
+            }
+            for (search, coarse) in searches {
+                let s = Setting {
+                    decimate,
+                    wbd,
+                    search,
+                    coarse,
+                };
+                let (found, ms) = run(s)?;
+                candidates.push(judge(s, &found, ms));
             }
         }
     }
-    let (found, ms) = run(own.0, own.1, own.2)?;
-    let current = judge(own.0, own.1, own.2, &found, ms);
+    let (found, ms) = run(own)?;
+    let current = judge(own, &found, ms);
     candidates.sort_by(|a, b| a.tags_ms.total_cmp(&b.tags_ms));
     let recommended = candidates.iter().find(|c| c.finds_every_tag).cloned();
     Ok(TuneAnswer {

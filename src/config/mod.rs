@@ -15,6 +15,7 @@ mod plane;
 mod raw;
 mod robot;
 mod tags;
+pub use tags::{smallest_tag_px, COARSE_MAX_DECIMATE, COARSE_MIN_CELL_PX};
 mod vision;
 use std::path::{Path, PathBuf};
 
@@ -62,6 +63,34 @@ pub struct RobotCell {
     pub joint_sigma: Vec<f64>,
 }
 
+/// Where the detector looks for tags.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TagSearch {
+    /// The whole image, at `tags.decimate`.
+    #[default]
+    Image,
+    /// Only inside the bounding box of the threshold's foreground (grown by
+    /// `FOREGROUND_MARGIN_PX`). Valid when every tag is printed on something the threshold marks as
+    /// foreground (white paper or white parts on a darker table); then detection skips the empty
+    /// table.
+    Foreground,
+    /// Two passes (`DetectorConfig::coarse_decimate`): tags found on a coarser decimation give
+    /// columns of the image, and only those are searched at `tags.decimate`. Either polarity, any
+    /// table; finds every tag large enough for the coarse pass (`tags.search = "auto"` enables it
+    /// only where the cell's geometry guarantees that).
+    Candidates,
+}
+
+impl TagSearch {
+    pub fn name(self) -> &'static str {
+        match self {
+            TagSearch::Image => "image",
+            TagSearch::Foreground => "foreground",
+            TagSearch::Candidates => "candidates",
+        }
+    }
+}
+
 /// AprilTag settings of a cell.
 #[derive(Debug, Clone, Default)]
 pub struct TagsConfig {
@@ -70,11 +99,11 @@ pub struct TagsConfig {
     pub sizes: std::collections::BTreeMap<usize, f64>,
     pub corner_sigma_px: Option<f64>,
     pub on_plane: bool,
-    /// Search for tags only inside the bounding box of the threshold's foreground (grown by
-    /// `FOREGROUND_MARGIN_PX`). Valid when every tag is printed on something the threshold marks as
-    /// foreground (white paper or white parts on a darker table); then detection skips the empty
-    /// table. Off by default: the whole image is searched.
-    pub search_foreground: bool,
+    /// Where tags are searched for (`tags.search`; `auto` resolved at load).
+    pub search: TagSearch,
+    /// Why the search is what it is (for `auto`: the smallest tag the cell's geometry allows, and
+    /// the coarse decimation it affords, or why the whole image is searched).
+    pub search_note: String,
     pub bundles: Vec<crate::vision::tags::Bundle>,
 }
 
@@ -237,7 +266,7 @@ impl Cell {
             CameraModel::load_yaml(&dir.join(&raw.camera)).map_err(|e| key_err("camera", e.to_string()))?;
         let parts = PartLibrary::load(&dir.join(&raw.parts)).map_err(|e| key_err("parts", e.to_string()))?;
         let mut vision = vision::vision_config(&raw.vision, &at)?;
-        let tags = tags::tags_config(raw.tags.take(), &at)?;
+        let (mut tags, auto_search) = tags::tags_config(raw.tags.take(), &at)?;
         // Files by the names the cell gives them (relative to its folder): answers carry no
         // absolute paths.
         let name = path
@@ -275,6 +304,9 @@ impl Cell {
         }
         let robot = robot::robot_cell(&raw, dir, &parts, &mut hashes, &at)?;
         let plane = plane::work_plane(&raw, robot.as_ref(), &at)?;
+        if auto_search {
+            tags::resolve_auto_search(&mut tags, &camera, &plane).map_err(|e| key_err("tags.search", e))?;
+        }
         let cameras = cameras::camera_sources(&raw.cameras, dir, &at)?;
         Ok(Cell {
             cameras,

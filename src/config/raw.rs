@@ -89,6 +89,7 @@ pub(super) struct RawTags {
     pub threads: u8,
     #[serde(default = "default_white_black")]
     pub min_white_black_diff: u8,
+    pub coarse_decimate: Option<f32>,
     /// Size for ids not in `sizes`; without it an unlisted id gets no pose (a warning).
     pub default_size_m: Option<f64>,
     #[serde(default)]
@@ -97,7 +98,7 @@ pub(super) struct RawTags {
     /// Tags lie on the work plane: its normal is the prior for ambiguous poses.
     #[serde(default)]
     pub on_plane: bool,
-    /// "image" (default) or "foreground".
+    /// "auto" (default), "image", "foreground" or "candidates".
     #[serde(default = "default_search")]
     pub search: String,
     #[serde(default)]
@@ -119,7 +120,7 @@ fn default_threads() -> u8 {
     1
 }
 fn default_search() -> String {
-    "image".into()
+    "auto".into()
 }
 fn default_white_black() -> u8 {
     5

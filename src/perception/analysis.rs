@@ -135,6 +135,35 @@ fn grow(q: &[[f64; 2]; 4], px: f64) -> [[f64; 2]; 4] {
     })
 }
 
+/// Whether the blob's bounding box lies inside the bounding box of a detected tag's printed outline
+/// (the quad grown about its centre by the family's [`TagFamily::printed_scale`], plus
+/// [`TAG_BLOB_SLACK_PX`]): the filled square of a tag on a light table, or its white paper on a
+/// dark one — not a part (a part carrying a tag is larger than the tag's paper).
+///
+/// [`TagFamily::printed_scale`]: crate::vision::TagFamily::printed_scale
+fn within_tag(b: &Blob, tag_quads: &[[[f64; 2]; 4]], printed_scale: f64) -> bool {
+    let [x, y, w, h] = b.bbox_px.map(f64::from);
+    tag_quads.iter().any(|q| {
+        let c = [
+            q.iter().map(|p| p[0]).sum::<f64>() / 4.0,
+            q.iter().map(|p| p[1]).sum::<f64>() / 4.0,
+        ];
+        let out = q.map(|p| {
+            [
+                c[0] + (p[0] - c[0]) * printed_scale,
+                c[1] + (p[1] - c[1]) * printed_scale,
+            ]
+        });
+        let lo = |k: usize| out.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min) - TAG_BLOB_SLACK_PX;
+        let hi = |k: usize| out.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max) + TAG_BLOB_SLACK_PX;
+        x >= lo(0) && y >= lo(1) && x + w <= hi(0) && y + h <= hi(1)
+    })
+}
+
+/// How far (px) beyond a tag's printed outline a blob may reach and still be that tag: the 1.5 px
+/// fill and a blurred edge.
+pub const TAG_BLOB_SLACK_PX: f64 = 3.0;
+
 /// Sets every mask pixel whose centre lies inside the convex quad to foreground (255).
 fn fill_quad(mask: &mut GreyImage, q: &[[f64; 2]; 4]) {
     let (w, h) = (mask.width as f64, mask.height as f64);
@@ -173,9 +202,104 @@ pub(super) fn analyze_mask(
     cell: &Cell,
     camera_from_plane: &Transform<Camera, Plane>,
     img: &GreyImage,
+    mask: GreyImage,
+    refine: Refine,
+    tag_quads: &[[[f64; 2]; 4]],
+) -> Result<Analysis, AnalyzeError> {
+    analyze_mask_reusing(cell, camera_from_plane, img, mask, refine, tag_quads, Vec::new())
+}
+
+/// What one blob became: a pure function of the blob (its pixels, through its contours) and the
+/// cell, plane, image and refinement — so an outcome found before the tags were known holds for a
+/// blob that filling the tags' squares left as it was ([`examine_all`]).
+pub(super) enum Outcome {
+    Part(FoundPart),
+    Skipped(Verdict, String),
+    /// Touching parts split into recognised pieces.
+    Split(Vec<(Blob, FoundPart)>),
+    /// Refused as touching parts: the whole blob, `touching_likely` set.
+    Touching(FoundPart),
+    /// No part near enough: the warning and the verdict's reason.
+    Unrecognised(FoundPart, String, String),
+}
+
+/// Examines one blob (and, when the library rejects it, the touching-parts rule).
+fn outcome(
+    cell: &Cell,
+    camera_from_plane: &Transform<Camera, Plane>,
+    img: &GreyImage,
+    refine: Refine,
+    b: &Blob,
+) -> Result<Outcome, AnalyzeError> {
+    Ok(match examine(cell, camera_from_plane, img, refine, b)? {
+        Examined::Recognised(p) => Outcome::Part(p),
+        Examined::Skipped(verdict, reason) => Outcome::Skipped(verdict, reason),
+        Examined::Unrecognised(p, sig) => {
+            let rec = &p.recognition;
+            match touching(cell, camera_from_plane, img, refine, b, sig.area_m2)? {
+                Some(Touching::Split(pieces)) => Outcome::Split(pieces),
+                Some(Touching::Refused { likely }) => Outcome::Touching(FoundPart {
+                    touching: true,
+                    touching_likely: likely,
+                    ..p
+                }),
+                None => {
+                    let warning = format!(
+                        "no part within the reject distance (nearest `{}` at {:.2})",
+                        rec.nearest, rec.distance
+                    );
+                    let why = unrecognised_reason(cell, rec, &sig);
+                    Outcome::Unrecognised(p, warning, why)
+                }
+            }
+        }
+    })
+}
+
+/// The same blob, whatever its label: the same contours (outer and holes) are the same pixels.
+fn same_blob(a: &Blob, b: &Blob) -> bool {
+    a.area_px == b.area_px
+        && a.bbox_px == b.bbox_px
+        && a.touches_border == b.touches_border
+        && a.outer_contour_px == b.outer_contour_px
+        && a.hole_contours_px == b.hole_contours_px
+}
+
+/// Every blob of `mask` (tags not yet filled in) with its outcome: the work a request does while
+/// its tags are still being detected, reused by [`analyze_mask_reusing`] for every blob the tags'
+/// squares do not touch. Blobs inside a tag's outline are examined too (their squares are not
+/// known yet); that work is the price of the overlap.
+pub(super) fn examine_all(
+    cell: &Cell,
+    camera_from_plane: &Transform<Camera, Plane>,
+    img: &GreyImage,
+    mask: &GreyImage,
+    refine: Refine,
+) -> Result<Vec<(Blob, Outcome)>, AnalyzeError> {
+    let v = &cell.vision;
+    let blobs = find_blobs_ignoring_holes(mask, v.eight_connected, v.min_area_px, v.min_hole_area_px)?;
+    let mut out = Vec::with_capacity(blobs.len());
+    for (i, b) in blobs.into_iter().enumerate() {
+        if i % 32 == 0 {
+            crate::budget::check("part analysis")?;
+        }
+        let o = outcome(cell, camera_from_plane, img, refine, &b)?;
+        out.push((b, o));
+    }
+    Ok(out)
+}
+
+/// As [`analyze_mask`], taking each blob's outcome from `known` ([`examine_all`] on the mask
+/// before the tags' squares were filled) when the blob is the same there: the answer equals
+/// [`analyze_mask`]'s, because an outcome depends on nothing but its blob.
+pub(super) fn analyze_mask_reusing(
+    cell: &Cell,
+    camera_from_plane: &Transform<Camera, Plane>,
+    img: &GreyImage,
     mut mask: GreyImage,
     refine: Refine,
     tag_quads: &[[[f64; 2]; 4]],
+    mut known: Vec<(Blob, Outcome)>,
 ) -> Result<Analysis, AnalyzeError> {
     let v = &cell.vision;
     for q in tag_quads {
@@ -192,62 +316,58 @@ pub(super) fn analyze_mask(
             crate::budget::check("part analysis")?;
         }
         let b = &blobs[i];
-        match examine(cell, camera_from_plane, img, refine, b)? {
-            Examined::Recognised(p) => {
+        if within_tag(b, tag_quads, cell.tags.detector.family.printed_scale()) {
+            verdicts.push(BlobVerdict::new(
+                Verdict::Tag,
+                Some("a detected tag (its square or its white paper), not a part".into()),
+            ));
+            continue;
+        }
+        let o = match known.iter().position(|(k, _)| same_blob(k, b)) {
+            Some(at) => known.swap_remove(at).1,
+            None => outcome(cell, camera_from_plane, img, refine, b)?,
+        };
+        match o {
+            Outcome::Part(p) => {
                 parts.push(FoundPart { blob: i, ..p });
                 verdicts.push(BlobVerdict::new(Verdict::Part, None));
             }
-            Examined::Skipped(verdict, reason) => {
+            Outcome::Skipped(verdict, reason) => {
                 warnings.push(format!("blob {i}: {reason}"));
                 verdicts.push(BlobVerdict::new(verdict, Some(reason)));
             }
-            Examined::Unrecognised(p, sig) => {
-                let rec = &p.recognition;
-                match touching(cell, camera_from_plane, img, refine, b, sig.area_m2)? {
-                    Some(Touching::Split(pieces)) => {
-                        let first = blobs.len();
-                        let k = pieces.len();
-                        let reason =
-                            format!("{k} touching parts: split into blobs {first}–{}", first + k - 1);
-                        warnings.push(format!("blob {i}: {reason}"));
-                        verdicts.push(BlobVerdict::new(Verdict::Split, Some(reason)));
-                        for (piece, found) in pieces {
-                            parts.push(FoundPart {
-                                blob: blobs.len(),
-                                touching: true,
-                                ..found
-                            });
-                            blobs.push(piece);
-                            verdicts.push(BlobVerdict::new(
-                                Verdict::Part,
-                                Some(format!("split from blob {i}")),
-                            ));
-                        }
-                    }
-                    Some(Touching::Refused { likely }) => {
-                        let reason = format!(
-                            "larger than any part: touching or overlapping parts (area as of {}) or a foreign object; not split into recognisable parts, not picked",
-                            likely.join(" + ")
-                        );
-                        warnings.push(format!("blob {i}: {reason}"));
-                        verdicts.push(BlobVerdict::new(Verdict::Touching, Some(reason)));
-                        parts.push(FoundPart {
-                            blob: i,
-                            touching: true,
-                            touching_likely: likely,
-                            ..p
-                        });
-                    }
-                    None => {
-                        warnings.push(format!(
-                            "blob {i}: no part within the reject distance (nearest `{}` at {:.2})",
-                            rec.nearest, rec.distance
-                        ));
-                        let why = unrecognised_reason(cell, rec, &sig);
-                        verdicts.push(BlobVerdict::new(Verdict::Unrecognised, Some(why)));
-                        parts.push(FoundPart { blob: i, ..p });
-                    }
+            Outcome::Split(pieces) => {
+                let first = blobs.len();
+                let k = pieces.len();
+                let reason = format!("{k} touching parts: split into blobs {first}–{}", first + k - 1);
+                warnings.push(format!("blob {i}: {reason}"));
+                verdicts.push(BlobVerdict::new(Verdict::Split, Some(reason)));
+                for (piece, found) in pieces {
+                    parts.push(FoundPart {
+                        blob: blobs.len(),
+                        touching: true,
+                        ..found
+                    });
+                    blobs.push(piece);
+                    verdicts.push(BlobVerdict::new(
+                        Verdict::Part,
+                        Some(format!("split from blob {i}")),
+                    ));
                 }
+            }
+            Outcome::Touching(p) => {
+                let reason = format!(
+                    "larger than any part: touching or overlapping parts (area as of {}) or a foreign object; not split into recognisable parts, not picked",
+                    p.touching_likely.join(" + ")
+                );
+                warnings.push(format!("blob {i}: {reason}"));
+                verdicts.push(BlobVerdict::new(Verdict::Touching, Some(reason)));
+                parts.push(FoundPart { blob: i, ..p });
+            }
+            Outcome::Unrecognised(p, warning, why) => {
+                warnings.push(format!("blob {i}: {warning}"));
+                verdicts.push(BlobVerdict::new(Verdict::Unrecognised, Some(why)));
+                parts.push(FoundPart { blob: i, ..p });
             }
         }
     }
@@ -306,6 +426,9 @@ pub enum Verdict {
     Border,
     /// Its contour is degenerate or does not meet the work plane.
     NotMeasurable,
+    /// A detected tag's square (it lies within the tag's outline): a dark table's mark or a light
+    /// table's printed tag, not a part; never measured.
+    Tag,
 }
 
 impl Verdict {
@@ -317,6 +440,7 @@ impl Verdict {
             Verdict::Unrecognised => "unrecognised",
             Verdict::Border => "border",
             Verdict::NotMeasurable => "not_measurable",
+            Verdict::Tag => "tag",
         }
     }
 }
@@ -356,13 +480,19 @@ fn examine(
             "touches the image border; skipped".into(),
         ));
     }
-    // Pass 1 on the plane itself for the class, pass 2 at the part's top-face height for the pose.
-    // On the sub-pixel edge when the mask came from one global threshold.
-    let measure_at = |h: f64| match refine {
-        Refine::Level(level) => measure::measure_subpixel(cam, camera_from_plane, b, h, img, level),
-        Refine::Local => measure::measure_local(cam, camera_from_plane, b, h, img),
-        Refine::Binary => measure::measure(cam, camera_from_plane, b, h),
+    // Pass 1 on the plane itself for the class, pass 2 at the part's top-face height for the pose,
+    // both from one set of boundary rays: on the sub-pixel edge when the mask came from one global
+    // threshold (or from edges), refined and undistorted once.
+    let edge = match refine {
+        Refine::Level(level) => Some((img, Some(level))),
+        Refine::Local => Some((img, None)),
+        Refine::Binary => None,
     };
+    let rays = match measure::boundary_rays(cam, camera_from_plane, b, edge) {
+        Ok(r) => r,
+        Err(e) => return Ok(Examined::Skipped(Verdict::NotMeasurable, e.to_string())),
+    };
+    let measure_at = |h: f64| rays.measure_at(h);
     let first = match measure_at(0.0) {
         Ok(r) => r,
         Err(e) => return Ok(Examined::Skipped(Verdict::NotMeasurable, e.to_string())),

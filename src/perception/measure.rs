@@ -173,38 +173,6 @@ pub fn measure(
     measure_with(camera, camera_from_plane, blob, height_m, None)
 }
 
-/// As [`measure`], the boundary on the sub-pixel edge where `img` crosses the global `threshold` the
-/// mask was made with (see `subpixel_contour`): the orientation of a part is then set by grey
-/// levels, not by which boundary pixels the noise put in or out.
-pub fn measure_subpixel(
-    camera: &CameraModel,
-    camera_from_plane: &Transform<Camera, Plane>,
-    blob: &Blob,
-    height_m: f64,
-    img: &GreyImage,
-    threshold: u8,
-) -> Result<PlaneRegion, LocalizeError> {
-    measure_with(
-        camera,
-        camera_from_plane,
-        blob,
-        height_m,
-        Some((img, Some(threshold))),
-    )
-}
-
-/// As [`measure`], each boundary point refined to the local half level between the part and its
-/// surroundings, with no global threshold (a mask from edges: `vision.threshold = "edges"`).
-pub fn measure_local(
-    camera: &CameraModel,
-    camera_from_plane: &Transform<Camera, Plane>,
-    blob: &Blob,
-    height_m: f64,
-    img: &GreyImage,
-) -> Result<PlaneRegion, LocalizeError> {
-    measure_with(camera, camera_from_plane, blob, height_m, Some((img, None)))
-}
-
 fn measure_with(
     camera: &CameraModel,
     camera_from_plane: &Transform<Camera, Plane>,
@@ -212,6 +180,27 @@ fn measure_with(
     height_m: f64,
     edge: Option<(&GreyImage, Option<u8>)>,
 ) -> Result<PlaneRegion, LocalizeError> {
+    boundary_rays(camera, camera_from_plane, blob, edge)?.measure_at(height_m)
+}
+
+/// A blob's boundary (outer, then holes) as viewing rays in the plane frame: refined in the image
+/// and undistorted once, then intersected with the plane at any height ([`BoundaryRays::measure_at`]);
+/// recognition on the plane and the pose at the part's top face share it.
+pub struct BoundaryRays {
+    /// The camera centre in the plane frame.
+    origin: Vector3<f64>,
+    outer: Vec<Vector3<f64>>,
+    holes: Vec<Vec<Vector3<f64>>>,
+}
+
+/// The boundary of `blob` as rays: on the sub-pixel edge where `edge` gives the image (and the
+/// global level, or None for the local half level), else half a pixel outside the boundary pixels.
+pub fn boundary_rays(
+    camera: &CameraModel,
+    camera_from_plane: &Transform<Camera, Plane>,
+    blob: &Blob,
+    edge: Option<(&GreyImage, Option<u8>)>,
+) -> Result<BoundaryRays, LocalizeError> {
     if blob.outer_contour_px.len() < 3 {
         return Err(LocalizeError::NoContour);
     }
@@ -221,31 +210,60 @@ fn measure_with(
         Some((img, t)) => subpixel_contour(c, outer, img, t.map(|t| t as f64 - 0.5)),
         None => offset_contour(c, 0.5, outer),
     };
-    let outer = back_project(
-        camera,
-        camera_from_plane,
-        &boundary(&blob.outer_contour_px, true),
-        height_m,
-    )?;
-    let mut holes = Vec::with_capacity(blob.hole_contours_px.len());
-    for h in &blob.hole_contours_px {
-        holes.push(back_project(
-            camera,
-            camera_from_plane,
-            &boundary(h, false),
-            height_m,
-        )?);
-    }
-    let m = region_moments(&outer, &holes);
-    let (c, angle, axis, dir) = principal_frame(&m);
-    Ok(PlaneRegion {
-        signature: signature(&m, holes.len() as u32),
-        moments: m,
-        centroid_m: c,
-        angle_rad: angle,
-        axis_defined: axis,
-        direction_defined: dir,
+    let plane_from_camera = camera_from_plane.inverse();
+    let rays = |pts: &[[f64; 2]]| -> Result<Vec<Vector3<f64>>, LocalizeError> {
+        pts.iter()
+            .map(|p| {
+                let xy = camera.undistort_normalized(Vector2::new(p[0], p[1]))?;
+                Ok(plane_from_camera.transform_direction(&Vector3::new(xy.x, xy.y, 1.0)))
+            })
+            .collect()
+    };
+    let outer = rays(&boundary(&blob.outer_contour_px, true))?;
+    let holes = blob
+        .hole_contours_px
+        .iter()
+        .map(|h| rays(&boundary(h, false)))
+        .collect::<Result<_, _>>()?;
+    Ok(BoundaryRays {
+        origin: *plane_from_camera.translation(),
+        outer,
+        holes,
     })
+}
+
+impl BoundaryRays {
+    /// The region the rays cut out of the plane lifted by `height_m` (as [`back_project`] point by
+    /// point): moments, signature, centroid and axes.
+    pub fn measure_at(&self, height_m: f64) -> Result<PlaneRegion, LocalizeError> {
+        let o = self.origin;
+        let cut = |rays: &[Vector3<f64>]| -> Result<Vec<[f64; 2]>, LocalizeError> {
+            rays.iter()
+                .map(|d| {
+                    if d.z.abs() < 1e-12 {
+                        return Err(LocalizeError::RayMissesPlane);
+                    }
+                    let t = (height_m - o.z) / d.z;
+                    if t <= 0.0 {
+                        return Err(LocalizeError::RayMissesPlane);
+                    }
+                    Ok([o.x + t * d.x, o.y + t * d.y])
+                })
+                .collect()
+        };
+        let outer = cut(&self.outer)?;
+        let holes = self.holes.iter().map(|h| cut(h)).collect::<Result<Vec<_>, _>>()?;
+        let m = region_moments(&outer, &holes);
+        let (c, angle, axis, dir) = principal_frame(&m);
+        Ok(PlaneRegion {
+            signature: signature(&m, holes.len() as u32),
+            moments: m,
+            centroid_m: c,
+            angle_rad: angle,
+            axis_defined: axis,
+            direction_defined: dir,
+        })
+    }
 }
 
 /// ^camera T_object for a region on the plane: origin at the top-face centroid (height above the

@@ -85,13 +85,16 @@ pub fn edge_density(mask: &GreyImage) -> f64 {
         return 0.0;
     }
     let d = &mask.data;
+    // Pairs that differ, counted as a sum of 0/1 bytes (which the compiler vectorises; a
+    // `filter().count()` over the same pairs took 0.8 ms a 1280×720 mask).
+    let differ =
+        |a: &[u8], b: &[u8]| -> u64 { a.iter().zip(b).map(|(x, y)| u32::from(x != y)).sum::<u32>() as u64 };
     let mut changes = 0u64;
     for y in 0..h {
         let row = &d[y * w..(y + 1) * w];
-        changes += row.windows(2).filter(|p| p[0] != p[1]).count() as u64;
+        changes += differ(&row[..w - 1], &row[1..]);
         if y + 1 < h {
-            let next = &d[(y + 1) * w..(y + 2) * w];
-            changes += row.iter().zip(next).filter(|(a, b)| a != b).count() as u64;
+            changes += differ(row, &d[(y + 1) * w..(y + 2) * w]);
         }
     }
     changes as f64 / ((w - 1) * h + w * (h - 1)) as f64

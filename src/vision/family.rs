@@ -62,6 +62,38 @@ impl TagFamily {
         TagFamily::ALL.iter().map(|f| f.name()).collect()
     }
 
+    /// Cells across the square the detector finds (the library's `width_at_border`: 8 for
+    /// tag36h11), whose side is the tag size.
+    pub fn cells_across(self) -> Result<u32, VisionError> {
+        let (create, destroy) = self.c_functions();
+        // SAFETY: the family is created, read and destroyed here.
+        unsafe {
+            let fam = create();
+            if fam.is_null() {
+                return Err(VisionError::Detector("family could not be created".into()));
+            }
+            let w = (*fam).width_at_border as u32;
+            destroy(fam);
+            Ok(w)
+        }
+    }
+
+    /// The printed tag's side (its white border included) over the detected square's: the
+    /// library's `total_width / width_at_border` (10 / 8 for tag36h11), without creating the family.
+    pub const fn printed_scale(self) -> f64 {
+        let (total, border) = match self {
+            TagFamily::Tag16h5 => (8.0, 6.0),
+            TagFamily::Tag25h9 => (9.0, 7.0),
+            TagFamily::Tag36h11 => (10.0, 8.0),
+            TagFamily::TagCircle21h7 => (9.0, 5.0),
+            TagFamily::TagCircle49h12 => (11.0, 5.0),
+            TagFamily::TagCustom48h12 => (10.0, 6.0),
+            TagFamily::TagStandard41h12 => (9.0, 5.0),
+            TagFamily::TagStandard52h13 => (10.0, 6.0),
+        };
+        total / border
+    }
+
     pub(crate) fn detector_family(self) -> apriltag::Family {
         match self {
             TagFamily::Tag16h5 => apriltag::Family::tag_16h5(),
@@ -100,5 +132,19 @@ impl std::str::FromStr for TagFamily {
     type Err = VisionError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         TagFamily::parse(s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn printed_scale_and_cells_match_the_c_families() {
+        for f in TagFamily::ALL {
+            let (_, total, border) = crate::vision::tags::tag_image(f, 0).unwrap();
+            assert_eq!(f.printed_scale(), f64::from(total) / f64::from(border), "{f}");
+            assert_eq!(f.cells_across().unwrap(), border, "{f}");
+        }
     }
 }

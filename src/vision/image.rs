@@ -219,6 +219,23 @@ pub struct Decoded {
     pub damage: Option<String>,
 }
 
+/// A camera's raw frame (`genicam` sources store mono8 frames as binary PGM, `P5` with maxval
+/// 255): the pixels after the header, copied — no codec. None for any other PNM (OpenCV reads
+/// those).
+fn raw_grey8_pgm(bytes: &[u8]) -> Option<GreyImage> {
+    if bytes.get(1) != Some(&b'5') {
+        return None;
+    }
+    let (w, h, maxval, off) = pnm_fields(bytes)?;
+    let (w, h) = (usize::try_from(w).ok()?, usize::try_from(h).ok()?);
+    let data = bytes.get(off..off.checked_add(w.checked_mul(h)?)?)?;
+    (maxval == 255).then(|| GreyImage {
+        width: w,
+        height: h,
+        data: data.to_vec(),
+    })
+}
+
 /// The fast path for the cameras' usual format, 8-bit greyscale PNG (mono8): the `png` crate (fdeflate)
 /// with CRC and Adler-32 checks, ~4× faster than OpenCV's libpng path and bit-identical (PNG is lossless and no
 /// colour conversion is involved). Anything else (colour, 16-bit, palette, animation) or any error
@@ -314,11 +331,40 @@ fn decode_pixels(h: &Header, bytes: &[u8]) -> Result<GreyImage, VisionError> {
             return Ok(img);
         }
     }
+    if h.format == Format::Pnm {
+        if let Some(img) = raw_grey8_pgm(bytes) {
+            return Ok(img);
+        }
+    }
     let img = decode_grey_unchecked(bytes)?;
     if img.width as u64 != h.width || img.height as u64 != h.height {
         return Err(VisionError::Undecodable);
     }
     Ok(img)
+}
+
+#[cfg(test)]
+mod raw_pgm_tests {
+    use super::*;
+
+    #[test]
+    fn a_raw_pgm_frame_is_copied_as_opencv_reads_it() {
+        let (w, h) = (37usize, 11usize);
+        let data: Vec<u8> = (0..w * h).map(|i| (i * 7 % 256) as u8).collect();
+        let mut b = format!("P5\n# a comment\n{w} {h}\n255\n").into_bytes();
+        b.extend_from_slice(&data);
+        let raw = raw_grey8_pgm(&b).expect("a mono8 PGM");
+        let cv = crate::vision::decode_grey_unchecked(&b).unwrap();
+        assert_eq!((raw.width, raw.height), (w, h));
+        assert_eq!(raw.data, cv.data);
+        assert_eq!(decode_checked(&b, 1 << 20).unwrap().data, data);
+        // Short data, 16-bit maxval, ASCII PGM: not the raw path.
+        assert!(raw_grey8_pgm(&b[..b.len() - 1]).is_none());
+        let mut deep = format!("P5\n{w} {h}\n65535\n").into_bytes();
+        deep.extend(std::iter::repeat_n(0u8, 2 * w * h));
+        assert!(raw_grey8_pgm(&deep).is_none());
+        assert!(raw_grey8_pgm(b"P2\n2 1\n255\n0 255\n").is_none());
+    }
 }
 
 #[cfg(test)]

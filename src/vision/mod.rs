@@ -201,6 +201,10 @@ pub struct DetectorConfig {
     /// (the library's `min_white_black_diff`, default 5). Raising it skips faint texture, which is
     /// most of the detector's time on a textured table.
     pub min_white_black_diff: u8,
+    /// Search in two passes ([`TagDetector::detect`]): tags found on the image decimated by this
+    /// factor (> `decimate`) give windows, and only those are searched at `decimate`. None: one
+    /// pass over the whole image.
+    pub coarse_decimate: Option<f32>,
 }
 
 impl Default for DetectorConfig {
@@ -213,6 +217,7 @@ impl Default for DetectorConfig {
             max_hamming: 1,
             threads: 1,
             min_white_black_diff: 5,
+            coarse_decimate: None,
         }
     }
 }
@@ -220,7 +225,10 @@ impl Default for DetectorConfig {
 /// An AprilTag detector; build once, reuse for every image (not shared between threads).
 pub struct TagDetector {
     inner: apriltag::Detector,
+    /// The coarse pass's detector and its decimation ([`DetectorConfig::coarse_decimate`]).
+    coarse: Option<(apriltag::Detector, f32)>,
     family: TagFamily,
+    decimate: f32,
     /// The configured thread count (`tags.threads`) and the one in use now.
     base_threads: u8,
     threads: u8,
@@ -232,36 +240,206 @@ pub struct TagDetector {
 // so moving it to another thread (a worker pool) never lets two threads use it at once. It is not Sync.
 unsafe impl Send for TagDetector {}
 
+/// One C detector at `decimate` with the rest of `cfg`.
+fn build_detector(cfg: &DetectorConfig, decimate: f32) -> Result<apriltag::Detector, VisionError> {
+    let mut det = apriltag::Detector::builder()
+        .add_family_bits(cfg.family.detector_family(), cfg.max_hamming.min(3))
+        .build()
+        .map_err(|e| VisionError::Detector(e.to_string()))?;
+    det.set_decimation(decimate);
+    det.set_sigma(cfg.sigma);
+    det.set_refine_edges(cfg.refine_edges);
+    det.set_thread_number(cfg.threads.max(1));
+    // Only `min_white_black_diff` changes; the other quad thresholds keep the library's defaults
+    // (the crate's `set_thresholds` would overwrite them all, and it stores an angle where the C
+    // field wants its cosine).
+    let raw = det.into_raw();
+    // SAFETY: `raw` comes from `apriltag_detector_create` (through the builder) and is handed back
+    // to `from_raw` at once, which owns it again; no other reference exists in between.
+    Ok(unsafe {
+        (*raw.as_ptr()).qtp.min_white_black_diff = i32::from(cfg.min_white_black_diff);
+        apriltag::Detector::from_raw(raw.as_ptr())
+    })
+}
+
+/// The library's threshold grid in full-resolution pixels at `decimate`: it decimates (keeping
+/// every n-th pixel, or 3×3 blocks to 2×2 at 1.5) and thresholds in 4×4 tiles counted from the
+/// image origin, so a window starting on this grid sees the same decimated pixels and tiles.
+fn tile_grid_px(decimate: f32) -> usize {
+    if decimate == 1.5 {
+        6
+    } else {
+        4 * (decimate as usize).max(1)
+    }
+}
+
+/// Runs one C detector on `img` (no sorting).
+fn run_detector(
+    det: &mut apriltag::Detector,
+    family: TagFamily,
+    img: &GreyImage,
+) -> Result<Vec<TagDetection>, VisionError> {
+    // The C library reads out of bounds on tiny images (a 1×1 PNG crashed it); no tag fits in
+    // fewer than 8 pixels a side anyway.
+    if img.width < 8 || img.height < 8 || img.data.len() != img.width * img.height {
+        return Ok(Vec::new());
+    }
+    let mut at = apriltag::Image::zeros_with_alignment(
+        img.width,
+        img.height,
+        apriltag::image_buf::DEFAULT_ALIGNMENT_U8,
+    )
+    .map_err(|e| VisionError::Backend(e.to_string()))?;
+    let stride = at.stride();
+    {
+        let buf = at.as_slice_mut();
+        for r in 0..img.height {
+            buf[r * stride..r * stride + img.width]
+                .copy_from_slice(&img.data[r * img.width..(r + 1) * img.width]);
+        }
+    }
+    let shift = |p: [f64; 2]| [p[0] + APRILTAG_TO_OPENCV_PX, p[1] + APRILTAG_TO_OPENCV_PX];
+    Ok(det
+        .detect(&at)
+        .into_iter()
+        .map(|d| {
+            let c = d.corners();
+            let hv = d.homography().data().to_vec();
+            TagDetection {
+                homography: [
+                    [hv[0], hv[1], hv[2]],
+                    [hv[3], hv[4], hv[5]],
+                    [hv[6], hv[7], hv[8]],
+                ],
+                id: d.id(),
+                family,
+                hamming: d.hamming(),
+                decision_margin: d.decision_margin(),
+                corners_px: [shift(c[0]), shift(c[1]), shift(c[2]), shift(c[3])],
+                center_px: shift(d.center()),
+            }
+        })
+        .collect())
+}
+
+/// A window of an image: x, y, width, height (px).
+type Window = (usize, usize, usize, usize);
+
+/// Runs one C detector inside `window` (x, y, width, height) of `img`, the window first widened to
+/// start on the tile grid `grid` (px); results in the whole image's pixels, and the window used.
+fn run_detector_in(
+    det: &mut apriltag::Detector,
+    family: TagFamily,
+    img: &GreyImage,
+    window: Window,
+    grid: usize,
+) -> Result<(Vec<TagDetection>, Window), VisionError> {
+    let (x0, y0, w, h) = window;
+    if x0 + w > img.width || y0 + h > img.height {
+        return Err(VisionError::BadArgument(
+            "tag search window outside the image".into(),
+        ));
+    }
+    // A window on the whole image's tile grid sees the same tiles, so tags well inside it come out
+    // as in the whole image (to float rounding).
+    // Both ends on the grid (or at the image's edge): the library thresholds pixels past the last
+    // whole tile with that tile's levels, which the whole image would not do mid-image.
+    let end = |v: usize, n: usize| v.div_ceil(grid).saturating_mul(grid).min(n);
+    let (x1, y1) = (end(x0 + w, img.width), end(y0 + h, img.height));
+    let (x0, y0) = (x0 - x0 % grid, y0 - y0 % grid);
+    let (w, h) = (x1 - x0, y1 - y0);
+    let mut crop = GreyImage::new(w, h, 0);
+    for r in 0..h {
+        let src = (y0 + r) * img.width + x0;
+        crop.data[r * w..(r + 1) * w].copy_from_slice(&img.data[src..src + w]);
+    }
+    let (dx, dy) = (x0 as f64, y0 as f64);
+    let mut out = run_detector(det, family, &crop)?;
+    for d in &mut out {
+        for c in d.corners_px.iter_mut().chain(std::iter::once(&mut d.center_px)) {
+            c[0] += dx;
+            c[1] += dy;
+        }
+        // Pixels = T(dx, dy) · H: add dx (dy) times the last row to the first (second).
+        let last = d.homography[2];
+        for (k, l) in last.iter().enumerate() {
+            d.homography[0][k] += dx * l;
+            d.homography[1][k] += dy * l;
+        }
+    }
+    Ok((out, (x0, y0, w, h)))
+}
+
+/// Sorted by id, then by centre (x, then y): the order every detection list is reported in.
+fn sort_detections(v: &mut [TagDetection]) {
+    v.sort_by(|a, b| {
+        a.id.cmp(&b.id)
+            .then(a.center_px[0].total_cmp(&b.center_px[0]))
+            .then(a.center_px[1].total_cmp(&b.center_px[1]))
+    });
+}
+
+/// Columns [x0, x1) of the image grown around each coarse detection by `margin_px(side)` and
+/// merged while any two overlap (so no tag is searched twice); sorted. Columns, not boxes: the
+/// library's union-find runs in row chunks counted from the image's top, and a window of other rows
+/// ties components in another order, which moved corners by up to 0.05 px on renders; a window of
+/// full-height columns gives the whole image's corners to float rounding.
+fn candidate_columns(
+    coarse: &[TagDetection],
+    margin_px: impl Fn(f64) -> f64,
+    width: usize,
+) -> Vec<[usize; 2]> {
+    let mut cols: Vec<[usize; 2]> = coarse
+        .iter()
+        .map(|d| {
+            let side = (0..4)
+                .map(|k| {
+                    let (a, b) = (d.corners_px[k], d.corners_px[(k + 1) % 4]);
+                    (a[0] - b[0]).hypot(a[1] - b[1])
+                })
+                .fold(0.0, f64::max);
+            let m = margin_px(side);
+            let xs = d.corners_px.map(|c| c[0]);
+            let lo = xs.iter().copied().fold(f64::INFINITY, f64::min) - m;
+            let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max) + m;
+            [lo.max(0.0) as usize, (hi.ceil().max(0.0) as usize).min(width)]
+        })
+        .filter(|c| c[1] > c[0])
+        .collect();
+    cols.sort_unstable();
+    let mut merged: Vec<[usize; 2]> = Vec::with_capacity(cols.len());
+    for c in cols {
+        match merged.last_mut() {
+            Some(last) if c[0] < last[1] => last[1] = last[1].max(c[1]),
+            _ => merged.push(c),
+        }
+    }
+    merged
+}
+
 impl TagDetector {
     pub fn new(cfg: &DetectorConfig) -> Result<Self, VisionError> {
-        let family = cfg.family.detector_family();
         if !((1.0..=8.0).contains(&cfg.decimate) && (0.0..=10.0).contains(&cfg.sigma)) {
             return Err(VisionError::Detector(format!(
                 "decimate must be in [1, 8] and sigma in [0, 10], got {} and {}",
                 cfg.decimate, cfg.sigma
             )));
         }
-        let mut det = apriltag::Detector::builder()
-            .add_family_bits(family, cfg.max_hamming.min(3))
-            .build()
-            .map_err(|e| VisionError::Detector(e.to_string()))?;
-        det.set_decimation(cfg.decimate);
-        det.set_sigma(cfg.sigma);
-        det.set_refine_edges(cfg.refine_edges);
-        det.set_thread_number(cfg.threads.max(1));
-        // Only `min_white_black_diff` changes; the other quad thresholds keep the library's defaults
-        // (the crate's `set_thresholds` would overwrite them all, and it stores an angle where the C
-        // field wants its cosine).
-        let raw = det.into_raw();
-        // SAFETY: `raw` comes from `apriltag_detector_create` (through the builder) and is handed back
-        // to `from_raw` at once, which owns it again; no other reference exists in between.
-        let det = unsafe {
-            (*raw.as_ptr()).qtp.min_white_black_diff = i32::from(cfg.min_white_black_diff);
-            apriltag::Detector::from_raw(raw.as_ptr())
+        let coarse = match cfg.coarse_decimate {
+            None => None,
+            Some(c) if c > cfg.decimate && c <= 16.0 => Some((build_detector(cfg, c)?, c)),
+            Some(c) => {
+                return Err(VisionError::Detector(format!(
+                    "the coarse pass's decimation must be in ({}, 16], got {c}",
+                    cfg.decimate
+                )))
+            }
         };
         Ok(TagDetector {
-            inner: det,
+            inner: build_detector(cfg, cfg.decimate)?,
+            coarse,
             family: cfg.family,
+            decimate: cfg.decimate,
             base_threads: cfg.threads.max(1),
             threads: cfg.threads.max(1),
         })
@@ -271,9 +449,18 @@ impl TagDetector {
     /// request may use the cores nobody else is using), or none (`0`: under load). The C detector
     /// keeps its worker threads until the count changes.
     pub fn lend_threads(&mut self, spare: u8) {
-        let n = self.base_threads.saturating_add(spare).max(1);
+        self.use_threads(self.base_threads.saturating_add(spare));
+    }
+
+    /// Sets the thread count of the next detections to `n` (≥ 1) until changed again: a request
+    /// that runs other work beside the detector gives it one thread fewer.
+    pub fn use_threads(&mut self, n: u8) {
+        let n = n.max(1);
         if n != self.threads {
             self.inner.set_thread_number(n);
+            if let Some((c, _)) = &mut self.coarse {
+                c.set_thread_number(n);
+            }
             self.threads = n;
         }
     }
@@ -283,96 +470,60 @@ impl TagDetector {
         self.threads
     }
 
-    /// Detects tags inside the window (x, y, width, height) of `img` only; coordinates and
-    /// homographies are in the whole image's pixels. Same order as [`TagDetector::detect`].
+    /// Detects tags inside the window (x, y, width, height) of `img` only (one pass at the
+    /// configured decimation); coordinates and homographies are in the whole image's pixels. Same
+    /// order as [`TagDetector::detect`].
     pub fn detect_in(
         &mut self,
         img: &GreyImage,
         window: (usize, usize, usize, usize),
     ) -> Result<Vec<TagDetection>, VisionError> {
-        let (x0, y0, w, h) = window;
-        if x0 + w > img.width || y0 + h > img.height {
-            return Err(VisionError::BadArgument(
-                "tag search window outside the image".into(),
-            ));
-        }
-        // The library thresholds in 4×4 tiles counted from the image origin: a window that starts
-        // on the same tile grid sees the same tiles, so tags well inside it come out as in the whole
-        // image (to float rounding).
-        let (x0, y0, w, h) = (x0 - x0 % 4, y0 - y0 % 4, w + x0 % 4, h + y0 % 4);
-        let mut crop = GreyImage::new(w, h, 0);
-        for r in 0..h {
-            let src = (y0 + r) * img.width + x0;
-            crop.data[r * w..(r + 1) * w].copy_from_slice(&img.data[src..src + w]);
-        }
-        let (dx, dy) = (x0 as f64, y0 as f64);
-        let mut out = self.detect(&crop)?;
-        for d in &mut out {
-            for c in d.corners_px.iter_mut().chain(std::iter::once(&mut d.center_px)) {
-                c[0] += dx;
-                c[1] += dy;
-            }
-            // Pixels = T(dx, dy) · H: add dx (dy) times the last row to the first (second).
-            let last = d.homography[2];
-            for (k, l) in last.iter().enumerate() {
-                d.homography[0][k] += dx * l;
-                d.homography[1][k] += dy * l;
-            }
-        }
+        let grid = tile_grid_px(self.decimate);
+        let (mut out, _) = run_detector_in(&mut self.inner, self.family, img, window, grid)?;
+        sort_detections(&mut out);
         Ok(out)
     }
 
-    /// Detects tags; sorted by id, then by centre (x, then y).
+    /// Detects tags; sorted by id, then by centre (x, then y). With a coarse pass configured, the
+    /// tags the coarse pass finds give full-height columns (each tag's x range grown by a quarter of
+    /// its side, three threshold tiles and two coarse pixels, merged where they overlap), and only
+    /// the columns are searched at the configured decimation: the same corners as the whole image
+    /// (the columns start and end on the library's tile grid; see [`candidate_columns`]), at a
+    /// fraction of the pixels. A tag too small
+    /// for the coarse pass is not found; [`crate::config`] only enables the pass where the cell's
+    /// geometry guarantees every tag is large enough.
     pub fn detect(&mut self, img: &GreyImage) -> Result<Vec<TagDetection>, VisionError> {
-        // The C library reads out of bounds on tiny images (a 1×1 PNG crashed it); no tag fits in
-        // fewer than 8 pixels a side anyway.
-        if img.width < 8 || img.height < 8 || img.data.len() != img.width * img.height {
-            return Ok(Vec::new());
-        }
-        let mut at = apriltag::Image::zeros_with_alignment(
-            img.width,
-            img.height,
-            apriltag::image_buf::DEFAULT_ALIGNMENT_U8,
-        )
-        .map_err(|e| VisionError::Backend(e.to_string()))?;
-        let stride = at.stride();
-        {
-            let buf = at.as_slice_mut();
-            for r in 0..img.height {
-                buf[r * stride..r * stride + img.width]
-                    .copy_from_slice(&img.data[r * img.width..(r + 1) * img.width]);
-            }
-        }
-        let shift = |p: [f64; 2]| [p[0] + APRILTAG_TO_OPENCV_PX, p[1] + APRILTAG_TO_OPENCV_PX];
-        let mut out: Vec<TagDetection> = self
-            .inner
-            .detect(&at)
-            .into_iter()
-            .map(|d| {
-                let c = d.corners();
-                let hd = d.homography();
-                let hv = hd.data();
-                let homography = [
-                    [hv[0], hv[1], hv[2]],
-                    [hv[3], hv[4], hv[5]],
-                    [hv[6], hv[7], hv[8]],
-                ];
-                TagDetection {
-                    homography,
-                    id: d.id(),
-                    family: self.family,
-                    hamming: d.hamming(),
-                    decision_margin: d.decision_margin(),
-                    corners_px: [shift(c[0]), shift(c[1]), shift(c[2]), shift(c[3])],
-                    center_px: shift(d.center()),
+        let mut out = match &mut self.coarse {
+            None => run_detector(&mut self.inner, self.family, img)?,
+            Some((coarse, factor)) => {
+                let found = run_detector(coarse, self.family, img)?;
+                let grid = tile_grid_px(self.decimate);
+                let factor = f64::from(*factor);
+                let margin = |side: f64| 0.25 * side + 3.0 * grid as f64 + 2.0 * factor;
+                let mut out = Vec::new();
+                for [x0, x1] in candidate_columns(&found, margin, img.width) {
+                    let (dets, (x0, _, w, _)) = run_detector_in(
+                        &mut self.inner,
+                        self.family,
+                        img,
+                        (x0, 0, x1 - x0, img.height),
+                        grid,
+                    )?;
+                    // A tag cut by the column's edge (not the image's) is not the whole image's
+                    // detection: keep only tags clear of inner edges by two tiles.
+                    let guard = 2.0 * grid as f64;
+                    let clear = |d: &TagDetection| {
+                        d.corners_px.iter().all(|c| {
+                            (x0 == 0 || c[0] >= x0 as f64 + guard)
+                                && (x0 + w == img.width || c[0] <= (x0 + w) as f64 - guard)
+                        })
+                    };
+                    out.extend(dets.into_iter().filter(clear));
                 }
-            })
-            .collect();
-        out.sort_by(|a, b| {
-            a.id.cmp(&b.id)
-                .then(a.center_px[0].total_cmp(&b.center_px[0]))
-                .then(a.center_px[1].total_cmp(&b.center_px[1]))
-        });
+                out
+            }
+        };
+        sort_detections(&mut out);
         Ok(out)
     }
 }

@@ -458,7 +458,8 @@ fn tags_and_parts_in_parallel_give_the_one_thread_answer() {
     // re-examines only the blobs the tags' squares change: the answer must be the one-thread answer.
     // Light textured table, dark parts (`invert`), four 40 mm tags on white paper (their black
     // squares are foreground blobs: verdict `tag`, never parts); and the demo's dark table with the
-    // tags' paper as foreground. Whole-image search and the two-pass search both.
+    // tags' paper as foreground. Whole-image search and the two-pass search both; one image per
+    // kind has two touching washers (split).
     use workcell::config::TagSearch;
     use workcell::sim::render::TagPlacement;
     let mut rng = Rng::new(61);
@@ -482,7 +483,22 @@ fn tags_and_parts_in_parallel_give_the_one_thread_answer() {
         assert_eq!((one.threads(), two.threads()), (1, 2));
         let plane = c.camera_from_plane(None).unwrap();
         for k in 0..3 {
-            let placements = random_placements(&c.parts, 4, [0.09, 0.05], 0.01, &mut rng);
+            // The third image has two washers touching (split into two parts) beside a plate.
+            let placements = if k == 2 {
+                let p = |part: &str, x: f64, y: f64| workcell::sim::render::Placement {
+                    part: part.into(),
+                    x_m: x,
+                    y_m: y,
+                    theta_deg: 0.0,
+                };
+                vec![
+                    p("washer", -0.02, 0.0),
+                    p("washer", 0.0105, 0.0),
+                    p("plate", 0.06, 0.03),
+                ]
+            } else {
+                random_placements(&c.parts, 4, [0.09, 0.05], 0.01, &mut rng)
+            };
             let decals: Vec<_> = [(-0.15, 0.085), (0.15, 0.085), (-0.15, -0.095), (0.15, -0.095)]
                 .iter()
                 .enumerate()

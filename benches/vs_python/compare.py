@@ -91,10 +91,19 @@ class Server:
         self.conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
 
     def pick(self, png):
-        self.conn.request("POST", "/v1/pick", body=png, headers={"Content-Type": "image/png"})
-        r = self.conn.getresponse()
-        body = r.read()
-        return r.status, json.loads(body)
+        # The server closes a keep-alive connection idle for its header timeout (10 s) while the
+        # other measures run: reconnect once (each timed batch starts with an untimed pick).
+        for attempt in (0, 1):
+            try:
+                self.conn.request("POST", "/v1/pick", body=png, headers={"Content-Type": "image/png"})
+                r = self.conn.getresponse()
+                body = r.read()
+                return r.status, json.loads(body)
+            except (ConnectionError, http.client.HTTPException):
+                if attempt:
+                    raise
+                self.conn.close()
+                self.conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=30)
 
     def close(self):
         self.p.terminate()
@@ -179,6 +188,8 @@ def main():
             if r % 2:
                 order.reverse()
             for m in order:
+                if m.startswith("pick"):
+                    servers[(light, int(m[-1]))].pick(png)
                 for _ in range(PER_ROUND):
                     t0 = time.perf_counter()
                     if m.startswith("pick"):

@@ -141,7 +141,8 @@ fn grow(q: &[[f64; 2]; 4], px: f64) -> [[f64; 2]; 4] {
 /// dark one — not a part (a part carrying a tag is larger than the tag's paper).
 ///
 /// [`TagFamily::printed_scale`]: crate::vision::TagFamily::printed_scale
-fn within_tag(b: &Blob, tag_quads: &[[[f64; 2]; 4]], printed_scale: f64) -> bool {
+pub(super) fn within_tag(cell: &Cell, b: &Blob, tag_quads: &[[[f64; 2]; 4]]) -> bool {
+    let printed_scale = cell.tags.detector.family.printed_scale();
     let [x, y, w, h] = b.bbox_px.map(f64::from);
     tag_quads.iter().any(|q| {
         let c = [
@@ -202,16 +203,48 @@ pub(super) fn analyze_mask(
     cell: &Cell,
     camera_from_plane: &Transform<Camera, Plane>,
     img: &GreyImage,
-    mask: GreyImage,
+    mut mask: GreyImage,
     refine: Refine,
     tag_quads: &[[[f64; 2]; 4]],
 ) -> Result<Analysis, AnalyzeError> {
-    analyze_mask_reusing(cell, camera_from_plane, img, mask, refine, tag_quads, Vec::new())
+    fill_tags(&mut mask, tag_quads);
+    let blobs = mask_blobs(cell, &mask)?;
+    let mut outcomes = Vec::with_capacity(blobs.len());
+    for (i, b) in blobs.iter().enumerate() {
+        if i % 32 == 0 {
+            crate::budget::check("part analysis")?;
+        }
+        outcomes.push(if within_tag(cell, b, tag_quads) {
+            None
+        } else {
+            Some(outcome(cell, camera_from_plane, img, refine, b)?)
+        });
+    }
+    Ok(assemble(img, refine, blobs, outcomes, mask))
+}
+
+/// Fills each tag's quad (grown 1.5 px, which covers its blurred edge) into the mask as
+/// foreground: a tag printed on a part then leaves no hole in it.
+pub(super) fn fill_tags(mask: &mut GreyImage, tag_quads: &[[[f64; 2]; 4]]) {
+    for q in tag_quads {
+        fill_quad(mask, &grow(q, 1.5));
+    }
+}
+
+/// The mask's blobs with the cell's connectivity, minimum area and hole policy.
+pub(super) fn mask_blobs(cell: &Cell, mask: &GreyImage) -> Result<Vec<Blob>, AnalyzeError> {
+    let v = &cell.vision;
+    Ok(find_blobs_ignoring_holes(
+        mask,
+        v.eight_connected,
+        v.min_area_px,
+        v.min_hole_area_px,
+    )?)
 }
 
 /// What one blob became: a pure function of the blob (its pixels, through its contours) and the
 /// cell, plane, image and refinement — so an outcome found before the tags were known holds for a
-/// blob that filling the tags' squares left as it was ([`examine_all`]).
+/// blob that filling the tags' squares left as it was (`super::parallel`).
 pub(super) enum Outcome {
     Part(FoundPart),
     Skipped(Verdict, String),
@@ -224,7 +257,7 @@ pub(super) enum Outcome {
 }
 
 /// Examines one blob (and, when the library rejects it, the touching-parts rule).
-fn outcome(
+pub(super) fn outcome(
     cell: &Cell,
     camera_from_plane: &Transform<Camera, Plane>,
     img: &GreyImage,
@@ -257,7 +290,7 @@ fn outcome(
 }
 
 /// The same blob, whatever its label: the same contours (outer and holes) are the same pixels.
-fn same_blob(a: &Blob, b: &Blob) -> bool {
+pub(super) fn same_blob(a: &Blob, b: &Blob) -> bool {
     a.area_px == b.area_px
         && a.bbox_px == b.bbox_px
         && a.touches_border == b.touches_border
@@ -265,67 +298,25 @@ fn same_blob(a: &Blob, b: &Blob) -> bool {
         && a.hole_contours_px == b.hole_contours_px
 }
 
-/// Every blob of `mask` (tags not yet filled in) with its outcome: the work a request does while
-/// its tags are still being detected, reused by [`analyze_mask_reusing`] for every blob the tags'
-/// squares do not touch. Blobs inside a tag's outline are examined too (their squares are not
-/// known yet); that work is the price of the overlap.
-pub(super) fn examine_all(
-    cell: &Cell,
-    camera_from_plane: &Transform<Camera, Plane>,
+/// The analysis from each blob's outcome (None: a tag's blob, verdict `tag`), in blob order; pieces
+/// split from touching parts follow as blobs of their own.
+pub(super) fn assemble(
     img: &GreyImage,
-    mask: &GreyImage,
     refine: Refine,
-) -> Result<Vec<(Blob, Outcome)>, AnalyzeError> {
-    let v = &cell.vision;
-    let blobs = find_blobs_ignoring_holes(mask, v.eight_connected, v.min_area_px, v.min_hole_area_px)?;
-    let mut out = Vec::with_capacity(blobs.len());
-    for (i, b) in blobs.into_iter().enumerate() {
-        if i % 32 == 0 {
-            crate::budget::check("part analysis")?;
-        }
-        let o = outcome(cell, camera_from_plane, img, refine, &b)?;
-        out.push((b, o));
-    }
-    Ok(out)
-}
-
-/// As [`analyze_mask`], taking each blob's outcome from `known` ([`examine_all`] on the mask
-/// before the tags' squares were filled) when the blob is the same there: the answer equals
-/// [`analyze_mask`]'s, because an outcome depends on nothing but its blob.
-pub(super) fn analyze_mask_reusing(
-    cell: &Cell,
-    camera_from_plane: &Transform<Camera, Plane>,
-    img: &GreyImage,
-    mut mask: GreyImage,
-    refine: Refine,
-    tag_quads: &[[[f64; 2]; 4]],
-    mut known: Vec<(Blob, Outcome)>,
-) -> Result<Analysis, AnalyzeError> {
-    let v = &cell.vision;
-    for q in tag_quads {
-        // 1.5 px more than the black square covers its blurred edge.
-        fill_quad(&mut mask, &grow(q, 1.5));
-    }
-    let mut blobs = find_blobs_ignoring_holes(&mask, v.eight_connected, v.min_area_px, v.min_hole_area_px)?;
+    mut blobs: Vec<Blob>,
+    outcomes: Vec<Option<Outcome>>,
+    mask: GreyImage,
+) -> Analysis {
     let mut parts = Vec::new();
     let mut warnings = Vec::new();
     let mut verdicts = Vec::with_capacity(blobs.len());
-    let originals = blobs.len();
-    for i in 0..originals {
-        if i % 32 == 0 {
-            crate::budget::check("part analysis")?;
-        }
-        let b = &blobs[i];
-        if within_tag(b, tag_quads, cell.tags.detector.family.printed_scale()) {
+    for (i, o) in outcomes.into_iter().enumerate() {
+        let Some(o) = o else {
             verdicts.push(BlobVerdict::new(
                 Verdict::Tag,
                 Some("a detected tag (its square or its white paper), not a part".into()),
             ));
             continue;
-        }
-        let o = match known.iter().position(|(k, _)| same_blob(k, b)) {
-            Some(at) => known.swap_remove(at).1,
-            None => outcome(cell, camera_from_plane, img, refine, b)?,
         };
         match o {
             Outcome::Part(p) => {
@@ -371,7 +362,7 @@ pub(super) fn analyze_mask_reusing(
             }
         }
     }
-    Ok(Analysis {
+    Analysis {
         width_px: img.width,
         height_px: img.height,
         threshold: match refine {
@@ -384,7 +375,7 @@ pub(super) fn analyze_mask_reusing(
         parts,
         warnings,
         mask: Some(mask),
-    })
+    }
 }
 
 /// How blob boundaries are moved onto the image's edge before measuring; `Level` carries the

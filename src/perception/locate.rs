@@ -1,8 +1,6 @@
 //! Tags, tag bundles and parts located in one image: the detector, tag poses and the part analysis.
 
-use super::analysis::{
-    analyze_mask_reusing, check_edges, check_size, examine_all, AnalyzeError, FoundPart, FOREGROUND_MARGIN_PX,
-};
+use super::analysis::{analyze_mask, check_edges, check_size, AnalyzeError, FoundPart, FOREGROUND_MARGIN_PX};
 use crate::config::Cell;
 use crate::geometry::frames::{Camera, Plane, Transform};
 use crate::vision::{threshold, GreyImage};
@@ -79,75 +77,45 @@ pub fn locate(
     let mut timings = StageTimings::default();
     let v = &cell.vision;
     // With a second thread to spare (an idle pool lends it; [`TagDetector::threads`]) and a search
-    // that does not wait for the mask, the tags are detected on one thread while the other
-    // thresholds and examines every blob; the blobs the tags' squares change are examined again
-    // after. Same answer as one thread: a blob's outcome depends on nothing but the blob.
-    let threads = detector.threads();
-    let (seg, dets, known) = if threads >= 2 && cell.tags.search != crate::config::TagSearch::Foreground {
-        let deadline = crate::budget::deadline();
-        let (parts_side, dets) = std::thread::scope(|scope| {
-            let parts_side = scope.spawn(|| -> Result<_, AnalyzeError> {
-                let _budget = deadline.map(crate::budget::start);
-                let t = std::time::Instant::now();
-                let seg = threshold::segment(img, v.threshold, v.invert, v.background.as_deref())?;
-                check_edges(cell, &seg.mask)?;
-                let refine = super::analysis::Refine::of(&seg);
-                let level_img = seg.flattened.as_ref().unwrap_or(img);
-                let known = examine_all(cell, camera_from_plane, level_img, &seg.mask, refine)?;
-                Ok((seg, known, ms_since(t)))
-            });
-            let t = std::time::Instant::now();
-            detector.use_threads(threads - 1);
-            let dets = detector.detect(img);
-            detector.use_threads(threads);
-            timings.tags = ms_since(t);
-            // A panic on the parts side is this request's (the pool catches it).
-            let parts_side = parts_side.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
-            (parts_side, dets)
-        });
-        // The parts side's errors first: one thread would have met them before detecting.
-        let (seg, known, parts_ms) = parts_side?;
-        timings.parts = parts_ms;
-        (seg, dets?, known)
-    } else {
-        let seg = threshold::segment(img, v.threshold, v.invert, v.background.as_deref())?;
-        check_edges(cell, &seg.mask)?;
-        crate::budget::check("thresholding")?;
-        timings.parts = ms_since(t0);
-        let t = std::time::Instant::now();
-        let dets = if cell.tags.search == crate::config::TagSearch::Foreground {
-            match crate::vision::blobs::foreground_box(&seg.mask) {
-                // Nothing bright enough to carry a tag.
-                None => Vec::new(),
-                Some((x, y, w, h)) => {
-                    let m = FOREGROUND_MARGIN_PX;
-                    let (x0, y0) = (x.saturating_sub(m), y.saturating_sub(m));
-                    let (x1, y1) = ((x + w + m).min(img.width), (y + h + m).min(img.height));
-                    detector.detect_in(img, (x0, y0, x1 - x0, y1 - y0))?
-                }
-            }
+    // that does not wait for the mask, tags and parts run side by side (`super::parallel`), with
+    // one thread's answer.
+    let (dets, analysis) =
+        if detector.threads() >= 2 && cell.tags.search != crate::config::TagSearch::Foreground {
+            let found = super::parallel::tags_and_parts(cell, detector, img, camera_from_plane)?;
+            timings.tags = found.tags_ms;
+            timings.parts = found.parts_ms;
+            (found.dets, found.analysis)
         } else {
-            detector.detect(img)?
+            let seg = threshold::segment(img, v.threshold, v.invert, v.background.as_deref())?;
+            check_edges(cell, &seg.mask)?;
+            crate::budget::check("thresholding")?;
+            let t_threshold = ms_since(t0);
+            let t = std::time::Instant::now();
+            let dets = if cell.tags.search == crate::config::TagSearch::Foreground {
+                match crate::vision::blobs::foreground_box(&seg.mask) {
+                    // Nothing bright enough to carry a tag.
+                    None => Vec::new(),
+                    Some((x, y, w, h)) => {
+                        let m = FOREGROUND_MARGIN_PX;
+                        let (x0, y0) = (x.saturating_sub(m), y.saturating_sub(m));
+                        let (x1, y1) = ((x + w + m).min(img.width), (y + h + m).min(img.height));
+                        detector.detect_in(img, (x0, y0, x1 - x0, y1 - y0))?
+                    }
+                }
+            } else {
+                detector.detect(img)?
+            };
+            timings.tags = ms_since(t);
+            crate::budget::check("tag detection")?;
+            let t = std::time::Instant::now();
+            let quads: Vec<[[f64; 2]; 4]> = dets.iter().map(|d| d.corners_px).collect();
+            let refine = super::analysis::Refine::of(&seg);
+            let level_img = seg.flattened.as_ref().unwrap_or(img);
+            let mut analysis = analyze_mask(cell, camera_from_plane, level_img, seg.mask, refine, &quads)?;
+            analysis.segmentation = seg.method;
+            timings.parts = ms_since(t) + t_threshold;
+            (dets, analysis)
         };
-        timings.tags = ms_since(t);
-        (seg, dets, Vec::new())
-    };
-    crate::budget::check("tag detection")?;
-    let t = std::time::Instant::now();
-    let quads: Vec<[[f64; 2]; 4]> = dets.iter().map(|d| d.corners_px).collect();
-    let refine = super::analysis::Refine::of(&seg);
-    let level_img = seg.flattened.as_ref().unwrap_or(img);
-    let mut analysis = analyze_mask_reusing(
-        cell,
-        camera_from_plane,
-        level_img,
-        seg.mask,
-        refine,
-        &quads,
-        known,
-    )?;
-    analysis.segmentation = seg.method;
-    timings.parts += ms_since(t);
     let t = std::time::Instant::now();
     let mut warnings = analysis.warnings;
     let plane_normal = cell

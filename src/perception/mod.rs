@@ -6,6 +6,7 @@ mod analysis;
 mod flat;
 mod locate;
 mod measure;
+mod parallel;
 
 pub use analysis::{
     analyze, analyze_encoded, overlay_png, overlay_png_at_most, Analysis, AnalyzeError, BlobVerdict,

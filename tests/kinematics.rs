@@ -673,3 +673,64 @@ fn closed_form_manipulability_equals_the_full_jacobian_determinant() {
     }
     assert!(checked > 500, "{checked} solutions checked");
 }
+
+#[test]
+fn shipped_robots_are_compiled_in_and_resolve_from_anywhere() {
+    // Every file in calibration/robots is compiled in, byte for byte.
+    let mut files: Vec<String> = std::fs::read_dir(robots_dir())
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .map(|p| p.file_stem().unwrap().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    let compiled: Vec<&str> = workcell::kinematics::SHIPPED.iter().map(|(n, _)| *n).collect();
+    assert_eq!(files, compiled);
+    for (name, text) in workcell::kinematics::SHIPPED {
+        assert_eq!(
+            std::fs::read_to_string(robots_dir().join(format!("{name}.toml"))).unwrap(),
+            text
+        );
+    }
+    // A folder with no robots: the names still resolve, to the same chains.
+    let nowhere = std::env::temp_dir().join("workcell_no_robots_here");
+    for name in compiled {
+        let a = Robot::resolve(name, &nowhere).unwrap();
+        let b = shipped(name);
+        assert_eq!(format!("{a:?}"), format!("{b:?}"), "{name}");
+    }
+    match Robot::resolve("no_such_robot", &nowhere) {
+        Err(KinError::UnknownRobot { known, .. }) => {
+            assert_eq!(known, ["irb120", "niku6", "puma560", "ur5e"])
+        }
+        other => panic!("{other:?}"),
+    }
+    // A cell stored outside calibration/ names a shipped robot.
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration");
+    let dir = std::env::temp_dir().join(format!("workcell_cell_elsewhere_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let demo = std::fs::read_to_string(root.join("cells/demo.toml"))
+        .unwrap()
+        .replace("\"../", &format!("\"{}/", root.display()));
+    let demo = regex_free_robot(&demo, "puma560");
+    std::fs::write(dir.join("cell.toml"), demo).unwrap();
+    let c = workcell::config::Cell::load(&dir.join("cell.toml"));
+    let _ = std::fs::remove_dir_all(&dir);
+    let c = c.unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(c.robot.unwrap().robot.name, shipped("puma560").name);
+}
+
+/// The cell text with its `robot = "…"` line naming `name`.
+fn regex_free_robot(text: &str, name: &str) -> String {
+    text.lines()
+        .map(|l| {
+            if l.starts_with("robot = ") {
+                format!("robot = \"{name}\"")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+        + "\n"
+}

@@ -38,8 +38,6 @@ cv2.setNumThreads(1)
 def cell_text(light):
     t = open(os.path.join(REPO, "calibration", "cells", "demo.toml")).read()
     t = t.replace('"../', '"' + os.path.join(REPO, "calibration") + "/")
-    # A shipped robot name resolves beside calibration/cells only: give the file.
-    t = re.sub(r'^robot = "(\w+)"', lambda m: 'robot = "%s"' % os.path.join(REPO, "calibration", "robots", m.group(1) + ".toml"), t, flags=re.M)
     if light:
         t = re.sub(r"^invert = .*$", "invert = true", t, flags=re.M)
         t = re.sub(r"^decimate = .*$", "decimate = 2.0", t, flags=re.M)

@@ -20,7 +20,7 @@ pub mod numeric;
 pub mod robot;
 
 pub use dh::{fk, fk_to_last, jacobian_base, jacobian_hand, manipulability_and_condition};
-pub use robot::{DhConvention, Joint, JointType, Robot};
+pub use robot::{DhConvention, Joint, JointType, Robot, SHIPPED};
 
 use crate::geometry::frames::{wrap_pi, Base, Flange, Transform};
 use dh::Pose;

@@ -97,6 +97,15 @@ pub(crate) fn exact_sin_cos(a_rad: f64) -> (f64, f64) {
     }
 }
 
+/// The robots shipped in `calibration/robots`, compiled in: a shipped name resolves for a cell
+/// stored anywhere (a file of that name in the robots folder beside the cell's folder still wins).
+pub const SHIPPED: [(&str, &str); 4] = [
+    ("irb120", include_str!("../../calibration/robots/irb120.toml")),
+    ("niku6", include_str!("../../calibration/robots/niku6.toml")),
+    ("puma560", include_str!("../../calibration/robots/puma560.toml")),
+    ("ur5e", include_str!("../../calibration/robots/ur5e.toml")),
+];
+
 impl Robot {
     /// Parses robot TOML; `file` names the source in errors.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, KinError> {
@@ -204,7 +213,8 @@ impl Robot {
         Self::from_toml_str(&text, &file)
     }
 
-    /// Resolves `NAME` (a shipped robot in `dir`) or a path to a `.toml` file.
+    /// Resolves `NAME` (a robot file `NAME.toml` in `dir`, else a robot shipped with workcell:
+    /// [`SHIPPED`]) or a path to a `.toml` file.
     pub fn resolve(name_or_path: &str, dir: &Path) -> Result<Self, KinError> {
         let as_path = PathBuf::from(name_or_path);
         if name_or_path.ends_with(".toml") || as_path.components().count() > 1 {
@@ -215,16 +225,20 @@ impl Robot {
                 .chars()
                 .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
         let candidate = dir.join(format!("{name_or_path}.toml"));
-        if !valid || !candidate.is_file() {
-            return Err(KinError::UnknownRobot {
+        if valid && candidate.is_file() {
+            return Self::load(&candidate);
+        }
+        match SHIPPED.iter().find(|(n, _)| valid && *n == name_or_path) {
+            Some((n, text)) => Self::from_toml_str(text, &format!("(shipped) {n}.toml")),
+            None => Err(KinError::UnknownRobot {
                 name: name_or_path.into(),
                 known: Self::shipped_names(dir),
-            });
+            }),
         }
-        Self::load(&candidate)
     }
 
-    /// Names of the robot files in `dir`, sorted.
+    /// Names of the robot files in `dir` and of the robots compiled in ([`SHIPPED`]), sorted,
+    /// without repeats.
     pub fn shipped_names(dir: &Path) -> Vec<String> {
         let mut v: Vec<String> = std::fs::read_dir(dir)
             .map(|rd| {
@@ -237,7 +251,9 @@ impl Robot {
                     .collect()
             })
             .unwrap_or_default();
+        v.extend(SHIPPED.iter().map(|(n, _)| n.to_string()));
         v.sort();
+        v.dedup();
         v
     }
 

@@ -138,16 +138,22 @@ pub fn back_project(
         .map(|p| {
             let xy = camera.undistort_normalized(Vector2::new(p[0], p[1]))?;
             let d = plane_from_camera.transform_direction(&Vector3::new(xy.x, xy.y, 1.0));
-            if d.z.abs() < 1e-12 {
-                return Err(LocalizeError::RayMissesPlane);
-            }
-            let t = (height_m - o.z) / d.z;
-            if t <= 0.0 {
-                return Err(LocalizeError::RayMissesPlane);
-            }
-            Ok([o.x + t * d.x, o.y + t * d.y])
+            cut_plane(o, &d, height_m)
         })
         .collect()
+}
+
+/// Where the ray from `o` along `d` (plane frame) meets the plane z = `height_m`: (x, y), or
+/// `RayMissesPlane` when it runs parallel to it or meets it behind the camera.
+fn cut_plane(o: &Vector3<f64>, d: &Vector3<f64>, height_m: f64) -> Result<[f64; 2], LocalizeError> {
+    if d.z.abs() < 1e-12 {
+        return Err(LocalizeError::RayMissesPlane);
+    }
+    let t = (height_m - o.z) / d.z;
+    if t <= 0.0 {
+        return Err(LocalizeError::RayMissesPlane);
+    }
+    Ok([o.x + t * d.x, o.y + t * d.y])
 }
 
 /// A blob measured on the work plane.
@@ -236,19 +242,9 @@ impl BoundaryRays {
     /// The region the rays cut out of the plane lifted by `height_m` (as [`back_project`] point by
     /// point): moments, signature, centroid and axes.
     pub fn measure_at(&self, height_m: f64) -> Result<PlaneRegion, LocalizeError> {
-        let o = self.origin;
         let cut = |rays: &[Vector3<f64>]| -> Result<Vec<[f64; 2]>, LocalizeError> {
             rays.iter()
-                .map(|d| {
-                    if d.z.abs() < 1e-12 {
-                        return Err(LocalizeError::RayMissesPlane);
-                    }
-                    let t = (height_m - o.z) / d.z;
-                    if t <= 0.0 {
-                        return Err(LocalizeError::RayMissesPlane);
-                    }
-                    Ok([o.x + t * d.x, o.y + t * d.y])
-                })
+                .map(|d| cut_plane(&self.origin, d, height_m))
                 .collect()
         };
         let outer = cut(&self.outer)?;

@@ -86,6 +86,9 @@ class Server:
                     break
             except OSError:
                 time.sleep(0.05)
+        if self.p.poll() is not None:
+            # Another server (a run left behind) answers on this port: it would be measured instead.
+            raise RuntimeError("workcell serve on port %d exited at once (port in use?)" % port)
         self.conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
 
     def pick(self, png):

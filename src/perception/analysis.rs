@@ -417,8 +417,8 @@ pub enum Verdict {
     Border,
     /// Its contour is degenerate or does not meet the work plane.
     NotMeasurable,
-    /// A detected tag's square (it lies within the tag's outline): a dark table's mark or a light
-    /// table's printed tag, not a part; never measured.
+    /// A detected tag (the blob lies within its printed outline): its black square on a light
+    /// table, or its white paper on a dark one; not a part, never measured.
     Tag,
 }
 

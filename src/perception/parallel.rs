@@ -26,6 +26,16 @@ use crate::vision::{GreyImage, TagDetection, TagDetector, VisionError};
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::{Condvar, Mutex, OnceLock};
 
+/// What a blob of the filled mask is to the work sharing.
+enum Kind {
+    /// Inside a detected tag's outline: verdict `tag`, not examined.
+    Tag,
+    /// The same blob as this one of the unfilled mask: its outcome is shared.
+    Twin(usize),
+    /// Changed by the fill: examined here.
+    New,
+}
+
 const FREE: u8 = 0;
 const TAKEN: u8 = 1;
 const CANCELLED: u8 = 2;
@@ -206,21 +216,24 @@ pub(super) fn tags_and_parts(
                 return Err(e);
             }
         };
-        // Each final blob's twin among the unfilled mask's (None: a tag's blob, or changed by
-        // the fill); blobs of the unfilled mask without a twin are cancelled.
-        let mut twin_of = Vec::with_capacity(blobs.len());
+        // What each final blob is: a tag's, the twin of a blob of the unfilled mask, or new (changed
+        // by the fill); blobs of the unfilled mask without a twin are cancelled.
         let mut has_twin = vec![false; sp.blobs.len()];
-        for b in &blobs {
-            if within_tag(cell, b, &quads) {
-                twin_of.push(None);
-                continue;
-            }
-            let j = (0..sp.blobs.len()).find(|&j| !has_twin[j] && same_blob(&sp.blobs[j], b));
-            if let Some(j) = j {
-                has_twin[j] = true;
-            }
-            twin_of.push(j);
-        }
+        let kinds: Vec<Kind> = blobs
+            .iter()
+            .map(|b| {
+                if within_tag(cell, b, &quads) {
+                    return Kind::Tag;
+                }
+                match (0..sp.blobs.len()).find(|&j| !has_twin[j] && same_blob(&sp.blobs[j], b)) {
+                    Some(j) => {
+                        has_twin[j] = true;
+                        Kind::Twin(j)
+                    }
+                    None => Kind::New,
+                }
+            })
+            .collect();
         for (j, st) in sp.state.iter().enumerate() {
             if !has_twin[j] {
                 let _ = st.compare_exchange(FREE, CANCELLED, Ordering::AcqRel, Ordering::Acquire);
@@ -229,16 +242,21 @@ pub(super) fn tags_and_parts(
         let level_img = s.flattened.as_ref().unwrap_or(img);
         let mut outcomes: Vec<Option<Option<Outcome>>> = Vec::with_capacity(blobs.len());
         let mut waiting = Vec::new();
-        for (i, b) in blobs.iter().enumerate() {
-            if within_tag(cell, b, &quads) {
-                outcomes.push(Some(None));
-                continue;
-            }
-            let mine = match twin_of[i] {
-                None => true,
-                Some(j) => sp.state[j]
-                    .compare_exchange(FREE, TAKEN, Ordering::AcqRel, Ordering::Acquire)
-                    .is_ok(),
+        for (i, (b, kind)) in blobs.iter().zip(&kinds).enumerate() {
+            let mine = match *kind {
+                Kind::Tag => {
+                    outcomes.push(Some(None));
+                    continue;
+                }
+                Kind::New => true,
+                Kind::Twin(j) => {
+                    let claimed =
+                        sp.state[j].compare_exchange(FREE, TAKEN, Ordering::AcqRel, Ordering::Acquire);
+                    if claimed.is_err() {
+                        waiting.push((i, j));
+                    }
+                    claimed.is_ok()
+                }
             };
             if mine {
                 match outcome(cell, camera_from_plane, level_img, *refine, b) {
@@ -250,11 +268,9 @@ pub(super) fn tags_and_parts(
                 }
             } else {
                 outcomes.push(None);
-                waiting.push(i);
             }
         }
-        for i in waiting {
-            let Some(j) = twin_of[i] else { continue };
+        for (i, j) in waiting {
             let got = {
                 let Ok(mut d) = handover.done.lock() else {
                     return Err(AnalyzeError::Vision(VisionError::Backend(

@@ -273,44 +273,62 @@ fn tile_grid_px(decimate: f32) -> usize {
     }
 }
 
-/// Runs one C detector on `img` (no sorting).
+/// A window of an image: x, y, width, height (px).
+type Window = (usize, usize, usize, usize);
+
+/// Runs one C detector on the window (x, y, width, height) of `img`, copied straight into the
+/// library's image; results in the whole image's pixels (no sorting).
 fn run_detector(
     det: &mut apriltag::Detector,
     family: TagFamily,
     img: &GreyImage,
+    window: Window,
 ) -> Result<Vec<TagDetection>, VisionError> {
+    let (x0, y0, w, h) = window;
     // The C library reads out of bounds on tiny images (a 1×1 PNG crashed it); no tag fits in
     // fewer than 8 pixels a side anyway.
-    if img.width < 8 || img.height < 8 || img.data.len() != img.width * img.height {
+    if w < 8 || h < 8 || img.data.len() != img.width * img.height {
         return Ok(Vec::new());
     }
-    let mut at = apriltag::Image::zeros_with_alignment(
-        img.width,
-        img.height,
-        apriltag::image_buf::DEFAULT_ALIGNMENT_U8,
-    )
-    .map_err(|e| VisionError::Backend(e.to_string()))?;
+    let mut at = apriltag::Image::zeros_with_alignment(w, h, apriltag::image_buf::DEFAULT_ALIGNMENT_U8)
+        .map_err(|e| VisionError::Backend(e.to_string()))?;
     let stride = at.stride();
     {
         let buf = at.as_slice_mut();
-        for r in 0..img.height {
-            buf[r * stride..r * stride + img.width]
-                .copy_from_slice(&img.data[r * img.width..(r + 1) * img.width]);
+        for r in 0..h {
+            let src = (y0 + r) * img.width + x0;
+            buf[r * stride..r * stride + w].copy_from_slice(&img.data[src..src + w]);
         }
     }
-    let shift = |p: [f64; 2]| [p[0] + APRILTAG_TO_OPENCV_PX, p[1] + APRILTAG_TO_OPENCV_PX];
+    let shift = |p: [f64; 2]| {
+        [
+            p[0] + APRILTAG_TO_OPENCV_PX + x0 as f64,
+            p[1] + APRILTAG_TO_OPENCV_PX + y0 as f64,
+        ]
+    };
+    let (dx, dy) = (x0 as f64, y0 as f64);
     Ok(det
         .detect(&at)
         .into_iter()
         .map(|d| {
             let c = d.corners();
-            let hv = d.homography().data().to_vec();
+            let hd = d.homography();
+            let hv = hd.data();
+            let mut homography = [
+                [hv[0], hv[1], hv[2]],
+                [hv[3], hv[4], hv[5]],
+                [hv[6], hv[7], hv[8]],
+            ];
+            if x0 != 0 || y0 != 0 {
+                // Pixels = T(dx, dy) · H: add dx (dy) times the last row to the first (second).
+                let last = homography[2];
+                for (k, l) in last.iter().enumerate() {
+                    homography[0][k] += dx * l;
+                    homography[1][k] += dy * l;
+                }
+            }
             TagDetection {
-                homography: [
-                    [hv[0], hv[1], hv[2]],
-                    [hv[3], hv[4], hv[5]],
-                    [hv[6], hv[7], hv[8]],
-                ],
+                homography,
                 id: d.id(),
                 family,
                 hamming: d.hamming(),
@@ -322,11 +340,9 @@ fn run_detector(
         .collect())
 }
 
-/// A window of an image: x, y, width, height (px).
-type Window = (usize, usize, usize, usize);
-
 /// Runs one C detector inside `window` (x, y, width, height) of `img`, the window first widened to
-/// start on the tile grid `grid` (px); results in the whole image's pixels, and the window used.
+/// start and end on the tile grid `grid` (px); results in the whole image's pixels, and the window
+/// used.
 fn run_detector_in(
     det: &mut apriltag::Detector,
     family: TagFamily,
@@ -341,33 +357,14 @@ fn run_detector_in(
         ));
     }
     // A window on the whole image's tile grid sees the same tiles, so tags well inside it come out
-    // as in the whole image (to float rounding).
-    // Both ends on the grid (or at the image's edge): the library thresholds pixels past the last
-    // whole tile with that tile's levels, which the whole image would not do mid-image.
+    // as in the whole image (to float rounding). Both ends on the grid (or at the image's edge):
+    // the library thresholds pixels past the last whole tile with that tile's levels, which the
+    // whole image would not do mid-image.
     let end = |v: usize, n: usize| v.div_ceil(grid).saturating_mul(grid).min(n);
     let (x1, y1) = (end(x0 + w, img.width), end(y0 + h, img.height));
     let (x0, y0) = (x0 - x0 % grid, y0 - y0 % grid);
-    let (w, h) = (x1 - x0, y1 - y0);
-    let mut crop = GreyImage::new(w, h, 0);
-    for r in 0..h {
-        let src = (y0 + r) * img.width + x0;
-        crop.data[r * w..(r + 1) * w].copy_from_slice(&img.data[src..src + w]);
-    }
-    let (dx, dy) = (x0 as f64, y0 as f64);
-    let mut out = run_detector(det, family, &crop)?;
-    for d in &mut out {
-        for c in d.corners_px.iter_mut().chain(std::iter::once(&mut d.center_px)) {
-            c[0] += dx;
-            c[1] += dy;
-        }
-        // Pixels = T(dx, dy) · H: add dx (dy) times the last row to the first (second).
-        let last = d.homography[2];
-        for (k, l) in last.iter().enumerate() {
-            d.homography[0][k] += dx * l;
-            d.homography[1][k] += dy * l;
-        }
-    }
-    Ok((out, (x0, y0, w, h)))
+    let used = (x0, y0, x1 - x0, y1 - y0);
+    Ok((run_detector(det, family, img, used)?, used))
 }
 
 /// Sorted by id, then by centre (x, then y): the order every detection list is reported in.
@@ -494,9 +491,9 @@ impl TagDetector {
     /// geometry guarantees every tag is large enough.
     pub fn detect(&mut self, img: &GreyImage) -> Result<Vec<TagDetection>, VisionError> {
         let mut out = match &mut self.coarse {
-            None => run_detector(&mut self.inner, self.family, img)?,
+            None => run_detector(&mut self.inner, self.family, img, (0, 0, img.width, img.height))?,
             Some((coarse, factor)) => {
-                let found = run_detector(coarse, self.family, img)?;
+                let found = run_detector(coarse, self.family, img, (0, 0, img.width, img.height))?;
                 let grid = tile_grid_px(self.decimate);
                 let factor = f64::from(*factor);
                 let margin = |side: f64| 0.25 * side + 3.0 * grid as f64 + 2.0 * factor;

@@ -470,12 +470,15 @@ paths:
                   type: object
                   required: [board, size]
                   properties:
-                    board: {type: string, enum: [chessboard, apriltag_grid]}
+                    board: {type: string, enum: [chessboard, apriltag_grid, circles_grid, asymmetric_circles_grid, charuco], description: "size is inner corners (chessboard), tags (apriltag_grid), circles per row and rows (circle grids) or squares (charuco)"}
                     size: {type: array, items: {type: integer}, minItems: 2, maxItems: 2}
-                    square_m: {type: number}
+                    square_m: {type: number, description: "chessboard and charuco square side"}
                     tag_size_m: {type: number}
                     pitch_m: {type: number}
                     family: {type: string}
+                    spacing_m: {type: number, description: "circle grids: centre spacing (asymmetric: between rows, half the spacing within a row)"}
+                    marker_m: {type: number, description: "charuco: marker side, smaller than square_m"}
+                    dictionary: {type: string, description: "charuco: an OpenCV predefined dictionary, e.g. DICT_5X5_100 (the default)"}
                     fix_aspect_ratio: {type: boolean}
                     zero_tangent: {type: boolean}
                     fix_k3: {type: boolean}

@@ -919,12 +919,27 @@ async fn unknown_board_family_robot_and_bad_cell_keys_are_4xx_with_their_codes()
     // Unknown board kind.
     let (s, v) = call(
         &st,
-        camera(r#"{"board": "charuco", "size": [9, 6], "square_m": 0.025}"#),
+        camera(r#"{"board": "aruco_grid", "size": [9, 6], "square_m": 0.025}"#),
     )
     .await;
     assert_eq!(
         (s.as_u16(), v["error"]["code"].as_str()),
         (400, Some("UNKNOWN_BOARD")),
+        "{v}"
+    );
+    // A ChArUco board without its marker size.
+    let (s, v) = call(
+        &st,
+        camera(r#"{"board": "charuco", "size": [9, 6], "square_m": 0.025}"#),
+    )
+    .await;
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (400, Some("BAD_INPUT")),
+        "{v}"
+    );
+    assert!(
+        v["error"]["message"].as_str().unwrap().contains("marker_m"),
         "{v}"
     );
     // Unknown tag family of a grid (was 500 BAD_CONFIG).

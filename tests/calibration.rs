@@ -44,8 +44,25 @@ fn calibrate_against_truth(
         c.per_view.len(),
         c.rejected
     );
-    assert!((k[0][0] / truth.fx_px - 1.0).abs() <= 0.005 && (k[1][1] / truth.fy_px - 1.0).abs() <= 0.005);
-    assert!((k[0][2] - truth.cx_px).abs() <= 1.0 && (k[1][2] - truth.cy_px).abs() <= 1.0);
+    let (ef, ec) = (
+        (k[0][0] / truth.fx_px - 1.0)
+            .abs()
+            .max((k[1][1] / truth.fy_px - 1.0).abs()),
+        (k[0][2] - truth.cx_px).abs().max((k[1][2] - truth.cy_px).abs()),
+    );
+    eprintln!(
+        "{label}: focal length off by {:.4} %, principal point by {ec:.3} px",
+        ef * 100.0
+    );
+    assert!(
+        ef <= 0.001,
+        "{label}: f off by {:.4} % (at most 0.1 %)",
+        ef * 100.0
+    );
+    assert!(
+        ec <= 0.3,
+        "{label}: principal point off by {ec:.3} px (at most 0.3 px)"
+    );
     c
 }
 
@@ -532,4 +549,98 @@ fn rendered_apriltag_grid_recovers_intrinsics_and_rms_matches_corner_noise() {
         c.rms_px,
         corner_rms
     );
+}
+
+/// Renders `n` views of a printed board (its image from `calibrate::charuco::board_image`), and
+/// checks what the chessboard test checks: intrinsics against the truth, and the calibration RMS
+/// against the noise of the detected points (each against the exact projection of its board point).
+/// `offset` is where the board frame's origin sits on the printed sheet (m, from its top-left corner).
+fn board_recovers_intrinsics(board: &Board, n: u64, seed: u64, offset: [f64; 2], label: &str) {
+    let (img, side) = workcell::calibrate::charuco::board_image(board, 4000.0, 0.012).unwrap();
+    let (views, planes, truth) = render_views(&img, side, n, seed);
+    let (mut sum, mut cnt) = (0.0, 0usize);
+    for ((_, img), plane) in views.iter().zip(&planes) {
+        let Ok((obj, px)) = workcell::calibrate::camera::find_points(img, board).unwrap() else {
+            continue;
+        };
+        for (o, p) in obj.iter().zip(&px) {
+            // Sheet (x right, y down from its top-left) → decal/plane frame (x right, y up, centred).
+            let x = -side[0] / 2.0 + offset[0] + o[0];
+            let y = side[1] / 2.0 - offset[1] - o[1];
+            let q = truth
+                .project(&plane.transform_point(&Vector3::new(x, y, 0.0)))
+                .unwrap();
+            sum += (q.x - p[0]).powi(2) + (q.y - p[1]).powi(2);
+            cnt += 1;
+        }
+    }
+    let point_rms = (sum / cnt as f64).sqrt();
+    eprintln!("{label}: point error RMS {point_rms:.4} px");
+    let c = calibrate_against_truth(&views, board, &truth, label);
+    if matches!(board, Board::CircleGrid { .. }) {
+        // A circle's image centroid is not its centre's image under perspective (a bias of a few
+        // hundredths of a pixel here, the same in every calibration), which the fit partly absorbs:
+        // the calibration RMS can only be below the points' error, never above it.
+        eprintln!("{label}: calibration RMS {:.4} px", c.rms_px);
+        assert!(
+            c.rms_px <= 1.2 * point_rms,
+            "{label}: calibration RMS {} above the point error {point_rms}",
+            c.rms_px
+        );
+        return;
+    }
+    assert!(
+        (c.rms_px / point_rms - 1.0).abs() <= 0.2,
+        "{label}: calibration RMS {} vs point noise {point_rms}",
+        c.rms_px
+    );
+}
+
+#[test]
+fn rendered_circle_grids_recover_known_intrinsics() {
+    // Boards about the chessboard test's size (0.3 × 0.24 m), 16 views each.
+    let s = 0.03;
+    let sym = Board::CircleGrid {
+        cols: 10,
+        rows: 7,
+        spacing_m: s,
+        asymmetric: false,
+    };
+    board_recovers_intrinsics(
+        &sym,
+        16,
+        41,
+        [0.012 + 0.5 * s, 0.012 + 0.5 * s],
+        "symmetric circles 10×7",
+    );
+    let s = 0.016;
+    let asym = Board::CircleGrid {
+        cols: 7,
+        rows: 15,
+        spacing_m: s,
+        asymmetric: true,
+    };
+    board_recovers_intrinsics(
+        &asym,
+        16,
+        43,
+        [0.012 + 0.5 * s, 0.012 + 0.5 * s],
+        "asymmetric circles 7×15",
+    );
+}
+
+#[test]
+fn rendered_charuco_views_recover_known_intrinsics() {
+    let board = Board::Charuco {
+        squares_x: 11,
+        squares_y: 8,
+        square_m: 0.03,
+        marker_m: 0.022,
+        dictionary: workcell::calibrate::camera::ArucoDictionary::parse("DICT_5X5_100").unwrap(),
+    };
+    // ChArUco saddles are refined in windows the markers bound, so its points are noisier than a
+    // chessboard's (0.07–0.09 px against 0.05 here): 16 views left the principal point 0.2–0.6 px
+    // out on three seeds (noise, not bias — every view's mean error is under 0.015 px), 40 views
+    // 0.08–0.13 px. Calibrate ChArUco with more views.
+    board_recovers_intrinsics(&board, 40, 48, [0.012, 0.012], "charuco 11×8, 40 views");
 }

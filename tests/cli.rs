@@ -237,7 +237,7 @@ fn unknown_family_board_robot_and_bad_cell_keys_exit_2_with_their_codes() {
     let cases: [(&[&str], &str); 5] = [
         (&["locate", img, "--family", "tag99h99"], "UNKNOWN_TAG_FAMILY"),
         (
-            &["calibrate", "plane", img, "--board", "charuco"],
+            &["calibrate", "plane", img, "--board", "aruco_grid"],
             "UNKNOWN_BOARD",
         ),
         (
@@ -717,4 +717,160 @@ fn tune_reports_the_fastest_detector_settings_that_still_find_every_tag() {
     ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("BAD_ARGUMENT"));
+}
+
+#[test]
+fn a_tag_only_cell_is_a_camera_and_tags_and_cell_check_prints_it_resolved() {
+    let cell = "calibration/cells/tags_only.toml";
+    let text = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(cell)).unwrap();
+    let keys: Vec<&str> = text
+        .lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
+        .collect();
+    assert_eq!(
+        keys,
+        [
+            "camera = \"../cameras/demo_1280x720.yaml\"",
+            "[tags]",
+            "default_size_m = 0.02"
+        ]
+    );
+    let out = workcell(&["cell", "check", cell]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = json(&out);
+    assert_eq!(r["plane"], serde_json::Value::Null);
+    assert_eq!(r["part_analysis"], false);
+    assert_eq!(r["robot"], serde_json::Value::Null);
+    assert_eq!(r["camera"]["fx_px"], 1000.0);
+    assert_eq!(r["tags"]["family"], "tag36h11");
+    assert_eq!(r["tags"]["default_size_m"], 0.02);
+    assert_eq!(r["tags"]["search"], "image");
+    assert_eq!(r["vision"]["threshold"], "Otsu", "[vision] defaults filled in");
+    // locate: the demo scene's tag, with a pose, and no part analysis at all.
+    let out = workcell(&["locate", "images/demo/scene_1_0000.png", "--cell", cell]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let l = json(&out);
+    let ids: Vec<u64> = l["tags"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["id"].as_u64().unwrap())
+        .collect();
+    assert_eq!(ids, [5]);
+    assert!(
+        l["tags"][0]["pose"]["camera_from_tag"].is_array(),
+        "{}",
+        l["tags"][0]
+    );
+    assert_eq!(l["parts"].as_array().unwrap().len(), 0);
+    assert_eq!(l["timings_ms"]["parts"], 0.0);
+    // The demo cell places the same tag at the same point (same camera, same size; its plane prior
+    // may pick the other IPPE rotation, which shares the translation to well under a millimetre).
+    let demo = json(&workcell(&[
+        "locate",
+        "images/demo/scene_1_0000.png",
+        "--cell",
+        "calibration/cells/demo.toml",
+    ]));
+    let t5 = demo["tags"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["id"] == 5)
+        .unwrap();
+    for r in 0..3 {
+        let (a, b) = (
+            t5["pose"]["camera_from_tag"][r][3].as_f64().unwrap(),
+            l["tags"][0]["pose"]["camera_from_tag"][r][3].as_f64().unwrap(),
+        );
+        assert!((a - b).abs() < 1e-3, "row {r}: {a} vs {b}");
+    }
+    // Parts without a plane cannot be measured: refused at load, with the key.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration/cells");
+    let bad = dir.join(format!("parts-no-plane-{}.toml", std::process::id()));
+    std::fs::write(
+        &bad,
+        format!("{text}parts = \"../parts.toml\"\n")
+            .replace("[tags]\n", "")
+            .replace("default_size_m = 0.02\n", ""),
+    )
+    .unwrap();
+    let out = workcell(&["cell", "check", bad.to_str().unwrap()]);
+    let _ = std::fs::remove_file(&bad);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.starts_with("error: BAD_CONFIG: ") && err.contains("camera_from_plane"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_cell_stored_anywhere_finds_shipped_files_then_workcell_data() {
+    let root = std::env::temp_dir().join(format!("workcell-search-{}", std::process::id()));
+    let (cells, data) = (root.join("cells"), root.join("data"));
+    std::fs::create_dir_all(&cells).unwrap();
+    std::fs::create_dir_all(data.join("cameras")).unwrap();
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration");
+    // Only in $WORKCELL_DATA: a camera of its own name.
+    std::fs::copy(
+        shipped.join("cameras/demo_1280x720.yaml"),
+        data.join("cameras/plant_cam.yaml"),
+    )
+    .unwrap();
+    let cell = cells.join("line3.toml");
+    let check = |text: &str, with_data: bool| {
+        std::fs::write(&cell, text).unwrap();
+        let mut c = Command::new(env!("CARGO_BIN_EXE_workcell"));
+        c.args(["cell", "check", cell.to_str().unwrap()])
+            .env_remove("WORKCELL_DATA");
+        if with_data {
+            c.env("WORKCELL_DATA", &data);
+        }
+        c.output().unwrap()
+    };
+    // Shipped files by their place in calibration/: camera, parts, the gripper and a shipped robot.
+    let out = check(
+        "camera = \"cameras/demo_1280x720.yaml\"\nparts = \"parts.toml\"\ncamera_from_plane = [[1,0,0,0],[0,1,0,0],[0,0,1,0.5],[0,0,0,1]]\n",
+        false,
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(json(&out)["parts"].as_array().unwrap().len() >= 2);
+    // The data folder's camera: found with WORKCELL_DATA, a BAD_CONFIG naming the key without it.
+    let text = "camera = \"cameras/plant_cam.yaml\"\n[tags]\ndefault_size_m = 0.03\n";
+    assert_eq!(check(text, true).status.code(), Some(0));
+    let out = check(text, false);
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(
+        out.status.code() == Some(2) && err.contains("key `camera`"),
+        "{err}"
+    );
+    // Beside the cell wins over both.
+    std::fs::create_dir_all(cells.join("cameras")).unwrap();
+    let mut yaml = std::fs::read_to_string(data.join("cameras/plant_cam.yaml")).unwrap();
+    yaml = yaml.replacen("data: [ 1000.", "data: [ 1100.", 1);
+    std::fs::write(cells.join("cameras/plant_cam.yaml"), yaml).unwrap();
+    let out = check(text, true);
+    assert_eq!(
+        json(&out)["camera"]["fx_px"],
+        1100.0,
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&root);
 }

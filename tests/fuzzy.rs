@@ -93,7 +93,7 @@ fn fz_cog_1_weighted_average_of_singletons() {
 fn fz_ex12_1_wheelchair_full_chain() {
     let s = fuzzy::load(&path("tests/fuzzy/ex12_1.toml")).unwrap();
     // §12.6: rules = product of set counts; the file encodes the complete 4 × 3 table.
-    assert_eq!(s.rules.len(), 4 * 3);
+    assert_eq!(s.rules().count(), 4 * 3);
     let ex = s.explain(&[4.3, 2.75]).unwrap();
     let mu = |v: usize, t: &str| ex.memberships[v].iter().find(|(n, _)| n == t).unwrap().1;
     assert!((mu(0, "near") - 0.65).abs() < 1e-12 && (mu(0, "close") - 0.2).abs() < 1e-12);
@@ -162,18 +162,20 @@ fn centroid_numeric(s: &System, x: &[f64], n: usize) -> f64 {
     for k in 0..n {
         let xv = v.min + (k as f64 + 0.5) * dx;
         let mut acc: f64 = 0.0;
-        for (r, &w) in s.rules.iter().zip(&ex.firing) {
-            for &(o, t) in &r.consequents {
-                if o == 0 && w > 0.0 {
-                    let m = v.terms[t].mf.eval(xv);
-                    let imp = match s.implication {
-                        fuzzy::Implication::Min => m.min(w),
-                        fuzzy::Implication::Product => m * w,
+        for (r, &w) in s.rules().zip(&ex.firing) {
+            for c in &r.consequents {
+                if c.output == 0 && w > 0.0 {
+                    let m = v.terms[c.term].mf.eval(xv);
+                    let imp = match s.blocks[0].implication {
+                        Some(fuzzy::TNorm::Minimum) => m.min(w),
+                        Some(fuzzy::TNorm::AlgebraicProduct) => m * w,
+                        other => panic!("implication {other:?}"),
                     };
-                    acc = match s.aggregation {
-                        fuzzy::Aggregation::Max => acc.max(imp),
-                        fuzzy::Aggregation::Sum => acc + imp,
-                        fuzzy::Aggregation::ProbOr => acc + imp - acc * imp,
+                    acc = match s.outputs[0].aggregation {
+                        Some(fuzzy::SNorm::Maximum) => acc.max(imp),
+                        Some(fuzzy::SNorm::UnboundedSum) => acc + imp,
+                        Some(fuzzy::SNorm::AlgebraicSum) => acc + imp - acc * imp,
+                        other => panic!("aggregation {other:?}"),
                     };
                 }
             }
@@ -188,7 +190,7 @@ fn centroid_numeric(s: &System, x: &[f64], n: usize) -> f64 {
 fn fis_import_equals_the_toml_controller() {
     let a = fuzzy::load(&path("tests/fuzzy/tipper.fis")).unwrap();
     let b = fuzzy::load(&path("tests/fuzzy/tipper.toml")).unwrap();
-    assert_eq!(a.rules.len(), 3);
+    assert_eq!(a.rules().count(), 3);
     for i in 0..=10 {
         for j in 0..=10 {
             let x = [i as f64, j as f64];
@@ -361,7 +363,7 @@ terms = [{ name = "p", mf = "triangle", params = [0.5, 0.75, 1.0] }]
 #[test]
 fn gripper_command_is_reasonable_and_explained() {
     let g = gripper();
-    assert_eq!(g.system.rules.len(), 3 * 3 * 2 * 2, "complete rule table");
+    assert_eq!(g.system.rules().count(), 3 * 3 * 2 * 2, "complete rule table");
     let sure = g
         .command(&GripInput {
             width_m: 0.03,
@@ -450,4 +452,470 @@ proptest! {
         let num = centroid_numeric(&sys, &[d, s], 100_000);
         prop_assert!((out.outputs[0] - num).abs() < 1e-6, "{} vs {}", out.outputs[0], num);
     }
+}
+
+// ------------------------------------------------------------------------------------------------
+// Against Debian's `fuzzylite` command (fuzzylite 6.0): every example controller the package ships,
+// loaded from each of its three formats, evaluated on a grid by the command and by us.
+
+const FUZZYLITE_EXAMPLES: &str = "/usr/share/doc/fuzzylite/examples";
+
+fn fuzzylite_command() -> Option<PathBuf> {
+    std::env::var_os("PATH")?
+        .to_str()?
+        .split(':')
+        .map(|d| PathBuf::from(d).join("fuzzylite"))
+        .find(|p| p.is_file())
+}
+
+/// The `.fll` files under the package's examples, sorted.
+fn fuzzylite_examples() -> Vec<PathBuf> {
+    fn walk(dir: &std::path::Path, out: &mut Vec<PathBuf>) {
+        let Ok(rd) = std::fs::read_dir(dir) else { return };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, out);
+            } else if p.extension().is_some_and(|x| x == "fll") {
+                out.push(p);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(std::path::Path::new(FUZZYLITE_EXAMPLES), &mut out);
+    out.sort();
+    out
+}
+
+/// A grid over the inputs' ranges, about 400 points (at least 2 per input), row-major.
+fn grid(sys: &System) -> Vec<Vec<f64>> {
+    let k = sys.inputs.len() as i32;
+    let n = ((400f64).powf(1.0 / k as f64).round() as usize).max(2);
+    let mut rows = vec![Vec::new()];
+    for v in &sys.inputs {
+        let mut next = Vec::new();
+        for r in &rows {
+            for i in 0..n {
+                let mut r2 = r.clone();
+                r2.push(v.min + (v.max - v.min) * i as f64 / (n - 1) as f64);
+                next.push(r2);
+            }
+        }
+        rows = next;
+    }
+    rows
+}
+
+/// Runs `fuzzylite` on `file` (format `fmt`) for the rows; its outputs per row (NaN where it wrote nan).
+fn fuzzylite_table(
+    cmd: &std::path::Path,
+    file: &std::path::Path,
+    fmt: &str,
+    sys: &System,
+    rows: &[Vec<f64>],
+) -> Vec<Vec<f64>> {
+    static SEQ: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let dir = std::env::temp_dir().join(format!(
+        "workcell-fuzzylite-{}-{}",
+        std::process::id(),
+        SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    let input = dir.join("in.fld");
+    let output = dir.join("out.fld");
+    let mut text = sys
+        .inputs
+        .iter()
+        .map(|v| v.name.as_str())
+        .collect::<Vec<_>>()
+        .join(" ")
+        + "\n";
+    for r in rows {
+        text += &(r.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(" ") + "\n");
+    }
+    std::fs::write(&input, text).unwrap();
+    let st = std::process::Command::new(cmd)
+        .args(["-i"])
+        .arg(file)
+        .args(["-if", fmt, "-of", "fld", "-decimals", "9", "-d"])
+        .arg(&input)
+        .arg("-o")
+        .arg(&output)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "fuzzylite failed on {}: {}",
+        file.display(),
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let out = std::fs::read_to_string(&output).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    let width = sys.inputs.len() + sys.outputs.len();
+    let table: Vec<Vec<f64>> = out
+        .lines()
+        .skip(1)
+        .map(|l| l.split_whitespace().collect::<Vec<_>>())
+        .filter(|w| {
+            w.len() == width
+                && w.iter()
+                    .all(|t| t.parse::<f64>().is_ok() || t.eq_ignore_ascii_case("nan"))
+        })
+        .map(|w| {
+            w[sys.inputs.len()..]
+                .iter()
+                .map(|t| t.parse::<f64>().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    assert_eq!(
+        table.len(),
+        rows.len(),
+        "fuzzylite wrote {} rows for {} on {}",
+        table.len(),
+        rows.len(),
+        file.display()
+    );
+    table
+}
+
+/// Our outputs on the rows, one engine state carried row to row (as the command does).
+fn our_table(sys: &System, rows: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let mut state = fuzzy::State::new(sys);
+    rows.iter()
+        .map(|r| sys.evaluate_with(r, &mut state).unwrap().outputs)
+        .collect()
+}
+
+/// Worst |a − b| over the tables as a fraction of each output's range (∞ where one is NaN and the other not).
+fn worst_fraction(sys: &System, a: &[Vec<f64>], b: &[Vec<f64>]) -> (f64, String) {
+    let mut worst = (0.0, String::new());
+    for (row, (ra, rb)) in a.iter().zip(b).enumerate() {
+        for (o, (x, y)) in ra.iter().zip(rb).enumerate() {
+            let var = &sys.outputs[o].var;
+            let d = if x.is_nan() && y.is_nan() {
+                0.0
+            } else if x.is_nan() || y.is_nan() {
+                f64::INFINITY
+            } else {
+                (x - y).abs() / (var.max - var.min)
+            };
+            if d > worst.0 {
+                worst = (d, format!("row {row}, `{}`: {x} vs {y}", var.name));
+            }
+        }
+    }
+    worst
+}
+
+#[test]
+fn every_fuzzylite_example_matches_the_fuzzylite_command_in_every_format() {
+    let Some(cmd) = fuzzylite_command() else {
+        eprintln!("SKIPPED: the `fuzzylite` command is not installed (scripts/install-deps.sh installs it)");
+        return;
+    };
+    let examples = fuzzylite_examples();
+    assert!(
+        examples.len() >= 30,
+        "the fuzzylite package is installed but {FUZZYLITE_EXAMPLES} holds {} .fll files",
+        examples.len()
+    );
+    let mut failures = Vec::new();
+    let mut checked = 0;
+    for fll in &examples {
+        for fmt in ["fll", "fis", "fcl"] {
+            let file = fll.with_extension(fmt);
+            if !file.exists() {
+                continue; // `original/` ships some controllers in fewer formats
+            }
+            let name = file
+                .strip_prefix(FUZZYLITE_EXAMPLES)
+                .unwrap()
+                .display()
+                .to_string();
+            // A .fis fuzzylite did not write loads with MATLAB semantics; compared with fuzzylite
+            // under the per-file override (and how far MATLAB's numbers are, printed).
+            let own = fuzzy::load(&file);
+            if let Ok(s) = &own {
+                if s.semantics == fuzzy::Semantics::Matlab {
+                    let rows = grid(s);
+                    let (w, _) = worst_fraction(
+                        s,
+                        &fuzzylite_table(&cmd, &file, fmt, s, &rows),
+                        &our_table(s, &rows),
+                    );
+                    eprintln!("{name:60} MATLAB semantics: worst {w:.2e} of range from fuzzylite's");
+                }
+            }
+            if let (Err(e), "fis") = (&own, fmt) {
+                eprintln!("{name:60} MATLAB semantics: does not load ({e})");
+            }
+            let sys = match own
+                .ok()
+                .filter(|s| s.semantics == fuzzy::Semantics::Fuzzylite)
+                .map(Ok)
+                .unwrap_or_else(|| fuzzy::load_as(&file, Some(fuzzy::Semantics::Fuzzylite)))
+            {
+                Ok(s) => s,
+                Err(e) => {
+                    failures.push(format!("{name}: does not load: {e}"));
+                    continue;
+                }
+            };
+            let rows = grid(&sys);
+            let theirs = fuzzylite_table(&cmd, &file, fmt, &sys, &rows);
+            let ours = our_table(&sys, &rows);
+            let (w, at) = worst_fraction(&sys, &theirs, &ours);
+            eprintln!("{name:60} {:>4} rows  worst {w:.2e} of range", rows.len());
+            if w > 1e-3 {
+                failures.push(format!("{name}: {w:.3e} of the output range at {at}"));
+            }
+            checked += 1;
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{} of {} differ:\n{}",
+        failures.len(),
+        failures.len() + checked,
+        failures.join("\n")
+    );
+    assert!(checked >= 75, "only {checked} example files checked");
+}
+
+/// Every controller: export → load → the same outputs on its grid (to rounding).
+fn assert_round_trip(sys: &System, format: fuzzy::Format, what: &str) {
+    let text = fuzzy::export(sys, format).unwrap_or_else(|e| panic!("{what}: export: {e}"));
+    let back = fuzzy::load_str(&text, format, what).unwrap_or_else(|e| panic!("{what}: reload: {e}\n{text}"));
+    let rows = grid(sys);
+    let (w, at) = worst_fraction(sys, &our_table(sys, &rows), &our_table(&back, &rows));
+    assert!(
+        w <= 1e-12,
+        "{what} via {format:?}: {w:e} of range at {at}\n{text}"
+    );
+}
+
+#[test]
+fn fcl_and_toml_round_trips_keep_every_output() {
+    let mut systems: Vec<(String, System)> = vec![("gripper".into(), gripper().system)];
+    for fll in fuzzylite_examples() {
+        for fmt in ["fll", "fis", "fcl"] {
+            let f = fll.with_extension(fmt);
+            if f.exists() {
+                for sem in [
+                    None,
+                    Some(fuzzy::Semantics::Fuzzylite),
+                    Some(fuzzy::Semantics::Matlab),
+                ] {
+                    if let Ok(s) = fuzzy::load_as(&f, sem) {
+                        systems.push((format!("{} ({sem:?})", f.display()), s));
+                    }
+                }
+            }
+        }
+    }
+    for (what, sys) in &systems {
+        assert_round_trip(sys, fuzzy::Format::Fcl, what);
+        assert_round_trip(sys, fuzzy::Format::Toml, what);
+    }
+    // .fis where the format can say it (one defuzzifier for all outputs, flat rules).
+    let mut fis = 0;
+    for (what, sys) in &systems {
+        if fuzzy::export(sys, fuzzy::Format::Fis).is_ok() {
+            assert_round_trip(sys, fuzzy::Format::Fis, what);
+            fis += 1;
+        }
+    }
+    assert!(
+        fis >= systems.len() / 2,
+        "only {fis} of {} export to .fis",
+        systems.len()
+    );
+}
+
+#[test]
+fn fuzzylite_reads_the_fcl_we_write() {
+    let Some(cmd) = fuzzylite_command() else {
+        eprintln!("SKIPPED: the `fuzzylite` command is not installed");
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("workcell-fcl-out-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (mut same, mut settings) = (0, 0);
+    for (i, fll) in fuzzylite_examples().iter().enumerate() {
+        let sys = fuzzy::load(fll).unwrap();
+        let text = fuzzy::export(&sys, fuzzy::Format::Fcl).unwrap();
+        let file = dir.join(format!("{i}.fcl"));
+        std::fs::write(&file, &text).unwrap();
+        let rows = grid(&sys);
+        // fuzzylite must load what we write, comments with our settings included.
+        let theirs = fuzzylite_table(&cmd, &file, "fcl", &sys, &rows);
+        if text.contains("workcell: resolution") {
+            settings += 1; // fuzzylite skips the comment: its default resolution, not the file's
+            continue;
+        }
+        let (w, at) = worst_fraction(&sys, &theirs, &our_table(&sys, &rows));
+        assert!(
+            w <= 1e-6,
+            "{}: fuzzylite on our FCL differs by {w:e} of range at {at}\n{text}",
+            fll.display()
+        );
+        same += 1;
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(
+        same >= 15,
+        "only {same} exports compared ({settings} carry a resolution)"
+    );
+}
+
+#[test]
+fn the_shipped_gripper_controller_in_fcl_is_current_and_equal() {
+    let g = gripper();
+    let fcl = std::fs::read_to_string(path("calibration/gripper.fcl")).unwrap();
+    assert_eq!(
+        fcl,
+        fuzzy::export(&g.system, fuzzy::Format::Fcl).unwrap(),
+        "calibration/gripper.fcl is stale: workcell fuzzy --rules calibration/gripper.toml --export fcl > calibration/gripper.fcl"
+    );
+    let back = fuzzy::load(&path("calibration/gripper.fcl")).unwrap();
+    assert_eq!(back.semantics, fuzzy::Semantics::Matlab);
+    let rows = grid(&g.system);
+    assert_eq!(rows.len(), 4usize.pow(4), "a 4×4×4×4 grid");
+    assert_eq!(our_table(&g.system, &rows), our_table(&back, &rows));
+}
+
+/// IEC 61131-7 as a PLC programmer writes it (not fuzzylite's dialect): points terms, singletons,
+/// no RANGE (spans the terms), ACCU in the RULEBLOCK, upper-case keywords, `;` after rules, comments,
+/// DEFAULT with NC — against the same controller written in our TOML.
+#[test]
+fn iec_61131_7_fcl_as_plc_tools_write_it() {
+    let fcl = r#"
+(* Tank level controller, IEC 61131-7 style *)
+FUNCTION_BLOCK tank
+VAR_INPUT
+    level : REAL; (* m *)
+    rate : REAL;
+END_VAR
+VAR_OUTPUT
+    valve : REAL;
+END_VAR
+FUZZIFY level
+    TERM low := (0, 1) (0.5, 1) (1.0, 0);
+    TERM ok := (0.5, 0) (1.0, 1) (1.5, 0);
+    TERM high := (1.0, 0) (1.5, 1) (2.0, 1);
+END_FUZZIFY
+FUZZIFY rate
+    TERM falling := (-1, 1) (0, 0);
+    TERM rising := (0, 0) (1, 1);
+END_FUZZIFY
+DEFUZZIFY valve
+    TERM close := (0, 1) (50, 0);
+    TERM hold := (25, 0) (50, 1) (75, 0);
+    TERM open := (50, 0) (100, 1);
+    METHOD : CoG;
+    DEFAULT := 50 | NC;
+END_DEFUZZIFY
+RULEBLOCK control
+    AND : MIN;
+    OR : MAX;
+    ACT : MIN;
+    ACCU : MAX;
+    RULE 1 : IF level IS low OR rate IS falling THEN valve IS open;
+    RULE 2 : IF level IS ok THEN valve IS hold;
+    // a comment line between rules
+    RULE 3 : IF level IS high AND rate IS rising THEN valve IS close WITH 0.8;
+END_RULEBLOCK
+END_FUNCTION_BLOCK
+"#;
+    let toml = r#"
+rules = [
+  "if level is low or rate is falling then valve is open",
+  "if level is ok then valve is hold",
+  "if level is high and rate is rising then valve is close with 0.8",
+]
+[system]
+name = "tank"
+semantics = "fuzzylite"
+[[inputs]]
+name = "level"
+range = [0.0, 2.0]
+terms = [ { name = "low", mf = "discrete", params = [0.0, 1.0, 0.5, 1.0, 1.0, 0.0] },
+          { name = "ok", mf = "discrete", params = [0.5, 0.0, 1.0, 1.0, 1.5, 0.0] },
+          { name = "high", mf = "discrete", params = [1.0, 0.0, 1.5, 1.0, 2.0, 1.0] } ]
+[[inputs]]
+name = "rate"
+range = [-1.0, 1.0]
+terms = [ { name = "falling", mf = "discrete", params = [-1.0, 1.0, 0.0, 0.0] },
+          { name = "rising", mf = "discrete", params = [0.0, 0.0, 1.0, 1.0] } ]
+[[outputs]]
+name = "valve"
+range = [0.0, 100.0]
+default = 50.0
+lock_previous = true
+terms = [ { name = "close", mf = "discrete", params = [0.0, 1.0, 50.0, 0.0] },
+          { name = "hold", mf = "discrete", params = [25.0, 0.0, 50.0, 1.0, 75.0, 0.0] },
+          { name = "open", mf = "discrete", params = [50.0, 0.0, 100.0, 1.0] } ]
+"#;
+    let a = fuzzy::load_str(fcl, fuzzy::Format::Fcl, "tank.fcl").unwrap();
+    let b = fuzzy::load_str(toml, fuzzy::Format::Toml, "tank.toml").unwrap();
+    assert_eq!(
+        (a.inputs[0].min, a.inputs[0].max),
+        (0.0, 2.0),
+        "RANGE from the terms"
+    );
+    assert_eq!(
+        a.outputs[0].aggregation,
+        Some(fuzzy::SNorm::Maximum),
+        "ACCU of the rule block"
+    );
+    assert!(a.outputs[0].lock_previous && a.outputs[0].default == 50.0);
+    assert_eq!(a.rules().count(), 3);
+    let rows = grid(&a);
+    assert_eq!(our_table(&a, &rows), our_table(&b, &rows));
+    // A rule naming an undeclared variable, a missing END, a bad ACCU: refused with the line.
+    for (bad, says) in [
+        (
+            fcl.replace("IF level IS ok", "IF depth IS ok"),
+            "unknown variable `depth`",
+        ),
+        (fcl.replace("ACCU : MAX;", "ACCU : MOST;"), "line 31: ACCU `MOST`"),
+        (
+            fcl.replace("FUZZIFY rate", "FUZZIFY speed"),
+            "`speed` is not declared",
+        ),
+    ] {
+        let e = fuzzy::load_str(&bad, fuzzy::Format::Fcl, "tank.fcl")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(says), "{e}");
+    }
+}
+
+#[test]
+fn a_matlab_fis_reads_under_fuzzylite_semantics_on_request() {
+    let f = path("tests/fuzzy/tipper.fis");
+    let m = fuzzy::load(&f).unwrap();
+    let l = fuzzy::load_as(&f, Some(fuzzy::Semantics::Fuzzylite)).unwrap();
+    assert_eq!(
+        (m.semantics, l.semantics),
+        (fuzzy::Semantics::Matlab, fuzzy::Semantics::Fuzzylite)
+    );
+    assert_eq!(m.outputs[0].resolution, Some(101));
+    assert_eq!(
+        l.outputs[0].resolution, None,
+        "fuzzylite's default 100 cell midpoints"
+    );
+    let x = [3.0, 8.0];
+    let (ym, yl) = (
+        m.evaluate(&x).unwrap().outputs[0],
+        l.evaluate(&x).unwrap().outputs[0],
+    );
+    assert!(ym != yl && (ym - yl).abs() < 0.05, "{ym} vs {yl}");
+    // Other formats state their semantics in the file.
+    assert!(fuzzy::load_as(
+        &path("calibration/gripper.fcl"),
+        Some(fuzzy::Semantics::Fuzzylite)
+    )
+    .is_err());
 }

@@ -690,9 +690,8 @@ fn eye_in_hand_plane_calibration_lands_in_the_base_frame() {
         square_m: Some(square),
         ..Default::default()
     };
-    let truth_plane = match c.plane {
-        WorkPlane::InBase(b) => b,
-        WorkPlane::InCamera(_) => unreachable!(),
+    let WorkPlane::InBase(truth_plane) = c.plane else {
+        panic!("the eye-in-hand cell's plane is fixed in the base")
     };
     // The calibration pose and the capture state looking nearest the table's origin.
     let q1 = current_eih();

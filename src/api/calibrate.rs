@@ -16,14 +16,18 @@ use std::path::Path;
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraCalRequest {
-    /// `chessboard` or `apriltag_grid`.
+    /// `chessboard`, `apriltag_grid`, `circles_grid`, `asymmetric_circles_grid` or `charuco`.
     pub board: String,
-    /// Inner corners (chessboard) or tags (grid): [columns, rows].
+    /// Inner corners (chessboard), tags (grid), circles (circle grids) or squares (ChArUco):
+    /// [columns, rows].
     pub size: [u32; 2],
     pub square_m: Option<f64>,
     pub tag_size_m: Option<f64>,
     pub pitch_m: Option<f64>,
     pub family: Option<String>,
+    pub spacing_m: Option<f64>,
+    pub marker_m: Option<f64>,
+    pub dictionary: Option<String>,
     #[serde(default)]
     pub fix_aspect_ratio: bool,
     #[serde(default)]
@@ -51,6 +55,9 @@ impl CameraCalRequest {
             tag_size_m: self.tag_size_m,
             pitch_m: self.pitch_m,
             family: self.family.clone(),
+            spacing_m: self.spacing_m,
+            marker_m: self.marker_m,
+            dictionary: self.dictionary.clone(),
         }
     }
 

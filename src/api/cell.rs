@@ -118,3 +118,89 @@ pub fn reload_cell(current: &Cell) -> Result<(Cell, ReloadAnswer), super::Error>
     };
     Ok((new, answer))
 }
+
+/// Every setting of a loaded cell as it takes effect — defaults filled in, `auto` choices resolved,
+/// files named as the cell names them (`workcell cell check`). Floats as loaded; enums by name.
+pub fn resolved_cell(c: &Cell) -> serde_json::Value {
+    use crate::config::WorkPlane;
+    use serde_json::json;
+    let t = &c.tags;
+    let d = &t.detector;
+    let v = &c.vision;
+    let plane = match &c.plane {
+        WorkPlane::InCamera(p) => json!({"fixed_in": "camera", "camera_from_plane": p.to_rows()}),
+        WorkPlane::InBase(p) => json!({"fixed_in": "base", "base_from_plane": p.to_rows()}),
+        WorkPlane::Unset => json!(null),
+    };
+    let robot = c.robot.as_ref().map(|r| {
+        let mounting = match r.mounting {
+            crate::config::Mounting::EyeToHand { base_from_camera } => {
+                json!({"kind": "eye_to_hand", "base_from_camera": base_from_camera.to_rows()})
+            }
+            crate::config::Mounting::EyeInHand { flange_from_camera } => {
+                json!({"kind": "eye_in_hand", "flange_from_camera": flange_from_camera.to_rows()})
+            }
+        };
+        json!({
+            "name": r.robot.name,
+            "dof": r.robot.joints.len(),
+            "mounting": mounting,
+            "world_from_base": r.world_from_base.to_rows(),
+            "flange_from_tcp": r.flange_from_tcp.to_rows(),
+            "gripper": {"name": r.gripper.system.name, "inputs": r.gripper.system.inputs.len(),
+                        "rules": r.gripper.system.rules().count()},
+            "safety": {
+                "workspace_min_m": r.safety.workspace_min_m,
+                "workspace_max_m": r.safety.workspace_max_m,
+                "approach_m": r.safety.approach_m,
+                "max_position_sigma_m": r.safety.max_position_sigma_m,
+                "max_rotation_sigma_rad": r.safety.max_rotation_sigma_rad,
+            },
+            "tagged_objects": r.tagged_objects.iter().map(|o| json!({"tag": o.tag, "object": o.object})).collect::<Vec<_>>(),
+            "vendor_format": format!("{:?}", r.vendor_format).to_ascii_lowercase(),
+            "joint_sigma": r.joint_sigma,
+        })
+    });
+    json!({
+        "file": CellSummary::from(c).file,
+        "files": CellSummary::from(c).files,
+        "camera": {
+            "file": c.camera_ref,
+            "fx_px": c.camera.fx_px, "fy_px": c.camera.fy_px, "cx_px": c.camera.cx_px, "cy_px": c.camera.cy_px,
+            "distortion": c.camera.distortion, "width_px": c.camera.width_px, "height_px": c.camera.height_px,
+        },
+        "plane": plane,
+        "parts": c.parts.parts.iter().map(|p| p.name.clone()).collect::<Vec<_>>(),
+        "part_analysis": !c.parts.parts.is_empty(),
+        "vision": {
+            "threshold": format!("{:?}", v.threshold),
+            "invert": v.invert,
+            "min_area_px": v.min_area_px,
+            "min_hole_area_px": v.min_hole_area_px,
+            "connectivity": if v.eight_connected { 8 } else { 4 },
+            "max_pixels": v.max_pixels,
+            "max_edge_density": v.max_edge_density,
+            "damaged_images": format!("{:?}", v.damaged_images).to_ascii_lowercase(),
+            "background": v.background.is_some(),
+        },
+        "tags": {
+            "family": d.family.name(),
+            "decimate": d.decimate,
+            "sigma": d.sigma,
+            "refine_edges": d.refine_edges,
+            "max_hamming": d.max_hamming,
+            "threads": d.threads,
+            "min_white_black_diff": d.min_white_black_diff,
+            "search": t.search.name(),
+            "coarse_decimate": d.coarse_decimate,
+            "search_note": t.search_note,
+            "default_size_m": t.default_size_m,
+            "sizes_m": t.sizes.iter().map(|(k, s)| (k.to_string(), *s)).collect::<std::collections::BTreeMap<_, _>>(),
+            "corner_sigma_px": t.corner_sigma_px,
+            "on_plane": t.on_plane,
+            "bundles": t.bundles.iter().map(|b| b.name.clone()).collect::<Vec<_>>(),
+        },
+        "robot": robot,
+        "cameras": c.cameras.iter().map(|s| s.id.clone()).collect::<Vec<_>>(),
+    })
+}

@@ -83,8 +83,7 @@ pub fn evaluate(sys: &System, pairs: &[String], explain: bool) -> Result<FuzzyAn
                 .map(|(v, m)| (v.name.clone(), m.clone()))
                 .collect(),
             rules: sys
-                .rules
-                .iter()
+                .rules()
                 .zip(&ex.firing)
                 .map(|(r, f)| RuleStrength {
                     rule: r.text.clone(),

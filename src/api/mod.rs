@@ -26,7 +26,7 @@ pub use calibrate::{
     RestoreRequest,
 };
 pub use cameras::{CameraState, CamerasAnswer, FrameStored};
-pub use cell::{check_cell, reload_cell, CellSummary, ReloadAnswer};
+pub use cell::{check_cell, reload_cell, resolved_cell, CellSummary, ReloadAnswer};
 pub use error::Error;
 pub use fuzzy::{evaluate as evaluate_fuzzy, FuzzyAnswer};
 pub use motion::{

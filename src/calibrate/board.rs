@@ -1,12 +1,18 @@
 //! The one parser of calibration-board descriptions, shared by the CLI flags and the HTTP request:
 //! a [`BoardSpec`] (strings and optional numbers, as given) → a validated [`Board`].
 
-use super::camera::Board;
+use super::camera::{ArucoDictionary, Board};
 use crate::error::ErrorCode;
 use crate::vision::TagFamily;
 
 /// Board kinds, as spelled on the wire and on the command line.
-pub const BOARD_KINDS: [&str; 2] = ["chessboard", "apriltag_grid"];
+pub const BOARD_KINDS: [&str; 5] = [
+    "chessboard",
+    "apriltag_grid",
+    "circles_grid",
+    "asymmetric_circles_grid",
+    "charuco",
+];
 
 /// Inner corners (chessboard) or tags (grid) per side: 2 to this.
 pub const MAX_BOARD_SIDE: u32 = 100;
@@ -19,11 +25,17 @@ pub const MAX_LENGTH_M: f64 = 10.0;
 /// A board as the user describes it.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct BoardSpec {
-    /// `chessboard` or `apriltag_grid` (`apriltag-grid` is accepted as the same board).
+    /// One of [`BOARD_KINDS`] (`-` for `_` is accepted).
     pub kind: String,
-    /// Inner corners (chessboard) or tags (grid): columns, rows.
+    /// Inner corners (chessboard), tags (AprilTag grid), circles (circle grids) or squares (ChArUco):
+    /// columns, rows.
     pub cols: u32,
     pub rows: u32,
+    /// Circle grids: the centre spacing (m; asymmetric: between rows).
+    pub spacing_m: Option<f64>,
+    /// ChArUco: marker side (m, smaller than `square_m`) and dictionary (default DICT_5X5_100).
+    pub marker_m: Option<f64>,
+    pub dictionary: Option<String>,
     /// Chessboard square side (m).
     pub square_m: Option<f64>,
     /// AprilTag grid: tag side and centre pitch (m), family name.
@@ -35,8 +47,10 @@ pub struct BoardSpec {
 /// Why a board description was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BoardError {
-    #[error("board `{0}`: use chessboard or apriltag_grid")]
+    #[error("board `{0}`: use chessboard, apriltag_grid, circles_grid, asymmetric_circles_grid or charuco")]
     UnknownBoard(String),
+    #[error("ChArUco: {0}")]
+    Charuco(String),
     #[error("board size {cols}×{rows}: each side must be 2–{MAX_BOARD_SIDE}")]
     BadSize { cols: u32, rows: u32 },
     #[error("`{0}` is not COLSxROWS (e.g. 9x6)")]
@@ -58,6 +72,7 @@ impl BoardError {
             BoardError::Family(e) => e.code(),
             BoardError::NotFinite(_) => ErrorCode::NotFinite,
             BoardError::BadSize { .. }
+            | BoardError::Charuco(_)
             | BoardError::BadSizeText(_)
             | BoardError::Missing(_)
             | BoardError::OutOfRange { .. } => ErrorCode::BadInput,
@@ -85,10 +100,8 @@ impl BoardSpec {
     /// The validated board.
     pub fn board(&self) -> Result<Board, BoardError> {
         let (cols, rows) = (self.cols, self.rows);
-        let kind = match self.kind.as_str() {
-            "apriltag-grid" => "apriltag_grid",
-            k => k,
-        };
+        let kind = self.kind.replace('-', "_");
+        let kind = kind.as_str();
         if !BOARD_KINDS.contains(&kind) {
             return Err(BoardError::UnknownBoard(self.kind.clone()));
         }
@@ -100,6 +113,46 @@ impl BoardSpec {
                 cols,
                 rows,
                 square_m: length(self.square_m, "square_m")?,
+            });
+        }
+        if kind.ends_with("circles_grid") {
+            return Ok(Board::CircleGrid {
+                cols,
+                rows,
+                spacing_m: length(self.spacing_m, "spacing_m")?,
+                asymmetric: kind.starts_with("asymmetric"),
+            });
+        }
+        if kind == "charuco" {
+            let square_m = length(self.square_m, "square_m")?;
+            let marker_m = length(self.marker_m, "marker_m")?;
+            if marker_m >= square_m {
+                return Err(BoardError::Charuco(format!(
+                    "marker_m {marker_m} must be smaller than square_m {square_m}"
+                )));
+            }
+            let name = self.dictionary.as_deref().unwrap_or("DICT_5X5_100");
+            let dictionary = ArucoDictionary::parse(name).ok_or_else(|| {
+                BoardError::Charuco(format!(
+                    "dictionary `{name}` is not one of OpenCV's ({})",
+                    super::camera::ARUCO_DICTIONARIES.join(", ")
+                ))
+            })?;
+            // Markers sit in the white squares: about half of them.
+            let markers = (cols * rows).div_ceil(2);
+            if markers > dictionary.size() {
+                return Err(BoardError::Charuco(format!(
+                    "a {cols}×{rows} board needs {markers} markers; {} holds {}",
+                    dictionary.name(),
+                    dictionary.size()
+                )));
+            }
+            return Ok(Board::Charuco {
+                squares_x: cols,
+                squares_y: rows,
+                square_m,
+                marker_m,
+                dictionary,
             });
         }
         let family = match &self.family {
@@ -129,6 +182,9 @@ mod tests {
             tag_size_m: Some(0.04),
             pitch_m: Some(0.05),
             family: None,
+            spacing_m: Some(0.02),
+            marker_m: Some(0.018),
+            dictionary: None,
         }
     }
 
@@ -140,9 +196,38 @@ mod tests {
         ));
         assert_eq!(spec("apriltag-grid").board(), spec("apriltag_grid").board());
         assert_eq!(
-            spec("charuco").board().unwrap_err().code(),
+            spec("aruco_grid").board().unwrap_err().code(),
             ErrorCode::UnknownBoard
         );
+        assert!(matches!(
+            spec("asymmetric-circles-grid").board(),
+            Ok(Board::CircleGrid { asymmetric: true, .. })
+        ));
+        assert!(matches!(
+            spec("charuco").board(),
+            Ok(Board::Charuco { squares_x: 9, .. })
+        ));
+        let mut c = spec("charuco");
+        c.marker_m = Some(0.03);
+        assert!(c
+            .board()
+            .unwrap_err()
+            .to_string()
+            .contains("smaller than square_m"));
+        c.marker_m = Some(0.018);
+        c.dictionary = Some("DICT_9X9_1".into());
+        assert!(c
+            .board()
+            .unwrap_err()
+            .to_string()
+            .contains("is not one of OpenCV's"));
+        c.dictionary = Some("4x4_50".into());
+        (c.cols, c.rows) = (12, 10);
+        assert!(c
+            .board()
+            .unwrap_err()
+            .to_string()
+            .contains("needs 60 markers; DICT_4X4_50 holds 50"));
         let mut s = spec("apriltag_grid");
         s.family = Some("tag99h99".into());
         assert_eq!(s.board().unwrap_err().code(), ErrorCode::UnknownTagFamily);

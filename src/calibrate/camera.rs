@@ -1,4 +1,4 @@
-//! Camera intrinsics from views of a planar target (chessboard, AprilTag grid), with the quality
+//! Camera intrinsics from views of a planar target (chessboard, AprilTag grid, circle grids, ChArUco), with the quality
 //! checks: per-view errors, outlier rejection with reasons, intrinsic standard deviations, coverage.
 
 use crate::geometry::camera::CameraModel;
@@ -22,6 +22,84 @@ pub enum Board {
         pitch_m: f64,
         family: crate::vision::TagFamily,
     },
+    /// Dark circles on a light board, `cols` per row, `rows` rows (OpenCV's `findCirclesGrid`).
+    /// Symmetric: centres `spacing_m` apart along rows and columns. Asymmetric (OpenCV's
+    /// `acircles_pattern`): every other row shifted by half a pitch; `spacing_m` is the distance
+    /// between rows, half the distance between neighbours in one row (OpenCV's sample convention).
+    CircleGrid {
+        cols: u32,
+        rows: u32,
+        spacing_m: f64,
+        asymmetric: bool,
+    },
+    /// ChArUco: a chessboard of `squares_x × squares_y` squares (`square_m`) with ArUco markers
+    /// (`marker_m`, from `dictionary`) in its white squares (OpenCV's aruco module); its inner
+    /// corners, identified by the markers, are the points — a view needs only part of the board.
+    Charuco {
+        squares_x: u32,
+        squares_y: u32,
+        square_m: f64,
+        marker_m: f64,
+        dictionary: ArucoDictionary,
+    },
+}
+
+/// OpenCV's predefined ArUco dictionaries (`cv::aruco::PREDEFINED_DICTIONARY_NAME`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ArucoDictionary(pub i32);
+
+/// Names of the predefined dictionaries, in OpenCV's numbering.
+pub const ARUCO_DICTIONARIES: [&str; 21] = [
+    "DICT_4X4_50",
+    "DICT_4X4_100",
+    "DICT_4X4_250",
+    "DICT_4X4_1000",
+    "DICT_5X5_50",
+    "DICT_5X5_100",
+    "DICT_5X5_250",
+    "DICT_5X5_1000",
+    "DICT_6X6_50",
+    "DICT_6X6_100",
+    "DICT_6X6_250",
+    "DICT_6X6_1000",
+    "DICT_7X7_50",
+    "DICT_7X7_100",
+    "DICT_7X7_250",
+    "DICT_7X7_1000",
+    "DICT_ARUCO_ORIGINAL",
+    "DICT_APRILTAG_16h5",
+    "DICT_APRILTAG_25h9",
+    "DICT_APRILTAG_36h10",
+    "DICT_APRILTAG_36h11",
+];
+
+impl ArucoDictionary {
+    /// `DICT_5X5_100` or `5x5_100` (any case).
+    pub fn parse(name: &str) -> Option<ArucoDictionary> {
+        let n = name.trim().to_ascii_uppercase();
+        let n = n.strip_prefix("DICT_").unwrap_or(&n);
+        ARUCO_DICTIONARIES
+            .iter()
+            .position(|d| d[5..].eq_ignore_ascii_case(n))
+            .map(|i| ArucoDictionary(i as i32))
+    }
+    pub fn name(self) -> &'static str {
+        ARUCO_DICTIONARIES[self.0 as usize]
+    }
+    /// How many markers the dictionary holds.
+    pub fn size(self) -> u32 {
+        match self.name().rsplit('_').next().unwrap_or("") {
+            "50" => 50,
+            "100" => 100,
+            "250" => 250,
+            "1000" => 1000,
+            "ORIGINAL" => 1024,
+            "16h5" => 30,
+            "25h9" => 35,
+            "36h10" => 2320,
+            _ => 587,
+        }
+    }
 }
 
 /// Calibration options (OpenCV flags).
@@ -187,20 +265,87 @@ pub fn find_points(img: &GreyImage, board: &Board) -> Result<Result<ViewPoints, 
             if !ok {
                 return Ok(Err(format!("chessboard {cols}×{rows} not found")));
             }
-            let crit = TermCriteria::new(
-                TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-                30,
-                0.001,
-            )
-            .map_err(backend)?;
-            opencv::imgproc::corner_sub_pix(&mat, &mut corners, Size::new(11, 11), Size::new(-1, -1), crit)
-                .map_err(backend)?;
+            refine_corners(&mat, &mut corners, 11, 30)?;
             let obj: Vec<[f64; 3]> = (0..*rows)
                 .flat_map(|r| (0..*cols).map(move |c| [c as f64 * square_m, r as f64 * square_m, 0.0]))
                 .collect();
             let pts: Vec<[f64; 2]> = corners.iter().map(|p| [p.x as f64, p.y as f64]).collect();
             Ok(Ok((obj, pts)))
         }
+        Board::CircleGrid {
+            cols,
+            rows,
+            spacing_m,
+            asymmetric,
+        } => {
+            let mat = img.as_mat()?;
+            let mut centers: Vector<Point2f> = Vector::new();
+            let size = Size::new(*cols as i32, *rows as i32);
+            let flags = if *asymmetric {
+                calib3d::CALIB_CB_ASYMMETRIC_GRID
+            } else {
+                calib3d::CALIB_CB_SYMMETRIC_GRID
+            };
+            // Blobs up to the largest a whole grid in this image can show (OpenCV's default caps the
+            // area at 5000 px; a cap far above the circles' size was measured to make the grid
+            // search fail on views it otherwise finds).
+            let mut params = opencv::features2d::SimpleBlobDetector_Params::default().map_err(backend)?;
+            params.max_area = ((img.width * img.height) as f32 / (cols * rows) as f32).max(params.max_area);
+            let detector: opencv::core::Ptr<opencv::features2d::Feature2D> =
+                opencv::features2d::SimpleBlobDetector::create(params)
+                    .map_err(backend)?
+                    .into();
+            // The grid search first; clustering (better with clutter, worse under perspective) second.
+            let ok = calib3d::find_circles_grid(&mat, size, &mut centers, flags, Some(&detector))
+                .map_err(backend)?
+                || calib3d::find_circles_grid(
+                    &mat,
+                    size,
+                    &mut centers,
+                    flags | calib3d::CALIB_CB_CLUSTERING,
+                    Some(&detector),
+                )
+                .map_err(backend)?;
+            if !ok || centers.len() != (cols * rows) as usize {
+                return Ok(Err(format!(
+                    "{} circle grid {cols}×{rows} not found",
+                    if *asymmetric { "asymmetric" } else { "symmetric" }
+                )));
+            }
+            let mut pts: Vec<[f64; 2]> = centers.iter().map(|p| [p.x as f64, p.y as f64]).collect();
+            // A grid's order is fixed only up to its symmetry, and OpenCV sometimes returns the
+            // mirror image (rows run the other way), which no rigid board pose explains. A board
+            // seen from the front has its rows (+x) and columns (+y, down) in the image's own
+            // handedness; where they are not, take the rows in reverse (a mirror back; for an
+            // asymmetric grid only when that keeps the stagger, i.e. an odd row count).
+            let (c, r) = (*cols as usize, *rows as usize);
+            let u = [pts[c - 1][0] - pts[0][0], pts[c - 1][1] - pts[0][1]];
+            let v = [pts[(r - 1) * c][0] - pts[0][0], pts[(r - 1) * c][1] - pts[0][1]];
+            if u[0] * v[1] - u[1] * v[0] < 0.0 {
+                if *asymmetric && r % 2 == 0 {
+                    return Ok(Err(
+                        "circle grid seen mirrored (an even row count cannot be re-ordered)".into(),
+                    ));
+                }
+                pts = pts.chunks(c).rev().flatten().copied().collect();
+            }
+            let obj: Vec<[f64; 3]> = (0..*rows)
+                .flat_map(|r| {
+                    (0..*cols).map(move |c| {
+                        if *asymmetric {
+                            [(2 * c + r % 2) as f64 * spacing_m, r as f64 * spacing_m, 0.0]
+                        } else {
+                            [c as f64 * spacing_m, r as f64 * spacing_m, 0.0]
+                        }
+                    })
+                })
+                .collect();
+            if let Some(why) = grid_order_inconsistent(&obj, &pts)? {
+                return Ok(Err(why));
+            }
+            Ok(Ok((obj, pts)))
+        }
+        Board::Charuco { .. } => super::charuco::find_points(img, board),
         Board::AprilGrid {
             cols,
             rows,
@@ -231,6 +376,57 @@ pub fn find_points(img: &GreyImage, board: &Board) -> Result<Result<ViewPoints, 
             Ok(Ok((obj, pts)))
         }
     }
+}
+
+/// Sub-pixel refinement of saddle points in a (2·`half` + 1)² window, to 0.001 px or `iterations`.
+pub(crate) fn refine_corners(
+    mat: &impl opencv::core::ToInputArray,
+    corners: &mut Vector<Point2f>,
+    half: i32,
+    iterations: i32,
+) -> Result<(), VisionError> {
+    let crit = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        iterations,
+        0.001,
+    )
+    .map_err(backend)?;
+    opencv::imgproc::corner_sub_pix(mat, corners, Size::new(half, half), Size::new(-1, -1), crit)
+        .map_err(backend)
+}
+
+/// A detected grid must be the board seen through a lens: the homography from board to image
+/// explains every point to a fraction of the point spacing (a lens bends the grid by far less than
+/// that across neighbours; a mis-ordered grid misses by a whole spacing). Returns why not, if not.
+fn grid_order_inconsistent(obj: &[[f64; 3]], pts: &[[f64; 2]]) -> Result<Option<String>, VisionError> {
+    let src: Vector<opencv::core::Point2d> = obj
+        .iter()
+        .map(|o| opencv::core::Point2d::new(o[0], o[1]))
+        .collect();
+    let dst: Vector<opencv::core::Point2d> = pts
+        .iter()
+        .map(|p| opencv::core::Point2d::new(p[0], p[1]))
+        .collect();
+    let h = calib3d::find_homography(&src, &dst, &mut opencv::core::no_array(), 0, 3.0).map_err(backend)?;
+    if h.empty() {
+        return Ok(Some("circle grid points fit no homography".into()));
+    }
+    let m = |r: i32, c: i32| h.at_2d::<f64>(r, c).copied().unwrap_or(f64::NAN);
+    let spacing = pts
+        .windows(2)
+        .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+        .fold(f64::INFINITY, f64::min);
+    let mut worst: f64 = 0.0;
+    for (o, p) in obj.iter().zip(pts) {
+        let w = m(2, 0) * o[0] + m(2, 1) * o[1] + m(2, 2);
+        let x = (m(0, 0) * o[0] + m(0, 1) * o[1] + m(0, 2)) / w;
+        let y = (m(1, 0) * o[0] + m(1, 1) * o[1] + m(1, 2)) / w;
+        worst = worst.max((x - p[0]).hypot(y - p[1]));
+    }
+    let fits = worst <= 0.25 * spacing; // false for NaN too
+    Ok((!fits).then(|| {
+        format!("circle grid found out of order (a point {worst:.1} px from the board's homography, spacing {spacing:.1} px)")
+    }))
 }
 
 fn coverage(points: &[Vec<[f64; 2]>], w: usize, h: usize) -> f64 {

@@ -2,5 +2,6 @@
 
 pub mod board;
 pub mod camera;
+pub mod charuco;
 pub mod file;
 pub mod hand_eye;

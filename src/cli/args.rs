@@ -43,7 +43,8 @@ pub enum Cmd {
         #[arg(long, default_value = "calibration/robots")]
         robots_dir: PathBuf,
     },
-    /// Evaluate a fuzzy controller (TOML or MATLAB .fis).
+    /// Evaluate a fuzzy controller (TOML, .fis, .fll or .fcl; a gripper file's controller), or
+    /// convert it with --export.
     Fuzzy {
         #[arg(long)]
         rules: PathBuf,
@@ -53,6 +54,13 @@ pub enum Cmd {
         /// Add memberships, rule strengths and the aggregated output shapes.
         #[arg(long)]
         explain: bool,
+        /// Write the controller to stdout as fcl, fis, fll or toml instead of evaluating it.
+        #[arg(long, conflicts_with_all = ["inputs", "explain"])]
+        export: Option<String>,
+        /// Read a .fis file as `matlab` (evalfis: 101 points) or `fuzzylite` (fuzzylite 6) instead
+        /// of what the file says or was written by.
+        #[arg(long)]
+        semantics: Option<String>,
     },
     /// The fuzzy gripper command for a part.
     Grip {
@@ -79,7 +87,9 @@ pub enum Cmd {
         #[arg(long, allow_hyphen_values = true)]
         current_deg: Option<String>,
     },
-    /// Locate tags (poses, ambiguity, σ), tag bundles and parts in an image.
+    /// Locate tags (poses, ambiguity, σ), tag bundles and parts in an image. The overrides change
+    /// those settings of the one cell given (its other settings stay); a cell without parts runs
+    /// no part analysis (calibration/cells/tags_only.toml).
     Locate {
         image: PathBuf,
         #[arg(long, default_value = "calibration/cells/demo.toml")]
@@ -87,10 +97,10 @@ pub enum Cmd {
         /// Override the cell's camera (OpenCV YAML).
         #[arg(long)]
         camera: Option<PathBuf>,
-        /// Override the tag family.
+        /// Override the cell's tag family.
         #[arg(long)]
         family: Option<String>,
-        /// Override the tag size for every id (m).
+        /// Override the cell's tag sizes: this size for every id (m).
         #[arg(long)]
         tag_size_m: Option<f64>,
         /// Joint state at capture, degrees (prismatic in metres): places the plane of an eye-in-hand cell.
@@ -165,6 +175,11 @@ pub enum Cmd {
         #[arg(long)]
         target: Option<String>,
     },
+    /// Cell files: `cell check FILE` validates one and prints it resolved, defaults included.
+    Cell {
+        #[command(subcommand)]
+        what: CellCmd,
+    },
     /// Calibrations: camera intrinsics, hand-eye, work plane.
     Calibrate {
         #[command(subcommand)]
@@ -229,15 +244,23 @@ pub struct ServeArgs {
 /// A calibration board, as flags.
 #[derive(clap::Args, Clone)]
 pub struct BoardArgs {
-    /// chessboard or apriltag_grid (apriltag-grid is the same board).
+    /// chessboard, apriltag_grid, circles_grid, asymmetric_circles_grid or charuco (`-` for `_` works).
     #[arg(long, default_value = "chessboard")]
     pub board: String,
-    /// Chessboard inner corners (or AprilTag grid tags) as COLSxROWS.
-    #[arg(long, default_value = "9x6")]
+    /// Chessboard inner corners, AprilTag grid tags, circles, or ChArUco squares, as COLSxROWS.
+    #[arg(long, visible_alias = "size", default_value = "9x6")]
     pub inner_corners: String,
-    /// Chessboard square side (m).
+    /// Chessboard and ChArUco square side (m).
     #[arg(long, default_value_t = 0.025)]
     pub square_m: f64,
+    /// Circle grids: centre spacing (m; asymmetric: between rows).
+    #[arg(long, default_value_t = 0.02)]
+    pub spacing_m: f64,
+    /// ChArUco: marker side (m) and OpenCV dictionary.
+    #[arg(long, default_value_t = 0.018)]
+    pub marker_m: f64,
+    #[arg(long, default_value = "DICT_5X5_100")]
+    pub dictionary: String,
     /// AprilTag grid: tag side and centre pitch (m), family.
     #[arg(long, default_value_t = 0.04)]
     pub tag_size_m: f64,
@@ -245,6 +268,13 @@ pub struct BoardArgs {
     pub pitch_m: f64,
     #[arg(long, default_value = "tag36h11")]
     pub family: String,
+}
+
+#[derive(Subcommand)]
+pub enum CellCmd {
+    /// Load and validate a cell file; print every setting as it takes effect (exit 2 with the file
+    /// and key when it is invalid).
+    Check { file: PathBuf },
 }
 
 #[derive(Subcommand)]

@@ -31,6 +31,9 @@ fn board_spec(b: &BoardArgs) -> Result<BoardSpec, Error> {
         tag_size_m: Some(b.tag_size_m),
         pitch_m: Some(b.pitch_m),
         family: Some(b.family.clone()),
+        spacing_m: Some(b.spacing_m),
+        marker_m: Some(b.marker_m),
+        dictionary: Some(b.dictionary.clone()),
     })
 }
 
@@ -76,8 +79,33 @@ pub(super) fn ik(
     }
 }
 
-pub(super) fn fuzzy(rules: &Path, inputs: &[String], explain: bool) -> Result<Output, Error> {
-    let sys = crate::fuzzy::load(rules)?;
+pub(super) fn fuzzy(
+    rules: &Path,
+    inputs: &[String],
+    explain: bool,
+    export: Option<&str>,
+    semantics: Option<&str>,
+) -> Result<Output, Error> {
+    let semantics = semantics
+        .map(|s| match s {
+            "matlab" => Ok(crate::fuzzy::Semantics::Matlab),
+            "fuzzylite" => Ok(crate::fuzzy::Semantics::Fuzzylite),
+            o => Err(Error::new(
+                ErrorCode::BadArgument,
+                format!("--semantics `{o}` is not matlab or fuzzylite"),
+            )),
+        })
+        .transpose()?;
+    let sys = crate::fuzzy::load_as(rules, semantics)?;
+    if let Some(f) = export {
+        let format = crate::fuzzy::Format::parse(f).ok_or_else(|| {
+            Error::new(
+                ErrorCode::BadArgument,
+                format!("--export `{f}` is not fcl, fis, fll or toml"),
+            )
+        })?;
+        return Output::text(crate::fuzzy::export(&sys, format)?);
+    }
     Output::answered(&api::evaluate_fuzzy(&sys, inputs, explain)?)
 }
 

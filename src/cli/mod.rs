@@ -18,13 +18,24 @@ use std::process::ExitCode;
 pub(crate) struct Output {
     json: Value,
     answered: bool,
+    /// Printed as is instead of the JSON (`fuzzy --export` writes a controller file to stdout).
+    text: Option<String>,
 }
 
 impl Output {
+    pub(crate) fn text(text: String) -> Result<Output, Error> {
+        Ok(Output {
+            json: Value::Null,
+            answered: true,
+            text: Some(text),
+        })
+    }
+
     pub(crate) fn answered(v: &impl Serialize) -> Result<Output, Error> {
         Ok(Output {
             json: serde_json::to_value(v)?,
             answered: true,
+            text: None,
         })
     }
 
@@ -32,6 +43,7 @@ impl Output {
         Ok(Output {
             json: serde_json::to_value(v)?,
             answered: false,
+            text: None,
         })
     }
 }
@@ -56,7 +68,9 @@ fn run(cli: args::Cli) -> Result<Output, Error> {
             rules,
             inputs,
             explain,
-        } => commands::fuzzy(&rules, &inputs, explain),
+            export,
+            semantics,
+        } => commands::fuzzy(&rules, &inputs, explain, export.as_deref(), semantics.as_deref()),
         Cmd::Grip {
             width_m,
             mass_kg,
@@ -133,6 +147,9 @@ fn run(cli: args::Cli) -> Result<Output, Error> {
             current_deg,
             target,
         } => commands::pick(&image, &cell, current_deg, target),
+        Cmd::Cell {
+            what: args::CellCmd::Check { file },
+        } => Output::answered(&crate::api::resolved_cell(&crate::config::Cell::load(&file)?)),
         Cmd::Calibrate {
             what:
                 C::Camera {
@@ -190,8 +207,15 @@ pub fn main() -> ExitCode {
     match run(args::Cli::parse()) {
         Ok(out) => {
             // A closed pipe (`| head`) is not an error worth a panic.
-            let text = serde_json::to_string_pretty(&out.json).unwrap_or_default();
-            let _ = writeln!(std::io::stdout(), "{text}");
+            match &out.text {
+                Some(t) => {
+                    let _ = write!(std::io::stdout(), "{t}");
+                }
+                None => {
+                    let text = serde_json::to_string_pretty(&out.json).unwrap_or_default();
+                    let _ = writeln!(std::io::stdout(), "{text}");
+                }
+            }
             if out.answered {
                 ExitCode::SUCCESS
             } else {

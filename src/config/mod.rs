@@ -193,6 +193,16 @@ pub fn fnv(bytes: &[u8]) -> String {
     format!("{h:016x}")
 }
 
+/// The folders a cell's file references are looked up in after its own (see `KeyErr::find`):
+/// this project's `calibration/`, then `$WORKCELL_DATA`'s folders.
+pub fn search_dirs() -> Vec<PathBuf> {
+    let mut out = vec![PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration")];
+    if let Some(v) = std::env::var_os("WORKCELL_DATA") {
+        out.extend(std::env::split_paths(&v).filter(|p| !p.as_os_str().is_empty()));
+    }
+    out
+}
+
 /// Where a key error points: the file, and the folder every referenced file must stay inside
 /// (for cell text that arrives over the network).
 pub(crate) struct KeyErr {
@@ -207,6 +217,22 @@ impl KeyErr {
             key: key.into(),
             reason,
         }
+    }
+
+    /// Where a file the cell names is: beside the cell (relative to its folder); for a cell read
+    /// from disk that lacks it there, the same relative path in this project's `calibration/`
+    /// folder (as built), then in each folder of `$WORKCELL_DATA` (`:`-separated). A cell posted over
+    /// HTTP (confined) only ever looks beside itself.
+    pub(crate) fn find(&self, dir: &Path, rel: &Path) -> PathBuf {
+        let beside = dir.join(rel);
+        if beside.exists() || self.root.is_some() || rel.is_absolute() {
+            return beside;
+        }
+        search_dirs()
+            .into_iter()
+            .map(|d| d.join(rel))
+            .find(|p| p.exists())
+            .unwrap_or(beside)
     }
 
     /// Refuses a referenced file outside the confining folder (when there is one).
@@ -260,11 +286,17 @@ impl Cell {
         let mut raw: RawCell =
             toml::from_str(text).map_err(|e| key_err("(parse)", e.message().to_string()))?;
         let dir = path.parent().unwrap_or(Path::new("."));
-        at.confined("camera", &dir.join(&raw.camera))?;
-        at.confined("parts", &dir.join(&raw.parts))?;
-        let camera =
-            CameraModel::load_yaml(&dir.join(&raw.camera)).map_err(|e| key_err("camera", e.to_string()))?;
-        let parts = PartLibrary::load(&dir.join(&raw.parts)).map_err(|e| key_err("parts", e.to_string()))?;
+        let camera_path = at.find(dir, &raw.camera);
+        at.confined("camera", &camera_path)?;
+        let camera = CameraModel::load_yaml(&camera_path).map_err(|e| key_err("camera", e.to_string()))?;
+        let parts_path = raw.parts.as_ref().map(|rel| at.find(dir, rel));
+        let parts = match &parts_path {
+            Some(p) => {
+                at.confined("parts", p)?;
+                PartLibrary::load(p).map_err(|e| key_err("parts", e.to_string()))?
+            }
+            None => PartLibrary::default(),
+        };
         let mut vision = vision::vision_config(&raw.vision, &at)?;
         let (mut tags, auto_search) = tags::tags_config(raw.tags.take(), &at)?;
         // Files by the names the cell gives them (relative to its folder): answers carry no
@@ -274,8 +306,10 @@ impl Cell {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or(file);
         let mut hashes = vec![(name, fnv(text.as_bytes()))];
-        for rel in [&raw.camera, &raw.parts] {
-            if let Ok(b) = std::fs::read(dir.join(rel)) {
+        for (rel, p) in
+            std::iter::once((&raw.camera, &camera_path)).chain(raw.parts.as_ref().zip(parts_path.as_ref()))
+        {
+            if let Ok(b) = std::fs::read(p) {
                 hashes.push((rel.display().to_string(), fnv(&b)));
             }
         }
@@ -311,8 +345,7 @@ impl Cell {
         Ok(Cell {
             cameras,
             camera_ref: raw.camera.display().to_string(),
-            camera_file: std::fs::canonicalize(dir.join(&raw.camera))
-                .unwrap_or_else(|_| dir.join(&raw.camera)),
+            camera_file: std::fs::canonicalize(&camera_path).unwrap_or_else(|_| camera_path.clone()),
             robot,
             hashes,
             tags,
@@ -334,6 +367,7 @@ impl Cell {
             WorkPlane::InBase(base_from_plane) => {
                 Ok(self.base_from_camera(capture)?.inverse() * base_from_plane)
             }
+            WorkPlane::Unset => Err(PlaneError::NoPlane),
         }
     }
 

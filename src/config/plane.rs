@@ -15,6 +15,8 @@ pub enum WorkPlane {
     InCamera(Transform<Camera, Plane>),
     /// Fixed in the robot base (the camera moves with the flange).
     InBase(Transform<Base, Plane>),
+    /// None given: a vision-only cell that only locates tags (parts cannot be measured).
+    Unset,
 }
 
 /// Why the plane could not be placed for an image.
@@ -24,6 +26,8 @@ pub enum PlaneError {
     CaptureRequired,
     #[error("the cell has no robot side, so the camera has no pose in a robot base")]
     NoRobot,
+    #[error("the cell has no work plane (camera_from_plane), so parts cannot be measured on it")]
+    NoPlane,
     #[error(transparent)]
     Kinematics(#[from] crate::kinematics::KinError),
 }
@@ -32,7 +36,7 @@ impl PlaneError {
     pub fn code(&self) -> ErrorCode {
         match self {
             PlaneError::CaptureRequired => ErrorCode::CurrentRequired,
-            PlaneError::NoRobot => ErrorCode::NotConfigured,
+            PlaneError::NoRobot | PlaneError::NoPlane => ErrorCode::NotConfigured,
             PlaneError::Kinematics(e) => e.code(),
         }
     }
@@ -73,6 +77,8 @@ pub(super) fn work_plane(
     let mounting = robot.map(|r| r.mounting);
     match (mounting, in_camera, in_base) {
         (None, Some(c), None) => Ok(WorkPlane::InCamera(c)),
+        // A vision-only cell without parts may leave the plane out (it only locates tags).
+        (None, None, None) if raw.parts.is_none() => Ok(WorkPlane::Unset),
         (None, _, Some(_)) => Err(at.err(
             "base_from_plane",
             "a plane in the robot base needs the robot side (robot, mounting)".into(),

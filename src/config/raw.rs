@@ -7,6 +7,7 @@ use std::path::PathBuf;
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct RawVision {
+    #[serde(default = "default_threshold")]
     pub threshold: toml::Value,
     #[serde(default)]
     pub invert: bool,
@@ -34,6 +35,17 @@ pub(super) struct RawVision {
     /// `workcell calibrate background`: `threshold = "difference"` needs it, `auto` uses it.
     #[serde(default)]
     pub background: Option<PathBuf>,
+}
+fn default_threshold() -> toml::Value {
+    toml::Value::String("otsu".into())
+}
+
+impl Default for RawVision {
+    /// A cell without `[vision]`: every key at its default (Otsu's threshold).
+    fn default() -> Self {
+        // cannot fire: an empty table deserialises, every key having a default.
+        toml::from_str("").expect("every [vision] key has a default")
+    }
 }
 fn default_min_hole_area() -> f64 {
     20.0
@@ -162,11 +174,13 @@ pub(super) struct RawTagged {
 #[serde(deny_unknown_fields)]
 pub(super) struct RawCell {
     pub camera: PathBuf,
-    pub parts: PathBuf,
+    /// The part library; none: a cell that only locates tags (no part analysis).
+    pub parts: Option<PathBuf>,
     /// The work plane in the camera frame (eye-to-hand and vision-only cells).
     pub camera_from_plane: Option<Vec<Vec<f64>>>,
     /// The work plane in the robot base (required for eye-in-hand cells).
     pub base_from_plane: Option<Vec<Vec<f64>>>,
+    #[serde(default)]
     pub vision: RawVision,
     pub tags: Option<RawTags>,
     pub robot: Option<String>,

@@ -26,8 +26,9 @@ pub(super) fn robot_cell(
         Some(rname) => {
             // A name is a shipped robot (calibration/robots); a path is relative to the cell file.
             let robot = if rname.ends_with(".toml") || rname.contains('/') {
-                at.confined("robot", &dir.join(rname))?;
-                crate::kinematics::Robot::load(&dir.join(rname))
+                let rpath = at.find(dir, Path::new(rname));
+                at.confined("robot", &rpath)?;
+                crate::kinematics::Robot::load(&rpath)
             } else {
                 crate::kinematics::Robot::resolve(rname, &dir.join("../robots"))
             }
@@ -76,7 +77,8 @@ pub(super) fn robot_cell(
                     .ok_or_else(|| key_err("flange_from_tcp", "required with `robot`".into()))?,
             )
             .map_err(|e| key_err("flange_from_tcp", e.to_string()))?;
-            let gpath = dir.join(
+            let gpath = at.find(
+                dir,
                 raw.gripper
                     .as_ref()
                     .ok_or_else(|| key_err("gripper", "required with `robot`".into()))?,

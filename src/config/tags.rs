@@ -143,10 +143,11 @@ pub(super) fn resolve_auto_search(
         tags.search_note = format!("auto: the whole image ({why})");
     };
     let super::WorkPlane::InCamera(camera_from_plane) = plane else {
-        image(
-            tags,
-            "the camera moves with the robot: no fixed plane to size tags on".into(),
-        );
+        let why = match plane {
+            super::WorkPlane::Unset => "the cell has no work plane to size tags on",
+            _ => "the camera moves with the robot: no fixed plane to size tags on",
+        };
+        image(tags, why.into());
         return Ok(());
     };
     if !tags.on_plane {

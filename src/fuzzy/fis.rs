@@ -1,10 +1,22 @@
-//! MATLAB Fuzzy Logic Toolbox `.fis` import (format version 2.0, Mamdani and Sugeno).
+//! `.fis` import: MATLAB Fuzzy Logic Toolbox (format version 2.0, Mamdani and Sugeno) and the files
+//! fuzzylite writes (its extra terms `rampmf`, `cosinemf`, `concavemf`, `spikemf`, `rectmf`,
+//! `binarymf`, `discretemf`, `function`, and types `tsukamoto` / `hybrid`).
 //!
 //! Rules `i1 i2 ..., o1 o2 ... (w) : c` become rule text: a negative index is `is not`, 0 is "don't
-//! care", c = 1 joins with AND, 2 with OR. Defuzzification samples 101 points, as `evalfis` does.
+//! care", c = 1 joins with AND, 2 with OR; fuzzylite's hedge codes are the fraction (.01 seldom, .05
+//! somewhat, .2 very, .3 extremely, .4 very very, .99 any).
+//!
+//! Semantics: MATLAB's (`evalfis`: 101 points including both ends) unless the file says otherwise —
+//! `Semantics='fuzzylite'` in `[System]` (the per-file setting; `'matlab'` forces MATLAB's), a header
+//! comment naming fuzzylite (how fuzzylite marks the files it writes), or a type MATLAB lacks
+//! (tsukamoto, hybrid).
 
-use super::engine::{Output, Term, Variable};
+use super::build::{
+    opt_snorm, opt_tnorm, parse_defuzz, Draft, DraftBlock, DraftOutput, DraftTerm, DraftVar, TermSrc,
+};
+use super::engine::Semantics;
 use super::mf::Mf;
+use super::ops::{Activation, Hedge};
 use super::FuzzyError;
 use std::collections::BTreeMap;
 
@@ -24,16 +36,72 @@ fn parse_vec(s: &str) -> Result<Vec<f64>, String> {
         .collect()
 }
 
+/// The fuzzylite hedge code of a rule index's fraction.
+fn hedges_of(code: f64) -> Result<Vec<Hedge>, String> {
+    let frac = code.abs() % 1.0;
+    let near = |v: f64| (frac - v).abs() < 1e-6;
+    let mut out = Vec::new();
+    if code < 0.0 {
+        out.push(Hedge::Not);
+    }
+    if near(0.01) {
+        out.push(Hedge::Seldom);
+    } else if near(0.05) {
+        out.push(Hedge::Somewhat);
+    } else if near(0.2) {
+        out.push(Hedge::Very);
+    } else if near(0.3) {
+        out.push(Hedge::Extremely);
+    } else if near(0.4) {
+        out.extend([Hedge::Very, Hedge::Very]);
+    } else if near(0.99) {
+        out.push(Hedge::Any);
+    } else if !(near(0.0) || near(1.0)) {
+        return Err(format!("no hedge has the code {frac:.3}"));
+    }
+    Ok(out)
+}
+
+/// The hedge code (fraction) fuzzylite writes for a hedge list after an optional leading `not`.
+pub fn hedge_code(hedges: &[Hedge]) -> Option<f64> {
+    match hedges {
+        [] => Some(0.0),
+        [Hedge::Seldom] => Some(0.01),
+        [Hedge::Somewhat] => Some(0.05),
+        [Hedge::Very] => Some(0.2),
+        [Hedge::Extremely] => Some(0.3),
+        [Hedge::Very, Hedge::Very] => Some(0.4),
+        [Hedge::Any] => Some(0.99),
+        _ => None,
+    }
+}
+
 /// Parses `.fis` text; `file` names the source in errors.
 pub fn parse_fis(text: &str, file: &str) -> Result<super::System, FuzzyError> {
+    parse_fis_as(text, file, None)
+}
+
+/// Parses `.fis` text under the given semantics (None: the file's own, see the module doc) — for a
+/// MATLAB-written file whose numbers must match fuzzylite's, without editing it.
+pub fn parse_fis_as(
+    text: &str,
+    file: &str,
+    semantics: Option<Semantics>,
+) -> Result<super::System, FuzzyError> {
+    let forced = semantics;
     let err = |message: String| FuzzyError::File {
         file: file.into(),
         message,
     };
     let mut sections: Vec<(String, BTreeMap<String, String>, Vec<String>)> = Vec::new();
+    let mut by_fuzzylite = false;
     for (ln, line) in text.lines().enumerate() {
         let line = line.trim();
-        if line.is_empty() || line.starts_with('%') || line.starts_with('#') {
+        if line.starts_with('%') || line.starts_with('#') {
+            by_fuzzylite |= sections.is_empty() && line.to_ascii_lowercase().contains("fuzzylite");
+            continue;
+        }
+        if line.is_empty() {
             continue;
         }
         if line.starts_with('[') && line.ends_with(']') {
@@ -61,38 +129,55 @@ pub fn parse_fis(text: &str, file: &str) -> Result<super::System, FuzzyError> {
         .find(|s| s.0 == "System")
         .ok_or_else(|| err("no [System] section".into()))?;
     let sys = &system.1;
-    let kind = unquote(&get(sys, "System", "Type")?);
-    let defuzz = unquote(&get(sys, "System", "DefuzzMethod")?);
-    let (and, or, imp, agg) = if kind.eq_ignore_ascii_case("sugeno") {
-        (
-            unquote(&get(sys, "System", "AndMethod")?),
-            unquote(&get(sys, "System", "OrMethod")?),
-            sys.get("ImpMethod")
-                .map(|s| unquote(s))
-                .unwrap_or_else(|| "prod".into()),
-            sys.get("AggMethod")
-                .map(|s| unquote(s))
-                .unwrap_or_else(|| "sum".into()),
-        )
-    } else {
-        (
-            unquote(&get(sys, "System", "AndMethod")?),
-            unquote(&get(sys, "System", "OrMethod")?),
-            unquote(&get(sys, "System", "ImpMethod")?),
-            unquote(&get(sys, "System", "AggMethod")?),
-        )
+    let kind_text = unquote(&get(sys, "System", "Type")?);
+    let kind = super::parse_kind(&kind_text).map_err(err)?;
+    let semantics = match (forced, sys.get("Semantics")) {
+        (Some(s), _) => s,
+        (None, Some(s)) => super::parse_semantics(&unquote(s)).map_err(err)?,
+        (None, None) if by_fuzzylite || matches!(kind, super::Kind::Tsukamoto | super::Kind::Hybrid) => {
+            Semantics::Fuzzylite
+        }
+        (None, None) => Semantics::Matlab,
     };
-    let ops = super::parse_ops(&kind, &and, &or, &imp, &agg, &defuzz).map_err(err)?;
-    let read_var = |sname: &str, sec: &BTreeMap<String, String>| -> Result<Variable, FuzzyError> {
+    let sugeno = kind == super::Kind::Sugeno;
+    let method = |key: &str, matlab_sugeno_default: &str| -> Result<String, FuzzyError> {
+        match sys.get(key) {
+            Some(v) => Ok(unquote(v)),
+            None if sugeno && semantics == Semantics::Matlab => Ok(matlab_sugeno_default.into()),
+            None if semantics == Semantics::Fuzzylite => Ok(String::new()),
+            None => get(sys, "System", key),
+        }
+    };
+    let conjunction = opt_tnorm(&method("AndMethod", "prod")?, "AndMethod").map_err(err)?;
+    let disjunction = opt_snorm(&method("OrMethod", "probor")?, "OrMethod").map_err(err)?;
+    let mut implication = opt_tnorm(&method("ImpMethod", "prod")?, "ImpMethod").map_err(err)?;
+    let mut aggregation = opt_snorm(&method("AggMethod", "sum")?, "AggMethod").map_err(err)?;
+    let (defuzz, _) = parse_defuzz(&unquote(&get(sys, "System", "DefuzzMethod")?)).map_err(err)?;
+    if sugeno && !defuzz.is_weighted() {
+        return Err(err("a sugeno system defuzzifies with wtaver or wtsum".into()));
+    }
+    if semantics == Semantics::Matlab && sugeno {
+        // MATLAB ignores implication and aggregation for Sugeno systems.
+        implication = implication.or(Some(super::TNorm::AlgebraicProduct));
+        aggregation = aggregation.or(Some(super::SNorm::UnboundedSum));
+    }
+    let read_var = |sname: &str, sec: &BTreeMap<String, String>| -> Result<DraftVar, FuzzyError> {
         let name = unquote(&get(sec, sname, "Name")?);
         let range =
             parse_vec(&get(sec, sname, "Range")?).map_err(|m| err(format!("[{sname}] Range: {m}")))?;
         if range.len() != 2 {
             return Err(err(format!("[{sname}] Range needs two numbers")));
         }
-        let n: usize = get(sec, sname, "NumMFs")?
+        let mut n: usize = get(sec, sname, "NumMFs")?
             .parse()
             .map_err(|_| err(format!("[{sname}] NumMFs is not an integer")))?;
+        if semantics == Semantics::Fuzzylite {
+            // fuzzylite reads every MFk line, whatever NumMFs says.
+            n = (1..).take_while(|k| sec.contains_key(&format!("MF{k}"))).count();
+        }
+        if n > 10_000 {
+            return Err(err(format!("[{sname}] NumMFs {n} is implausibly large")));
+        }
         let mut terms = Vec::with_capacity(n);
         for i in 1..=n {
             let key = format!("MF{i}");
@@ -106,17 +191,45 @@ pub fn parse_fis(text: &str, file: &str) -> Result<super::System, FuzzyError> {
             let (ty, params) = rest
                 .split_once(',')
                 .ok_or_else(|| err(format!("[{sname}] {key}: missing parameters")))?;
-            let params = parse_vec(params).map_err(|m| err(format!("[{sname}] {key}: {m}")))?;
             let ty = unquote(ty);
-            let mf = Mf::from_params(&ty, &params).map_err(|e| err(format!("[{sname}] {key}: {e}")))?;
-            terms.push(Term { name: tname, mf });
+            let src = if ty == "function" {
+                TermSrc::Formula(
+                    params
+                        .trim()
+                        .trim_start_matches('[')
+                        .trim_end_matches(']')
+                        .to_string(),
+                )
+            } else {
+                let params = parse_vec(params).map_err(|m| err(format!("[{sname}] {key}: {m}")))?;
+                TermSrc::Mf(Mf::from_params(&ty, &params).map_err(|e| err(format!("[{sname}] {key}: {e}")))?)
+            };
+            terms.push(DraftTerm {
+                name: tname,
+                src,
+                height: 1.0,
+            });
         }
-        Ok(Variable {
+        let flag = |key: &str| sec.get(key).map(|v| v.trim() == "1").unwrap_or(false);
+        Ok(DraftVar {
             name,
             min: range[0],
             max: range[1],
+            lock_range: flag("LockRange"),
             terms,
         })
+    };
+    let resolution = match sys.get("Resolution").map(|r| unquote(r)) {
+        None => match semantics {
+            Semantics::Matlab => Some(MATLAB_SAMPLES),
+            Semantics::Fuzzylite => None,
+        },
+        Some(r) if r.eq_ignore_ascii_case("exact") => None,
+        Some(r) => Some(r.parse::<usize>().map_err(|_| {
+            err(format!(
+                "[System] Resolution `{r}` is not a whole number or 'exact'"
+            ))
+        })?),
     };
     let mut inputs = Vec::new();
     let mut outputs = Vec::new();
@@ -125,9 +238,19 @@ pub fn parse_fis(text: &str, file: &str) -> Result<super::System, FuzzyError> {
             inputs.push(read_var(sname, sec)?);
         } else if sname.starts_with("Output") {
             let var = read_var(sname, sec)?;
-            outputs.push(Output {
-                default: 0.5 * (var.min + var.max),
+            let default = match sec.get("Default") {
+                Some(d) => {
+                    Some(super::fll::number(d.trim()).map_err(|m| err(format!("[{sname}] Default: {m}")))?)
+                }
+                None => None,
+            };
+            outputs.push(DraftOutput {
                 var,
+                default,
+                aggregation,
+                defuzz,
+                resolution,
+                lock_previous: sec.get("LockPrevious").is_some_and(|v| v.trim() == "1"),
             });
         }
     }
@@ -137,63 +260,97 @@ pub fn parse_fis(text: &str, file: &str) -> Result<super::System, FuzzyError> {
         .map(|s| s.2.clone())
         .unwrap_or_default();
     let mut texts = Vec::with_capacity(rules_sec.len());
+    let mut notes = Vec::new();
     for (ri, line) in rules_sec.iter().enumerate() {
-        let bad = |m: &str| err(format!("rule {}: `{line}`: {m}", ri + 1));
-        let (lhs, conn) = line
-            .rsplit_once(':')
-            .ok_or_else(|| bad("missing `: connection`"))?;
-        let (lhs, weight) = lhs.rsplit_once('(').ok_or_else(|| bad("missing `(weight)`"))?;
-        let weight: f64 = weight
-            .trim()
-            .trim_end_matches(')')
-            .trim()
-            .parse()
-            .map_err(|_| bad("weight is not a number"))?;
-        let (ins, outs) = lhs
-            .split_once(',')
-            .ok_or_else(|| bad("missing `,` between inputs and outputs"))?;
-        let ins = parse_vec(ins).map_err(|m| bad(&m))?;
-        let outs = parse_vec(outs).map_err(|m| bad(&m))?;
-        if ins.len() != inputs.len() || outs.len() != outputs.len() {
-            return Err(bad("wrong number of input or output indices"));
-        }
-        let term_of = |v: &Variable, idx: f64| -> Result<String, FuzzyError> {
-            let k = idx.abs() as usize;
-            v.terms
-                .get(k - 1)
-                .map(|t| t.name.clone())
-                .ok_or_else(|| bad("term index out of range"))
+        let one = || -> Result<String, FuzzyError> {
+            let bad = |m: &str| err(format!("rule {}: `{line}`: {m}", ri + 1));
+            let (lhs, conn) = line
+                .rsplit_once(':')
+                .ok_or_else(|| bad("missing `: connection`"))?;
+            let (lhs, weight) = lhs.rsplit_once('(').ok_or_else(|| bad("missing `(weight)`"))?;
+            let weight: f64 = weight
+                .trim()
+                .trim_end_matches(')')
+                .trim()
+                .parse()
+                .map_err(|_| bad("weight is not a number"))?;
+            let (ins, outs) = lhs
+                .split_once(',')
+                .ok_or_else(|| bad("missing `,` between inputs and outputs"))?;
+            let ins = parse_vec(ins).map_err(|m| bad(&m))?;
+            let outs = parse_vec(outs).map_err(|m| bad(&m))?;
+            if ins.len() != inputs.len() || outs.len() != outputs.len() {
+                return Err(bad("wrong number of input or output indices"));
+            }
+            let prop = |v: &DraftVar, code: f64| -> Result<String, FuzzyError> {
+                let hedges = hedges_of(code).map_err(|m| bad(&m))?;
+                let k = code.abs().floor() as usize;
+                let mut words: Vec<String> = hedges.iter().map(|h| h.name().to_string()).collect();
+                if k > 0 {
+                    words.push(
+                        v.terms
+                            .get(k - 1)
+                            .map(|t| t.name.clone())
+                            .ok_or_else(|| bad("term index out of range"))?,
+                    );
+                } else if hedges.last() != Some(&Hedge::Any) {
+                    return Err(bad("term index out of range"));
+                }
+                Ok(format!("{} is {}", v.name, words.join(" ")))
+            };
+            let mut atoms = Vec::new();
+            for (v, &idx) in inputs.iter().zip(&ins) {
+                if idx != 0.0 {
+                    atoms.push(prop(v, idx)?);
+                }
+            }
+            let joiner = match conn.trim() {
+                "1" => " and ",
+                "2" => " or ",
+                c => return Err(bad(&format!("connection `{c}` is not 1 (and) or 2 (or)"))),
+            };
+            let mut cons = Vec::new();
+            for (o, &idx) in outputs.iter().zip(&outs) {
+                if idx < 0.0 && semantics == Semantics::Matlab {
+                    return Err(bad("negated consequents are not supported"));
+                }
+                if idx != 0.0 {
+                    cons.push(prop(&o.var, idx)?);
+                }
+            }
+            if atoms.is_empty() || cons.is_empty() {
+                return Err(bad("a rule needs at least one antecedent and one consequent"));
+            }
+            Ok(format!(
+                "if {} then {} with {weight}",
+                atoms.join(joiner),
+                cons.join(" and ")
+            ))
         };
-        let mut atoms = Vec::new();
-        for (v, &idx) in inputs.iter().zip(&ins) {
-            if idx != 0.0 {
-                let neg = if idx < 0.0 { "not " } else { "" };
-                atoms.push(format!("{} is {neg}{}", v.name, term_of(v, idx)?));
+        match one() {
+            Ok(t) => texts.push(t),
+            // fuzzylite loads such a file and leaves the rule out; say so rather than refuse.
+            Err(e) if semantics == Semantics::Fuzzylite => {
+                notes.push(format!("{e}; left out, as fuzzylite does"));
             }
+            Err(e) => return Err(e),
         }
-        let joiner = match conn.trim() {
-            "1" => " and ",
-            "2" => " or ",
-            c => return Err(bad(&format!("connection `{c}` is not 1 (and) or 2 (or)"))),
-        };
-        let mut cons = Vec::new();
-        for (o, &idx) in outputs.iter().zip(&outs) {
-            if idx < 0.0 {
-                return Err(bad("negated consequents are not supported"));
-            }
-            if idx != 0.0 {
-                cons.push(format!("{} is {}", o.var.name, term_of(&o.var, idx)?));
-            }
-        }
-        if atoms.is_empty() || cons.is_empty() {
-            return Err(bad("a rule needs at least one antecedent and one consequent"));
-        }
-        texts.push(format!(
-            "if {} then {} with {weight}",
-            atoms.join(joiner),
-            cons.join(", ")
-        ));
     }
     let name = unquote(&get(sys, "System", "Name")?);
-    super::build_system(name, ops, Some(MATLAB_SAMPLES), inputs, outputs, &texts).map_err(err)
+    super::build::build(Draft {
+        name,
+        notes,
+        semantics,
+        inputs,
+        outputs,
+        blocks: vec![DraftBlock {
+            name: String::new(),
+            conjunction,
+            disjunction,
+            implication,
+            activation: Activation::General,
+            rules: texts,
+        }],
+    })
+    .map_err(err)
 }

@@ -212,8 +212,7 @@ impl Gripper {
             .collect();
         let fired_rules = self
             .system
-            .rules
-            .iter()
+            .rules()
             .zip(&firing)
             .enumerate()
             .filter(|(_, (_, &s))| s > 0.0)

@@ -1,7 +1,17 @@
-//! Membership functions with MATLAB Fuzzy Logic Toolbox semantics (trimf, trapmf, gaussmf, gauss2mf,
-//! gbellmf, sigmf, smf, zmf, pimf), the book's piecewise-linear `@x,μ` points, and singletons.
+//! Membership functions: MATLAB Fuzzy Logic Toolbox's (trimf, trapmf, gaussmf, gauss2mf, gbellmf,
+//! sigmf, dsigmf, psigmf, smf, zmf, pimf), fuzzylite's (ramp, cosine, concave, spike, rectangle,
+//! binary, discrete), the book's piecewise-linear `@x,μ` points, singletons, and the Sugeno / fuzzylite
+//! value terms (constant, linear, function).
 
+use super::expr::Formula;
 use super::FuzzyError;
+
+/// What a value term (linear, function) reads: the input values and the outputs' current values.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Ctx<'a> {
+    pub inputs: &'a [f64],
+    pub outputs: &'a [f64],
+}
 
 /// A membership function.
 #[derive(Debug, Clone, PartialEq)]
@@ -33,6 +43,55 @@ pub enum Mf {
     Constant { v: f64 },
     /// Sugeno output: Σ cᵢ·xᵢ + c₀ (first order); `coefs` has one entry per input, then c₀.
     Linear { coefs: Vec<f64> },
+    /// fuzzylite Ramp: 0 at `start`, 1 at `end` (either direction).
+    Ramp { start: f64, end: f64 },
+    /// fuzzylite Cosine: ½(1 + cos(2π(x − c)/w)) within w/2 of the centre.
+    Cosine { center: f64, width: f64 },
+    /// fuzzylite Concave: (e − i)/(2e − i − x) before `end` (mirrored when i > e), 1 beyond.
+    Concave { inflection: f64, end: f64 },
+    /// fuzzylite Spike: exp(−|10(x − c)/w|).
+    Spike { center: f64, width: f64 },
+    /// 1 on [start, end], else 0.
+    Rectangle { start: f64, end: f64 },
+    /// 1 from `start` toward `direction` (x ≥ start when direction > start, else x ≤ start).
+    Binary { start: f64, direction: f64 },
+    /// dsigmf: |sig(rising, left) − sig(falling, right)|.
+    SigmoidDifference {
+        left: f64,
+        rising: f64,
+        falling: f64,
+        right: f64,
+    },
+    /// psigmf: sig(rising, left) · sig(falling, right).
+    SigmoidProduct {
+        left: f64,
+        rising: f64,
+        falling: f64,
+        right: f64,
+    },
+    /// fuzzylite Function: a formula over `x`, the inputs and the outputs (see [`Formula`]).
+    Function(Formula),
+}
+
+/// The variable slots a [`Mf::Function`] formula reads: `x`, then the inputs, then the outputs.
+pub struct Slots<'a> {
+    pub inputs: &'a [String],
+    pub outputs: &'a [String],
+}
+
+impl Slots<'_> {
+    pub fn slot(&self, name: &str) -> Option<usize> {
+        if name == "x" {
+            return Some(0);
+        }
+        if let Some(i) = self.inputs.iter().position(|n| n == name) {
+            return Some(1 + i);
+        }
+        self.outputs
+            .iter()
+            .position(|n| n == name)
+            .map(|o| 1 + self.inputs.len() + o)
+    }
 }
 
 impl Mf {
@@ -128,6 +187,98 @@ impl Mf {
                 Mf::Constant { v: p[0] }
             }
             "linear" => Mf::Linear { coefs: p.to_vec() },
+            "ramp" | "rampmf" => {
+                need(2)?;
+                Mf::Ramp {
+                    start: p[0],
+                    end: p[1],
+                }
+            }
+            "cosine" | "cosinemf" => {
+                need(2)?;
+                Mf::Cosine {
+                    center: p[0],
+                    width: p[1],
+                }
+            }
+            "concave" | "concavemf" => {
+                need(2)?;
+                Mf::Concave {
+                    inflection: p[0],
+                    end: p[1],
+                }
+            }
+            "spike" | "spikemf" => {
+                need(2)?;
+                Mf::Spike {
+                    center: p[0],
+                    width: p[1],
+                }
+            }
+            "rectangle" | "rectmf" => {
+                need(2)?;
+                Mf::Rectangle {
+                    start: p[0],
+                    end: p[1],
+                }
+            }
+            "binary" | "binarymf" => {
+                need(2)?;
+                Mf::Binary {
+                    start: p[0],
+                    direction: p[1],
+                }
+            }
+            "discrete" | "discretemf" => {
+                if p.len() < 2 || !p.len().is_multiple_of(2) {
+                    return Err(FuzzyError::BadTerm("`discrete` takes x, μ pairs".into()));
+                }
+                let mut pts: Vec<(f64, f64)> = p.chunks(2).map(|c| (c[0], c[1])).collect();
+                // fuzzylite sorts the pairs by x (stable: equal x keep their order).
+                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                if pts.len() == 1 {
+                    pts.push(pts[0]);
+                }
+                Mf::Points(pts)
+            }
+            // fuzzylite's order (left, rising, falling, right) …
+            "sigmoid_difference" | "sigmoiddifference" => {
+                need(4)?;
+                Mf::SigmoidDifference {
+                    left: p[0],
+                    rising: p[1],
+                    falling: p[2],
+                    right: p[3],
+                }
+            }
+            "sigmoid_product" | "sigmoidproduct" => {
+                need(4)?;
+                Mf::SigmoidProduct {
+                    left: p[0],
+                    rising: p[1],
+                    falling: p[2],
+                    right: p[3],
+                }
+            }
+            // … MATLAB's (a1 c1 a2 c2).
+            "dsigmf" => {
+                need(4)?;
+                Mf::SigmoidDifference {
+                    rising: p[0],
+                    left: p[1],
+                    falling: p[2],
+                    right: p[3],
+                }
+            }
+            "psigmf" => {
+                need(4)?;
+                Mf::SigmoidProduct {
+                    rising: p[0],
+                    left: p[1],
+                    falling: p[2],
+                    right: p[3],
+                }
+            }
             other => {
                 return Err(FuzzyError::BadTerm(format!(
                     "unknown membership function `{other}`"
@@ -148,6 +299,7 @@ impl Mf {
             Mf::Gaussian { sigma: 0.0, .. } => bad("gaussian σ must not be 0"),
             Mf::Gaussian2 { s1, s2, .. } if s1 == 0.0 || s2 == 0.0 => bad("gaussian2 σ must not be 0"),
             Mf::Bell { a: 0.0, .. } => bad("bell a must not be 0"),
+            Mf::Cosine { width, .. } | Mf::Spike { width, .. } if width <= 0.0 => bad("width must be > 0"),
             Mf::Points(ref pts) => {
                 if pts.windows(2).any(|w| w[1].0 < w[0].0) {
                     return bad("points need non-decreasing x");
@@ -211,7 +363,7 @@ impl Mf {
                 l * r
             }
             Mf::Bell { a, b, c } => 1.0 / (1.0 + ((x - c) / a).abs().powf(2.0 * b)),
-            Mf::Sigmoid { a, c } => 1.0 / (1.0 + (-a * (x - c)).exp()),
+            Mf::Sigmoid { a, c } => sig(x, a, c),
             Mf::S { a, b } => smf(x, a, b),
             Mf::Z { a, b } => 1.0 - smf(x, a, b),
             Mf::Pi { a, b, c, d } => smf(x, a, b) * (1.0 - smf(x, c, d)),
@@ -223,7 +375,170 @@ impl Mf {
                     0.0
                 }
             }
-            Mf::Constant { .. } | Mf::Linear { .. } => 0.0,
+            Mf::Constant { .. } | Mf::Linear { .. } | Mf::Function(_) => 0.0,
+            Mf::Ramp { start, end } => {
+                if start == end {
+                    0.0
+                } else if start < end {
+                    if x <= start {
+                        0.0
+                    } else if x >= end {
+                        1.0
+                    } else {
+                        (x - start) / (end - start)
+                    }
+                } else if x >= start {
+                    0.0
+                } else if x <= end {
+                    1.0
+                } else {
+                    (start - x) / (start - end)
+                }
+            }
+            Mf::Cosine { center, width } => {
+                if x < center - 0.5 * width || x > center + 0.5 * width {
+                    0.0
+                } else {
+                    0.5 * (1.0 + (2.0 / width * std::f64::consts::PI * (x - center)).cos())
+                }
+            }
+            Mf::Concave {
+                inflection: i,
+                end: e,
+            } => {
+                if i <= e {
+                    if x < e {
+                        (e - i) / (2.0 * e - i - x)
+                    } else {
+                        1.0
+                    }
+                } else if x > e {
+                    (i - e) / (i - 2.0 * e + x)
+                } else {
+                    1.0
+                }
+            }
+            Mf::Spike { center, width } => (-(10.0 / width * (x - center)).abs()).exp(),
+            Mf::Rectangle { start, end } => {
+                if x < start || x > end {
+                    0.0
+                } else {
+                    1.0
+                }
+            }
+            Mf::Binary { start, direction } => {
+                if (direction > start && x >= start) || (direction < start && x <= start) {
+                    1.0
+                } else {
+                    0.0
+                }
+            }
+            Mf::SigmoidDifference {
+                left,
+                rising,
+                falling,
+                right,
+            } => (sig(x, rising, left) - sig(x, falling, right)).abs(),
+            Mf::SigmoidProduct {
+                left,
+                rising,
+                falling,
+                right,
+            } => sig(x, rising, left) * sig(x, falling, right),
+        }
+    }
+
+    /// fuzzylite's `membership(x)`: shaped terms as [`eval`](Self::eval); a constant is its value, a
+    /// linear term Σ cᵢ·inputᵢ + c₀, a function its formula (with `x` bound).
+    pub fn value(&self, x: f64, ctx: &Ctx) -> f64 {
+        if x.is_nan() && !matches!(self, Mf::Constant { .. } | Mf::Linear { .. } | Mf::Function(_)) {
+            return f64::NAN;
+        }
+        match self {
+            Mf::Constant { v } => *v,
+            Mf::Linear { coefs } => {
+                coefs.iter().zip(ctx.inputs).map(|(c, v)| c * v).sum::<f64>()
+                    + coefs.last().copied().unwrap_or(0.0)
+            }
+            Mf::Function(f) => {
+                let mut vals = [f64::NAN; 64];
+                let n = 1 + ctx.inputs.len() + ctx.outputs.len();
+                if n > vals.len() {
+                    let mut v = Vec::with_capacity(n);
+                    v.push(x);
+                    v.extend_from_slice(ctx.inputs);
+                    v.extend_from_slice(ctx.outputs);
+                    return f.eval(&v);
+                }
+                vals[0] = x;
+                vals[1..1 + ctx.inputs.len()].copy_from_slice(ctx.inputs);
+                vals[1 + ctx.inputs.len()..n].copy_from_slice(ctx.outputs);
+                f.eval(&vals[..n])
+            }
+            _ => self.eval(x),
+        }
+    }
+
+    /// Monotonic terms (Tsukamoto consequents): ramp, sigmoid, s, z, concave.
+    pub fn is_monotonic(&self) -> bool {
+        matches!(
+            self,
+            Mf::Ramp { .. } | Mf::Sigmoid { .. } | Mf::S { .. } | Mf::Z { .. } | Mf::Concave { .. }
+        )
+    }
+
+    /// Is this a value term (constant, linear, function) rather than a fuzzy set?
+    pub fn is_value_term(&self) -> bool {
+        matches!(self, Mf::Constant { .. } | Mf::Linear { .. } | Mf::Function(_))
+    }
+
+    /// Tsukamoto: the x at which a monotonic term reaches degree `w`, as fuzzylite 6 computes it
+    /// (bug for bug: its Concave divides by the membership *at w*, its S/Z shapes pick between two
+    /// candidates, one past the end, by which membership is closer to w); for other terms fuzzylite's
+    /// fallback, the term's value at `w`. `height` is the term's.
+    pub fn tsukamoto(&self, w: f64, min: f64, max: f64, height: f64, ctx: &Ctx) -> f64 {
+        use super::ops::fl_eq;
+        match *self {
+            Mf::Ramp { start, end } => start + w * (end - start),
+            Mf::Sigmoid { a, c } => {
+                if fl_eq(w, 1.0) {
+                    if a >= 0.0 {
+                        max
+                    } else {
+                        min
+                    }
+                } else if fl_eq(w, 0.0) {
+                    if a >= 0.0 {
+                        min
+                    } else {
+                        max
+                    }
+                } else {
+                    c + (1.0 / w - 1.0).ln() / -a
+                }
+            }
+            // fuzzylite's two candidates; the one whose membership is nearer w.
+            Mf::S { a: s, b: e } | Mf::Z { a: s, b: e } => {
+                let d2 = (e - s) * (e - s);
+                let (from_start, from_end) = if matches!(self, Mf::S { .. }) {
+                    (w, 1.0 - w)
+                } else {
+                    (1.0 - w, w)
+                };
+                let a = s + (0.5 * from_start * d2).sqrt();
+                let b = e + (0.5 * from_end * d2).sqrt();
+                let m = |x: f64| height * self.eval(x);
+                if (w - m(a)).abs() < (w - m(b)).abs() {
+                    a
+                } else {
+                    b
+                }
+            }
+            Mf::Concave {
+                inflection: i,
+                end: e,
+            } => (i - e) / (height * self.eval(w)) + 2.0 * e - i,
+            _ => self.value(w, ctx),
         }
     }
 
@@ -244,7 +559,20 @@ impl Mf {
                 0.5 * (xs[0] + xs[xs.len() - 1])
             }
             Mf::Singleton { v } | Mf::Constant { v } => v,
-            Mf::Linear { .. } => 0.0,
+            Mf::Linear { .. } | Mf::Function(_) => 0.0,
+            Mf::Ramp { end, .. } | Mf::Concave { end, .. } => end,
+            Mf::Cosine { center, .. } | Mf::Spike { center, .. } => center,
+            Mf::Rectangle { start, end } => 0.5 * (start + end),
+            Mf::Binary { start, direction } => {
+                if direction > start {
+                    direction.max(start)
+                } else {
+                    direction.min(start)
+                }
+            }
+            Mf::SigmoidDifference { left, right, .. } | Mf::SigmoidProduct { left, right, .. } => {
+                0.5 * (left + right)
+            }
         }
     }
 
@@ -254,9 +582,16 @@ impl Mf {
             Mf::Triangle { a, b, c } => Some(vec![(a, 0.0), (b, 1.0), (c, 0.0)]),
             Mf::Trapezoid { a, b, c, d } => Some(vec![(a, 0.0), (b, 1.0), (c, 1.0), (d, 0.0)]),
             Mf::Points(ref p) => Some(p.clone()),
+            Mf::Ramp { start, end } if start < end => Some(vec![(start, 0.0), (end, 1.0)]),
+            Mf::Ramp { start, end } if start > end => Some(vec![(end, 1.0), (start, 0.0)]),
             _ => None,
         }
     }
+}
+
+/// MATLAB's sigmf: 1 / (1 + e^(−a(x − c))).
+fn sig(x: f64, a: f64, c: f64) -> f64 {
+    1.0 / (1.0 + (-a * (x - c)).exp())
 }
 
 fn smf(x: f64, a: f64, b: f64) -> f64 {

@@ -1,17 +1,28 @@
-//! Fuzzy inference (Mamdani and Sugeno) and the fuzzy gripper command.
+//! Fuzzy inference (Mamdani, Sugeno, Tsukamoto and hybrid systems) and the fuzzy gripper command.
 //!
-//! Controllers load from our TOML format ([`load_toml_str`]) or from MATLAB `.fis` files
-//! ([`fis::parse_fis`]); both produce the same validated [`engine::System`].
+//! Controllers load from our TOML format ([`load_toml_str`]), MATLAB / fuzzylite `.fis`
+//! ([`fis::parse_fis`]), fuzzylite's `.fll` ([`fll::parse_fll`]) and IEC 61131-7 `.fcl`
+//! ([`fcl::parse_fcl`]); all produce the same validated [`engine::System`], and [`export`] writes any
+//! of them back out.
 
+pub mod build;
 pub mod engine;
+pub mod export;
+pub mod expr;
+pub mod fcl;
 pub mod fis;
+pub mod fll;
 pub mod gripper;
 pub mod mf;
+pub mod ops;
 pub mod rules;
 
-pub use engine::{Aggregation, AndOp, Defuzz, Evaluation, Explanation, Implication, Kind, OrOp, System};
+pub use engine::{Defuzz, Evaluation, Explanation, Kind, Semantics, State, System, WeightedKind};
+pub use ops::{Activation, Hedge, SNorm, TNorm};
 
-use engine::{Output, Term, Variable};
+use build::{
+    opt_snorm, opt_tnorm, parse_defuzz, Draft, DraftBlock, DraftOutput, DraftTerm, DraftVar, TermSrc,
+};
 use serde::Deserialize;
 
 /// Errors of the fuzzy area.
@@ -52,6 +63,10 @@ struct RawTerm {
     params: Vec<f64>,
     /// The book's `@x,μ` list, for `mf = "points"`.
     points: Option<String>,
+    /// The formula of `mf = "function"`.
+    formula: Option<String>,
+    /// Scales the term (fuzzylite's height); default 1.
+    height: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -60,16 +75,32 @@ struct RawVar {
     name: String,
     range: [f64; 2],
     terms: Vec<RawTerm>,
-    /// Outputs only: value when no rule fires (default: mid-range, as MATLAB).
-    default: Option<f64>,
+    /// Outputs only: value when no rule fires (default: mid-range under MATLAB semantics, NaN under
+    /// fuzzylite's); the string "nan" is accepted.
+    default: Option<toml::Value>,
+    /// Clamp values to the range (inputs: always under MATLAB semantics).
+    #[serde(default)]
+    lock_range: bool,
+    /// Outputs only: keep the previous value when no rule fires.
+    #[serde(default)]
+    lock_previous: bool,
+    /// Outputs only: override the system's aggregation / defuzzification / resolution.
+    aggregation: Option<String>,
+    defuzzification: Option<String>,
+    resolution: Option<usize>,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawSystem {
     name: String,
+    /// mamdani, sugeno, tsukamoto or hybrid: informational except that sugeno requires weighted
+    /// defuzzification.
     #[serde(rename = "type", default = "default_type")]
     kind: String,
+    /// "matlab" (default) or "fuzzylite" (see `engine`).
+    #[serde(default = "default_semantics")]
+    semantics: String,
     #[serde(default = "default_and")]
     and: String,
     #[serde(default = "default_or")]
@@ -80,11 +111,28 @@ struct RawSystem {
     aggregation: String,
     #[serde(default = "default_defuzz")]
     defuzzification: String,
+    #[serde(default = "default_activation")]
+    activation: String,
     resolution: Option<usize>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBlock {
+    #[serde(default)]
+    name: String,
+    and: Option<String>,
+    or: Option<String>,
+    implication: Option<String>,
+    activation: Option<String>,
+    rules: Vec<String>,
 }
 
 fn default_type() -> String {
     "mamdani".into()
+}
+fn default_semantics() -> String {
+    "matlab".into()
 }
 fn default_and() -> String {
     "min".into()
@@ -101,6 +149,9 @@ fn default_agg() -> String {
 fn default_defuzz() -> String {
     "centroid".into()
 }
+fn default_activation() -> String {
+    "General".into()
+}
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -108,221 +159,280 @@ struct RawFile {
     system: RawSystem,
     inputs: Vec<RawVar>,
     outputs: Vec<RawVar>,
+    /// The rules of one block using the system's operators …
+    #[serde(default)]
     rules: Vec<String>,
+    /// … and / or further blocks with their own.
+    #[serde(default)]
+    blocks: Vec<RawBlock>,
 }
 
-/// Operator names accepted in files (ours and MATLAB's).
-pub(crate) fn parse_ops(
-    kind: &str,
-    and: &str,
-    or: &str,
-    imp: &str,
-    agg: &str,
-    defuzz: &str,
-) -> Result<(Kind, AndOp, OrOp, Implication, Aggregation, Defuzz), String> {
-    let kind = match kind.to_ascii_lowercase().as_str() {
+/// A system type name: mamdani, sugeno, tsukamoto or hybrid.
+pub(crate) fn parse_kind(kind: &str) -> Result<Kind, String> {
+    Ok(match kind.to_ascii_lowercase().as_str() {
         "mamdani" => Kind::Mamdani,
-        "sugeno" => Kind::Sugeno,
-        k => return Err(format!("type `{k}` is not mamdani or sugeno")),
-    };
-    let and = match and {
-        "min" => AndOp::Min,
-        "prod" | "product" => AndOp::Product,
-        a => return Err(format!("and `{a}` is not min or product")),
-    };
-    let or = match or {
-        "max" => OrOp::Max,
-        "probor" => OrOp::ProbOr,
-        o => return Err(format!("or `{o}` is not max or probor")),
-    };
-    let imp = match imp {
-        "min" => Implication::Min,
-        "prod" | "product" => Implication::Product,
-        i => return Err(format!("implication `{i}` is not min or product")),
-    };
-    let agg = match agg {
-        "max" => Aggregation::Max,
-        "sum" => Aggregation::Sum,
-        "probor" => Aggregation::ProbOr,
-        a => return Err(format!("aggregation `{a}` is not max, sum or probor")),
-    };
-    let defuzz = match defuzz {
-        "centroid" => Defuzz::Centroid,
-        "bisector" => Defuzz::Bisector,
-        "mom" => Defuzz::MeanOfMax,
-        "som" => Defuzz::SmallestOfMax,
-        "lom" => Defuzz::LargestOfMax,
-        "wtaver" | "weighted_average" => Defuzz::WeightedAverage,
-        "wtsum" | "weighted_sum" => Defuzz::WeightedSum,
-        d => return Err(format!("defuzzification `{d}` is not centroid, bisector, mom, som, lom, weighted_average or weighted_sum")),
-    };
-    if kind == Kind::Sugeno && !matches!(defuzz, Defuzz::WeightedAverage | Defuzz::WeightedSum) {
-        return Err("a sugeno system defuzzifies with weighted_average or weighted_sum".into());
-    }
-    Ok((kind, and, or, imp, agg, defuzz))
-}
-
-/// Validates variables (ranges, unique names) — shared by TOML and `.fis` loading.
-pub(crate) fn build_system(
-    name: String,
-    ops: (Kind, AndOp, OrOp, Implication, Aggregation, Defuzz),
-    resolution: Option<usize>,
-    inputs: Vec<Variable>,
-    outputs: Vec<Output>,
-    rule_texts: &[String],
-) -> Result<System, String> {
-    let mut seen = std::collections::BTreeSet::new();
-    for v in inputs.iter().chain(outputs.iter().map(|o| &o.var)) {
-        if !(v.min.is_finite() && v.max.is_finite() && v.min < v.max) {
-            return Err(format!(
-                "variable `{}` has an empty or invalid range [{}, {}]",
-                v.name, v.min, v.max
-            ));
-        }
-        if !seen.insert(v.name.clone()) {
-            return Err(format!("variable name `{}` is used twice", v.name));
-        }
-        if v.terms.is_empty() {
-            return Err(format!("variable `{}` has no terms", v.name));
-        }
-        let mut tn = std::collections::BTreeSet::new();
-        for t in &v.terms {
-            if !tn.insert(t.name.as_str()) {
-                return Err(format!("variable `{}` has two terms named `{}`", v.name, t.name));
-            }
-            if let mf::Mf::Linear { coefs } = &t.mf {
-                if coefs.len() != inputs.len() + 1 {
-                    return Err(format!(
-                        "linear term `{}` needs {} coefficients",
-                        t.name,
-                        inputs.len() + 1
-                    ));
-                }
-            }
-        }
-    }
-    if inputs.is_empty() || outputs.is_empty() {
-        return Err("a system needs at least one input and one output".into());
-    }
-    if let Some(n) = resolution {
-        if !(2..=1_000_000).contains(&n) {
-            return Err(format!("resolution {n} is outside [2, 1000000]"));
-        }
-    }
-    let names = rules::Names {
-        inputs: inputs
-            .iter()
-            .map(|v| (v.name.as_str(), v.terms.iter().map(|t| t.name.as_str()).collect()))
-            .collect(),
-        outputs: outputs
-            .iter()
-            .map(|o| {
-                (
-                    o.var.name.as_str(),
-                    o.var.terms.iter().map(|t| t.name.as_str()).collect(),
-                )
-            })
-            .collect(),
-    };
-    let mut parsed = Vec::with_capacity(rule_texts.len());
-    for (i, r) in rule_texts.iter().enumerate() {
-        parsed.push(rules::parse_rule(r, i, &names).map_err(|e| e.to_string())?);
-    }
-    if parsed.is_empty() {
-        return Err("a system needs at least one rule".into());
-    }
-    let (kind, and, or, implication, aggregation, defuzz) = ops;
-    Ok(System {
-        name,
-        kind,
-        and,
-        or,
-        implication,
-        aggregation,
-        defuzz,
-        resolution,
-        inputs,
-        outputs,
-        rules: parsed,
+        "sugeno" | "takagi-sugeno" | "takagisugeno" => Kind::Sugeno,
+        "tsukamoto" => Kind::Tsukamoto,
+        "hybrid" => Kind::Hybrid,
+        k => return Err(format!("type `{k}` is not mamdani, sugeno, tsukamoto or hybrid")),
     })
 }
 
-fn raw_var(v: RawVar) -> Result<(Variable, Option<f64>), String> {
+pub(crate) fn parse_semantics(s: &str) -> Result<Semantics, String> {
+    match s.to_ascii_lowercase().as_str() {
+        "matlab" => Ok(Semantics::Matlab),
+        "fuzzylite" => Ok(Semantics::Fuzzylite),
+        o => Err(format!("semantics `{o}` is not matlab or fuzzylite")),
+    }
+}
+
+fn raw_var(v: RawVar) -> Result<DraftVar, String> {
     let mut terms = Vec::with_capacity(v.terms.len());
     for t in v.terms {
-        let params = match (&t.points, t.mf.as_str()) {
-            (Some(p), "points") => mf::parse_points(p).map_err(|e| format!("term `{}`: {e}", t.name))?,
-            (Some(_), other) => {
+        let src = match (&t.points, &t.formula, t.mf.as_str()) {
+            (None, Some(f), "function") => TermSrc::Formula(f.clone()),
+            (Some(p), None, "points") => {
+                let params = mf::parse_points(p).map_err(|e| format!("term `{}`: {e}", t.name))?;
+                TermSrc::Mf(
+                    mf::Mf::from_params("points", &params)
+                        .map_err(|e| format!("variable `{}`, term `{}`: {e}", v.name, t.name))?,
+                )
+            }
+            (Some(_), _, other) => {
                 return Err(format!(
                     "term `{}`: `points` only goes with mf = \"points\", not `{other}`",
                     t.name
                 ))
             }
-            (None, _) => t.params.clone(),
+            (_, Some(_), other) => {
+                return Err(format!(
+                    "term `{}`: `formula` only goes with mf = \"function\", not `{other}`",
+                    t.name
+                ))
+            }
+            (None, None, "function") => {
+                return Err(format!("term `{}`: mf = \"function\" needs `formula`", t.name))
+            }
+            (None, None, kind) => TermSrc::Mf(
+                mf::Mf::from_params(kind, &t.params)
+                    .map_err(|e| format!("variable `{}`, term `{}`: {e}", v.name, t.name))?,
+            ),
         };
-        let f = mf::Mf::from_params(&t.mf, &params)
-            .map_err(|e| format!("variable `{}`, term `{}`: {e}", v.name, t.name))?;
-        terms.push(Term { name: t.name, mf: f });
+        terms.push(DraftTerm {
+            name: t.name,
+            src,
+            height: t.height.unwrap_or(1.0),
+        });
     }
-    Ok((
-        Variable {
-            name: v.name,
-            min: v.range[0],
-            max: v.range[1],
-            terms,
-        },
-        v.default,
-    ))
+    Ok(DraftVar {
+        name: v.name,
+        min: v.range[0],
+        max: v.range[1],
+        lock_range: v.lock_range,
+        terms,
+    })
 }
 
-/// Loads our TOML format; `file` names the source in errors.
+/// Loads our TOML format; `file` names the source in errors. A gripper file (`[limits]` beside the
+/// controller) loads as its controller.
 pub fn load_toml_str(text: &str, file: &str) -> Result<System, FuzzyError> {
     let err = |message: String| FuzzyError::File {
         file: file.into(),
         message,
     };
-    let raw: RawFile = toml::from_str(text).map_err(|e| err(e.message().to_string()))?;
+    let mut table: toml::Table = toml::from_str(text).map_err(|e| err(e.message().to_string()))?;
+    table.remove("limits");
+    let raw: RawFile = table
+        .try_into()
+        .map_err(|e: toml::de::Error| err(e.message().to_string()))?;
     let s = &raw.system;
-    let ops = parse_ops(
-        &s.kind,
-        &s.and,
-        &s.or,
-        &s.implication,
-        &s.aggregation,
-        &s.defuzzification,
-    )
-    .map_err(err)?;
-    let mut inputs = Vec::new();
-    for v in raw.inputs {
-        inputs.push(raw_var(v).map_err(err)?.0);
-    }
+    let kind = parse_kind(&s.kind).map_err(err)?;
+    let semantics = parse_semantics(&s.semantics).map_err(err)?;
+    let (sys_defuzz, sys_res) = parse_defuzz(&s.defuzzification).map_err(err)?;
+    let sys_agg = opt_snorm(&s.aggregation, "aggregation").map_err(err)?;
+    let conjunction = opt_tnorm(&s.and, "and").map_err(err)?;
+    let disjunction = opt_snorm(&s.or, "or").map_err(err)?;
+    let implication = opt_tnorm(&s.implication, "implication").map_err(err)?;
+    let activation = ops::Activation::parse(&s.activation).map_err(err)?;
+    let inputs = raw
+        .inputs
+        .into_iter()
+        .map(raw_var)
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(err)?;
     let mut outputs = Vec::new();
     for v in raw.outputs {
-        let (var, default) = raw_var(v).map_err(err)?;
-        let default = default.unwrap_or(0.5 * (var.min + var.max));
-        outputs.push(Output { var, default });
+        let default = match &v.default {
+            None => None,
+            Some(toml::Value::Float(f)) => Some(*f),
+            Some(toml::Value::Integer(i)) => Some(*i as f64),
+            Some(toml::Value::String(t)) if t.eq_ignore_ascii_case("nan") => Some(f64::NAN),
+            Some(other) => {
+                return Err(err(format!(
+                    "output `{}`: default `{other}` is not a number or \"nan\"",
+                    v.name
+                )))
+            }
+        };
+        let aggregation = match &v.aggregation {
+            Some(a) => opt_snorm(a, "aggregation").map_err(err)?,
+            None => sys_agg,
+        };
+        let (defuzz, res) = match &v.defuzzification {
+            Some(d) => parse_defuzz(d).map_err(err)?,
+            None => (sys_defuzz, sys_res),
+        };
+        let resolution = v.resolution.or(res).or(s.resolution);
+        let lock_previous = v.lock_previous;
+        outputs.push(DraftOutput {
+            var: raw_var(v).map_err(err)?,
+            default,
+            aggregation,
+            defuzz,
+            resolution,
+            lock_previous,
+        });
     }
-    build_system(
-        raw.system.name,
-        ops,
-        raw.system.resolution,
+    if kind == Kind::Sugeno && outputs.iter().any(|o| !o.defuzz.is_weighted()) {
+        return Err(err(
+            "a sugeno system defuzzifies with weighted_average or weighted_sum".into(),
+        ));
+    }
+    let mut blocks = Vec::new();
+    if !raw.rules.is_empty() {
+        blocks.push(DraftBlock {
+            name: String::new(),
+            conjunction,
+            disjunction,
+            implication,
+            activation,
+            rules: raw.rules,
+        });
+    }
+    for b in raw.blocks {
+        blocks.push(DraftBlock {
+            name: b.name,
+            conjunction: match &b.and {
+                Some(a) => opt_tnorm(a, "and").map_err(err)?,
+                None => conjunction,
+            },
+            disjunction: match &b.or {
+                Some(o) => opt_snorm(o, "or").map_err(err)?,
+                None => disjunction,
+            },
+            implication: match &b.implication {
+                Some(i) => opt_tnorm(i, "implication").map_err(err)?,
+                None => implication,
+            },
+            activation: match &b.activation {
+                Some(a) => ops::Activation::parse(a).map_err(err)?,
+                None => activation,
+            },
+            rules: b.rules,
+        });
+    }
+    build::build(Draft {
+        name: raw.system.name,
+        notes: Vec::new(),
+        semantics,
         inputs,
         outputs,
-        &raw.rules,
-    )
+        blocks,
+    })
     .map_err(err)
 }
 
-/// Loads a controller file: `.fis` (MATLAB) or TOML by extension.
+/// The controller formats, by file extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Toml,
+    Fis,
+    Fll,
+    Fcl,
+}
+
+impl Format {
+    pub fn from_path(path: &std::path::Path) -> Format {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+            .as_deref()
+        {
+            Some("fis") => Format::Fis,
+            Some("fll") => Format::Fll,
+            Some("fcl") => Format::Fcl,
+            _ => Format::Toml,
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<Format> {
+        match name.to_ascii_lowercase().as_str() {
+            "toml" => Some(Format::Toml),
+            "fis" => Some(Format::Fis),
+            "fll" => Some(Format::Fll),
+            "fcl" => Some(Format::Fcl),
+            _ => None,
+        }
+    }
+}
+
+/// Largest controller file read (a controller is text of a few kB; this bounds the parse).
+pub const MAX_FILE_BYTES: u64 = 4 << 20;
+
+/// Parses controller text in `format`; `file` names the source in errors.
+pub fn load_str(text: &str, format: Format, file: &str) -> Result<System, FuzzyError> {
+    match format {
+        Format::Toml => load_toml_str(text, file),
+        Format::Fis => fis::parse_fis(text, file),
+        Format::Fll => fll::parse_fll(text, file),
+        Format::Fcl => fcl::parse_fcl(text, file),
+    }
+}
+
+/// Writes a system in `format` (TOML, `.fis`, `.fll` or `.fcl`); loading the text back gives the
+/// same outputs (tests/fuzzy.rs checks every fuzzylite example and the gripper controller).
+pub fn export(sys: &System, format: Format) -> Result<String, FuzzyError> {
+    match format {
+        Format::Toml => Ok(export::to_toml(sys)),
+        Format::Fis => export::to_fis(sys),
+        Format::Fll => Ok(export::to_fll(sys)),
+        Format::Fcl => export::to_fcl(sys),
+    }
+}
+
+/// Loads a controller file: `.fis` (MATLAB / fuzzylite), `.fll` (fuzzylite), `.fcl` (IEC 61131-7),
+/// else TOML.
 pub fn load(path: &std::path::Path) -> Result<System, FuzzyError> {
+    load_as(path, None)
+}
+
+/// [`load`], with a `.fis` file read under `semantics` instead of its own (other formats state
+/// theirs in the file: refused here when asked to differ).
+pub fn load_as(path: &std::path::Path, semantics: Option<Semantics>) -> Result<System, FuzzyError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| FuzzyError::File {
+    let io = |e: std::io::Error| FuzzyError::File {
         file: file.clone(),
         message: e.to_string(),
-    })?;
-    if path.extension().is_some_and(|e| e == "fis") {
-        fis::parse_fis(&text, &file)
-    } else {
-        load_toml_str(&text, &file)
+    };
+    let len = std::fs::metadata(path).map_err(io)?.len();
+    if len > MAX_FILE_BYTES {
+        return Err(FuzzyError::File {
+            file: file.clone(),
+            message: format!("{len} bytes: larger than {MAX_FILE_BYTES}"),
+        });
+    }
+    let text = std::fs::read_to_string(path).map_err(io)?;
+    let format = Format::from_path(path);
+    if format == Format::Fis {
+        return fis::parse_fis_as(&text, &file, semantics);
+    }
+    let sys = load_str(&text, format, &file)?;
+    match semantics {
+        Some(s) if s != sys.semantics => Err(FuzzyError::File {
+            file,
+            message: "only a .fis file can be read under other semantics than it states".into(),
+        }),
+        _ => Ok(sys),
     }
 }

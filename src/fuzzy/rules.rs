@@ -1,25 +1,61 @@
-//! Rule text: `if size is small and (mass is heavy or not fragility is low) then force is high,
-//! speed is slow [weight 0.5]`.
+//! Rule text: `if size is small and (mass is very heavy or not fragility is low) then force is high,
+//! speed is slow [weight 0.5]` — ours, and fuzzylite's / FCL's (`… then force is high with 0.5`).
 //!
 //! Grammar (keywords case-insensitive; `and` binds tighter than `or`):
 //! ```text
 //! rule        := "if" expr "then" consequent (("," | "and") consequent)* weight?
 //! expr        := conj ("or" conj)*
 //! conj        := factor ("and" factor)*
-//! factor      := "not" factor | "(" expr ")" | NAME "is" "not"? NAME
-//! consequent  := NAME "is" NAME
+//! factor      := "not" factor | "(" expr ")" | NAME "is" HEDGE* NAME | NAME "is" HEDGE* "any"
+//! consequent  := NAME "is" HEDGE* NAME
 //! weight      := "[" "weight" NUMBER "]" | "weight" NUMBER | "with" NUMBER
+//! HEDGE       := "not" | "very" | "somewhat" | "extremely" | "seldom" | "any"
 //! ```
+//! An antecedent may name an output (fuzzylite's chained controllers: how strongly that output's
+//! term has fired so far).
 
+use super::ops::Hedge;
 use super::FuzzyError;
 
-/// An antecedent expression over (input index, term index) atoms.
+/// The variable a proposition reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VarRef {
+    Input(usize),
+    Output(usize),
+}
+
+/// An antecedent expression over propositions.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Expr {
-    Is { var: usize, term: usize },
+    /// `var is hedges… term`; `term` is None only after the hedge `any`.
+    Is {
+        var: VarRef,
+        term: Option<usize>,
+        hedges: Vec<Hedge>,
+    },
     Not(Box<Expr>),
     And(Vec<Expr>),
     Or(Vec<Expr>),
+}
+
+impl Expr {
+    /// Does the expression use `and` (resp. `or`) anywhere?
+    pub fn uses(&self, and: bool) -> bool {
+        match self {
+            Expr::Is { .. } => false,
+            Expr::Not(e) => e.uses(and),
+            Expr::And(p) => and || p.iter().any(|e| e.uses(and)),
+            Expr::Or(p) => !and || p.iter().any(|e| e.uses(and)),
+        }
+    }
+}
+
+/// `output is hedges… term`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Consequent {
+    pub output: usize,
+    pub term: usize,
+    pub hedges: Vec<Hedge>,
 }
 
 /// One parsed rule.
@@ -27,8 +63,7 @@ pub enum Expr {
 pub struct Rule {
     pub text: String,
     pub antecedent: Expr,
-    /// (output index, term index).
-    pub consequents: Vec<(usize, usize)>,
+    pub consequents: Vec<Consequent>,
     pub weight: f64,
 }
 
@@ -84,7 +119,7 @@ fn tokenize(s: &str) -> Result<Vec<(usize, Tok)>, (usize, String)> {
             }
             c if c.is_alphanumeric() || c == '_' => {
                 let start = i;
-                while i < b.len() && (b[i].is_alphanumeric() || b[i] == '_' || b[i] == '-') {
+                while i < b.len() && (b[i].is_alphanumeric() || b[i] == '_' || b[i] == '-' || b[i] == '.') {
                     i += 1;
                 }
                 out.push((start, Tok::Word(b[start..i].iter().collect())));
@@ -110,6 +145,12 @@ struct Parser<'a, 'n> {
 }
 
 type PResult<T> = Result<T, (usize, String)>;
+
+fn is_keyword(w: &str) -> bool {
+    ["and", "or", "then", "with", "weight", "if"]
+        .iter()
+        .any(|k| k.eq_ignore_ascii_case(w))
+}
 
 impl Parser<'_, '_> {
     fn at(&self) -> usize {
@@ -200,24 +241,58 @@ impl Parser<'_, '_> {
             self.pos += 1;
             return Ok(e);
         }
-        let var = self.word("an input variable")?;
+        let var = self.word("a variable")?;
         self.expect_kw("is")?;
-        let neg = if self.kw("not") {
-            self.pos += 1;
-            true
+        let hedges = self.hedges();
+        let vref = if let Some(i) = self.names.inputs.iter().position(|(n, _)| *n == var.1) {
+            VarRef::Input(i)
+        } else if let Some(o) = self.names.outputs.iter().position(|(n, _)| *n == var.1) {
+            VarRef::Output(o)
         } else {
-            false
+            return Err((var.0, format!("unknown variable `{}`", var.1)));
         };
+        if hedges.last() == Some(&Hedge::Any) && !matches!(self.peek(), Some(Tok::Word(w)) if !is_keyword(w))
+        {
+            return Ok(Expr::Is {
+                var: vref,
+                term: None,
+                hedges,
+            });
+        }
         let term = self.word("a term")?;
-        let (v, t) = Self::lookup(&self.names.inputs, &var, &term, "input")?;
-        let atom = Expr::Is { var: v, term: t };
-        Ok(if neg { Expr::Not(Box::new(atom)) } else { atom })
+        let t = match vref {
+            VarRef::Input(_) => Self::lookup(&self.names.inputs, &var, &term, "input")?.1,
+            VarRef::Output(_) => Self::lookup(&self.names.outputs, &var, &term, "output")?.1,
+        };
+        Ok(Expr::Is {
+            var: vref,
+            term: Some(t),
+            hedges,
+        })
     }
-    fn consequent(&mut self) -> PResult<(usize, usize)> {
+    /// Hedge words before a term (a term that is itself named like a hedge is taken as the term
+    /// when nothing follows it).
+    fn hedges(&mut self) -> Vec<Hedge> {
+        let mut out = Vec::new();
+        while let Some(Tok::Word(w)) = self.peek() {
+            let Some(h) = Hedge::parse(w) else { break };
+            let next_is_word =
+                matches!(self.toks.get(self.pos + 1), Some((_, Tok::Word(n))) if !is_keyword(n));
+            if !next_is_word && h != Hedge::Any {
+                break;
+            }
+            out.push(h);
+            self.pos += 1;
+        }
+        out
+    }
+    fn consequent(&mut self) -> PResult<Consequent> {
         let var = self.word("an output variable")?;
         self.expect_kw("is")?;
+        let hedges = self.hedges();
         let term = self.word("a term")?;
-        Self::lookup(&self.names.outputs, &var, &term, "output")
+        let (output, term) = Self::lookup(&self.names.outputs, &var, &term, "output")?;
+        Ok(Consequent { output, term, hedges })
     }
     fn number(&mut self) -> PResult<f64> {
         match self.peek() {

@@ -225,8 +225,8 @@ pub enum PartError {
     File { file: String, message: String },
 }
 
-/// The part library.
-#[derive(Debug, Clone)]
+/// The part library (empty by default: a cell that only locates tags).
+#[derive(Debug, Clone, Default)]
 pub struct PartLibrary {
     pub parts: Vec<Part>,
     pub reject_distance: f64,

@@ -65,7 +65,7 @@ pub fn fuse_with_silhouette(
                 return None;
             }
             let t = super::measure::camera_from_object(
-                &located.camera_from_plane,
+                located.camera_from_plane.as_ref()?,
                 p.plane_xy_m,
                 angle,
                 part.thickness_m,

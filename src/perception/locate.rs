@@ -60,8 +60,8 @@ pub struct Located {
     pub parts: Vec<FoundPart>,
     pub warnings: Vec<String>,
     pub timings_ms: StageTimings,
-    /// The work plane the parts were measured on.
-    pub camera_from_plane: Transform<Camera, Plane>,
+    /// The work plane the parts were measured on; None for a cell without one (tags only).
+    pub camera_from_plane: Option<Transform<Camera, Plane>>,
 }
 
 /// Detects tags (with `detector`, built once by the caller), estimates their poses, and analyses parts.
@@ -72,6 +72,9 @@ pub fn locate(
     img: &GreyImage,
     camera_from_plane: &Transform<Camera, Plane>,
 ) -> Result<Located, AnalyzeError> {
+    if cell.parts.parts.is_empty() {
+        return locate_tags(cell, detector, img, Some(camera_from_plane));
+    }
     check_size(cell, img)?;
     let t0 = std::time::Instant::now();
     let mut timings = StageTimings::default();
@@ -116,19 +119,66 @@ pub fn locate(
             timings.parts = ms_since(t) + t_threshold;
             (dets, analysis)
         };
+    finish(
+        cell,
+        &dets,
+        analysis.parts,
+        analysis.warnings,
+        timings,
+        t0,
+        Some(camera_from_plane),
+    )
+}
+
+/// Tags only, no part analysis (no threshold, no blobs): for a cell without parts, whether or not
+/// it has a work plane. The whole image is searched (`tags.search = "foreground"` needs the
+/// threshold's mask, so it searches the whole image here too).
+pub fn locate_tags(
+    cell: &Cell,
+    detector: &mut crate::vision::TagDetector,
+    img: &GreyImage,
+    camera_from_plane: Option<&Transform<Camera, Plane>>,
+) -> Result<Located, AnalyzeError> {
+    check_size(cell, img)?;
+    let t0 = std::time::Instant::now();
+    let dets = detector.detect(img)?;
+    let timings = StageTimings {
+        tags: ms_since(t0),
+        ..StageTimings::default()
+    };
+    crate::budget::check("tag detection")?;
+    finish(
+        cell,
+        &dets,
+        Vec::new(),
+        Vec::new(),
+        timings,
+        t0,
+        camera_from_plane,
+    )
+}
+
+/// Tag poses and bundles from detections, with the parts found beside them.
+fn finish(
+    cell: &Cell,
+    dets: &[crate::vision::TagDetection],
+    parts: Vec<super::FoundPart>,
+    mut warnings: Vec<String>,
+    mut timings: StageTimings,
+    t0: std::time::Instant,
+    camera_from_plane: Option<&Transform<Camera, Plane>>,
+) -> Result<Located, AnalyzeError> {
     let t = std::time::Instant::now();
-    let mut warnings = analysis.warnings;
-    let plane_normal = cell
-        .tags
-        .on_plane
-        .then(|| camera_from_plane.rotation().column(2).into_owned());
+    let plane_normal = camera_from_plane
+        .filter(|_| cell.tags.on_plane)
+        .map(|c| c.rotation().column(2).into_owned());
     let cfg = crate::vision::tags::PoseConfig {
         corner_sigma_px: cell.tags.corner_sigma_px,
         plane_normal_camera: plane_normal,
     };
     // A tag id is meant to be unique in a cell: copies make any tag target ambiguous.
     let mut seen = std::collections::BTreeMap::<usize, usize>::new();
-    for d in &dets {
+    for d in dets {
         *seen.entry(d.id).or_default() += 1;
     }
     for (id, n) in seen.iter().filter(|(_, n)| **n > 1) {
@@ -137,7 +187,7 @@ pub fn locate(
         ));
     }
     let mut tags = Vec::with_capacity(dets.len());
-    for d in &dets {
+    for d in dets {
         let pose = match cell.tags.size_of(d.id) {
             None => {
                 warnings.push(format!(
@@ -174,7 +224,7 @@ pub fn locate(
     }
     let mut bundles = Vec::new();
     for b in &cell.tags.bundles {
-        if let Some(bp) = crate::vision::tags::estimate_bundle(&cell.camera, &dets, b, &cfg)? {
+        if let Some(bp) = crate::vision::tags::estimate_bundle(&cell.camera, dets, b, &cfg)? {
             bundles.push(bp);
         }
     }
@@ -183,10 +233,10 @@ pub fn locate(
     Ok(Located {
         tags,
         bundles,
-        parts: analysis.parts,
+        parts,
         warnings,
         timings_ms: timings,
-        camera_from_plane: *camera_from_plane,
+        camera_from_plane: camera_from_plane.copied(),
     })
 }
 
@@ -209,11 +259,18 @@ pub fn locate_encoded(
     image_bytes: &[u8],
     capture: Option<&[f64]>,
 ) -> Result<Located, AnalyzeError> {
-    let camera_from_plane = cell.camera_from_plane(capture)?;
+    // A cell without a plane can only have been loaded without parts: it locates tags.
+    let camera_from_plane = match cell.camera_from_plane(capture) {
+        Err(crate::config::PlaneError::NoPlane) => None,
+        other => Some(other?),
+    };
     let t = std::time::Instant::now();
     let decoded = decode(cell, image_bytes)?;
     let decode_ms = ms_since(t);
-    let mut out = locate(cell, detector, &decoded.image, &camera_from_plane)?;
+    let mut out = match &camera_from_plane {
+        Some(p) => locate(cell, detector, &decoded.image, p)?,
+        None => locate_tags(cell, detector, &decoded.image, None)?,
+    };
     out.warnings.splice(0..0, decoded.warnings);
     out.timings_ms.decode = decode_ms;
     out.timings_ms.total += decode_ms;

@@ -13,5 +13,5 @@ pub use analysis::{
     FoundPart, Verdict, SPLIT_AREA_RATIO, TOUCHING_AREA_RATIO,
 };
 pub use flat::{fuse_with_silhouette, tag_on_plane, FlatPose, PART_PIXEL_SIGMA};
-pub use locate::{decode, locate, locate_encoded, Located, LocatedTag, StageTimings};
+pub use locate::{decode, locate, locate_encoded, locate_tags, Located, LocatedTag, StageTimings};
 pub use measure::{back_project, camera_from_object, measure, LocalizeError, PlaneRegion};

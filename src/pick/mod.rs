@@ -177,7 +177,9 @@ fn plan_at_capture(
     let capture = req.current.as_deref();
     let plane_err = |e: crate::config::PlaneError| match e {
         crate::config::PlaneError::CaptureRequired => PipelineError::CurrentRequired,
-        crate::config::PlaneError::NoRobot => PipelineError::NotConfigured,
+        crate::config::PlaneError::NoRobot | crate::config::PlaneError::NoPlane => {
+            PipelineError::NotConfigured
+        }
         crate::config::PlaneError::Kinematics(k) => PipelineError::Kinematics(k),
     };
     let base_from_camera = cell.base_from_camera(capture).map_err(plane_err)?;

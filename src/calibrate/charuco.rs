@@ -1,0 +1,269 @@
+//! ChArUco boards through OpenCV's aruco module, and printable images of every board kind.
+
+use super::camera::{Board, ViewPoints};
+use crate::vision::{backend, GreyImage, VisionError};
+use opencv::core::{no_array, Mat, Point2f, Point3f, Ptr, Size, Vector};
+use opencv::prelude::*;
+
+/// Corners a view must show for its ChArUco points to be used (fewer cannot constrain a homography
+/// reliably alongside the others).
+pub const MIN_CHARUCO_CORNERS: usize = 6;
+
+fn board_ptr(board: &Board) -> Result<Ptr<opencv::aruco::CharucoBoard>, VisionError> {
+    let Board::Charuco {
+        squares_x,
+        squares_y,
+        square_m,
+        marker_m,
+        dictionary,
+    } = board
+    else {
+        return Err(VisionError::BadArgument("not a ChArUco board".into()));
+    };
+    let dict = opencv::aruco::get_predefined_dictionary_i32(dictionary.0).map_err(backend)?;
+    opencv::aruco::CharucoBoard::create(
+        *squares_x as i32,
+        *squares_y as i32,
+        *square_m as f32,
+        *marker_m as f32,
+        &dict,
+    )
+    .map_err(backend)
+}
+
+/// The ChArUco corners found in one view (object points in the board frame of OpenCV: origin at
+/// the first inner corner's square's outer corner, x along the squares, y down), or the reason none were.
+pub fn find_points(img: &GreyImage, board: &Board) -> Result<Result<ViewPoints, String>, VisionError> {
+    let b = board_ptr(board)?;
+    let mat = img.as_mat()?;
+    let Board::Charuco { dictionary, .. } = board else {
+        return Err(VisionError::BadArgument("not a ChArUco board".into()));
+    };
+    let dict = opencv::aruco::get_predefined_dictionary_i32(dictionary.0).map_err(backend)?;
+    let params = opencv::aruco::DetectorParameters::create().map_err(backend)?;
+    let mut marker_corners: Vector<Vector<Point2f>> = Vector::new();
+    let mut ids: Vector<i32> = Vector::new();
+    let mut rejected: Vector<Vector<Point2f>> = Vector::new();
+    opencv::aruco::detect_markers(&mat, &dict, &mut marker_corners, &mut ids, &params, &mut rejected)
+        .map_err(backend)?;
+    if ids.is_empty() {
+        return Ok(Err("no ChArUco marker found".into()));
+    }
+    let mut corners: Vector<Point2f> = Vector::new();
+    let mut corner_ids: Vector<i32> = Vector::new();
+    opencv::aruco::interpolate_corners_charuco(
+        &marker_corners,
+        &ids,
+        &mat,
+        &b,
+        &mut corners,
+        &mut corner_ids,
+        &no_array(),
+        &no_array(),
+        2,
+    )
+    .map_err(backend)?;
+    if corners.len() >= 2 {
+        // OpenCV's interpolated corners carry the markers' contour bias (measured on rendered views:
+        // +0.3 px in x and y in every view, 0.9 px of principal point); refine them again on the
+        // saddle itself, with a window that stays inside the white margin around the markers.
+        let Board::Charuco {
+            square_m, marker_m, ..
+        } = board
+        else {
+            unreachable!("checked by board_ptr")
+        };
+        let pts: Vec<Point2f> = corners.iter().collect();
+        let mut nearest = f32::INFINITY;
+        for (i, a) in pts.iter().enumerate() {
+            for b in &pts[i + 1..] {
+                nearest = nearest.min((a.x - b.x).hypot(a.y - b.y));
+            }
+        }
+        let margin_px = nearest as f64 * (square_m - marker_m) / (2.0 * square_m);
+        let half = (0.8 * margin_px).floor().clamp(2.0, 11.0) as i32;
+        super::camera::refine_corners(&mat, &mut corners, half, 50)?;
+    }
+    if corners.len() < MIN_CHARUCO_CORNERS {
+        return Ok(Err(format!(
+            "only {} ChArUco corners found ({} markers); at least {MIN_CHARUCO_CORNERS} are needed",
+            corners.len(),
+            ids.len()
+        )));
+    }
+    let all: Vector<Point3f> = b.chessboard_corners();
+    let (mut obj, mut pts) = (
+        Vec::with_capacity(corners.len()),
+        Vec::with_capacity(corners.len()),
+    );
+    for (p, id) in corners.iter().zip(corner_ids.iter()) {
+        let Ok(o) = all.get(id as usize) else { continue };
+        obj.push([o.x as f64, o.y as f64, o.z as f64]);
+        pts.push([p.x as f64, p.y as f64]);
+    }
+    Ok(Ok((obj, pts)))
+}
+
+/// A printable image of a chessboard, circle grid or ChArUco board at `px_per_m` with a white margin
+/// of `margin_m` on every side;
+/// returns the image and its physical size (m). The board's points lie where [`find_points`] and
+/// `camera::find_points` put them, relative to the board's own origin, offset by the margin.
+pub fn board_image(
+    board: &Board,
+    px_per_m: f64,
+    margin_m: f64,
+) -> Result<(GreyImage, [f64; 2]), VisionError> {
+    let px = |m: f64| (m * px_per_m).round() as usize;
+    if matches!(board, Board::AprilGrid { .. }) {
+        return Err(VisionError::BadArgument(
+            "an AprilTag grid is printed from its family's tag images (vision::tags::tag_image)".into(),
+        ));
+    }
+    if !(px_per_m.is_finite() && px_per_m > 0.0 && margin_m.is_finite() && margin_m >= 0.0) {
+        return Err(VisionError::BadArgument(format!(
+            "px_per_m {px_per_m}, margin_m {margin_m}"
+        )));
+    }
+    let (w_m, h_m) = match board {
+        Board::Chessboard { cols, rows, square_m } => {
+            ((*cols + 1) as f64 * square_m, (*rows + 1) as f64 * square_m)
+        }
+        Board::AprilGrid {
+            cols,
+            rows,
+            tag_size_m,
+            pitch_m,
+            ..
+        } => (
+            (*cols - 1) as f64 * pitch_m + tag_size_m,
+            (*rows - 1) as f64 * pitch_m + tag_size_m,
+        ),
+        Board::CircleGrid {
+            cols,
+            rows,
+            spacing_m,
+            asymmetric,
+        } => {
+            let across = if *asymmetric { 2 * cols - 1 } else { cols - 1 };
+            ((across as f64 + 1.0) * spacing_m, (*rows as f64) * spacing_m)
+        }
+        Board::Charuco {
+            squares_x,
+            squares_y,
+            square_m,
+            ..
+        } => (*squares_x as f64 * square_m, *squares_y as f64 * square_m),
+    };
+    let (w, h) = (px(w_m + 2.0 * margin_m), px(h_m + 2.0 * margin_m));
+    if w == 0 || h == 0 || w.saturating_mul(h) > 100_000_000 {
+        return Err(VisionError::BadArgument(format!("a {w}×{h} px board image")));
+    }
+    let mut img = GreyImage::new(w, h, 255);
+    let (ox, oy) = (margin_m, margin_m);
+    match board {
+        Board::Chessboard { cols, rows, square_m } => {
+            for y in 0..h {
+                for x in 0..w {
+                    let (bx, by) = ((x as f64 + 0.5) / px_per_m - ox, (y as f64 + 0.5) / px_per_m - oy);
+                    if bx < 0.0 || by < 0.0 || bx >= w_m || by >= h_m {
+                        continue;
+                    }
+                    let (sx, sy) = ((bx / square_m) as u32, (by / square_m) as u32);
+                    if sx <= *cols && sy <= *rows && (sx + sy) % 2 == 0 {
+                        img.set(x, y, 0);
+                    }
+                }
+            }
+        }
+        Board::CircleGrid {
+            cols,
+            rows,
+            spacing_m,
+            asymmetric,
+        } => {
+            let r = spacing_m * if *asymmetric { 0.35 } else { 0.3 };
+            let centres: Vec<(f64, f64)> = (0..*rows)
+                .flat_map(|rr| {
+                    (0..*cols).map(move |c| {
+                        let cx = if *asymmetric {
+                            (2 * c + rr % 2) as f64
+                        } else {
+                            c as f64
+                        } * spacing_m;
+                        (cx + 0.5 * spacing_m, rr as f64 * spacing_m + 0.5 * spacing_m)
+                    })
+                })
+                .collect();
+            // 4×4 supersampling per pixel: edges anti-aliased, centres where the geometry says.
+            for &(cx, cy) in &centres {
+                let (x0, x1) = (px(cx + ox - r).saturating_sub(1), (px(cx + ox + r) + 1).min(w));
+                let (y0, y1) = (px(cy + oy - r).saturating_sub(1), (px(cy + oy + r) + 1).min(h));
+                for y in y0..y1 {
+                    for x in x0..x1 {
+                        let mut inside = 0;
+                        for sy in 0..4 {
+                            for sx in 0..4 {
+                                let bx = (x as f64 + (sx as f64 + 0.5) / 4.0) / px_per_m - ox - cx;
+                                let by = (y as f64 + (sy as f64 + 0.5) / 4.0) / px_per_m - oy - cy;
+                                if bx * bx + by * by <= r * r {
+                                    inside += 1;
+                                }
+                            }
+                        }
+                        let v = 255 - (255 * inside / 16) as u8;
+                        img.set(x, y, img.get(x, y).min(v));
+                    }
+                }
+            }
+        }
+        Board::Charuco { .. } => {
+            let mut b = board_ptr(board)?;
+            let mut out = Mat::default();
+            let inner = (px(w_m), px(h_m));
+            b.draw(Size::new(inner.0 as i32, inner.1 as i32), &mut out, 0, 1)
+                .map_err(backend)?;
+            let drawn = crate::vision::mat_to_grey_pub(&out)?;
+            let (mx, my) = (px(ox), px(oy));
+            for y in 0..drawn.height.min(h - my) {
+                for x in 0..drawn.width.min(w - mx) {
+                    img.set(mx + x, my + y, drawn.get(x, y));
+                }
+            }
+        }
+        // cannot fire: refused above.
+        Board::AprilGrid { .. } => unreachable!("refused above"),
+    }
+    Ok((img, [w as f64 / px_per_m, h as f64 / px_per_m]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calibrate::camera::ArucoDictionary;
+
+    #[test]
+    fn a_straight_on_charuco_image_gives_every_inner_corner_where_the_board_puts_it() {
+        let board = Board::Charuco {
+            squares_x: 7,
+            squares_y: 5,
+            square_m: 0.03,
+            marker_m: 0.022,
+            dictionary: ArucoDictionary::parse("DICT_5X5_100").unwrap(),
+        };
+        let px_per_m = 4000.0;
+        let margin = 0.01;
+        let (img, _) = board_image(&board, px_per_m, margin).unwrap();
+        let (obj, pts) = find_points(&img, &board).unwrap().unwrap();
+        assert_eq!(obj.len(), 6 * 4);
+        for (o, p) in obj.iter().zip(&pts) {
+            // Pixel centres: a board point at b metres sits at b·px_per_m − 0.5 px (OpenCV's own
+            // interpolation alone put every corner half a pixel further: 160.003 for 159.5).
+            let ex = (o[0] + margin) * px_per_m - 0.5;
+            let ey = (o[1] + margin) * px_per_m - 0.5;
+            assert!(
+                (p[0] - ex).abs() < 0.05 && (p[1] - ey).abs() < 0.05,
+                "{o:?} at {p:?}, expected ({ex}, {ey})"
+            );
+        }
+    }
+}

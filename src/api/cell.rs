@@ -161,9 +161,10 @@ pub fn resolved_cell(c: &Cell) -> serde_json::Value {
             "joint_sigma": r.joint_sigma,
         })
     });
+    let summary = CellSummary::from(c);
     json!({
-        "file": CellSummary::from(c).file,
-        "files": CellSummary::from(c).files,
+        "file": summary.file,
+        "files": summary.files,
         "camera": {
             "file": c.camera_ref,
             "fx_px": c.camera.fx_px, "fy_px": c.camera.fy_px, "cx_px": c.camera.cx_px, "cy_px": c.camera.cy_px,

@@ -72,7 +72,7 @@ pub fn mf_from_class(class: &str, p: &[f64]) -> Result<(Mf, f64), String> {
 }
 
 /// fuzzylite's class name and parameters of a term (the inverse of [`mf_from_class`], height
-/// excluded); None for the book's singleton, which fuzzylite lacks (written as a Rectangle of zero width).
+/// excluded); the book's singleton, which fuzzylite lacks, is written as a Rectangle of zero width.
 pub fn class_of(mf: &Mf) -> (&'static str, Vec<f64>) {
     match *mf {
         Mf::Triangle { a, b, c } => ("Triangle", vec![a, b, c]),

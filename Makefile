@@ -3,7 +3,7 @@ CARGO ?= cargo
 BIND ?= 127.0.0.1:8080
 CELL ?= calibration/cells/demo.toml
 
-.PHONY: deps build run test bench bench-python lint fmt
+.PHONY: deps build run test bench bench-python lint fmt fmt-check
 
 deps:
 	@./scripts/install-deps.sh
@@ -14,8 +14,15 @@ build: deps
 run: build
 	./target/release/workcell serve --cell $(CELL) --bind $(BIND)
 
+# `make test` builds with clippy's driver as the workspace's compiler (it is rustc plus clippy's lints,
+# what `cargo clippy` runs), so the suite's one build also lints every target with -D warnings and
+# the dependencies are built once instead of once more in check mode for a separate clippy run.
+# Without clippy-driver the suite builds with plain rustc (and `make lint` still lints).
+CLIPPY_DRIVER ?= $(shell command -v clippy-driver 2>/dev/null)
+LINTED_BUILD = $(if $(CLIPPY_DRIVER),RUSTC_WORKSPACE_WRAPPER=$(CLIPPY_DRIVER) CLIPPY_ARGS=-Dwarnings__CLIPPY_HACKERY__,)
+
 test: deps
-	$(CARGO) test --all-targets
+	$(LINTED_BUILD) $(CARGO) test --all-targets
 	@# The binary the integration tests built (a plain `cargo build` would resolve other features and
 	@# rebuild the OpenCV bindings).
 	./scripts/schemathesis.sh target/debug/workcell
@@ -35,6 +42,9 @@ bench-python: deps
 lint: deps
 	$(CARGO) fmt --check
 	$(CARGO) clippy --all-targets -- -D warnings
+
+fmt-check:
+	$(CARGO) fmt --check
 
 fmt:
 	$(CARGO) fmt

@@ -67,6 +67,42 @@ info:
 servers:
   - url: http://127.0.0.1:8080
 paths:
+  /:
+    get:
+      operationId: console
+      summary: The browser console (pick, cell, calibration and metrics pages; embedded, calls only this API)
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: The console page.
+          content:
+            text/html:
+              schema: {type: string}
+              example: "<!doctype html>"
+  /console/app.js:
+    get:
+      operationId: consoleScript
+      summary: The console's script
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: JavaScript.
+          content:
+            text/javascript:
+              schema: {type: string}
+              example: "\"use strict\";"
+  /console/app.css:
+    get:
+      operationId: consoleStyle
+      summary: The console's style sheet
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: CSS.
+          content:
+            text/css:
+              schema: {type: string}
+              example: ":root {}"
   /healthz:
     get:
       operationId: healthz
@@ -126,6 +162,28 @@ paths:
             application/json:
               schema: {type: object}
               example: {robot: irb120, parts: [washer, bracket], file: demo.toml, files: [{file: demo.toml, fnv1a64: 0123456789abcdef}, {file: ../cameras/demo_1280x720.yaml, fnv1a64: 0123456789abcdef}], tag_family: tag36h11, tag_search: foreground, tag_coarse_decimate: null, tag_search_note: "tags.search = \"foreground\""}
+  /v1/cell/resolved:
+    get:
+      operationId: cellResolved
+      summary: The served cell with every default filled in (as `workcell cell check` prints it)
+      description: >-
+        Camera model (intrinsics, distortion), work plane, mounting, robot, tool, safety box, tagged objects,
+        vision and tag settings, camera sources, file hashes, and `part_library`: each part's top-face outline and
+        holes in its object frame (m; origin at the centroid, x along the principal axis) with its grasps.
+        Token-guarded when a token is set.
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: The resolved cell.
+          content:
+            application/json:
+              schema: {type: object, required: [file, files, camera, plane, parts, part_library, tags, robot, cameras]}
+              example: {file: demo.toml, files: [{file: demo.toml, fnv1a64: 0123456789abcdef}], camera: {fx_px: 1000.0, fy_px: 1000.0, cx_px: 640.0, cy_px: 360.0, distortion: [-0.12, 0.05, 0.0005, -0.0003, 0.0], width_px: 1280, height_px: 720}, plane: null, parts: [], part_library: [], part_analysis: false, tags: {family: tag36h11}, robot: null, cameras: []}
+        "401":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
   /v1/cell/check:
     post:
       operationId: cellCheck
@@ -188,6 +246,7 @@ paths:
         - {name: current_deg, in: query, required: false, schema: {type: string}, example: "0,10,-20,0,60,0"}
         - {name: camera, in: query, required: false, schema: {type: string}, description: "A camera of the cell: work on its latest fresh frame instead of an image (send no body; with a body 400; 404 UNKNOWN_CAMERA; 503 NO_FRAME, STALE_FRAME, CAMERA_DOWN). The answer then carries x-frame-camera, x-frame-seq, x-frame-age-ms."}
         - {name: target, in: query, required: false, schema: {type: string}, example: bracket}
+        - {name: overlay, in: query, required: false, schema: {type: string, enum: ["0", "1", "false", "true"]}, description: "1: the answer (and a refusal's details) carries `overlay`, what to draw over the image in pixels: every blob's contour, centroid, axis and verdict; every tag's corners and projected axes; the target's blob, object axes, grasp point and pre-grasp point (the approach), projected through the camera model with distortion."}
       requestBody:
         required: true
         content:
@@ -504,10 +563,11 @@ paths:
                   per_view: {type: array}
                   rejected: {type: array}
                   coverage: {type: number}
+                  coverage_grid: {type: array, items: {type: array, items: {type: integer}}, description: "Corners of the used views per cell of an 8×6 grid over the image (6 rows of 8, top row first): the coverage as a heat map."}
                   warnings: {type: array, items: {type: string}}
                   unreadable: {type: array}
                   written: {type: [string, "null"]}
-              example: {rms_px: 0.41, camera_matrix: [[536.1, 0, 342.4], [0, 536.1, 235.6], [0, 0, 1]], distortion: [-0.27, 0.02, 0, 0, 0.1], per_view: [], rejected: [], coverage: 0.8, warnings: [], unreadable: [], written: null}
+              example: {rms_px: 0.41, camera_matrix: [[536.1, 0, 342.4], [0, 536.1, 235.6], [0, 0, 1]], distortion: [-0.27, 0.02, 0, 0, 0.1], per_view: [], rejected: [], coverage: 0.8, coverage_grid: [[0, 1, 2, 3, 3, 2, 1, 0], [1, 2, 3, 4, 4, 3, 2, 1], [2, 3, 4, 5, 5, 4, 3, 2], [2, 3, 4, 5, 5, 4, 3, 2], [1, 2, 3, 4, 4, 3, 2, 1], [0, 1, 2, 3, 3, 2, 1, 0]], warnings: [], unreadable: [], written: null}
   /v1/calibrate/hand-eye:
     post:
       operationId: calibrateHandEye
@@ -849,6 +909,16 @@ components:
         warnings: {type: array, items: {type: string}}
         timings_ms: {$ref: "#/components/schemas/StageTimings"}
         config_hash: {type: string}
+        overlay:
+          type: object
+          description: "Only with `overlay=1`. Pixels in the OpenCV convention ((0, 0) is the first pixel's centre)."
+          required: [width_px, height_px, blobs, tags, target]
+          properties:
+            width_px: {type: integer}
+            height_px: {type: integer}
+            blobs: {type: array, items: {type: object, required: [contour_px, centroid_px, axis_px, direction_ambiguous, verdict, reason, part, confidence]}}
+            tags: {type: array, items: {type: object, required: [id, corners_px, center_px, axes, ambiguous]}}
+            target: {type: [object, "null"], required: [blob, tag_id, axes, grasp_px, pregrasp_px]}
     StageTimings:
       type: object
       description: Wall time of each stage (ms); timing fields are the only non-deterministic output.

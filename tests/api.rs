@@ -125,6 +125,112 @@ async fn pick_on_the_demo_image() {
 }
 
 #[tokio::test]
+async fn the_pick_overlay_projects_the_grasp_and_marks_what_was_seen() {
+    use workcell::geometry::frames::{Base, Camera, Transform};
+    let st = state();
+    let (s, v) = call(&st, post("/v1/pick?overlay=1", "image/png", demo_png())).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    let ov = &v["overlay"];
+    assert_eq!(
+        (ov["width_px"].as_u64(), ov["height_px"].as_u64()),
+        (Some(1280), Some(720))
+    );
+    // Without the flag the answer has no overlay (the golden answers pin that).
+    let (_, plain) = call(&st, post("/v1/pick", "image/png", demo_png())).await;
+    assert!(plain.get("overlay").is_none());
+    // Tags: the same corners as /v1/locate, to the overlay's 0.01 px.
+    let (_, loc) = call(&st, post("/v1/locate", "image/png", demo_png())).await;
+    let tag = &ov["tags"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["id"] == 5)
+        .unwrap()
+        .clone();
+    let want = loc["tags"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["id"] == 5)
+        .unwrap();
+    for (a, b) in tag["corners_px"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(want["corners_px"].as_array().unwrap())
+    {
+        for k in 0..2 {
+            assert!((a[k].as_f64().unwrap() - b[k].as_f64().unwrap()).abs() <= 0.005 + 1e-9);
+        }
+    }
+    // Blobs: the recognised ones named as /v1/locate (the same analysis) recognises them.
+    let blobs = ov["blobs"].as_array().unwrap();
+    let mut named: Vec<&str> = blobs.iter().filter_map(|b| b["part"].as_str()).collect();
+    let mut located: Vec<&str> = loc["parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|p| p["recognition"]["part"].as_str())
+        .collect();
+    named.sort_unstable();
+    located.sort_unstable();
+    assert_eq!(named, located);
+    assert_eq!(named, ["bracket", "plate", "washer"]);
+    for b in blobs {
+        let n = b["contour_px"].as_array().unwrap().len();
+        assert!(
+            (8..=workcell::perception::MAX_OUTLINE_POINTS).contains(&n),
+            "{n} contour points"
+        );
+    }
+    // The target's blob is the plate.
+    let t = &ov["target"];
+    let i = t["blob"].as_u64().expect("the target's blob") as usize;
+    assert_eq!(blobs[i]["part"], "plate");
+    assert_eq!(t["tag_id"], 5);
+    // The grasp point is the TCP's position projected through the camera model: computed here from
+    // the answer's base_from_tcp_grasp and the cell's mounting.
+    let cell = Cell::load(&root().join("calibration/cells/demo.toml")).unwrap();
+    let workcell::config::Mounting::EyeToHand { base_from_camera } = cell.robot.as_ref().unwrap().mounting
+    else {
+        panic!("the demo cell is eye-to-hand")
+    };
+    let camera_from_base: Transform<Camera, Base> = base_from_camera.inverse();
+    let project = |p: &Value| {
+        let p = nalgebra::Vector3::new(
+            p[0].as_f64().unwrap(),
+            p[1].as_f64().unwrap(),
+            p[2].as_f64().unwrap(),
+        );
+        cell.camera
+            .project(&camera_from_base.transform_point(&p))
+            .unwrap()
+    };
+    let grasp = project(&v["frames"]["base_from_tcp_grasp"]["position_m"]);
+    assert!(
+        (t["grasp_px"][0].as_f64().unwrap() - grasp.x).abs() < 0.006,
+        "{} vs {}",
+        t["grasp_px"],
+        grasp
+    );
+    assert!((t["grasp_px"][1].as_f64().unwrap() - grasp.y).abs() < 0.006);
+    // The pre-grasp TCP is `approach_m` (50 mm) above: straight toward the camera side of the plate,
+    // so its image point differs from the grasp's, and the flange pre-grasp is 120 mm (the tool) beyond.
+    let pre = (
+        t["pregrasp_px"][0].as_f64().unwrap(),
+        t["pregrasp_px"][1].as_f64().unwrap(),
+    );
+    assert!(
+        (pre.0 - grasp.x).hypot(pre.1 - grasp.y) > 5.0,
+        "the approach has a length in the image"
+    );
+    // A bad flag value is a 400 in the error shape.
+    let (s, v) = call(&st, post("/v1/pick?overlay=2", "image/png", demo_png())).await;
+    assert_eq!(s, StatusCode::BAD_REQUEST, "{v}");
+    assert_eq!(v["error"]["code"], "BAD_ARGUMENT");
+}
+
+#[tokio::test]
 async fn bad_request_corpus_gets_documented_codes_and_the_server_keeps_serving() {
     let st = state();
     let png = demo_png();

@@ -307,6 +307,7 @@ fn evaluate(
                 .clone()
                 .or_else(|| side_req.as_ref().and_then(|r| r.target.clone())),
             camera: None,
+            overlay: None,
         };
         let request = super::pick_request(cell, &fields)?;
         Ok(crate::pick::plan_encoded(cell, det, bytes, &request)?)

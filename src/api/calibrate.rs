@@ -92,6 +92,8 @@ pub struct Refused {
 pub struct CameraCalAnswer {
     pub camera_matrix: [[f64; 3]; 3],
     pub coverage: f64,
+    /// Corners of the used views per cell of an 8×6 grid over the image (rows top to bottom).
+    pub coverage_grid: Vec<Vec<u32>>,
     pub distortion: Vec<f64>,
     pub per_view: Vec<ViewReport>,
     /// Views whose board was not found or whose error was an outlier.
@@ -120,6 +122,7 @@ impl CameraCalAnswer {
         CameraCalAnswer {
             camera_matrix: c.camera_matrix,
             coverage: c.coverage,
+            coverage_grid: c.coverage_grid.clone(),
             distortion: c.distortion.clone(),
             per_view: c
                 .per_view

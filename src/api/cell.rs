@@ -173,6 +173,18 @@ pub fn resolved_cell(c: &Cell) -> serde_json::Value {
         "plane": plane,
         "parts": c.parts.parts.iter().map(|p| p.name.clone()).collect::<Vec<_>>(),
         "part_analysis": !c.parts.parts.is_empty(),
+        // Each part's top face in its object frame (origin at the centroid, x along the principal
+        // axis), as recognition expects it: what a viewer draws.
+        "part_library": c.parts.parts.iter().map(|p| json!({
+            "name": p.name,
+            "outline_m": p.outer,
+            "holes_m": p.holes,
+            "thickness_m": p.thickness_m,
+            "width_m": p.width_m,
+            "mass_kg": p.mass_kg,
+            "fragility": p.fragility,
+            "grasps": p.grasps.iter().map(|g| json!({"name": g.name, "object_from_grasp": g.object_from_grasp.to_rows()})).collect::<Vec<_>>(),
+        })).collect::<Vec<_>>(),
         "vision": {
             "threshold": format!("{:?}", v.threshold),
             "invert": v.invert,

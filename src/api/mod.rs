@@ -11,6 +11,7 @@ mod cell;
 mod error;
 mod fuzzy;
 mod motion;
+mod overlay;
 mod perception;
 mod pick;
 mod plc;
@@ -33,6 +34,7 @@ pub use motion::{
     fk, fk_joints, fk_of, grip, grip_with, ik, ik_of, FkAnswer, FkRequest, GripAnswer, GripRequest, IkAnswer,
     IkRequest,
 };
+pub use overlay::{AxesPx, BlobMark, Overlay, TagMark, TargetMark};
 pub use perception::{AnalyzeAnswer, Blob, LocateAnswer};
 pub use pick::{refusal_code, status_name, PickAnswer};
 pub use plc::{

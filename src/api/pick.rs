@@ -122,6 +122,9 @@ pub struct PickAnswer {
     pub warnings: Vec<String>,
     pub timings_ms: StageTimings,
     pub config_hash: String,
+    /// What to draw over the image (`overlay=1`); absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub overlay: Option<super::overlay::Overlay>,
 }
 
 impl PickAnswer {
@@ -149,6 +152,16 @@ impl PickAnswer {
             warnings: plan.warnings.clone(),
             timings_ms: StageTimings::from(&plan.timings_ms),
             config_hash: plan.config_hash.clone(),
+            overlay: None,
         }
+    }
+
+    /// As [`PickAnswer::new`], with the overlay when `overlay` is set.
+    pub fn with_overlay(plan: &PickPlan, cell: &crate::config::Cell, overlay: bool) -> Self {
+        let mut a = PickAnswer::new(plan, cell);
+        if overlay {
+            a.overlay = super::overlay::Overlay::of(plan, cell);
+        }
+        a
     }
 }

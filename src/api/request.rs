@@ -18,6 +18,28 @@ pub struct PickFields {
     /// A camera of the cell (`[[cameras]]`): work on its latest fresh frame instead of a posted
     /// image (the request then has no body).
     pub camera: Option<String>,
+    /// `1` (or `true`): the pick answer carries `overlay`, what to draw over the image.
+    #[serde(default, deserialize_with = "flag")]
+    pub overlay: Option<bool>,
+}
+
+/// A flag as a query string or JSON gives it: `0`/`1`, `false`/`true` (a string or not).
+fn flag<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<bool>, D::Error> {
+    use serde::de::Error as _;
+    match Option::<Value>::deserialize(d)? {
+        None | Some(Value::Null) => Ok(None),
+        Some(Value::Bool(b)) => Ok(Some(b)),
+        Some(v) => match v
+            .as_str()
+            .map(str::to_owned)
+            .unwrap_or_else(|| v.to_string())
+            .as_str()
+        {
+            "1" | "true" => Ok(Some(true)),
+            "0" | "false" => Ok(Some(false)),
+            other => Err(D::Error::custom(format!("overlay must be 0 or 1, got `{other}`"))),
+        },
+    }
 }
 
 impl PickFields {

@@ -145,6 +145,8 @@ pub struct Calibration {
     pub rejected: Vec<Rejected>,
     /// Fraction of an 8×6 grid of image cells that contain at least one corner.
     pub coverage: f64,
+    /// Corners per cell of that grid (6 rows of 8, top row first): the coverage as a heat map.
+    pub coverage_grid: Vec<Vec<u32>>,
     pub warnings: Vec<String>,
     /// Used views whose corners differ from every other used view's (the same view sent twice
     /// counts once).
@@ -429,14 +431,26 @@ fn grid_order_inconsistent(obj: &[[f64; 3]], pts: &[[f64; 2]]) -> Result<Option<
     }))
 }
 
-fn coverage(points: &[Vec<[f64; 2]>], w: usize, h: usize) -> f64 {
-    let mut cells = [[false; 8]; 6];
+/// Columns and rows of the coverage grid over the image.
+pub const COVERAGE_GRID: (usize, usize) = (8, 6);
+
+/// Corners of the used views in each cell of the [`COVERAGE_GRID`] (rows top to bottom, columns
+/// left to right).
+fn coverage_grid(points: &[Vec<[f64; 2]>], w: usize, h: usize) -> Vec<Vec<u32>> {
+    let (cols, rows) = COVERAGE_GRID;
+    let mut cells = vec![vec![0u32; cols]; rows];
     for p in points.iter().flatten() {
-        let cx = ((p[0] / w as f64) * 8.0).clamp(0.0, 7.999) as usize;
-        let cy = ((p[1] / h as f64) * 6.0).clamp(0.0, 5.999) as usize;
-        cells[cy][cx] = true;
+        let cx = ((p[0] / w as f64) * cols as f64).clamp(0.0, cols as f64 - 1e-3) as usize;
+        let cy = ((p[1] / h as f64) * rows as f64).clamp(0.0, rows as f64 - 1e-3) as usize;
+        cells[cy][cx] += 1;
     }
-    cells.iter().flatten().filter(|c| **c).count() as f64 / 48.0
+    cells
+}
+
+/// The fraction of grid cells holding at least one corner.
+fn coverage(grid: &[Vec<u32>]) -> f64 {
+    let all = grid.iter().flatten().count().max(1);
+    grid.iter().flatten().filter(|c| **c > 0).count() as f64 / all as f64
 }
 
 /// Most views one solve takes: OpenCV's calibration is cubic in the view count (measured in the
@@ -705,7 +719,8 @@ pub fn calibrate(
             .map(|i| sdi.at::<f64>(i).copied().unwrap_or(f64::NAN))
             .collect();
         let pts: Vec<Vec<[f64; 2]>> = used.iter().map(|u| u.2.clone()).collect();
-        let cov = coverage(&pts, size.0, size.1);
+        let grid = coverage_grid(&pts, size.0, size.1);
+        let cov = coverage(&grid);
         let distinct_views = distinct(&pts);
         let mut warnings = Vec::new();
         if cov < 0.6 {
@@ -728,6 +743,7 @@ pub fn calibrate(
                 .collect(),
             rejected,
             coverage: cov,
+            coverage_grid: grid,
             warnings,
             distinct_views,
         });

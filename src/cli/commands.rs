@@ -138,6 +138,7 @@ fn capture(cell: &Cell, current_deg: Option<String>) -> Result<Option<Vec<f64>>,
         current_deg: current_deg.map(serde_json::Value::String),
         target: None,
         camera: None,
+        overlay: None,
     };
     Ok(api::pick_request(cell, &fields)?.current)
 }
@@ -215,6 +216,7 @@ pub(super) fn pick(
         current_deg: current_deg.map(serde_json::Value::String),
         target,
         camera: None,
+        overlay: None,
     };
     let request = api::pick_request(&cell, &fields)?;
     let mut det = crate::vision::TagDetector::new(&cell.tags.detector)?;

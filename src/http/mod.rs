@@ -32,6 +32,7 @@ use axum::Router;
 pub fn routes() -> Vec<(&'static str, &'static str)> {
     [
         routes::info::ROUTES,
+        routes::console::ROUTES,
         routes::vision::ROUTES,
         routes::motion::ROUTES,
         routes::calibrate::ROUTES,
@@ -60,6 +61,7 @@ pub fn router(state: AppState) -> Router {
     let limit = state.settings().body_limit_bytes;
     Router::new()
         .merge(routes::info::router())
+        .merge(routes::console::router())
         .merge(routes::motion::router())
         .merge(routes::vision::router().route_layer(guard()))
         .merge(routes::calibrate::router().route_layer(guard()))

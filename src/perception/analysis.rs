@@ -46,6 +46,60 @@ pub struct Analysis {
     pub warnings: Vec<String>,
 }
 
+/// Most points of an [`Outline`]'s contour: a longer outer contour is evenly strided down to it
+/// (a drawing, not a measurement: 256 points follow a 1280×720 part's edge to under a pixel).
+pub const MAX_OUTLINE_POINTS: usize = 256;
+
+/// Below this eccentricity the second-moment ellipse is nearly a circle: no principal axis drawn.
+const ROUND_ECCENTRICITY: f64 = 0.3;
+
+/// A blob as an overlay draws it: its outer contour, centroid, principal axis and verdict, with the
+/// part recognised in it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outline {
+    /// At most [`MAX_OUTLINE_POINTS`] points of the outer contour (x, y px), in contour order.
+    pub contour_px: Vec<[f64; 2]>,
+    pub centroid_px: [f64; 2],
+    /// Major-axis direction in the image (rad, from +x toward +y) and half the blob's length (px);
+    /// None for a nearly round blob (eccentricity below 0.3).
+    pub axis: Option<(f64, f64)>,
+    /// The axis' sign is a convention, not measured (the part is symmetric end to end).
+    pub direction_ambiguous: bool,
+    pub verdict: Verdict,
+    pub reason: Option<String>,
+    /// The part recognised in the blob and its confidence.
+    pub part: Option<(String, f64)>,
+}
+
+impl Analysis {
+    /// Every blob's [`Outline`], in `blobs` order (moves the contours out of the analysis).
+    pub fn take_outlines(&mut self) -> Vec<Outline> {
+        let parts = &self.parts;
+        self.blobs
+            .iter_mut()
+            .enumerate()
+            .map(|(i, b)| {
+                let contour = std::mem::take(&mut b.outer_contour_px);
+                let step = contour.len().div_ceil(MAX_OUTLINE_POINTS).max(1);
+                let v = self.verdicts.get(i);
+                Outline {
+                    contour_px: contour.into_iter().step_by(step).collect(),
+                    centroid_px: b.centroid_px,
+                    axis: (b.eccentricity >= ROUND_ECCENTRICITY)
+                        .then_some((b.orientation_rad, 0.5 * b.min_rect_length_px)),
+                    direction_ambiguous: b.orientation_ambiguous,
+                    verdict: v.map_or(Verdict::Unrecognised, |v| v.verdict),
+                    reason: v.and_then(|v| v.reason.clone()),
+                    part: parts
+                        .iter()
+                        .find(|p| p.blob == i)
+                        .and_then(|p| Some((p.recognition.part.clone()?, p.recognition.confidence))),
+                }
+            })
+            .collect()
+    }
+}
+
 /// Errors of analysis.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum AnalyzeError {

@@ -58,6 +58,8 @@ pub struct Located {
     pub tags: Vec<LocatedTag>,
     pub bundles: Vec<crate::vision::tags::BundlePose>,
     pub parts: Vec<FoundPart>,
+    /// Every blob of the part analysis as an overlay draws it (empty without part analysis).
+    pub outlines: Vec<super::Outline>,
     pub warnings: Vec<String>,
     pub timings_ms: StageTimings,
     /// The work plane the parts were measured on; None for a cell without one (tags only).
@@ -82,7 +84,7 @@ pub fn locate(
     // With a second thread to spare (an idle pool lends it; [`TagDetector::threads`]) and a search
     // that does not wait for the mask, tags and parts run side by side (`super::parallel`), with
     // one thread's answer.
-    let (dets, analysis) =
+    let (dets, mut analysis) =
         if detector.threads() >= 2 && cell.tags.search != crate::config::TagSearch::Foreground {
             let found = super::parallel::tags_and_parts(cell, detector, img, camera_from_plane)?;
             timings.tags = found.tags_ms;
@@ -119,10 +121,11 @@ pub fn locate(
             timings.parts = ms_since(t) + t_threshold;
             (dets, analysis)
         };
+    let outlines = analysis.take_outlines();
     finish(
         cell,
         &dets,
-        analysis.parts,
+        (analysis.parts, outlines),
         analysis.warnings,
         timings,
         t0,
@@ -150,7 +153,7 @@ pub fn locate_tags(
     finish(
         cell,
         &dets,
-        Vec::new(),
+        (Vec::new(), Vec::new()),
         Vec::new(),
         timings,
         t0,
@@ -158,11 +161,11 @@ pub fn locate_tags(
     )
 }
 
-/// Tag poses and bundles from detections, with the parts found beside them.
+/// Tag poses and bundles from detections, with the parts (and the blobs' outlines) found beside them.
 fn finish(
     cell: &Cell,
     dets: &[crate::vision::TagDetection],
-    parts: Vec<super::FoundPart>,
+    (parts, outlines): (Vec<super::FoundPart>, Vec<super::Outline>),
     mut warnings: Vec<String>,
     mut timings: StageTimings,
     t0: std::time::Instant,
@@ -234,6 +237,7 @@ fn finish(
         tags,
         bundles,
         parts,
+        outlines,
         warnings,
         timings_ms: timings,
         camera_from_plane: camera_from_plane.copied(),

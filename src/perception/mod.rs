@@ -10,7 +10,7 @@ mod parallel;
 
 pub use analysis::{
     analyze, analyze_encoded, overlay_png, overlay_png_at_most, Analysis, AnalyzeError, BlobVerdict,
-    FoundPart, Verdict, SPLIT_AREA_RATIO, TOUCHING_AREA_RATIO,
+    FoundPart, Outline, Verdict, MAX_OUTLINE_POINTS, SPLIT_AREA_RATIO, TOUCHING_AREA_RATIO,
 };
 pub use flat::{fuse_with_silhouette, tag_on_plane, FlatPose, PART_PIXEL_SIGMA};
 pub use locate::{decode, locate, locate_encoded, locate_tags, Located, LocatedTag, StageTimings};

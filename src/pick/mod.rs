@@ -107,6 +107,18 @@ pub struct PickPlan {
     /// The joint state (rad / m) the camera pose and the work plane were computed for: the capture
     /// pose of an eye-in-hand camera; None for a fixed camera.
     pub capture_joints: Option<Vec<f64>>,
+    /// What the camera saw (tags, blob outlines) and where it was, for overlays; None when the
+    /// image was not analysed.
+    pub seen: Option<Seen>,
+}
+
+/// What a plan was made from, as an overlay draws it.
+#[derive(Debug, Clone)]
+pub struct Seen {
+    pub tags: Vec<analyze::LocatedTag>,
+    pub outlines: Vec<analyze::Outline>,
+    /// The camera at capture (fixed, or through the capture joints for eye-in-hand).
+    pub camera_from_base: Transform<Camera, Base>,
 }
 
 /// Errors that are not a plan status (bad input, missing configuration).
@@ -184,8 +196,38 @@ fn plan_at_capture(
     };
     let base_from_camera = cell.base_from_camera(capture).map_err(plane_err)?;
     let camera_from_plane = cell.camera_from_plane(capture).map_err(plane_err)?;
-    let located = analyze::locate(cell, detector, img, &camera_from_plane)?;
+    let mut located = analyze::locate(cell, detector, img, &camera_from_plane)?;
     crate::budget::check("locating").map_err(AnalyzeError::from)?;
+    let mut plan = plan_located(
+        cell,
+        rc,
+        req,
+        &located,
+        (&base_from_camera, &camera_from_plane),
+        t0,
+    )?;
+    plan.seen = Some(Seen {
+        tags: std::mem::take(&mut located.tags),
+        outlines: std::mem::take(&mut located.outlines),
+        camera_from_base: base_from_camera.inverse(),
+    });
+    Ok(plan)
+}
+
+/// The plan from what was located: candidates, the target rule, frames, IK and the gripper.
+fn plan_located(
+    cell: &Cell,
+    rc: &RobotCell,
+    req: &PickRequest,
+    located: &analyze::Located,
+    (base_from_camera, camera_from_plane): (
+        &Transform<Base, Camera>,
+        &Transform<Camera, crate::geometry::frames::Plane>,
+    ),
+    t0: Instant,
+) -> Result<PickPlan, PipelineError> {
+    let capture = req.current.as_deref();
+    let (base_from_camera, camera_from_plane) = (*base_from_camera, *camera_from_plane);
     let t_plan = Instant::now();
     let timings = located.timings_ms;
     let finish = |mut tm: analyze::StageTimings| {
@@ -254,7 +296,7 @@ fn plan_at_capture(
             None
         };
         match flat {
-            Some(Ok(fp)) => match fuse_with_silhouette(cell, &located, &obj.object, &fp) {
+            Some(Ok(fp)) => match fuse_with_silhouette(cell, located, &obj.object, &fp) {
                 Some((camera_from_object, position_sigma_m, rotation_sigma_rad)) => cands.push(Candidate {
                     method: "tag_and_silhouette",
                     confidence: 1.0,
@@ -466,6 +508,7 @@ fn empty_plan(
         timings_ms,
         config_hash: config_hash(cell),
         capture_joints: None,
+        seen: None,
     }
 }
 
@@ -534,6 +577,7 @@ fn plan_one(
         timings_ms: Default::default(),
         config_hash: config_hash(cell),
         capture_joints: None,
+        seen: None,
     };
     let fail = |mut plan: PickPlan, s: Status, why: String| {
         plan.status = s;

@@ -92,6 +92,7 @@ async fn latest(
         current_deg: q.current_deg.map(serde_json::Value::String),
         target: None,
         camera: None,
+        overlay: None,
     };
     let png = on_pool(&st, move |cell, _| {
         let d = crate::perception::decode(cell, &bytes)?;

@@ -13,8 +13,15 @@ use axum::http::Request;
 use axum::Json;
 
 routes! {
+    get "/v1/cell/resolved" => resolved,
     post "/v1/cell/check" => check,
     post "/v1/cell/reload" => reload,
+}
+
+/// The served cell with every default filled in, as `workcell cell check` prints it: camera model,
+/// plane, mounting, robot, tool, safety box, part outlines, tags, cameras and file hashes.
+async fn resolved(State(st): State<AppState>) -> Json<serde_json::Value> {
+    Json(api::resolved_cell(&st.cell()))
 }
 
 /// Reloads the served cell file and every file it names, atomically: the new cell serves the next

@@ -18,6 +18,7 @@ macro_rules! routes {
 pub mod calibrate;
 pub mod cameras;
 pub mod cell;
+pub mod console;
 pub mod info;
 pub mod motion;
 pub mod plc;

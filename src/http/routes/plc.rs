@@ -201,6 +201,7 @@ async fn run(st: &AppState, req: api::PlcRequest, started: Instant) -> (u32, Str
             current_deg: req.current_deg.clone(),
             target: req.target.clone(),
             camera: Some(id),
+            overlay: None,
         };
         let bytes = frame.bytes.clone();
         let lay = layout.clone();

@@ -84,7 +84,7 @@ async fn pick(
     let (plan, answer) = on_pool(&st, move |cell, det| {
         let request = api::pick_request(cell, &fields)?;
         let plan = crate::pick::plan_encoded(cell, det, &bytes, &request)?;
-        let answer = api::PickAnswer::new(&plan, cell);
+        let answer = api::PickAnswer::with_overlay(&plan, cell, fields.overlay == Some(true));
         Ok((plan, answer))
     })
     .await?;

@@ -124,6 +124,7 @@ const CRATE_HOMES: &[(&str, &[&str])] = &[
     ("http_body::", &["http"]),
     ("clap::", &["cli"]),
     ("tokio::", &["http", "cli"]),
+    ("tokio_modbus::", &["http"]),
     ("aravis::", &["sources"]),
 ];
 

@@ -582,3 +582,253 @@ async fn a_video_camera_replays_a_file_written_by_opencv() {
     assert_eq!(camera_state(addr, "cam").await, (3, true));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The Modbus map's offsets (README table; `workcell::api::modbus`).
+mod reg {
+    pub const TRIGGER: u16 = 0;
+    pub const ECHO_SEQ: u16 = 20;
+    pub const STATE: u16 = 21;
+    pub const JOINTS: u16 = 30;
+    pub const XYZ: u16 = 44;
+    pub const GRIP_WIDTH: u16 = 60;
+    pub const CANDIDATES: u16 = 67;
+    pub const END: u16 = 68;
+    pub const READY: u16 = 1;
+    pub const BUSY: u16 = 2;
+    pub const DONE: u16 = 4;
+}
+
+/// The test's own reading of a register pair (not the server's codec): float32 or int32 counts ×
+/// `scale`, high word first unless `low_first`.
+fn value(w: &[u16], low_first: bool, int_scale: Option<f64>) -> f64 {
+    let (hi, lo) = if low_first { (w[1], w[0]) } else { (w[0], w[1]) };
+    let bits = (u32::from(hi) << 16) | u32::from(lo);
+    match int_scale {
+        None => f64::from(f32::from_bits(bits)),
+        Some(s) => f64::from(bits as i32) * s,
+    }
+}
+
+/// The demo cell with a folder camera of the demo image and `[modbus]` set to `modbus` (TOML lines),
+/// served over HTTP and Modbus TCP on loopback ports.
+async fn serve_modbus(tag: &str, modbus: &str) -> (std::net::SocketAddr, std::net::SocketAddr) {
+    let frames = std::env::temp_dir().join(format!("workcell_modbus_frames_{tag}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&frames);
+    std::fs::create_dir_all(&frames).unwrap();
+    std::fs::write(frames.join("a.png"), demo_png()).unwrap();
+    let cell = cell_with_cameras(
+        &format!("modbus_{tag}"),
+        &format!(
+            "[[cameras]]\nid = \"table\"\nsource = \"folder\"\npath = \"{}\"\ninterval_ms = 50\n\n[modbus]\n{modbus}\n",
+            frames.display()
+        ),
+    );
+    let st = AppState::new(Cell::load(&cell).unwrap(), quiet()).unwrap();
+    let http = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let mb = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addrs = (http.local_addr().unwrap(), mb.local_addr().unwrap());
+    tokio::spawn(workcell::http::serve(http, st.clone()));
+    tokio::spawn(workcell::http::serve_modbus(mb, st));
+    addrs
+}
+
+/// (tag, `[modbus]` lines, register base, low word first, int32 scale of lengths and of angles).
+type Case = (&'static str, &'static str, u16, bool, Option<(f64, f64)>);
+
+async fn mb_read(
+    ctx: &mut tokio_modbus::client::Context,
+    addr: u16,
+    n: u16,
+) -> Result<Vec<u16>, tokio_modbus::ExceptionCode> {
+    use tokio_modbus::client::Reader;
+    ctx.read_holding_registers(addr, n).await.unwrap()
+}
+
+#[tokio::test]
+async fn a_modbus_plc_triggers_waits_and_reads_the_pick_in_every_encoding() {
+    use tokio_modbus::client::{tcp, Reader, Writer};
+    use tokio_modbus::{ExceptionCode, Slave};
+    let cases: [Case; 3] = [
+        (
+            "abcd",
+            "encoding = \"float32\"\nword_order = \"ABCD\"",
+            0,
+            false,
+            None,
+        ),
+        (
+            "cdab",
+            "word_order = \"CDAB\"\nregister_base = 100\nunit_id = 7",
+            100,
+            true,
+            None,
+        ),
+        (
+            "int32",
+            "encoding = \"int32\"\nword_order = \"ABCD\"\nmm_per_count = 0.01\ndeg_per_count = 0.001",
+            0,
+            false,
+            Some((0.01, 0.001)),
+        ),
+    ];
+    for (tag, toml, base, low_first, int) in cases {
+        let (http, mb) = serve_modbus(tag, toml).await;
+        let unit = if tag == "cdab" { 7 } else { 1 };
+        let mut ctx = tcp::connect_slave(mb, Slave(unit)).await.unwrap();
+        // Ready once the folder camera has a frame.
+        let mut state = 0;
+        for _ in 0..100 {
+            state = mb_read(&mut ctx, base + reg::STATE, 1).await.unwrap()[0];
+            if state & reg::READY != 0 {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        assert_eq!(state & reg::READY, reg::READY, "{tag}: ready");
+        // Trigger seq 7 (best target, no current joints) in one write.
+        ctx.write_multiple_registers(base + reg::TRIGGER, &[1, 7, 0, 0])
+            .await
+            .unwrap()
+            .unwrap();
+        // Busy until done; another seq meanwhile is refused with "server busy", nothing written.
+        let early = mb_read(&mut ctx, base + reg::ECHO_SEQ, 4).await.unwrap();
+        assert!(
+            early[1] & reg::BUSY != 0 || early[1] & reg::DONE != 0,
+            "{tag}: {early:?}"
+        );
+        if early[1] & reg::BUSY != 0 {
+            assert_eq!(early[3], 7, "{tag}: busy_seq");
+            let other = ctx
+                .write_multiple_registers(base + reg::TRIGGER, &[1, 8, 0, 0])
+                .await
+                .unwrap();
+            assert_eq!(other, Err(ExceptionCode::ServerDeviceBusy), "{tag}");
+        }
+        let mut hs = early;
+        for _ in 0..200 {
+            hs = mb_read(&mut ctx, base + reg::ECHO_SEQ, 4).await.unwrap();
+            if hs[1] & reg::DONE != 0 && hs[0] == 7 {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        assert_eq!(
+            (hs[0], hs[1] & reg::DONE, hs[2]),
+            (7, reg::DONE, 0),
+            "{tag}: done, status 0: {hs:?}"
+        );
+        assert_eq!(hs[1] & reg::BUSY, 0, "{tag}: not busy when done");
+        let result = mb_read(&mut ctx, base + reg::JOINTS, reg::END - reg::JOINTS)
+            .await
+            .unwrap();
+        assert_eq!(
+            mb_read(&mut ctx, base + reg::TRIGGER, 2).await.unwrap(),
+            vec![0, 7],
+            "{tag}: trigger cleared"
+        );
+        // A retried seq starts no second motion: the same registers, frame age included.
+        ctx.write_multiple_registers(base + reg::TRIGGER, &[1, 7])
+            .await
+            .unwrap()
+            .unwrap();
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        assert_eq!(
+            mb_read(&mut ctx, base + reg::JOINTS, reg::END - reg::JOINTS)
+                .await
+                .unwrap(),
+            result,
+            "{tag}: retry"
+        );
+        // The same image over /v1/plc/pick (a new seq): the same joints, to the register resolution.
+        let a = plc(http, "/v1/plc/pick", r#"{"seq": 9}"#, "").await.json();
+        assert_eq!(a["st"], 0, "{a}");
+        let (len, ang) = match int {
+            Some((l, d)) => (Some(l), Some(d)),
+            None => (None, None),
+        };
+        for j in 0..6u16 {
+            let at = usize::from(2 * j);
+            let got = value(&result[at..at + 2], low_first, ang);
+            let want = a[format!("j{}", j + 1)].as_f64().unwrap();
+            // HTTP has 2 decimals; float32 keeps ~7 digits, int32 0.001°.
+            assert!(
+                (got - want).abs() <= 0.005 + 1e-4,
+                "{tag}: j{} {got} vs {want}",
+                j + 1
+            );
+        }
+        let x = value(
+            &result[usize::from(reg::XYZ - reg::JOINTS)..][..2],
+            low_first,
+            len,
+        );
+        assert!(
+            (x - a["x"].as_f64().unwrap()).abs() <= 0.006,
+            "{tag}: x {x} vs {}",
+            a["x"]
+        );
+        let gw = value(
+            &result[usize::from(reg::GRIP_WIDTH - reg::JOINTS)..][..2],
+            low_first,
+            len,
+        );
+        assert!(
+            (gw - a["gw"].as_f64().unwrap()).abs() <= 0.06,
+            "{tag}: gw {gw} vs {}",
+            a["gw"]
+        );
+        assert_eq!(
+            u64::from(result[usize::from(reg::CANDIDATES - reg::JOINTS)]),
+            a["nc"].as_u64().unwrap()
+        );
+        // The HTTP pick's seq is in the same store: seq 9 over Modbus is that answer, not a motion.
+        ctx.write_multiple_registers(base + reg::TRIGGER, &[1, 9])
+            .await
+            .unwrap()
+            .unwrap();
+        let hs9 = mb_read(&mut ctx, base + reg::ECHO_SEQ, 3).await.unwrap();
+        assert_eq!((hs9[0], hs9[2]), (9, 0), "{tag}");
+        // Standard exceptions.
+        let past_end = ctx.read_holding_registers(base + reg::END, 1).await.unwrap();
+        assert_eq!(past_end, Err(ExceptionCode::IllegalDataAddress), "{tag}");
+        let into_result = ctx.write_single_register(base + reg::JOINTS, 1).await.unwrap();
+        assert_eq!(into_result, Err(ExceptionCode::IllegalDataAddress), "{tag}");
+        assert_eq!(
+            ctx.read_coils(base, 1).await.unwrap(),
+            Err(ExceptionCode::IllegalFunction),
+            "{tag}"
+        );
+        let too_many = ctx.read_holding_registers(base, 126).await;
+        assert!(
+            matches!(too_many, Ok(Err(ExceptionCode::IllegalDataValue)) | Err(_)),
+            "{tag}: {too_many:?}"
+        );
+        let seq0 = ctx
+            .write_multiple_registers(base + reg::TRIGGER, &[1, 0])
+            .await
+            .unwrap();
+        assert_eq!(seq0, Err(ExceptionCode::IllegalDataValue), "{tag}: seq 0");
+        let no_part = ctx
+            .write_multiple_registers(base + reg::TRIGGER, &[1, 11, 999])
+            .await
+            .unwrap();
+        assert_eq!(no_part, Err(ExceptionCode::IllegalDataValue), "{tag}: part 999");
+        let mut wrong_unit = tcp::connect_slave(mb, Slave(unit + 1)).await.unwrap();
+        let w = wrong_unit
+            .read_holding_registers(base + reg::STATE, 1)
+            .await
+            .unwrap();
+        assert_eq!(w, Err(ExceptionCode::GatewayTargetDevice), "{tag}: unit");
+        // A client sending garbage is dropped; the HTTP side and other Modbus clients keep serving.
+        let mut junk = TcpStream::connect(mb).await.unwrap();
+        junk.write_all(&[0xff; 300]).await.unwrap();
+        let mut sink = [0u8; 16];
+        let _ = tokio::time::timeout(Duration::from_secs(2), junk.read(&mut sink)).await;
+        assert_eq!(get(http, "/healthz").await.status, 200);
+        assert_eq!(
+            mb_read(&mut ctx, base + reg::ECHO_SEQ, 1).await.unwrap(),
+            vec![9],
+            "{tag}: still serving"
+        );
+    }
+}

@@ -215,5 +215,26 @@ pub fn resolved_cell(c: &Cell) -> serde_json::Value {
         },
         "robot": robot,
         "cameras": c.cameras.iter().map(|s| s.id.clone()).collect::<Vec<_>>(),
+        "modbus": c.modbus.as_ref().map(|m| {
+            let (encoding, scale) = match m.encoding {
+                crate::config::modbus::Encoding::Float32 => ("float32", json!(null)),
+                crate::config::modbus::Encoding::Int32(s) => ("int32", json!({
+                    "mm_per_count": s.mm, "deg_per_count": s.deg,
+                    "orientation_per_count": s.orientation, "n_per_count": s.n,
+                })),
+            };
+            json!({
+                "bind": m.bind.to_string(),
+                "unit_id": m.unit_id,
+                "register_base": m.register_base,
+                "camera": m.camera.clone().or_else(|| c.cameras.first().map(|s| s.id.clone())),
+                "encoding": encoding,
+                "scale": scale,
+                "word_order": match m.word_order {
+                    crate::config::modbus::WordOrder::Abcd => "ABCD",
+                    crate::config::modbus::WordOrder::Cdab => "CDAB",
+                },
+            })
+        }),
     })
 }

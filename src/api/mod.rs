@@ -10,6 +10,7 @@ mod cameras;
 mod cell;
 mod error;
 mod fuzzy;
+pub mod modbus;
 mod motion;
 mod overlay;
 mod perception;

@@ -165,6 +165,17 @@ pub struct Layout {
 }
 
 impl Layout {
+    /// Per joint: prismatic (mm) or revolute (deg).
+    pub fn prismatic(&self) -> &[bool] {
+        &self.prismatic
+    }
+
+    /// Whether the orientation values are angles in degrees (KUKA, FANUC) rather than unitless or
+    /// radians (ABB quaternion, UR rotation vector).
+    pub fn orientation_in_degrees(&self) -> bool {
+        matches!(self.vendor, VendorFormat::Kuka | VendorFormat::Fanuc)
+    }
+
     pub fn of(cell: &Cell) -> Layout {
         let (prismatic, vendor) = match &cell.robot {
             Some(rc) => (

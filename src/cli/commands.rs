@@ -392,6 +392,16 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
             .await
             .map_err(|e| Error::new(ErrorCode::BadArgument, format!("cannot bind {addr}: {e}")))?;
         eprintln!("workcell listening on http://{addr}");
+        if let Some(m) = state.cell().modbus.clone() {
+            let l = tokio::net::TcpListener::bind(m.bind).await.map_err(|e| {
+                Error::new(
+                    ErrorCode::BadArgument,
+                    format!("cannot bind modbus {}: {e}", m.bind),
+                )
+            })?;
+            eprintln!("workcell modbus tcp on {} (unit {})", m.bind, m.unit_id);
+            tokio::spawn(crate::http::serve_modbus(l, state.clone()));
+        }
         if a.watch_s.is_finite() && a.watch_s > 0.0 {
             let period = std::time::Duration::from_secs_f64(a.watch_s.clamp(0.05, 3600.0));
             tokio::spawn(crate::http::watch(state.clone(), period));

@@ -11,6 +11,7 @@ pub use plane::{PlaneError, WorkPlane, PLANE_AGREE_M, PLANE_AGREE_RAD};
 use raw::RawCell;
 
 pub mod cameras;
+pub mod modbus;
 mod plane;
 mod raw;
 mod robot;
@@ -164,6 +165,8 @@ pub struct Cell {
     pub rays: std::sync::OnceLock<RayMap>,
     /// Camera sources (`[[cameras]]`), in file order.
     pub cameras: Vec<cameras::CameraSource>,
+    /// The Modbus TCP server (`[modbus]`); none: no Modbus.
+    pub modbus: Option<modbus::ModbusConfig>,
 }
 
 /// Errors of cell loading: the file, the key and what is wrong.
@@ -342,8 +345,14 @@ impl Cell {
             tags::resolve_auto_search(&mut tags, &camera, &plane).map_err(|e| key_err("tags.search", e))?;
         }
         let cameras = cameras::camera_sources(&raw.cameras, dir, &at)?;
+        let camera_ids: Vec<&str> = cameras.iter().map(|c| c.id.as_str()).collect();
+        let modbus = match &raw.modbus {
+            Some(m) => Some(modbus::modbus(m, &camera_ids, &at)?),
+            None => None,
+        };
         Ok(Cell {
             cameras,
+            modbus,
             camera_ref: raw.camera.display().to_string(),
             camera_file: std::fs::canonicalize(&camera_path).unwrap_or_else(|_| camera_path.clone()),
             robot,

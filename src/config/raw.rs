@@ -195,6 +195,7 @@ pub(super) struct RawCell {
     pub vendor_format: Option<String>,
     #[serde(default)]
     pub cameras: Vec<RawCameraSource>,
+    pub modbus: Option<super::modbus::RawModbus>,
 }
 
 #[derive(Debug, Deserialize)]

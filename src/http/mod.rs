@@ -16,6 +16,7 @@ mod conn;
 mod error;
 mod extract;
 mod metrics;
+mod modbus;
 mod pool;
 mod record;
 mod routes;
@@ -23,6 +24,7 @@ mod state;
 
 pub use auth::authorized;
 pub use error::{status_of, ApiError};
+pub use modbus::serve_modbus;
 pub use state::{AppState, Settings};
 
 use crate::error::ErrorCode;

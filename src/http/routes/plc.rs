@@ -34,11 +34,17 @@ pub const KEPT_ANSWERS: usize = 64;
 /// Largest PLC request body (its fields are a few dozen bytes).
 const MAX_BODY: usize = 8 << 10;
 
+/// A stored answer: the flat text `/v1/plc/*` sends, and its numbers (the Modbus registers).
+pub(in crate::http) struct Stored {
+    pub text: Arc<str>,
+    pub flat: api::Flat,
+}
+
 #[derive(Default)]
 struct Inner {
     /// The seq being picked now.
     running: Option<u64>,
-    answers: VecDeque<(u64, Arc<str>)>,
+    answers: VecDeque<(u64, Arc<Stored>)>,
     /// The last answered seq and its status.
     last: Option<(u64, u32)>,
 }
@@ -55,7 +61,8 @@ impl PlcStore {
         self.inner.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    fn stored(&self, seq: u64) -> Option<Arc<str>> {
+    /// The stored answer of `seq`.
+    pub(in crate::http) fn stored(&self, seq: u64) -> Option<Arc<Stored>> {
         self.lock()
             .answers
             .iter()
@@ -63,7 +70,14 @@ impl PlcStore {
             .map(|(_, a)| a.clone())
     }
 
-    fn finish(&self, seq: u64, status: u32, answer: Arc<str>) {
+    /// The seq being picked now.
+    pub(in crate::http) fn running(&self) -> Option<u64> {
+        self.lock().running
+    }
+
+    fn finish(&self, seq: u64, answer: Stored) {
+        let status = answer.flat.status;
+        let answer = Arc::new(answer);
         let mut g = self.lock();
         g.answers.retain(|(s, _)| *s != seq);
         g.answers.push_back((seq, answer));
@@ -80,14 +94,51 @@ impl PlcStore {
 }
 
 /// What a pick request finds in the store.
-enum Slot {
-    Stored(Arc<str>),
-    /// This seq is running: wait for its answer.
+pub(in crate::http) enum Slot {
+    Stored(Arc<Stored>),
+    /// This seq is running (a retry): its answer comes.
     Running,
-    /// Another seq is running.
+    /// Another seq is running: refused, not stored (it can be sent again).
     Busy,
-    /// Ours to run.
-    Start,
+    /// Started now.
+    Started,
+}
+
+/// A PLC pick of `req.seq` (HTTP or Modbus): its stored answer, or it is running, or another seq
+/// is (busy), or it is started now in its own task (bounded by `serve --plc-timeout-ms`), so a client
+/// that goes away still finds the answer when it asks again. One motion per seq.
+pub(in crate::http) fn start(st: &AppState, req: api::PlcRequest, started: Instant) -> Slot {
+    let seq = req.seq;
+    let store = st.plc();
+    let slot = {
+        let mut g = store.lock();
+        if let Some(a) = g.answers.iter().find(|(s, _)| *s == seq) {
+            Slot::Stored(a.1.clone())
+        } else {
+            match g.running {
+                Some(r) if r == seq => Slot::Running,
+                Some(_) => Slot::Busy,
+                None => {
+                    g.running = Some(seq);
+                    Slot::Started
+                }
+            }
+        }
+    };
+    if let Slot::Started = slot {
+        let st2 = st.clone();
+        tokio::spawn(async move {
+            let (flat, text) = run(&st2, req, started).await;
+            st2.plc().finish(
+                seq,
+                Stored {
+                    text: text.into(),
+                    flat,
+                },
+            );
+        });
+    }
+    slot
 }
 
 fn flat(body: impl Into<String>) -> Response {
@@ -121,32 +172,10 @@ async fn pick(State(st): State<AppState>, Query(q): Query<Vec<(String, String)>>
     };
     let seq = req.seq;
     let store = st.plc();
-    let slot = {
-        let mut g = store.lock();
-        if let Some(a) = g.answers.iter().find(|(s, _)| *s == seq) {
-            Slot::Stored(a.1.clone())
-        } else {
-            match g.running {
-                Some(r) if r == seq => Slot::Running,
-                Some(_) => Slot::Busy,
-                None => {
-                    g.running = Some(seq);
-                    Slot::Start
-                }
-            }
-        }
-    };
-    match slot {
-        Slot::Stored(a) => return flat(a.to_string()),
+    match start(&st, req, started) {
+        Slot::Stored(a) => return flat(a.text.to_string()),
         Slot::Busy => return flat(refusal(&st, ErrorCode::Busy, seq)),
-        Slot::Running => {}
-        Slot::Start => {
-            let st2 = st.clone();
-            tokio::spawn(async move {
-                let (status, answer) = run(&st2, req, started).await;
-                st2.plc().finish(seq, status, answer.into());
-            });
-        }
+        Slot::Running | Slot::Started => {}
     }
     // Wait for this seq's answer (ours, or the first call's when this is a retry).
     let wait = st.settings().plc_timeout + std::time::Duration::from_secs(1);
@@ -156,7 +185,7 @@ async fn pick(State(st): State<AppState>, Query(q): Query<Vec<(String, String)>>
         tokio::pin!(notified);
         notified.as_mut().enable();
         if let Some(a) = store.stored(seq) {
-            return flat(a.to_string());
+            return flat(a.text.to_string());
         }
         if tokio::time::timeout_at(until, notified).await.is_err() {
             // The pick task bounds itself by plc_timeout; this is a last resort.
@@ -167,7 +196,7 @@ async fn pick(State(st): State<AppState>, Query(q): Query<Vec<(String, String)>>
 
 /// One PLC pick: the frame (the latest fresh one, or with `fresh` the next one, waited for up to
 /// 80 % of the timeout), the plan on the pool, the flat answer; the whole within `serve --plc-timeout-ms` (else `TIMEOUT`).
-async fn run(st: &AppState, req: api::PlcRequest, started: Instant) -> (u32, String) {
+async fn run(st: &AppState, req: api::PlcRequest, started: Instant) -> (api::Flat, String) {
     let cell = st.cell();
     let layout = api::Layout::of(&cell);
     let seq = req.seq;
@@ -221,7 +250,8 @@ async fn run(st: &AppState, req: api::PlcRequest, started: Instant) -> (u32, Str
         Err(_) => api::Flat::refusal(&layout, ErrorCode::Timeout, seq),
     };
     flat.ms = started.elapsed().as_millis() as u64;
-    (flat.status, flat.render(&layout))
+    let text = flat.render(&layout);
+    (flat, text)
 }
 
 /// A stored answer, byte for byte; `BUSY` while that seq runs, `NOT_FOUND` when it is not stored.
@@ -245,7 +275,7 @@ async fn result(State(st): State<AppState>, Query(q): Query<Vec<(String, String)
     };
     let store = st.plc();
     if let Some(a) = store.stored(seq) {
-        return flat(a.to_string());
+        return flat(a.text.to_string());
     }
     let running = store.lock().running == Some(seq);
     flat(refusal(
@@ -259,6 +289,22 @@ async fn result(State(st): State<AppState>, Query(q): Query<Vec<(String, String)
     ))
 }
 
+/// Why a PLC pick on `camera` (none: the cell's first) could not run now: no robot or camera
+/// configured, or the camera's frame missing, stale or the camera down; None when it could.
+pub(in crate::http) fn problem(st: &AppState, camera: Option<&str>) -> Option<ErrorCode> {
+    let cell = st.cell();
+    if cell.robot.is_none() {
+        return Some(ErrorCode::NotConfigured);
+    }
+    let Some(id) = camera.or(cell.cameras.first().map(|c| c.id.as_str())) else {
+        return Some(ErrorCode::NotConfigured);
+    };
+    match st.sources().get(id) {
+        Ok(s) => s.fresh().err().map(|e| e.code()),
+        Err(e) => Some(e.code()),
+    }
+}
+
 /// Ready, busy or error, the last answered seq, and the longest answer this cell can give.
 async fn status(State(st): State<AppState>) -> Response {
     let cell = st.cell();
@@ -266,19 +312,7 @@ async fn status(State(st): State<AppState>) -> Response {
         let g = st.plc().lock();
         (g.running.is_some(), g.last)
     };
-    let problem = if cell.robot.is_none() {
-        Some(ErrorCode::NotConfigured)
-    } else {
-        match cell.cameras.first() {
-            None => Some(ErrorCode::NotConfigured),
-            Some(c) => st
-                .sources()
-                .get(&c.id)
-                .ok()
-                .and_then(|s| s.fresh().err())
-                .map(|e| e.code()),
-        }
-    };
+    let problem = problem(&st, None);
     let state = if running {
         1
     } else if problem.is_some() {

@@ -1,0 +1,160 @@
+//! `[modbus]`: the Modbus TCP server of `workcell serve` (the PLC pick flow on registers; the map is
+//! `api::modbus`). Loopback by default; the encodings PLCs differ in: IEEE-754 float32 in two
+//! registers or scaled int32, either word order.
+
+use super::{CellError, KeyErr};
+use serde::Deserialize;
+use std::net::SocketAddr;
+
+/// The default bind address (loopback; 502 is the standard port but needs root).
+pub const DEFAULT_BIND: &str = "127.0.0.1:5020";
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawModbus {
+    pub bind: Option<String>,
+    pub unit_id: Option<u16>,
+    pub register_base: Option<u32>,
+    pub camera: Option<String>,
+    /// `float32` (default) or `int32`.
+    pub encoding: Option<String>,
+    /// `ABCD` (default: high word first, Modbus' big-endian) or `CDAB` (low word first).
+    pub word_order: Option<String>,
+    /// int32 scaling: one count is this many mm (lengths, speeds per s), degrees (revolute joints,
+    /// KUKA/FANUC angles), orientation units (ABB quaternion, UR rotation vector in rad) and newtons.
+    pub mm_per_count: Option<f64>,
+    pub deg_per_count: Option<f64>,
+    pub orientation_per_count: Option<f64>,
+    pub n_per_count: Option<f64>,
+}
+
+/// How a 32-bit value's two registers are ordered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WordOrder {
+    /// High word first (the Modbus convention, "big-endian").
+    Abcd,
+    /// Low word first ("word-swapped", as many PLCs and most Schneider/Modicon tools).
+    Cdab,
+}
+
+/// One count of int32 mode, per quantity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scale {
+    pub mm: f64,
+    pub deg: f64,
+    pub orientation: f64,
+    pub n: f64,
+}
+
+impl Default for Scale {
+    fn default() -> Self {
+        Scale {
+            mm: 0.01,
+            deg: 0.001,
+            orientation: 0.0001,
+            n: 0.1,
+        }
+    }
+}
+
+/// How values are put into registers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Encoding {
+    Float32,
+    /// Two's-complement int32 counts of `Scale`.
+    Int32(Scale),
+}
+
+/// The validated `[modbus]` section.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModbusConfig {
+    pub bind: SocketAddr,
+    pub unit_id: u8,
+    /// Added to every address of the map (PLCs that count from 1, or maps placed above others).
+    pub register_base: u16,
+    /// The camera whose frames a trigger picks on; none: the cell's first camera.
+    pub camera: Option<String>,
+    pub encoding: Encoding,
+    pub word_order: WordOrder,
+}
+
+/// Registers the map spans (command, handshake, result); `register_base` leaves room for them.
+pub const MAP_REGISTERS: u32 = 200;
+
+pub(super) fn modbus(raw: &RawModbus, camera_ids: &[&str], at: &KeyErr) -> Result<ModbusConfig, CellError> {
+    let bind_text = raw.bind.as_deref().unwrap_or(DEFAULT_BIND);
+    let bind: SocketAddr = bind_text.parse().map_err(|_| {
+        at.err(
+            "modbus.bind",
+            format!("`{bind_text}`: an address and port, e.g. 127.0.0.1:5020"),
+        )
+    })?;
+    let unit_id = match raw.unit_id.unwrap_or(1) {
+        u @ 0..=247 => u as u8,
+        // 248–255 are reserved; 255 is a gateway's "no unit" in Modbus TCP and accepted too.
+        255 => 255,
+        u => return Err(at.err("modbus.unit_id", format!("0–247 (or 255), got {u}"))),
+    };
+    let base = raw.register_base.unwrap_or(0);
+    if base + MAP_REGISTERS > 65_536 {
+        return Err(at.err(
+            "modbus.register_base",
+            format!(
+                "the map needs {MAP_REGISTERS} registers: at most {}, got {base}",
+                65_536 - MAP_REGISTERS
+            ),
+        ));
+    }
+    if let Some(c) = &raw.camera {
+        if !camera_ids.contains(&c.as_str()) {
+            return Err(at.err(
+                "modbus.camera",
+                format!("`{c}` is not one of the cell's [[cameras]]"),
+            ));
+        }
+    }
+    let word_order = match raw.word_order.as_deref().unwrap_or("ABCD") {
+        "ABCD" | "abcd" => WordOrder::Abcd,
+        "CDAB" | "cdab" => WordOrder::Cdab,
+        o => return Err(at.err("modbus.word_order", format!("`ABCD` or `CDAB`, got `{o}`"))),
+    };
+    let scale_keys = [
+        ("modbus.mm_per_count", raw.mm_per_count),
+        ("modbus.deg_per_count", raw.deg_per_count),
+        ("modbus.orientation_per_count", raw.orientation_per_count),
+        ("modbus.n_per_count", raw.n_per_count),
+    ];
+    for (k, v) in scale_keys {
+        if let Some(v) = v {
+            if !(v.is_finite() && v > 0.0 && v <= 1e3) {
+                return Err(at.err(k, format!("a count must be a positive size up to 1000, got {v}")));
+            }
+        }
+    }
+    let encoding = match raw.encoding.as_deref().unwrap_or("float32") {
+        "float32" => {
+            if let Some((k, _)) = scale_keys.iter().find(|(_, v)| v.is_some()) {
+                return Err(at.err(k, "scaling is for `encoding = \"int32\"`".into()));
+            }
+            Encoding::Float32
+        }
+        "int32" => {
+            let d = Scale::default();
+            Encoding::Int32(Scale {
+                mm: raw.mm_per_count.unwrap_or(d.mm),
+                deg: raw.deg_per_count.unwrap_or(d.deg),
+                orientation: raw.orientation_per_count.unwrap_or(d.orientation),
+                n: raw.n_per_count.unwrap_or(d.n),
+            })
+        }
+        e => return Err(at.err("modbus.encoding", format!("`float32` or `int32`, got `{e}`"))),
+    };
+    Ok(ModbusConfig {
+        bind,
+        unit_id,
+        register_base: base as u16,
+        camera: raw.camera.clone(),
+        encoding,
+        word_order,
+    })
+}

@@ -527,7 +527,13 @@ async fn a_software_triggered_genicam_camera_takes_a_frame_per_fresh_pick() {
         "trig",
         "[[cameras]]\nid = \"gige\"\nsource = \"genicam\"\ndevice = \"127.0.0.1\"\nregion_px = [0, 0, 1280, 720]\ntrigger = \"software\"\n",
     );
-    let addr = serve(&cell, quiet()).await;
+    // The service's default PLC time (5 s, of which 4 s for the triggered frame): on a loaded CI
+    // machine the simulator's frame took longer than the 1.2 s of `quiet()`.
+    let settings = Settings {
+        plc_timeout: Duration::from_secs(5),
+        ..quiet()
+    };
+    let addr = serve(&cell, settings).await;
     within(15, "the triggered camera connects", || async {
         camera_state(addr, "gige").await.1
     })
@@ -548,8 +554,9 @@ async fn a_software_triggered_genicam_camera_takes_a_frame_per_fresh_pick() {
         .await;
         assert!(
             !CAMERA_STATES.iter().any(|c| c.numeric() as u64 == st(&a)),
-            "{}",
-            a.text()
+            "{}; the camera: {}",
+            a.text(),
+            get(addr, "/v1/cameras").await.text()
         );
         assert_eq!(camera_state(addr, "gige").await.0, seq - 1);
     }
@@ -619,7 +626,7 @@ async fn serve_modbus(tag: &str, modbus: &str) -> (std::net::SocketAddr, std::ne
     let cell = cell_with_cameras(
         &format!("modbus_{tag}"),
         &format!(
-            "[[cameras]]\nid = \"table\"\nsource = \"folder\"\npath = \"{}\"\ninterval_ms = 50\n\n[modbus]\n{modbus}\n",
+            "[[cameras]]\nid = \"table\"\nsource = \"folder\"\npath = \"{}\"\ninterval_ms = 50\n\n[[cameras]]\nid = \"station\"\nsource = \"push\"\n\n[modbus]\n{modbus}\n",
             frames.display()
         ),
     );
@@ -671,6 +678,7 @@ async fn a_modbus_plc_triggers_waits_and_reads_the_pick_in_every_encoding() {
             Some((0.01, 0.001)),
         ),
     ];
+    let mut saw_busy = 0;
     for (tag, toml, base, low_first, int) in cases {
         let (http, mb) = serve_modbus(tag, toml).await;
         let unit = if tag == "cdab" { 7 } else { 1 };
@@ -697,6 +705,7 @@ async fn a_modbus_plc_triggers_waits_and_reads_the_pick_in_every_encoding() {
             "{tag}: {early:?}"
         );
         if early[1] & reg::BUSY != 0 {
+            saw_busy += 1;
             assert_eq!(early[3], 7, "{tag}: busy_seq");
             let other = ctx
                 .write_multiple_registers(base + reg::TRIGGER, &[1, 8, 0, 0])
@@ -830,5 +839,78 @@ async fn a_modbus_plc_triggers_waits_and_reads_the_pick_in_every_encoding() {
             vec![9],
             "{tag}: still serving"
         );
+    }
+    // A pick takes milliseconds and the read after the trigger well under one: busy was seen.
+    assert!(saw_busy >= 1, "busy seen in {saw_busy} of 3 settings");
+}
+
+/// Polls the handshake until `seq` is done; returns [echo_seq, state, status, busy_seq].
+async fn mb_done(ctx: &mut tokio_modbus::client::Context, seq: u16) -> Vec<u16> {
+    let mut hs = Vec::new();
+    for _ in 0..300 {
+        hs = mb_read(ctx, reg::ECHO_SEQ, 4).await.unwrap();
+        if hs[0] == seq && hs[1] & reg::DONE != 0 {
+            return hs;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    panic!("seq {seq} not done: {hs:?}");
+}
+
+#[tokio::test]
+async fn a_modbus_trigger_without_a_frame_gives_its_status_and_current_joints_rank_the_solutions() {
+    use tokio_modbus::client::{tcp, Writer};
+    use tokio_modbus::Slave;
+    let (http, mb) = serve_modbus("noframe", "camera = \"station\"").await;
+    let mut ctx = tcp::connect_slave(mb, Slave(1)).await.unwrap();
+    // The push camera has no frame yet: not ready, and a trigger is answered NO_FRAME (62).
+    assert_eq!(mb_read(&mut ctx, reg::STATE, 1).await.unwrap()[0] & reg::READY, 0);
+    ctx.write_multiple_registers(reg::TRIGGER, &[1, 3, 0, 0])
+        .await
+        .unwrap()
+        .unwrap();
+    let hs = mb_done(&mut ctx, 3).await;
+    assert_eq!(hs[2], ErrorCode::NoFrame.numeric() as u16, "{hs:?}");
+    assert_eq!(hs[1] & 8, 8, "error bit");
+    let result = mb_read(&mut ctx, reg::JOINTS, reg::END - reg::JOINTS)
+        .await
+        .unwrap();
+    assert!(
+        result.iter().all(|w| *w == 0),
+        "a refusal has no values: {result:?}"
+    );
+    // A frame arrives: ready; a pick with the current joints (float32, ABCD) gives the joints the
+    // HTTP route gives for the same current joints.
+    push(http, "station", &demo_png()).await;
+    assert_eq!(
+        mb_read(&mut ctx, reg::STATE, 1).await.unwrap()[0] & reg::READY,
+        reg::READY
+    );
+    let current = [0.0f32, 10.0, -20.0, 0.0, 60.0, 0.0];
+    let mut block = vec![1u16, 4, 0, 1];
+    for q in current {
+        let b = q.to_bits();
+        block.extend([(b >> 16) as u16, b as u16]);
+    }
+    ctx.write_multiple_registers(reg::TRIGGER, &block)
+        .await
+        .unwrap()
+        .unwrap();
+    let hs = mb_done(&mut ctx, 4).await;
+    assert_eq!(hs[2], 0, "{hs:?}");
+    let joints = mb_read(&mut ctx, reg::JOINTS, 12).await.unwrap();
+    let a = plc(
+        http,
+        "/v1/plc/pick",
+        r#"{"seq": 5, "camera": "station", "current_deg": [0, 10, -20, 0, 60, 0]}"#,
+        "",
+    )
+    .await
+    .json();
+    assert_eq!(a["st"], 0, "{a}");
+    for j in 0..6 {
+        let got = value(&joints[2 * j..2 * j + 2], false, None);
+        let want = a[format!("j{}", j + 1)].as_f64().unwrap();
+        assert!((got - want).abs() <= 0.005 + 1e-4, "j{} {got} vs {want}", j + 1);
     }
 }

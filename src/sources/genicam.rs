@@ -170,15 +170,23 @@ pub(super) fn run(src: Arc<Source>, cfg: Genicam) {
     }
 }
 
+/// Incomplete software-triggered frames triggered again per request.
+const RETRIGGERS: u32 = 3;
+
 /// Stores frames until the source stops (None) or the camera is lost (Some(reason)).
 fn stream_frames(src: &Source, o: &Open, cfg: &Genicam) -> Option<String> {
     let mut last_ok = Instant::now();
     let mut last_probe = Instant::now();
+    // Software trigger: an incomplete frame (packets lost, e.g. a receive buffer smaller than a
+    // frame) is triggered again, up to `RETRIGGERS` times per request, so the waiting pick gets a
+    // whole frame instead of NO_FRAME.
+    let mut retriggers_left = 0;
     loop {
         if src.stopping() {
             return None;
         }
         if cfg.trigger == Trigger::Software && src.take_trigger() {
+            retriggers_left = RETRIGGERS;
             if let Err(e) = o.camera.software_trigger() {
                 return Some(err("software trigger", e));
             }
@@ -201,6 +209,7 @@ fn stream_frames(src: &Source, o: &Open, cfg: &Genicam) -> Option<String> {
                 match stored {
                     Some(Ok(bytes)) => {
                         last_ok = Instant::now();
+                        retriggers_left = 0;
                         let _ = src.store(bytes, None);
                     }
                     Some(Err(e)) => {
@@ -208,6 +217,12 @@ fn stream_frames(src: &Source, o: &Open, cfg: &Genicam) -> Option<String> {
                     }
                     None => {
                         let _ = src.failed("incomplete frame (missing packets)".into());
+                        if cfg.trigger == Trigger::Software && retriggers_left > 0 {
+                            retriggers_left -= 1;
+                            if let Err(e) = o.camera.software_trigger() {
+                                return Some(err("software trigger", e));
+                            }
+                        }
                     }
                 }
             }

@@ -120,6 +120,8 @@ async function api(path, { method = "GET", body = null, headers = {}, raw = fals
       return { ok: false, status: 0, json: { error: { code: "NETWORK", message: `the service did not answer (${e.message})` } }, headers: new Headers() };
     }
     if (resp.status === 401 && attempt < 3) {
+      // Another request got a token meanwhile (this one was sent before): try that one first.
+      if (sessionStorage.getItem(TOKEN_KEY) !== token) continue;
       const t = await askToken(token ? "That token was refused: enter the service's token" : "Token required");
       if (t === null) return answer(resp, raw);
       sessionStorage.setItem(TOKEN_KEY, t);

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Runs schemathesis (pinned, from PyPI, in a venv under target/) against the live service: the
+# Runs schemathesis (pinned, from PyPI, in a venv in the user's cache, shared by every checkout of
+# this project on the machine as cargo's registry is) against the live service: the
 # binary given as $1 (default target/debug/workcell) serving the demo cell on a loopback port.
 # Fails when schemathesis reports a failure or when the server is not alive afterwards.
 set -euo pipefail
@@ -9,10 +10,11 @@ if [ ! -x "$BIN" ]; then
   echo "schemathesis: no $BIN (cargo test --all-targets builds it)" >&2
   exit 1
 fi
-VENV=target/schemathesis-venv
 ST_VERSION=4.32.5
+VENV=${WORKCELL_SCHEMATHESIS_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/workcell/schemathesis-$ST_VERSION}
 if [ ! -x "$VENV/bin/schemathesis" ] || ! "$VENV/bin/schemathesis" --version 2>/dev/null | grep -q "$ST_VERSION"; then
   echo "schemathesis: installing schemathesis==$ST_VERSION into $VENV"
+  mkdir -p "$(dirname "$VENV")"
   python3 -m venv "$VENV"
   "$VENV/bin/pip" install --quiet --disable-pip-version-check "schemathesis==$ST_VERSION"
 fi

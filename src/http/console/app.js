@@ -140,6 +140,12 @@ async function answer(resp, raw) {
   return out;
 }
 
+/** A failed answer in the status line: its code, HTTP status and message. */
+function bannerError(el, r) {
+  const [code, message] = errorOf(r);
+  banner(el, "bad", `${code} (${r.status})`, message);
+}
+
 /** The error of a failed answer as [code, message]. */
 function errorOf(r) {
   const e = r.json && r.json.error;
@@ -289,8 +295,7 @@ async function runPick() {
     const t = plan.target;
     banner(status, "ok", "OK", t ? `${t.name} (${t.kind}, ${t.method}, confidence ${num(t.confidence, 3)})` : "");
   } else {
-    const [code, message] = errorOf(r);
-    banner(status, "bad", `${code} (${r.status})`, message);
+    bannerError(status, r);
   }
 }
 
@@ -523,8 +528,7 @@ async function showCell() {
   banner(status, "busy", "Loading…");
   const r = await api("/v1/cell/resolved");
   if (!r.ok) {
-    const [code, message] = errorOf(r);
-    banner(status, "bad", `${code} (${r.status})`, message);
+    bannerError(status, r);
     body.replaceChildren();
     return;
   }
@@ -648,8 +652,7 @@ async function reloadCell() {
   banner(status, "busy", "Reloading…");
   const r = await api("/v1/cell/reload", { method: "POST" });
   if (!r.ok) {
-    const [code, message] = errorOf(r);
-    banner(status, "bad", `${code} (${r.status})`, message);
+    bannerError(status, r);
     return;
   }
   await showCell();
@@ -709,8 +712,7 @@ async function runCalibration(write) {
   for (const b of [$("cal-run"), $("cal-write")]) b.disabled = false;
   const body = $("cal-body");
   if (!r.ok) {
-    const [code, message] = errorOf(r);
-    banner(status, "bad", `${code} (${r.status})`, message);
+    bannerError(status, r);
     body.replaceChildren();
     return;
   }
@@ -804,8 +806,7 @@ async function sampleMetrics() {
   const r = await api("/metrics");
   const status = $("metrics-status");
   if (!r.ok) {
-    const [code, message] = errorOf(r);
-    banner(status, "bad", `${code} (${r.status})`, message);
+    bannerError(status, r);
     return;
   }
   const ms = parseMetrics(r.text || "");

@@ -198,14 +198,7 @@ fn plan_at_capture(
     let camera_from_plane = cell.camera_from_plane(capture).map_err(plane_err)?;
     let mut located = analyze::locate(cell, detector, img, &camera_from_plane)?;
     crate::budget::check("locating").map_err(AnalyzeError::from)?;
-    let mut plan = plan_located(
-        cell,
-        rc,
-        req,
-        &located,
-        (&base_from_camera, &camera_from_plane),
-        t0,
-    )?;
+    let mut plan = plan_located(cell, rc, req, &located, (base_from_camera, camera_from_plane), t0)?;
     plan.seen = Some(Seen {
         tags: std::mem::take(&mut located.tags),
         outlines: std::mem::take(&mut located.outlines),
@@ -221,13 +214,12 @@ fn plan_located(
     req: &PickRequest,
     located: &analyze::Located,
     (base_from_camera, camera_from_plane): (
-        &Transform<Base, Camera>,
-        &Transform<Camera, crate::geometry::frames::Plane>,
+        Transform<Base, Camera>,
+        Transform<Camera, crate::geometry::frames::Plane>,
     ),
     t0: Instant,
 ) -> Result<PickPlan, PipelineError> {
     let capture = req.current.as_deref();
-    let (base_from_camera, camera_from_plane) = (*base_from_camera, *camera_from_plane);
     let t_plan = Instant::now();
     let timings = located.timings_ms;
     let finish = |mut tm: analyze::StageTimings| {

@@ -286,6 +286,7 @@ fn synthetic(mode: Mode, n: usize, seed: u64) -> (Vec<Sample>, Transform<Any, An
         out.push(Sample {
             base_from_flange: noisy(&mut rng, &robot, NOISE_MM, NOISE_DEG),
             camera_from_target: noisy(&mut rng, &cam_from_target, NOISE_MM, NOISE_DEG),
+            sigma: None,
         });
     }
     (out, x)
@@ -316,6 +317,124 @@ fn hand_eye_both_modes_within_tolerance() {
     }
 }
 
+/// A set as the issue describes it: an exact robot, 0.5 mm / 0.05° per-axis noise on the target
+/// poses only.
+fn synthetic_exact_robot(mode: Mode, n: usize, seed: u64) -> (Vec<Sample>, Transform<Any, Any>) {
+    let mut rng = Rng::new(seed);
+    let x = pose(&mut rng, 0.1, 0.8);
+    let fixed = pose(&mut rng, 0.3, 0.8);
+    let samples = (0..n)
+        .map(|_| {
+            let p = pose(&mut rng, 0.3, 0.7);
+            let robot =
+                Transform::from_parts_unchecked(*p.rotation(), p.translation() + Vector3::new(0.4, 0.0, 0.4));
+            let cam_from_target = match mode {
+                Mode::EyeInHand => x.inverse() * robot.inverse() * fixed,
+                Mode::EyeToHand => x.inverse() * robot * fixed,
+            };
+            Sample {
+                base_from_flange: robot,
+                camera_from_target: noisy(&mut rng, &cam_from_target, NOISE_MM, NOISE_DEG),
+                sigma: None,
+            }
+        })
+        .collect();
+    (samples, x)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Issue 20: the reported hand-eye σ is honest. Over 300 fixed-seed trials (both modes), each of the
+/// six error components of X lies within ±2σ of its reported covariance in 90–98 % of trials (95.4 %
+/// for a right σ), and the joint refinement's median error is no worse than the best closed-form
+/// method's.
+#[test]
+fn hand_eye_sigma_covers_the_true_error_and_the_refinement_is_no_worse() {
+    use workcell::calibrate::hand_eye_ml::error_of;
+    const TRIALS: u64 = 300;
+    let mut within = [0usize; 6];
+    let (mut refined_mm, mut closed_mm, mut expected_mm, mut real_mm) = (vec![], vec![], vec![], vec![]);
+    let mut closed_deg = vec![];
+    let mut refined_deg = vec![];
+    for seed in 0..TRIALS {
+        let mode = if seed % 2 == 0 {
+            Mode::EyeInHand
+        } else {
+            Mode::EyeToHand
+        };
+        let (samples, truth) = synthetic_exact_robot(mode, 25, 1000 + seed);
+        let he = hand_eye::calibrate(mode, &samples).unwrap();
+        assert_eq!(he.method, "joint_ml", "seed {seed}: the refinement did not run");
+        let r = he.refined.as_ref().unwrap();
+        let e = error_of(&he.transform, &truth);
+        for k in 0..6 {
+            if e[k].abs() <= 2.0 * r.cov_x[(k, k)].sqrt() {
+                within[k] += 1;
+            }
+        }
+        let closed = he
+            .methods
+            .iter()
+            .find(|m| m.method == he.closed_form_method)
+            .unwrap();
+        let (dp, dr) = he.transform.distance_to(&truth);
+        let (cp, cr) = closed.transform.distance_to(&truth);
+        refined_mm.push(dp * 1e3);
+        refined_deg.push(dr.to_degrees());
+        closed_mm.push(cp * 1e3);
+        closed_deg.push(cr.to_degrees());
+        expected_mm.push(he.expected_error_mm);
+        real_mm.push(dp * 1e3);
+        assert!(he.methods.iter().any(|m| m.method == "joint_ml") && he.methods.len() >= 6);
+    }
+    let frac: Vec<f64> = within.iter().map(|&w| w as f64 / TRIALS as f64).collect();
+    let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+    eprintln!(
+        "hand-eye coverage at 2σ (ωx ωy ωz vx vy vz): {frac:.3?}; median error refined {:.3} mm {:.4}° vs closed-form {:.3} mm {:.4}°; \
+         RMS error {:.3} mm vs RMS expected {:.3} mm",
+        median(refined_mm.clone()),
+        median(refined_deg.clone()),
+        median(closed_mm.clone()),
+        median(closed_deg.clone()),
+        rms(&real_mm),
+        rms(&expected_mm)
+    );
+    for (k, f) in frac.iter().enumerate() {
+        assert!(
+            (0.90..=0.98).contains(f),
+            "component {k}: {f:.3} of trials within 2σ"
+        );
+    }
+    assert!(median(refined_mm.clone()) <= median(closed_mm) * 1.0001);
+    assert!(median(refined_deg) <= median(closed_deg) * 1.0001);
+    let ratio = rms(&real_mm) / rms(&expected_mm);
+    assert!((0.8..=1.25).contains(&ratio), "real / expected error {ratio:.3}");
+}
+
+/// Samples that state their σ are weighted by it and the covariance is not rescaled: a stated σ
+/// twice the real noise doubles the reported σ and shows as a reduced χ² of ≈ 1/4.
+#[test]
+fn hand_eye_with_stated_sigma_uses_it() {
+    let (mut samples, _) = synthetic_exact_robot(Mode::EyeInHand, 25, 77);
+    let free = hand_eye::calibrate(Mode::EyeInHand, &samples).unwrap();
+    for s in &mut samples {
+        s.sigma = Some((2.0 * NOISE_DEG.to_radians(), 2.0 * NOISE_MM * 1e-3));
+    }
+    let stated = hand_eye::calibrate(Mode::EyeInHand, &samples).unwrap();
+    let (f, s) = (free.refined.unwrap(), stated.refined.unwrap());
+    assert!(!s.sigma_estimated && f.sigma_estimated);
+    assert!(
+        (0.15..=0.4).contains(&s.reduced_chi2),
+        "reduced χ² {}",
+        s.reduced_chi2
+    );
+    let ratio = s.cov_x[(3, 3)].sqrt() / f.cov_x[(3, 3)].sqrt();
+    assert!((1.6..=2.5).contains(&ratio), "σ ratio {ratio}");
+}
+
 #[test]
 fn degenerate_hand_eye_sets_are_refused_with_codes() {
     let (samples, _) = synthetic(Mode::EyeInHand, 10, 3);
@@ -335,6 +454,7 @@ fn degenerate_hand_eye_sets_are_refused_with_codes() {
                 Vector3::new(rng.range(0.2, 0.5), rng.range(-0.2, 0.2), rng.range(0.2, 0.5)),
             ),
             camera_from_target: samples[0].camera_from_target,
+            sigma: None,
         })
         .collect();
     assert!(matches!(
@@ -349,6 +469,7 @@ fn degenerate_hand_eye_sets_are_refused_with_codes() {
                 Vector3::new(0.3 + 0.01 * k as f64, 0.0, 0.4),
             ),
             camera_from_target: samples[0].camera_from_target,
+            sigma: None,
         })
         .collect();
     assert_eq!(

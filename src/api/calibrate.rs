@@ -297,10 +297,62 @@ pub struct HandEyeAnswer {
     pub method: &'static str,
     pub methods: Vec<HandEyeMethod>,
     pub per_sample: Vec<SampleResidual>,
+    /// The best closed-form method (the refinement's start; `method` is `joint_ml` when refined).
+    pub closed_form_method: &'static str,
+    /// Largest distance between two closed-form methods' results.
     pub disagreement_mm: f64,
     pub disagreement_deg: f64,
+    /// RMS length of the result's error: √trace of its covariance's translation / rotation block.
     pub expected_error_mm: f64,
     pub expected_error_deg: f64,
+    /// The joint refinement's uncertainty; null when the refinement was degenerate.
+    pub uncertainty: Option<HandEyeUncertainty>,
+}
+
+/// The covariance of a hand-eye result (joint maximum-likelihood refinement), in the convention of
+/// the cell's `*_covariance` keys: `true = (R·exp([ω]×), t + v)`, ordered (ωx, ωy, ωz, vx, vy, vz),
+/// rad² and m².
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HandEyeUncertainty {
+    /// 6×6, for `mounting.base_from_camera_covariance` / `mounting.flange_from_camera_covariance`.
+    pub covariance: [[f64; 6]; 6],
+    /// Per-axis σ of the rotation (deg) and of the translation (mm, in the parent frame).
+    pub sigma_rotation_deg: [f64; 3],
+    pub sigma_translation_mm: [f64; 3],
+    /// The other unknown: base_from_target (eye-in-hand) or flange_from_target (eye-to-hand).
+    pub target_matrix: [[f64; 4]; 4],
+    pub target_sigma_rotation_deg: [f64; 3],
+    pub target_sigma_translation_mm: [f64; 3],
+    /// Per-axis σ of the target poses: stated by the samples, or estimated from the residuals.
+    pub measurement_sigma_mm: f64,
+    pub measurement_sigma_deg: f64,
+    pub measurement_sigma_estimated: bool,
+    /// Σ r²/σ² over the degrees of freedom: ≈ 1 when the stated σ fits the data (1 by construction
+    /// when σ was estimated).
+    pub reduced_chi2: f64,
+    /// Samples the robust loss down-weighted (normalised residual beyond 3σ).
+    pub downweighted_samples: Vec<usize>,
+}
+
+fn uncertainty_of(r: &crate::calibrate::hand_eye_ml::Refined) -> HandEyeUncertainty {
+    use crate::calibrate::hand_eye_ml::axis_sigmas;
+    let deg = |a: [f64; 3]| a.map(f64::to_degrees);
+    let mm = |a: [f64; 3]| a.map(|v| v * 1e3);
+    let (xr, xt) = axis_sigmas(&r.cov_x);
+    let (yr, yt) = axis_sigmas(&r.cov_y);
+    HandEyeUncertainty {
+        covariance: std::array::from_fn(|i| std::array::from_fn(|j| r.cov_x[(i, j)])),
+        sigma_rotation_deg: deg(xr),
+        sigma_translation_mm: mm(xt),
+        target_matrix: r.y.to_rows(),
+        target_sigma_rotation_deg: deg(yr),
+        target_sigma_translation_mm: mm(yt),
+        measurement_sigma_mm: r.sigma_position_m * 1e3,
+        measurement_sigma_deg: r.sigma_rotation_rad.to_degrees(),
+        measurement_sigma_estimated: r.sigma_estimated,
+        reduced_chi2: r.reduced_chi2,
+        downweighted_samples: r.downweighted.clone(),
+    }
 }
 
 impl From<&he::HandEye> for HandEyeAnswer {
@@ -331,10 +383,12 @@ impl From<&he::HandEye> for HandEyeAnswer {
                     rotation_deg: s.rotation_deg,
                 })
                 .collect(),
+            closed_form_method: h.closed_form_method,
             disagreement_mm: h.disagreement_mm,
             disagreement_deg: h.disagreement_deg,
             expected_error_mm: h.expected_error_mm,
             expected_error_deg: h.expected_error_deg,
+            uncertainty: h.refined.as_ref().map(uncertainty_of),
         }
     }
 }

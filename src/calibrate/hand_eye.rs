@@ -2,6 +2,7 @@
 //! (`base_from_camera`), by OpenCV's five hand-eye methods and the two robot-world/hand-eye methods,
 //! with gating of degenerate sample sets and quality figures as output.
 
+use super::hand_eye_ml as ml;
 use crate::geometry::frames::{rotation_angle, rotvec_from_matrix, Any, Transform};
 use crate::vision::backend;
 use nalgebra::{Matrix3, Vector3};
@@ -24,6 +25,9 @@ pub enum Mode {
 pub struct Sample {
     pub base_from_flange: Transform<Any, Any>,
     pub camera_from_target: Transform<Any, Any>,
+    /// Per-axis σ of the target pose's rotation (rad) and position (m), when the detector stated it
+    /// (e.g. a tag pose's covariance); None: estimated from the residuals.
+    pub sigma: Option<(f64, f64)>,
 }
 
 /// Why a sample set is refused.
@@ -205,12 +209,17 @@ pub struct HandEye {
     pub method: &'static str,
     pub methods: Vec<MethodResult>,
     pub per_sample: Vec<SampleResidual>,
-    /// Largest distance between any two methods' results.
+    /// The best closed-form method (smallest scatter), which the refinement started from.
+    pub closed_form_method: &'static str,
+    /// Largest distance between any two closed-form methods' results.
     pub disagreement_mm: f64,
     pub disagreement_deg: f64,
-    /// Expected error of the result: the residual RMS over √n.
+    /// Expected error of the result: the RMS length of its error, √trace of the covariance's
+    /// translation and rotation blocks (the closed-form fallback: residual RMS over √n).
     pub expected_error_mm: f64,
     pub expected_error_deg: f64,
+    /// The joint refinement (None when it was degenerate: the closed-form result stands).
+    pub refined: Option<super::hand_eye_ml::Refined>,
 }
 
 /// The transform that should be constant across samples if X is right: base_from_target (eye-in-hand)
@@ -323,7 +332,31 @@ pub fn calibrate(mode: Mode, samples: &[Sample]) -> Result<HandEye, HandEyeError
         .min_by(|a, b| (a.1.residual_mm + a.1.residual_deg).total_cmp(&(b.1.residual_mm + b.1.residual_deg)))
         .map(|(i, _)| i)
         .expect("non-empty");
-    let x = results[best].1;
+    let closed = results[best].1;
+    let measurements: Vec<ml::Measurement> = samples
+        .iter()
+        .zip(&robot)
+        .map(|(s, r)| ml::Measurement {
+            a: r.inverse(),
+            camera_from_target: s.camera_from_target,
+            sigma: s.sigma,
+        })
+        .collect();
+    let refined = ml::refine(&closed, &measurements);
+    let mut methods = methods;
+    let (x, method) = match &refined {
+        Some(r) => {
+            let (_, t, rr) = scatter(mode, &r.x, samples);
+            methods.push(MethodResult {
+                method: ml::METHOD,
+                transform: r.x,
+                residual_mm: t,
+                residual_deg: rr,
+            });
+            (r.x, ml::METHOD)
+        }
+        None => (closed, results[best].0),
+    };
     let (per_sample, rms_t, rms_r) = scatter(mode, &x, samples);
     let (mut dis_t, mut dis_r): (f64, f64) = (0.0, 0.0);
     for a in &results {
@@ -334,16 +367,25 @@ pub fn calibrate(mode: Mode, samples: &[Sample]) -> Result<HandEye, HandEyeError
         }
     }
     let sq = (samples.len() as f64).sqrt();
+    let (expected_error_mm, expected_error_deg) = match &refined {
+        Some(r) => {
+            let (rot, pos) = ml::rms_lengths(&r.cov_x);
+            (pos * 1e3, rot.to_degrees())
+        }
+        None => (rms_t / sq, rms_r / sq),
+    };
     Ok(HandEye {
         mode,
         transform: x,
-        method: results[best].0,
+        method,
         methods,
         per_sample,
+        closed_form_method: results[best].0,
         disagreement_mm: dis_t,
         disagreement_deg: dis_r,
-        expected_error_mm: rms_t / sq,
-        expected_error_deg: rms_r / sq,
+        expected_error_mm,
+        expected_error_deg,
+        refined,
     })
 }
 
@@ -355,6 +397,11 @@ pub struct RawSample {
     pub base_from_flange: Option<Vec<Vec<f64>>>,
     pub joints_deg: Option<Vec<f64>>,
     pub camera_from_target: Vec<Vec<f64>>,
+    /// The target pose's σ in this sample, when known, as a tag detection reports it: the RMS length
+    /// of its position error (m) and of its rotation error (rad), i.e. √trace of the covariance
+    /// blocks (per axis: / √3). Both or neither.
+    pub position_sigma_m: Option<f64>,
+    pub rotation_sigma_rad: Option<f64>,
 }
 
 /// A sample file (and the body of `POST /v1/calibrate/hand-eye`): an optional robot name for samples
@@ -392,9 +439,28 @@ pub fn parse_samples(
         };
         let camera_from_target =
             Transform::from_nested(&s.camera_from_target).map_err(|e| bad(e.to_string()))?;
+        let sigma = match (s.rotation_sigma_rad, s.position_sigma_m) {
+            (None, None) => None,
+            (Some(r), Some(t))
+                if r.is_finite() && t.is_finite() && r > 0.0 && t > 0.0 && r < 1.0 && t < 1.0 =>
+            {
+                Some((r / 3f64.sqrt(), t / 3f64.sqrt()))
+            }
+            (Some(_), Some(_)) => {
+                return Err(bad(
+                    "position_sigma_m and rotation_sigma_rad must be in (0, 1)".into()
+                ))
+            }
+            _ => {
+                return Err(bad(
+                    "give both position_sigma_m and rotation_sigma_rad, or neither".into(),
+                ))
+            }
+        };
         out.push(Sample {
             base_from_flange,
             camera_from_target,
+            sigma,
         });
     }
     Ok(out)

@@ -5,3 +5,4 @@ pub mod camera;
 pub mod charuco;
 pub mod file;
 pub mod hand_eye;
+pub mod hand_eye_ml;

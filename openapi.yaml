@@ -594,6 +594,8 @@ paths:
                       base_from_flange: {type: [array, "null"], items: {type: array, items: {type: number}}}
                       joints_deg: {type: [array, "null"], items: {type: number}}
                       camera_from_target: {type: array, items: {type: array, items: {type: number}}}
+                      position_sigma_m: {type: [number, "null"], description: "The target pose's σ as a tag detection reports it (RMS length of the position error, m); with rotation_sigma_rad, or neither. Absent: estimated from the residuals."}
+                      rotation_sigma_rad: {type: [number, "null"], description: "RMS length of the target's rotation error (rad)."}
             example: {mode: eye-in-hand, samples: [{joints_deg: [0, 10, -20, 0, 60, 0], camera_from_target: [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.4], [0, 0, 0, 1]]}]}
       responses:
         default: {$ref: "#/components/responses/Error"}
@@ -601,7 +603,27 @@ paths:
           description: The calibration and its quality.
           content:
             application/json:
-              schema: {type: object, required: [mode, matrix, method, methods, per_sample]}
+              schema:
+                type: object
+                required: [mode, matrix, method, methods, per_sample, closed_form_method, expected_error_mm, expected_error_deg, uncertainty]
+                properties:
+                  method: {type: string, description: "joint_ml (the joint maximum-likelihood refinement of both unknowns) or, when it was degenerate, the best closed-form method."}
+                  closed_form_method: {type: string, description: "The closed-form method with the smallest scatter (the refinement's start); every method is in `methods`, the refinement as joint_ml."}
+                  expected_error_mm: {type: number, description: "RMS length of the result's translation error: √trace of the covariance's translation block."}
+                  expected_error_deg: {type: number}
+                  uncertainty:
+                    type: [object, "null"]
+                    description: "The refinement's covariance, in the convention of the cell's mounting.*_covariance keys (README: How σ is built)."
+                    properties:
+                      covariance: {type: array, description: "6×6 over (ωx, ωy, ωz, vx, vy, vz), rad² and m²", items: {type: array, items: {type: number}}}
+                      sigma_rotation_deg: {type: array, items: {type: number}}
+                      sigma_translation_mm: {type: array, items: {type: number}}
+                      target_matrix: {type: array, items: {type: array, items: {type: number}}}
+                      measurement_sigma_mm: {type: number}
+                      measurement_sigma_deg: {type: number}
+                      measurement_sigma_estimated: {type: boolean}
+                      reduced_chi2: {type: number}
+                      downweighted_samples: {type: array, items: {type: integer}}
               example: {mode: eye-in-hand, method: daniilidis, matrix: [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.1], [0, 0, 0, 1]], disagreement_mm: 0.5}
         "400":
           description: Error (see the error table).
@@ -904,8 +926,20 @@ components:
         grasp: {type: [object, "null"]}
         pregrasp: {type: [object, "null"]}
         gripper: {type: [object, "null"]}
-        position_sigma_m: {type: [number, "null"]}
+        position_sigma_m: {type: [number, "null"], description: "The grasp TCP's total σ: RMS length of its position error (m), vision, intrinsics and extrinsics together. TOO_UNCERTAIN gates on it."}
         rotation_sigma_rad: {type: [number, "null"]}
+        uncertainty:
+          type: [object, "null"]
+          description: "The σ budget of the grasp TCP in the robot base (README: How σ is built); null without a grasp pose."
+          required: [position_sigma_xyz_m, rotation_sigma_xyz_rad, position_covariance_m2, vision, intrinsics, extrinsics, dominant]
+          properties:
+            position_sigma_xyz_m: {type: array, items: {type: number}}
+            rotation_sigma_xyz_rad: {type: array, items: {type: number}}
+            position_covariance_m2: {type: array, items: {type: array, items: {type: number}}}
+            vision: {$ref: "#/components/schemas/SigmaTerm"}
+            intrinsics: {$ref: "#/components/schemas/SigmaTerm"}
+            extrinsics: {$ref: "#/components/schemas/SigmaTerm"}
+            dominant: {type: string, enum: [vision, intrinsics, extrinsics]}
         warnings: {type: array, items: {type: string}}
         timings_ms: {$ref: "#/components/schemas/StageTimings"}
         config_hash: {type: string}
@@ -919,6 +953,13 @@ components:
             blobs: {type: array, items: {type: object, required: [contour_px, centroid_px, axis_px, direction_ambiguous, verdict, reason, part, confidence]}}
             tags: {type: array, items: {type: object, required: [id, corners_px, center_px, axes, ambiguous]}}
             target: {type: [object, "null"], required: [blob, tag_id, axes, grasp_px, pregrasp_px]}
+    SigmaTerm:
+      type: object
+      required: [position_sigma_m, rotation_sigma_rad, stated]
+      properties:
+        position_sigma_m: {type: number}
+        rotation_sigma_rad: {type: number}
+        stated: {type: boolean, description: "false: the cell's files do not state this term (counted as zero)."}
     StageTimings:
       type: object
       description: Wall time of each stage (ms); timing fields are the only non-deterministic output.

@@ -200,6 +200,10 @@ fn rendered_chessboard_views_recover_known_intrinsics() {
         square_m: sq,
     };
     let c = calibrate_against_truth(&views, &board, &truth, "rendered chessboard");
+    eprintln!(
+        "rendered chessboard: σ of fx fy cx cy k1 k2 p1 p2 k3 = {:?}",
+        c.std_dev.iter().map(|v| format!("{v:.2e}")).collect::<Vec<_>>()
+    );
     assert!(
         (c.distortion[0] - truth.distortion[0]).abs() < 0.02,
         "k1 {}",
@@ -492,6 +496,17 @@ fn calibration_files_are_written_safely() {
     assert_eq!(CameraModel::load_yaml(&path).unwrap(), a);
     write_camera(&path, &b, 0.40, true).unwrap();
     assert_eq!(CameraModel::load_yaml(&path).unwrap(), b);
+    // With σ: the file still loads as the same camera, and the σ reads back for the picks' budget.
+    let sigma = [0.3, 0.3, 0.4, 0.3, 1e-3, 3e-3, 1e-4, 1e-4, 0.0];
+    let with_sigma = dir.join("cam_sigma.yml");
+    workcell::calibrate::file::write_camera_with_sigma(&with_sigma, &b, 0.40, &sigma, true).unwrap();
+    assert_eq!(CameraModel::load_yaml(&with_sigma).unwrap(), b);
+    let text = std::fs::read_to_string(&with_sigma).unwrap();
+    let back = workcell::config::uncertainty::intrinsics_sigma(&text, "cam_sigma.yml")
+        .unwrap()
+        .unwrap();
+    assert_eq!(&back[..9], &sigma[..]);
+    assert_eq!(&back[9..], &[0.0; 3]);
     let kept = workcell::calibrate::file::versions(&path).unwrap();
     assert_eq!(kept.len(), 1);
     assert!(

@@ -740,6 +740,20 @@ fn eye_in_hand_plane_calibration_lands_in_the_base_frame() {
             "state {k}: normal {tilt}°, off the plane {off} m (rms {} px)",
             a.reprojection_px
         );
+        let cov = a.covariance.expect("a board view states the plane's covariance");
+        eprintln!(
+            "plane state {k}: tilt {tilt:.4}° offset {:.4} mm; stated σ tilt {:.4}° {:.4}°, offset {:.4} mm",
+            off * 1e3,
+            cov[0][0].sqrt().to_degrees(),
+            cov[1][1].sqrt().to_degrees(),
+            cov[2][2].sqrt() * 1e3
+        );
+        // The stated σ is of the size of the real error (one fixed render each: within 3σ).
+        let tilt_sigma = cov[0][0].max(cov[1][1]).sqrt().to_degrees() * std::f64::consts::SQRT_2;
+        assert!(
+            off.abs() <= 3.0 * cov[2][2].sqrt() && tilt <= 3.0 * tilt_sigma,
+            "state {k}: {cov:?}"
+        );
         found.push((base, cam));
     }
     let (dp, dr) = found[0].0.distance_to(&found[1].0);
@@ -834,7 +848,12 @@ fn work_plane_rules_at_load() {
         &plane_line,
         &format!("base_from_plane = {}", rows(base_from_plane.to_rows())),
     );
-    let c = check(eih_ok).unwrap();
+    // The plane's covariance key follows where the plane is fixed.
+    let Err(e) = check(eih_ok.clone()) else {
+        panic!("camera_from_plane_covariance accepted for a plane in the base")
+    };
+    assert!(e.to_string().contains("base_from_plane_covariance"), "{e}");
+    let c = check(eih_ok.replace("camera_from_plane_covariance", "base_from_plane_covariance")).unwrap();
     assert!(c.needs_capture_joints());
     assert!(c.camera_from_plane(None).is_err());
     let (dp, _) = c
@@ -842,4 +861,99 @@ fn work_plane_rules_at_load() {
         .unwrap()
         .distance_to(&demo.camera_from_plane(None).unwrap());
     assert!(dp < 1e-9);
+}
+
+/// Issue 20: the calibrations' covariance keys are read and checked; a wrong one names its key.
+#[test]
+fn calibration_covariance_keys_are_checked() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration");
+    let demo_text = std::fs::read_to_string(root.join("cells/demo.toml")).unwrap();
+    let check = |text: String| Cell::check_text(&text, &root.join("cells/x.toml"), &root);
+    let c = check(demo_text.clone()).unwrap();
+    let u = &c.uncertainty;
+    assert_eq!(u.intrinsics_sigma.unwrap()[2], 0.418);
+    assert_eq!(u.mounting.unwrap()[(3, 3)], 6.25e-8);
+    assert_eq!(u.plane.unwrap()[(2, 2)], 1.0e-8);
+    let line = |key: &str| {
+        demo_text
+            .lines()
+            .find(|l| l.starts_with(key))
+            .unwrap()
+            .to_string()
+    };
+    let mount = line("base_from_camera_covariance");
+    let refused = |text: String, key: &str, why: &str| {
+        let e = check(text).err().expect("refused").to_string();
+        assert!(e.contains(key) && e.contains(why), "{e}");
+    };
+    // Not symmetric.
+    refused(
+        demo_text.replacen(&mount, &mount.replacen("[4.0e-8, 0.0,", "[4.0e-8, 1.0e-8,", 1), 1),
+        "base_from_camera_covariance",
+        "symmetric",
+    );
+    // A negative variance.
+    refused(
+        demo_text.replacen(&mount, &mount.replacen("[4.0e-8, 0.0,", "[-4.0e-8, 0.0,", 1), 1),
+        "base_from_camera_covariance",
+        "positive semi-definite",
+    );
+    // Millimetres where metres belong.
+    refused(
+        demo_text.replacen(&mount, &mount.replace("6.25e-8", "0.0625"), 1),
+        "base_from_camera_covariance",
+        "exceeds",
+    );
+    // The key of the other mounting kind.
+    refused(
+        demo_text.replacen("base_from_camera_covariance", "flange_from_camera_covariance", 1),
+        "flange_from_camera_covariance",
+        "does not match",
+    );
+    // A plane covariance of the wrong size.
+    let plane = line("camera_from_plane_covariance");
+    refused(
+        demo_text.replacen(&plane, "camera_from_plane_covariance = [[1.0e-8]]", 1),
+        "camera_from_plane_covariance",
+        "3×3",
+    );
+    // Without the keys, the terms are not stated and contribute nothing.
+    let bare = demo_text.replacen(&mount, "", 1).replacen(&plane, "", 1);
+    let c = check(bare).unwrap();
+    assert!(c.uncertainty.mounting.is_none() && c.uncertainty.plane.is_none());
+}
+
+/// Issue 20: `TOO_UNCERTAIN` gates on the total σ, not on the image's alone. A limit between the
+/// vision term and the total refuses the pick and names the dominant term.
+#[test]
+fn too_uncertain_gates_on_the_total_sigma() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let img =
+        workcell::vision::decode_grey(&std::fs::read(root.join("images/demo/scene_1_0000.png")).unwrap())
+            .unwrap();
+    let mut c = cell();
+    let mut det = TagDetector::new(&c.tags.detector).unwrap();
+    let plan = plan_pick(&c, &mut det, &img, &PickRequest::default()).unwrap();
+    assert_eq!(plan.status, Status::Ok);
+    let b = plan.budget.unwrap();
+    let (vision, total) = (b.vision.position_sigma_m(), plan.position_sigma_m.unwrap());
+    // The terms are independent: their variances add to the total's.
+    let sum = b.vision.position_sigma_m().powi(2)
+        + b.intrinsics.position_sigma_m().powi(2)
+        + b.extrinsics.position_sigma_m().powi(2);
+    assert!(
+        (sum.sqrt() / total - 1.0).abs() < 1e-9,
+        "{} vs {total}",
+        sum.sqrt()
+    );
+    assert!(b.intrinsics.stated && b.extrinsics.stated);
+    assert!(
+        vision < total && b.dominant() == "extrinsics",
+        "vision {vision}, total {total}"
+    );
+    c.robot.as_mut().unwrap().safety.max_position_sigma_m = (vision + total) / 2.0;
+    let refused = plan_pick(&c, &mut det, &img, &PickRequest::default()).unwrap();
+    assert_eq!(refused.status, Status::TooUncertain);
+    let why = refused.target.and_then(|t| t.reason).unwrap_or_default();
+    assert!(why.contains("mostly extrinsics"), "{why}");
 }

@@ -555,3 +555,116 @@ fn tags_and_parts_in_parallel_give_the_one_thread_answer() {
     }
     assert_eq!(compared, 9);
 }
+
+/// Issue 20: a pick's σ covers its real error when the calibrations are wrong by what they state.
+/// Images are rendered with the demo cell's calibration (the truth); each is planned by a cell whose
+/// intrinsics, mounting and plane are drawn from the covariances the demo files state. Over 240
+/// picks (40 scenes × 6 drawn calibrations, fixed seeds) the TCP's error along each base axis lies
+/// within ±2σ of the answer's total covariance in 90–98 % of picks.
+#[test]
+fn pick_sigma_covers_the_hand_position_under_perturbed_calibrations() {
+    use workcell::config::{Mounting, WorkPlane};
+    use workcell::geometry::frames::{matrix_from_rotvec, Base, Grasp};
+    use workcell::pick::{plan_pick, PickRequest, Status};
+    use workcell::sim::render::Placement;
+    use workcell::vision::TagDetector;
+    const SCENES: u64 = 40;
+    const DRAWS: u64 = 6;
+    let truth_cell = cell();
+    let u = truth_cell.uncertainty.clone();
+    let (sig_k, mount, plane) = (
+        u.intrinsics_sigma.expect("the demo camera states its σ"),
+        u.mounting.expect("the demo mounting states its covariance"),
+        u.plane.expect("the demo plane states its covariance"),
+    );
+    let draw6 = |rng: &mut Rng, c: &nalgebra::SMatrix<f64, 6, 6>| {
+        let l = c.cholesky().expect("positive definite").l();
+        l * nalgebra::Vector6::from_fn(|_, _| rng.normal())
+    };
+    let Mounting::EyeToHand { base_from_camera } = truth_cell.robot.as_ref().unwrap().mounting else {
+        panic!("the demo cell is eye-to-hand");
+    };
+    let mut det = TagDetector::new(&truth_cell.tags.detector).unwrap();
+    let mut rng = Rng::new(2020);
+    let (mut within, mut n, mut dominant_extrinsics) = ([0usize; 3], 0usize, 0usize);
+    let mut ratios = vec![];
+    for k in 0..SCENES {
+        let name = ["washer", "bracket", "plate", "wedge", "slotted_bar"][k as usize % 5];
+        let placement = Placement {
+            part: name.into(),
+            x_m: rng.range(-0.1, 0.1),
+            y_m: rng.range(-0.06, 0.06),
+            theta_deg: rng.range(-170.0, 170.0),
+        };
+        let (img, truth) = render(
+            &Stage::of(&truth_cell).unwrap(),
+            &[placement],
+            &[],
+            &Look::default(),
+            55_000 + k,
+        )
+        .unwrap();
+        let t = &truth.parts[0];
+        let camera_from_object = Transform::<Camera, Object>::from_rows(&t.camera_from_object).unwrap();
+        let grasp = truth_cell.parts.get(name).unwrap().grasps[0].object_from_grasp;
+        let truth_tcp: Transform<Base, Grasp> = base_from_camera * camera_from_object * grasp;
+        for _ in 0..DRAWS {
+            let mut c = cell();
+            let cam = &mut c.camera;
+            cam.fx_px += sig_k[0] * rng.normal();
+            cam.fy_px += sig_k[1] * rng.normal();
+            cam.cx_px += sig_k[2] * rng.normal();
+            cam.cy_px += sig_k[3] * rng.normal();
+            for (i, d) in cam.distortion.iter_mut().enumerate() {
+                *d += sig_k[4 + i] * rng.normal();
+            }
+            let m = draw6(&mut rng, &mount);
+            let believed = Transform::from_parts_unchecked(
+                base_from_camera.rotation() * matrix_from_rotvec([m[0], m[1], m[2]]).unwrap(),
+                base_from_camera.translation() + nalgebra::Vector3::new(m[3], m[4], m[5]),
+            );
+            c.robot.as_mut().unwrap().mounting = Mounting::EyeToHand {
+                base_from_camera: believed,
+            };
+            let l = plane.cholesky().unwrap().l();
+            let p = l * nalgebra::Vector3::new(rng.normal(), rng.normal(), rng.normal());
+            let WorkPlane::InCamera(cfp) = c.plane else {
+                panic!("the demo plane is fixed in the camera");
+            };
+            c.plane = WorkPlane::InCamera(
+                cfp * Transform::from_parts_unchecked(
+                    matrix_from_rotvec([p[0], p[1], 0.0]).unwrap(),
+                    nalgebra::Vector3::new(0.0, 0.0, p[2]),
+                ),
+            );
+            let plan = plan_pick(&c, &mut det, &img, &PickRequest::default()).unwrap();
+            if plan.status != Status::Ok {
+                continue;
+            }
+            let (Some(f), Some(b)) = (&plan.frames, &plan.budget) else {
+                continue;
+            };
+            let e = truth_tcp.translation() - f.base_from_tcp_grasp.translation();
+            let cov = b.total();
+            for a in 0..3 {
+                if e[a].abs() <= 2.0 * cov[(a + 3, a + 3)].sqrt() {
+                    within[a] += 1;
+                }
+            }
+            ratios.push(e.norm() / b.total_term().position_sigma_m());
+            if b.dominant() == "extrinsics" {
+                dominant_extrinsics += 1;
+            }
+            n += 1;
+        }
+    }
+    let frac = within.map(|w| w as f64 / n as f64);
+    let rms_ratio = (ratios.iter().map(|r| r * r).sum::<f64>() / ratios.len() as f64).sqrt();
+    eprintln!(
+        "pick σ coverage at 2σ over {n} picks (x y z): {frac:.3?}; RMS error / σ {rms_ratio:.3}; extrinsics dominant in {dominant_extrinsics}"
+    );
+    assert!(n as u64 >= SCENES * DRAWS * 9 / 10, "only {n} picks planned");
+    for (a, f) in frac.iter().enumerate() {
+        assert!((0.90..=0.98).contains(f), "axis {a}: {f:.3} of picks within 2σ");
+    }
+}

@@ -195,7 +195,13 @@ pub fn calibrate_camera(
                     )
                 })?;
             }
-            crate::calibrate::file::write_camera(path, &cal.camera, cal.rms_px, force)?;
+            crate::calibrate::file::write_camera_with_sigma(
+                path,
+                &cal.camera,
+                cal.rms_px,
+                &cal.std_dev,
+                force,
+            )?;
             Some(path.display().to_string())
         }
         None => None,
@@ -247,12 +253,17 @@ fn calibrate_and_replace(
         )));
     }
     cc::write_gate(&cal).map_err(refuse)?;
-    crate::calibrate::file::write_camera(&cell.camera_file, &cal.camera, cal.rms_px, req.force).map_err(
-        |e| {
-            let absolute = cell.camera_file.display().to_string();
-            refuse(e.to_string().replace(&absolute, &cell.camera_ref))
-        },
-    )?;
+    crate::calibrate::file::write_camera_with_sigma(
+        &cell.camera_file,
+        &cal.camera,
+        cal.rms_px,
+        &cal.std_dev,
+        req.force,
+    )
+    .map_err(|e| {
+        let absolute = cell.camera_file.display().to_string();
+        refuse(e.to_string().replace(&absolute, &cell.camera_ref))
+    })?;
     Ok(CameraCalAnswer::new(
         &cal,
         &unreadable,
@@ -451,6 +462,11 @@ pub struct PlaneAnswer {
     /// `base_from_camera(capture) · camera_from_plane`; null for a vision-only cell.
     pub base_from_plane: Option<[[f64; 4]; 4]>,
     pub reprojection_px: f64,
+    /// 3×3 covariance of the plane (tilt about its x, tilt about its y, offset along its z; rad², m²)
+    /// from this view's reprojection, for the cell's `camera_from_plane_covariance` (eye-in-hand:
+    /// `base_from_plane_covariance`, where the camera pose at capture adds an uncertainty this does
+    /// not include). Null when the points do not constrain it.
+    pub covariance: Option<[[f64; 3]; 3]>,
 }
 
 /// The work plane from one encoded image of a board lying on the work surface, taken at joint state
@@ -468,12 +484,13 @@ pub fn calibrate_plane(
         Err(e) => return Err(Error::new(e.code(), e.to_string())),
     };
     let img = crate::vision::image::decode_checked(image_bytes, cell.vision.max_pixels)?;
-    let (t, rms) = cc::plane_from_board_view(&cell.camera, &img, &board)
+    let (t, rms, cov) = cc::plane_from_board_view(&cell.camera, &img, &board)
         .map_err(|e| Error::new(e.code(), e.to_string()))?;
     Ok(PlaneAnswer {
         camera_from_plane: t.to_rows(),
         base_from_plane: base_from_camera.map(|b| (b * t).to_rows()),
         reprojection_px: rms,
+        covariance: cov.map(|m| std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))),
     })
 }
 

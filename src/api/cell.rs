@@ -171,6 +171,12 @@ pub fn resolved_cell(c: &Cell) -> serde_json::Value {
             "distortion": c.camera.distortion, "width_px": c.camera.width_px, "height_px": c.camera.height_px,
         },
         "plane": plane,
+        // What the calibration files state about their own uncertainty (null: not stated).
+        "uncertainty": {
+            "intrinsics_sigma": c.uncertainty.intrinsics_sigma,
+            "mounting_covariance": c.uncertainty.mounting.as_ref().map(crate::config::uncertainty::rows),
+            "plane_covariance": c.uncertainty.plane.as_ref().map(crate::config::uncertainty::rows),
+        },
         "parts": c.parts.parts.iter().map(|p| p.name.clone()).collect::<Vec<_>>(),
         "part_analysis": !c.parts.parts.is_empty(),
         // Each part's top face in its object frame (origin at the centroid, x along the principal

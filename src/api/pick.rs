@@ -104,6 +104,58 @@ impl Frames {
     }
 }
 
+/// One term of the σ budget.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SigmaTerm {
+    pub position_sigma_m: f64,
+    pub rotation_sigma_rad: f64,
+    /// Whether the cell's files state this term (false: not stated, counted as zero).
+    pub stated: bool,
+}
+
+impl From<&crate::pick::uncertainty::Term> for SigmaTerm {
+    fn from(t: &crate::pick::uncertainty::Term) -> Self {
+        SigmaTerm {
+            position_sigma_m: t.position_sigma_m(),
+            rotation_sigma_rad: t.rotation_sigma_rad(),
+            stated: t.stated,
+        }
+    }
+}
+
+/// The grasp TCP pose's σ budget in the robot base: the total and its three independent terms
+/// (their variances add). README "How σ is built".
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Uncertainty {
+    /// Per-axis σ of the TCP position along the base's x, y, z (m): |error| ≤ 2σ on each axis in
+    /// 95 % of picks when the stated calibration σ are right.
+    pub position_sigma_xyz_m: [f64; 3],
+    /// Per-axis σ of the rotation error about the base's x, y, z (rad).
+    pub rotation_sigma_xyz_rad: [f64; 3],
+    /// The total position covariance in base axes (m²), row-major 3×3.
+    pub position_covariance_m2: [[f64; 3]; 3],
+    pub vision: SigmaTerm,
+    pub intrinsics: SigmaTerm,
+    pub extrinsics: SigmaTerm,
+    /// The term with the largest position σ: `vision`, `intrinsics` or `extrinsics`.
+    pub dominant: &'static str,
+}
+
+impl From<&crate::pick::uncertainty::Budget> for Uncertainty {
+    fn from(b: &crate::pick::uncertainty::Budget) -> Self {
+        let t = b.total();
+        Uncertainty {
+            position_sigma_xyz_m: std::array::from_fn(|k| t[(k + 3, k + 3)].sqrt()),
+            rotation_sigma_xyz_rad: std::array::from_fn(|k| t[(k, k)].sqrt()),
+            position_covariance_m2: std::array::from_fn(|i| std::array::from_fn(|j| t[(i + 3, j + 3)])),
+            vision: SigmaTerm::from(&b.vision),
+            intrinsics: SigmaTerm::from(&b.intrinsics),
+            extrinsics: SigmaTerm::from(&b.extrinsics),
+            dominant: b.dominant(),
+        }
+    }
+}
+
 /// The answer of `/v1/pick`; also the `details` of its refusals.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PickAnswer {
@@ -114,8 +166,12 @@ pub struct PickAnswer {
     pub grasp: Option<JointTarget>,
     pub pregrasp: Option<JointTarget>,
     pub gripper: Option<GripAnswer>,
+    /// The grasp TCP's total σ: √trace of the position (m) / rotation (rad) block of `uncertainty`'s
+    /// total covariance — the RMS length of the error. `TOO_UNCERTAIN` gates on these.
     pub position_sigma_m: Option<f64>,
     pub rotation_sigma_rad: Option<f64>,
+    /// Where that σ comes from; null without a grasp pose or when the vision σ is unbounded.
+    pub uncertainty: Option<Uncertainty>,
     /// The joint state the camera pose and work plane were computed for (eye-in-hand: the capture
     /// pose; null for a fixed camera); revolute in degrees, prismatic in metres.
     pub capture_joints_deg: Option<Vec<f64>>,
@@ -145,6 +201,7 @@ impl PickAnswer {
             gripper: plan.gripper.as_ref().map(GripAnswer::from),
             position_sigma_m: plan.position_sigma_m,
             rotation_sigma_rad: plan.rotation_sigma_rad,
+            uncertainty: plan.budget.as_ref().map(Uncertainty::from),
             capture_joints_deg: match (&plan.capture_joints, &cell.robot) {
                 (Some(q), Some(rc)) => Some(rc.robot.joints_to_user(q)),
                 _ => None,

@@ -754,6 +754,14 @@ fn backend_c(e: opencv::Error) -> CalibError {
     CalibError::Vision(backend(e))
 }
 
+/// A work plane from one board view: `camera_from_plane`, the view's reprojection RMS (px) and the
+/// plane's 3×3 covariance (`calibrate::plane_sigma`; None when the points do not constrain it).
+pub type BoardPlane = (
+    crate::geometry::frames::Transform<crate::geometry::frames::Camera, crate::geometry::frames::Plane>,
+    f64,
+    Option<nalgebra::Matrix3<f64>>,
+);
+
 /// `camera_from_plane` from one view of a board lying on the work surface: PnP on the undistorted
 /// board points. The plane frame is the board's origin with z out of the board toward the camera
 /// (board frame rotated 180° about x), so the plane's x follows the board's x.
@@ -761,13 +769,7 @@ pub fn plane_from_board_view(
     camera: &CameraModel,
     img: &GreyImage,
     board: &Board,
-) -> Result<
-    (
-        crate::geometry::frames::Transform<crate::geometry::frames::Camera, crate::geometry::frames::Plane>,
-        f64,
-    ),
-    CalibError,
-> {
+) -> Result<BoardPlane, CalibError> {
     let (obj, px) = find_points(img, board)?.map_err(CalibError::BadBoard)?;
     let op: Vector<opencv::core::Point3d> = obj
         .iter()
@@ -813,7 +815,13 @@ pub fn plane_from_board_view(
             .map_err(|e| CalibError::BadBoard(e.to_string()))?;
         s += (q.x - p[0]).powi(2) + (q.y - p[1]).powi(2);
     }
-    Ok((t, (s / obj.len() as f64).sqrt()))
+    let rms = (s / obj.len() as f64).sqrt();
+    let in_plane: Vec<nalgebra::Vector3<f64>> = obj
+        .iter()
+        .map(|o| nalgebra::Vector3::new(o[0], -o[1], -o[2]))
+        .collect();
+    let cov = super::plane_sigma::plane_covariance(camera, &t, &in_plane, rms);
+    Ok((t, rms, cov))
 }
 
 /// A view that could not be decoded, and why (`CODE: message`).

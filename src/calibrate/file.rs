@@ -39,6 +39,19 @@ pub fn existing_rms(path: &Path) -> Option<f64> {
 /// the old file is kept as a version (see the module); the write goes to `path.tmp` first and is renamed into place, so
 /// an interrupted write leaves the previous file intact.
 pub fn write_camera(path: &Path, camera: &CameraModel, rms_px: f64, force: bool) -> Result<(), WriteError> {
+    write_camera_with_sigma(path, camera, rms_px, &[], force)
+}
+
+/// As [`write_camera`], with the calibration's σ of fx, fy, cx, cy and the distortion coefficients
+/// as `intrinsics_sigma` (a 1×N matrix OpenCV's readers ignore; see `config::uncertainty`); none
+/// when `sigma` is empty or not finite.
+pub fn write_camera_with_sigma(
+    path: &Path,
+    camera: &CameraModel,
+    rms_px: f64,
+    sigma: &[f64],
+    force: bool,
+) -> Result<(), WriteError> {
     let file = path.display().to_string();
     let io = |e: std::io::Error| WriteError::Io {
         file: file.clone(),
@@ -55,7 +68,15 @@ pub fn write_camera(path: &Path, camera: &CameraModel, rms_px: f64, force: bool)
             }
         }
     }
-    let text = format!("{}avg_reprojection_error: {rms_px:.17e}\n", camera.to_yaml());
+    let mut text = format!("{}avg_reprojection_error: {rms_px:.17e}\n", camera.to_yaml());
+    if (4..=18).contains(&sigma.len()) && sigma.iter().all(|v| v.is_finite() && *v >= 0.0) {
+        let d: Vec<String> = sigma.iter().map(|v| format!("{v:.6e}")).collect();
+        text.push_str(&format!(
+            "intrinsics_sigma: !!opencv-matrix\n   rows: 1\n   cols: {}\n   dt: d\n   data: [ {} ]\n",
+            sigma.len(),
+            d.join(", ")
+        ));
+    }
     write_atomic(path, text.as_bytes()).map_err(io)
 }
 

@@ -6,3 +6,4 @@ pub mod charuco;
 pub mod file;
 pub mod hand_eye;
 pub mod hand_eye_ml;
+pub mod plane_sigma;

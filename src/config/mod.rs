@@ -17,6 +17,7 @@ mod raw;
 mod robot;
 mod tags;
 pub use tags::{smallest_tag_px, COARSE_MAX_DECIMATE, COARSE_MIN_CELL_PX};
+pub mod uncertainty;
 mod vision;
 use std::path::{Path, PathBuf};
 
@@ -167,6 +168,8 @@ pub struct Cell {
     pub cameras: Vec<cameras::CameraSource>,
     /// The Modbus TCP server (`[modbus]`); none: no Modbus.
     pub modbus: Option<modbus::ModbusConfig>,
+    /// The calibrations' stated uncertainty (camera, mounting, plane), for the picks' σ budget.
+    pub uncertainty: uncertainty::CalibrationUncertainty,
 }
 
 /// Errors of cell loading: the file, the key and what is wrong.
@@ -292,6 +295,11 @@ impl Cell {
         let camera_path = at.find(dir, &raw.camera);
         at.confined("camera", &camera_path)?;
         let camera = CameraModel::load_yaml(&camera_path).map_err(|e| key_err("camera", e.to_string()))?;
+        let intrinsics_sigma = match std::fs::read_to_string(&camera_path) {
+            Ok(text) => uncertainty::intrinsics_sigma(&text, &camera_path.display().to_string())
+                .map_err(|e| key_err("camera", e))?,
+            Err(e) => return Err(key_err("camera", e.to_string())),
+        };
         let parts_path = raw.parts.as_ref().map(|rel| at.find(dir, rel));
         let parts = match &parts_path {
             Some(p) => {
@@ -341,6 +349,11 @@ impl Cell {
         }
         let robot = robot::robot_cell(&raw, dir, &parts, &mut hashes, &at)?;
         let plane = plane::work_plane(&raw, robot.as_ref(), &at)?;
+        let uncertainty = uncertainty::CalibrationUncertainty {
+            intrinsics_sigma,
+            mounting: robot::mounting_covariance(&raw, &at)?,
+            plane: plane::plane_covariance(&raw, &plane, &at)?,
+        };
         if auto_search {
             tags::resolve_auto_search(&mut tags, &camera, &plane).map_err(|e| key_err("tags.search", e))?;
         }
@@ -353,6 +366,7 @@ impl Cell {
         Ok(Cell {
             cameras,
             modbus,
+            uncertainty,
             camera_ref: raw.camera.display().to_string(),
             camera_file: std::fs::canonicalize(&camera_path).unwrap_or_else(|_| camera_path.clone()),
             robot,

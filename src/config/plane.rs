@@ -118,3 +118,32 @@ pub(super) fn work_plane(
         )),
     }
 }
+
+/// The plane's covariance key that matches where the plane is fixed (the other one is refused).
+pub(super) fn plane_covariance(
+    raw: &RawCell,
+    plane: &WorkPlane,
+    at: &KeyErr,
+) -> Result<Option<nalgebra::Matrix3<f64>>, CellError> {
+    let (used, other) = match plane {
+        WorkPlane::InCamera(_) => ("camera_from_plane_covariance", "base_from_plane_covariance"),
+        WorkPlane::InBase(_) => ("base_from_plane_covariance", "camera_from_plane_covariance"),
+        WorkPlane::Unset => ("", "camera_from_plane_covariance"),
+    };
+    let (mine, theirs) = match plane {
+        WorkPlane::InBase(_) => (&raw.base_from_plane_covariance, &raw.camera_from_plane_covariance),
+        _ => (&raw.camera_from_plane_covariance, &raw.base_from_plane_covariance),
+    };
+    if theirs.is_some() || (matches!(plane, WorkPlane::Unset) && mine.is_some()) {
+        return Err(at.err(
+            other,
+            format!(
+                "this cell's plane is not fixed there; use `{}`",
+                if used.is_empty() { "(no plane)" } else { used }
+            ),
+        ));
+    }
+    mine.as_ref()
+        .map(|rows| super::uncertainty::plane(rows, used, at))
+        .transpose()
+}

@@ -148,6 +148,9 @@ pub(super) struct RawMounting {
     /// σ of a joint reading at capture: degrees for revolute joints, mm for prismatic ones (default
     /// `DEFAULT_JOINT_SIGMA_DEG`).
     pub joint_sigma_deg: Option<f64>,
+    /// 6×6 covariance of the mounting (see `config::uncertainty`); the one that matches `kind`.
+    pub base_from_camera_covariance: Option<Vec<Vec<f64>>>,
+    pub flange_from_camera_covariance: Option<Vec<Vec<f64>>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -180,6 +183,10 @@ pub(super) struct RawCell {
     pub camera_from_plane: Option<Vec<Vec<f64>>>,
     /// The work plane in the robot base (required for eye-in-hand cells).
     pub base_from_plane: Option<Vec<Vec<f64>>>,
+    /// 3×3 covariance of the plane (tilt x, tilt y, offset; see `config::uncertainty`), for the one
+    /// of the two plane keys the cell uses.
+    pub camera_from_plane_covariance: Option<Vec<Vec<f64>>>,
+    pub base_from_plane_covariance: Option<Vec<Vec<f64>>>,
     #[serde(default)]
     pub vision: RawVision,
     pub tags: Option<RawTags>,

@@ -167,3 +167,38 @@ pub(super) fn robot_cell(
         }
     })
 }
+
+/// The mounting's covariance key that matches `mounting.kind` (the other one is refused).
+pub(super) fn mounting_covariance(
+    raw: &RawCell,
+    at: &KeyErr,
+) -> Result<Option<super::uncertainty::Cov6>, CellError> {
+    let Some(m) = &raw.mounting else {
+        return Ok(None);
+    };
+    let eye_in_hand = m.kind == "eye_in_hand";
+    let (mine, theirs, key, other) = if eye_in_hand {
+        (
+            &m.flange_from_camera_covariance,
+            &m.base_from_camera_covariance,
+            "mounting.flange_from_camera_covariance",
+            "mounting.base_from_camera_covariance",
+        )
+    } else {
+        (
+            &m.base_from_camera_covariance,
+            &m.flange_from_camera_covariance,
+            "mounting.base_from_camera_covariance",
+            "mounting.flange_from_camera_covariance",
+        )
+    };
+    if theirs.is_some() {
+        return Err(at.err(
+            other,
+            format!("does not match mounting.kind = \"{}\"; use `{key}`", m.kind),
+        ));
+    }
+    mine.as_ref()
+        .map(|rows| super::uncertainty::mounting(rows, key, at))
+        .transpose()
+}

@@ -9,12 +9,12 @@
 //! highest first, ties by base-frame (x, y); the first whose grasp is inside the workspace, within joint
 //! limits and not too uncertain is chosen; the others are listed as alternatives with their status.
 
-use crate::config::{Cell, Mounting, RobotCell};
+use crate::config::{Cell, RobotCell};
 use crate::fuzzy::gripper::{GripCommand, GripInput};
 use crate::geometry::frames::{Base, Camera, Flange, Grasp, Object, Tcp, Transform, World};
 use crate::kinematics::{self, IkOptions, IkSolution};
-mod capture;
 mod target;
+pub mod uncertainty;
 
 pub use target::Target;
 
@@ -98,8 +98,11 @@ pub struct PickPlan {
     pub grasp: Option<JointTarget>,
     pub pregrasp: Option<JointTarget>,
     pub gripper: Option<GripCommand>,
+    /// The grasp's total σ (√trace of the position / rotation block of the budget's total).
     pub position_sigma_m: Option<f64>,
     pub rotation_sigma_rad: Option<f64>,
+    /// Where that σ comes from (None when there is no grasp pose, or its vision σ is unbounded).
+    pub budget: Option<uncertainty::Budget>,
     pub warnings: Vec<String>,
     /// Per-stage wall time (ms); the only non-deterministic field.
     pub timings_ms: crate::perception::StageTimings,
@@ -153,9 +156,22 @@ struct Candidate {
     tag_id: Option<usize>,
     confidence: f64,
     camera_from_object: Transform<Camera, Object>,
+    /// The vision σ of the pose (√trace of position / rotation).
     position_sigma_m: f64,
     rotation_sigma_rad: f64,
+    /// Its vision covariance when the method states one (a tag's own pose), else built from the σ.
+    tag_covariance: Option<Vec<Vec<f64>>>,
     ambiguous: bool,
+}
+
+impl Candidate {
+    fn measured(&self) -> uncertainty::Measured {
+        if self.method == "tag_ippe" {
+            uncertainty::Measured::Rigid
+        } else {
+            uncertainty::Measured::OnPlane
+        }
+    }
 }
 
 /// Plans a pick on a decoded image. `detector` is the caller's (one per worker). For an eye-in-hand
@@ -255,6 +271,7 @@ fn plan_located(
             } else {
                 pos_sigma / half_len
             },
+            tag_covariance: None,
             ambiguous: false,
         });
     }
@@ -271,6 +288,7 @@ fn plan_located(
             camera_from_object: pose.camera_from_tag * obj.object_from_tag.inverse(),
             position_sigma_m: pose.position_sigma_m,
             rotation_sigma_rad: pose.rotation_sigma_rad,
+            tag_covariance: Some(pose.covariance.clone()),
             ambiguous: pose.ambiguous,
         };
         let flat = if cell.tags.on_plane {
@@ -295,6 +313,7 @@ fn plan_located(
                     camera_from_object,
                     position_sigma_m,
                     rotation_sigma_rad,
+                    tag_covariance: None,
                     ambiguous: false,
                     ..ippe
                 }),
@@ -304,6 +323,7 @@ fn plan_located(
                     camera_from_object: fp.camera_from_object,
                     position_sigma_m: fp.position_sigma_m,
                     rotation_sigma_rad: fp.rotation_sigma_rad,
+                    tag_covariance: None,
                     ambiguous: false,
                     ..ippe
                 }),
@@ -317,23 +337,6 @@ fn plan_located(
                 cands.push(ippe);
             }
             None => cands.push(ippe),
-        }
-    }
-    if let (Mounting::EyeInHand { flange_from_camera }, Some(q)) = (rc.mounting, capture) {
-        // The joint readings' σ moves the camera: add it to every candidate's σ.
-        let base_from_plane = base_from_camera * camera_from_plane;
-        for c in &mut cands {
-            let on_plane = c.method != "tag_ippe";
-            let (sp, sr) = capture::joint_sigma(
-                rc,
-                &flange_from_camera,
-                q,
-                &c.camera_from_object,
-                &base_from_plane,
-                on_plane,
-            );
-            c.position_sigma_m = c.position_sigma_m.hypot(sp);
-            c.rotation_sigma_rad = c.rotation_sigma_rad.hypot(sr);
         }
     }
     // Blobs of touching parts that could not be split: refusals, never candidates.
@@ -408,16 +411,15 @@ fn plan_located(
     }
     let mut alternatives = Vec::new();
     let mut chosen: Option<(usize, PickPlan)> = None;
+    let chain = uncertainty::Chain {
+        cell,
+        rc,
+        capture,
+        base_from_camera,
+        camera_from_plane,
+    };
     for (i, c) in cands.iter().enumerate() {
-        let plan = plan_one(
-            cell,
-            rc,
-            &base_from_camera,
-            &base_from_world,
-            c,
-            req,
-            &mut warnings,
-        );
+        let plan = plan_one(cell, rc, &chain, &base_from_world, c, req);
         let t_out = TargetOut {
             kind: c.kind,
             method: c.method,
@@ -496,6 +498,7 @@ fn empty_plan(
         gripper: None,
         position_sigma_m: None,
         rotation_sigma_rad: None,
+        budget: None,
         warnings,
         timings_ms,
         config_hash: config_hash(cell),
@@ -518,16 +521,15 @@ fn joint_target(res: &kinematics::IkResult) -> JointTarget {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
 fn plan_one(
     cell: &Cell,
     rc: &RobotCell,
-    base_from_camera: &Transform<Base, Camera>,
+    chain: &uncertainty::Chain,
     base_from_world: &Transform<Base, World>,
     c: &Candidate,
     req: &PickRequest,
-    _warnings: &mut [String],
 ) -> PickPlan {
+    let base_from_camera = &chain.base_from_camera;
     let mut notes = Vec::new();
     // cannot fire: candidates are recognised library parts or tagged objects, whose parts the cell
     // checked against the library at load.
@@ -548,6 +550,14 @@ fn plan_one(
             Vector3::new(0.0, 0.0, -rc.safety.approach_m),
         );
     let base_from_flange_pre = pre_tcp * tcp_from_flange;
+    let budget = budget_of(chain, c, part, &object_from_grasp);
+    let (position_sigma_m, rotation_sigma_rad) = match &budget {
+        Some(b) => (
+            b.total_term().position_sigma_m(),
+            b.total_term().rotation_sigma_rad(),
+        ),
+        None => (c.position_sigma_m, c.rotation_sigma_rad),
+    };
     let mut plan = PickPlan {
         status: Status::Ok,
         target: None,
@@ -563,8 +573,9 @@ fn plan_one(
         grasp: None,
         pregrasp: None,
         gripper: None,
-        position_sigma_m: Some(c.position_sigma_m),
-        rotation_sigma_rad: Some(c.rotation_sigma_rad),
+        position_sigma_m: Some(position_sigma_m),
+        rotation_sigma_rad: Some(rotation_sigma_rad),
+        budget,
         warnings: vec![],
         timings_ms: Default::default(),
         config_hash: config_hash(cell),
@@ -585,15 +596,16 @@ fn plan_one(
             format!("{} pose is ambiguous", c.name),
         );
     }
-    if c.position_sigma_m > rc.safety.max_position_sigma_m
-        || c.rotation_sigma_rad > rc.safety.max_rotation_sigma_rad
+    if !(position_sigma_m <= rc.safety.max_position_sigma_m
+        && rotation_sigma_rad <= rc.safety.max_rotation_sigma_rad)
     {
+        let dominant = plan.budget.as_ref().map_or("vision", |b| b.dominant());
         return fail(
             plan,
             Status::TooUncertain,
             format!(
-                "σ {:.4} m / {:.4} rad exceeds the limits",
-                c.position_sigma_m, c.rotation_sigma_rad
+                "σ {position_sigma_m:.4} m / {rotation_sigma_rad:.4} rad exceeds the limits ({:.4} m / {:.4} rad; mostly {dominant})",
+                rc.safety.max_position_sigma_m, rc.safety.max_rotation_sigma_rad
             ),
         );
     }
@@ -655,6 +667,34 @@ fn plan_one(
     }
     plan.warnings.extend(notes);
     plan
+}
+
+/// The σ budget of a candidate's grasp; None when its vision σ is unbounded (an orientation the
+/// image cannot decide), which stays the σ and refuses the pick.
+fn budget_of(
+    chain: &uncertainty::Chain,
+    c: &Candidate,
+    part: &crate::parts::Part,
+    object_from_grasp: &Transform<Object, Grasp>,
+) -> Option<uncertainty::Budget> {
+    if !(c.position_sigma_m.is_finite() && c.rotation_sigma_rad.is_finite()) {
+        return None;
+    }
+    let measured = c.measured();
+    let vision = match (&c.tag_covariance, measured) {
+        (Some(rows), uncertainty::Measured::Rigid) => {
+            uncertainty::rigid_vision(rows, c.position_sigma_m, c.rotation_sigma_rad)
+        }
+        _ => uncertainty::on_plane_vision(&chain.camera_from_plane, c.position_sigma_m, c.rotation_sigma_rad),
+    };
+    let half_len = part.outer.iter().map(|q| q[0].abs()).fold(0.0, f64::max);
+    chain.budget(
+        measured,
+        &c.camera_from_object,
+        object_from_grasp,
+        &vision,
+        half_len,
+    )
 }
 
 /// Decodes an encoded image (with the cell's pixel limit and header checks) and plans a pick on it;

@@ -556,13 +556,11 @@ fn tags_and_parts_in_parallel_give_the_one_thread_answer() {
     assert_eq!(compared, 9);
 }
 
-/// Issue 20: a pick's σ covers its real error when the calibrations are wrong by what they state.
-/// Images are rendered with the demo cell's calibration (the truth); each is planned by a cell whose
-/// intrinsics, mounting and plane are drawn from the covariances the demo files state. Over 240
-/// picks (40 scenes × 6 drawn calibrations, fixed seeds) the TCP's error along each base axis lies
-/// within ±2σ of the answer's total covariance in 90–98 % of picks.
-#[test]
-fn pick_sigma_covers_the_hand_position_under_perturbed_calibrations() {
+/// Renders `SCENES` one-part scenes with `file`'s calibration (the truth) and plans each with
+/// `DRAWS` cells whose intrinsics, mounting, plane (and, with a capture pose, joint readings) are
+/// drawn from the σ the files state. Returns the fraction of picks whose TCP error lies within ±2σ
+/// on base x, y, z, the RMS of error / σ, and the number of picks.
+fn sigma_coverage(file: &str, capture_deg: Option<[f64; 6]>, seed: u64) -> ([f64; 3], f64, usize) {
     use workcell::config::{Mounting, WorkPlane};
     use workcell::geometry::frames::{matrix_from_rotvec, Base, Grasp};
     use workcell::pick::{plan_pick, PickRequest, Status};
@@ -570,23 +568,21 @@ fn pick_sigma_covers_the_hand_position_under_perturbed_calibrations() {
     use workcell::vision::TagDetector;
     const SCENES: u64 = 40;
     const DRAWS: u64 = 6;
-    let truth_cell = cell();
+    let load = || Cell::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(file)).unwrap();
+    let truth_cell = load();
+    let q_true: Option<Vec<f64>> = capture_deg.map(|q| q.iter().map(|d| d.to_radians()).collect());
     let u = truth_cell.uncertainty.clone();
     let (sig_k, mount, plane) = (
         u.intrinsics_sigma.expect("the demo camera states its σ"),
         u.mounting.expect("the demo mounting states its covariance"),
         u.plane.expect("the demo plane states its covariance"),
     );
-    let draw6 = |rng: &mut Rng, c: &nalgebra::SMatrix<f64, 6, 6>| {
-        let l = c.cholesky().expect("positive definite").l();
-        l * nalgebra::Vector6::from_fn(|_, _| rng.normal())
-    };
-    let Mounting::EyeToHand { base_from_camera } = truth_cell.robot.as_ref().unwrap().mounting else {
-        panic!("the demo cell is eye-to-hand");
-    };
+    let joint_sigma = truth_cell.robot.as_ref().unwrap().joint_sigma.clone();
+    let right = |rot: &nalgebra::Matrix3<f64>, w: [f64; 3]| rot * matrix_from_rotvec(w).unwrap();
+    let base_from_camera = truth_cell.base_from_camera(q_true.as_deref()).unwrap();
     let mut det = TagDetector::new(&truth_cell.tags.detector).unwrap();
-    let mut rng = Rng::new(2020);
-    let (mut within, mut n, mut dominant_extrinsics) = ([0usize; 3], 0usize, 0usize);
+    let mut rng = Rng::new(seed);
+    let (mut within, mut n) = ([0usize; 3], 0usize);
     let mut ratios = vec![];
     for k in 0..SCENES {
         let name = ["washer", "bracket", "plate", "wedge", "slotted_bar"][k as usize % 5];
@@ -596,20 +592,14 @@ fn pick_sigma_covers_the_hand_position_under_perturbed_calibrations() {
             y_m: rng.range(-0.06, 0.06),
             theta_deg: rng.range(-170.0, 170.0),
         };
-        let (img, truth) = render(
-            &Stage::of(&truth_cell).unwrap(),
-            &[placement],
-            &[],
-            &Look::default(),
-            55_000 + k,
-        )
-        .unwrap();
-        let t = &truth.parts[0];
-        let camera_from_object = Transform::<Camera, Object>::from_rows(&t.camera_from_object).unwrap();
+        let stage = Stage::at(&truth_cell, q_true.as_deref()).unwrap();
+        let (img, truth) = render(&stage, &[placement], &[], &Look::default(), seed * 1000 + k).unwrap();
+        let camera_from_object =
+            Transform::<Camera, Object>::from_rows(&truth.parts[0].camera_from_object).unwrap();
         let grasp = truth_cell.parts.get(name).unwrap().grasps[0].object_from_grasp;
         let truth_tcp: Transform<Base, Grasp> = base_from_camera * camera_from_object * grasp;
         for _ in 0..DRAWS {
-            let mut c = cell();
+            let mut c = load();
             let cam = &mut c.camera;
             cam.fx_px += sig_k[0] * rng.normal();
             cam.fy_px += sig_k[1] * rng.normal();
@@ -618,30 +608,56 @@ fn pick_sigma_covers_the_hand_position_under_perturbed_calibrations() {
             for (i, d) in cam.distortion.iter_mut().enumerate() {
                 *d += sig_k[4 + i] * rng.normal();
             }
-            let m = draw6(&mut rng, &mount);
-            let believed = Transform::from_parts_unchecked(
-                base_from_camera.rotation() * matrix_from_rotvec([m[0], m[1], m[2]]).unwrap(),
-                base_from_camera.translation() + nalgebra::Vector3::new(m[3], m[4], m[5]),
-            );
-            c.robot.as_mut().unwrap().mounting = Mounting::EyeToHand {
-                base_from_camera: believed,
+            let m = mount.cholesky().expect("positive definite").l()
+                * nalgebra::Vector6::from_fn(|_, _| rng.normal());
+            let (w, v) = ([m[0], m[1], m[2]], nalgebra::Vector3::new(m[3], m[4], m[5]));
+            let rc = c.robot.as_mut().unwrap();
+            rc.mounting = match rc.mounting {
+                Mounting::EyeToHand { base_from_camera: t } => Mounting::EyeToHand {
+                    base_from_camera: Transform::from_parts_unchecked(
+                        right(t.rotation(), w),
+                        t.translation() + v,
+                    ),
+                },
+                Mounting::EyeInHand {
+                    flange_from_camera: t,
+                } => Mounting::EyeInHand {
+                    flange_from_camera: Transform::from_parts_unchecked(
+                        right(t.rotation(), w),
+                        t.translation() + v,
+                    ),
+                },
             };
-            let l = plane.cholesky().unwrap().l();
-            let p = l * nalgebra::Vector3::new(rng.normal(), rng.normal(), rng.normal());
-            let WorkPlane::InCamera(cfp) = c.plane else {
-                panic!("the demo plane is fixed in the camera");
-            };
-            c.plane = WorkPlane::InCamera(
-                cfp * Transform::from_parts_unchecked(
+            let p = plane.cholesky().unwrap().l()
+                * nalgebra::Vector3::new(rng.normal(), rng.normal(), rng.normal());
+            let moved: Transform<workcell::geometry::frames::Plane, workcell::geometry::frames::Plane> =
+                Transform::from_parts_unchecked(
                     matrix_from_rotvec([p[0], p[1], 0.0]).unwrap(),
                     nalgebra::Vector3::new(0.0, 0.0, p[2]),
-                ),
-            );
-            let plan = plan_pick(&c, &mut det, &img, &PickRequest::default()).unwrap();
-            if plan.status != Status::Ok {
-                continue;
-            }
-            let (Some(f), Some(b)) = (&plan.frames, &plan.budget) else {
+                );
+            c.plane = match c.plane {
+                WorkPlane::InCamera(t) => WorkPlane::InCamera(t * moved),
+                WorkPlane::InBase(t) => WorkPlane::InBase(t * moved),
+                WorkPlane::Unset => panic!("the demo cells have a plane"),
+            };
+            // The joint readings at capture are off by their σ.
+            let current = q_true.as_ref().map(|q| {
+                q.iter()
+                    .zip(&joint_sigma)
+                    .map(|(v, s)| v + s * rng.normal())
+                    .collect()
+            });
+            let plan = plan_pick(
+                &c,
+                &mut det,
+                &img,
+                &PickRequest {
+                    current,
+                    target: None,
+                },
+            )
+            .unwrap();
+            let (Status::Ok, Some(f), Some(b)) = (plan.status, &plan.frames, &plan.budget) else {
                 continue;
             };
             let e = truth_tcp.translation() - f.base_from_tcp_grasp.translation();
@@ -652,19 +668,39 @@ fn pick_sigma_covers_the_hand_position_under_perturbed_calibrations() {
                 }
             }
             ratios.push(e.norm() / b.total_term().position_sigma_m());
-            if b.dominant() == "extrinsics" {
-                dominant_extrinsics += 1;
-            }
             n += 1;
         }
     }
-    let frac = within.map(|w| w as f64 / n as f64);
-    let rms_ratio = (ratios.iter().map(|r| r * r).sum::<f64>() / ratios.len() as f64).sqrt();
-    eprintln!(
-        "pick σ coverage at 2σ over {n} picks (x y z): {frac:.3?}; RMS error / σ {rms_ratio:.3}; extrinsics dominant in {dominant_extrinsics}"
+    assert!(
+        n as u64 >= SCENES * DRAWS * 9 / 10,
+        "{file}: only {n} picks planned"
     );
-    assert!(n as u64 >= SCENES * DRAWS * 9 / 10, "only {n} picks planned");
-    for (a, f) in frac.iter().enumerate() {
-        assert!((0.90..=0.98).contains(f), "axis {a}: {f:.3} of picks within 2σ");
+    let rms = (ratios.iter().map(|r| r * r).sum::<f64>() / ratios.len() as f64).sqrt();
+    (within.map(|w| w as f64 / n as f64), rms, n)
+}
+
+/// Issue 20: a pick's σ covers its real error when the calibrations are wrong by what they state.
+/// Over 240 picks per mounting (40 scenes × 6 drawn calibrations, fixed seeds) the TCP's error along
+/// each base axis lies within ±2σ of the answer's total covariance in 90–98 % of picks (95.4 % for an
+/// exact σ): eye-to-hand (mounting and plane in the camera) and eye-in-hand (flange mounting, plane
+/// in the base, joint readings at capture).
+#[test]
+fn pick_sigma_covers_the_hand_position_under_perturbed_calibrations() {
+    for (file, capture, seed) in [
+        ("calibration/cells/demo.toml", None, 2020),
+        (
+            "calibration/cells/demo_eye_in_hand.toml",
+            Some([0.0, 10.0, -20.0, 0.0, 60.0, 0.0]),
+            2021,
+        ),
+    ] {
+        let (frac, rms, n) = sigma_coverage(file, capture, seed);
+        eprintln!("{file}: pick σ coverage at 2σ over {n} picks (x y z): {frac:.3?}; RMS error / σ {rms:.3}");
+        for (a, f) in frac.iter().enumerate() {
+            assert!(
+                (0.90..=0.98).contains(f),
+                "{file}: axis {a}: {f:.3} of picks within 2σ"
+            );
+        }
     }
 }

@@ -1,5 +1,5 @@
 //! The 4-input gripper controller (complete 36-rule table), evaluation and full command.
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{black_box, criterion_group, Criterion};
 use std::path::Path;
 use workcell::fuzzy::gripper::{GripInput, Gripper};
 
@@ -25,4 +25,3 @@ criterion_group! {
     config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
     targets = benches
 }
-criterion_main!(fuzzy);

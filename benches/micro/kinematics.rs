@@ -1,5 +1,5 @@
 //! FK, closed-form IK (all branches) and numeric IK per pose.
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{black_box, criterion_group, Criterion};
 use std::path::Path;
 use workcell::kinematics::{fk, ik, IkOptions, Robot};
 
@@ -57,4 +57,3 @@ criterion_group! {
     config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
     targets = benches
 }
-criterion_main!(kin);

@@ -1,6 +1,6 @@
 //! `workcell batch` throughput over the shipped regression set (51 images, demo cell) with 1 and 2
 //! jobs: images per second (criterion's throughput) and the 2-job speed-up.
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{criterion_group, Criterion, Throughput};
 use std::sync::atomic::AtomicBool;
 use workcell::api::batch;
 use workcell::config::Cell;
@@ -21,5 +21,4 @@ fn benches(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(b, benches);
-criterion_main!(b);
+criterion_group!(batch, benches);

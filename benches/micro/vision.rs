@@ -1,6 +1,6 @@
 //! Vision at 1280×720: threshold + components + features for 20 blobs, and the full analysis
 //! (with plane back-projection and recognition).
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{black_box, criterion_group, Criterion};
 use std::path::Path;
 use workcell::config::Cell;
 use workcell::sim::render::{random_placements, render, Look, Rng, Stage};
@@ -100,4 +100,3 @@ criterion_group! {
     config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(3)).warm_up_time(std::time::Duration::from_millis(500));
     targets = benches
 }
-criterion_main!(vision);

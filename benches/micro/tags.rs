@@ -1,6 +1,6 @@
 //! AprilTag detection + pose against the bare C detector on the same image and settings, at
 //! 640×480, 1280×720 and 1920×1080 with 1 and 10 tags.
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{black_box, criterion_group, Criterion};
 use nalgebra::Vector3;
 use workcell::geometry::camera::CameraModel;
 use workcell::geometry::frames::{rx, Camera, Plane, Transform};
@@ -100,4 +100,3 @@ criterion_group! {
     config = Criterion::default().sample_size(10).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(300));
     targets = benches
 }
-criterion_main!(tagbench);

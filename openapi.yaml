@@ -596,6 +596,8 @@ paths:
                       camera_from_target: {type: array, items: {type: array, items: {type: number}}}
                       position_sigma_m: {type: [number, "null"], description: "The target pose's σ as a tag detection reports it (RMS length of the position error, m); with rotation_sigma_rad, or neither. Absent: estimated from the residuals."}
                       rotation_sigma_rad: {type: [number, "null"], description: "RMS length of the target's rotation error (rad)."}
+                      target_points_m: {type: [array, "null"], description: "The target's points (m, target frame), pairwise with image_points_px (4 to 1000): the sample is then refined on its reprojection error through the cell's camera.", items: {type: array, items: {type: number}}}
+                      image_points_px: {type: [array, "null"], items: {type: array, items: {type: number}}}
             example: {mode: eye-in-hand, samples: [{joints_deg: [0, 10, -20, 0, 60, 0], camera_from_target: [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.4], [0, 0, 0, 1]]}]}
       responses:
         default: {$ref: "#/components/responses/Error"}
@@ -619,6 +621,8 @@ paths:
                       sigma_rotation_deg: {type: array, items: {type: number}}
                       sigma_translation_mm: {type: array, items: {type: number}}
                       target_matrix: {type: array, items: {type: array, items: {type: number}}}
+                      image_point_sigma_px: {type: [number, "null"]}
+                      samples_on_points: {type: integer}
                       measurement_sigma_mm: {type: number}
                       measurement_sigma_deg: {type: number}
                       measurement_sigma_estimated: {type: boolean}

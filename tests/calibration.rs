@@ -291,6 +291,7 @@ fn synthetic(mode: Mode, n: usize, seed: u64) -> (Vec<Sample>, Transform<Any, An
             base_from_flange: noisy(&mut rng, &robot, NOISE_MM, NOISE_DEG),
             camera_from_target: noisy(&mut rng, &cam_from_target, NOISE_MM, NOISE_DEG),
             sigma: None,
+            points: None,
         });
     }
     (out, x)
@@ -340,6 +341,7 @@ fn synthetic_exact_robot(mode: Mode, n: usize, seed: u64) -> (Vec<Sample>, Trans
                 base_from_flange: robot,
                 camera_from_target: noisy(&mut rng, &cam_from_target, NOISE_MM, NOISE_DEG),
                 sigma: None,
+                points: None,
             }
         })
         .collect();
@@ -418,6 +420,88 @@ fn hand_eye_sigma_covers_the_true_error_and_the_refinement_is_no_worse() {
     assert!((0.8..=1.25).contains(&ratio), "real / expected error {ratio:.3}");
 }
 
+/// Issue 20, image points: samples that carry the target's points are refined on their
+/// reprojection error through the camera model. 150 fixed-seed eye-in-hand sets (25 views of a 5×4
+/// grid of points 30 mm apart, 0.3 px pixel noise; the poses given to the closed-form methods are
+/// the true ones with 0.5 mm / 0.05° noise): the estimated pixel σ is the true one within 10 %, and
+/// each of X's six error components lies within ±2σ in 90–98 % of the sets.
+#[test]
+fn hand_eye_on_image_points_covers_the_true_error() {
+    use workcell::calibrate::hand_eye_ml::{error_of, Points};
+    use workcell::geometry::frames::rx;
+    const TRIALS: u64 = 150;
+    const PX: f64 = 0.3;
+    let camera = CameraModel::new(1000.0, 1000.0, 640.0, 360.0, &[], 1280, 720).unwrap();
+    let grid: Vec<Vector3<f64>> = (0..5)
+        .flat_map(|i| {
+            (0..4).map(move |j| Vector3::new((i as f64 - 2.0) * 0.03, (j as f64 - 1.5) * 0.03, 0.0))
+        })
+        .collect();
+    let mut within = [0usize; 6];
+    let mut px_ratio = vec![];
+    for seed in 0..TRIALS {
+        let mut rng = Rng::new(5000 + seed);
+        let x = pose(&mut rng, 0.1, 0.8);
+        let y = pose(&mut rng, 0.3, 0.8);
+        let samples: Vec<Sample> = (0..25)
+            .map(|_| {
+                let r = rx(std::f64::consts::PI)
+                    * matrix_from_rotvec([rng.range(-0.4, 0.4), rng.range(-0.4, 0.4), rng.range(-1.0, 1.0)])
+                        .unwrap();
+                let ctt = Transform::<Any, Any>::from_parts_unchecked(
+                    r,
+                    Vector3::new(
+                        rng.range(-0.05, 0.05),
+                        rng.range(-0.04, 0.04),
+                        rng.range(0.35, 0.5),
+                    ),
+                );
+                let base_from_flange = y * ctt.inverse() * x.inverse();
+                let image_px = grid
+                    .iter()
+                    .map(|p| {
+                        let q = camera.project(&ctt.transform_point(p)).unwrap();
+                        nalgebra::Vector2::new(q.x + PX * rng.normal(), q.y + PX * rng.normal())
+                    })
+                    .collect();
+                Sample {
+                    base_from_flange,
+                    camera_from_target: noisy(&mut rng, &ctt, NOISE_MM, NOISE_DEG),
+                    sigma: None,
+                    points: Some(std::sync::Arc::new(Points {
+                        target_m: grid.clone(),
+                        image_px,
+                    })),
+                }
+            })
+            .collect();
+        let he = hand_eye::calibrate_with(Mode::EyeInHand, &samples, Some(&camera)).unwrap();
+        let r = he.refined.as_ref().unwrap();
+        assert_eq!(r.on_points, 25);
+        px_ratio.push(r.sigma_px.unwrap() / PX);
+        let e = error_of(&he.transform, &x);
+        for k in 0..6 {
+            if e[k].abs() <= 2.0 * r.cov_x[(k, k)].sqrt() {
+                within[k] += 1;
+            }
+        }
+    }
+    let frac: Vec<f64> = within.iter().map(|&w| w as f64 / TRIALS as f64).collect();
+    let (lo, hi) = px_ratio
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+    eprintln!(
+        "hand-eye on image points: coverage at 2σ {frac:.3?}; estimated / true pixel σ {lo:.3}–{hi:.3}"
+    );
+    assert!(lo > 0.9 && hi < 1.1, "pixel σ ratio {lo}–{hi}");
+    for (k, f) in frac.iter().enumerate() {
+        assert!(
+            (0.90..=0.98).contains(f),
+            "component {k}: {f:.3} of sets within 2σ"
+        );
+    }
+}
+
 /// Samples that state their σ are weighted by it and the covariance is not rescaled: a stated σ
 /// twice the real noise doubles the reported σ and shows as a reduced χ² of ≈ 1/4.
 #[test]
@@ -459,6 +543,7 @@ fn degenerate_hand_eye_sets_are_refused_with_codes() {
             ),
             camera_from_target: samples[0].camera_from_target,
             sigma: None,
+            points: None,
         })
         .collect();
     assert!(matches!(
@@ -474,6 +559,7 @@ fn degenerate_hand_eye_sets_are_refused_with_codes() {
             ),
             camera_from_target: samples[0].camera_from_target,
             sigma: None,
+            points: None,
         })
         .collect();
     assert_eq!(

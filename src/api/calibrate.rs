@@ -334,6 +334,10 @@ pub struct HandEyeUncertainty {
     pub target_matrix: [[f64; 4]; 4],
     pub target_sigma_rotation_deg: [f64; 3],
     pub target_sigma_translation_mm: [f64; 3],
+    /// σ of an image point (px) from the reprojection residuals; null when no sample carried points.
+    pub image_point_sigma_px: Option<f64>,
+    /// Samples refined on their image points (the others on their poses).
+    pub samples_on_points: usize,
     /// Per-axis σ of the target poses: stated by the samples, or estimated from the residuals.
     pub measurement_sigma_mm: f64,
     pub measurement_sigma_deg: f64,
@@ -358,6 +362,8 @@ fn uncertainty_of(r: &crate::calibrate::hand_eye_ml::Refined) -> HandEyeUncertai
         target_matrix: r.y.to_rows(),
         target_sigma_rotation_deg: deg(yr),
         target_sigma_translation_mm: mm(yt),
+        image_point_sigma_px: r.sigma_px,
+        samples_on_points: r.on_points,
         measurement_sigma_mm: r.sigma_position_m * 1e3,
         measurement_sigma_deg: r.sigma_rotation_rad.to_degrees(),
         measurement_sigma_estimated: r.sigma_estimated,
@@ -423,6 +429,7 @@ pub fn hand_eye(
     file: &SampleFile,
     robots_dir: &Path,
     default_robot: Option<&Robot>,
+    camera: Option<&crate::geometry::camera::CameraModel>,
 ) -> Result<HandEyeAnswer, Error> {
     if file.samples.len() > he::MAX_SAMPLES {
         return Err(he::HandEyeError::TooManySamples {
@@ -437,7 +444,13 @@ pub fn hand_eye(
     };
     let robot = named.as_ref().or(default_robot);
     let samples = he::parse_samples(&file.samples, robot).map_err(|e| Error::new(ErrorCode::BadInput, e))?;
-    Ok(HandEyeAnswer::from(&he::calibrate(mode, &samples)?))
+    if camera.is_none() && samples.iter().any(|s| s.points.is_some()) {
+        return Err(Error::new(
+            ErrorCode::BadInput,
+            "samples with image points need the camera model (`--camera FILE.yaml`)",
+        ));
+    }
+    Ok(HandEyeAnswer::from(&he::calibrate_with(mode, &samples, camera)?))
 }
 
 /// `POST /v1/calibrate/hand-eye` against the cell (its robot and the shipped robots beside it).
@@ -451,6 +464,7 @@ pub fn calibrate_cell_hand_eye(cell: &Cell, req: HandEyeRequest) -> Result<HandE
         &file,
         &cell.robots_dir(),
         cell.robot.as_ref().map(|r| &r.robot),
+        Some(&cell.camera),
     )
 }
 

@@ -21,13 +21,16 @@ pub enum Mode {
 }
 
 /// One sample: the robot's flange pose and the target's pose seen by the camera.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Sample {
     pub base_from_flange: Transform<Any, Any>,
     pub camera_from_target: Transform<Any, Any>,
     /// Per-axis σ of the target pose's rotation (rad) and position (m), when the detector stated it
     /// (e.g. a tag pose's covariance); None: estimated from the residuals.
     pub sigma: Option<(f64, f64)>,
+    /// The target's points and where the camera saw them, when the sample carries them: with a
+    /// camera model the refinement uses their reprojection error instead of the pose.
+    pub points: Option<std::sync::Arc<ml::Points>>,
 }
 
 /// Why a sample set is refused.
@@ -260,6 +263,16 @@ fn scatter(mode: Mode, x: &Transform<Any, Any>, samples: &[Sample]) -> (Vec<Samp
 
 /// Solves with every method and reports the one with the smallest residual scatter.
 pub fn calibrate(mode: Mode, samples: &[Sample]) -> Result<HandEye, HandEyeError> {
+    calibrate_with(mode, samples, None)
+}
+
+/// As [`calibrate`]; with `camera`, samples that carry image points are refined on their
+/// reprojection error.
+pub fn calibrate_with(
+    mode: Mode,
+    samples: &[Sample],
+    camera: Option<&crate::geometry::camera::CameraModel>,
+) -> Result<HandEye, HandEyeError> {
     gate(samples)?;
     let robot: Vec<Transform<Any, Any>> = samples
         .iter()
@@ -340,9 +353,10 @@ pub fn calibrate(mode: Mode, samples: &[Sample]) -> Result<HandEye, HandEyeError
             a: r.inverse(),
             camera_from_target: s.camera_from_target,
             sigma: s.sigma,
+            points: s.points.clone(),
         })
         .collect();
-    let refined = ml::refine(&closed, &measurements);
+    let refined = ml::refine(&closed, &measurements, camera);
     let mut methods = methods;
     let (x, method) = match &refined {
         Some(r) => {
@@ -402,7 +416,15 @@ pub struct RawSample {
     /// blocks (per axis: / √3). Both or neither.
     pub position_sigma_m: Option<f64>,
     pub rotation_sigma_rad: Option<f64>,
+    /// The target's points (m, in the target frame) and where the image shows them (px, OpenCV
+    /// convention), pairwise, 4 to [`MAX_POINTS`]: the refinement then uses their reprojection
+    /// error through the camera model (`--camera`, or the cell's camera over HTTP). Both or neither.
+    pub target_points_m: Option<Vec<[f64; 3]>>,
+    pub image_points_px: Option<Vec<[f64; 2]>>,
 }
+
+/// Image points one sample may carry.
+pub const MAX_POINTS: usize = 1000;
 
 /// A sample file (and the body of `POST /v1/calibrate/hand-eye`): an optional robot name for samples
 /// given as joints, and the samples.
@@ -457,10 +479,39 @@ pub fn parse_samples(
                 ))
             }
         };
+        let points = match (&s.target_points_m, &s.image_points_px) {
+            (None, None) => None,
+            (Some(t), Some(u)) => {
+                if t.len() != u.len() || !(4..=MAX_POINTS).contains(&t.len()) {
+                    return Err(bad(format!(
+                        "target_points_m and image_points_px need the same number of points, 4 to {MAX_POINTS} (got {} and {})",
+                        t.len(),
+                        u.len()
+                    )));
+                }
+                if t.iter()
+                    .flatten()
+                    .chain(u.iter().flatten())
+                    .any(|v| !v.is_finite())
+                {
+                    return Err(bad("a point is not finite".into()));
+                }
+                Some(std::sync::Arc::new(ml::Points {
+                    target_m: t.iter().map(|p| Vector3::new(p[0], p[1], p[2])).collect(),
+                    image_px: u.iter().map(|p| nalgebra::Vector2::new(p[0], p[1])).collect(),
+                }))
+            }
+            _ => {
+                return Err(bad(
+                    "give both target_points_m and image_points_px, or neither".into()
+                ))
+            }
+        };
         out.push(Sample {
             base_from_flange,
             camera_from_target,
             sigma,
+            points,
         });
     }
     Ok(out)

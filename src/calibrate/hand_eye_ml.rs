@@ -16,6 +16,7 @@
 //! covariance is ordered (ωx, ωy, ωz, vx, vy, vz) in rad² and m². It is `(JᵀWJ)⁻¹` at the optimum
 //! with the normalised residuals (so already scaled by the residual σ when that was estimated).
 
+use crate::geometry::camera::CameraModel;
 use crate::geometry::frames::{matrix_from_rotvec, rotvec_from_matrix, Any, Transform};
 use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, Vector3};
 
@@ -33,14 +34,25 @@ const OUTER_ITERS: usize = 6;
 /// Central-difference step for the Jacobian (rad or m).
 const STEP: f64 = 1e-7;
 
+/// A target's points as the camera saw them: where they are on the target (m) and where in the
+/// image (px, OpenCV convention). With a camera model, such a sample is refined on its reprojection
+/// error instead of on its pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Points {
+    pub target_m: Vec<Vector3<f64>>,
+    pub image_px: Vec<nalgebra::Vector2<f64>>,
+}
+
 /// One measurement with its noise, when known.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Measurement {
     /// A_i as above.
     pub a: Transform<Any, Any>,
     pub camera_from_target: Transform<Any, Any>,
     /// Per-axis σ of the target's rotation (rad) and of its position (m); None: estimated.
     pub sigma: Option<(f64, f64)>,
+    /// The image points, when the sample carries them.
+    pub points: Option<std::sync::Arc<Points>>,
 }
 
 /// The refined pair and its uncertainty.
@@ -53,6 +65,11 @@ pub struct Refined {
     /// Per-axis σ of the measurements (rad, m): as stated, or as estimated from the residuals.
     pub sigma_rotation_rad: f64,
     pub sigma_position_m: f64,
+    /// σ of an image point (px) estimated from the reprojection residuals; None when no sample was
+    /// refined on its image points.
+    pub sigma_px: Option<f64>,
+    /// Samples refined on their image points (the rest on their poses).
+    pub on_points: usize,
     /// Whether σ was estimated from the residuals (the samples did not all state theirs).
     pub sigma_estimated: bool,
     /// Σ of squared normalised residuals over its degrees of freedom (≈ 1 when the stated σ is right).
@@ -99,23 +116,51 @@ fn mean_y(x: &Transform<Any, Any>, ms: &[Measurement]) -> Transform<Any, Any> {
 
 struct Problem<'a> {
     ms: &'a [Measurement],
-    /// Per-sample (σ_rot, σ_pos) and robust weight.
+    camera: Option<&'a CameraModel>,
+    /// Per pose sample (σ_rot, σ_pos); one σ for every image point; the robust weights.
     sig: Vec<(f64, f64)>,
+    sig_px: f64,
     w: Vec<f64>,
 }
 
+/// A reprojection that fails (a point behind the camera) counts as this far off (px).
+const BEHIND_PX: f64 = 1e3;
+
 impl Problem<'_> {
-    fn normalised(&self, x: &Transform<Any, Any>, y: &Transform<Any, Any>) -> DVector<f64> {
-        let mut r = DVector::zeros(self.ms.len() * 6);
-        for (i, m) in self.ms.iter().enumerate() {
-            let e = residual(x, y, m);
-            let sw = self.w[i].sqrt();
-            for k in 0..6 {
-                let s = if k < 3 { self.sig[i].0 } else { self.sig[i].1 };
-                r[i * 6 + k] = sw * e[k] / s;
+    fn points(&self, i: usize) -> Option<&Points> {
+        self.camera.and(self.ms[i].points.as_deref())
+    }
+
+    /// Sample i's residual, divided by its σ, not weighted.
+    fn sample(&self, x: &Transform<Any, Any>, y: &Transform<Any, Any>, i: usize) -> Vec<f64> {
+        let m = &self.ms[i];
+        match (self.camera, self.points(i)) {
+            (Some(cam), Some(pts)) => {
+                let p = x.inverse() * m.a * *y;
+                let mut r = Vec::with_capacity(2 * pts.target_m.len());
+                for (t, u) in pts.target_m.iter().zip(&pts.image_px) {
+                    match cam.project(&p.transform_point(t)) {
+                        Ok(q) => r.extend([(q.x - u.x) / self.sig_px, (q.y - u.y) / self.sig_px]),
+                        Err(_) => r.extend([BEHIND_PX / self.sig_px; 2]),
+                    }
+                }
+                r
+            }
+            _ => {
+                let e = residual(x, y, m);
+                let (sr, st) = self.sig[i];
+                vec![e[0] / sr, e[1] / sr, e[2] / sr, e[3] / st, e[4] / st, e[5] / st]
             }
         }
-        r
+    }
+
+    fn normalised(&self, x: &Transform<Any, Any>, y: &Transform<Any, Any>) -> DVector<f64> {
+        let mut r = Vec::new();
+        for i in 0..self.ms.len() {
+            let sw = self.w[i].sqrt();
+            r.extend(self.sample(x, y, i).into_iter().map(|v| v * sw));
+        }
+        DVector::from_vec(r)
     }
 
     fn at(&self, x: &Transform<Any, Any>, y: &Transform<Any, Any>, d: &DVector<f64>) -> DVector<f64> {
@@ -124,7 +169,7 @@ impl Problem<'_> {
     }
 
     fn jacobian(&self, x: &Transform<Any, Any>, y: &Transform<Any, Any>) -> DMatrix<f64> {
-        let n = self.ms.len() * 6;
+        let n = self.normalised(x, y).len();
         let mut j = DMatrix::zeros(n, 12);
         for k in 0..12 {
             let mut d = DVector::zeros(12);
@@ -183,72 +228,91 @@ impl Problem<'_> {
         }
         (x, y)
     }
+
+    /// Re-estimates the σ of each residual kind from the weighted residuals (ML, each kind's share
+    /// of the 12 parameters taken off its degrees of freedom); `pose_known`: the pose samples
+    /// stated theirs. Returns whether a σ changed.
+    fn reestimate(&mut self, x: &Transform<Any, Any>, y: &Transform<Any, Any>, pose_known: bool) -> bool {
+        let n = self.ms.len();
+        let (mut sr, mut st, mut npose, mut spx, mut npx) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for i in 0..n {
+            let w = self.w[i];
+            if self.points(i).is_some() {
+                let r = self.sample(x, y, i);
+                spx += w * r.iter().map(|v| (v * self.sig_px).powi(2)).sum::<f64>();
+                npx += w * r.len() as f64;
+            } else {
+                let e = residual(x, y, &self.ms[i]);
+                sr += w * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+                st += w * (e[3] * e[3] + e[4] * e[4] + e[5] * e[5]);
+                npose += w * 6.0;
+            }
+        }
+        let total = (npose + npx).max(1.0);
+        let mut changed = false;
+        if npx > 0.0 {
+            let dof = (npx - 12.0 * npx / total).max(1.0);
+            let s = (spx / dof).sqrt().max(1e-6);
+            changed |= (s / self.sig_px - 1.0).abs() > 1e-3;
+            self.sig_px = s;
+        }
+        if npose > 0.0 && !pose_known {
+            let dof = (npose / 2.0 - 6.0 * npose / total).max(1.0);
+            let s = ((sr / dof).sqrt().max(1e-12), (st / dof).sqrt().max(1e-12));
+            let old = self.sig.first().copied().unwrap_or(s);
+            changed |= (s.0 / old.0 - 1.0).abs() > 1e-3 || (s.1 / old.1 - 1.0).abs() > 1e-3;
+            self.sig = vec![s; n];
+        }
+        changed
+    }
 }
 
 /// Refines (X, Y) from the closed-form X; None when the problem is degenerate (singular normal
-/// equations), in which case the closed-form result stands.
-pub fn refine(x0: &Transform<Any, Any>, ms: &[Measurement]) -> Option<Refined> {
+/// equations), in which case the closed-form result stands. With `camera`, samples that carry image
+/// points are refined on their reprojection error (pixels through the camera model); the others on
+/// their poses.
+pub fn refine(x0: &Transform<Any, Any>, ms: &[Measurement], camera: Option<&CameraModel>) -> Option<Refined> {
     let n = ms.len();
     if n < 3 {
         return None;
     }
-    let known = ms.iter().all(|m| {
+    let with_points = |m: &Measurement| camera.is_some() && m.points.is_some();
+    let known = ms.iter().filter(|m| !with_points(m)).all(|m| {
         m.sigma
             .is_some_and(|(r, t)| r > 0.0 && t > 0.0 && r.is_finite() && t.is_finite())
     });
     let y0 = mean_y(x0, ms);
-    // Start σ: the scatter of the closed-form residuals (estimated runs), or the stated σ.
-    let start: Vec<(f64, f64)> = if known {
-        ms.iter().map(|m| m.sigma.unwrap_or((1.0, 1.0))).collect()
-    } else {
-        let (mut sr, mut st) = (0.0, 0.0);
-        for m in ms {
-            let e = residual(x0, &y0, m);
-            sr += e[0] * e[0] + e[1] * e[1] + e[2] * e[2];
-            st += e[3] * e[3] + e[4] * e[4] + e[5] * e[5];
-        }
-        let s = (
-            (sr / (3 * n) as f64).sqrt().max(1e-9),
-            (st / (3 * n) as f64).sqrt().max(1e-9),
-        );
-        vec![s; n]
-    };
     let mut p = Problem {
         ms,
-        sig: start,
+        camera,
+        sig: ms
+            .iter()
+            .map(|m| {
+                if known {
+                    m.sigma.unwrap_or((1.0, 1.0))
+                } else {
+                    (1.0, 1.0)
+                }
+            })
+            .collect(),
+        sig_px: 1.0,
         w: vec![1.0; n],
     };
+    // Start σ: the scatter of the closed-form residuals.
+    p.reestimate(x0, &y0, known);
     let (mut x, mut y) = (*x0, y0);
     for _ in 0..OUTER_ITERS {
         (x, y) = p.solve(x, y);
         // Robust weights from the normalised residual lengths (Huber).
         let mut changed = false;
-        for (i, m) in ms.iter().enumerate() {
-            let e = residual(&x, &y, m);
-            let (sr, st) = p.sig[i];
-            let len = (e[..3].iter().map(|v| (v / sr).powi(2)).sum::<f64>()
-                + e[3..].iter().map(|v| (v / st).powi(2)).sum::<f64>())
-            .sqrt()
-                / 6f64.sqrt();
+        for i in 0..n {
+            let r = p.sample(&x, &y, i);
+            let len = (r.iter().map(|v| v * v).sum::<f64>() / r.len().max(1) as f64).sqrt();
             let w = if len <= HUBER_K { 1.0 } else { HUBER_K / len };
             changed |= (w - p.w[i]).abs() > 1e-3;
             p.w[i] = w;
         }
-        if !known {
-            // ML σ per residual kind with the robust weights, 3n − 6 degrees of freedom each.
-            let (mut sr, mut st, mut wsum) = (0.0, 0.0, 0.0);
-            for (i, m) in ms.iter().enumerate() {
-                let e = residual(&x, &y, m);
-                sr += p.w[i] * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
-                st += p.w[i] * (e[3] * e[3] + e[4] * e[4] + e[5] * e[5]);
-                wsum += p.w[i];
-            }
-            let dof = (3.0 * wsum - 6.0).max(1.0);
-            let s = ((sr / dof).sqrt().max(1e-12), (st / dof).sqrt().max(1e-12));
-            let old = p.sig[0];
-            changed |= (s.0 / old.0 - 1.0).abs() > 1e-3 || (s.1 / old.1 - 1.0).abs() > 1e-3;
-            p.sig = vec![s; n];
-        }
+        changed |= p.reestimate(&x, &y, known);
         if !changed {
             break;
         }
@@ -261,24 +325,29 @@ pub fn refine(x0: &Transform<Any, Any>, ms: &[Measurement]) -> Option<Refined> {
     }
     let block = |o: usize| Cov6::from_fn(|r, c| cov[(o + r, o + c)]);
     let r = p.normalised(&x, &y);
-    let reduced_chi2 = r.norm_squared() / ((6 * n) as f64 - 12.0).max(1.0);
+    let reduced_chi2 = r.norm_squared() / (r.len() as f64 - 12.0).max(1.0);
     let downweighted = (0..n).filter(|&i| p.w[i] < 1.0).collect();
-    let (sigma_rotation_rad, sigma_position_m) = if known {
-        let k = n as f64;
-        (
-            (p.sig.iter().map(|s| s.0 * s.0).sum::<f64>() / k).sqrt(),
-            (p.sig.iter().map(|s| s.1 * s.1).sum::<f64>() / k).sqrt(),
-        )
-    } else {
-        p.sig[0]
+    let on_points = (0..n).filter(|&i| p.points(i).is_some()).count();
+    let pose: Vec<(f64, f64)> = (0..n)
+        .filter(|&i| p.points(i).is_none())
+        .map(|i| p.sig[i])
+        .collect();
+    let rms = |f: fn(&(f64, f64)) -> f64| {
+        if pose.is_empty() {
+            0.0
+        } else {
+            (pose.iter().map(|s| f(s).powi(2)).sum::<f64>() / pose.len() as f64).sqrt()
+        }
     };
     Some(Refined {
         x,
         y,
         cov_x: block(0),
         cov_y: block(6),
-        sigma_rotation_rad,
-        sigma_position_m,
+        sigma_rotation_rad: rms(|s| s.0),
+        sigma_position_m: rms(|s| s.1),
+        sigma_px: (on_points > 0).then_some(p.sig_px),
+        on_points,
         sigma_estimated: !known,
         reduced_chi2,
         downweighted,

@@ -309,6 +309,10 @@ pub enum CalibrateCmd {
         out: Option<PathBuf>,
         #[arg(long, default_value = "calibration/robots")]
         robots_dir: PathBuf,
+        /// The camera file (OpenCV YAML) for samples that carry image points: they are then refined
+        /// on their reprojection error.
+        #[arg(long)]
+        camera: Option<PathBuf>,
     },
     /// A reference image of the empty table for `vision.background` (`threshold = "difference"`):
     /// the mean of several frames taken under the cell's working light, nothing on the table.

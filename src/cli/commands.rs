@@ -265,11 +265,16 @@ pub(super) fn calibrate_hand_eye(
     mode: &str,
     out: Option<&Path>,
     robots_dir: &Path,
+    camera: Option<&Path>,
 ) -> Result<Output, Error> {
     let mode = api::hand_eye_mode(mode)?;
+    let camera = camera
+        .map(crate::geometry::camera::CameraModel::load_yaml)
+        .transpose()
+        .map_err(|e| Error::new(ErrorCode::BadArgument, e.to_string()))?;
     let file: crate::calibrate::hand_eye::SampleFile = serde_json::from_slice(&read(samples)?)
         .map_err(|e| Error::new(ErrorCode::BadInput, format!("{}: {e}", samples.display())))?;
-    let answer = api::hand_eye(mode, &file, robots_dir, None)?;
+    let answer = api::hand_eye(mode, &file, robots_dir, None, camera.as_ref())?;
     if let Some(path) = out {
         let text = serde_json::to_string_pretty(&answer)?;
         crate::calibrate::file::write_atomic(path, text.as_bytes())

@@ -179,8 +179,9 @@ fn run(cli: args::Cli) -> Result<Output, Error> {
                     mode,
                     out,
                     robots_dir,
+                    camera,
                 },
-        } => commands::calibrate_hand_eye(&samples, &mode, out.as_deref(), &robots_dir),
+        } => commands::calibrate_hand_eye(&samples, &mode, out.as_deref(), &robots_dir, camera.as_deref()),
         Cmd::Calibrate {
             what:
                 C::Plane {

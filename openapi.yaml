@@ -859,6 +859,49 @@ paths:
                   bytes: {type: integer}
                   m: {type: string}
               example: {st: 0, state: 0, seq: 12, last: 0, bytes: 254, m: ready}
+  /v1/journal:
+    get:
+      operationId: journal
+      summary: Journaled pick answers (serve --journal), oldest first
+      description: >-
+        One row per answer of /v1/pick, the PLC route and Modbus: time, route, seq, camera and frame, image hash,
+        the request, the hashes of every cell file, status, target, σ, time, and the answer as it was sent
+        (`answer`: the JSON, or the PLC's flat answer). Token-guarded when a token is set. 404 NOT_FOUND when the
+        service keeps no journal. `since` / `until`: unix ms or an RFC 3339 UTC time.
+      parameters:
+        - {name: since, in: query, required: false, schema: {type: string}}
+        - {name: until, in: query, required: false, schema: {type: string}}
+        - {name: status, in: query, required: false, schema: {type: string}}
+        - {name: route, in: query, required: false, schema: {type: string, enum: [pick, plc, modbus]}}
+        - {name: limit, in: query, required: false, schema: {type: integer, minimum: 1, maximum: 1000}}
+      responses:
+        default: {$ref: "#/components/responses/Error"}
+        "200":
+          description: The rows.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [count, rows, last_time_ms]
+                properties:
+                  count: {type: integer}
+                  last_time_ms: {type: [integer, "null"]}
+                  rows:
+                    type: array
+                    items:
+                      type: object
+                      required: [id, cell, time_ms, route, seq, camera, frame_id, image_hash, request, config_hash, config_files, status, target, position_sigma_m, total_ms, answer, has_image]
+              example: {count: 1, last_time_ms: 1797516180000, rows: [{id: 1, cell: demo, time_ms: 1797516180000, route: plc, seq: 41, camera: table, frame_id: 3, image_hash: 0123456789abcdef, request: {seq: 41}, config_hash: 7f065e1e4c16c474, config_files: [[demo.toml, 0123456789abcdef]], status: OK, target: null, position_sigma_m: null, total_ms: 12.0, answer: {st: 0, seq: 41}, has_image: false}]}
+        "400":
+          description: Error (see the error table).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
+        "404":
+          description: The service keeps no journal.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
 components:
   responses:
     Error:

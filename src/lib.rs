@@ -27,6 +27,7 @@ pub mod error;
 pub mod fuzzy;
 pub mod geometry;
 pub mod http;
+pub mod journal;
 pub mod kinematics;
 pub mod parts;
 pub mod perception;

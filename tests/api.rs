@@ -2271,3 +2271,124 @@ async fn a_recorded_service_replays_to_the_same_answers_and_stays_under_its_size
     );
     std::fs::remove_dir_all(&small).ok();
 }
+
+/// Issue 22: every HTTP pick is journaled (the refusal too); the journal exported as a batch set
+/// replays to the journaled answers; a journal at its size limit (a 1 MiB quota for 424 kB images)
+/// fails its writes as on a full disk — a warning in `/readyz` and a metric — and the picks go on.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn http_picks_are_journaled_exported_and_replayed_and_a_full_journal_only_warns() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let dir = std::env::temp_dir().join(format!("workcell_api_journal_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let journal = dir.join("journal.sqlite");
+    let st = state_with(Settings {
+        record_dir: Some(dir.join("rec")),
+        journal: Some(journal.clone()),
+        access_log: false,
+        ..Settings::default()
+    });
+    let png = demo_png();
+    for q in ["", "?target=tag:5", "?target=washer", "?target=tag:99"] {
+        let (status, _) = call(&st, post(&format!("/v1/pick{q}"), "image/png", png.clone())).await;
+        assert!(status == StatusCode::OK || status == StatusCode::UNPROCESSABLE_ENTITY);
+    }
+    let j = st.journal().unwrap().clone();
+    for _ in 0..100 {
+        if j.health.written.load(Ordering::Relaxed) == 4 {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    let (s, v) = call(
+        &st,
+        Request::get("/v1/journal?route=pick&limit=10")
+            .body(Body::empty())
+            .unwrap(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(v["count"], 4, "{v}");
+    let rows = v["rows"].as_array().unwrap();
+    let statuses: Vec<&str> = rows.iter().map(|r| r["status"].as_str().unwrap()).collect();
+    assert_eq!(statuses, ["OK", "OK", "OK", "UNKNOWN_TARGET"]);
+    assert_eq!(rows[1]["request"]["target"], "tag:5");
+    assert!(rows
+        .iter()
+        .all(|r| r["has_image"] == true && r["answer"]["config_hash"] == r["config_hash"]));
+    assert_eq!(rows[0]["image_hash"], workcell::config::fnv(&png));
+    let (_, v) = call(
+        &st,
+        Request::get("/v1/journal?status=UNKNOWN_TARGET")
+            .body(Body::empty())
+            .unwrap(),
+    )
+    .await;
+    assert_eq!(v["count"], 1);
+    // Export → batch: every replayed answer is the journaled one.
+    let set_dir = dir.join("set");
+    let cell_file = root().join("calibration/cells/demo.toml");
+    let q = workcell::journal::Query::default();
+    let e = workcell::api::export_journal(&journal, &q, &set_dir, &cell_file).unwrap();
+    assert_eq!((e.rows, e.exported, e.without_image), (4, 4, 0));
+    let set = workcell::api::batch::load_set(&set_dir, None).unwrap();
+    let cell = Cell::load(&set.cell_file).unwrap();
+    let lines = workcell::api::batch::run(
+        &cell,
+        &set.items,
+        &set.tolerances,
+        2,
+        false,
+        &AtomicBool::new(false),
+        |_| {},
+    )
+    .unwrap();
+    assert_eq!(lines.len(), 4);
+    assert!(lines.iter().all(|l| l.pass), "{lines:?}");
+    assert_eq!(lines.iter().filter(|l| l.status == "UNKNOWN_TARGET").count(), 1);
+
+    // A full journal: writes fail, picks do not.
+    let full = state_with(Settings {
+        record_dir: Some(dir.join("rec_full")),
+        journal: Some(dir.join("full.sqlite")),
+        journal_retention: workcell::journal::Retention {
+            max_mib: 1,
+            ..Default::default()
+        },
+        access_log: false,
+        ..Settings::default()
+    });
+    for _ in 0..4 {
+        let (status, _) = call(&full, post("/v1/pick", "image/png", png.clone())).await;
+        assert_eq!(status, StatusCode::OK);
+    }
+    let h = full.journal().unwrap().health.clone();
+    for _ in 0..100 {
+        if h.written.load(Ordering::Relaxed) + h.failed.load(Ordering::Relaxed) == 4 {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    assert!(
+        h.failed.load(Ordering::Relaxed) >= 1,
+        "no write failed at the limit"
+    );
+    let (_, v) = call(&full, Request::get("/readyz").body(Body::empty()).unwrap()).await;
+    let w = v["warnings"].to_string();
+    assert!(
+        w.contains("journal") && w.contains("failed to write") && w.contains("full"),
+        "{w}"
+    );
+    let (_, m) = call(&full, Request::get("/metrics").body(Body::empty()).unwrap()).await;
+    assert!(m
+        .as_str()
+        .unwrap()
+        .contains("workcell_journal_total{result=\"failed\"}"));
+    // Without a journal the route says so.
+    let (s, v) = call(&state(), Request::get("/v1/journal").body(Body::empty()).unwrap()).await;
+    assert_eq!(
+        (s, v["error"]["code"].as_str()),
+        (StatusCode::NOT_FOUND, Some("NOT_FOUND")),
+        "{v}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -50,6 +50,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
         ],
     ),
     ("sources", &["error", "vision", "config"]),
+    ("journal", &["error"]),
     (
         "sim",
         &["error", "geometry", "vision", "parts", "config", "perception"],
@@ -70,6 +71,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "pick",
             "sim",
             "sources",
+            "journal",
         ],
     ),
     (
@@ -88,6 +90,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "pick",
             "sources",
             "api",
+            "journal",
         ],
     ),
     (
@@ -108,6 +111,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "sources",
             "api",
             "http",
+            "journal",
         ],
     ),
 ];
@@ -126,6 +130,7 @@ const CRATE_HOMES: &[(&str, &[&str])] = &[
     ("tokio::", &["http", "cli"]),
     ("tokio_modbus::", &["http"]),
     ("aravis::", &["sources"]),
+    ("rusqlite::", &["journal"]),
 ];
 
 /// Lines of the shells' files at most, and of `main.rs`.

@@ -914,3 +914,112 @@ async fn a_modbus_trigger_without_a_frame_gives_its_status_and_current_joints_ra
         assert!((got - want).abs() <= 0.005 + 1e-4, "j{} {got} vs {want}", j + 1);
     }
 }
+
+/// Starts the real binary on a free loopback port with `args`; returns it and its address once it
+/// answers.
+fn spawn_serve(args: &[&str]) -> (std::process::Child, std::net::SocketAddr) {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let addr: std::net::SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_workcell"))
+        .arg("serve")
+        .args(["--bind", &addr.to_string()])
+        .args(args)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    for _ in 0..200 {
+        if std::net::TcpStream::connect(addr).is_ok() {
+            return (child, addr);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    panic!("workcell serve did not come up on {addr}");
+}
+
+/// Issue 22: a PLC that retries its seq after the service was killed (-9) and restarted gets the
+/// first answer's bytes from the journal — not a second motion — and a new seq is a new pick; the
+/// journal holds one row per answer, readable over `GET /v1/journal`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_plc_retry_after_kill_9_and_restart_gets_the_journaled_answer() {
+    let frames = std::env::temp_dir().join(format!("workcell_plc_journal_frames_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&frames);
+    std::fs::create_dir_all(&frames).unwrap();
+    std::fs::write(frames.join("a.png"), demo_png()).unwrap();
+    let cell = cell_with_cameras(
+        "journal",
+        &format!(
+            "[[cameras]]\nid = \"table\"\nsource = \"folder\"\npath = \"{}\"\ninterval_ms = 50\n",
+            frames.display()
+        ),
+    );
+    let journal = cell.parent().unwrap().join("journal.sqlite");
+    let cell_s = cell.display().to_string();
+    let journal_s = journal.display().to_string();
+    let args = [
+        "--cell",
+        cell_s.as_str(),
+        "--journal",
+        journal_s.as_str(),
+        "--plc-timeout-ms",
+        "5000",
+    ];
+    let (mut first_run, addr) = spawn_serve(&args);
+    let first = plc(addr, "/v1/plc/pick", r#"{"seq":41}"#, "").await;
+    let v = first.json();
+    assert_eq!(
+        (v["st"].as_u64(), v["seq"].as_u64()),
+        (Some(0), Some(41)),
+        "{}",
+        first.text()
+    );
+    // The same seq again on the same run: the same bytes (from memory).
+    assert_eq!(
+        plc(addr, "/v1/plc/pick", r#"{"seq":41}"#, "").await.body,
+        first.body
+    );
+    first_run.kill().unwrap(); // SIGKILL: no shutdown, no flush
+    first_run.wait().unwrap();
+
+    let (mut second_run, addr) = spawn_serve(&args);
+    let retry = plc(addr, "/v1/plc/pick", r#"{"seq":41}"#, "").await;
+    assert_eq!(
+        retry.text(),
+        first.text(),
+        "the retry after the restart is not the first answer"
+    );
+    let stored = get(addr, "/v1/plc/result?seq=41").await;
+    assert_eq!(stored.text(), first.text());
+    let next = plc(addr, "/v1/plc/pick", r#"{"seq":42}"#, "").await;
+    assert_eq!(next.json()["seq"].as_u64(), Some(42));
+    // Rows: seq 41 once (the retries answered from the store), seq 42 once.
+    let rows = get(addr, "/v1/journal?route=plc").await;
+    assert_eq!(rows.status, 200, "{}", rows.text());
+    let rows = rows.json();
+    let seqs: Vec<u64> = rows["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["seq"].as_u64().unwrap())
+        .collect();
+    assert_eq!(seqs, [41, 42], "{rows}");
+    let r0 = &rows["rows"][0];
+    assert_eq!(r0["status"], "OK");
+    assert_eq!(r0["answer"], first.json());
+    assert!(r0["image_hash"].as_str().is_some_and(|h| !h.is_empty()) && r0["camera"] == "table");
+    // A time filter: nothing after the far future; RFC 3339 accepted.
+    let none = get(addr, "/v1/journal?since=2999-01-01T00:00:00Z").await.json();
+    assert_eq!(none["count"], 0);
+    let bad = get(addr, "/v1/journal?since=yesterday").await;
+    assert_eq!(
+        (bad.status, bad.json()["error"]["code"].as_str()),
+        (400, Some("BAD_ARGUMENT"))
+    );
+    second_run.kill().unwrap();
+    second_run.wait().unwrap();
+}

@@ -10,6 +10,7 @@ mod cameras;
 mod cell;
 mod error;
 mod fuzzy;
+mod journal;
 pub mod modbus;
 mod motion;
 mod overlay;
@@ -31,6 +32,7 @@ pub use cameras::{CameraState, CamerasAnswer, FrameStored};
 pub use cell::{check_cell, reload_cell, resolved_cell, CellSummary, ReloadAnswer};
 pub use error::Error;
 pub use fuzzy::{evaluate as evaluate_fuzzy, FuzzyAnswer};
+pub use journal::{export_journal, ExportAnswer};
 pub use motion::{
     fk, fk_joints, fk_of, grip, grip_with, ik, ik_of, FkAnswer, FkRequest, GripAnswer, GripRequest, IkAnswer,
     IkRequest,

@@ -304,6 +304,53 @@ impl Flat {
     }
 
     /// The answer's bytes: compact JSON in the fixed key order.
+    /// The status as the journal names it: `OK` or the code's name.
+    pub fn message_or_ok(&self) -> &'static str {
+        if self.message.is_empty() {
+            "OK"
+        } else {
+            self.message
+        }
+    }
+
+    /// Reads a flat answer back from the text [`Flat::render`] wrote for `layout` (a journaled
+    /// answer after a restart); None when the text is not such an answer.
+    pub fn parse(text: &str, layout: &Layout) -> Option<Flat> {
+        let v: serde_json::Value = serde_json::from_str(text).ok()?;
+        let o = v.as_object()?;
+        let num = |k: &str| o.get(k).and_then(serde_json::Value::as_f64);
+        let int = |k: &str| o.get(k).and_then(serde_json::Value::as_u64);
+        let joints = (1..=layout.prismatic.len())
+            .map(|i| num(&format!("j{i}")))
+            .collect::<Option<Vec<f64>>>()?;
+        let orientation = layout
+            .orient_keys
+            .iter()
+            .map(|k| num(k))
+            .collect::<Option<Vec<f64>>>()?;
+        let m = o.get("m")?.as_str()?;
+        let message = if m.is_empty() {
+            ""
+        } else {
+            ErrorCode::parse(m)?.as_str()
+        };
+        Some(Flat {
+            status: u32::try_from(int("st")?).ok()?,
+            seq: int("seq")?,
+            joints,
+            xyz_mm: [num("x")?, num("y")?, num("z")?],
+            orientation,
+            approach_mm: num("ap")?,
+            grip_width_mm: num("gw")?,
+            grip_force_n: num("gf")?,
+            grip_speed_mm_s: num("gv")?,
+            frame_age_ms: int("fa")?,
+            n_candidates: usize::try_from(int("nc")?).ok()?,
+            ms: int("ms")?,
+            message,
+        })
+    }
+
     pub fn render(&self, layout: &Layout) -> String {
         use std::fmt::Write;
         let mut s = String::with_capacity(256);

@@ -185,8 +185,41 @@ pub enum Cmd {
         #[command(subcommand)]
         what: CalibrateCmd,
     },
+    /// The pick journal (`serve --journal`): `journal export` writes its rows as a batch set.
+    Journal {
+        #[command(subcommand)]
+        what: JournalCmd,
+    },
     /// Serve HTTP.
     Serve(ServeArgs),
+}
+
+#[derive(Subcommand)]
+pub enum JournalCmd {
+    /// Journaled picks that kept their image (`serve --record` on) → a batch set in `--out`:
+    /// images, sidecars with the journaled answers, set.toml; `workcell batch DIR` replays them.
+    Export {
+        /// The journal file.
+        #[arg(long)]
+        journal: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// From this time on (unix ms or RFC 3339 UTC, e.g. 2026-12-17T14:00:00Z).
+        #[arg(long)]
+        since: Option<String>,
+        /// Before this time.
+        #[arg(long)]
+        until: Option<String>,
+        /// Only this status (OK, TOO_UNCERTAIN, …).
+        #[arg(long)]
+        status: Option<String>,
+        /// Only this route (pick, plc, modbus).
+        #[arg(long)]
+        route: Option<String>,
+        /// The cell the set names (replays plan with it).
+        #[arg(long, default_value = "calibration/cells/demo.toml")]
+        cell: PathBuf,
+    },
 }
 
 /// `workcell serve`.
@@ -239,6 +272,20 @@ pub struct ServeArgs {
     /// The recording folder's size at most, MiB (oldest records deleted first).
     #[arg(long, default_value_t = 1024)]
     pub record_max_mib: u64,
+    /// Journal every pick answer (HTTP, PLC, Modbus) in this SQLite file (created and migrated;
+    /// WAL); a PLC's repeated seq after a restart answers from it. Writes never fail a pick.
+    #[arg(long)]
+    pub journal: Option<PathBuf>,
+    /// Journal rows older than this are deleted (days).
+    #[arg(long, default_value_t = 90.0)]
+    pub journal_max_age_days: f64,
+    /// Journal rows at most (oldest deleted first).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub journal_max_rows: u64,
+    /// The journal file's size at most, MiB (0: no limit); beyond, writes fail (a warning in
+    /// `/readyz`), picks do not.
+    #[arg(long, default_value_t = 0)]
+    pub journal_max_mib: u64,
 }
 
 /// A calibration board, as flags.

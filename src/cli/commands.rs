@@ -386,6 +386,12 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
         plc_timeout: std::time::Duration::from_millis(a.plc_timeout_ms),
         record_dir: a.record.clone(),
         record_max_bytes: a.record_max_mib.saturating_mul(1 << 20),
+        journal: a.journal.clone(),
+        journal_retention: crate::journal::Retention {
+            max_age_days: a.journal_max_age_days.max(0.0),
+            max_rows: a.journal_max_rows.max(1),
+            max_mib: a.journal_max_mib,
+        },
     };
     let state = crate::http::AppState::new(cell, settings)?;
     let rt = tokio::runtime::Builder::new_multi_thread()

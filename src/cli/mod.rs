@@ -200,6 +200,40 @@ fn run(cli: args::Cli) -> Result<Output, Error> {
             corner_tolerance_px,
         } => commands::tune(&images, &cell, corner_tolerance_px),
         Cmd::Serve(a) => commands::serve(&a),
+        Cmd::Journal {
+            what:
+                args::JournalCmd::Export {
+                    journal,
+                    out,
+                    since,
+                    until,
+                    status,
+                    route,
+                    cell,
+                },
+        } => {
+            let time = |k: &str, v: &Option<String>| -> Result<Option<i64>, crate::api::Error> {
+                v.as_deref()
+                    .map(|s| {
+                        crate::journal::parse_time_ms(s).ok_or_else(|| {
+                            crate::api::Error::new(
+                                crate::error::ErrorCode::BadArgument,
+                                format!("--{k} `{s}`: not unix ms or an RFC 3339 UTC time"),
+                            )
+                        })
+                    })
+                    .transpose()
+            };
+            let q = crate::journal::Query {
+                since_ms: time("since", &since)?,
+                until_ms: time("until", &until)?,
+                status,
+                route,
+                after_id: None,
+                limit: 0,
+            };
+            Output::answered(&crate::api::export_journal(&journal, &q, &out, &cell)?)
+        }
     }
 }
 

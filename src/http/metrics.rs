@@ -79,6 +79,16 @@ pub(super) async fn metrics(State(st): State<AppState>) -> Response {
                 out += &format!("workcell_camera_frame_age_seconds{{camera=\"{id}\"}} {}\n", age / 1e3);
             }
         }
+        if let Some(j) = st.journal() {
+            use std::sync::atomic::Ordering::Relaxed;
+            let h = &j.health;
+            out += &format!(
+                "# TYPE workcell_journal_total counter\nworkcell_journal_total{{result=\"written\"}} {}\nworkcell_journal_total{{result=\"dropped\"}} {}\nworkcell_journal_total{{result=\"failed\"}} {}\n",
+                h.written.load(Relaxed),
+                h.dropped.load(Relaxed),
+                h.failed.load(Relaxed)
+            );
+        }
         if let Some(r) = st.recorder() {
             let (w, d, f) = r.counts();
             out += &format!(

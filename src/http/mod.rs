@@ -41,6 +41,7 @@ pub fn routes() -> Vec<(&'static str, &'static str)> {
         routes::cell::ROUTES,
         routes::cameras::ROUTES,
         routes::plc::ROUTES,
+        routes::journal::ROUTES,
     ]
     .concat()
 }
@@ -69,6 +70,7 @@ pub fn router(state: AppState) -> Router {
         .merge(routes::calibrate::router().route_layer(guard()))
         .merge(routes::cell::router().route_layer(guard()))
         .merge(routes::cameras::router().route_layer(guard()))
+        .merge(routes::journal::router().route_layer(guard()))
         .merge(
             routes::plc::router().route_layer(axum::middleware::from_fn_with_state(
                 state.clone(),

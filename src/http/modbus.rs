@@ -103,7 +103,7 @@ impl Conn {
             let cell = self.st.cell();
             let req = map::command(&next, &cell, cfg).map_err(|_| ExceptionCode::IllegalDataValue)?;
             let seq = req.seq;
-            match start(&self.st, req, Instant::now()) {
+            match start(&self.st, req, Instant::now(), "modbus") {
                 Slot::Busy => return Err(ExceptionCode::ServerDeviceBusy),
                 Slot::Stored(_) | Slot::Running | Slot::Started => {}
             }

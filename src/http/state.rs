@@ -35,6 +35,9 @@ pub struct Settings {
     pub record_dir: Option<std::path::PathBuf>,
     /// The recording folder's size at most (oldest records dropped first).
     pub record_max_bytes: u64,
+    /// `serve --journal PATH`: every pick answer journaled in this SQLite file (None: off).
+    pub journal: Option<std::path::PathBuf>,
+    pub journal_retention: crate::journal::Retention,
     /// Let `write: true` calibrations through without a configured token
     /// (`serve --allow-unauthenticated-writes`); off by default.
     pub allow_unauthenticated_writes: bool,
@@ -60,6 +63,8 @@ impl Default for Settings {
             plc_timeout: Duration::from_secs(5),
             record_dir: None,
             record_max_bytes: 1 << 30,
+            journal: None,
+            journal_retention: crate::journal::Retention::default(),
             header_read_timeout: Duration::from_secs(10),
             body_idle_timeout: Duration::from_secs(10),
             // Eight bodies at the default limit: the queue cannot hold more than this in memory.
@@ -82,6 +87,7 @@ struct Inner {
     body_budget: Arc<super::body::BodyBudget>,
     plc: super::routes::plc::PlcStore,
     recorder: Option<super::record::Recorder>,
+    journal: Option<Arc<crate::journal::Journal>>,
 }
 
 impl Drop for Inner {
@@ -123,8 +129,23 @@ impl AppState {
                 })?,
             ),
         };
+        let journal = match &settings.journal {
+            None => None,
+            Some(p) => {
+                let name = cell
+                    .file
+                    .file_stem()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| "cell".into());
+                Some(Arc::new(
+                    crate::journal::Journal::open(p, &name, settings.journal_retention)
+                        .map_err(|e| ApiError::new(ErrorCode::BadArgument, format!("--journal: {e}")))?,
+                ))
+            }
+        };
         Ok(AppState(Arc::new(Inner {
             recorder,
+            journal,
             sources: std::sync::RwLock::new(sources),
             cell: std::sync::RwLock::new(cell),
             reloading: tokio::sync::Mutex::new(()),
@@ -194,6 +215,11 @@ impl AppState {
 
     pub(super) fn recorder(&self) -> Option<&super::record::Recorder> {
         self.0.recorder.as_ref()
+    }
+
+    /// The pick journal (`serve --journal`), when on.
+    pub fn journal(&self) -> Option<&Arc<crate::journal::Journal>> {
+        self.0.journal.as_ref()
     }
 
     pub(super) fn plc(&self) -> &super::routes::plc::PlcStore {

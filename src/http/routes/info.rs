@@ -36,6 +36,7 @@ async fn readyz(State(st): State<AppState>) -> Json<Value> {
         .collect();
     let mut warnings = st.settings().warnings.clone();
     warnings.extend(st.recorder().and_then(|r| r.warning()));
+    warnings.extend(st.journal().and_then(|j| j.warning()));
     let longest = api::longest_answer(&st.cell()).len();
     if longest > api::PLC_STRING_BYTES {
         warnings.push(format!(

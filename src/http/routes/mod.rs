@@ -20,6 +20,7 @@ pub mod cameras;
 pub mod cell;
 pub mod console;
 pub mod info;
+pub mod journal;
 pub mod motion;
 pub mod plc;
 pub mod vision;

@@ -9,6 +9,9 @@
 //! returns those bytes, never a second motion. While a pick runs, its own `seq` waits for its answer
 //! and any other `seq` is answered `BUSY` (and not stored: it can be sent again). The pick runs in
 //! its own task, so a PLC that gives up on the connection still finds the answer on its retry.
+//! With `serve --journal`, each answer is committed to the journal before it is stored (and so
+//! before it is sent), and a `seq` not in memory is looked up there: a retry after a restart gets
+//! the first answer's bytes.
 
 use super::super::pool::on_pool;
 use super::super::state::AppState;
@@ -61,13 +64,36 @@ impl PlcStore {
         self.inner.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    /// The stored answer of `seq`.
+    /// The stored answer of `seq` in memory.
     pub(in crate::http) fn stored(&self, seq: u64) -> Option<Arc<Stored>> {
         self.lock()
             .answers
             .iter()
             .find(|(s, _)| *s == seq)
             .map(|(_, a)| a.clone())
+    }
+
+    /// The stored answer of `seq`: in memory, else in the journal (an answer from before a restart;
+    /// kept in memory from then on).
+    pub(in crate::http) fn stored_or_journaled(&self, st: &AppState, seq: u64) -> Option<Arc<Stored>> {
+        if let Some(a) = self.stored(seq) {
+            return Some(a);
+        }
+        let text = st.journal()?.plc_answer(seq).ok()??;
+        let cell = st.cell();
+        let flat = api::Flat::parse(&text, &api::Layout::of(&cell))?;
+        let stored = Arc::new(Stored {
+            text: text.into(),
+            flat,
+        });
+        let mut g = self.lock();
+        if !g.answers.iter().any(|(s, _)| *s == seq) {
+            g.answers.push_back((seq, stored.clone()));
+            while g.answers.len() > KEPT_ANSWERS {
+                g.answers.pop_front();
+            }
+        }
+        Some(stored)
     }
 
     /// The seq being picked now.
@@ -107,9 +133,19 @@ pub(in crate::http) enum Slot {
 /// A PLC pick of `req.seq` (HTTP or Modbus): its stored answer, or it is running, or another seq
 /// is (busy), or it is started now in its own task (bounded by `serve --plc-timeout-ms`), so a client
 /// that goes away still finds the answer when it asks again. One motion per seq.
-pub(in crate::http) fn start(st: &AppState, req: api::PlcRequest, started: Instant) -> Slot {
+pub(in crate::http) fn start(
+    st: &AppState,
+    req: api::PlcRequest,
+    started: Instant,
+    route: &'static str,
+) -> Slot {
     let seq = req.seq;
     let store = st.plc();
+    if store.running() != Some(seq) {
+        if let Some(a) = store.stored_or_journaled(st, seq) {
+            return Slot::Stored(a);
+        }
+    }
     let slot = {
         let mut g = store.lock();
         if let Some(a) = g.answers.iter().find(|(s, _)| *s == seq) {
@@ -128,7 +164,33 @@ pub(in crate::http) fn start(st: &AppState, req: api::PlcRequest, started: Insta
     if let Slot::Started = slot {
         let st2 = st.clone();
         tokio::spawn(async move {
-            let (flat, text) = run(&st2, req, started).await;
+            let request = serde_json::json!({
+                "seq": req.seq, "target": req.target, "current_deg": req.current_deg,
+                "camera": req.camera, "fresh": req.fresh,
+            });
+            let (flat, text, extra) = run(&st2, req, started).await;
+            if let Some(j) = st2.journal().cloned() {
+                // Committed before the answer is stored (and sent): a retry after a restart finds it.
+                let cell = st2.cell();
+                let (camera, frame_id, image) = extra.unwrap_or_default();
+                let row = super::journal::record(
+                    route,
+                    Some(seq),
+                    camera,
+                    frame_id,
+                    image.as_deref().map(|v| v.as_slice()),
+                    st2.recorder().is_some(),
+                    request,
+                    &cell.hashes,
+                    &crate::pick::config_hash_of(&cell),
+                    flat.message_or_ok(),
+                    None,
+                    None,
+                    Some(flat.ms as f64),
+                    text.clone(),
+                );
+                let _ = tokio::task::spawn_blocking(move || j.write_sync(row)).await;
+            }
             st2.plc().finish(
                 seq,
                 Stored {
@@ -172,7 +234,7 @@ async fn pick(State(st): State<AppState>, Query(q): Query<Vec<(String, String)>>
     };
     let seq = req.seq;
     let store = st.plc();
-    match start(&st, req, started) {
+    match start(&st, req, started, "plc") {
         Slot::Stored(a) => return flat(a.text.to_string()),
         Slot::Busy => return flat(refusal(&st, ErrorCode::Busy, seq)),
         Slot::Running | Slot::Started => {}
@@ -194,9 +256,13 @@ async fn pick(State(st): State<AppState>, Query(q): Query<Vec<(String, String)>>
     }
 }
 
+/// What the journal keeps of a PLC pick besides its answer: the camera, the frame's number and
+/// its bytes (None when no frame was taken).
+type Taken = Option<(Option<String>, Option<u64>, Option<Arc<Vec<u8>>>)>;
+
 /// One PLC pick: the frame (the latest fresh one, or with `fresh` the next one, waited for up to
 /// 80 % of the timeout), the plan on the pool, the flat answer; the whole within `serve --plc-timeout-ms` (else `TIMEOUT`).
-async fn run(st: &AppState, req: api::PlcRequest, started: Instant) -> (api::Flat, String) {
+async fn run(st: &AppState, req: api::PlcRequest, started: Instant) -> (api::Flat, String, Taken) {
     let cell = st.cell();
     let layout = api::Layout::of(&cell);
     let seq = req.seq;
@@ -233,6 +299,7 @@ async fn run(st: &AppState, req: api::PlcRequest, started: Instant) -> (api::Fla
             overlay: None,
         };
         let bytes = frame.bytes.clone();
+        let taken = (fields.camera.clone(), Some(frame.seq), Some(frame.bytes.clone()));
         let lay = layout.clone();
         let (mut flat, timings) = on_pool(st, move |cell, det| {
             let request = api::pick_request(cell, &fields)?;
@@ -242,16 +309,16 @@ async fn run(st: &AppState, req: api::PlcRequest, started: Instant) -> (api::Fla
         .await?;
         super::super::metrics::record_stages(st, &timings);
         flat.frame_age_ms = frame.age().as_millis() as u64;
-        Ok(flat)
+        Ok((flat, taken))
     };
-    let mut flat = match tokio::time::timeout(timeout, work).await {
-        Ok(Ok(f)) => f,
-        Ok(Err(e)) => api::Flat::refusal(&layout, e.code, seq),
-        Err(_) => api::Flat::refusal(&layout, ErrorCode::Timeout, seq),
+    let (mut flat, taken) = match tokio::time::timeout(timeout, work).await {
+        Ok(Ok((f, t))) => (f, Some(t)),
+        Ok(Err(e)) => (api::Flat::refusal(&layout, e.code, seq), None),
+        Err(_) => (api::Flat::refusal(&layout, ErrorCode::Timeout, seq), None),
     };
     flat.ms = started.elapsed().as_millis() as u64;
     let text = flat.render(&layout);
-    (flat, text)
+    (flat, text, taken)
 }
 
 /// A stored answer, byte for byte; `BUSY` while that seq runs, `NOT_FOUND` when it is not stored.
@@ -274,7 +341,7 @@ async fn result(State(st): State<AppState>, Query(q): Query<Vec<(String, String)
         return flat(refusal(&st, ErrorCode::BadArgument, 0));
     };
     let store = st.plc();
-    if let Some(a) = store.stored(seq) {
+    if let Some(a) = store.stored_or_journaled(&st, seq) {
         return flat(a.text.to_string());
     }
     let running = store.lock().running == Some(seq);

@@ -79,16 +79,35 @@ async fn pick(
     let (bytes, frame) = image_or_frame(&st, &fields, upload.bytes)?;
     let camera = fields.camera.clone();
     let recorded = st.recorder().map(|_| (bytes.clone(), fields.clone()));
+    let journaled = st.journal().map(|_| (bytes.clone(), fields.clone()));
     // The answer is built on the worker, with the cell the plan was made with (a reload meanwhile
     // must not change its vendor format or names).
-    let (plan, answer) = on_pool(&st, move |cell, det| {
+    let (plan, answer, hashes) = on_pool(&st, move |cell, det| {
         let request = api::pick_request(cell, &fields)?;
         let plan = crate::pick::plan_encoded(cell, det, &bytes, &request)?;
         let answer = api::PickAnswer::with_overlay(&plan, cell, fields.overlay == Some(true));
-        Ok((plan, answer))
+        Ok((plan, answer, cell.hashes.clone()))
     })
     .await?;
     record_stages(&st, &plan.timings_ms);
+    if let (Some(j), Some((image, f))) = (st.journal(), journaled) {
+        j.submit(super::journal::record(
+            "pick",
+            None,
+            f.camera.clone(),
+            frame.as_ref().map(|fr| fr.seq),
+            Some(&image),
+            st.recorder().is_some(),
+            serde_json::json!({"target": f.target, "current_deg": f.current_deg, "camera": f.camera, "overlay": f.overlay}),
+            &hashes,
+            &answer.config_hash,
+            answer.status,
+            answer.target.as_ref().map(|t| t.name.clone()),
+            answer.position_sigma_m,
+            Some(plan.timings_ms.total),
+            serde_json::to_string(&answer)?,
+        ));
+    }
     if let (Some(rec), Some((image, f))) = (st.recorder(), recorded) {
         rec.record(super::super::record::Record {
             image,

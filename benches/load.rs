@@ -8,6 +8,8 @@
 //! 3. The same pipeline in-process on 1 and 2 threads: the machine's own ceiling for the ratio.
 //! 4. `/v1/pick` latency alone and while the adversarial corpus (`tests/support/adversarial.rs`)
 //!    replays on other connections, 5 passes (`LOAD_ONLY=adversarial` runs this part alone).
+//! 5. The journal's cost: 10,000 journaled picks against 10,000 without, in alternating blocks
+//!    (`LOAD_ONLY=journal` runs this part alone).
 //!
 //! Run with `cargo bench --bench load` (or `make bench`). Prints a table and one JSON line.
 
@@ -38,6 +40,11 @@ fn root() -> PathBuf {
 
 /// Starts the service with `workers` on a background runtime; returns its address and the runtime.
 fn start(workers: usize) -> (SocketAddr, tokio::runtime::Runtime) {
+    start_with(workers, None)
+}
+
+/// As [`start`], journaling every answer into `journal` when given.
+fn start_with(workers: usize, journal: Option<PathBuf>) -> (SocketAddr, tokio::runtime::Runtime) {
     let cell = Cell::load(&root().join("calibration/cells/demo.toml")).expect("demo cell");
     let st = AppState::new(
         cell,
@@ -45,6 +52,7 @@ fn start(workers: usize) -> (SocketAddr, tokio::runtime::Runtime) {
             workers,
             // The generator measures the service, not its stderr.
             access_log: false,
+            journal,
             ..Settings::default()
         },
     )
@@ -213,6 +221,75 @@ fn under_adversarial_load(png: &[u8]) -> (f64, f64, f64) {
     (a, d, d99)
 }
 
+/// Requests per side of the journal comparison (each journaled: 10,000 writes).
+const JOURNAL_REQUESTS: usize = 10_000;
+/// Requests per block: the two servers take turns, so a drift of the host's speed hits both.
+const JOURNAL_BLOCK: usize = 250;
+
+/// Section 5, the journal's cost: two servers (2 workers each), one journaling every answer into a fresh
+/// SQLite file, one not; one sequential client alternates blocks between them until each has
+/// answered `JOURNAL_REQUESTS`; latency p50 / p99 of each, and the rows in the file afterwards.
+fn with_and_without_journal(png: &[u8]) {
+    let file = std::env::temp_dir().join(format!("workcell_load_journal_{}.sqlite", std::process::id()));
+    for ext in ["", "-wal", "-shm"] {
+        let _ = std::fs::remove_file(format!("{}{ext}", file.display()));
+    }
+    let (with_addr, with_rt) = start_with(2, Some(file.clone()));
+    let (without_addr, without_rt) = start(2);
+    let (mut cw, mut co) = (Client::connect(with_addr), Client::connect(without_addr));
+    for _ in 0..WARMUP {
+        co.post("/v1/pick", png);
+    }
+    let (mut lw, mut lo) = (
+        Vec::with_capacity(JOURNAL_REQUESTS),
+        Vec::with_capacity(JOURNAL_REQUESTS),
+    );
+    let mut block = 0;
+    while lw.len() < JOURNAL_REQUESTS || lo.len() < JOURNAL_REQUESTS {
+        let (c, lat) = if block % 2 == 0 {
+            (&mut cw, &mut lw)
+        } else {
+            (&mut co, &mut lo)
+        };
+        for _ in 0..JOURNAL_BLOCK {
+            let t = Instant::now();
+            assert_eq!(c.post("/v1/pick", png).0, 200, "demo pick must succeed");
+            lat.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        block += 1;
+    }
+    drop((cw, co));
+    // Let the writer drain its queue, then count the rows.
+    std::thread::sleep(Duration::from_secs(2));
+    let rows = workcell::journal::Journal::open_read(&file)
+        .and_then(|j| j.count())
+        .expect("journal");
+    with_rt.shutdown_background();
+    without_rt.shutdown_background();
+    for l in [&mut lw, &mut lo] {
+        l.sort_by(f64::total_cmp);
+    }
+    let (w50, w99, o50, o99) = (
+        percentile(&lw, 0.5),
+        percentile(&lw, 0.99),
+        percentile(&lo, 0.5),
+        percentile(&lo, 0.99),
+    );
+    let size = std::fs::metadata(&file).map(|m| m.len()).unwrap_or(0)
+        + std::fs::metadata(format!("{}-wal", file.display()))
+            .map(|m| m.len())
+            .unwrap_or(0);
+    println!(
+        "/v1/pick with the journal, {} requests: p50 {w50:.2} ms, p99 {w99:.2} ms; without: p50 {o50:.2} ms, p99 {o99:.2} ms; p99 ratio {:.3}; {rows} rows in the journal ({:.1} MB)",
+        lw.len(),
+        w99 / o99,
+        size as f64 / 1e6
+    );
+    for ext in ["", "-wal", "-shm"] {
+        let _ = std::fs::remove_file(format!("{}{ext}", file.display()));
+    }
+}
+
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
     sorted[i.min(sorted.len() - 1)]
@@ -237,9 +314,13 @@ fn main() {
         return;
     }
     let started = Instant::now();
-    // `LOAD_ONLY=adversarial` runs section 4 alone.
+    // `LOAD_ONLY=adversarial` runs section 4 alone, `LOAD_ONLY=journal` section 5.
     if std::env::var("LOAD_ONLY").as_deref() == Ok("adversarial") {
         under_adversarial_load(&png);
+        return;
+    }
+    if std::env::var("LOAD_ONLY").as_deref() == Ok("journal") {
+        with_and_without_journal(&png);
         return;
     }
 
@@ -378,4 +459,5 @@ fn main() {
         "{}",
         serde_json::json!({"inprocess_ratio": inproc[1] / inproc[0], "p50_ms": p50, "p90_ms": p90, "p99_ms": p99, "rps_1_worker": rps[0], "rps_2_workers": rps[1], "ratio": ratio, "adversarial_p50_alone_ms": alone, "adversarial_p50_during_ms": during, "adversarial_p99_during_ms": during99})
     );
+    with_and_without_journal(&png);
 }

@@ -2315,7 +2315,7 @@ async fn http_picks_are_journaled_exported_and_replayed_and_a_full_journal_only_
     assert!(rows
         .iter()
         .all(|r| r["has_image"] == true && r["answer"]["config_hash"] == r["config_hash"]));
-    assert_eq!(rows[0]["image_hash"], workcell::config::fnv(&png));
+    assert_eq!(rows[0]["image_hash"], workcell::journal::image_hash(&png));
     let (_, v) = call(
         &st,
         Request::get("/v1/journal?status=UNKNOWN_TARGET")

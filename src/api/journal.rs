@@ -7,6 +7,7 @@
 use super::error::Error;
 use crate::error::ErrorCode;
 use crate::journal::{Journal, Query};
+use crate::vision::image::extension_of as extension;
 use serde::Serialize;
 use serde_json::{json, Value};
 use std::path::Path;
@@ -19,18 +20,6 @@ pub struct ExportAnswer {
     /// Rows without an image (journaled while the service did not record images): not exported.
     pub without_image: usize,
     pub out: String,
-}
-
-fn extension(bytes: &[u8]) -> &'static str {
-    use crate::vision::image::Format;
-    match crate::vision::image::read_header(bytes).map(|h| h.format) {
-        Ok(Format::Png) => "png",
-        Ok(Format::Jpeg) => "jpg",
-        Ok(Format::Bmp) => "bmp",
-        Ok(Format::Pnm) => "pgm",
-        Ok(Format::Tiff) => "tif",
-        _ => "bin",
-    }
 }
 
 /// The `recorded` block of a sidecar from a journaled answer: an HTTP answer's status, target and

@@ -152,6 +152,9 @@ pub enum Cmd {
         /// regression.
         #[arg(long, num_args = 2, conflicts_with = "set")]
         compare: Vec<PathBuf>,
+        /// Journal every replayed answer in this file (route `batch`, beside the service's rows).
+        #[arg(long)]
+        journal: Option<PathBuf>,
     },
     /// The fastest tag-detector settings that still find every tag at the same corners on these
     /// images of the cell (against decimate 1, min_white_black_diff 5, the whole image).

@@ -108,6 +108,8 @@ fn answer(summary: &batch::Summary, extra: serde_json::Value) -> Result<Output, 
 pub(super) struct Outputs<'a> {
     pub lines: Option<&'a Path>,
     pub report: Option<&'a Path>,
+    /// `--journal`: every replayed answer journaled as route `batch`.
+    pub journal: Option<&'a Path>,
 }
 
 /// Thumbnails in the report: every failure and this many of the largest errors.
@@ -138,6 +140,21 @@ pub(super) fn run(
         )),
         None => None,
     };
+    let journal = match outputs.journal {
+        Some(p) => {
+            let name = s
+                .cell_file
+                .file_stem()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "cell".into());
+            Some(
+                crate::journal::Journal::open(p, &name, crate::journal::Retention::default())
+                    .map_err(|e| Error::new(e.code(), e.to_string()))?,
+            )
+        }
+        None => None,
+    };
+    let config_hash = crate::pick::config_hash_of(&cell);
     let stop = stop_on_ctrl_c();
     let mut progress = Progress {
         total: items.len(),
@@ -149,6 +166,32 @@ pub(super) fn run(
     let mut write_error = None;
     let lines = batch::run(&cell, &items, &s.tolerances, jobs, timings, &stop, |l| {
         progress.tick();
+        if let Some(j) = &journal {
+            let (line, image) = (
+                l.clone(),
+                items.iter().find(|i| i.name == l.image).map(|i| i.image.clone()),
+            );
+            let (hashes, config_hash) = (cell.hashes.clone(), config_hash.clone());
+            j.submit_with(move || crate::journal::Record {
+                time_ms: crate::journal::Journal::now_ms(),
+                route: "batch".into(),
+                seq: None,
+                camera: None,
+                frame_id: None,
+                image_hash: image
+                    .and_then(|p| std::fs::read(p).ok())
+                    .map(|b| crate::journal::image_hash(&b)),
+                image: None,
+                request: json!({"image": line.image}).to_string(),
+                config_hash,
+                config_files: serde_json::to_string(&hashes).unwrap_or_default(),
+                status: line.status.clone(),
+                target: line.target.as_ref().map(|t| t.name.clone()),
+                position_sigma_m: None,
+                total_ms: None,
+                answer: serde_json::to_string(&line).unwrap_or_default(),
+            });
+        }
         if let (Some(f), None) = (file.as_mut(), &write_error) {
             // Each line is flushed: a stopped run keeps what was written.
             let r = serde_json::to_string(l).map_err(|e| e.to_string()).and_then(|t| {
@@ -161,6 +204,14 @@ pub(super) fn run(
             }
         }
     })?;
+    if let Some(j) = journal {
+        let h = j.close();
+        let dropped = h.dropped.load(std::sync::atomic::Ordering::Relaxed)
+            + h.failed.load(std::sync::atomic::Ordering::Relaxed);
+        if dropped > 0 {
+            eprintln!("workcell batch: {dropped} answer(s) not journaled");
+        }
+    }
     if let Some(e) = write_error {
         return Err(Error::new(ErrorCode::BadArgument, format!("--out: {e}")));
     }

@@ -115,6 +115,7 @@ fn run(cli: args::Cli) -> Result<Output, Error> {
             shard,
             merge,
             compare,
+            journal,
         } => {
             if !merge.is_empty() {
                 batch::merge(&merge, out.as_deref())
@@ -130,6 +131,7 @@ fn run(cli: args::Cli) -> Result<Output, Error> {
                 let outputs = batch::Outputs {
                     lines: out.as_deref(),
                     report: report.as_deref(),
+                    journal: journal.as_deref(),
                 };
                 batch::run(
                     &set,

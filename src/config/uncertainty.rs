@@ -81,11 +81,20 @@ fn square<const N: usize>(rows: &[Vec<f64>]) -> Result<SMatrix<f64, N, N>, Strin
     Ok(m)
 }
 
-/// A 6×6 mounting covariance key.
-pub(super) fn mounting(rows: &[Vec<f64>], key: &str, at: &KeyErr) -> Result<Cov6, CellError> {
-    let m: Cov6 = square(rows).map_err(|e| at.err(key, e))?;
-    for k in 0..6 {
-        let (s, lim) = (m[(k, k)].sqrt(), if k < 3 { MAX_SIGMA_RAD } else { MAX_SIGMA_M });
+/// A covariance key: `N`×`N`, symmetric, positive semi-definite, its first `angles` axes in rad²
+/// and the rest in m², each σ within its plausible limit.
+fn covariance<const N: usize>(
+    rows: &[Vec<f64>],
+    angles: usize,
+    key: &str,
+    at: &KeyErr,
+) -> Result<SMatrix<f64, N, N>, CellError> {
+    let m: SMatrix<f64, N, N> = square(rows).map_err(|e| at.err(key, e))?;
+    for k in 0..N {
+        let (s, lim) = (
+            m[(k, k)].sqrt(),
+            if k < angles { MAX_SIGMA_RAD } else { MAX_SIGMA_M },
+        );
         if s > lim {
             return Err(at.err(
                 key,
@@ -96,19 +105,14 @@ pub(super) fn mounting(rows: &[Vec<f64>], key: &str, at: &KeyErr) -> Result<Cov6
     Ok(m)
 }
 
-/// A 3×3 plane covariance key.
+/// A 6×6 mounting covariance key (ω in rad², v in m²).
+pub(super) fn mounting(rows: &[Vec<f64>], key: &str, at: &KeyErr) -> Result<Cov6, CellError> {
+    covariance(rows, 3, key, at)
+}
+
+/// A 3×3 plane covariance key (two tilts in rad², the offset in m²).
 pub(super) fn plane(rows: &[Vec<f64>], key: &str, at: &KeyErr) -> Result<Matrix3<f64>, CellError> {
-    let m: Matrix3<f64> = square(rows).map_err(|e| at.err(key, e))?;
-    for k in 0..3 {
-        let (s, lim) = (m[(k, k)].sqrt(), if k < 2 { MAX_SIGMA_RAD } else { MAX_SIGMA_M });
-        if s > lim {
-            return Err(at.err(
-                key,
-                format!("σ {s:.3e} on axis {k} exceeds {lim} (rad², m²: is this in mm?)"),
-            ));
-        }
-    }
-    Ok(m)
+    covariance(rows, 2, key, at)
 }
 
 /// A covariance as rows, for answers and files.

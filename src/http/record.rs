@@ -6,6 +6,7 @@
 //! thread; a full queue drops the record (counted), a failing disk is a warning in `/readyz`
 //! (and counted), and the folder is kept under its size by deleting the oldest records.
 
+use crate::vision::image::extension_of as extension;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
@@ -32,18 +33,6 @@ struct Counters {
 pub(super) struct Recorder {
     tx: SyncSender<Record>,
     counters: Arc<Counters>,
-}
-
-fn extension(bytes: &[u8]) -> &'static str {
-    use crate::vision::image::Format;
-    match crate::vision::image::read_header(bytes).map(|h| h.format) {
-        Ok(Format::Png) => "png",
-        Ok(Format::Jpeg) => "jpg",
-        Ok(Format::Bmp) => "bmp",
-        Ok(Format::Pnm) => "pgm",
-        Ok(Format::Tiff) => "tif",
-        _ => "bin",
-    }
 }
 
 /// The record files of `dir`, oldest first, with their sizes.

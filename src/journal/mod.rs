@@ -26,6 +26,11 @@ pub const QUEUE: usize = 4096;
 pub const SYNC_WAIT: Duration = Duration::from_secs(2);
 /// Writes between retention passes.
 pub const PRUNE_EVERY: u64 = 1000;
+/// The fingerprint the journal keeps of an image: CRC-32 (IEEE, as zlib's `crc32`) of its bytes, hex.
+pub fn image_hash(bytes: &[u8]) -> String {
+    format!("{:08x}", crc32fast::hash(bytes))
+}
+
 /// Rows one query returns at most.
 pub const MAX_LIMIT: usize = 1000;
 
@@ -137,13 +142,19 @@ pub struct Health {
     pub last_error: Mutex<Option<String>>,
 }
 
+/// Builds a row on the writer thread (hashing the image and serialising the answer are then off
+/// the request path).
+pub type Build = Box<dyn FnOnce() -> Record + Send>;
+
 enum Job {
     Write(Box<Record>, Option<SyncSender<Result<(), String>>>),
+    Build(Build),
 }
 
 /// The journal: a writer thread behind a bounded queue, and a reader connection.
 pub struct Journal {
     tx: SyncSender<Job>,
+    writer: Option<std::thread::JoinHandle<()>>,
     reader: Mutex<Connection>,
     cell: String,
     path: PathBuf,
@@ -244,9 +255,23 @@ fn insert(c: &Connection, cell: &str, r: &Record) -> rusqlite::Result<()> {
     Ok(())
 }
 
+/// The writer's nice value: it takes what the picks leave of the CPU.
+const WRITER_NICE: i32 = 10;
+
 fn writer(c: Connection, cell: String, retention: Retention, rx: Receiver<Job>, health: Arc<Health>) {
+    // SAFETY: gettid and setpriority take and return plain integers and touch no memory of ours;
+    // on Linux PRIO_PROCESS with a thread id sets that thread's nice value only. A failure leaves
+    // the thread at the normal priority, which is only slower for the picks, not wrong.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, WRITER_NICE);
+    }
     let mut since_prune = 0u64;
-    while let Ok(Job::Write(r, ack)) = rx.recv() {
+    while let Ok(job) = rx.recv() {
+        let (r, ack) = match job {
+            Job::Write(r, ack) => (r, ack),
+            Job::Build(f) => (Box::new(f()), None),
+        };
         let res = insert(&c, &cell, &r).map_err(|e| e.to_string());
         match &res {
             Ok(()) => {
@@ -339,12 +364,13 @@ impl Journal {
         let (tx, rx) = sync_channel(QUEUE);
         let health = Arc::new(Health::default());
         let (h, name) = (health.clone(), cell.to_string());
-        std::thread::Builder::new()
+        let handle = std::thread::Builder::new()
             .name("journal".into())
             .spawn(move || writer(w, name, retention, rx, h))
             .map_err(|e| open_err(path, e))?;
         Ok(Journal {
             tx,
+            writer: Some(handle),
             reader: Mutex::new(reader),
             cell: cell.into(),
             path: path.into(),
@@ -362,11 +388,25 @@ impl Journal {
         let (tx, _) = sync_channel(1);
         Ok(Journal {
             tx,
+            writer: None,
             reader: Mutex::new(reader),
             cell: String::new(),
             path: path.into(),
             health: Arc::new(Health::default()),
         })
+    }
+
+    /// Stops taking rows and waits until every queued row is written (a command-line run that
+    /// ends); the counters stay readable through the returned health.
+    pub fn close(self) -> Arc<Health> {
+        let Journal {
+            tx, writer, health, ..
+        } = self;
+        drop(tx);
+        if let Some(w) = writer {
+            let _ = w.join();
+        }
+        health
     }
 
     pub fn path(&self) -> &Path {
@@ -380,6 +420,13 @@ impl Journal {
             Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
                 self.health.dropped.fetch_add(1, Ordering::Relaxed);
             }
+        }
+    }
+
+    /// Queues a row built on the writer thread by `build`; a full queue drops it (counted).
+    pub fn submit_with(&self, build: impl FnOnce() -> Record + Send + 'static) {
+        if self.tx.try_send(Job::Build(Box::new(build))).is_err() {
+            self.health.dropped.fetch_add(1, Ordering::Relaxed);
         }
     }
 

@@ -40,6 +40,19 @@ fn be16(b: &[u8], i: usize) -> Option<u16> {
     b.get(i..i + 2).map(|s| u16::from_be_bytes([s[0], s[1]]))
 }
 
+/// The usual file extension of an encoded image (`bin` when the header is not one of ours): how a
+/// recorded or exported image is named.
+pub fn extension_of(bytes: &[u8]) -> &'static str {
+    match read_header(bytes).map(|h| h.format) {
+        Ok(Format::Png) => "png",
+        Ok(Format::Jpeg) => "jpg",
+        Ok(Format::Bmp) => "bmp",
+        Ok(Format::Pnm) => "pgm",
+        Ok(Format::Tiff) => "tif",
+        _ => "bin",
+    }
+}
+
 /// Reads format and dimensions from the first bytes.
 pub fn read_header(b: &[u8]) -> Result<Header, VisionError> {
     if b.is_empty() {

@@ -39,7 +39,7 @@ pub(in crate::http) fn record(
         seq,
         camera,
         frame_id,
-        image_hash: image.map(crate::config::fnv),
+        image_hash: image.map(crate::journal::image_hash),
         image: image.filter(|_| keep_image).map(<[u8]>::to_vec),
         request: request.to_string(),
         config_hash: config_hash.into(),

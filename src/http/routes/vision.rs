@@ -91,22 +91,32 @@ async fn pick(
     .await?;
     record_stages(&st, &plan.timings_ms);
     if let (Some(j), Some((image, f))) = (st.journal(), journaled) {
-        j.submit(super::journal::record(
-            "pick",
-            None,
-            f.camera.clone(),
-            frame.as_ref().map(|fr| fr.seq),
-            Some(&image),
+        // Built on the journal's writer thread: the image hash and the answer's JSON cost the
+        // request nothing.
+        let (a, keep, frame_id, total) = (
+            answer.clone(),
             st.recorder().is_some(),
-            serde_json::json!({"target": f.target, "current_deg": f.current_deg, "camera": f.camera, "overlay": f.overlay}),
-            &hashes,
-            &answer.config_hash,
-            answer.status,
-            answer.target.as_ref().map(|t| t.name.clone()),
-            answer.position_sigma_m,
-            Some(plan.timings_ms.total),
-            serde_json::to_string(&answer)?,
-        ));
+            frame.as_ref().map(|fr| fr.seq),
+            plan.timings_ms.total,
+        );
+        j.submit_with(move || {
+            super::journal::record(
+                "pick",
+                None,
+                f.camera.clone(),
+                frame_id,
+                Some(&image),
+                keep,
+                serde_json::json!({"target": f.target, "current_deg": f.current_deg, "camera": f.camera, "overlay": f.overlay}),
+                &hashes,
+                &a.config_hash,
+                a.status,
+                a.target.as_ref().map(|t| t.name.clone()),
+                a.position_sigma_m,
+                Some(total),
+                serde_json::to_string(&a).unwrap_or_default(),
+            )
+        });
     }
     if let (Some(rec), Some((image, f))) = (st.recorder(), recorded) {
         rec.record(super::super::record::Record {

@@ -872,7 +872,7 @@ paths:
         - {name: since, in: query, required: false, schema: {type: string}}
         - {name: until, in: query, required: false, schema: {type: string}}
         - {name: status, in: query, required: false, schema: {type: string}}
-        - {name: route, in: query, required: false, schema: {type: string, enum: [pick, plc, modbus]}}
+        - {name: route, in: query, required: false, schema: {type: string, enum: [pick, plc, modbus, batch]}}
         - {name: limit, in: query, required: false, schema: {type: integer, minimum: 1, maximum: 1000}}
       responses:
         default: {$ref: "#/components/responses/Error"}

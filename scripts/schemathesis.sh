@@ -19,7 +19,10 @@ if [ ! -x "$VENV/bin/schemathesis" ] || ! "$VENV/bin/schemathesis" --version 2>/
   "$VENV/bin/pip" install --quiet --disable-pip-version-check "schemathesis==$ST_VERSION"
 fi
 LOG=target/schemathesis-server.log
-"$BIN" serve --cell calibration/cells/demo.toml --bind "127.0.0.1:$PORT" 2>"$LOG" &
+# A fresh journal, so GET /v1/journal is exercised with the rows the run itself writes.
+JOURNAL=target/schemathesis-journal.sqlite
+rm -f "$JOURNAL" "$JOURNAL-wal" "$JOURNAL-shm"
+"$BIN" serve --cell calibration/cells/demo.toml --bind "127.0.0.1:$PORT" --journal "$JOURNAL" 2>"$LOG" &
 SRV=$!
 trap 'kill $SRV 2>/dev/null || true' EXIT
 for _ in $(seq 1 100); do

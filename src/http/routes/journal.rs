@@ -75,7 +75,12 @@ async fn journal(
             "since" => query.since_ms = Some(crate::journal::parse_time_ms(&v).ok_or_else(|| bad(&k, &v))?),
             "until" => query.until_ms = Some(crate::journal::parse_time_ms(&v).ok_or_else(|| bad(&k, &v))?),
             "status" => query.status = Some(v),
-            "route" => query.route = Some(v),
+            "route" => {
+                if !["pick", "plc", "modbus", "batch"].contains(&v.as_str()) {
+                    return Err(bad(&k, &v));
+                }
+                query.route = Some(v)
+            }
             "limit" => {
                 query.limit = v
                     .parse::<usize>()

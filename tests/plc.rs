@@ -1023,3 +1023,52 @@ async fn a_plc_retry_after_kill_9_and_restart_gets_the_journaled_answer() {
     second_run.kill().unwrap();
     second_run.wait().unwrap();
 }
+
+/// A journaled PLC answer counts as a retry's answer only while it is among the last 64 PLC answers
+/// of the cell (as in memory): PLCs reuse seq numbers, and a reused seq must be a new pick.
+#[test]
+fn a_journaled_plc_answer_is_a_retry_answer_only_while_recent() {
+    let dir = std::env::temp_dir().join(format!("workcell_plc_journal_recent_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let j = workcell::journal::Journal::open(&dir.join("j.sqlite"), "demo", Default::default()).unwrap();
+    let row = |seq: u64, route: &str| workcell::journal::Record {
+        time_ms: workcell::journal::Journal::now_ms(),
+        route: route.into(),
+        seq: Some(seq),
+        camera: None,
+        frame_id: None,
+        image_hash: None,
+        image: None,
+        request: "{}".into(),
+        config_hash: String::new(),
+        config_files: "[]".into(),
+        status: "OK".into(),
+        target: None,
+        position_sigma_m: None,
+        total_ms: None,
+        answer: format!("{{\"st\":0,\"seq\":{seq}}}"),
+    };
+    for seq in 1..=70 {
+        j.write_sync(row(seq, if seq % 2 == 0 { "plc" } else { "modbus" }))
+            .unwrap();
+    }
+    // An HTTP pick row does not count as a PLC answer.
+    j.write_sync(row(3, "pick")).unwrap();
+    assert_eq!(
+        j.plc_answer(70, 64).unwrap().as_deref(),
+        Some("{\"st\":0,\"seq\":70}")
+    );
+    assert_eq!(
+        j.plc_answer(7, 64).unwrap().as_deref(),
+        Some("{\"st\":0,\"seq\":7}")
+    );
+    assert_eq!(
+        j.plc_answer(6, 64).unwrap(),
+        None,
+        "seq 6 is the 65th newest PLC answer"
+    );
+    assert_eq!(j.plc_answer(3, 64).unwrap(), None);
+    assert_eq!(j.count().unwrap(), 71);
+    j.close();
+    std::fs::remove_dir_all(&dir).ok();
+}

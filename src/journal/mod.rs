@@ -442,13 +442,17 @@ impl Journal {
             .map_err(|_| "the journal did not commit in time".to_string())?
     }
 
-    /// The last stored answer of a PLC `seq` (route `plc` or `modbus`) of this cell.
-    pub fn plc_answer(&self, seq: u64) -> Result<Option<String>, JournalError> {
+    /// The stored answer of a PLC `seq` (route `plc` or `modbus`) of this cell, when it is among
+    /// the last `recent` PLC answers — what the service kept in memory before a restart. Older ones
+    /// are not answers to a retry: PLCs reuse their seq numbers (a 16-bit Modbus counter wraps),
+    /// and a reused seq must start a new pick.
+    pub fn plc_answer(&self, seq: u64, recent: usize) -> Result<Option<String>, JournalError> {
         let c = self.reader.lock().unwrap_or_else(|p| p.into_inner());
         c.query_row(
-            "SELECT answer FROM answers WHERE cell = ?1 AND route IN ('plc', 'modbus') AND seq = ?2
-             ORDER BY id DESC LIMIT 1",
-            params![self.cell, seq as i64],
+            "SELECT answer FROM (SELECT id, seq, answer FROM answers
+                 WHERE cell = ?1 AND route IN ('plc', 'modbus') ORDER BY id DESC LIMIT ?3)
+             WHERE seq = ?2 ORDER BY id DESC LIMIT 1",
+            params![self.cell, seq as i64, recent as i64],
             |r| r.get(0),
         )
         .optional()

@@ -79,7 +79,7 @@ impl PlcStore {
         if let Some(a) = self.stored(seq) {
             return Some(a);
         }
-        let text = st.journal()?.plc_answer(seq).ok()??;
+        let text = st.journal()?.plc_answer(seq, KEPT_ANSWERS).ok()??;
         let cell = st.cell();
         let flat = api::Flat::parse(&text, &api::Layout::of(&cell))?;
         let stored = Arc::new(Stored {

@@ -154,7 +154,7 @@ pub(super) fn run(
         }
         None => None,
     };
-    let config_hash = crate::pick::config_hash_of(&cell);
+    let config_hash = crate::pick::config_hash(&cell);
     let stop = stop_on_ctrl_c();
     let mut progress = Progress {
         total: items.len(),
@@ -172,24 +172,23 @@ pub(super) fn run(
                 items.iter().find(|i| i.name == l.image).map(|i| i.image.clone()),
             );
             let (hashes, config_hash) = (cell.hashes.clone(), config_hash.clone());
-            j.submit_with(move || crate::journal::Record {
-                time_ms: crate::journal::Journal::now_ms(),
-                route: "batch".into(),
-                seq: None,
-                camera: None,
-                frame_id: None,
-                image_hash: image
-                    .and_then(|p| std::fs::read(p).ok())
-                    .map(|b| crate::journal::image_hash(&b)),
-                image: None,
-                request: json!({"image": line.image}).to_string(),
-                config_hash,
-                config_files: serde_json::to_string(&hashes).unwrap_or_default(),
-                status: line.status.clone(),
-                target: line.target.as_ref().map(|t| t.name.clone()),
-                position_sigma_m: None,
-                total_ms: None,
-                answer: serde_json::to_string(&line).unwrap_or_default(),
+            j.submit_with(move || {
+                let row = crate::journal::Record::new(
+                    "batch",
+                    &line.status,
+                    serde_json::to_string(&line).unwrap_or_default(),
+                    &config_hash,
+                    &hashes,
+                    json!({"image": line.image}).to_string(),
+                );
+                let row = crate::journal::Record {
+                    target: line.target.as_ref().map(|t| t.name.clone()),
+                    ..row
+                };
+                match image.and_then(|p| std::fs::read(p).ok()) {
+                    Some(bytes) => row.with_image(&bytes, false),
+                    None => row,
+                }
             });
         }
         if let (Some(f), None) = (file.as_mut(), &write_error) {

@@ -16,7 +16,7 @@ use crate::error::ErrorCode;
 use rusqlite::{params, Connection, OptionalExtension};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -101,6 +101,45 @@ pub struct Record {
     pub total_ms: Option<f64>,
     /// The answer as it was sent (JSON, or the PLC's flat text).
     pub answer: String,
+}
+
+impl Record {
+    /// A row of `route` stamped now, with the answer as sent, its status, the plan's config hash and
+    /// every cell file's hash; the optional columns empty (set them with struct update or
+    /// [`Record::with_image`]).
+    pub fn new(
+        route: &str,
+        status: &str,
+        answer: String,
+        config_hash: &str,
+        hashes: &[(String, String)],
+        request: String,
+    ) -> Record {
+        Record {
+            time_ms: now_ms(),
+            route: route.into(),
+            seq: None,
+            camera: None,
+            frame_id: None,
+            image_hash: None,
+            image: None,
+            request,
+            config_hash: config_hash.into(),
+            config_files: serde_json::to_string(hashes).unwrap_or_default(),
+            status: status.into(),
+            target: None,
+            position_sigma_m: None,
+            total_ms: None,
+            answer,
+        }
+    }
+
+    /// The image's hash, and the image itself when `keep` (the service records images).
+    pub fn with_image(mut self, bytes: &[u8], keep: bool) -> Record {
+        self.image_hash = Some(image_hash(bytes));
+        self.image = keep.then(|| bytes.to_vec());
+        self
+    }
 }
 
 /// A row read back.
@@ -411,16 +450,6 @@ impl Journal {
 
     pub fn path(&self) -> &Path {
         &self.path
-    }
-
-    /// Queues a row; a full queue drops it (counted), never blocks.
-    pub fn submit(&self, r: Record) {
-        match self.tx.try_send(Job::Write(Box::new(r), None)) {
-            Ok(()) => {}
-            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
-                self.health.dropped.fetch_add(1, Ordering::Relaxed);
-            }
-        }
     }
 
     /// Queues a row built on the writer thread by `build`; a full queue drops it (counted).

@@ -508,11 +508,7 @@ fn empty_plan(
 }
 
 /// The hash of every cell file together, as plans carry it.
-pub fn config_hash_of(cell: &Cell) -> String {
-    config_hash(cell)
-}
-
-fn config_hash(cell: &Cell) -> String {
+pub fn config_hash(cell: &Cell) -> String {
     let all: String = cell.hashes.iter().map(|(_, h)| h.as_str()).collect();
     crate::config::fnv(all.as_bytes())
 }

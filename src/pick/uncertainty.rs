@@ -433,8 +433,3 @@ pub fn rigid_vision(rows: &[Vec<f64>], position_sigma_m: f64, rotation_sigma_rad
     }
     c
 }
-
-/// Per-axis σ of a covariance's position block (m, base axes).
-pub fn position_axes(c: &Cov6) -> [f64; 3] {
-    [c[(3, 3)].sqrt(), c[(4, 4)].sqrt(), c[(5, 5)].sqrt()]
-}

@@ -13,45 +13,6 @@ routes! {
     get "/v1/journal" => journal,
 }
 
-/// A journal row for one pick answer: `route` (`pick`, `plc`, `modbus`), the request's parameters,
-/// the image (hash always; the bytes when `keep_image`), the frame it came from, the files' hashes
-/// of the cell it was planned with, and the answer as sent.
-#[allow(clippy::too_many_arguments)]
-pub(in crate::http) fn record(
-    route: &str,
-    seq: Option<u64>,
-    camera: Option<String>,
-    frame_id: Option<u64>,
-    image: Option<&[u8]>,
-    keep_image: bool,
-    request: Value,
-    hashes: &[(String, String)],
-    config_hash: &str,
-    status: &str,
-    target: Option<String>,
-    position_sigma_m: Option<f64>,
-    total_ms: Option<f64>,
-    answer: String,
-) -> crate::journal::Record {
-    crate::journal::Record {
-        time_ms: crate::journal::Journal::now_ms(),
-        route: route.into(),
-        seq,
-        camera,
-        frame_id,
-        image_hash: image.map(crate::journal::image_hash),
-        image: image.filter(|_| keep_image).map(<[u8]>::to_vec),
-        request: request.to_string(),
-        config_hash: config_hash.into(),
-        config_files: serde_json::to_string(hashes).unwrap_or_default(),
-        status: status.into(),
-        target,
-        position_sigma_m,
-        total_ms,
-        answer,
-    }
-}
-
 /// Rows a request gets when it names no `limit`.
 const DEFAULT_LIMIT: usize = 100;
 

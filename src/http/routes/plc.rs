@@ -52,6 +52,18 @@ struct Inner {
     last: Option<(u64, u32)>,
 }
 
+impl Inner {
+    /// Stores `seq`'s answer (replacing one of the same seq), the oldest dropped beyond
+    /// `KEPT_ANSWERS`.
+    fn keep(&mut self, seq: u64, answer: Arc<Stored>) {
+        self.answers.retain(|(s, _)| *s != seq);
+        self.answers.push_back((seq, answer));
+        while self.answers.len() > KEPT_ANSWERS {
+            self.answers.pop_front();
+        }
+    }
+}
+
 /// The PLC answers: the running pick and the stored answers.
 #[derive(Default)]
 pub struct PlcStore {
@@ -86,13 +98,7 @@ impl PlcStore {
             text: text.into(),
             flat,
         });
-        let mut g = self.lock();
-        if !g.answers.iter().any(|(s, _)| *s == seq) {
-            g.answers.push_back((seq, stored.clone()));
-            while g.answers.len() > KEPT_ANSWERS {
-                g.answers.pop_front();
-            }
-        }
+        self.lock().keep(seq, stored.clone());
         Some(stored)
     }
 
@@ -103,13 +109,8 @@ impl PlcStore {
 
     fn finish(&self, seq: u64, answer: Stored) {
         let status = answer.flat.status;
-        let answer = Arc::new(answer);
         let mut g = self.lock();
-        g.answers.retain(|(s, _)| *s != seq);
-        g.answers.push_back((seq, answer));
-        while g.answers.len() > KEPT_ANSWERS {
-            g.answers.pop_front();
-        }
+        g.keep(seq, Arc::new(answer));
         g.last = Some((seq, status));
         if g.running == Some(seq) {
             g.running = None;
@@ -168,27 +169,31 @@ pub(in crate::http) fn start(
                 "seq": req.seq, "target": req.target, "current_deg": req.current_deg,
                 "camera": req.camera, "fresh": req.fresh,
             });
-            let (flat, text, extra) = run(&st2, req, started).await;
+            let (flat, text, taken) = run(&st2, req, started).await;
             if let Some(j) = st2.journal().cloned() {
                 // Committed before the answer is stored (and sent): a retry after a restart finds it.
                 let cell = st2.cell();
-                let (camera, frame_id, image) = extra.unwrap_or_default();
-                let row = super::journal::record(
+                let row = crate::journal::Record::new(
                     route,
-                    Some(seq),
-                    camera,
-                    frame_id,
-                    image.as_deref().map(|v| v.as_slice()),
-                    st2.recorder().is_some(),
-                    request,
-                    &cell.hashes,
-                    &crate::pick::config_hash_of(&cell),
                     flat.message_or_ok(),
-                    None,
-                    None,
-                    Some(flat.ms as f64),
                     text.clone(),
+                    &crate::pick::config_hash(&cell),
+                    &cell.hashes,
+                    request.to_string(),
                 );
+                let mut row = crate::journal::Record {
+                    seq: Some(seq),
+                    total_ms: Some(flat.ms as f64),
+                    ..row
+                };
+                if let Some((camera, frame_id, image)) = taken {
+                    row = crate::journal::Record {
+                        camera: Some(camera),
+                        frame_id: Some(frame_id),
+                        ..row
+                    }
+                    .with_image(&image, st2.recorder().is_some());
+                }
                 let _ = tokio::task::spawn_blocking(move || j.write_sync(row)).await;
             }
             st2.plc().finish(
@@ -258,7 +263,7 @@ async fn pick(State(st): State<AppState>, Query(q): Query<Vec<(String, String)>>
 
 /// What the journal keeps of a PLC pick besides its answer: the camera, the frame's number and
 /// its bytes (None when no frame was taken).
-type Taken = Option<(Option<String>, Option<u64>, Option<Arc<Vec<u8>>>)>;
+type Taken = Option<(String, u64, Arc<Vec<u8>>)>;
 
 /// One PLC pick: the frame (the latest fresh one, or with `fresh` the next one, waited for up to
 /// 80 % of the timeout), the plan on the pool, the flat answer; the whole within `serve --plc-timeout-ms` (else `TIMEOUT`).
@@ -292,6 +297,7 @@ async fn run(st: &AppState, req: api::PlcRequest, started: Instant) -> (api::Fla
         } else {
             src.fresh()?
         };
+        let taken = (id.clone(), frame.seq, frame.bytes.clone());
         let fields = api::PickFields {
             current_deg: req.current_deg.clone(),
             target: req.target.clone(),
@@ -299,7 +305,6 @@ async fn run(st: &AppState, req: api::PlcRequest, started: Instant) -> (api::Fla
             overlay: None,
         };
         let bytes = frame.bytes.clone();
-        let taken = (fields.camera.clone(), Some(frame.seq), Some(frame.bytes.clone()));
         let lay = layout.clone();
         let (mut flat, timings) = on_pool(st, move |cell, det| {
             let request = api::pick_request(cell, &fields)?;

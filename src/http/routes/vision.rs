@@ -100,22 +100,25 @@ async fn pick(
             plan.timings_ms.total,
         );
         j.submit_with(move || {
-            super::journal::record(
+            let request =
+                serde_json::json!({"target": f.target, "current_deg": f.current_deg, "camera": f.camera, "overlay": f.overlay});
+            let row = crate::journal::Record::new(
                 "pick",
-                None,
-                f.camera.clone(),
-                frame_id,
-                Some(&image),
-                keep,
-                serde_json::json!({"target": f.target, "current_deg": f.current_deg, "camera": f.camera, "overlay": f.overlay}),
-                &hashes,
-                &a.config_hash,
                 a.status,
-                a.target.as_ref().map(|t| t.name.clone()),
-                a.position_sigma_m,
-                Some(total),
                 serde_json::to_string(&a).unwrap_or_default(),
-            )
+                &a.config_hash,
+                &hashes,
+                request.to_string(),
+            );
+            crate::journal::Record {
+                camera: f.camera,
+                frame_id,
+                target: a.target.as_ref().map(|t| t.name.clone()),
+                position_sigma_m: a.position_sigma_m,
+                total_ms: Some(total),
+                ..row
+            }
+            .with_image(&image, keep)
         });
     }
     if let (Some(rec), Some((image, f))) = (st.recorder(), recorded) {

@@ -62,6 +62,7 @@ info:
     - STALE_FRAME (503, 63)
     - CAMERA_DOWN (503, 64)
     - BUSY (409, 65)
+    - JOURNAL_DOWN (503, 66)
     - NOT_CONFIGURED (500, 91)
     - INTERNAL (500, 90)
 servers:
@@ -867,9 +868,12 @@ paths:
         One row per answer of /v1/pick, the PLC route and Modbus: time, route, seq, camera and frame, image hash,
         the request, the hashes of every cell file, status, target, σ, time, and the answer as it was sent
         (`answer`: the JSON, or the PLC's flat answer). Token-guarded when a token is set. 404 NOT_FOUND when the
-        service keeps no journal. `since` / `until`: unix ms or an RFC 3339 UTC time.
+        service keeps no journal; 503 JOURNAL_DOWN when its database cannot answer now. `since` / `until`: unix ms
+        or an RFC 3339 UTC time. Every cell's rows in the journal (a PostgreSQL journal holds the plant's), or
+        `cell`'s only.
       parameters:
         - {name: since, in: query, required: false, schema: {type: string}}
+        - {name: cell, in: query, required: false, schema: {type: string}, description: "Only this cell's rows (its serve --cell-name, else its cell file's name without .toml)."}
         - {name: until, in: query, required: false, schema: {type: string}}
         - {name: status, in: query, required: false, schema: {type: string}}
         - {name: route, in: query, required: false, schema: {type: string, enum: [pick, plc, modbus, batch]}}
@@ -1026,7 +1030,7 @@ components:
           type: object
           required: [code, numeric_code, message]
           properties:
-            code: {type: string, enum: [BAD_JSON, NOT_FINITE, BAD_JOINTS, BAD_MATRIX, BAD_ARGUMENT, CORRUPT_IMAGE, TRUNCATED_IMAGE, EMPTY_IMAGE, ZERO_SIZE_IMAGE, IMAGE_SIZE_MISMATCH, CURRENT_REQUIRED, BAD_INPUT, BAD_CONFIG, UNKNOWN_ROBOT, UNKNOWN_TAG_FAMILY, UNKNOWN_BOARD, MALFORMED_REQUEST, UNAUTHORIZED, NOT_FOUND, METHOD_NOT_ALLOWED, WRITES_DISABLED, BODY_TIMEOUT, URI_TOO_LONG, HEADERS_TOO_LARGE, UNKNOWN_CAMERA, CALIBRATION_NOT_WRITTEN, IMAGE_TOO_LARGE, BODY_TOO_LARGE, UNSUPPORTED_IMAGE, UNSUPPORTED_MEDIA_TYPE, UNREACHABLE, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE, PART_TOO_WIDE, TOUCHING_PARTS, DEGENERATE_SAMPLES, TOO_FEW_VIEWS, UNANALYSABLE_IMAGE, DAMAGED_IMAGE, TOO_FEW_SAMPLES, PURE_TRANSLATION, SINGLE_ROTATION_AXIS, OVERLOADED, TIMEOUT, NO_FRAME, STALE_FRAME, CAMERA_DOWN, BUSY, NOT_CONFIGURED, INTERNAL]}
+            code: {type: string, enum: [BAD_JSON, NOT_FINITE, BAD_JOINTS, BAD_MATRIX, BAD_ARGUMENT, CORRUPT_IMAGE, TRUNCATED_IMAGE, EMPTY_IMAGE, ZERO_SIZE_IMAGE, IMAGE_SIZE_MISMATCH, CURRENT_REQUIRED, BAD_INPUT, BAD_CONFIG, UNKNOWN_ROBOT, UNKNOWN_TAG_FAMILY, UNKNOWN_BOARD, MALFORMED_REQUEST, UNAUTHORIZED, NOT_FOUND, METHOD_NOT_ALLOWED, WRITES_DISABLED, BODY_TIMEOUT, URI_TOO_LONG, HEADERS_TOO_LARGE, UNKNOWN_CAMERA, CALIBRATION_NOT_WRITTEN, IMAGE_TOO_LARGE, BODY_TOO_LARGE, UNSUPPORTED_IMAGE, UNSUPPORTED_MEDIA_TYPE, UNREACHABLE, NO_TARGET, UNKNOWN_TARGET, OUTSIDE_WORKSPACE, OUTSIDE_JOINT_LIMITS, TOO_UNCERTAIN, AMBIGUOUS_POSE, PART_TOO_WIDE, TOUCHING_PARTS, DEGENERATE_SAMPLES, TOO_FEW_VIEWS, UNANALYSABLE_IMAGE, DAMAGED_IMAGE, TOO_FEW_SAMPLES, PURE_TRANSLATION, SINGLE_ROTATION_AXIS, OVERLOADED, TIMEOUT, NO_FRAME, STALE_FRAME, CAMERA_DOWN, BUSY, JOURNAL_DOWN, NOT_CONFIGURED, INTERNAL]}
             numeric_code: {type: integer}
             message: {type: string}
             details: {}

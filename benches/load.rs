@@ -8,8 +8,9 @@
 //! 3. The same pipeline in-process on 1 and 2 threads: the machine's own ceiling for the ratio.
 //! 4. `/v1/pick` latency alone and while the adversarial corpus (`tests/support/adversarial.rs`)
 //!    replays on other connections, 5 passes (`LOAD_ONLY=adversarial` runs this part alone).
-//! 5. The journal's cost: 10,000 journaled picks against 10,000 without, in alternating blocks
-//!    (`LOAD_ONLY=journal` runs this part alone).
+//! 5. The journal's cost: 10,000 journaled picks against 10,000 without, in alternating blocks, in a
+//!    SQLite file and in a PostgreSQL server started for it (`LOAD_ONLY=journal` runs this part
+//!    alone, `LOAD_JOURNAL=sqlite|postgres` one backend).
 //!
 //! Run with `cargo bench --bench load` (or `make bench`). Prints a table and one JSON line.
 
@@ -22,6 +23,8 @@ use workcell::http::{router, AppState, Settings};
 
 #[path = "../tests/support/adversarial.rs"]
 mod adversarial;
+#[path = "../tests/support/postgres.rs"]
+mod pg;
 
 /// Passes over the adversarial corpus in section 4 (each about 45 requests).
 const CORPUS_PASSES: usize = 5;
@@ -226,15 +229,31 @@ const JOURNAL_REQUESTS: usize = 10_000;
 /// Requests per block: the two servers take turns, so a drift of the host's speed hits both.
 const JOURNAL_BLOCK: usize = 250;
 
+/// Section 5 for the backends `LOAD_JOURNAL` names (`sqlite`, `postgres`; unset: both).
+fn journal_sections(png: &[u8]) {
+    let only = std::env::var("LOAD_JOURNAL").ok();
+    for backend in ["sqlite", "postgres"] {
+        if only.as_deref().is_none_or(|o| o == backend) {
+            with_and_without_journal(png, backend);
+        }
+    }
+}
+
 /// Section 5, the journal's cost: two servers (2 workers each), one journaling every answer into a fresh
-/// SQLite file, one not; one sequential client alternates blocks between them until each has
-/// answered `JOURNAL_REQUESTS`; latency p50 / p99 of each, and the rows in the file afterwards.
-fn with_and_without_journal(png: &[u8]) {
+/// SQLite file or a fresh database of a PostgreSQL server started for it (`backend`), one not; one
+/// sequential client alternates blocks between them until each has answered `JOURNAL_REQUESTS`;
+/// latency p50 / p99 of each, and the rows in the journal afterwards.
+fn with_and_without_journal(png: &[u8], backend: &str) {
     let file = std::env::temp_dir().join(format!("workcell_load_journal_{}.sqlite", std::process::id()));
     for ext in ["", "-wal", "-shm"] {
         let _ = std::fs::remove_file(format!("{}{ext}", file.display()));
     }
-    let (with_addr, with_rt) = start_with(2, Some(file.clone()));
+    let server = (backend == "postgres").then(|| pg::PgServer::start("load"));
+    let at = match &server {
+        Some(s) => PathBuf::from(s.database("plant")),
+        None => file.clone(),
+    };
+    let (with_addr, with_rt) = start_with(2, Some(at.clone()));
     let (without_addr, without_rt) = start(2);
     let (mut cw, mut co) = (Client::connect(with_addr), Client::connect(without_addr));
     for _ in 0..WARMUP {
@@ -259,11 +278,16 @@ fn with_and_without_journal(png: &[u8]) {
         block += 1;
     }
     drop((cw, co));
-    // Let the writer drain its queue, then count the rows.
-    std::thread::sleep(Duration::from_secs(2));
-    let rows = workcell::journal::Journal::open_read(&file)
-        .and_then(|j| j.count())
-        .expect("journal");
+    // Let the writer drain its queue (at most a minute), then count the rows.
+    let reader = workcell::journal::Journal::open_read(&at).expect("journal");
+    let mut rows = 0;
+    for _ in 0..600 {
+        rows = reader.count().expect("journal count");
+        if rows >= lw.len() as u64 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
     with_rt.shutdown_background();
     without_rt.shutdown_background();
     for l in [&mut lw, &mut lo] {
@@ -275,12 +299,20 @@ fn with_and_without_journal(png: &[u8]) {
         percentile(&lo, 0.5),
         percentile(&lo, 0.99),
     );
-    let size = std::fs::metadata(&file).map(|m| m.len()).unwrap_or(0)
-        + std::fs::metadata(format!("{}-wal", file.display()))
-            .map(|m| m.len())
-            .unwrap_or(0);
+    let size = match &server {
+        Some(s) => s.sql("plant", "SELECT pg_total_relation_size('workcell.answers')")[0][0]
+            .as_deref()
+            .and_then(|v| v.parse::<u64>().ok())
+            .unwrap_or(0),
+        None => {
+            std::fs::metadata(&file).map(|m| m.len()).unwrap_or(0)
+                + std::fs::metadata(format!("{}-wal", file.display()))
+                    .map(|m| m.len())
+                    .unwrap_or(0)
+        }
+    };
     println!(
-        "/v1/pick with the journal, {} requests: p50 {w50:.2} ms, p99 {w99:.2} ms; without: p50 {o50:.2} ms, p99 {o99:.2} ms; p99 ratio {:.3}; {rows} rows in the journal ({:.1} MB)",
+        "/v1/pick with the {backend} journal, {} requests: p50 {w50:.2} ms, p99 {w99:.2} ms; without: p50 {o50:.2} ms, p99 {o99:.2} ms; p99 ratio {:.3}; {rows} rows in the journal ({:.1} MB)",
         lw.len(),
         w99 / o99,
         size as f64 / 1e6
@@ -320,7 +352,7 @@ fn main() {
         return;
     }
     if std::env::var("LOAD_ONLY").as_deref() == Ok("journal") {
-        with_and_without_journal(&png);
+        journal_sections(&png);
         return;
     }
 
@@ -459,5 +491,5 @@ fn main() {
         "{}",
         serde_json::json!({"inprocess_ratio": inproc[1] / inproc[0], "p50_ms": p50, "p90_ms": p90, "p99_ms": p99, "rps_1_worker": rps[0], "rps_2_workers": rps[1], "ratio": ratio, "adversarial_p50_alone_ms": alone, "adversarial_p50_during_ms": during, "adversarial_p99_during_ms": during99})
     );
-    with_and_without_journal(&png);
+    journal_sections(&png);
 }

@@ -122,6 +122,8 @@ error_codes! {
     CameraDown = ("CAMERA_DOWN", 503, 64),
     /// A PLC pick with a new `seq` while another one is running (retry it, or wait for the other).
     Busy = ("BUSY", 409, 65),
+    /// The journal cannot answer a read now (its database is unreachable, busy or timed out).
+    JournalDown = ("JOURNAL_DOWN", 503, 66),
     /// The route needs a part of the cell this cell does not have (e.g. a robot).
     NotConfigured = ("NOT_CONFIGURED", 500, 91),
     /// A fault of the service (logged with its cause).

@@ -12,6 +12,8 @@ use workcell::http::{router, routes, AppState, Settings};
 
 #[path = "support/adversarial.rs"]
 mod adversarial;
+#[path = "support/postgres.rs"]
+mod pg;
 #[path = "support/scratch.rs"]
 mod scratch;
 
@@ -2390,5 +2392,239 @@ async fn http_picks_are_journaled_exported_and_replayed_and_a_full_journal_only_
         (StatusCode::NOT_FOUND, Some("NOT_FOUND")),
         "{v}"
     );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Waits until `st`'s journal has written or failed `n` rows (at most 10 s).
+async fn journal_settles(st: &AppState, n: u64) {
+    use std::sync::atomic::Ordering;
+    let h = st.journal().unwrap().health.clone();
+    for _ in 0..200 {
+        if h.written.load(Ordering::Relaxed)
+            + h.failed.load(Ordering::Relaxed)
+            + h.dropped.load(Ordering::Relaxed)
+            >= n
+        {
+            return;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    panic!("the journal did not settle at {n} rows");
+}
+
+/// Issue 22, a plant of many cells: two cells journal into one real PostgreSQL database (Debian's
+/// server in a temporary data directory on a loopback port). Cells starting together migrate once;
+/// each row names its cell; `GET /v1/journal` filters by cell; an export of one cell replays to its
+/// journaled answers; retention prunes only the cell's own rows; the database going away and
+/// coming back costs rows (counted, a warning), never a pick, and the writer reconnects; a schema
+/// newer than the service is refused.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cells_share_one_postgresql_journal_and_survive_it_going_away() {
+    use std::sync::atomic::Ordering;
+    let mut server = pg::PgServer::start("api");
+    let url = server.database("plant");
+    let dir = std::env::temp_dir().join(format!("workcell_api_pg_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    // Four cells open the fresh database at once: one migration, every open succeeds.
+    let opens: Vec<_> = (0..4)
+        .map(|i| {
+            let u = url.clone();
+            std::thread::spawn(move || {
+                workcell::journal::Journal::open(
+                    std::path::Path::new(&u),
+                    &format!("starter-{i}"),
+                    Default::default(),
+                )
+                .map(|j| j.close())
+            })
+        })
+        .collect();
+    for o in opens {
+        assert!(o.join().unwrap().is_ok());
+    }
+    assert_eq!(
+        server.sql(
+            "plant",
+            "SELECT value FROM workcell.meta WHERE key = 'schema_version'"
+        ),
+        [[Some("1".to_string())]]
+    );
+    let cell_state = |name: &str| {
+        state_with(Settings {
+            record_dir: Some(dir.join(format!("rec_{name}"))),
+            journal: Some(PathBuf::from(&url)),
+            cell_name: Some(name.into()),
+            access_log: false,
+            ..Settings::default()
+        })
+    };
+    let (a, b) = (cell_state("cell-a"), cell_state("cell-b"));
+    let png = demo_png();
+    for q in ["", "?target=tag:99"] {
+        call(&a, post(&format!("/v1/pick{q}"), "image/png", png.clone())).await;
+    }
+    let (s, _) = call(&b, post("/v1/pick?target=washer", "image/png", png.clone())).await;
+    assert_eq!(s, StatusCode::OK);
+    journal_settles(&a, 2).await;
+    journal_settles(&b, 1).await;
+    let get = |q: &str| {
+        Request::get(format!("/v1/journal{q}"))
+            .body(Body::empty())
+            .unwrap()
+    };
+    let (s, all) = call(&a, get("")).await;
+    assert_eq!((s, all["count"].as_u64()), (StatusCode::OK, Some(3)), "{all}");
+    let cells: Vec<&str> = all["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["cell"].as_str().unwrap())
+        .collect();
+    assert_eq!(cells, ["cell-a", "cell-a", "cell-b"]);
+    let (_, mine) = call(&a, get("?cell=cell-a")).await;
+    let statuses: Vec<&str> = mine["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["status"].as_str().unwrap())
+        .collect();
+    assert_eq!(statuses, ["OK", "UNKNOWN_TARGET"]);
+    assert!(mine["rows"][0]["answer"]["config_hash"] == mine["rows"][0]["config_hash"]);
+    // The time column plant SQL reads: the row's time_ms as a timestamp.
+    let t = server.sql(
+        "plant",
+        "SELECT (extract(epoch FROM time) * 1000)::bigint = time_ms FROM workcell.answers",
+    );
+    assert!(t.iter().all(|r| r[0].as_deref() == Some("t")), "{t:?}");
+
+    // One cell's rows exported and replayed: its answers come back.
+    let cell_file = root().join("calibration/cells/demo.toml");
+    let q = workcell::journal::Query {
+        cell: Some("cell-a".into()),
+        ..Default::default()
+    };
+    let set_dir = dir.join("set_a");
+    let e = workcell::api::export_journal(std::path::Path::new(&url), &q, &set_dir, &cell_file).unwrap();
+    assert_eq!((e.rows, e.exported), (2, 2));
+    let set = workcell::api::batch::load_set(&set_dir, None).unwrap();
+    let lines = workcell::api::batch::run(
+        &Cell::load(&set.cell_file).unwrap(),
+        &set.items,
+        &set.tolerances,
+        2,
+        false,
+        &std::sync::atomic::AtomicBool::new(false),
+        |_| {},
+    )
+    .unwrap();
+    assert_eq!(lines.len(), 2);
+    assert!(lines.iter().all(|l| l.pass), "{lines:?}");
+
+    // The database goes away: picks go on, the rows fail (counted, a warning), and once it is back
+    // the writer reconnects.
+    server.stop();
+    for _ in 0..2 {
+        let (s, _) = call(&a, post("/v1/pick", "image/png", png.clone())).await;
+        assert_eq!(s, StatusCode::OK);
+    }
+    journal_settles(&a, 4).await;
+    let h = a.journal().unwrap().health.clone();
+    assert_eq!(h.failed.load(Ordering::Relaxed), 2);
+    let (_, v) = call(&a, Request::get("/readyz").body(Body::empty()).unwrap()).await;
+    let w = v["warnings"].to_string();
+    assert!(
+        w.contains("journal postgres://workcell@127.0.0.1") && w.contains("2 failed to write"),
+        "{w}"
+    );
+    let (s, v) = call(&a, get("")).await;
+    assert_eq!(
+        (s, v["error"]["code"].as_str()),
+        (StatusCode::SERVICE_UNAVAILABLE, Some("JOURNAL_DOWN")),
+        "{v}"
+    );
+    server.run();
+    tokio::time::sleep(workcell::journal::postgres::RECONNECT_EVERY).await;
+    let (s, _) = call(&a, post("/v1/pick?target=tag:5", "image/png", png.clone())).await;
+    assert_eq!(s, StatusCode::OK);
+    journal_settles(&a, 5).await;
+    assert_eq!(
+        h.written.load(Ordering::Relaxed),
+        3,
+        "no reconnect: {:?}",
+        h.last_error.lock().unwrap()
+    );
+    let (_, mine) = call(&a, get("?cell=cell-a")).await;
+    assert_eq!(mine["count"], 3, "{mine}");
+    assert_eq!(mine["rows"][2]["request"]["target"], "tag:5");
+
+    // Retention prunes the cell's own rows only: cell-a keeps 1, cell-b's row stays.
+    let keep_one = workcell::journal::Retention {
+        max_rows: 1,
+        ..Default::default()
+    };
+    let pruned = workcell::journal::Journal::open(std::path::Path::new(&url), "cell-a", keep_one).unwrap();
+    let rows = pruned
+        .query(&workcell::journal::Query {
+            limit: 100,
+            ..Default::default()
+        })
+        .unwrap();
+    let left: Vec<(&str, &str)> = rows
+        .iter()
+        .map(|r| (r.cell.as_str(), r.record.status.as_str()))
+        .collect();
+    assert_eq!(left, [("cell-b", "OK"), ("cell-a", "OK")]);
+    assert!(
+        rows[1].record.request.contains("tag:5"),
+        "{}",
+        rows[1].record.request
+    );
+    pruned.close();
+    // An up-to-date schema needs only row rights: a role with USAGE and SELECT/INSERT/DELETE works.
+    server.sql(
+        "plant",
+        "CREATE ROLE cellrole LOGIN; GRANT USAGE ON SCHEMA workcell TO cellrole;
+         GRANT SELECT, INSERT, DELETE ON ALL TABLES IN SCHEMA workcell TO cellrole;",
+    );
+    let restricted = url.replace("workcell@", "cellrole@");
+    let j = workcell::journal::Journal::open(
+        std::path::Path::new(&restricted),
+        "restricted",
+        Default::default(),
+    )
+    .unwrap();
+    let mut r = workcell::journal::Record::new("plc", "OK", "{\"st\":0}".into(), "", &[], "{}".into());
+    r.seq = Some(7);
+    j.write_sync(r).unwrap();
+    assert_eq!(j.plc_answer(7, 64).unwrap().as_deref(), Some("{\"st\":0}"));
+    j.close();
+    // A size limit is the database's, not the service's; a newer schema is refused.
+    let sized = workcell::journal::Retention {
+        max_mib: 1,
+        ..Default::default()
+    };
+    let e = workcell::journal::Journal::open(std::path::Path::new(&url), "x", sized)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("--journal-max-mib"), "{e}");
+    server.sql(
+        "plant",
+        "UPDATE workcell.meta SET value = '99' WHERE key = 'schema_version'",
+    );
+    let e = workcell::journal::Journal::open(std::path::Path::new(&url), "x", Default::default())
+        .err()
+        .unwrap();
+    assert_eq!(e.code(), ErrorCode::BadConfig);
+    assert!(e.to_string().contains("99"), "{e}");
+    // A database without a journal cannot be exported from; an unreachable one says where it was.
+    let empty = server.database("empty");
+    let e = workcell::api::export_journal(std::path::Path::new(&empty), &q, &dir.join("x"), &cell_file)
+        .unwrap_err();
+    assert!(e.message.contains("no workcell journal"), "{}", e.message);
+    drop(server);
+    let e = workcell::journal::Journal::open(std::path::Path::new(&url), "x", Default::default())
+        .err()
+        .unwrap();
+    assert_eq!(e.code(), ErrorCode::BadConfig);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -131,6 +131,7 @@ const CRATE_HOMES: &[(&str, &[&str])] = &[
     ("tokio_modbus::", &["http"]),
     ("aravis::", &["sources"]),
     ("rusqlite::", &["journal"]),
+    ("postgres::", &["journal"]),
 ];
 
 /// Lines of the shells' files at most, and of `main.rs`.

@@ -12,6 +12,8 @@ use workcell::config::Cell;
 use workcell::error::ErrorCode;
 use workcell::http::{AppState, Settings};
 
+#[path = "support/postgres.rs"]
+mod pg;
 #[path = "support/scratch.rs"]
 mod scratch;
 
@@ -944,28 +946,57 @@ fn spawn_serve(args: &[&str]) -> (std::process::Child, std::net::SocketAddr) {
 
 /// Issue 22: a PLC that retries its seq after the service was killed (-9) and restarted gets the
 /// first answer's bytes from the journal — not a second motion — and a new seq is a new pick; the
-/// journal holds one row per answer, readable over `GET /v1/journal`.
+/// journal holds one row per answer, readable over `GET /v1/journal`. With the SQLite file.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_plc_retry_after_kill_9_and_restart_gets_the_journaled_answer() {
-    let frames = std::env::temp_dir().join(format!("workcell_plc_journal_frames_{}", std::process::id()));
+    let cell = journal_cell("journal");
+    let journal = cell.parent().unwrap().join("journal.sqlite");
+    retry_after_kill_9(&cell, &journal.display().to_string()).await;
+}
+
+/// The same with the plant's PostgreSQL (a real server in a temporary data directory).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_plc_retry_after_kill_9_and_restart_gets_the_answer_journaled_in_postgresql() {
+    let server = pg::PgServer::start("plc");
+    let url = server.database("plant");
+    let cell = journal_cell("journal_pg");
+    retry_after_kill_9(&cell, &url).await;
+    // The rows name the cell (its file's name) and hold the flat answers.
+    let rows = server.sql(
+        "plant",
+        "SELECT cell, route, seq FROM workcell.answers ORDER BY id",
+    );
+    let cell_name = cell.file_stem().unwrap().to_string_lossy().into_owned();
+    let want: Vec<Vec<Option<String>>> = [41, 42]
+        .iter()
+        .map(|s| vec![Some(cell_name.clone()), Some("plc".into()), Some(s.to_string())])
+        .collect();
+    assert_eq!(rows, want);
+}
+
+/// A cell whose camera `table` is a folder holding the demo image.
+fn journal_cell(tag: &str) -> std::path::PathBuf {
+    let frames = std::env::temp_dir().join(format!("workcell_plc_{tag}_frames_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&frames);
     std::fs::create_dir_all(&frames).unwrap();
     std::fs::write(frames.join("a.png"), demo_png()).unwrap();
-    let cell = cell_with_cameras(
-        "journal",
+    cell_with_cameras(
+        tag,
         &format!(
             "[[cameras]]\nid = \"table\"\nsource = \"folder\"\npath = \"{}\"\ninterval_ms = 50\n",
             frames.display()
         ),
-    );
-    let journal = cell.parent().unwrap().join("journal.sqlite");
+    )
+}
+
+/// Pick seq 41, SIGKILL, restart on the same journal, retry 41: the same bytes; 42 is new.
+async fn retry_after_kill_9(cell: &std::path::Path, journal_s: &str) {
     let cell_s = cell.display().to_string();
-    let journal_s = journal.display().to_string();
     let args = [
         "--cell",
         cell_s.as_str(),
         "--journal",
-        journal_s.as_str(),
+        journal_s,
         "--plc-timeout-ms",
         "5000",
     ];
@@ -1030,7 +1061,27 @@ async fn a_plc_retry_after_kill_9_and_restart_gets_the_journaled_answer() {
 fn a_journaled_plc_answer_is_a_retry_answer_only_while_recent() {
     let dir = std::env::temp_dir().join(format!("workcell_plc_journal_recent_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let j = workcell::journal::Journal::open(&dir.join("j.sqlite"), "demo", Default::default()).unwrap();
+    recent_window(&dir.join("j.sqlite"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The same window in PostgreSQL, where another cell's rows in the same table do not count.
+#[test]
+fn a_plc_answer_journaled_in_postgresql_is_a_retry_answer_only_while_recent_and_of_its_cell() {
+    let server = pg::PgServer::start("recent");
+    let url = server.database("plant");
+    let other = workcell::journal::Journal::open(Path::new(&url), "other", Default::default()).unwrap();
+    let mut r =
+        workcell::journal::Record::new("plc", "OK", "{\"st\":0,\"seq\":500}".into(), "", &[], "{}".into());
+    r.seq = Some(500);
+    other.write_sync(r).unwrap();
+    other.close();
+    recent_window(Path::new(&url));
+}
+
+/// 70 PLC answers of cell `demo` and an HTTP row: the last 64 PLC answers answer a retry.
+fn recent_window(at: &Path) {
+    let j = workcell::journal::Journal::open(at, "demo", Default::default()).unwrap();
     let row = |seq: u64, route: &str| workcell::journal::Record {
         time_ms: workcell::journal::Journal::now_ms(),
         route: route.into(),
@@ -1068,7 +1119,12 @@ fn a_journaled_plc_answer_is_a_retry_answer_only_while_recent() {
         "seq 6 is the 65th newest PLC answer"
     );
     assert_eq!(j.plc_answer(3, 64).unwrap(), None);
-    assert_eq!(j.count().unwrap(), 71);
+    assert_eq!(j.plc_answer(500, 64).unwrap(), None, "another cell's answer");
+    let mine = workcell::journal::Query {
+        cell: Some("demo".into()),
+        limit: 1000,
+        ..Default::default()
+    };
+    assert_eq!(j.query(&mine).unwrap().len(), 71);
     j.close();
-    std::fs::remove_dir_all(&dir).ok();
 }

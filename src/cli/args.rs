@@ -202,9 +202,13 @@ pub enum JournalCmd {
     /// Journaled picks that kept their image (`serve --record` on) → a batch set in `--out`:
     /// images, sidecars with the journaled answers, set.toml; `workcell batch DIR` replays them.
     Export {
-        /// The journal file.
+        /// The journal: a SQLite file or a `postgres://` URL.
         #[arg(long)]
         journal: PathBuf,
+        /// Only this cell's rows (the name it journals under: `serve --cell-name`, else its cell
+        /// file's name without `.toml`).
+        #[arg(long)]
+        cell_name: Option<String>,
         #[arg(long)]
         out: PathBuf,
         /// From this time on (unix ms or RFC 3339 UTC, e.g. 2026-12-17T14:00:00Z).
@@ -276,9 +280,15 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = 1024)]
     pub record_max_mib: u64,
     /// Journal every pick answer (HTTP, PLC, Modbus) in this SQLite file (created and migrated;
-    /// WAL); a PLC's repeated seq after a restart answers from it. Writes never fail a pick.
+    /// WAL), or in the plant's PostgreSQL database (`postgres://user:password@host:port/dbname`;
+    /// schema `workcell` created and migrated); a PLC's repeated seq after a restart answers from
+    /// it. Writes never fail a pick.
     #[arg(long)]
     pub journal: Option<PathBuf>,
+    /// This cell's name in the journal (default: the cell file's name without `.toml`); cells that
+    /// share one database need names of their own.
+    #[arg(long)]
+    pub cell_name: Option<String>,
     /// Journal rows older than this are deleted (days).
     #[arg(long, default_value_t = 90.0)]
     pub journal_max_age_days: f64,

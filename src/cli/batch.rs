@@ -142,11 +142,7 @@ pub(super) fn run(
     };
     let journal = match outputs.journal {
         Some(p) => {
-            let name = s
-                .cell_file
-                .file_stem()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "cell".into());
+            let name = crate::journal::cell_name(&s.cell_file, None);
             Some(
                 crate::journal::Journal::open(p, &name, crate::journal::Retention::default())
                     .map_err(|e| Error::new(e.code(), e.to_string()))?,

@@ -387,6 +387,7 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
         record_dir: a.record.clone(),
         record_max_bytes: a.record_max_mib.saturating_mul(1 << 20),
         journal: a.journal.clone(),
+        cell_name: a.cell_name.clone(),
         journal_retention: crate::journal::Retention {
             max_age_days: a.journal_max_age_days.max(0.0),
             max_rows: a.journal_max_rows.max(1),

@@ -212,6 +212,7 @@ fn run(cli: args::Cli) -> Result<Output, Error> {
                     status,
                     route,
                     cell,
+                    cell_name,
                 },
         } => {
             let time = |k: &str, v: &Option<String>| -> Result<Option<i64>, crate::api::Error> {
@@ -231,6 +232,7 @@ fn run(cli: args::Cli) -> Result<Output, Error> {
                 until_ms: time("until", &until)?,
                 status,
                 route,
+                cell: cell_name,
                 after_id: None,
                 limit: 0,
             };

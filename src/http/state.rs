@@ -35,8 +35,11 @@ pub struct Settings {
     pub record_dir: Option<std::path::PathBuf>,
     /// The recording folder's size at most (oldest records dropped first).
     pub record_max_bytes: u64,
-    /// `serve --journal PATH`: every pick answer journaled in this SQLite file (None: off).
+    /// `serve --journal PATH|postgres://…`: every pick answer journaled in this SQLite file or
+    /// PostgreSQL database (None: off).
     pub journal: Option<std::path::PathBuf>,
+    /// `serve --cell-name`: the cell's name in the journal (None: the cell file's stem).
+    pub cell_name: Option<String>,
     pub journal_retention: crate::journal::Retention,
     /// Let `write: true` calibrations through without a configured token
     /// (`serve --allow-unauthenticated-writes`); off by default.
@@ -64,6 +67,7 @@ impl Default for Settings {
             record_dir: None,
             record_max_bytes: 1 << 30,
             journal: None,
+            cell_name: None,
             journal_retention: crate::journal::Retention::default(),
             header_read_timeout: Duration::from_secs(10),
             body_idle_timeout: Duration::from_secs(10),
@@ -132,11 +136,7 @@ impl AppState {
         let journal = match &settings.journal {
             None => None,
             Some(p) => {
-                let name = cell
-                    .file
-                    .file_stem()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_else(|| "cell".into());
+                let name = crate::journal::cell_name(&cell.file, settings.cell_name.as_deref());
                 Some(Arc::new(
                     crate::journal::Journal::open(p, &name, settings.journal_retention)
                         .map_err(|e| ApiError::new(ErrorCode::BadArgument, format!("--journal: {e}")))?,

@@ -1,19 +1,25 @@
 //! The pick journal (issue 22): every pick answer — HTTP, the PLC route, Modbus, batch replays — one
-//! row, in an embedded SQLite file (bundled SQLite, WAL mode).
+//! row, in an embedded SQLite file (bundled SQLite, WAL mode; [`sqlite`]) or in a PostgreSQL database
+//! that every cell of a plant shares (`--journal postgres://…`; [`postgres`]), each row naming its cell.
 //!
 //! Writes go through a bounded queue to one writer thread, off the request path: a full queue or a
-//! failing disk drops the row, counts it and shows as a warning in `/readyz`, never fails a pick.
-//! The one exception is a PLC answer, which must survive a restart before it is sent (a PLC that
-//! retries its `seq` after the service restarted gets the stored bytes, not a second motion): it
-//! waits for its row's commit, bounded by [`SYNC_WAIT`]. WAL with `synchronous = NORMAL`: a commit
-//! survives the process being killed; a power cut may lose the last transactions.
+//! failing disk or database drops the row, counts it and shows as a warning in `/readyz`, never fails
+//! a pick. The writer commits what the queue holds together (at most [`BATCH`] rows a transaction),
+//! so a database round trip is paid once per burst, not per row. The one row that waits is a PLC
+//! answer, which must survive a restart before it is sent (a PLC that retries its `seq` after the
+//! service restarted gets the stored bytes, not a second motion): it waits for its commit, bounded
+//! by [`SYNC_WAIT`]. Reads (a PLC retry's lookup, `GET /v1/journal`, exports) run on a reader thread
+//! of their own behind a queue of [`READ_QUEUE`], each bounded by [`READ_WAIT`].
 //!
-//! Schema: versioned migrations ([`MIGRATIONS`]) applied in order at open, the version in
-//! `meta.schema_version`. Retention: rows older than `max_age_days` and beyond `max_rows` (oldest
-//! first) are deleted every [`PRUNE_EVERY`] writes and at open.
+//! Schema: versioned migrations per backend, applied in order at open (PostgreSQL: under an advisory
+//! lock, so cells starting together migrate once), the version in `meta.schema_version`; a store
+//! newer than this service is refused. Retention: this cell's rows older than `max_age_days` and
+//! beyond `max_rows` (oldest first) are deleted every [`PRUNE_EVERY`] writes and at open.
+
+pub mod postgres;
+pub mod sqlite;
 
 use crate::error::ErrorCode;
-use rusqlite::{params, Connection, OptionalExtension};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
@@ -22,48 +28,69 @@ use std::time::Duration;
 
 /// Rows waiting for the writer at most; beyond, a row is dropped (and counted).
 pub const QUEUE: usize = 4096;
+/// Rows one transaction commits at most.
+pub const BATCH: usize = 256;
 /// How long a PLC answer waits for its row's commit.
 pub const SYNC_WAIT: Duration = Duration::from_secs(2);
+/// Reads waiting for the reader thread at most; beyond, a read fails at once ("busy").
+pub const READ_QUEUE: usize = 16;
+/// How long a read waits for its answer.
+pub const READ_WAIT: Duration = Duration::from_secs(2);
 /// Writes between retention passes.
 pub const PRUNE_EVERY: u64 = 1000;
+/// Rows one query returns at most.
+pub const MAX_LIMIT: usize = 1000;
+
 /// The fingerprint the journal keeps of an image: CRC-32 (IEEE, as zlib's `crc32`) of its bytes, hex.
 pub fn image_hash(bytes: &[u8]) -> String {
     format!("{:08x}", crc32fast::hash(bytes))
 }
 
-/// Rows one query returns at most.
-pub const MAX_LIMIT: usize = 1000;
+/// A cell's name in the journal: `given`, else the cell file's name without its extension.
+pub fn cell_name(cell_file: &Path, given: Option<&str>) -> String {
+    given
+        .map(str::to_string)
+        .or_else(|| cell_file.file_stem().map(|n| n.to_string_lossy().into_owned()))
+        .unwrap_or_else(|| "cell".into())
+}
 
-/// The schema, one migration per version (index + 1).
-pub const MIGRATIONS: &[&str] = &["CREATE TABLE answers (
-        id INTEGER PRIMARY KEY,
-        cell TEXT NOT NULL,
-        time_ms INTEGER NOT NULL,
-        route TEXT NOT NULL,
-        seq INTEGER,
-        camera TEXT,
-        frame_id INTEGER,
-        image_hash TEXT,
-        image BLOB,
-        request TEXT NOT NULL,
-        config_hash TEXT NOT NULL,
-        config_files TEXT NOT NULL,
-        status TEXT NOT NULL,
-        target TEXT,
-        position_sigma_m REAL,
-        total_ms REAL,
-        answer TEXT NOT NULL
-    );
-    CREATE INDEX answers_time ON answers (time_ms);
-    CREATE INDEX answers_seq ON answers (cell, route, seq);"];
+/// Where the journal lives: `serve --journal PATH` (a SQLite file) or `--journal postgres://…`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Location {
+    File(PathBuf),
+    /// A libpq-style URL (`postgres://user:password@host:port/dbname?…`).
+    Postgres(String),
+}
+
+impl Location {
+    /// A `postgres://` or `postgresql://` URL is a database, anything else a file.
+    pub fn of(arg: &Path) -> Location {
+        match arg.to_str() {
+            Some(s) if s.starts_with("postgres://") || s.starts_with("postgresql://") => {
+                Location::Postgres(s.to_string())
+            }
+            _ => Location::File(arg.to_path_buf()),
+        }
+    }
+
+    /// For messages: the file's path, or the URL without its password.
+    pub fn display(&self) -> String {
+        match self {
+            Location::File(p) => p.display().to_string(),
+            Location::Postgres(url) => postgres::redact(url),
+        }
+    }
+}
 
 /// Retention limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Retention {
     pub max_age_days: f64,
+    /// This cell's rows at most.
     pub max_rows: u64,
     /// The file's size at most (MiB; SQLite's `max_page_count`): beyond it a write fails like on a
-    /// full disk — counted, a warning, never a failed pick. 0: no limit.
+    /// full disk — counted, a warning, never a failed pick. 0: no limit. SQLite only: a PostgreSQL
+    /// database's size is its administrator's (a tablespace on a volume of its own).
     pub max_mib: u64,
 }
 
@@ -167,7 +194,7 @@ impl JournalError {
     pub fn code(&self) -> ErrorCode {
         match self {
             JournalError::Open { .. } | JournalError::TooNew { .. } => ErrorCode::BadConfig,
-            JournalError::Query(_) => ErrorCode::Internal,
+            JournalError::Query(_) => ErrorCode::JournalDown,
         }
     }
 }
@@ -181,189 +208,11 @@ pub struct Health {
     pub last_error: Mutex<Option<String>>,
 }
 
-/// Builds a row on the writer thread (hashing the image and serialising the answer are then off
-/// the request path).
-pub type Build = Box<dyn FnOnce() -> Record + Send>;
-
-enum Job {
-    Write(Box<Record>, Option<SyncSender<Result<(), String>>>),
-    Build(Build),
-}
-
-/// The journal: a writer thread behind a bounded queue, and a reader connection.
-pub struct Journal {
-    tx: SyncSender<Job>,
-    writer: Option<std::thread::JoinHandle<()>>,
-    reader: Mutex<Connection>,
-    cell: String,
-    path: PathBuf,
-    pub health: Arc<Health>,
-}
-
-fn open_err(path: &Path, e: impl std::fmt::Display) -> JournalError {
-    JournalError::Open {
-        path: path.display().to_string(),
-        reason: e.to_string(),
+impl Health {
+    fn error(&self, e: String) {
+        *self.last_error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
     }
 }
-
-fn connect(path: &Path) -> Result<Connection, JournalError> {
-    let c = Connection::open(path).map_err(|e| open_err(path, e))?;
-    c.busy_timeout(Duration::from_secs(2))
-        .map_err(|e| open_err(path, e))?;
-    c.pragma_update(None, "journal_mode", "WAL")
-        .map_err(|e| open_err(path, e))?;
-    c.pragma_update(None, "synchronous", "NORMAL")
-        .map_err(|e| open_err(path, e))?;
-    Ok(c)
-}
-
-/// Applies the migrations the file lacks; the version it ends at.
-fn migrate(c: &mut Connection, path: &Path) -> Result<usize, JournalError> {
-    c.execute_batch("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
-        .map_err(|e| open_err(path, e))?;
-    let found: usize = c
-        .query_row("SELECT value FROM meta WHERE key = 'schema_version'", [], |r| {
-            r.get::<_, String>(0)
-        })
-        .optional()
-        .map_err(|e| open_err(path, e))?
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0);
-    if found > MIGRATIONS.len() {
-        return Err(JournalError::TooNew {
-            found,
-            known: MIGRATIONS.len(),
-        });
-    }
-    for (i, m) in MIGRATIONS.iter().enumerate().skip(found) {
-        let tx = c.transaction().map_err(|e| open_err(path, e))?;
-        tx.execute_batch(m).map_err(|e| open_err(path, e))?;
-        tx.execute(
-            "INSERT INTO meta (key, value) VALUES ('schema_version', ?1)
-             ON CONFLICT(key) DO UPDATE SET value = excluded.value",
-            params![(i + 1).to_string()],
-        )
-        .map_err(|e| open_err(path, e))?;
-        tx.commit().map_err(|e| open_err(path, e))?;
-    }
-    Ok(MIGRATIONS.len())
-}
-
-fn now_ms() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_millis() as i64)
-        .unwrap_or(0)
-}
-
-fn prune(c: &Connection, r: &Retention) -> rusqlite::Result<()> {
-    let cutoff = now_ms() - (r.max_age_days * 86_400_000.0) as i64;
-    c.execute("DELETE FROM answers WHERE time_ms < ?1", params![cutoff])?;
-    c.execute(
-        "DELETE FROM answers WHERE id <= (SELECT MAX(id) FROM answers) - ?1",
-        params![r.max_rows as i64],
-    )?;
-    Ok(())
-}
-
-fn insert(c: &Connection, cell: &str, r: &Record) -> rusqlite::Result<()> {
-    c.execute(
-        "INSERT INTO answers (cell, time_ms, route, seq, camera, frame_id, image_hash, image, request,
-             config_hash, config_files, status, target, position_sigma_m, total_ms, answer)
-         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16)",
-        params![
-            cell,
-            r.time_ms,
-            r.route,
-            r.seq.map(|s| s as i64),
-            r.camera,
-            r.frame_id.map(|s| s as i64),
-            r.image_hash,
-            r.image,
-            r.request,
-            r.config_hash,
-            r.config_files,
-            r.status,
-            r.target,
-            r.position_sigma_m,
-            r.total_ms,
-            r.answer
-        ],
-    )?;
-    Ok(())
-}
-
-/// The writer's nice value: it takes what the picks leave of the CPU.
-const WRITER_NICE: i32 = 10;
-
-fn writer(c: Connection, cell: String, retention: Retention, rx: Receiver<Job>, health: Arc<Health>) {
-    // SAFETY: gettid and setpriority take and return plain integers and touch no memory of ours;
-    // on Linux PRIO_PROCESS with a thread id sets that thread's nice value only. A failure leaves
-    // the thread at the normal priority, which is only slower for the picks, not wrong.
-    unsafe {
-        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
-        libc::setpriority(libc::PRIO_PROCESS, tid, WRITER_NICE);
-    }
-    let mut since_prune = 0u64;
-    while let Ok(job) = rx.recv() {
-        let (r, ack) = match job {
-            Job::Write(r, ack) => (r, ack),
-            Job::Build(f) => (Box::new(f()), None),
-        };
-        let res = insert(&c, &cell, &r).map_err(|e| e.to_string());
-        match &res {
-            Ok(()) => {
-                health.written.fetch_add(1, Ordering::Relaxed);
-                since_prune += 1;
-            }
-            Err(e) => {
-                health.failed.fetch_add(1, Ordering::Relaxed);
-                *health.last_error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.clone());
-            }
-        }
-        if let Some(a) = ack {
-            let _ = a.try_send(res);
-        }
-        if since_prune >= PRUNE_EVERY {
-            since_prune = 0;
-            if let Err(e) = prune(&c, &retention) {
-                *health.last_error.lock().unwrap_or_else(|p| p.into_inner()) =
-                    Some(format!("retention: {e}"));
-            }
-        }
-    }
-    // The queue closed: the service is stopping; checkpoint what is written.
-    let _ = c.execute_batch("PRAGMA wal_checkpoint(PASSIVE)");
-}
-
-fn row_of(r: &rusqlite::Row<'_>) -> rusqlite::Result<Row> {
-    Ok(Row {
-        id: r.get(0)?,
-        cell: r.get(1)?,
-        record: Record {
-            time_ms: r.get(2)?,
-            route: r.get(3)?,
-            seq: r.get::<_, Option<i64>>(4)?.map(|v| v as u64),
-            camera: r.get(5)?,
-            frame_id: r.get::<_, Option<i64>>(6)?.map(|v| v as u64),
-            image_hash: r.get(7)?,
-            image: None,
-            request: r.get(8)?,
-            config_hash: r.get(9)?,
-            config_files: r.get(10)?,
-            status: r.get(11)?,
-            target: r.get(12)?,
-            position_sigma_m: r.get(13)?,
-            total_ms: r.get(14)?,
-            answer: r.get(15)?,
-        },
-        has_image: r.get(16)?,
-    })
-}
-
-const COLUMNS: &str = "id, cell, time_ms, route, seq, camera, frame_id, image_hash, request, config_hash,
-     config_files, status, target, position_sigma_m, total_ms, answer, image IS NOT NULL";
 
 /// What a query asks for.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -374,63 +223,326 @@ pub struct Query {
     pub until_ms: Option<i64>,
     pub status: Option<String>,
     pub route: Option<String>,
+    /// Rows of this cell only (else every cell's).
+    pub cell: Option<String>,
     /// Rows after this row id (paging).
     pub after_id: Option<i64>,
     /// At most this many rows (oldest first); at most [`MAX_LIMIT`].
     pub limit: usize,
 }
 
-impl Journal {
-    /// Opens (creating and migrating) the journal at `path` for the cell named `cell`.
-    pub fn open(path: &Path, cell: &str, retention: Retention) -> Result<Journal, JournalError> {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|e| open_err(path, e))?;
+/// A journal backend: one connection, used from one thread at a time. SQL text is shared by the
+/// backends ([`sql`]): `$n` parameters (SQLite reads them as `?n`), `{t}` the answers table.
+pub trait Store: Send {
+    /// Commits `rows` of `cell` in one transaction.
+    fn insert(&mut self, cell: &str, rows: &[&Record]) -> Result<(), String>;
+    /// Deletes `cell`'s rows beyond the retention limits.
+    fn prune(&mut self, cell: &str, r: &Retention) -> Result<(), String>;
+    /// The newest answer of PLC `seq` (route `plc` or `modbus`) among `cell`'s last `recent` ones.
+    fn plc_answer(&mut self, cell: &str, seq: u64, recent: usize) -> Result<Option<String>, String>;
+    fn query(&mut self, q: &Query) -> Result<Vec<Row>, String>;
+    fn image(&mut self, id: i64) -> Result<Option<Vec<u8>>, String>;
+    /// Rows in the store (every cell).
+    fn count(&mut self) -> Result<u64, String>;
+    /// The service is stopping: the last word to the store (a checkpoint).
+    fn close(&mut self) {}
+}
+
+/// The statements both backends run.
+pub mod sql {
+    pub const INSERT: &str = "INSERT INTO {t} (cell, time_ms, route, seq, camera, frame_id, image_hash,
+             image, request, config_hash, config_files, status, target, position_sigma_m, total_ms, answer)
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16)";
+    pub const PRUNE_AGE: &str = "DELETE FROM {t} WHERE cell = $1 AND time_ms < $2";
+    /// Keeps the newest `$2` rows of the cell.
+    pub const PRUNE_ROWS: &str = "DELETE FROM {t} WHERE cell = $1 AND id <=
+         (SELECT id FROM {t} WHERE cell = $1 ORDER BY id DESC LIMIT 1 OFFSET $2)";
+    pub const PLC_ANSWER: &str = "SELECT answer FROM (SELECT id, seq, answer FROM {t}
+             WHERE cell = $1 AND route IN ('plc', 'modbus') ORDER BY id DESC LIMIT $3) recent
+         WHERE seq = $2 ORDER BY id DESC LIMIT 1";
+    /// Columns in [`super::Row`]'s order (`row_of!`).
+    pub const QUERY: &str = "SELECT id, cell, time_ms, route, seq, camera, frame_id, image_hash,
+             request, config_hash, config_files, status, target, position_sigma_m, total_ms, answer,
+             image IS NOT NULL
+         FROM {t} WHERE time_ms >= $1 AND time_ms < $2
+           AND (CAST($3 AS TEXT) IS NULL OR status = $3) AND (CAST($4 AS TEXT) IS NULL OR route = $4)
+           AND (CAST($5 AS TEXT) IS NULL OR cell = $5) AND id > $6
+         ORDER BY id LIMIT $7";
+    pub const IMAGE: &str = "SELECT image FROM {t} WHERE id = $1";
+    pub const COUNT: &str = "SELECT COUNT(*) FROM {t}";
+}
+
+/// A [`Row`] from a result row of [`sql::QUERY`]; `$get` is the backend's fallible getter.
+macro_rules! row_of {
+    ($r:expr, $get:ident) => {
+        $crate::journal::Row {
+            id: $r.$get(0)?,
+            cell: $r.$get(1)?,
+            record: $crate::journal::Record {
+                time_ms: $r.$get(2)?,
+                route: $r.$get(3)?,
+                seq: $r.$get::<_, Option<i64>>(4)?.map(|v| v as u64),
+                camera: $r.$get(5)?,
+                frame_id: $r.$get::<_, Option<i64>>(6)?.map(|v| v as u64),
+                image_hash: $r.$get(7)?,
+                image: None,
+                request: $r.$get(8)?,
+                config_hash: $r.$get(9)?,
+                config_files: $r.$get(10)?,
+                status: $r.$get(11)?,
+                target: $r.$get(12)?,
+                position_sigma_m: $r.$get(13)?,
+                total_ms: $r.$get(14)?,
+                answer: $r.$get(15)?,
+            },
+            has_image: $r.$get(16)?,
         }
-        let mut w = connect(path)?;
-        migrate(&mut w, path)?;
-        if retention.max_mib > 0 {
-            let page: i64 = w
-                .query_row("PRAGMA page_size", [], |r| r.get(0))
-                .map_err(|e| open_err(path, e))?;
-            let pages = (retention.max_mib as i64).saturating_mul(1 << 20) / page.max(512);
-            w.query_row(&format!("PRAGMA max_page_count = {}", pages.max(1)), [], |_| {
-                Ok(())
+    };
+}
+pub(crate) use row_of;
+
+/// The parameters of [`sql::QUERY`] from `q`, in order.
+fn query_params(q: &Query) -> (i64, i64, i64, i64) {
+    (
+        q.since_ms.unwrap_or(i64::MIN),
+        q.until_ms.unwrap_or(i64::MAX),
+        q.after_id.unwrap_or(0),
+        q.limit.min(MAX_LIMIT) as i64,
+    )
+}
+
+/// The oldest time retention keeps (unix ms).
+fn cutoff_ms(r: &Retention) -> i64 {
+    now_ms() - (r.max_age_days * 86_400_000.0) as i64
+}
+
+fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as i64)
+        .unwrap_or(0)
+}
+
+/// Builds a row on the writer thread (hashing the image and serialising the answer are then off
+/// the request path).
+pub type Build = Box<dyn FnOnce() -> Record + Send>;
+
+/// Where a synchronous write hears of its commit.
+type Ack = SyncSender<Result<(), String>>;
+
+enum Job {
+    Write(Box<Record>, Option<Ack>),
+    Build(Build),
+}
+
+/// The writer's nice value: it takes what the picks leave of the CPU.
+const WRITER_NICE: i32 = 10;
+
+fn writer(
+    mut store: Box<dyn Store>,
+    cell: String,
+    retention: Retention,
+    rx: Receiver<Job>,
+    health: Arc<Health>,
+) {
+    // SAFETY: gettid and setpriority take and return plain integers and touch no memory of ours;
+    // on Linux PRIO_PROCESS with a thread id sets that thread's nice value only. A failure leaves
+    // the thread at the normal priority, which is only slower for the picks, not wrong.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, WRITER_NICE);
+    }
+    let mut since_prune = 0u64;
+    while let Ok(first) = rx.recv() {
+        // What the queue holds now, committed together.
+        let mut jobs = vec![first];
+        while jobs.len() < BATCH {
+            match rx.try_recv() {
+                Ok(j) => jobs.push(j),
+                Err(_) => break,
+            }
+        }
+        let rows: Vec<(Record, Option<Ack>)> = jobs
+            .into_iter()
+            .map(|j| match j {
+                Job::Write(r, ack) => (*r, ack),
+                Job::Build(f) => (f(), None),
             })
-            .map_err(|e| open_err(path, e))?;
+            .collect();
+        let all: Vec<&Record> = rows.iter().map(|(r, _)| r).collect();
+        let results: Vec<Result<(), String>> = match store.insert(&cell, &all) {
+            Ok(()) => vec![Ok(()); rows.len()],
+            // One bad row must not cost the others: each on its own.
+            Err(e) if rows.len() == 1 => vec![Err(e)],
+            Err(_) => rows.iter().map(|(r, _)| store.insert(&cell, &[r])).collect(),
+        };
+        for ((_, ack), res) in rows.into_iter().zip(results) {
+            match &res {
+                Ok(()) => {
+                    health.written.fetch_add(1, Ordering::Relaxed);
+                    since_prune += 1;
+                }
+                Err(e) => {
+                    health.failed.fetch_add(1, Ordering::Relaxed);
+                    health.error(e.clone());
+                }
+            }
+            if let Some(a) = ack {
+                let _ = a.try_send(res);
+            }
         }
-        prune(&w, &retention).map_err(|e| open_err(path, e))?;
-        let reader = connect(path)?;
+        if since_prune >= PRUNE_EVERY {
+            since_prune = 0;
+            if let Err(e) = store.prune(&cell, &retention) {
+                health.error(format!("retention: {e}"));
+            }
+        }
+    }
+    // The queue closed: the service is stopping.
+    store.close();
+}
+
+type Read = Box<dyn FnOnce(&mut dyn Store) + Send>;
+
+fn reader(mut store: Box<dyn Store>, rx: Receiver<Read>) {
+    while let Ok(f) = rx.recv() {
+        f(store.as_mut());
+    }
+}
+
+/// The journal: a writer thread behind a bounded queue, and a reader thread.
+pub struct Journal {
+    tx: SyncSender<Job>,
+    writer: Option<std::thread::JoinHandle<()>>,
+    reads: SyncSender<Read>,
+    cell: String,
+    location: Location,
+    pub health: Arc<Health>,
+}
+
+/// A thread that makes its store (connecting, migrating: a database client must not be made on
+/// an async runtime's thread) and then runs `run` with it; returns once the store is made.
+fn start(
+    name: &str,
+    loc: &Location,
+    make: impl FnOnce() -> Result<Box<dyn Store>, JournalError> + Send + 'static,
+    run: impl FnOnce(Box<dyn Store>) + Send + 'static,
+) -> Result<std::thread::JoinHandle<()>, JournalError> {
+    let failed = |reason: String| JournalError::Open {
+        path: loc.display(),
+        reason,
+    };
+    let (otx, orx) = sync_channel(1);
+    let h = std::thread::Builder::new()
+        .name(name.into())
+        .spawn(move || match make() {
+            Ok(s) => {
+                let _ = otx.send(Ok(()));
+                run(s)
+            }
+            Err(e) => {
+                let _ = otx.send(Err(e));
+            }
+        })
+        .map_err(|e| failed(e.to_string()))?;
+    orx.recv()
+        .map_err(|_| failed(format!("the {name} thread ended")))??;
+    Ok(h)
+}
+
+/// Makes the writer's store: created or migrated, the size limit set, pruned once.
+fn make_writer(loc: &Location, cell: &str, retention: &Retention) -> Result<Box<dyn Store>, JournalError> {
+    let mut w: Box<dyn Store> = match loc {
+        Location::File(p) => Box::new(sqlite::Sqlite::open_writer(p, retention)?),
+        Location::Postgres(url) => {
+            if retention.max_mib > 0 {
+                return Err(JournalError::Open {
+                    path: loc.display(),
+                    reason: "a size limit (--journal-max-mib) is for a SQLite file; a PostgreSQL \
+                             database's size is its administrator's"
+                        .into(),
+                });
+            }
+            Box::new(postgres::Pg::open(url, cell, true)?)
+        }
+    };
+    w.prune(cell, retention).map_err(|e| JournalError::Open {
+        path: loc.display(),
+        reason: format!("retention: {e}"),
+    })?;
+    Ok(w)
+}
+
+/// Makes a reader's store (the schema must be there).
+fn make_reader(loc: &Location, cell: &str) -> Result<Box<dyn Store>, JournalError> {
+    Ok(match loc {
+        Location::File(p) => {
+            if !p.is_file() {
+                return Err(JournalError::Open {
+                    path: loc.display(),
+                    reason: "no such file".into(),
+                });
+            }
+            Box::new(sqlite::Sqlite::open(p)?)
+        }
+        Location::Postgres(url) => Box::new(postgres::Pg::open(url, cell, false)?),
+    })
+}
+
+impl Journal {
+    /// Opens (creating and migrating) the journal at `at` — a file path or a `postgres://` URL —
+    /// for the cell named `cell`.
+    pub fn open(at: &Path, cell: &str, retention: Retention) -> Result<Journal, JournalError> {
+        let location = Location::of(at);
         let (tx, rx) = sync_channel(QUEUE);
         let health = Arc::new(Health::default());
-        let (h, name) = (health.clone(), cell.to_string());
-        let handle = std::thread::Builder::new()
-            .name("journal".into())
-            .spawn(move || writer(w, name, retention, rx, h))
-            .map_err(|e| open_err(path, e))?;
+        let (h, name, loc) = (health.clone(), cell.to_string(), location.clone());
+        let handle = start(
+            "journal",
+            &location,
+            move || make_writer(&loc, &name, &retention),
+            {
+                let name = cell.to_string();
+                move |w| writer(w, name, retention, rx, h)
+            },
+        )?;
+        let (reads, rrx) = sync_channel(READ_QUEUE);
+        let (loc, name) = (location.clone(), cell.to_string());
+        start(
+            "journal-read",
+            &location,
+            move || make_reader(&loc, &name),
+            move |r| reader(r, rrx),
+        )?;
         Ok(Journal {
             tx,
             writer: Some(handle),
-            reader: Mutex::new(reader),
+            reads,
             cell: cell.into(),
-            path: path.into(),
+            location,
             health,
         })
     }
 
     /// Opens an existing journal for reading only (no migration, no retention pass, no writer):
     /// for exports. Rows submitted to it are dropped.
-    pub fn open_read(path: &Path) -> Result<Journal, JournalError> {
-        if !path.is_file() {
-            return Err(open_err(path, "no such file"));
-        }
-        let reader = connect(path)?;
+    pub fn open_read(at: &Path) -> Result<Journal, JournalError> {
+        let location = Location::of(at);
         let (tx, _) = sync_channel(1);
+        let (reads, rrx) = sync_channel(READ_QUEUE);
+        let loc = location.clone();
+        start(
+            "journal-read",
+            &location,
+            move || make_reader(&loc, "export"),
+            move |r| reader(r, rrx),
+        )?;
         Ok(Journal {
             tx,
             writer: None,
-            reader: Mutex::new(reader),
+            reads,
             cell: String::new(),
-            path: path.into(),
+            location,
             health: Arc::new(Health::default()),
         })
     }
@@ -448,8 +560,14 @@ impl Journal {
         health
     }
 
-    pub fn path(&self) -> &Path {
-        &self.path
+    /// Where the journal is.
+    pub fn location(&self) -> &Location {
+        &self.location
+    }
+
+    /// The cell name this journal writes its rows under.
+    pub fn cell(&self) -> &str {
+        &self.cell
     }
 
     /// Queues a row built on the writer thread by `build`; a full queue drops it (counted).
@@ -471,68 +589,45 @@ impl Journal {
             .map_err(|_| "the journal did not commit in time".to_string())?
     }
 
+    /// Runs `f` on the reader thread and waits for it, at most [`READ_WAIT`].
+    fn read<T: Send + 'static>(
+        &self,
+        f: impl FnOnce(&mut dyn Store) -> Result<T, String> + Send + 'static,
+    ) -> Result<T, JournalError> {
+        let (atx, arx) = sync_channel(1);
+        self.reads
+            .try_send(Box::new(move |s: &mut dyn Store| {
+                let _ = atx.send(f(s));
+            }))
+            .map_err(|_| JournalError::Query("busy: too many reads waiting".into()))?;
+        arx.recv_timeout(READ_WAIT)
+            .map_err(|_| JournalError::Query(format!("no answer in {} s", READ_WAIT.as_secs())))?
+            .map_err(JournalError::Query)
+    }
+
     /// The stored answer of a PLC `seq` (route `plc` or `modbus`) of this cell, when it is among
     /// the last `recent` PLC answers — what the service kept in memory before a restart. Older ones
     /// are not answers to a retry: PLCs reuse their seq numbers (a 16-bit Modbus counter wraps),
     /// and a reused seq must start a new pick.
     pub fn plc_answer(&self, seq: u64, recent: usize) -> Result<Option<String>, JournalError> {
-        let c = self.reader.lock().unwrap_or_else(|p| p.into_inner());
-        c.query_row(
-            "SELECT answer FROM (SELECT id, seq, answer FROM answers
-                 WHERE cell = ?1 AND route IN ('plc', 'modbus') ORDER BY id DESC LIMIT ?3)
-             WHERE seq = ?2 ORDER BY id DESC LIMIT 1",
-            params![self.cell, seq as i64, recent as i64],
-            |r| r.get(0),
-        )
-        .optional()
-        .map_err(|e| JournalError::Query(e.to_string()))
+        let cell = self.cell.clone();
+        self.read(move |s| s.plc_answer(&cell, seq, recent))
     }
 
-    /// Rows of every cell in this file matching `q`, oldest first.
+    /// Rows matching `q` (every cell's unless `q.cell`), oldest first.
     pub fn query(&self, q: &Query) -> Result<Vec<Row>, JournalError> {
-        let c = self.reader.lock().unwrap_or_else(|p| p.into_inner());
-        let sql = format!(
-            "SELECT {COLUMNS} FROM answers WHERE time_ms >= ?1 AND time_ms < ?2
-               AND (?3 IS NULL OR status = ?3) AND (?4 IS NULL OR route = ?4) AND id > ?6
-             ORDER BY id LIMIT ?5"
-        );
-        let mut st = c
-            .prepare_cached(&sql)
-            .map_err(|e| JournalError::Query(e.to_string()))?;
-        let rows = st
-            .query_map(
-                params![
-                    q.since_ms.unwrap_or(i64::MIN),
-                    q.until_ms.unwrap_or(i64::MAX),
-                    q.status,
-                    q.route,
-                    q.limit.min(MAX_LIMIT) as i64,
-                    q.after_id.unwrap_or(0)
-                ],
-                row_of,
-            )
-            .map_err(|e| JournalError::Query(e.to_string()))?;
-        rows.collect::<Result<Vec<_>, _>>()
-            .map_err(|e| JournalError::Query(e.to_string()))
+        let q = q.clone();
+        self.read(move |s| s.query(&q))
     }
 
     /// The image of a row, when it was recorded.
     pub fn image(&self, id: i64) -> Result<Option<Vec<u8>>, JournalError> {
-        let c = self.reader.lock().unwrap_or_else(|p| p.into_inner());
-        c.query_row("SELECT image FROM answers WHERE id = ?1", params![id], |r| {
-            r.get::<_, Option<Vec<u8>>>(0)
-        })
-        .optional()
-        .map(Option::flatten)
-        .map_err(|e| JournalError::Query(e.to_string()))
+        self.read(move |s| s.image(id))
     }
 
-    /// Rows in the file (every cell).
+    /// Rows in the store (every cell).
     pub fn count(&self) -> Result<u64, JournalError> {
-        let c = self.reader.lock().unwrap_or_else(|p| p.into_inner());
-        c.query_row("SELECT COUNT(*) FROM answers", [], |r| r.get::<_, i64>(0))
-            .map(|n| n as u64)
-            .map_err(|e| JournalError::Query(e.to_string()))
+        self.read(|s| s.count())
     }
 
     /// A warning for `/readyz` when rows were dropped or failed, else None.
@@ -552,7 +647,7 @@ impl Journal {
             .clone();
         Some(format!(
             "journal {}: {d} row(s) dropped (queue full), {f} failed to write{}",
-            self.path.display(),
+            self.location.display(),
             last.map(|e| format!(" (last: {e})")).unwrap_or_default()
         ))
     }

@@ -1,5 +1,5 @@
-//! `GET /v1/journal?since=…&until=…&status=…&route=…&limit=…`: journaled pick answers, oldest
-//! first (token-guarded; `serve --journal`). `since` / `until`: unix milliseconds or an RFC 3339 UTC
+//! `GET /v1/journal?since=…&until=…&status=…&route=…&cell=…&limit=…`: journaled pick answers,
+//! oldest first (every cell's in the journal, or `cell`'s) (token-guarded; `serve --journal`). `since` / `until`: unix milliseconds or an RFC 3339 UTC
 //! time (`2026-12-17T14:03:00Z`, fractions allowed). Without a journal: 404 `NOT_FOUND`.
 
 use super::super::error::ApiError;
@@ -36,6 +36,7 @@ async fn journal(
             "since" => query.since_ms = Some(crate::journal::parse_time_ms(&v).ok_or_else(|| bad(&k, &v))?),
             "until" => query.until_ms = Some(crate::journal::parse_time_ms(&v).ok_or_else(|| bad(&k, &v))?),
             "status" => query.status = Some(v),
+            "cell" => query.cell = Some(v),
             "route" => {
                 if !["pick", "plc", "modbus", "batch"].contains(&v.as_str()) {
                     return Err(bad(&k, &v));

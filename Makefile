@@ -18,11 +18,14 @@ run: build
 # what `cargo clippy` runs), so the suite's one build also lints every target with -D warnings and
 # the dependencies are built once instead of once more in check mode for a separate clippy run.
 # Without clippy-driver the suite builds with plain rustc (and `make lint` still lints).
+# `--tests --benches`, not `--all-targets`: the latter also builds the library's and the binary's
+# unit-test harnesses, which Cargo.toml turns off (their tests live in tests/); the library and the
+# binary are still built, and linted, as what the tests use.
 CLIPPY_DRIVER ?= $(shell command -v clippy-driver 2>/dev/null)
 LINTED_BUILD = $(if $(CLIPPY_DRIVER),RUSTC_WORKSPACE_WRAPPER=$(CLIPPY_DRIVER) CLIPPY_ARGS=-Dwarnings__CLIPPY_HACKERY__,)
 
 test: deps
-	$(LINTED_BUILD) $(CARGO) test --all-targets
+	$(LINTED_BUILD) $(CARGO) test --tests --benches
 	@# The binary the integration tests built (a plain `cargo build` would resolve other features and
 	@# rebuild the OpenCV bindings).
 	./scripts/schemathesis.sh target/debug/workcell

@@ -148,24 +148,3 @@ impl std::fmt::Display for ErrorCode {
         f.write_str(self.as_str())
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::ErrorCode;
-
-    #[test]
-    fn names_and_numbers_are_unique_and_statuses_are_errors() {
-        let mut names: Vec<&str> = ErrorCode::ALL.iter().map(|c| c.as_str()).collect();
-        let mut nums: Vec<u32> = ErrorCode::ALL.iter().map(|c| c.numeric()).collect();
-        names.sort_unstable();
-        nums.sort_unstable();
-        let n = ErrorCode::ALL.len();
-        names.dedup();
-        nums.dedup();
-        assert_eq!((names.len(), nums.len()), (n, n));
-        for c in ErrorCode::ALL {
-            assert!((400..600).contains(&c.http_status()), "{c}");
-            assert_eq!(ErrorCode::parse(c.as_str()), Some(*c));
-        }
-    }
-}

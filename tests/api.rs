@@ -2628,3 +2628,62 @@ async fn cells_share_one_postgresql_journal_and_survive_it_going_away() {
     assert_eq!(e.code(), ErrorCode::BadConfig);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+// Tests of the library's internal helpers (moved from its `#[cfg(test)]` modules, so the library is
+// built once for the suite, not a second time as its own unit-test binary).
+
+mod auth_units {
+    use axum::http::{header, HeaderMap};
+    use workcell::http::authorized;
+
+    fn headers(v: &str) -> HeaderMap {
+        let mut h = HeaderMap::new();
+        h.insert(header::AUTHORIZATION, v.parse().unwrap());
+        h
+    }
+
+    #[test]
+    fn scheme_is_case_insensitive_and_the_token_exact() {
+        assert!(authorized(None, &HeaderMap::new()));
+        assert!(authorized(Some("s3cret"), &headers("Bearer s3cret")));
+        assert!(authorized(Some("s3cret"), &headers("bearer s3cret")));
+        assert!(authorized(Some("s3cret"), &headers("BEARER  s3cret ")));
+        assert!(!authorized(Some("s3cret"), &headers("Bearer s3cre")));
+        assert!(!authorized(Some("s3cret"), &headers("Bearer s3cretx")));
+        assert!(!authorized(Some("s3cret"), &headers("Basic s3cret")));
+        assert!(!authorized(Some("s3cret"), &HeaderMap::new()));
+    }
+}
+
+mod overlay_units {
+    use workcell::api::inside;
+
+    #[test]
+    fn inside_follows_the_even_odd_rule() {
+        let square = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]];
+        assert!(inside(&square, [5.0, 5.0]));
+        assert!(!inside(&square, [15.0, 5.0]));
+        assert!(!inside(&square, [5.0, -1.0]));
+        assert!(!inside(&[], [0.0, 0.0]));
+    }
+}
+
+mod error_units {
+    use workcell::error::ErrorCode;
+
+    #[test]
+    fn names_and_numbers_are_unique_and_statuses_are_errors() {
+        let mut names: Vec<&str> = ErrorCode::ALL.iter().map(|c| c.as_str()).collect();
+        let mut nums: Vec<u32> = ErrorCode::ALL.iter().map(|c| c.numeric()).collect();
+        names.sort_unstable();
+        nums.sort_unstable();
+        let n = ErrorCode::ALL.len();
+        names.dedup();
+        nums.dedup();
+        assert_eq!((names.len(), nums.len()), (n, n));
+        for c in ErrorCode::ALL {
+            assert!((400..600).contains(&c.http_status()), "{c}");
+            assert_eq!(ErrorCode::parse(c.as_str()), Some(*c));
+        }
+    }
+}

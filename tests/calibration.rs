@@ -813,3 +813,118 @@ fn rendered_charuco_views_recover_known_intrinsics() {
     // 0.08–0.13 px. Calibrate ChArUco with more views.
     board_recovers_intrinsics(&board, 40, 48, [0.012, 0.012], "charuco 11×8, 40 views");
 }
+
+// Tests of the library's internal helpers (moved from its `#[cfg(test)]` modules, so the library is
+// built once for the suite, not a second time as its own unit-test binary).
+
+mod charuco_units {
+    use workcell::calibrate::camera::ArucoDictionary;
+    use workcell::calibrate::camera::Board;
+    use workcell::calibrate::charuco::{board_image, find_points};
+
+    #[test]
+    fn a_straight_on_charuco_image_gives_every_inner_corner_where_the_board_puts_it() {
+        let board = Board::Charuco {
+            squares_x: 7,
+            squares_y: 5,
+            square_m: 0.03,
+            marker_m: 0.022,
+            dictionary: ArucoDictionary::parse("DICT_5X5_100").unwrap(),
+        };
+        let px_per_m = 4000.0;
+        let margin = 0.01;
+        let (img, _) = board_image(&board, px_per_m, margin).unwrap();
+        let (obj, pts) = find_points(&img, &board).unwrap().unwrap();
+        assert_eq!(obj.len(), 6 * 4);
+        for (o, p) in obj.iter().zip(&pts) {
+            // Pixel centres: a board point at b metres sits at b·px_per_m − 0.5 px (OpenCV's own
+            // interpolation alone put every corner half a pixel further: 160.003 for 159.5).
+            let ex = (o[0] + margin) * px_per_m - 0.5;
+            let ey = (o[1] + margin) * px_per_m - 0.5;
+            assert!(
+                (p[0] - ex).abs() < 0.05 && (p[1] - ey).abs() < 0.05,
+                "{o:?} at {p:?}, expected ({ex}, {ey})"
+            );
+        }
+    }
+}
+
+mod board_units {
+    use workcell::calibrate::board::{parse_size, BoardSpec};
+    use workcell::calibrate::camera::Board;
+    use workcell::error::ErrorCode;
+
+    fn spec(kind: &str) -> BoardSpec {
+        BoardSpec {
+            kind: kind.into(),
+            cols: 9,
+            rows: 6,
+            square_m: Some(0.025),
+            tag_size_m: Some(0.04),
+            pitch_m: Some(0.05),
+            family: None,
+            spacing_m: Some(0.02),
+            marker_m: Some(0.018),
+            dictionary: None,
+        }
+    }
+
+    #[test]
+    fn both_spellings_of_the_grid_and_every_refusal_code() {
+        assert!(matches!(
+            spec("chessboard").board(),
+            Ok(Board::Chessboard { cols: 9, rows: 6, .. })
+        ));
+        assert_eq!(spec("apriltag-grid").board(), spec("apriltag_grid").board());
+        assert_eq!(
+            spec("aruco_grid").board().unwrap_err().code(),
+            ErrorCode::UnknownBoard
+        );
+        assert!(matches!(
+            spec("asymmetric-circles-grid").board(),
+            Ok(Board::CircleGrid { asymmetric: true, .. })
+        ));
+        assert!(matches!(
+            spec("charuco").board(),
+            Ok(Board::Charuco { squares_x: 9, .. })
+        ));
+        let mut c = spec("charuco");
+        c.marker_m = Some(0.03);
+        assert!(c
+            .board()
+            .unwrap_err()
+            .to_string()
+            .contains("smaller than square_m"));
+        c.marker_m = Some(0.018);
+        c.dictionary = Some("DICT_9X9_1".into());
+        assert!(c
+            .board()
+            .unwrap_err()
+            .to_string()
+            .contains("is not one of OpenCV's"));
+        c.dictionary = Some("4x4_50".into());
+        (c.cols, c.rows) = (12, 10);
+        assert!(c
+            .board()
+            .unwrap_err()
+            .to_string()
+            .contains("needs 60 markers; DICT_4X4_50 holds 50"));
+        let mut s = spec("apriltag_grid");
+        s.family = Some("tag99h99".into());
+        assert_eq!(s.board().unwrap_err().code(), ErrorCode::UnknownTagFamily);
+        let mut s = spec("chessboard");
+        s.square_m = Some(f64::NAN);
+        assert_eq!(s.board().unwrap_err().code(), ErrorCode::NotFinite);
+        s.square_m = None;
+        assert_eq!(s.board().unwrap_err().code(), ErrorCode::BadInput);
+        for tiny in [1e-300, 1e-12, 5e-5] {
+            s.square_m = Some(tiny);
+            assert_eq!(s.board().unwrap_err().code(), ErrorCode::BadInput, "{tiny}");
+        }
+        s = spec("chessboard");
+        s.cols = 1;
+        assert_eq!(s.board().unwrap_err().code(), ErrorCode::BadInput);
+        assert_eq!(parse_size("9x6"), Ok((9, 6)));
+        assert!(parse_size("9by6").is_err());
+    }
+}

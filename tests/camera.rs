@@ -188,3 +188,34 @@ fn agrees_with_opencv_undistort_points() {
         }
     }
 }
+
+// Tests of the library's internal helpers (moved from its `#[cfg(test)]` modules, so the library is
+// built once for the suite, not a second time as its own unit-test binary).
+
+mod genicam_units {
+    use workcell::sources::{bayer_to_grey, pgm};
+
+    #[test]
+    fn a_bayer_mosaic_of_a_flat_colour_is_flat_grey() {
+        // RGGB of R = 200, G = 100, B = 40: (R + 2G + B)/4 = 110 everywhere, edges included.
+        let (w, h) = (6, 4);
+        let raw: Vec<u8> = (0..h)
+            .flat_map(|y| {
+                (0..w).map(move |x| match (y % 2, x % 2) {
+                    (0, 0) => 200,
+                    (1, 1) => 40,
+                    _ => 100,
+                })
+            })
+            .collect();
+        let grey = bayer_to_grey(&raw, w, h);
+        // Interior exactly; edges replicate, which mixes phases, so only the interior is exact.
+        for y in 1..h - 1 {
+            for x in 1..w - 1 {
+                assert_eq!(grey[y * w + x], 110, "({x},{y})");
+            }
+        }
+        let p = pgm(&grey, w, h);
+        assert!(p.starts_with(b"P5\n6 4\n255\n") && p.len() == 11 + 24);
+    }
+}

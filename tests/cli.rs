@@ -879,3 +879,57 @@ fn a_cell_stored_anywhere_finds_shipped_files_then_workcell_data() {
     );
     let _ = std::fs::remove_dir_all(&root);
 }
+
+// Tests of the library's internal helpers (moved from its `#[cfg(test)]` modules, so the library is
+// built once for the suite, not a second time as its own unit-test binary).
+
+mod batch_units {
+    use std::path::PathBuf;
+    use workcell::api::batch::{shard, ImageSpec, Item, Spread};
+
+    #[test]
+    fn spreads_use_the_nearest_rank() {
+        let s = Spread::of((1..=20).map(f64::from).collect());
+        assert_eq!(
+            (s.n, s.median, s.p95, s.max),
+            (20, Some(10.0), Some(19.0), Some(20.0))
+        );
+        assert_eq!(Spread::of(vec![]).median, None);
+    }
+
+    #[test]
+    fn shards_partition_the_items_in_order() {
+        let items: Vec<Item> = (0..7)
+            .map(|i| Item {
+                name: format!("{i}.png"),
+                image: PathBuf::from(format!("{i}.png")),
+                sidecar: None,
+                spec: ImageSpec::default(),
+            })
+            .collect();
+        let names = |v: Vec<Item>| v.into_iter().map(|i| i.name).collect::<Vec<_>>();
+        assert_eq!(names(shard(items.clone(), 0, 3)), ["0.png", "3.png", "6.png"]);
+        assert_eq!(names(shard(items.clone(), 2, 3)), ["2.png", "5.png"]);
+    }
+}
+
+mod batch_report_units {
+    use workcell::api::batch_report::{base64, esc};
+
+    #[test]
+    fn base64_matches_rfc_4648() {
+        assert_eq!(base64(b""), "");
+        assert_eq!(base64(b"f"), "Zg==");
+        assert_eq!(base64(b"fo"), "Zm8=");
+        assert_eq!(base64(b"foo"), "Zm9v");
+        assert_eq!(base64(b"foobar"), "Zm9vYmFy");
+    }
+
+    #[test]
+    fn text_is_escaped() {
+        assert_eq!(
+            esc("<a href=\"x\">&</a>"),
+            "&lt;a href=&quot;x&quot;&gt;&amp;&lt;/a&gt;"
+        );
+    }
+}

@@ -543,3 +543,74 @@ proptest! {
         prop_assert!((t.inverse().transform_point(&t.transform_point(&p)) - p).norm() < 1e-12);
     }
 }
+
+// Tests of the library's internal helpers (moved from its `#[cfg(test)]` modules, so the library is
+// built once for the suite, not a second time as its own unit-test binary).
+
+mod frames_units {
+    use std::f64::consts::PI;
+    use workcell::geometry::frames::*;
+
+    #[test]
+    fn rejects_non_rigid_matrices_naming_the_defect() {
+        let mut m = Mat::identity().to_rows();
+        m[0][0] = f64::NAN;
+        assert!(matches!(
+            Mat::from_rows(&m),
+            Err(FrameError::NotFinite { row: 0, col: 0, .. })
+        ));
+        let mut m = Mat::identity().to_rows();
+        m[3][0] = 1.0;
+        assert!(matches!(Mat::from_rows(&m), Err(FrameError::BadLastRow { .. })));
+        let mut m = Mat::identity().to_rows();
+        m[0][0] = -1.0;
+        assert!(matches!(
+            Mat::from_rows(&m),
+            Err(FrameError::BadDeterminant { .. })
+        ));
+        let mut m = Mat::identity().to_rows();
+        m[0][1] = 0.1;
+        assert!(matches!(
+            Mat::from_rows(&m),
+            Err(FrameError::NotOrthonormal { .. })
+        ));
+        let mut m = Mat::identity().to_rows();
+        m[0][0] = 2.0;
+        assert!(Mat::from_rows(&m).is_err());
+    }
+
+    #[test]
+    fn wrap_pi_range() {
+        assert_eq!(wrap_pi(PI), PI);
+        assert_eq!(wrap_pi(-PI), PI);
+        assert!((wrap_pi(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-15);
+    }
+}
+
+mod camera_yaml_units {
+    use workcell::geometry::camera::CameraModel;
+
+    #[test]
+    fn refuses_truncated_yaml_naming_file_and_key() {
+        let text = "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 5.0e2, 0., 3.2e2, 0.,\n";
+        let e = CameraModel::from_yaml_str(text, "cam.yml").unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("cam.yml") && msg.contains("camera_matrix"), "{msg}");
+    }
+
+    #[test]
+    fn yaml_round_trip() {
+        let c = CameraModel::new(
+            800.0,
+            801.0,
+            640.5,
+            360.25,
+            &[-0.1, 0.01, 1e-4, -2e-4, 0.001],
+            1280,
+            720,
+        )
+        .unwrap();
+        let back = CameraModel::from_yaml_str(&c.to_yaml(), "mem").unwrap();
+        assert_eq!(c, back);
+    }
+}

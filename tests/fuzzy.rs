@@ -919,3 +919,92 @@ fn a_matlab_fis_reads_under_fuzzylite_semantics_on_request() {
     )
     .is_err());
 }
+
+// Tests of the library's internal helpers (moved from its `#[cfg(test)]` modules, so the library is
+// built once for the suite, not a second time as its own unit-test binary).
+
+mod ops_units {
+    use workcell::fuzzy::ops::{Activation, Comparison, Hedge, SNorm, TNorm};
+
+    #[test]
+    fn norms_meet_their_boundary_conditions() {
+        for t in TNorm::ALL {
+            for a in [0.0, 0.25, 0.5, 1.0] {
+                assert!((t.compute(a, 1.0) - a).abs() < 1e-12, "{t:?} identity at {a}");
+                assert_eq!(t.compute(a, 0.0), 0.0, "{t:?} zero at {a}");
+            }
+            assert_eq!(TNorm::parse(t.fll_name()), Some(t));
+            assert_eq!(TNorm::parse(t.fis_name()), Some(t));
+            assert_eq!(TNorm::parse(t.fcl_name()), Some(t));
+        }
+        for s in SNorm::ALL {
+            for a in [0.0, 0.25, 0.5, 1.0] {
+                assert!((s.compute(a, 0.0) - a).abs() < 1e-12, "{s:?} identity at {a}");
+            }
+            assert_eq!(SNorm::parse(s.fll_name()), Some(s));
+            assert_eq!(SNorm::parse(s.fcl_name()), Some(s));
+        }
+        assert!((TNorm::EinsteinProduct.compute(0.5, 0.5) - 0.2).abs() < 1e-12);
+        assert!((SNorm::EinsteinSum.compute(0.5, 0.5) - 0.8).abs() < 1e-12);
+        assert!((Hedge::Extremely.apply(0.25) - 0.125).abs() < 1e-12);
+        assert!((Hedge::Seldom.apply(0.5) - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn activation_text_round_trips() {
+        for a in [
+            Activation::General,
+            Activation::First {
+                rules: 2,
+                threshold: 0.25,
+            },
+            Activation::Last {
+                rules: 1,
+                threshold: 0.0,
+            },
+            Activation::Highest { rules: 3 },
+            Activation::Lowest { rules: 1 },
+            Activation::Proportional,
+            Activation::Threshold {
+                comparison: Comparison::Gt,
+                value: 0.5,
+            },
+        ] {
+            assert_eq!(Activation::parse(&a.fll_text()), Ok(a));
+        }
+        assert!(Activation::parse("Sometimes").is_err());
+    }
+}
+
+mod expr_units {
+    use workcell::fuzzy::expr::Formula;
+
+    fn slot(n: &str) -> Option<usize> {
+        ["x", "inputX", "outputFx"].iter().position(|s| *s == n)
+    }
+
+    #[test]
+    fn evaluates_fuzzylites_example_functions() {
+        let f = Formula::parse("sin(inputX)/inputX", &slot).unwrap();
+        assert!((f.eval(&[0.0, 2.0, 0.0]) - 2f64.sin() / 2.0).abs() < 1e-15);
+        let g = Formula::parse("fabs ( outputFx-inputX )", &slot).unwrap();
+        assert_eq!(g.eval(&[0.0, 0.25, 1.0]), 0.75);
+        let h = Formula::parse("-2^2 + 3*(x - 1) % 2 + pow(2, 3) + (x >= 1) + 1e-3", &slot).unwrap();
+        assert!((h.eval(&[2.0, 0.0, 0.0]) - (-4.0 + 1.0 + 8.0 + 1.0 + 1e-3)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn refuses_what_it_does_not_know_and_bounds_nesting() {
+        assert!(Formula::parse("system(\"rm\")", &slot).is_err());
+        assert!(Formula::parse("y + 1", &slot).is_err());
+        assert!(Formula::parse("sin(1, 2)", &slot).is_err());
+        assert!(Formula::parse("1 +", &slot).is_err());
+        assert!(Formula::parse("(1))", &slot).is_err());
+        let deep = format!("{}1{}", "(".repeat(200), ")".repeat(200));
+        assert!(Formula::parse(&deep, &slot).unwrap_err().contains("nested"));
+        assert!(Formula::parse(&"-".repeat(300), &slot).is_err());
+        assert!(Formula::parse(&"1+".repeat(3000), &slot)
+            .unwrap_err()
+            .contains("longer"));
+    }
+}

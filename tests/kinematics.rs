@@ -734,3 +734,16 @@ fn regex_free_robot(text: &str, name: &str) -> String {
         .join("\n")
         + "\n"
 }
+
+// Tests of the library's internal helpers (moved from its `#[cfg(test)]` modules, so the library is
+// built once for the suite, not a second time as its own unit-test binary).
+
+mod det6_units {
+    #[test]
+    fn det6_matches_lu() {
+        let m = nalgebra::Matrix6::<f64>::from_fn(|r, c| {
+            ((r * 7 + c * 3) % 11) as f64 - 5.0 + if r == c { 9.0 } else { 0.0 }
+        });
+        assert!((workcell::kinematics::det6(&m) - m.determinant()).abs() < 1e-9 * m.determinant().abs());
+    }
+}

@@ -1128,3 +1128,115 @@ fn recent_window(at: &Path) {
     assert_eq!(j.query(&mine).unwrap().len(), 71);
     j.close();
 }
+
+// Tests of the library's internal helpers (moved from its `#[cfg(test)]` modules, so the library is
+// built once for the suite, not a second time as its own unit-test binary).
+
+mod plc_auth_units {
+    use axum::http::{header, HeaderMap};
+    use workcell::http::{basic_password, plc_authorized};
+
+    #[test]
+    fn basic_auth_and_keys() {
+        // "plc:s3cret"
+        assert_eq!(
+            basic_password(b"Basic cGxjOnMzY3JldA==").as_deref(),
+            Some(&b"s3cret"[..])
+        );
+        assert_eq!(
+            basic_password(b"basic cGxjOnMzY3JldA").as_deref(),
+            Some(&b"s3cret"[..])
+        );
+        assert_eq!(basic_password(b"Bearer cGxjOnMzY3JldA=="), None);
+        assert_eq!(basic_password(b"Basic !!!!"), None);
+        let mut h = HeaderMap::new();
+        assert!(plc_authorized(None, &h, None));
+        assert!(!plc_authorized(Some("s3cret"), &h, None));
+        assert!(plc_authorized(Some("s3cret"), &h, Some("seq=1&key=s3cret")));
+        assert!(plc_authorized(Some("s 3"), &h, Some("key=s%203")));
+        assert!(!plc_authorized(Some("s3cret"), &h, Some("key=s3cre")));
+        h.insert("x-api-key", "s3cret".parse().unwrap());
+        assert!(plc_authorized(Some("s3cret"), &h, None));
+        let mut h = HeaderMap::new();
+        h.insert(header::AUTHORIZATION, "Basic cGxjOnMzY3JldA==".parse().unwrap());
+        assert!(plc_authorized(Some("s3cret"), &h, None));
+        assert!(!plc_authorized(Some("other"), &h, None));
+    }
+}
+
+mod modbus_codec_units {
+    use workcell::api::modbus::{Codec, Quantity};
+    use workcell::config::modbus::Scale;
+    use workcell::config::modbus::{Encoding, WordOrder};
+
+    #[test]
+    fn both_word_orders_and_both_encodings_round_trip() {
+        for order in [WordOrder::Abcd, WordOrder::Cdab] {
+            let f = Codec {
+                encoding: Encoding::Float32,
+                order,
+            };
+            let w = f.encode(-7.353_f64, Quantity::Deg);
+            assert_eq!(f.decode(w, Quantity::Deg), f64::from(-7.353_f32));
+            let i = Codec {
+                encoding: Encoding::Int32(Scale::default()),
+                order,
+            };
+            let w = i.encode(310.004, Quantity::Mm);
+            assert_eq!(i.decode(w, Quantity::Mm), 310.0);
+            assert!((i.decode(i.encode(-44.9546, Quantity::Deg), Quantity::Deg) + 44.955).abs() < 1e-9);
+        }
+        // 1.0f32 = 0x3F80_0000: ABCD sends the high word first, CDAB the low word first.
+        let abcd = Codec {
+            encoding: Encoding::Float32,
+            order: WordOrder::Abcd,
+        };
+        let cdab = Codec {
+            order: WordOrder::Cdab,
+            ..abcd
+        };
+        assert_eq!(abcd.encode(1.0, Quantity::Mm), [0x3F80, 0x0000]);
+        assert_eq!(cdab.encode(1.0, Quantity::Mm), [0x0000, 0x3F80]);
+        // -1 count = 0xFFFF_FFFF in int32; saturation instead of wrapping.
+        let int = Codec {
+            encoding: Encoding::Int32(Scale::default()),
+            order: WordOrder::Abcd,
+        };
+        assert_eq!(int.encode(-0.01, Quantity::Mm), [0xFFFF, 0xFFFF]);
+        assert_eq!(int.encode(1e12, Quantity::Mm), [0x7FFF, 0xFFFF]);
+        assert_eq!(int.encode(f64::NAN, Quantity::Mm), [0, 0]);
+    }
+}
+
+mod plc_text_units {
+    use workcell::api::{fixed, plc_request};
+
+    #[test]
+    fn fixed_never_writes_negative_zero() {
+        assert_eq!(fixed(-0.0001, 2), "0.00");
+        assert_eq!(fixed(-0.004, 2), "0.00");
+        assert_eq!(fixed(-0.006, 2), "-0.01");
+        assert_eq!(fixed(234.6, 0), "235");
+    }
+
+    #[test]
+    fn requests_come_from_json_forms_or_the_query_and_must_agree() {
+        let r = plc_request(vec![], br#"{"seq": 7, "camera": "demo", "fresh": 1}"#).unwrap();
+        assert_eq!((r.seq, r.camera.as_deref(), r.fresh), (7, Some("demo"), true));
+        let r = plc_request(vec![], b"seq=8&target=tag:5").unwrap();
+        assert_eq!((r.seq, r.target.as_deref()), (8, Some("tag:5")));
+        let r = plc_request(vec![("seq".into(), "9".into())], br#"{"seq":"9"}"#).unwrap();
+        assert_eq!(r.seq, 9);
+        for (q, body) in [
+            (vec![("seq".to_string(), "9".to_string())], &br#"{"seq":10}"#[..]),
+            (vec![], &b"{}"[..]),
+            (vec![], &br#"{"seq":0}"#[..]),
+            (vec![], &br#"{"seq":65536}"#[..]),
+            (vec![], &br#"{"seq":1,"speed":3}"#[..]),
+            (vec![], &br#"{"seq":1,"current_deg":[1e999]}"#[..]),
+            (vec![], &b"[1,2]"[..]),
+        ] {
+            assert!(plc_request(q, body).is_err(), "{}", String::from_utf8_lossy(body));
+        }
+    }
+}

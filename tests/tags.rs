@@ -580,3 +580,19 @@ fn auto_search_follows_the_cells_geometry() {
     };
     assert!(e.to_string().contains("tags.coarse_decimate"), "{e}");
 }
+
+// Tests of the library's internal helpers (moved from its `#[cfg(test)]` modules, so the library is
+// built once for the suite, not a second time as its own unit-test binary).
+
+mod family_units {
+    use workcell::vision::TagFamily;
+
+    #[test]
+    fn printed_scale_and_cells_match_the_c_families() {
+        for f in TagFamily::ALL {
+            let (_, total, border) = workcell::vision::tags::tag_image(f, 0).unwrap();
+            assert_eq!(f.printed_scale(), f64::from(total) / f64::from(border), "{f}");
+            assert_eq!(f.cells_across().unwrap(), border, "{f}");
+        }
+    }
+}

@@ -530,3 +530,83 @@ fn damaged_jpeg_and_png_data_is_found_and_trailing_bytes_are_allowed() {
     assert_eq!(code(&cut), "TRUNCATED_IMAGE");
     assert_eq!(integrity::png(&png).damage, None);
 }
+
+// Tests of the library's internal helpers (moved from its `#[cfg(test)]` modules, so the library is
+// built once for the suite, not a second time as its own unit-test binary).
+
+mod image_units_0 {
+    use workcell::vision::image::{decode_checked, raw_grey8_pgm};
+
+    #[test]
+    fn a_raw_pgm_frame_is_copied_as_opencv_reads_it() {
+        let (w, h) = (37usize, 11usize);
+        let data: Vec<u8> = (0..w * h).map(|i| (i * 7 % 256) as u8).collect();
+        let mut b = format!("P5\n# a comment\n{w} {h}\n255\n").into_bytes();
+        b.extend_from_slice(&data);
+        let raw = raw_grey8_pgm(&b).expect("a mono8 PGM");
+        let cv = workcell::vision::decode_grey_unchecked(&b).unwrap();
+        assert_eq!((raw.width, raw.height), (w, h));
+        assert_eq!(raw.data, cv.data);
+        assert_eq!(decode_checked(&b, 1 << 20).unwrap().data, data);
+        // Short data, 16-bit maxval, ASCII PGM: not the raw path.
+        assert!(raw_grey8_pgm(&b[..b.len() - 1]).is_none());
+        let mut deep = format!("P5\n{w} {h}\n65535\n").into_bytes();
+        deep.extend(std::iter::repeat_n(0u8, 2 * w * h));
+        assert!(raw_grey8_pgm(&deep).is_none());
+        assert!(raw_grey8_pgm(b"P2\n2 1\n255\n0 255\n").is_none());
+    }
+}
+
+mod image_units_1 {
+    use workcell::vision::image::decode_grey8_png;
+
+    /// The fast grey path decodes exactly what OpenCV's libpng decodes, whatever the row filters
+    /// (each of PNG's five, and the encoder's adaptive choice), and refuses a flipped CRC.
+    #[test]
+    fn the_fast_grey_png_path_equals_opencv_for_every_filter() {
+        let (w, h) = (331usize, 97usize);
+        let mut seed = 12345u64;
+        let data: Vec<u8> = (0..w * h)
+            .map(|i| {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                // Smooth ramps plus noise: every filter has something to predict.
+                ((i % w) as u64 / 2 + (i / w) as u64 + (seed >> 60)) as u8
+            })
+            .collect();
+        let filters = [
+            (png::FilterType::NoFilter, false),
+            (png::FilterType::Sub, false),
+            (png::FilterType::Up, false),
+            (png::FilterType::Avg, false),
+            (png::FilterType::Paeth, false),
+            (png::FilterType::Sub, true),
+        ];
+        for (filter, adaptive) in filters {
+            let mut bytes = Vec::new();
+            {
+                let mut enc = png::Encoder::new(&mut bytes, w as u32, h as u32);
+                enc.set_color(png::ColorType::Grayscale);
+                enc.set_depth(png::BitDepth::Eight);
+                enc.set_filter(filter);
+                enc.set_adaptive_filter(if adaptive {
+                    png::AdaptiveFilterType::Adaptive
+                } else {
+                    png::AdaptiveFilterType::NonAdaptive
+                });
+                enc.write_header().unwrap().write_image_data(&data).unwrap();
+            }
+            let fast = decode_grey8_png(&bytes).expect("fast path takes grey PNG");
+            let cv = workcell::vision::decode_grey_unchecked(&bytes).unwrap();
+            assert_eq!((fast.width, fast.height), (w, h));
+            assert_eq!(fast.data, cv.data, "{filter:?} adaptive {adaptive}");
+            assert_eq!(fast.data, data);
+            // A flipped bit in the image data breaks its CRC: the fast path refuses it.
+            let mut bad = bytes.clone();
+            let at = bad.len() - 20;
+            bad[at] ^= 0x10;
+            assert!(decode_grey8_png(&bad).is_none(), "{filter:?}");
+        }
+    }
+}

@@ -846,33 +846,3 @@ pub fn compare(old: &[Line], new: &[Line], tol: &Tolerances) -> Vec<Change> {
     }
     out
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn spreads_use_the_nearest_rank() {
-        let s = Spread::of((1..=20).map(f64::from).collect());
-        assert_eq!(
-            (s.n, s.median, s.p95, s.max),
-            (20, Some(10.0), Some(19.0), Some(20.0))
-        );
-        assert_eq!(Spread::of(vec![]).median, None);
-    }
-
-    #[test]
-    fn shards_partition_the_items_in_order() {
-        let items: Vec<Item> = (0..7)
-            .map(|i| Item {
-                name: format!("{i}.png"),
-                image: PathBuf::from(format!("{i}.png")),
-                sidecar: None,
-                spec: ImageSpec::default(),
-            })
-            .collect();
-        let names = |v: Vec<Item>| v.into_iter().map(|i| i.name).collect::<Vec<_>>();
-        assert_eq!(names(shard(items.clone(), 0, 3)), ["0.png", "3.png", "6.png"]);
-        assert_eq!(names(shard(items.clone(), 2, 3)), ["2.png", "5.png"]);
-    }
-}

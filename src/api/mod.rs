@@ -37,9 +37,13 @@ pub use motion::{
     fk, fk_joints, fk_of, grip, grip_with, ik, ik_of, FkAnswer, FkRequest, GripAnswer, GripRequest, IkAnswer,
     IkRequest,
 };
+#[doc(hidden)]
+pub use overlay::inside;
 pub use overlay::{AxesPx, BlobMark, Overlay, TagMark, TargetMark};
 pub use perception::{AnalyzeAnswer, Blob, LocateAnswer};
 pub use pick::{refusal_code, status_name, PickAnswer};
+#[doc(hidden)]
+pub use plc::fixed;
 pub use plc::{
     longest_answer, plc_request, status_answer, Flat, Layout, PlcRequest, MS_SATURATE, PLC_STRING_BYTES,
     SEQ_MAX,

@@ -106,7 +106,7 @@ fn axes<F: crate::geometry::frames::Frame>(
 }
 
 /// Whether `p` lies inside the closed polygon (even-odd rule).
-fn inside(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
+pub fn inside(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
     let mut odd = false;
     let mut j = poly.len().wrapping_sub(1);
     for (i, a) in poly.iter().enumerate() {
@@ -195,19 +195,5 @@ impl Overlay {
             tags,
             target,
         })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::inside;
-
-    #[test]
-    fn inside_follows_the_even_odd_rule() {
-        let square = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]];
-        assert!(inside(&square, [5.0, 5.0]));
-        assert!(!inside(&square, [15.0, 5.0]));
-        assert!(!inside(&square, [5.0, -1.0]));
-        assert!(!inside(&[], [0.0, 0.0]));
     }
 }

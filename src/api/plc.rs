@@ -224,7 +224,7 @@ pub struct Flat {
 }
 
 /// `v` with `dp` decimals, never "-0.00".
-fn fixed(v: f64, dp: usize) -> String {
+pub fn fixed(v: f64, dp: usize) -> String {
     let s = format!("{v:.dp$}");
     match s.strip_prefix('-') {
         Some(rest) if rest.bytes().all(|b| b == b'0' || b == b'.') => rest.to_string(),
@@ -469,38 +469,4 @@ pub fn status_answer(
         "{{\"st\":{},\"state\":{state},\"seq\":{seq},\"last\":{last_st},\"bytes\":{bytes},\"m\":\"{m}\"}}",
         problem.map(|c| c.numeric()).unwrap_or(0)
     )
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn fixed_never_writes_negative_zero() {
-        assert_eq!(fixed(-0.0001, 2), "0.00");
-        assert_eq!(fixed(-0.004, 2), "0.00");
-        assert_eq!(fixed(-0.006, 2), "-0.01");
-        assert_eq!(fixed(234.6, 0), "235");
-    }
-
-    #[test]
-    fn requests_come_from_json_forms_or_the_query_and_must_agree() {
-        let r = plc_request(vec![], br#"{"seq": 7, "camera": "demo", "fresh": 1}"#).unwrap();
-        assert_eq!((r.seq, r.camera.as_deref(), r.fresh), (7, Some("demo"), true));
-        let r = plc_request(vec![], b"seq=8&target=tag:5").unwrap();
-        assert_eq!((r.seq, r.target.as_deref()), (8, Some("tag:5")));
-        let r = plc_request(vec![("seq".into(), "9".into())], br#"{"seq":"9"}"#).unwrap();
-        assert_eq!(r.seq, 9);
-        for (q, body) in [
-            (vec![("seq".to_string(), "9".to_string())], &br#"{"seq":10}"#[..]),
-            (vec![], &b"{}"[..]),
-            (vec![], &br#"{"seq":0}"#[..]),
-            (vec![], &br#"{"seq":65536}"#[..]),
-            (vec![], &br#"{"seq":1,"speed":3}"#[..]),
-            (vec![], &br#"{"seq":1,"current_deg":[1e999]}"#[..]),
-            (vec![], &b"[1,2]"[..]),
-        ] {
-            assert!(plc_request(q, body).is_err(), "{}", String::from_utf8_lossy(body));
-        }
-    }
 }

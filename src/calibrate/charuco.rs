@@ -235,35 +235,3 @@ pub fn board_image(
     }
     Ok((img, [w as f64 / px_per_m, h as f64 / px_per_m]))
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::calibrate::camera::ArucoDictionary;
-
-    #[test]
-    fn a_straight_on_charuco_image_gives_every_inner_corner_where_the_board_puts_it() {
-        let board = Board::Charuco {
-            squares_x: 7,
-            squares_y: 5,
-            square_m: 0.03,
-            marker_m: 0.022,
-            dictionary: ArucoDictionary::parse("DICT_5X5_100").unwrap(),
-        };
-        let px_per_m = 4000.0;
-        let margin = 0.01;
-        let (img, _) = board_image(&board, px_per_m, margin).unwrap();
-        let (obj, pts) = find_points(&img, &board).unwrap().unwrap();
-        assert_eq!(obj.len(), 6 * 4);
-        for (o, p) in obj.iter().zip(&pts) {
-            // Pixel centres: a board point at b metres sits at b·px_per_m − 0.5 px (OpenCV's own
-            // interpolation alone put every corner half a pixel further: 160.003 for 159.5).
-            let ex = (o[0] + margin) * px_per_m - 0.5;
-            let ey = (o[1] + margin) * px_per_m - 0.5;
-            assert!(
-                (p[0] - ex).abs() < 0.05 && (p[1] - ey).abs() < 0.05,
-                "{o:?} at {p:?}, expected ({ex}, {ey})"
-            );
-        }
-    }
-}

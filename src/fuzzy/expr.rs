@@ -381,37 +381,3 @@ fn eval(n: &Node, v: &[f64]) -> f64 {
         }
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn slot(n: &str) -> Option<usize> {
-        ["x", "inputX", "outputFx"].iter().position(|s| *s == n)
-    }
-
-    #[test]
-    fn evaluates_fuzzylites_example_functions() {
-        let f = Formula::parse("sin(inputX)/inputX", &slot).unwrap();
-        assert!((f.eval(&[0.0, 2.0, 0.0]) - 2f64.sin() / 2.0).abs() < 1e-15);
-        let g = Formula::parse("fabs ( outputFx-inputX )", &slot).unwrap();
-        assert_eq!(g.eval(&[0.0, 0.25, 1.0]), 0.75);
-        let h = Formula::parse("-2^2 + 3*(x - 1) % 2 + pow(2, 3) + (x >= 1) + 1e-3", &slot).unwrap();
-        assert!((h.eval(&[2.0, 0.0, 0.0]) - (-4.0 + 1.0 + 8.0 + 1.0 + 1e-3)).abs() < 1e-12);
-    }
-
-    #[test]
-    fn refuses_what_it_does_not_know_and_bounds_nesting() {
-        assert!(Formula::parse("system(\"rm\")", &slot).is_err());
-        assert!(Formula::parse("y + 1", &slot).is_err());
-        assert!(Formula::parse("sin(1, 2)", &slot).is_err());
-        assert!(Formula::parse("1 +", &slot).is_err());
-        assert!(Formula::parse("(1))", &slot).is_err());
-        let deep = format!("{}1{}", "(".repeat(200), ")".repeat(200));
-        assert!(Formula::parse(&deep, &slot).unwrap_err().contains("nested"));
-        assert!(Formula::parse(&"-".repeat(300), &slot).is_err());
-        assert!(Formula::parse(&"1+".repeat(3000), &slot)
-            .unwrap_err()
-            .contains("longer"));
-    }
-}

@@ -441,32 +441,3 @@ pub mod opencv_yaml {
         Ok(doc)
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn refuses_truncated_yaml_naming_file_and_key() {
-        let text = "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 5.0e2, 0., 3.2e2, 0.,\n";
-        let e = CameraModel::from_yaml_str(text, "cam.yml").unwrap_err();
-        let msg = e.to_string();
-        assert!(msg.contains("cam.yml") && msg.contains("camera_matrix"), "{msg}");
-    }
-
-    #[test]
-    fn yaml_round_trip() {
-        let c = CameraModel::new(
-            800.0,
-            801.0,
-            640.5,
-            360.25,
-            &[-0.1, 0.01, 1e-4, -2e-4, 0.001],
-            1280,
-            720,
-        )
-        .unwrap();
-        let back = CameraModel::from_yaml_str(&c.to_yaml(), "mem").unwrap();
-        assert_eq!(c, back);
-    }
-}

@@ -41,26 +41,3 @@ pub(super) async fn require_token(State(st): State<AppState>, req: Request<Body>
         ApiError::new(ErrorCode::Unauthorized, "missing or wrong bearer token").into_response()
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn headers(v: &str) -> HeaderMap {
-        let mut h = HeaderMap::new();
-        h.insert(header::AUTHORIZATION, v.parse().unwrap());
-        h
-    }
-
-    #[test]
-    fn scheme_is_case_insensitive_and_the_token_exact() {
-        assert!(authorized(None, &HeaderMap::new()));
-        assert!(authorized(Some("s3cret"), &headers("Bearer s3cret")));
-        assert!(authorized(Some("s3cret"), &headers("bearer s3cret")));
-        assert!(authorized(Some("s3cret"), &headers("BEARER  s3cret ")));
-        assert!(!authorized(Some("s3cret"), &headers("Bearer s3cre")));
-        assert!(!authorized(Some("s3cret"), &headers("Bearer s3cretx")));
-        assert!(!authorized(Some("s3cret"), &headers("Basic s3cret")));
-        assert!(!authorized(Some("s3cret"), &HeaderMap::new()));
-    }
-}

@@ -25,6 +25,8 @@ mod state;
 pub use auth::authorized;
 pub use error::{status_of, ApiError};
 pub use modbus::serve_modbus;
+#[doc(hidden)]
+pub use routes::plc::{basic_password, plc_authorized};
 pub use state::{AppState, Settings};
 
 use crate::error::ErrorCode;

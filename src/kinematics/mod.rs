@@ -408,7 +408,8 @@ fn spherical_det(frames: &[Pose; 13]) -> f64 {
 
 /// Determinant of a 6×6 matrix by Gaussian elimination with partial pivoting on the stack
 /// (about twice as fast as a general LU for this one use).
-fn det6(m: &nalgebra::Matrix6<f64>) -> f64 {
+#[doc(hidden)]
+pub fn det6(m: &nalgebra::Matrix6<f64>) -> f64 {
     let mut a = [[0.0f64; 6]; 6];
     for (r, row) in a.iter_mut().enumerate() {
         for (c, v) in row.iter_mut().enumerate() {
@@ -503,16 +504,4 @@ fn branch_and_singularities(
     }
     sing.sort_unstable();
     (Some(branch), sing)
-}
-
-/// Forward-kinematics summary used by the CLI and HTTP.
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn det6_matches_lu() {
-        let m = nalgebra::Matrix6::<f64>::from_fn(|r, c| {
-            ((r * 7 + c * 3) % 11) as f64 - 5.0 + if r == c { 9.0 } else { 0.0 }
-        });
-        assert!((super::det6(&m) - m.determinant()).abs() < 1e-9 * m.determinant().abs());
-    }
 }

@@ -26,7 +26,7 @@ const MAX_PIXELS: u64 = 64 << 20;
 
 /// The grey image of an 8-bit Bayer mosaic: (R + 2G + B)/4 at every pixel, from the 3×3 binomial
 /// kernel over the raw values (edges replicated).
-pub(crate) fn bayer_to_grey(raw: &[u8], w: usize, h: usize) -> Vec<u8> {
+pub fn bayer_to_grey(raw: &[u8], w: usize, h: usize) -> Vec<u8> {
     let mut out = vec![0u8; w * h];
     if w == 0 || h == 0 || raw.len() < w * h {
         return out;
@@ -51,7 +51,7 @@ pub(crate) fn bayer_to_grey(raw: &[u8], w: usize, h: usize) -> Vec<u8> {
 }
 
 /// Grey pixels as a binary PGM.
-pub(crate) fn pgm(grey: &[u8], w: usize, h: usize) -> Vec<u8> {
+pub fn pgm(grey: &[u8], w: usize, h: usize) -> Vec<u8> {
     let mut b = format!("P5\n{w} {h}\n255\n").into_bytes();
     b.extend_from_slice(grey);
     b
@@ -238,34 +238,5 @@ fn stream_frames(src: &Source, o: &Open, cfg: &Genicam) -> Option<String> {
                 }
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_bayer_mosaic_of_a_flat_colour_is_flat_grey() {
-        // RGGB of R = 200, G = 100, B = 40: (R + 2G + B)/4 = 110 everywhere, edges included.
-        let (w, h) = (6, 4);
-        let raw: Vec<u8> = (0..h)
-            .flat_map(|y| {
-                (0..w).map(move |x| match (y % 2, x % 2) {
-                    (0, 0) => 200,
-                    (1, 1) => 40,
-                    _ => 100,
-                })
-            })
-            .collect();
-        let grey = bayer_to_grey(&raw, w, h);
-        // Interior exactly; edges replicate, which mixes phases, so only the interior is exact.
-        for y in 1..h - 1 {
-            for x in 1..w - 1 {
-                assert_eq!(grey[y * w + x], 110, "({x},{y})");
-            }
-        }
-        let p = pgm(&grey, w, h);
-        assert!(p.starts_with(b"P5\n6 4\n255\n") && p.len() == 11 + 24);
     }
 }

@@ -8,6 +8,8 @@
 //! them, with the same checks as a posted image.
 
 mod genicam;
+#[doc(hidden)]
+pub use genicam::{bayer_to_grey, pgm};
 
 use crate::config::cameras::{CameraSource, SourceKind, Trigger};
 use crate::error::ErrorCode;

@@ -134,17 +134,3 @@ impl std::str::FromStr for TagFamily {
         TagFamily::parse(s)
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn printed_scale_and_cells_match_the_c_families() {
-        for f in TagFamily::ALL {
-            let (_, total, border) = crate::vision::tags::tag_image(f, 0).unwrap();
-            assert_eq!(f.printed_scale(), f64::from(total) / f64::from(border), "{f}");
-            assert_eq!(f.cells_across().unwrap(), border, "{f}");
-        }
-    }
-}

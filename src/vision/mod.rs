@@ -119,7 +119,8 @@ pub fn decode_grey(bytes: &[u8]) -> Result<GreyImage, VisionError> {
 }
 
 /// OpenCV decode without header checks (callers check first).
-pub(crate) fn decode_grey_unchecked(bytes: &[u8]) -> Result<GreyImage, VisionError> {
+#[doc(hidden)]
+pub fn decode_grey_unchecked(bytes: &[u8]) -> Result<GreyImage, VisionError> {
     if bytes.is_empty() {
         return Err(VisionError::EmptyImage);
     }

@@ -402,7 +402,7 @@ async fn status(State(st): State<AppState>) -> Response {
 
 /// Whether a PLC request carries the token: as a bearer token, an `X-API-Key` header, a `key`
 /// query parameter, or the password of Basic auth (any user name). Always true without a token.
-pub(in crate::http) fn plc_authorized(token: Option<&str>, headers: &HeaderMap, query: Option<&str>) -> bool {
+pub fn plc_authorized(token: Option<&str>, headers: &HeaderMap, query: Option<&str>) -> bool {
     let Some(t) = token else { return true };
     if super::super::auth::authorized(Some(t), headers) {
         return true;
@@ -450,7 +450,7 @@ fn percent_decode(s: &str) -> String {
 }
 
 /// The password of `Basic base64(user:password)`.
-fn basic_password(v: &[u8]) -> Option<Vec<u8>> {
+pub fn basic_password(v: &[u8]) -> Option<Vec<u8>> {
     let (scheme, rest) = (v.get(..6)?, v.get(6..)?);
     if !scheme.eq_ignore_ascii_case(b"basic ") {
         return None;
@@ -507,36 +507,4 @@ pub(in crate::http) async fn require_key(
         refusal(&st, ErrorCode::Unauthorized, 0),
     )
         .into_response()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn basic_auth_and_keys() {
-        // "plc:s3cret"
-        assert_eq!(
-            basic_password(b"Basic cGxjOnMzY3JldA==").as_deref(),
-            Some(&b"s3cret"[..])
-        );
-        assert_eq!(
-            basic_password(b"basic cGxjOnMzY3JldA").as_deref(),
-            Some(&b"s3cret"[..])
-        );
-        assert_eq!(basic_password(b"Bearer cGxjOnMzY3JldA=="), None);
-        assert_eq!(basic_password(b"Basic !!!!"), None);
-        let mut h = HeaderMap::new();
-        assert!(plc_authorized(None, &h, None));
-        assert!(!plc_authorized(Some("s3cret"), &h, None));
-        assert!(plc_authorized(Some("s3cret"), &h, Some("seq=1&key=s3cret")));
-        assert!(plc_authorized(Some("s 3"), &h, Some("key=s%203")));
-        assert!(!plc_authorized(Some("s3cret"), &h, Some("key=s3cre")));
-        h.insert("x-api-key", "s3cret".parse().unwrap());
-        assert!(plc_authorized(Some("s3cret"), &h, None));
-        let mut h = HeaderMap::new();
-        h.insert(header::AUTHORIZATION, "Basic cGxjOnMzY3JldA==".parse().unwrap());
-        assert!(plc_authorized(Some("s3cret"), &h, None));
-        assert!(!plc_authorized(Some("other"), &h, None));
-    }
 }

@@ -229,6 +229,36 @@ const JOURNAL_REQUESTS: usize = 10_000;
 /// Requests per block: the two servers take turns, so a drift of the host's speed hits both.
 const JOURNAL_BLOCK: usize = 250;
 
+/// CPU seconds each live thread named `journal` (a journal's writer) has used, by thread id.
+fn journal_writer_cpu_s() -> std::collections::HashMap<String, f64> {
+    let tick = 100.0; // USER_HZ on Linux
+    let mut out = std::collections::HashMap::new();
+    for t in std::fs::read_dir("/proc/self/task")
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
+        let comm = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
+        if comm.trim() != "journal" {
+            continue;
+        }
+        let stat = std::fs::read_to_string(t.path().join("stat")).unwrap_or_default();
+        // Fields after the `(comm)`: state is the 3rd field, utime the 14th, stime the 15th.
+        let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+        let f: Vec<f64> = rest
+            .split_whitespace()
+            .map(|v| v.parse().unwrap_or(0.0))
+            .collect();
+        if f.len() > 12 {
+            out.insert(
+                t.file_name().to_string_lossy().into_owned(),
+                (f[11] + f[12]) / tick,
+            );
+        }
+    }
+    out
+}
+
 /// Section 5 for the backends `LOAD_JOURNAL` names (`sqlite`, `postgres`; unset: both).
 fn journal_sections(png: &[u8]) {
     let only = std::env::var("LOAD_JOURNAL").ok();
@@ -253,6 +283,7 @@ fn with_and_without_journal(png: &[u8], backend: &str) {
         Some(s) => PathBuf::from(s.database("plant")),
         None => file.clone(),
     };
+    let cpu_before = journal_writer_cpu_s();
     let (with_addr, with_rt) = start_with(2, Some(at.clone()));
     let (without_addr, without_rt) = start(2);
     let (mut cw, mut co) = (Client::connect(with_addr), Client::connect(without_addr));
@@ -288,6 +319,10 @@ fn with_and_without_journal(png: &[u8], backend: &str) {
         }
         std::thread::sleep(Duration::from_millis(100));
     }
+    let writer_cpu_s: f64 = journal_writer_cpu_s()
+        .iter()
+        .map(|(tid, s)| s - cpu_before.get(tid).copied().unwrap_or(0.0))
+        .sum();
     with_rt.shutdown_background();
     without_rt.shutdown_background();
     for l in [&mut lw, &mut lo] {
@@ -312,10 +347,11 @@ fn with_and_without_journal(png: &[u8], backend: &str) {
         }
     };
     println!(
-        "/v1/pick with the {backend} journal, {} requests: p50 {w50:.2} ms, p99 {w99:.2} ms; without: p50 {o50:.2} ms, p99 {o99:.2} ms; p99 ratio {:.3}; {rows} rows in the journal ({:.1} MB)",
+        "/v1/pick with the {backend} journal, {} requests: p50 {w50:.2} ms, p99 {w99:.2} ms; without: p50 {o50:.2} ms, p99 {o99:.2} ms; p99 ratio {:.3}; {rows} rows in the journal ({:.1} MB); the writer thread's CPU {:.0} µs a row",
         lw.len(),
         w99 / o99,
-        size as f64 / 1e6
+        size as f64 / 1e6,
+        writer_cpu_s * 1e6 / rows.max(1) as f64
     );
     for ext in ["", "-wal", "-shm"] {
         let _ = std::fs::remove_file(format!("{}{ext}", file.display()));

@@ -1079,6 +1079,46 @@ fn a_plc_answer_journaled_in_postgresql_is_a_retry_answer_only_while_recent_and_
     recent_window(Path::new(&url));
 }
 
+/// A journal file of schema version 1 (the first release) is migrated in place to the current one,
+/// its rows kept and still answering a retry.
+#[test]
+fn a_version_1_journal_file_is_migrated_in_place() {
+    let dir = std::env::temp_dir().join(format!("workcell_plc_journal_v1_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("v1.sqlite");
+    {
+        let c = rusqlite::Connection::open(&file).unwrap();
+        c.execute_batch(workcell::journal::sqlite::MIGRATIONS[0]).unwrap();
+        c.execute_batch(
+            "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+             INSERT INTO meta VALUES ('schema_version', '1');
+             INSERT INTO answers (cell, time_ms, route, seq, request, config_hash, config_files, status, answer)
+             VALUES ('demo', CAST(strftime('%s', 'now') AS INTEGER) * 1000, 'plc', 9, '{}', '', '[]', 'OK', 'nine');",
+        )
+        .unwrap();
+    }
+    let j = workcell::journal::Journal::open(&file, "demo", Default::default()).unwrap();
+    assert_eq!(j.plc_answer(9, 64).unwrap().as_deref(), Some("nine"));
+    j.close();
+    let c = rusqlite::Connection::open(&file).unwrap();
+    let v: String = c
+        .query_row("SELECT value FROM meta WHERE key = 'schema_version'", [], |r| {
+            r.get(0)
+        })
+        .unwrap();
+    assert_eq!(v, workcell::journal::sqlite::MIGRATIONS.len().to_string());
+    let idx: i64 = c
+        .query_row(
+            "SELECT COUNT(*) FROM sqlite_master WHERE type = 'index' AND name = 'answers_cell_id'",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    assert_eq!((v.as_str(), idx), ("2", 1));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// 70 PLC answers of cell `demo` and an HTTP row: the last 64 PLC answers answer a retry.
 fn recent_window(at: &Path) {
     let j = workcell::journal::Journal::open(at, "demo", Default::default()).unwrap();

@@ -335,8 +335,9 @@ enum Job {
     Build(Build),
 }
 
-/// The writer's nice value: it takes what the picks leave of the CPU.
-const WRITER_NICE: i32 = 10;
+/// The writer's nice value: it takes what the picks leave of the CPU (under contention about 1.5 %
+/// of a core, ~150 rows a second at the demo's row size — more than a cell picks).
+const WRITER_NICE: i32 = 19;
 
 fn writer(
     mut store: Box<dyn Store>,

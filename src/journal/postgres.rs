@@ -10,7 +10,7 @@
 //! Plain TCP (no TLS): a plant network or a local TLS proxy carries it.
 
 use super::{row_of, sql, JournalError, Query, Record, Retention, Row, Store};
-use ::postgres::{Client, Config, NoTls, Statement};
+use ::postgres::{Client, Config, GenericClient, NoTls, Statement};
 use std::collections::HashMap;
 use std::str::FromStr;
 use std::time::{Duration, Instant};
@@ -38,7 +38,7 @@ pub const MIGRATIONS: &[&str] = &["CREATE TABLE workcell.answers (
     );
     CREATE INDEX answers_time ON workcell.answers (time_ms);
     CREATE INDEX answers_cell_time ON workcell.answers (cell, time_ms);
-    CREATE INDEX answers_plc ON workcell.answers (cell, id) WHERE route IN ('plc', 'modbus');"];
+    CREATE INDEX answers_cell_id ON workcell.answers (cell, id);"];
 
 /// The advisory lock the migrations run under (any number of the plant's; "workcell" in ASCII).
 const MIGRATION_LOCK: i64 = 0x776f_726b_6365_6c6c;
@@ -238,34 +238,44 @@ fn apply_migrations(c: &mut Client) -> Result<usize, String> {
     Ok(found)
 }
 
+/// Inserts one row of `cell` through `c` (a client or a transaction).
+fn insert_row(c: &mut impl GenericClient, st: &Statement, cell: &str, r: &Record) -> Result<(), String> {
+    let (seq, frame_id) = (r.seq.map(|s| s as i64), r.frame_id.map(|s| s as i64));
+    c.execute(
+        st,
+        &[
+            &cell,
+            &r.time_ms,
+            &r.route,
+            &seq,
+            &r.camera,
+            &frame_id,
+            &r.image_hash,
+            &r.image,
+            &r.request,
+            &r.config_hash,
+            &r.config_files,
+            &r.status,
+            &r.target,
+            &r.position_sigma_m,
+            &r.total_ms,
+            &r.answer,
+        ],
+    )
+    .map(|_| ())
+    .map_err(err)
+}
+
 impl Store for Pg {
     fn insert(&mut self, cell: &str, rows: &[&Record]) -> Result<(), String> {
         let (c, st) = self.prepared(sql::INSERT)?;
+        // One row commits by itself (one round trip); several in one transaction.
+        if let [r] = rows {
+            return insert_row(c, &st, cell, r);
+        }
         let mut tx = c.transaction().map_err(err)?;
         for r in rows {
-            let (seq, frame_id) = (r.seq.map(|s| s as i64), r.frame_id.map(|s| s as i64));
-            tx.execute(
-                &st,
-                &[
-                    &cell,
-                    &r.time_ms,
-                    &r.route,
-                    &seq,
-                    &r.camera,
-                    &frame_id,
-                    &r.image_hash,
-                    &r.image,
-                    &r.request,
-                    &r.config_hash,
-                    &r.config_files,
-                    &r.status,
-                    &r.target,
-                    &r.position_sigma_m,
-                    &r.total_ms,
-                    &r.answer,
-                ],
-            )
-            .map_err(err)?;
+            insert_row(&mut tx, &st, cell, r)?;
         }
         tx.commit().map_err(err)
     }

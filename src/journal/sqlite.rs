@@ -7,7 +7,8 @@ use std::path::Path;
 use std::time::Duration;
 
 /// The schema, one migration per version (index + 1).
-pub const MIGRATIONS: &[&str] = &["CREATE TABLE answers (
+pub const MIGRATIONS: &[&str] = &[
+    "CREATE TABLE answers (
         id INTEGER PRIMARY KEY,
         cell TEXT NOT NULL,
         time_ms INTEGER NOT NULL,
@@ -27,7 +28,11 @@ pub const MIGRATIONS: &[&str] = &["CREATE TABLE answers (
         answer TEXT NOT NULL
     );
     CREATE INDEX answers_time ON answers (time_ms);
-    CREATE INDEX answers_seq ON answers (cell, route, seq);"];
+    CREATE INDEX answers_seq ON answers (cell, route, seq);",
+    // 2: a cell's rows by id — retention by rows and a retry's look-up read only that cell's newest
+    // rows instead of scanning the table.
+    "CREATE INDEX answers_cell_id ON answers (cell, id);",
+];
 
 /// A connection to a journal file.
 pub struct Sqlite(Connection);

@@ -90,31 +90,31 @@ async fn pick(
     })
     .await?;
     record_stages(&st, &plan.timings_ms);
+    // The answer's JSON, once: the response body and the journal's row.
+    let text = serde_json::to_string(&answer)?;
     if let (Some(j), Some((image, f))) = (st.journal(), journaled) {
-        // Built on the journal's writer thread: the image hash and the answer's JSON cost the
-        // request nothing.
+        // Built on the journal's writer thread: the image hash costs the request nothing.
         let (a, keep, frame_id, total) = (
-            answer.clone(),
+            text.clone(),
             st.recorder().is_some(),
             frame.as_ref().map(|fr| fr.seq),
             plan.timings_ms.total,
         );
+        let (status, config_hash, target, sigma) = (
+            answer.status,
+            answer.config_hash.clone(),
+            answer.target.as_ref().map(|t| t.name.clone()),
+            answer.position_sigma_m,
+        );
         j.submit_with(move || {
             let request =
                 serde_json::json!({"target": f.target, "current_deg": f.current_deg, "camera": f.camera, "overlay": f.overlay});
-            let row = crate::journal::Record::new(
-                "pick",
-                a.status,
-                serde_json::to_string(&a).unwrap_or_default(),
-                &a.config_hash,
-                &hashes,
-                request.to_string(),
-            );
+            let row = crate::journal::Record::new("pick", status, a, &config_hash, &hashes, request.to_string());
             crate::journal::Record {
                 camera: f.camera,
                 frame_id,
-                target: a.target.as_ref().map(|t| t.name.clone()),
-                position_sigma_m: a.position_sigma_m,
+                target,
+                position_sigma_m: sigma,
                 total_ms: Some(total),
                 ..row
             }
@@ -141,7 +141,8 @@ async fn pick(
         let err = ApiError::new(code, msg).with(serde_json::to_value(&answer)?);
         return Ok(with_headers(err.into_response(), headers));
     }
-    Ok(with_headers(Json(answer).into_response(), headers))
+    let body = ([(axum::http::header::CONTENT_TYPE, "application/json")], text);
+    Ok(with_headers(body.into_response(), headers))
 }
 
 /// `current_deg` (query or `request` part) is the joint state at capture, required by eye-in-hand

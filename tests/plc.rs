@@ -950,8 +950,9 @@ fn spawn_serve(args: &[&str]) -> (std::process::Child, std::net::SocketAddr) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_plc_retry_after_kill_9_and_restart_gets_the_journaled_answer() {
     let cell = journal_cell("journal");
-    let journal = cell.parent().unwrap().join("journal.sqlite");
-    retry_after_kill_9(&cell, &journal.display().to_string()).await;
+    // `--journal` alone: the file beside the cell file.
+    retry_after_kill_9(&cell, &["--journal"]).await;
+    assert!(cell.with_file_name("demo.journal.sqlite").is_file());
 }
 
 /// The same with the plant's PostgreSQL (a real server in a temporary data directory).
@@ -960,7 +961,7 @@ async fn a_plc_retry_after_kill_9_and_restart_gets_the_answer_journaled_in_postg
     let server = pg::PgServer::start("plc");
     let url = server.database("plant");
     let cell = journal_cell("journal_pg");
-    retry_after_kill_9(&cell, &url).await;
+    retry_after_kill_9(&cell, &["--journal", &url]).await;
     // The rows name the cell (its file's name) and hold the flat answers.
     let rows = server.sql(
         "plant",
@@ -990,16 +991,11 @@ fn journal_cell(tag: &str) -> std::path::PathBuf {
 }
 
 /// Pick seq 41, SIGKILL, restart on the same journal, retry 41: the same bytes; 42 is new.
-async fn retry_after_kill_9(cell: &std::path::Path, journal_s: &str) {
+async fn retry_after_kill_9(cell: &std::path::Path, journal: &[&str]) {
     let cell_s = cell.display().to_string();
-    let args = [
-        "--cell",
-        cell_s.as_str(),
-        "--journal",
-        journal_s,
-        "--plc-timeout-ms",
-        "5000",
-    ];
+    let mut args = vec!["--cell", cell_s.as_str()];
+    args.extend_from_slice(journal);
+    args.extend(["--plc-timeout-ms", "5000"]);
     let (mut first_run, addr) = spawn_serve(&args);
     let first = plc(addr, "/v1/plc/pick", r#"{"seq":41}"#, "").await;
     let v = first.json();
@@ -1068,6 +1064,17 @@ fn a_journaled_plc_answer_is_a_retry_answer_only_while_recent() {
 /// The same window in PostgreSQL, where another cell's rows in the same table do not count.
 #[test]
 fn a_plc_answer_journaled_in_postgresql_is_a_retry_answer_only_while_recent_and_of_its_cell() {
+    // Messages name the database, never its password.
+    assert_eq!(
+        workcell::journal::postgres::redact(
+            "postgres://cell:s3cret@db:5432/plant?password=x&sslmode=disable"
+        ),
+        "postgres://cell@db:5432/plant?sslmode=disable"
+    );
+    assert_eq!(
+        workcell::journal::postgres::redact("postgresql://db/plant?password=x"),
+        "postgresql://db/plant"
+    );
     let server = pg::PgServer::start("recent");
     let url = server.database("plant");
     let other = workcell::journal::Journal::open(Path::new(&url), "other", Default::default()).unwrap();

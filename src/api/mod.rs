@@ -50,5 +50,5 @@ pub use plc::{
 };
 pub use pose::{FramePose, Pose, VendorPose};
 pub use request::{
-    cell_robot, current_joints, joints_for, joints_value, number_list, pick_request, PickFields,
+    cell_robot, current_joints, flag_text, joints_for, joints_value, number_list, pick_request, PickFields,
 };

@@ -82,11 +82,9 @@ fn flag_of(v: &Value) -> Result<bool, Error> {
         Value::Bool(b) => Ok(*b),
         Value::Number(n) if n.as_u64() == Some(0) => Ok(false),
         Value::Number(n) if n.as_u64() == Some(1) => Ok(true),
-        Value::String(s) => match s.trim() {
-            "0" | "false" => Ok(false),
-            "1" | "true" => Ok(true),
-            _ => Err(bad(format!("`fresh` must be 0 or 1, got `{s}`"))),
-        },
+        Value::String(s) => {
+            super::request::flag_text(s).ok_or_else(|| bad(format!("`fresh` must be 0 or 1, got `{s}`")))
+        }
         _ => Err(bad(format!("`fresh` must be 0 or 1, got {v}"))),
     }
 }

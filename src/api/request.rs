@@ -23,22 +23,27 @@ pub struct PickFields {
     pub overlay: Option<bool>,
 }
 
+/// A 0/1 flag's text (`0`/`1`, `false`/`true`, surrounding blanks ignored), as every route reads it.
+pub fn flag_text(s: &str) -> Option<bool> {
+    match s.trim() {
+        "1" | "true" => Some(true),
+        "0" | "false" => Some(false),
+        _ => None,
+    }
+}
+
 /// A flag as a query string or JSON gives it: `0`/`1`, `false`/`true` (a string or not).
 fn flag<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<bool>, D::Error> {
     use serde::de::Error as _;
     match Option::<Value>::deserialize(d)? {
         None | Some(Value::Null) => Ok(None),
         Some(Value::Bool(b)) => Ok(Some(b)),
-        Some(v) => match v
-            .as_str()
-            .map(str::to_owned)
-            .unwrap_or_else(|| v.to_string())
-            .as_str()
-        {
-            "1" | "true" => Ok(Some(true)),
-            "0" | "false" => Ok(Some(false)),
-            other => Err(D::Error::custom(format!("overlay must be 0 or 1, got `{other}`"))),
-        },
+        Some(v) => {
+            let text = v.as_str().map(str::to_owned).unwrap_or_else(|| v.to_string());
+            flag_text(&text)
+                .map(Some)
+                .ok_or_else(|| D::Error::custom(format!("overlay must be 0 or 1, got `{text}`")))
+        }
     }
 }
 

@@ -280,11 +280,11 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = 1024)]
     pub record_max_mib: u64,
     /// Journal every pick answer (HTTP, PLC, Modbus) in this SQLite file (created and migrated;
-    /// WAL), or in the plant's PostgreSQL database (`postgres://user:password@host:port/dbname`;
-    /// schema `workcell` created and migrated); a PLC's repeated seq after a restart answers from
-    /// it. Writes never fail a pick.
-    #[arg(long)]
-    pub journal: Option<PathBuf>,
+    /// WAL; `--journal` alone: `STEM.journal.sqlite` beside the cell file), or in the plant's
+    /// PostgreSQL database (`postgres://user:password@host:port/dbname`; schema `workcell` created
+    /// and migrated); a PLC's repeated seq after a restart answers from it. Writes never fail a pick.
+    #[arg(long, num_args = 0..=1)]
+    pub journal: Option<Option<PathBuf>>,
     /// This cell's name in the journal (default: the cell file's name without `.toml`); cells that
     /// share one database need names of their own.
     #[arg(long)]

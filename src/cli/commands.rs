@@ -386,7 +386,10 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
         plc_timeout: std::time::Duration::from_millis(a.plc_timeout_ms),
         record_dir: a.record.clone(),
         record_max_bytes: a.record_max_mib.saturating_mul(1 << 20),
-        journal: a.journal.clone(),
+        journal: a
+            .journal
+            .as_ref()
+            .map(|j| crate::journal::beside_cell(j.as_deref(), &a.cell)),
         cell_name: a.cell_name.clone(),
         journal_retention: crate::journal::Retention {
             max_age_days: a.journal_max_age_days.max(0.0),

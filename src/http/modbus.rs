@@ -15,6 +15,7 @@
 use super::routes::plc::{problem, start, Slot};
 use super::state::AppState;
 use crate::api::modbus as map;
+use crate::config::Cell;
 use std::future::Future;
 use std::pin::Pin;
 use std::sync::{Arc, Mutex};
@@ -51,9 +52,8 @@ impl Conn {
         self.device.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    /// The whole map as it reads now.
-    fn registers(&self, cfg: &crate::config::modbus::ModbusConfig) -> [u16; map::MAP_END] {
-        let cell = self.st.cell();
+    /// The whole map as it reads now, laid out for `cell` (the one `cfg` comes from).
+    fn registers(&self, cell: &Cell, cfg: &crate::config::modbus::ModbusConfig) -> [u16; map::MAP_END] {
         let (command, current) = {
             let d = self.device();
             (d.command, d.current)
@@ -75,7 +75,7 @@ impl Conn {
                 .as_ref()
                 .map_or(0, |a| a.flat.status.min(u32::from(u16::MAX)) as u16),
         };
-        let layout = crate::api::Layout::of(&cell);
+        let layout = crate::api::Layout::of(cell);
         map::fill(
             &mut regs,
             h,
@@ -89,6 +89,7 @@ impl Conn {
     /// Applies a write to the command block at `offset`; with the trigger set, takes the command.
     fn write(
         &self,
+        cell: &Cell,
         cfg: &crate::config::modbus::ModbusConfig,
         offset: usize,
         values: &[u16],
@@ -100,8 +101,7 @@ impl Conn {
         let mut next = d.command;
         next[offset..offset + values.len()].copy_from_slice(values);
         if next[map::TRIGGER] == 1 {
-            let cell = self.st.cell();
-            let req = map::command(&next, &cell, cfg).map_err(|_| ExceptionCode::IllegalDataValue)?;
+            let req = map::command(&next, cell, cfg).map_err(|_| ExceptionCode::IllegalDataValue)?;
             let seq = req.seq;
             match start(&self.st, req, Instant::now(), "modbus") {
                 Slot::Busy => return Err(ExceptionCode::ServerDeviceBusy),
@@ -117,12 +117,12 @@ impl Conn {
     }
 
     fn handle(&self, req: SlaveRequest<'_>) -> Result<Option<Response>, ExceptionCode> {
+        // One cell for the whole request (a reload meanwhile cannot mix two).
         let cell = self.st.cell();
         // The section was removed by a reload: the server stays up but has no device.
-        let Some(cfg) = cell.modbus.clone() else {
+        let Some(cfg) = cell.modbus.as_ref() else {
             return Err(ExceptionCode::GatewayPathUnavailable);
         };
-        drop(cell);
         if req.slave != cfg.unit_id {
             return Err(ExceptionCode::GatewayTargetDevice);
         }
@@ -140,7 +140,7 @@ impl Conn {
                     return Err(ExceptionCode::IllegalDataValue);
                 }
                 let o = offset(addr, usize::from(n))?;
-                let regs = self.registers(&cfg);
+                let regs = self.registers(&cell, cfg);
                 let words = regs[o..o + usize::from(n)].to_vec();
                 Ok(Some(match req.request {
                     Request::ReadInputRegisters(..) => Response::ReadInputRegisters(words),
@@ -149,7 +149,7 @@ impl Conn {
             }
             Request::WriteSingleRegister(addr, v) => {
                 let o = offset(addr, 1)?;
-                self.write(&cfg, o, &[v])?;
+                self.write(&cell, cfg, o, &[v])?;
                 Ok(Some(Response::WriteSingleRegister(addr, v)))
             }
             Request::WriteMultipleRegisters(addr, ref values) => {
@@ -158,7 +158,7 @@ impl Conn {
                     return Err(ExceptionCode::IllegalDataValue);
                 }
                 let o = offset(addr, n)?;
-                self.write(&cfg, o, values)?;
+                self.write(&cell, cfg, o, values)?;
                 Ok(Some(Response::WriteMultipleRegisters(addr, n as u16)))
             }
             _ => Err(ExceptionCode::IllegalFunction),

@@ -46,6 +46,19 @@ pub fn image_hash(bytes: &[u8]) -> String {
     format!("{:08x}", crc32fast::hash(bytes))
 }
 
+/// `serve --journal` alone (no path) is the file `STEM.journal.sqlite` beside the cell file; a path
+/// or URL is itself.
+pub fn beside_cell(journal: Option<&Path>, cell_file: &Path) -> PathBuf {
+    if let Some(j) = journal {
+        return j.to_path_buf();
+    }
+    let stem = cell_file
+        .file_stem()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "cell".into());
+    cell_file.with_file_name(format!("{stem}.journal.sqlite"))
+}
+
 /// A cell's name in the journal: `given`, else the cell file's name without its extension.
 pub fn cell_name(cell_file: &Path, given: Option<&str>) -> String {
     given

@@ -58,7 +58,7 @@ pub struct Pg {
     retry_at: Option<Instant>,
 }
 
-/// `url` without its password, for messages.
+/// `url` without its password (in the user part or a `password=` parameter), for messages.
 pub fn redact(url: &str) -> String {
     let Some((scheme, rest)) = url.split_once("://") else {
         return url.to_string();
@@ -67,12 +67,23 @@ pub fn redact(url: &str) -> String {
         Some((a, h)) => (Some(a), h),
         None => (None, rest),
     };
+    let host = match host.split_once('?') {
+        Some((h, q)) => {
+            let kept: Vec<&str> = q.split('&').filter(|p| !p.starts_with("password=")).collect();
+            if kept.is_empty() {
+                h.to_string()
+            } else {
+                format!("{h}?{}", kept.join("&"))
+            }
+        }
+        None => host.to_string(),
+    };
     match auth {
         Some(a) => {
             let user = a.split_once(':').map(|(u, _)| u).unwrap_or(a);
             format!("{scheme}://{user}@{host}")
         }
-        None => url.to_string(),
+        None => format!("{scheme}://{host}"),
     }
 }
 
@@ -106,8 +117,13 @@ impl Pg {
             .keepalives_idle(Duration::from_secs(10))
             .keepalives_interval(Duration::from_secs(2))
             .keepalives_retries(3)
-            .tcp_user_timeout(Duration::from_secs(10))
-            .options(&format!("-c statement_timeout={STATEMENT_TIMEOUT_MS}"));
+            .tcp_user_timeout(Duration::from_secs(10));
+        // The URL's own `options` kept, the statement bound added.
+        let options = match config.get_options() {
+            Some(o) if !o.is_empty() => format!("{o} -c statement_timeout={STATEMENT_TIMEOUT_MS}"),
+            _ => format!("-c statement_timeout={STATEMENT_TIMEOUT_MS}"),
+        };
+        config.options(&options);
         let mut pg = Pg {
             config,
             shown: shown.clone(),

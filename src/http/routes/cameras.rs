@@ -73,14 +73,13 @@ async fn latest(
         )
     })?;
     let overlay = match q.overlay.as_deref() {
-        None | Some("0") | Some("false") => false,
-        Some("1") | Some("true") => true,
-        Some(o) => {
-            return Err(ApiError::new(
+        None => false,
+        Some(o) => api::flag_text(o).ok_or_else(|| {
+            ApiError::new(
                 crate::error::ErrorCode::BadArgument,
                 format!("overlay must be 0 or 1, got `{o}`"),
-            ))
-        }
+            )
+        })?,
     };
     let sources = st.sources();
     let src = sources.get(&id)?;

@@ -151,6 +151,11 @@ pub(super) fn run(
         None => None,
     };
     let config_hash = crate::pick::config_hash(&cell);
+    // Each line's image file, found by its name once (the lines come back in any order).
+    let image_of: std::collections::HashMap<&str, &Path> = items
+        .iter()
+        .map(|i| (i.name.as_str(), i.image.as_path()))
+        .collect();
     let stop = stop_on_ctrl_c();
     let mut progress = Progress {
         total: items.len(),
@@ -163,10 +168,7 @@ pub(super) fn run(
     let lines = batch::run(&cell, &items, &s.tolerances, jobs, timings, &stop, |l| {
         progress.tick();
         if let Some(j) = &journal {
-            let (line, image) = (
-                l.clone(),
-                items.iter().find(|i| i.name == l.image).map(|i| i.image.clone()),
-            );
+            let (line, image) = (l.clone(), image_of.get(l.image.as_str()).map(|p| p.to_path_buf()));
             let (hashes, config_hash) = (cell.hashes.clone(), config_hash.clone());
             j.submit_with(move || {
                 let row = crate::journal::Record::new(

@@ -49,14 +49,10 @@ pub fn image_hash(bytes: &[u8]) -> String {
 /// `serve --journal` alone (no path) is the file `STEM.journal.sqlite` beside the cell file; a path
 /// or URL is itself.
 pub fn beside_cell(journal: Option<&Path>, cell_file: &Path) -> PathBuf {
-    if let Some(j) = journal {
-        return j.to_path_buf();
+    match journal {
+        Some(j) => j.to_path_buf(),
+        None => cell_file.with_file_name(format!("{}.journal.sqlite", cell_name(cell_file, None))),
     }
-    let stem = cell_file
-        .file_stem()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "cell".into());
-    cell_file.with_file_name(format!("{stem}.journal.sqlite"))
 }
 
 /// A cell's name in the journal: `given`, else the cell file's name without its extension.
@@ -91,6 +87,14 @@ impl Location {
         match self {
             Location::File(p) => p.display().to_string(),
             Location::Postgres(url) => postgres::redact(url),
+        }
+    }
+
+    /// The journal here cannot be opened, for `reason`.
+    fn error(&self, reason: impl std::fmt::Display) -> JournalError {
+        JournalError::Open {
+            path: self.display(),
+            reason: reason.to_string(),
         }
     }
 }
@@ -442,10 +446,6 @@ fn start(
     make: impl FnOnce() -> Result<Box<dyn Store>, JournalError> + Send + 'static,
     run: impl FnOnce(Box<dyn Store>) + Send + 'static,
 ) -> Result<std::thread::JoinHandle<()>, JournalError> {
-    let failed = |reason: String| JournalError::Open {
-        path: loc.display(),
-        reason,
-    };
     let (otx, orx) = sync_channel(1);
     let h = std::thread::Builder::new()
         .name(name.into())
@@ -458,9 +458,9 @@ fn start(
                 let _ = otx.send(Err(e));
             }
         })
-        .map_err(|e| failed(e.to_string()))?;
+        .map_err(|e| loc.error(e))?;
     orx.recv()
-        .map_err(|_| failed(format!("the {name} thread ended")))??;
+        .map_err(|_| loc.error(format!("the {name} thread ended")))??;
     Ok(h)
 }
 
@@ -470,20 +470,16 @@ fn make_writer(loc: &Location, cell: &str, retention: &Retention) -> Result<Box<
         Location::File(p) => Box::new(sqlite::Sqlite::open_writer(p, retention)?),
         Location::Postgres(url) => {
             if retention.max_mib > 0 {
-                return Err(JournalError::Open {
-                    path: loc.display(),
-                    reason: "a size limit (--journal-max-mib) is for a SQLite file; a PostgreSQL \
-                             database's size is its administrator's"
-                        .into(),
-                });
+                return Err(loc.error(
+                    "a size limit (--journal-max-mib) is for a SQLite file; a PostgreSQL \
+                     database's size is its administrator's",
+                ));
             }
             Box::new(postgres::Pg::open(url, cell, true)?)
         }
     };
-    w.prune(cell, retention).map_err(|e| JournalError::Open {
-        path: loc.display(),
-        reason: format!("retention: {e}"),
-    })?;
+    w.prune(cell, retention)
+        .map_err(|e| loc.error(format!("retention: {e}")))?;
     Ok(w)
 }
 
@@ -492,10 +488,7 @@ fn make_reader(loc: &Location, cell: &str) -> Result<Box<dyn Store>, JournalErro
     Ok(match loc {
         Location::File(p) => {
             if !p.is_file() {
-                return Err(JournalError::Open {
-                    path: loc.display(),
-                    reason: "no such file".into(),
-                });
+                return Err(loc.error("no such file"));
             }
             Box::new(sqlite::Sqlite::open(p)?)
         }

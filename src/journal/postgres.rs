@@ -52,7 +52,6 @@ pub const STATEMENT_TIMEOUT_MS: u64 = 5000;
 /// A connection to the plant's journal database.
 pub struct Pg {
     config: Config,
-    shown: String,
     client: Option<Client>,
     statements: HashMap<&'static str, Statement>,
     retry_at: Option<Instant>,
@@ -104,9 +103,9 @@ impl Pg {
     /// Connects to `url` for cell `cell`; `migrate`: create or migrate the schema (the writer),
     /// else check it is there and not newer than this service (the reader, an export).
     pub fn open(url: &str, cell: &str, migrate: bool) -> Result<Pg, JournalError> {
-        let shown = redact(url);
+        // Errors name the database once, here (the writer's warnings name it too).
         let open_err = |reason: String| JournalError::Open {
-            path: shown.clone(),
+            path: redact(url),
             reason,
         };
         let mut config = Config::from_str(url).map_err(|e| open_err(e.to_string()))?;
@@ -126,7 +125,6 @@ impl Pg {
         config.options(&options);
         let mut pg = Pg {
             config,
-            shown: shown.clone(),
             client: None,
             statements: HashMap::new(),
             retry_at: None,
@@ -160,8 +158,7 @@ impl Pg {
         if self.client.is_none() {
             if let Some(t) = self.retry_at.filter(|t| Instant::now() < *t) {
                 return Err(format!(
-                    "{}: not connected (next attempt in {} ms)",
-                    self.shown,
+                    "not connected (next attempt in {} ms)",
                     (t - Instant::now()).as_millis()
                 ));
             }
@@ -173,7 +170,7 @@ impl Pg {
                 }
                 Err(e) => {
                     self.retry_at = Some(Instant::now() + RECONNECT_EVERY);
-                    return Err(format!("{}: {}", self.shown, err(e)));
+                    return Err(err(e));
                 }
             }
         }

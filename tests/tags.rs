@@ -596,3 +596,60 @@ mod family_units {
         }
     }
 }
+
+/// The C library makes a new thread pool whenever a detector's thread count changes, and the
+/// service changes it per request (idle cores are lent). With the library's original pool, four
+/// detectors swinging between 1 and 4 threads on a small image crashed the process (a worker called
+/// a task from freed memory) within about a second; see `vendor/apriltag/VENDORED.md`. Every
+/// detection must also be the one its thread count gives on a quiet machine.
+#[test]
+fn thread_count_swings_under_load_give_the_same_tags() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let full =
+        workcell::vision::decode_grey(&std::fs::read(root.join("images/demo/scene_1_0000.png")).unwrap())
+            .unwrap();
+    let mut det = TagDetector::new(&DetectorConfig::default()).unwrap();
+    let first = det.detect(&full).unwrap()[0].clone();
+    let centre = first
+        .corners_px
+        .iter()
+        .fold([0.0, 0.0], |a, c| [a[0] + c[0] / 4.0, a[1] + c[1] / 4.0]);
+    let side = 120usize;
+    let (x0, y0) = (centre[0] as usize - side / 2, centre[1] as usize - side / 2);
+    let mut img = workcell::vision::GreyImage::new(side, side, 0);
+    for y in 0..side {
+        img.data[y * side..(y + 1) * side].copy_from_slice(&full.data[(y0 + y) * full.width + x0..][..side]);
+    }
+    let key = |d: &[workcell::vision::TagDetection]| -> Vec<(usize, Vec<[f64; 2]>)> {
+        d.iter().map(|t| (t.id, t.corners_px.to_vec())).collect()
+    };
+    let reference: Vec<_> = (1..=4u8)
+        .map(|n| {
+            det.use_threads(n);
+            key(&det.detect(&img).unwrap())
+        })
+        .collect();
+    assert_eq!(reference[0].len(), 1, "the crop holds one tag");
+    assert_eq!(reference[0][0].0, first.id);
+    let workers: Vec<_> = (0..4usize)
+        .map(|w| {
+            let (img, reference) = (img.clone(), reference.clone());
+            std::thread::spawn(move || {
+                let mut det = TagDetector::new(&DetectorConfig::default()).unwrap();
+                for i in 0..1000 {
+                    let n = (i + w) % 4;
+                    det.use_threads(n as u8 + 1);
+                    assert_eq!(
+                        key(&det.detect(&img).unwrap()),
+                        reference[n],
+                        "worker {w}, detection {i}, {} threads",
+                        n + 1
+                    );
+                }
+            })
+        })
+        .collect();
+    for w in workers {
+        w.join().unwrap();
+    }
+}

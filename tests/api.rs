@@ -2687,3 +2687,51 @@ mod error_units {
         }
     }
 }
+
+/// The journal's query times: unix ms or RFC 3339 UTC, checked against values computed by hand
+/// (and `date -u -d … +%s`); malformed, non-UTC, impossible or out-of-range dates are refused,
+/// never wrapped or panicking (a year of 14 digits once overflowed the day arithmetic).
+#[test]
+fn journal_times_are_unix_ms_or_rfc_3339_utc() {
+    use workcell::journal::parse_time_ms as t;
+    assert_eq!(t("1734444180000"), Some(1_734_444_180_000));
+    assert_eq!(t("-5"), Some(-5));
+    assert_eq!(t("1970-01-01T00:00:00Z"), Some(0));
+    // 2026-12-17T14:03:00Z = 1797516180 s.
+    assert_eq!(t("2026-12-17T14:03:00Z"), Some(1_797_516_180_000));
+    assert_eq!(t(" 2026-12-17t14:03:00.25z "), Some(1_797_516_180_250));
+    assert_eq!(t("2026-12-17T14:03:00.123999+00:00"), Some(1_797_516_180_123));
+    // 2024-02-29 exists (leap year), 2000-02-29 too (divisible by 400); 1900 was not a leap year.
+    assert_eq!(t("2024-02-29T00:00:00Z"), Some(1_709_164_800_000));
+    assert_eq!(t("2000-02-29T00:00:00Z"), Some(951_782_400_000));
+    // Before 1970 and at the range's ends.
+    assert_eq!(t("1969-12-31T23:59:59.999Z"), Some(-1));
+    assert_eq!(t("0000-01-01T00:00:00Z"), Some(-62_167_219_200_000));
+    assert_eq!(t("9999-12-31T23:59:59Z"), Some(253_402_300_799_000));
+    // A leap second is the next second's start, as unix time counts it.
+    assert_eq!(t("2016-12-31T23:59:60Z"), t("2017-01-01T00:00:00Z"));
+    for bad in [
+        "",
+        "yesterday",
+        "2026-12-17",
+        "2026-12-17T14:03:00",
+        "2026-12-17T14:03:00+01:00",
+        "2026-02-30T00:00:00Z",
+        "1900-02-29T00:00:00Z",
+        "2026-13-01T00:00:00Z",
+        "2026-12-17T24:00:00Z",
+        "2026-12-17T14:60:00Z",
+        "2026-12-17T14:03:61Z",
+        "2026-1-7T14:03:00Z",
+        "+2026-12-17T14:03:00Z",
+        "99999999999999-01-01T00:00:00Z",
+        "2026-12-17T14:03:00.-5Z",
+        "2026-12-17T14:03:00.Z",
+        "2026-12-17T14:03:00.Z5",
+        "2026-12-17T14:03:00.1234567890Z",
+        "2026-12-17T14:03:+0Z",
+        "99999999999999999999",
+    ] {
+        assert_eq!(t(bad), None, "{bad:?}");
+    }
+}

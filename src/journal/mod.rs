@@ -18,6 +18,10 @@
 
 pub mod postgres;
 pub mod sqlite;
+mod time;
+
+use time::now_ms;
+pub use time::parse_time_ms;
 
 use crate::error::ErrorCode;
 use std::path::{Path, PathBuf};
@@ -331,13 +335,6 @@ fn query_params(q: &Query) -> (i64, i64, i64, i64) {
 /// The oldest time retention keeps (unix ms).
 fn cutoff_ms(r: &Retention) -> i64 {
     now_ms() - (r.max_age_days * 86_400_000.0) as i64
-}
-
-fn now_ms() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_millis() as i64)
-        .unwrap_or(0)
 }
 
 /// Builds a row on the writer thread (hashing the image and serialising the answer are then off
@@ -663,45 +660,4 @@ impl Journal {
     pub fn now_ms() -> i64 {
         now_ms()
     }
-}
-
-/// Unix ms from `1734444180000` or `2026-12-17T14:03:00Z` / `…:00.250Z`.
-pub fn parse_time_ms(s: &str) -> Option<i64> {
-    let s = s.trim();
-    if let Ok(v) = s.parse::<i64>() {
-        return Some(v);
-    }
-    let s = s.strip_suffix('Z').or_else(|| s.strip_suffix("+00:00"))?;
-    let (date, time) = s.split_once('T')?;
-    let d: Vec<i64> = date.split('-').map(|p| p.parse().ok()).collect::<Option<_>>()?;
-    let (hms, frac) = time.split_once('.').unwrap_or((time, ""));
-    let t: Vec<i64> = hms.split(':').map(|p| p.parse().ok()).collect::<Option<_>>()?;
-    let (&[y, mo, da], &[h, mi, se]) = (d.as_slice(), t.as_slice()) else {
-        return None;
-    };
-    if !((1..=12).contains(&mo)
-        && (1..=31).contains(&da)
-        && h < 24
-        && mi < 60
-        && se < 61
-        && h >= 0
-        && mi >= 0
-        && se >= 0)
-    {
-        return None;
-    }
-    let ms: i64 = if frac.is_empty() {
-        0
-    } else {
-        let f: String = frac.chars().chain("000".chars()).take(3).collect();
-        f.parse().ok()?
-    };
-    // Days from the civil date (Howard Hinnant's algorithm).
-    let (y2, m2) = if mo <= 2 { (y - 1, mo + 9) } else { (y, mo - 3) };
-    let era = y2.div_euclid(400);
-    let yoe = y2 - era * 400;
-    let doy = (153 * m2 + 2) / 5 + da - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    let days = era * 146_097 + doe - 719_468;
-    Some(((days * 24 + h) * 60 + mi) * 60_000 + se * 1000 + ms)
 }

@@ -6,6 +6,7 @@
 //! of them back out.
 
 pub mod build;
+pub mod defuzz;
 pub mod engine;
 pub mod export;
 pub mod expr;

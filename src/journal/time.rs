@@ -34,6 +34,7 @@ pub fn parse_time_ms(s: &str) -> Option<i64> {
         Some(parts) => parts,
         None => (time, ""),
     };
+    let digits = |p: &str| p.bytes().all(|b| b.is_ascii_digit());
     let fields = |text: &str, sep: char, widths: &[usize]| -> Option<Vec<i64>> {
         let parts: Vec<&str> = text.split(sep).collect();
         if parts.len() != widths.len() {
@@ -42,7 +43,13 @@ pub fn parse_time_ms(s: &str) -> Option<i64> {
         parts
             .iter()
             .zip(widths)
-            .map(|(p, &w)| (p.len() == w && p.bytes().all(|b| b.is_ascii_digit())).then(|| p.parse().ok())?)
+            .map(|(p, &w)| {
+                if p.len() == w && digits(p) {
+                    p.parse().ok()
+                } else {
+                    None
+                }
+            })
             .collect()
     };
     let (d, t) = (fields(date, '-', &[4, 2, 2])?, fields(hms, ':', &[2, 2, 2])?);
@@ -53,7 +60,7 @@ pub fn parse_time_ms(s: &str) -> Option<i64> {
     {
         return None;
     }
-    if !(frac.len() <= 9 && frac.bytes().all(|b| b.is_ascii_digit())) {
+    if !(frac.len() <= 9 && digits(frac)) {
         return None;
     }
     // Milliseconds: the fraction's first three digits (finer ones are dropped, not rounded).

@@ -77,6 +77,9 @@ error_codes! {
     UriTooLong = ("URI_TOO_LONG", 414, 76),
     /// The header section is larger than the server's read buffer, or has over 100 fields.
     HeadersTooLarge = ("HEADERS_TOO_LARGE", 431, 77),
+    /// A request a browser was made to send from elsewhere: a `Host` that is not this service's
+    /// (DNS rebinding) or a state-changing request from another `Origin` (CSRF).
+    ForbiddenOrigin = ("FORBIDDEN_ORIGIN", 403, 79),
     /// No camera of that id in the cell's `[[cameras]]`.
     UnknownCamera = ("UNKNOWN_CAMERA", 404, 78),
     /// A calibration file was not replaced (a better one is there, or the write failed).
@@ -122,6 +125,9 @@ error_codes! {
     CameraDown = ("CAMERA_DOWN", 503, 64),
     /// A PLC pick with a new `seq` while another one is running (retry it, or wait for the other).
     Busy = ("BUSY", 409, 65),
+    /// A PLC pick with the `seq` of a recent answer but another request (camera, target, joints or
+    /// `fresh`): refused, never answered with the old answer (PLC counters restart; see the README).
+    SeqReused = ("SEQ_REUSED", 409, 67),
     /// The journal cannot answer a read now (its database is unreachable, busy or timed out).
     JournalDown = ("JOURNAL_DOWN", 503, 66),
     /// The route needs a part of the cell this cell does not have (e.g. a robot).

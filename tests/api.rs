@@ -882,6 +882,301 @@ async fn calibrate_camera_over_http_with_the_opencv_samples() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The kept versions of `camera` (`STEM.*.EXT` beside it), by name, with their text.
+fn kept_versions(camera: &std::path::Path) -> std::collections::BTreeMap<String, String> {
+    let name = camera.file_name().unwrap().to_string_lossy().into_owned();
+    let (stem, ext) = name.rsplit_once('.').unwrap();
+    std::fs::read_dir(camera.parent().unwrap())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n != &name && n.starts_with(&format!("{stem}.")) && n.ends_with(&format!(".{ext}")))
+        .map(|n| {
+            let text = std::fs::read_to_string(camera.with_file_name(&n)).unwrap();
+            (n, text)
+        })
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn concurrent_restores_install_whole_files_and_answer_what_they_did() {
+    // Two concurrent restores once shared `NAME.yaml.tmp`: 46 of 120 answered 409 although their bytes
+    // were installed, and a reader saw the camera file empty. Now writes are serialised, each through
+    // a temporary file of its own: 3 rounds of 8 concurrent restores of two versions (8 new versions
+    // per round, so none of the two is pruned: 10 are kept) while a thread reads the camera file.
+    let dir = scratch_copy("restore_race");
+    let st = AppState::new(
+        Cell::load(&dir.join("cells/demo.toml")).unwrap(),
+        Settings {
+            token: Some("s3cret".into()),
+            workers: 4,
+            ..Settings::default()
+        },
+    )
+    .unwrap();
+    let camera = std::fs::canonicalize(dir.join("cameras/demo_1280x720.yaml")).unwrap();
+    let base = workcell::geometry::camera::CameraModel::load_yaml(&camera).unwrap();
+    let (mut a, mut b) = (base.clone(), base.clone());
+    (a.fx_px, b.fx_px) = (base.fx_px + 11.0, base.fx_px + 22.0);
+    let names = [
+        "demo_1280x720.20200101T000000.yaml",
+        "demo_1280x720.20200102T000000.yaml",
+    ];
+    let texts = [a.to_yaml(), b.to_yaml()];
+    for (n, t) in names.iter().zip(&texts) {
+        std::fs::write(camera.with_file_name(n), t).unwrap();
+    }
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let reader = {
+        let (stop, camera) = (stop.clone(), camera.clone());
+        let fxs = [base.fx_px, a.fx_px, b.fx_px];
+        std::thread::spawn(move || {
+            let (mut reads, mut bad) = (0u64, Vec::new());
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let text = std::fs::read_to_string(&camera).unwrap_or_else(|e| e.to_string());
+                match workcell::geometry::camera::CameraModel::from_yaml_str(&text, "camera") {
+                    Ok(c) if fxs.contains(&c.fx_px) => {}
+                    other => bad.push(format!("{} bytes: {other:?}", text.len())),
+                }
+                reads += 1;
+            }
+            (reads, bad)
+        })
+    };
+    let restore = |version: &str| {
+        Request::post("/v1/calibrations/restore")
+            .header("content-type", "application/json")
+            .header("authorization", "Bearer s3cret")
+            .body(Body::from(serde_json::json!({ "version": version }).to_string()))
+            .unwrap()
+    };
+    for round in 0..3 {
+        let before = kept_versions(&camera);
+        let current = std::fs::read_to_string(&camera).unwrap();
+        let hs: Vec<_> = (0..8)
+            .map(|k| {
+                let (st, req) = (st.clone(), restore(names[k % 2]));
+                tokio::spawn(async move { call(&st, req).await })
+            })
+            .collect();
+        for h in hs {
+            let (s, v) = h.await.unwrap();
+            assert_eq!(s, StatusCode::OK, "round {round}: {v}");
+        }
+        // Every restore put its own bytes in place exactly once: the versions the round kept and the
+        // file now are the file before it plus four copies of each restored version.
+        let after = kept_versions(&camera);
+        let new: Vec<&String> = after.keys().filter(|n| !before.contains_key(*n)).collect();
+        assert_eq!((new.len(), after.len()), (8, 10), "round {round}: {after:?}");
+        let mut got: Vec<String> = new.iter().map(|n| after[*n].clone()).collect();
+        got.push(std::fs::read_to_string(&camera).unwrap());
+        let mut want = vec![current];
+        want.extend(
+            texts
+                .iter()
+                .flat_map(|t| [t.clone(), t.clone(), t.clone(), t.clone()]),
+        );
+        got.sort();
+        want.sort();
+        assert!(
+            got == want,
+            "round {round}: the installed bytes differ from the answers"
+        );
+        for n in new {
+            std::fs::remove_file(camera.with_file_name(n)).unwrap();
+        }
+    }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let (reads, bad) = reader.join().unwrap();
+    assert!(reads > 0);
+    assert_eq!(bad, Vec::<String>::new(), "of {reads} reads");
+    // No temporary file is left behind.
+    let temps: Vec<String> = std::fs::read_dir(camera.parent().unwrap())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".tmp"))
+        .collect();
+    assert_eq!(temps, Vec::<String>::new());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Makes a FIFO at `p` (with the system's `mkfifo`).
+fn mkfifo(p: &std::path::Path) {
+    let ok = std::process::Command::new("mkfifo").arg(p).status().unwrap();
+    assert!(ok.success());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn config_files_must_be_regular_files_under_a_cap() {
+    // `robot = "/dev/zero"` once made a reload read until memory ran out, and a FIFO named in
+    // `/v1/cell/check` blocked a worker forever: each is 400 BAD_CONFIG naming the file and key, at
+    // once, and the running cell stays.
+    let dir = scratch_copy("config_files");
+    let st = AppState::new(
+        Cell::load(&dir.join("cells/demo.toml")).unwrap(),
+        Settings::default(),
+    )
+    .unwrap();
+    let cell_file = dir.join("cells/demo.toml");
+    let demo = std::fs::read_to_string(&cell_file).unwrap();
+    let within = |req| tokio::time::timeout(std::time::Duration::from_secs(20), call(&st, req));
+    let reload = || Request::post("/v1/cell/reload").body(Body::empty()).unwrap();
+    let refused = |v: &Value, key: &str, what: &str| {
+        let msg = v["error"]["message"].as_str().unwrap_or_default().to_string();
+        assert_eq!(v["error"]["code"], "BAD_CONFIG", "{v}");
+        assert_eq!(v["error"]["details"]["key"], key, "{v}");
+        assert!(msg.contains(what), "{msg}");
+        assert!(!msg.contains(&*dir.display().to_string()), "{msg}");
+    };
+    // A device as the robot file.
+    std::fs::write(
+        &cell_file,
+        demo.replace("robot = \"irb120\"", "robot = \"/dev/zero\""),
+    )
+    .unwrap();
+    let (s, v) = within(reload()).await.expect("the reload did not block");
+    assert_eq!(s.as_u16(), 400, "{v}");
+    refused(&v, "robot", "/dev/zero: not a regular file (a character device)");
+    // A FIFO as the gripper file.
+    mkfifo(&dir.join("fifo.toml"));
+    std::fs::write(&cell_file, demo.replace("../gripper.toml", "../fifo.toml")).unwrap();
+    let (s, v) = within(reload()).await.expect("the reload did not block");
+    assert_eq!(s.as_u16(), 400, "{v}");
+    refused(&v, "gripper", "../fifo.toml: not a regular file (a FIFO)");
+    // A parts library one byte over the cap (sparse: nothing is written or read).
+    std::fs::write(&cell_file, &demo).unwrap();
+    let parts = dir.join("parts.toml");
+    let parts_text = std::fs::read_to_string(&parts).unwrap();
+    let cap = workcell::config::file::MAX_TEXT_BYTES;
+    std::fs::File::options()
+        .write(true)
+        .open(&parts)
+        .unwrap()
+        .set_len(cap + 1)
+        .unwrap();
+    let (s, v) = within(reload()).await.expect("the reload did not block");
+    assert_eq!(s.as_u16(), 400, "{v}");
+    refused(&v, "parts", &format!("../parts.toml: larger than {cap} bytes"));
+    std::fs::write(&parts, parts_text).unwrap();
+    // The running cell stayed and answers.
+    let (s, v) = call(&st, Request::get("/v1/cell").body(Body::empty()).unwrap()).await;
+    assert_eq!((s, v["robot"].as_str()), (StatusCode::OK, Some("irb120")), "{v}");
+    // /v1/cell/check: a FIFO (inside the calibration folder) as the camera file, twice — neither
+    // blocks a worker, and a pick still answers.
+    mkfifo(&dir.join("cameras/fifo.yaml"));
+    for _ in 0..2 {
+        let text = demo.replace("../cameras/demo_1280x720.yaml", "../cameras/fifo.yaml");
+        let (s, v) = within(post("/v1/cell/check", "text/plain", text))
+            .await
+            .expect("check blocked");
+        assert_eq!(s.as_u16(), 400, "{v}");
+        refused(&v, "camera", "../cameras/fifo.yaml: not a regular file (a FIFO)");
+    }
+    let (s, v) = within(post("/v1/pick", "image/png", demo_png()))
+        .await
+        .expect("pick");
+    assert_eq!((s, v["status"].as_str()), (StatusCode::OK, Some("OK")), "{v}");
+    // A FIFO named like a calibration version: listed as unreadable at once, and not restored.
+    mkfifo(&dir.join("cameras/demo_1280x720.20200101T000000.yaml"));
+    let get = Request::get("/v1/calibrations").body(Body::empty()).unwrap();
+    let (s, v) = within(get).await.expect("the listing blocked");
+    assert_eq!(s, StatusCode::OK, "{v}");
+    let unreadable = v["versions"][0]["unreadable"].as_str().unwrap_or_default();
+    assert!(
+        unreadable.contains("../cameras/demo_1280x720.20200101T000000.yaml: not a regular file (a FIFO)"),
+        "{v}"
+    );
+    assert!(!unreadable.contains(&*dir.display().to_string()), "{v}");
+    // A hand-eye request names a robot, never a file to read.
+    let body = r#"{"mode": "eye-in-hand", "robot": "/dev/zero", "samples": []}"#;
+    let req = post("/v1/calibrate/hand-eye", "application/json", body);
+    let (s, v) = within(req).await.expect("hand-eye blocked");
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (400, Some("UNKNOWN_ROBOT")),
+        "{v}"
+    );
+    assert!(
+        v["error"]["message"].as_str().unwrap().contains("not a path"),
+        "{v}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test]
+async fn cell_check_bounds_approach_and_camera_source_paths() {
+    // `/v1/cell/check` once took `approach_m = 1e308`, a video at `/dev/zero` and a folder camera at
+    // a file, and named files by absolute paths.
+    let dir = scratch_copy("check_paths");
+    let st = AppState::new(
+        Cell::load(&dir.join("cells/demo.toml")).unwrap(),
+        Settings::default(),
+    )
+    .unwrap();
+    let demo = std::fs::read_to_string(dir.join("cells/demo.toml")).unwrap();
+    let approach = "approach_m = 0.05 ";
+    assert!(demo.contains(approach));
+    let cases = [
+        (
+            demo.replace(approach, "approach_m = 1e308 "),
+            "safety.approach_m",
+            "must be 0–1 m (the pre-grasp back-off), got 1e308",
+        ),
+        (
+            demo.replace(approach, "approach_m = 1.5 "),
+            "safety.approach_m",
+            "got 1.5",
+        ),
+        (
+            demo.replace(approach, "approach_m = -0.01 "),
+            "safety.approach_m",
+            "got -0.01",
+        ),
+        (
+            format!("{demo}\n[[cameras]]\nid = \"video\"\nsource = \"video\"\nurl = \"/dev/zero\"\n"),
+            "cameras[2].url",
+            "/dev/zero: not a regular file (a character device)",
+        ),
+        (
+            demo.replace("path = \"../../images/demo\"", "path = \"demo.toml\""),
+            "cameras[0].path",
+            "demo.toml: not a directory (a regular file)",
+        ),
+        // Not a camera file: named as the cell names it.
+        (
+            demo.replace("../cameras/demo_1280x720.yaml", "../parts.toml"),
+            "camera",
+            "key `camera`: ../parts.toml",
+        ),
+    ];
+    for (text, key, what) in cases {
+        let (s, v) = call(&st, post("/v1/cell/check", "text/plain", text)).await;
+        let msg = v["error"]["message"].as_str().unwrap_or_default();
+        assert_eq!(
+            (
+                s.as_u16(),
+                v["error"]["code"].as_str(),
+                v["error"]["details"]["key"].as_str()
+            ),
+            (400, Some("BAD_CONFIG"), Some(key)),
+            "{v}"
+        );
+        assert!(msg.contains(what), "{msg}");
+        assert!(!msg.contains(&*dir.display().to_string()), "{msg}");
+    }
+    // The bound is inclusive; a physical back-off passes.
+    let (s, v) = call(
+        &st,
+        post(
+            "/v1/cell/check",
+            "text/plain",
+            demo.replace(approach, "approach_m = 1.0 "),
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn slow_answers_time_out_and_the_pool_keeps_serving() {
     // A 1 ms limit: a pick takes longer, so the caller gets 504 TIMEOUT with the error shape, and the
@@ -1374,8 +1669,9 @@ async fn a_form_that_ends_early_is_a_bad_request_not_too_large() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn slow_clients_are_dropped_and_connections_are_capped() {
     // On a real listener: clients that never finish their headers lose their connection after
-    // `header_read_timeout`, a connection beyond `max_connections` is closed at once, and capacity is
-    // back afterwards (50 slow-header connections once held the service for 75 s).
+    // `header_read_timeout`; a connection beyond `max_connections` closes the longest-idle one (a
+    // half head is idle) instead of being shut out, and capacity is back afterwards (50 slow-header
+    // connections once held the service for 75 s; 256 reopened ones once kept 29 of 30 requests out).
     use std::time::Duration;
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     use tokio::net::TcpStream;
@@ -1398,23 +1694,24 @@ async fn slow_clients_are_dropped_and_connections_are_capped() {
     let mut slow = Vec::new();
     for _ in 0..2 {
         let mut s = TcpStream::connect(addr).await.unwrap();
-        s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n")
+        s.write_all(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n")
             .await
             .unwrap();
         slow.push(s);
     }
     tokio::time::sleep(Duration::from_millis(100)).await;
+    // A third connection closes the one idle the longest (the first half head) and is served.
     let mut third = TcpStream::connect(addr).await.unwrap();
-    let _ = third.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n").await;
-    assert!(
-        !read_all(&mut third).await.contains("200 OK"),
-        "a third connection was served"
-    );
+    let _ = third
+        .write_all(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
+        .await;
+    let answer = read_all(&mut third).await;
+    assert!(answer.starts_with("HTTP/1.1 200 OK"), "{answer}");
     for mut s in slow {
         assert!(!read_all(&mut s).await.contains("200 OK"));
     }
     let mut s = TcpStream::connect(addr).await.unwrap();
-    s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+    s.write_all(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
         .await
         .unwrap();
     let answer = read_all(&mut s).await;
@@ -1581,18 +1878,18 @@ async fn bodies_are_bounded_in_idle_time_memory_and_framing() {
         answer(&mut s).await
     };
     // 1. A declared body that stops after 10 bytes.
-    let (status, v) = exchange(b"POST /v1/pick HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nContent-Length: 100000\r\n\r\n0123456789").await;
+    let (status, v) = exchange(b"POST /v1/pick HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\nContent-Length: 100000\r\n\r\n0123456789").await;
     assert_eq!((status, code(&v).as_str()), (408, "BODY_TIMEOUT"), "{v}");
     // 2. A chunked body that never ends.
-    let (status, v) = exchange(b"POST /v1/fk HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n5\r\n{\"joi\r\n").await;
+    let (status, v) = exchange(b"POST /v1/fk HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n5\r\n{\"joi\r\n").await;
     assert_eq!((status, code(&v).as_str()), (408, "BODY_TIMEOUT"), "{v}");
     // 3. A bad chunk size: the client's framing error, 400.
-    let (status, v) = exchange(b"POST /v1/fk HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\nzz\r\nabc\r\n0\r\n\r\n").await;
+    let (status, v) = exchange(b"POST /v1/fk HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\nzz\r\nabc\r\n0\r\n\r\n").await;
     assert_eq!((status, code(&v).as_str()), (400, "BAD_ARGUMENT"), "{v}");
     // 4. A chunked body over the 2 MiB limit: 413.
     let mut s = TcpStream::connect(addr).await.unwrap();
     s.write_all(
-        b"POST /v1/pick HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nTransfer-Encoding: chunked\r\n\r\n",
+        b"POST /v1/pick HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\nTransfer-Encoding: chunked\r\n\r\n",
     )
     .await
     .unwrap();
@@ -1609,28 +1906,31 @@ async fn bodies_are_bounded_in_idle_time_memory_and_framing() {
     }
     let (status, v) = answer(&mut s).await;
     assert_eq!((status, code(&v).as_str()), (413, "BODY_TOO_LARGE"), "{v}");
-    // 5. The in-flight budget (3 MiB): one unfinished 2 MiB upload holds 2 MiB, so another declared
-    // 2 MiB is refused at once; when the first is abandoned, the budget is back.
+    // 5. The in-flight budget (3 MiB) is taken by bytes received, not declared: an unfinished
+    // upload that declares 2 MB and has sent 4 bytes holds 4 bytes (issue 33: eight such held
+    // 256 MiB), so a whole 2 MB body still fits the budget; the held one is abandoned when idle.
     let mut held = TcpStream::connect(addr).await.unwrap();
-    held.write_all(b"POST /v1/pick HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nContent-Length: 2000000\r\n\r\n\x89PNG")
+    held.write_all(b"POST /v1/pick HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\nContent-Length: 2000000\r\n\r\n\x89PNG")
         .await
         .unwrap();
     tokio::time::sleep(Duration::from_millis(100)).await;
     let mut s = TcpStream::connect(addr).await.unwrap();
-    s.write_all(
-        b"POST /v1/pick HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nContent-Length: 2000000\r\n\r\n",
-    )
-    .await
-    .unwrap();
+    let mut big = b"POST /v1/pick HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\nContent-Length: 2000000\r\n\r\n".to_vec();
+    big.extend(std::iter::repeat_n(0u8, 2_000_000));
+    s.write_all(&big).await.unwrap();
     let (status, v) = answer(&mut s).await;
-    assert_eq!((status, code(&v).as_str()), (503, "OVERLOADED"), "{v}");
+    assert_eq!(
+        (status, code(&v).as_str()),
+        (415, "UNSUPPORTED_IMAGE"),
+        "read whole, then judged: {v}"
+    );
     let (status, v) = answer(&mut held).await;
     assert_eq!((status, code(&v).as_str()), (408, "BODY_TIMEOUT"), "{v}");
     let png = demo_png();
     let mut s = TcpStream::connect(addr).await.unwrap();
     s.write_all(
         format!(
-            "POST /v1/pick HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nContent-Length: {}\r\n\r\n",
+            "POST /v1/pick HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\nContent-Length: {}\r\n\r\n",
             png.len()
         )
         .as_bytes(),
@@ -1641,7 +1941,7 @@ async fn bodies_are_bounded_in_idle_time_memory_and_framing() {
     let (status, v) = answer(&mut s).await;
     assert_eq!((status, v["status"].as_str()), (200, Some("OK")), "{v}");
     let mut s = TcpStream::connect(addr).await.unwrap();
-    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
         .await
         .unwrap();
     let mut text = String::new();
@@ -1666,19 +1966,22 @@ async fn requests_hyper_cannot_parse_get_the_json_error_shape() {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     tokio::spawn(workcell::http::serve(listener, st));
-    let long_uri = format!("GET /healthz?{} HTTP/1.1\r\nHost: x\r\n\r\n", "a".repeat(70_000));
+    let long_uri = format!(
+        "GET /healthz?{} HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n",
+        "a".repeat(70_000)
+    );
     let big_header = format!(
-        "GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: {}\r\n\r\n",
+        "GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Big: {}\r\n\r\n",
         "b".repeat(2_000_000)
     );
     let many_headers = format!(
-        "GET /healthz HTTP/1.1\r\nHost: x\r\n{}\r\n",
+        "GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n{}\r\n",
         (0..150).map(|k| format!("X-H{k}: v\r\n")).collect::<String>()
     );
     let cases: Vec<(Vec<u8>, u16, &str)> = vec![
         (b"GARBAGE\r\n\r\n".to_vec(), 400, "MALFORMED_REQUEST"),
         (
-            b"GET /healthz HTTP/1.1\r\nHost: x\r\nBad Header\r\n\r\n".to_vec(),
+            b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nBad Header\r\n\r\n".to_vec(),
             400,
             "MALFORMED_REQUEST",
         ),
@@ -1707,7 +2010,7 @@ async fn requests_hyper_cannot_parse_get_the_json_error_shape() {
     }
     // A well-formed request on a fresh connection is unaffected.
     let mut s = tokio::net::TcpStream::connect(addr).await.unwrap();
-    s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+    s.write_all(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
         .await
         .unwrap();
     let mut text = String::new();
@@ -2011,9 +2314,10 @@ async fn camera_sources_folder_and_push() {
         put("/v1/cameras/station/frame", "image/png", b"not an image".to_vec()),
     )
     .await;
+    // Refused before it reaches the camera (issue 33): the camera's own counters do not move.
     assert_eq!(
         (s.as_u16(), code(&v).as_deref()),
-        (400, Some("BAD_ARGUMENT")),
+        (415, Some("UNSUPPORTED_IMAGE")),
         "{v}"
     );
     let (s, v) = call(&st, put("/v1/cameras/station/frame", "image/png", demo_png())).await;
@@ -2031,7 +2335,7 @@ async fn camera_sources_folder_and_push() {
             v["cameras"][1]["frames_total"].as_u64(),
             v["cameras"][1]["errors_total"].as_u64()
         ),
-        (Some(1), Some(1)),
+        (Some(1), Some(0)),
         "{v}"
     );
     // Frames go to push cameras only; unknown ids are 404.
@@ -2463,9 +2767,10 @@ async fn cells_share_one_postgresql_journal_and_survive_it_going_away() {
     for q in ["", "?target=tag:99"] {
         call(&a, post(&format!("/v1/pick{q}"), "image/png", png.clone())).await;
     }
+    // Two writers: cell-a's rows are committed before cell-b picks, so the ids are in this order.
+    journal_settles(&a, 2).await;
     let (s, _) = call(&b, post("/v1/pick?target=washer", "image/png", png.clone())).await;
     assert_eq!(s, StatusCode::OK);
-    journal_settles(&a, 2).await;
     journal_settles(&b, 1).await;
     let get = |q: &str| {
         Request::get(format!("/v1/journal{q}"))
@@ -2596,7 +2901,11 @@ async fn cells_share_one_postgresql_journal_and_survive_it_going_away() {
     let mut r = workcell::journal::Record::new("plc", "OK", "{\"st\":0}".into(), "", &[], "{}".into());
     r.seq = Some(7);
     j.write_sync(r).unwrap();
-    assert_eq!(j.plc_answer(7, 64).unwrap().as_deref(), Some("{\"st\":0}"));
+    let recent = j.plc_recent(64).unwrap();
+    assert_eq!(
+        (recent.len(), recent[0].seq, recent[0].answer.as_str()),
+        (1, 7, "{\"st\":0}")
+    );
     j.close();
     // A size limit is the database's, not the service's; a newer schema is refused.
     let sized = workcell::journal::Retention {

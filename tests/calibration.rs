@@ -604,10 +604,42 @@ fn calibration_files_are_written_safely() {
         a,
         "previous file kept as a version"
     );
-    // An interrupted write (the temporary file cannot be completed) leaves the current file intact.
-    std::fs::create_dir_all(dir.join("cam.yml.tmp")).unwrap();
-    assert!(write_camera(&path, &a, 0.10, true).is_err());
+    // A write interrupted by a crash leaves its own half-written temporary file (`.NAME.PID.N.tmp`)
+    // and the current file intact; the next write uses a name of its own, and the leftover is no
+    // version.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let stale = dir.join(".cam.yml.999999.0.tmp");
+    std::fs::write(&stale, &text[..text.len() / 2]).unwrap();
     assert_eq!(CameraModel::load_yaml(&path).unwrap(), b);
+    write_camera(&path, &a, 0.10, true).unwrap();
+    assert_eq!(CameraModel::load_yaml(&path).unwrap(), a);
+    assert_eq!(std::fs::read_to_string(&stale).unwrap(), text[..text.len() / 2]);
+    let kept = workcell::calibrate::file::versions(&path).unwrap();
+    assert_eq!(kept.len(), 2, "{kept:?}");
+    assert_eq!(CameraModel::load_yaml(&kept[0].path).unwrap(), b);
+    std::fs::remove_file(&stale).unwrap();
+    // A current file that is not a regular file (a FIFO) is refused, not read: the write fails at
+    // once and leaves nothing behind.
+    let fifo = dir.join("fifo.yml");
+    assert!(std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
+    let e = write_camera(&fifo, &a, 0.10, true).unwrap_err().to_string();
+    assert!(e.contains("fifo.yml: not a regular file"), "{e}");
+    std::fs::remove_file(&fifo).unwrap();
+    let temps = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .ends_with(".tmp")
+        })
+        .count();
+    assert_eq!(temps, 0);
     // A half-written file is refused on load with the file and key named.
     let text = std::fs::read_to_string(&path).unwrap();
     std::fs::write(dir.join("half.yml"), &text[..text.len() / 2]).unwrap();
@@ -617,7 +649,6 @@ fn calibration_files_are_written_safely() {
     assert!(e.contains("half.yml") && e.contains("key"), "{e}");
     // Versions: the newest KEEP_VERSIONS, newest first (serials within one second), other files'
     // versions and look-alike names not listed; restore puts one back and keeps the current file.
-    std::fs::remove_dir_all(dir.join("cam.yml.tmp")).unwrap();
     std::fs::write(dir.join("cam.x20261215T120000.yml"), "not a version").unwrap();
     std::fs::write(dir.join("other.20261215T120000.yml"), "another file's version").unwrap();
     for k in 0..12 {

@@ -254,6 +254,46 @@ fn rule_errors_name_the_rule_and_position() {
     assert!(e.contains("unknown output variable `pressure`"), "{e}");
 }
 
+/// A rule nested 4,000 parentheses or 5,000 `not`s deep (issue 33: it overflowed the stack and
+/// aborted the service) is refused with its position in every format that holds rules; nesting up to
+/// the formulas' limit still loads.
+#[test]
+fn deeply_nested_rules_are_refused_in_every_format_not_a_stack_overflow() {
+    let base = std::fs::read_to_string(path("calibration/gripper.toml")).unwrap();
+    let fcl = std::fs::read_to_string(path("calibration/gripper.fcl")).unwrap();
+    let plain = "width_m is narrow and mass_kg is light and fragility is robust and confidence is low";
+    let deep = |n: usize, not: bool| {
+        if not {
+            format!("{}{plain}", "not ".repeat(n))
+        } else {
+            format!("{}{plain}{}", "(".repeat(n), ")".repeat(n))
+        }
+    };
+    let limit = fuzzy::expr::MAX_DEPTH;
+    for (n, not) in [(4000, false), (5000, true), (100_000, false), (limit + 1, false)] {
+        let bad = base.replacen(plain, &deep(n, not), 1);
+        let e = fuzzy::load_toml_str(&bad, "g.toml").unwrap_err();
+        assert_eq!(e.code(), workcell::error::ErrorCode::BadConfig, "{e}");
+        assert!(
+            e.to_string().contains(&format!("nested deeper than {limit}")),
+            "{e}"
+        );
+        let bad = fcl.replacen(plain, &deep(n, not), 1);
+        let e = fuzzy::load_str(&bad, fuzzy::Format::Fcl, "g.fcl").unwrap_err();
+        assert!(e.to_string().contains("nested deeper"), "fcl {n}: {e}");
+    }
+    // At the limit the rule loads and means what it says: the same command as without the nesting.
+    let nested = fuzzy::load_toml_str(&base.replacen(plain, &deep(limit, false), 1), "g.toml").unwrap();
+    let flat = fuzzy::load_toml_str(&base, "g.toml").unwrap();
+    let x = [0.03, 0.2, 0.1, 0.2];
+    assert_eq!(
+        nested.evaluate(&x).unwrap().outputs,
+        flat.evaluate(&x).unwrap().outputs
+    );
+    let sys = fuzzy::load_toml_str(&base.replacen(plain, &deep(limit - 1, true), 1), "g.toml");
+    assert!(sys.is_ok(), "{:?}", sys.err());
+}
+
 #[test]
 fn rules_with_not_or_parentheses_and_weights() {
     let s = fuzzy::load_toml_str(

@@ -957,3 +957,80 @@ fn too_uncertain_gates_on_the_total_sigma() {
     let why = refused.target.and_then(|t| t.reason).unwrap_or_default();
     assert!(why.contains("mostly extrinsics"), "{why}");
 }
+
+/// Every real image in the repository (the demo scene, AprilTag's own photos, OpenCV's chessboard
+/// views) through `analyze`, `locate` and `pick` under every threshold mode, with the demo cell's
+/// parts and robot and a camera of the image's size: an answer or a documented refusal, never a
+/// panic or `INTERNAL` (issue 33: AprilTag's photo 34085369442 panicked the blob splitter).
+#[test]
+fn every_real_image_is_analysed_located_and_picked_under_every_threshold_mode() {
+    use workcell::vision::threshold::Method;
+    let modes = [
+        Method::Fixed(128),
+        Method::Otsu,
+        Method::Valley,
+        Method::AdaptiveMean { block: 31, c: 5.0 },
+        Method::AdaptiveGaussian { block: 31, c: 5.0 },
+        Method::Flatten { radius_px: 40 },
+        Method::Auto { radius_px: 40 },
+        Method::Difference,
+        Method::Edges { radius_px: 40 },
+    ];
+    let mut images: Vec<PathBuf> = [
+        "images/demo",
+        "images/reference/apriltag_photos",
+        "images/reference/opencv_chessboard",
+    ]
+    .iter()
+    .flat_map(|d| std::fs::read_dir(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(d)).unwrap())
+    .map(|e| e.unwrap().path())
+    .filter(|p| p.extension().is_some_and(|x| x == "png" || x == "jpg"))
+    .collect();
+    images.sort();
+    assert!(images.len() >= 17, "{images:?}");
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let load = || Cell::load(&root.join("calibration/cells/demo.toml")).unwrap();
+    let base = load();
+    let mut det = workcell::vision::TagDetector::new(&base.tags.detector).unwrap();
+    let (mut answered, mut refused) = (0, std::collections::BTreeMap::<String, usize>::new());
+    for path in &images {
+        let bytes = std::fs::read(path).unwrap();
+        let img = workcell::vision::decode_grey(&bytes).unwrap();
+        let mut cell = load();
+        let s = img.width as f64 / 1280.0;
+        cell.camera.width_px = img.width as u32;
+        cell.camera.height_px = img.height as u32;
+        (cell.camera.fx_px, cell.camera.fy_px) = (base.camera.fx_px * s, base.camera.fy_px * s);
+        (cell.camera.cx_px, cell.camera.cy_px) = (img.width as f64 / 2.0, img.height as f64 / 2.0);
+        let plane = cell.camera_from_plane(None).unwrap();
+        for mode in modes {
+            cell.vision.threshold = mode;
+            let what = format!("{} {mode:?}", path.display());
+            let mut note = |code: Option<workcell::error::ErrorCode>| {
+                assert_ne!(code, Some(workcell::error::ErrorCode::Internal), "{what}");
+                match code {
+                    None => answered += 1,
+                    Some(c) => *refused.entry(c.as_str().to_string()).or_default() += 1,
+                }
+            };
+            note(
+                workcell::perception::analyze(&cell, &img, &plane)
+                    .err()
+                    .map(|e| e.code()),
+            );
+            note(
+                workcell::perception::locate(&cell, &mut det, &img, &plane)
+                    .err()
+                    .map(|e| e.code()),
+            );
+            let plan = workcell::pick::plan_encoded(&cell, &mut det, &bytes, &PickRequest::default());
+            note(plan.err().map(|e| e.code()));
+        }
+    }
+    eprintln!(
+        "{} images × {} modes × 3: {answered} answered, refused {refused:?}",
+        images.len(),
+        modes.len()
+    );
+    assert!(answered > 0);
+}

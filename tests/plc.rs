@@ -147,7 +147,7 @@ async fn get(addr: std::net::SocketAddr, path: &str) -> Answer {
 async fn push(addr: std::net::SocketAddr, camera: &str, png: &[u8]) {
     let mut s = TcpStream::connect(addr).await.unwrap();
     let mut req = format!(
-        "PUT /v1/cameras/{camera}/frame HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+        "PUT /v1/cameras/{camera}/frame HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
         png.len()
     )
     .into_bytes();
@@ -297,7 +297,7 @@ path = "no/such/folder"
     let mut s = TcpStream::connect(addr).await.unwrap();
     let png = demo_png();
     let mut req = format!(
-        "POST /v1/pick HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+        "POST /v1/pick HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
         png.len()
     )
     .into_bytes();
@@ -335,10 +335,11 @@ path = "no/such/folder"
     assert_eq!(st(&a), ErrorCode::UnknownCamera.numeric() as u64);
     let a = get(addr, "/v1/plc/result?seq=999").await;
     assert_eq!(st(&a), ErrorCode::NotFound.numeric() as u64);
+    // The last answered seq is 5: a camera the cell does not have is refused before the store.
     let status = get(addr, "/v1/plc/status").await.json();
     assert_eq!(
         (status["seq"].as_u64(), status["state"].as_u64()),
-        (Some(6), Some(2))
+        (Some(5), Some(2))
     );
     std::fs::remove_dir_all(&frames).ok();
 }
@@ -618,20 +619,24 @@ fn value(w: &[u16], low_first: bool, int_scale: Option<f64>) -> f64 {
     }
 }
 
-/// The demo cell with a folder camera of the demo image and `[modbus]` set to `modbus` (TOML lines),
-/// served over HTTP and Modbus TCP on loopback ports.
-async fn serve_modbus(tag: &str, modbus: &str) -> (std::net::SocketAddr, std::net::SocketAddr) {
+/// The demo cell with a folder camera of the demo image and `[modbus]` set to `modbus` (TOML lines).
+fn modbus_cell(tag: &str, modbus: &str) -> PathBuf {
     let frames = std::env::temp_dir().join(format!("workcell_modbus_frames_{tag}_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&frames);
     std::fs::create_dir_all(&frames).unwrap();
     std::fs::write(frames.join("a.png"), demo_png()).unwrap();
-    let cell = cell_with_cameras(
+    cell_with_cameras(
         &format!("modbus_{tag}"),
         &format!(
             "[[cameras]]\nid = \"table\"\nsource = \"folder\"\npath = \"{}\"\ninterval_ms = 50\n\n[[cameras]]\nid = \"station\"\nsource = \"push\"\n\n[modbus]\n{modbus}\n",
             frames.display()
         ),
-    );
+    )
+}
+
+/// `modbus_cell` served over HTTP and Modbus TCP on loopback ports.
+async fn serve_modbus(tag: &str, modbus: &str) -> (std::net::SocketAddr, std::net::SocketAddr) {
+    let cell = modbus_cell(tag, modbus);
     let st = AppState::new(Cell::load(&cell).unwrap(), quiet()).unwrap();
     let http = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let mb = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
@@ -844,6 +849,254 @@ async fn a_modbus_plc_triggers_waits_and_reads_the_pick_in_every_encoding() {
     }
     // A pick takes milliseconds and the read after the trigger well under one: busy was seen.
     assert!(saw_busy >= 1, "busy seen in {saw_busy} of 3 settings");
+}
+
+/// An MBAP frame: transaction `tid`, protocol 0, unit 1, `pdu`.
+fn mbap(tid: u16, pdu: &[u8]) -> Vec<u8> {
+    let mut f = tid.to_be_bytes().to_vec();
+    f.extend([0, 0]);
+    f.extend(u16::try_from(pdu.len() + 1).unwrap().to_be_bytes());
+    f.push(1);
+    f.extend_from_slice(pdu);
+    f
+}
+
+/// A function-16 PDU: `count` registers at `addr`, the byte count `bytes`, the data `words`.
+fn write_pdu(addr: u16, count: u16, bytes: u8, words: &[u16]) -> Vec<u8> {
+    let mut p = vec![0x10];
+    p.extend(addr.to_be_bytes());
+    p.extend(count.to_be_bytes());
+    p.push(bytes);
+    p.extend(words.iter().flat_map(|w| w.to_be_bytes()));
+    p
+}
+
+/// Sends `frame` on `s` and reads one answer: its PDU, once its header echoed the transaction id,
+/// protocol 0 and the unit id.
+async fn mb_raw(s: &mut TcpStream, frame: &[u8]) -> Vec<u8> {
+    s.write_all(frame).await.unwrap();
+    let mut head = [0u8; 7];
+    tokio::time::timeout(Duration::from_secs(5), s.read_exact(&mut head))
+        .await
+        .expect("an answer")
+        .unwrap();
+    assert_eq!((&head[..4], head[6]), (&frame[..4], frame[6]), "{head:?}");
+    let mut pdu = vec![0u8; usize::from(u16::from_be_bytes([head[4], head[5]])) - 1];
+    s.read_exact(&mut pdu).await.unwrap();
+    pdu
+}
+
+/// Whether the server closed `s` (end of stream or reset) within `ms`; an answer is a failure.
+async fn closed_within<R: AsyncReadExt + Unpin>(s: &mut R, ms: u64) -> bool {
+    let mut b = [0u8; 64];
+    match tokio::time::timeout(Duration::from_millis(ms), s.read(&mut b)).await {
+        Ok(Ok(0)) | Ok(Err(_)) => true,
+        Ok(Ok(n)) => panic!("an answer instead of a close: {:?}", &b[..n]),
+        Err(_) => false,
+    }
+}
+
+/// A TCP connection to `to` from the loopback address 127.0.0.`host`.
+async fn connect_from(host: u8, to: std::net::SocketAddr) -> TcpStream {
+    let s = tokio::net::TcpSocket::new_v4().unwrap();
+    s.bind(std::net::SocketAddr::from(([127, 0, 0, host], 0)))
+        .unwrap();
+    s.connect(to).await.unwrap()
+}
+
+#[tokio::test]
+async fn idle_and_trickling_modbus_clients_are_evicted_and_closed_while_the_plc_is_served() {
+    use tokio_modbus::client::{tcp, Writer};
+    use tokio_modbus::Slave;
+    // `MAX_CONNECTIONS` and `PER_CLIENT` of `src/http/modbus.rs` (README, Modbus TCP).
+    const MAX_CONNECTIONS: usize = 16;
+    const PER_CLIENT: usize = 4;
+    let (_http, mb) = serve_modbus("lockout", "").await;
+    // 16 idle connections (four from each of 127.0.0.2–5), then 16 that trickle a read request one
+    // byte a second (from 127.0.0.6–9): twice the server's limit.
+    let mut idle = Vec::new();
+    for i in 0..16u8 {
+        idle.push(connect_from(2 + i / 4, mb).await);
+    }
+    let mut trickling = Vec::new();
+    for i in 0..16u8 {
+        let (r, mut w) = connect_from(6 + i / 4, mb).await.into_split();
+        let request = mbap(1, &[3, 0, 0, 0, 1]);
+        tokio::spawn(async move {
+            for b in request {
+                if w.write_all(&[b]).await.is_err() {
+                    break;
+                }
+                tokio::time::sleep(Duration::from_secs(1)).await;
+            }
+        });
+        trickling.push(r);
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    // The PLC (127.0.0.1) connects and is served: its write reads back.
+    let mut plc = tcp::connect_slave(mb, Slave(1)).await.unwrap();
+    plc.write_single_register(1, 42).await.unwrap().unwrap();
+    assert_eq!(mb_read(&mut plc, 0, 4).await.unwrap(), vec![0, 42, 0, 0]);
+    // The oldest that never sent a request were evicted: every idle one and one trickling one.
+    for (i, s) in idle.iter_mut().enumerate() {
+        assert!(closed_within(s, 2000).await, "idle connection {i} evicted");
+    }
+    let mut open = Vec::new();
+    for s in &mut trickling {
+        if !closed_within(s, 100).await {
+            open.push(s);
+        }
+    }
+    // The PLC and the newest trickling ones hold the server's seats (15 unless they timed out).
+    assert!(
+        (1..MAX_CONNECTIONS).contains(&open.len()),
+        "{} trickling ones open",
+        open.len()
+    );
+    // Bytes are not requests: the trickling ones are closed 5 s after they opened, unanswered.
+    for s in open {
+        assert!(closed_within(s, 15_000).await, "a trickling connection closed");
+    }
+    // Connections from the PLC's own address that never send a request evict each other, not the PLC.
+    let mut same_host = Vec::new();
+    for _ in 0..PER_CLIENT + 2 {
+        same_host.push(connect_from(1, mb).await);
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let mut seated = 0;
+    for s in &mut same_host {
+        seated += usize::from(!closed_within(s, 100).await);
+    }
+    assert_eq!(seated, PER_CLIENT - 1, "the PLC keeps one of its address's seats");
+    assert_eq!(mb_read(&mut plc, 0, 4).await.unwrap(), vec![0, 42, 0, 0]);
+}
+
+#[tokio::test]
+async fn a_modbus_client_with_a_bad_mbap_header_is_closed_at_once() {
+    use tokio_modbus::client::tcp;
+    use tokio_modbus::Slave;
+    let (_http, mb) = serve_modbus("badheader", "").await;
+    let read = mbap(1, &[3, 0, 0, 0, 1]);
+    let mut protocol_1 = read.clone();
+    protocol_1[3] = 1;
+    let cases: [(&str, Vec<u8>); 6] = [
+        // A header only: tokio-modbus alone waits for the whole frame before it reads the protocol id.
+        ("protocol id 1", protocol_1[..7].to_vec()),
+        ("length 65535", vec![0, 1, 0, 0, 0xff, 0xff]),
+        ("length 0", vec![0, 1, 0, 0, 0, 0, 1]),
+        ("length 1", vec![0, 1, 0, 0, 0, 1, 1]),
+        ("length 300", vec![0, 1, 0, 0, 0x01, 0x2c, 1]),
+        ("length 255, function 3", vec![0, 1, 0, 0, 0, 0xff, 1, 3]),
+    ];
+    for (what, bytes) in cases {
+        let mut s = TcpStream::connect(mb).await.unwrap();
+        s.write_all(&bytes).await.unwrap();
+        // At once: well within 2 s (the idle close would be 5 s away).
+        assert!(closed_within(&mut s, 2000).await, "{what}: closed");
+    }
+    // A good header on its own connection is answered.
+    let mut s = TcpStream::connect(mb).await.unwrap();
+    assert_eq!(mb_raw(&mut s, &read).await, vec![3, 2, 0, 0]);
+    let mut ctx = tcp::connect_slave(mb, Slave(1)).await.unwrap();
+    assert_eq!(mb_read(&mut ctx, 0, 2).await.unwrap(), vec![0, 0]);
+}
+
+#[tokio::test]
+async fn a_modbus_write_of_too_many_registers_is_exception_03_and_the_connection_stays_usable() {
+    let (_http, mb) = serve_modbus("toomany", "").await;
+    let mut s = TcpStream::connect(mb).await.unwrap();
+    // seq 42 into the command block.
+    let ok = mb_raw(&mut s, &mbap(1, &write_pdu(1, 1, 2, &[42]))).await;
+    assert_eq!(ok, vec![0x10, 0, 1, 0, 1]);
+    // Trigger seq 5 with 124 registers (a 255-byte MBAP length), 127 (the most a byte count can
+    // carry), a count over 127 without its data, a count the byte count does not match, and 32768
+    // registers: each is exception 03 and writes nothing (tokio-modbus alone closes the connection).
+    let mut block = vec![0u16; 127];
+    block[..2].copy_from_slice(&[1, 5]);
+    let cases: [(&str, Vec<u8>); 5] = [
+        ("124", write_pdu(0, 124, 248, &block[..124])),
+        ("127", write_pdu(0, 127, 254, &block)),
+        ("200 without data", write_pdu(0, 200, 0, &[])),
+        ("2 with 3 bytes", [write_pdu(0, 2, 3, &[1, 5]), vec![0]].concat()),
+        ("32768", write_pdu(0, 0x8000, 0, &[])),
+    ];
+    for (i, (what, pdu)) in cases.into_iter().enumerate() {
+        let answer = mb_raw(&mut s, &mbap(10 + i as u16, &pdu)).await;
+        assert_eq!(answer, vec![0x90, 0x03], "{what}");
+    }
+    // Functions 15 and 23 are not served, whatever their counts (65535 coils in no bytes, 32768
+    // registers): exception 01.
+    let coils = mb_raw(&mut s, &mbap(15, &[0x0f, 0, 0, 0xff, 0xff, 0])).await;
+    assert_eq!(coils, vec![0x8f, 0x01]);
+    let rw = mb_raw(&mut s, &mbap(16, &[0x17, 0, 0, 0, 1, 0, 0, 0x80, 0, 0])).await;
+    assert_eq!(rw, vec![0x97, 0x01]);
+    // The same connection reads: nothing was written or triggered.
+    let regs = mb_raw(&mut s, &mbap(20, &[3, 0, 0, 0, 4])).await;
+    assert_eq!(regs, vec![3, 8, 0, 0, 0, 42, 0, 0, 0, 0]);
+    let handshake = mb_raw(&mut s, &mbap(21, &[3, 0, 20, 0, 1])).await;
+    assert_eq!(handshake, vec![3, 2, 0, 0], "no answer yet: echo_seq 0");
+    // The largest write in range (123) goes through to the service (02: past the command block).
+    let max = mb_raw(&mut s, &mbap(22, &write_pdu(0, 123, 246, &block[..123]))).await;
+    assert_eq!(max, vec![0x90, 0x02]);
+}
+
+#[test]
+fn modbus_allow_entries_are_addresses_and_prefixes_and_a_bad_one_is_bad_config() {
+    let m = |tag: &str, allow: &str| Cell::load(&modbus_cell(tag, allow)).map(|c| c.modbus.unwrap());
+    let ip = |s: &str| s.parse::<std::net::IpAddr>().unwrap();
+    let default = m("allow_default", "").unwrap();
+    assert!(default.allows(ip("127.0.0.1")) && default.allows(ip("127.9.8.7")) && default.allows(ip("::1")));
+    assert!(!default.allows(ip("10.0.0.1")) && !default.allows(ip("::2")));
+    let some = m(
+        "allow_some",
+        r#"allow = ["10.0.0.0/8", "192.168.1.20", "fd00::/8", " 0.0.0.0/32 "]"#,
+    )
+    .unwrap();
+    for (a, want) in [
+        ("10.200.3.4", true),
+        ("::ffff:10.1.2.3", true),
+        ("11.0.0.1", false),
+        ("192.168.1.20", true),
+        ("192.168.1.21", false),
+        ("fd12::1", true),
+        ("fe80::1", false),
+        ("127.0.0.1", false),
+        ("0.0.0.0", true),
+    ] {
+        assert_eq!(some.allows(ip(a)), want, "{a}");
+    }
+    let every = m("allow_every", r#"allow = ["0.0.0.0/0", "::/0"]"#).unwrap();
+    assert!(every.allows(ip("203.0.113.9")) && every.allows(ip("2001:db8::1")));
+    for (i, bad) in [
+        "[\"10.0.0.0/33\"]",
+        "[\"localhost\"]",
+        "[\"::1/129\"]",
+        "[\"10.0.0.0/\"]",
+        "[\"10.0.0.0/+8\"]",
+        "[]",
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let e = m(&format!("allow_bad{i}"), &format!("allow = {bad}")).unwrap_err();
+        assert_eq!(e.code(), ErrorCode::BadConfig, "{bad}");
+        assert!(e.to_string().contains("modbus.allow"), "{bad}: {e}");
+    }
+}
+
+#[tokio::test]
+async fn a_modbus_client_outside_the_allow_list_is_closed_at_once() {
+    let (_http, mb) = serve_modbus("allow_remote", r#"allow = ["10.0.0.0/8", "127.0.0.2"]"#).await;
+    // 127.0.0.1 is not listed: closed unanswered.
+    let mut s = TcpStream::connect(mb).await.unwrap();
+    let _ = s.write_all(&mbap(1, &[3, 0, 0, 0, 1])).await;
+    assert!(closed_within(&mut s, 2000).await, "127.0.0.1 closed");
+    // 127.0.0.2 is: served.
+    let mut listed = connect_from(2, mb).await;
+    assert_eq!(
+        mb_raw(&mut listed, &mbap(2, &[3, 0, 0, 0, 2])).await,
+        vec![3, 4, 0, 0, 0, 0]
+    );
 }
 
 /// Polls the handshake until `seq` is done; returns [echo_seq, state, status, busy_seq].
@@ -1106,7 +1359,7 @@ fn a_version_1_journal_file_is_migrated_in_place() {
         .unwrap();
     }
     let j = workcell::journal::Journal::open(&file, "demo", Default::default()).unwrap();
-    assert_eq!(j.plc_answer(9, 64).unwrap().as_deref(), Some("nine"));
+    assert_eq!(answer_of(&j, 9).as_deref(), Some("nine"));
     j.close();
     let c = rusqlite::Connection::open(&file).unwrap();
     let v: String = c
@@ -1124,6 +1377,13 @@ fn a_version_1_journal_file_is_migrated_in_place() {
         .unwrap();
     assert_eq!((v.as_str(), idx), ("2", 1));
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The answer of `seq` among the journal's last 64 PLC answers (what the service reads back at
+/// start-up).
+fn answer_of(j: &workcell::journal::Journal, seq: u64) -> Option<String> {
+    let rows = j.plc_recent(64).unwrap();
+    rows.into_iter().find(|r| r.seq == seq).map(|r| r.answer)
 }
 
 /// 70 PLC answers of cell `demo` and an HTTP row: the last 64 PLC answers answer a retry.
@@ -1152,21 +1412,11 @@ fn recent_window(at: &Path) {
     }
     // An HTTP pick row does not count as a PLC answer.
     j.write_sync(row(3, "pick")).unwrap();
-    assert_eq!(
-        j.plc_answer(70, 64).unwrap().as_deref(),
-        Some("{\"st\":0,\"seq\":70}")
-    );
-    assert_eq!(
-        j.plc_answer(7, 64).unwrap().as_deref(),
-        Some("{\"st\":0,\"seq\":7}")
-    );
-    assert_eq!(
-        j.plc_answer(6, 64).unwrap(),
-        None,
-        "seq 6 is the 65th newest PLC answer"
-    );
-    assert_eq!(j.plc_answer(3, 64).unwrap(), None);
-    assert_eq!(j.plc_answer(500, 64).unwrap(), None, "another cell's answer");
+    assert_eq!(answer_of(&j, 70).as_deref(), Some("{\"st\":0,\"seq\":70}"));
+    assert_eq!(answer_of(&j, 7).as_deref(), Some("{\"st\":0,\"seq\":7}"));
+    assert_eq!(answer_of(&j, 6), None, "seq 6 is the 65th newest PLC answer");
+    assert_eq!(answer_of(&j, 3), None);
+    assert_eq!(answer_of(&j, 500), None, "another cell's answer");
     let mine = workcell::journal::Query {
         cell: Some("demo".into()),
         limit: 1000,

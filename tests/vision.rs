@@ -610,3 +610,76 @@ mod image_units_1 {
         }
     }
 }
+
+/// A mask of random discs and rectangles (some overlapping, some touching the border) and noise.
+fn random_mask(seed: u64, w: usize, h: usize) -> GreyImage {
+    let mut s = seed | 1;
+    let mut next = move |n: usize| {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s % n.max(1) as u64) as usize
+    };
+    let mut img = GreyImage::new(w, h, 0);
+    for _ in 0..1 + next(6) {
+        let (cx, cy, r) = (next(w), next(h), 2 + next(w / 3));
+        let disc = next(2) == 0;
+        for y in cy.saturating_sub(r)..(cy + r).min(h) {
+            for x in cx.saturating_sub(r)..(cx + r).min(w) {
+                let (dx, dy) = (x as f64 - cx as f64, y as f64 - cy as f64);
+                if !disc || dx * dx + dy * dy <= (r * r) as f64 {
+                    img.set(x, y, 255);
+                }
+            }
+        }
+    }
+    for _ in 0..next(w * h / 20) {
+        let (x, y) = (next(w), next(h));
+        img.set(x, y, if next(2) == 0 { 0 } else { 255 });
+    }
+    img
+}
+
+#[test]
+fn the_random_masks_make_splits() {
+    let mut n = 0;
+    for seed in 1..200u64 {
+        let mask = random_mask(seed * 7919, 80, 64);
+        for blob in find_blobs(&mask, false, 1).unwrap() {
+            if let Some(split) = workcell::vision::blobs::Splitter::new(&blob, false).unwrap() {
+                n += usize::from(split.pieces(2).unwrap().is_some());
+            }
+        }
+    }
+    assert!(
+        n >= 10,
+        "only {n} of the random blobs split in two: the property test would test little"
+    );
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// Any mask: every blob's splitter gives, for every k, nothing or k pieces that lie inside the
+    /// blob (issue 33: a window whose first-ranked maximum was not its highest overran the bucket
+    /// array). No panic, whatever the mask.
+    #[test]
+    fn the_splitter_takes_any_mask_and_its_pieces_lie_inside_the_blob(seed in 1u64.., w in 8usize..96, h in 8usize..96, eight in proptest::bool::ANY) {
+        let mask = random_mask(seed, w, h);
+        for blob in find_blobs(&mask, eight, 1).unwrap() {
+            let Some(split) = workcell::vision::blobs::Splitter::new(&blob, eight).unwrap() else { continue };
+            for k in 2..6 {
+                let Some(pieces) = split.pieces(k).unwrap() else { continue };
+                proptest::prop_assert_eq!(pieces.len(), k);
+                let total: f64 = pieces.iter().map(|p| p.area_px).sum();
+                proptest::prop_assert!(total <= blob.area_px + 1e-9, "{} > {}", total, blob.area_px);
+                for p in &pieces {
+                    proptest::prop_assert!(p.area_px > 0.0);
+                    let [bx, by, bw, bh] = blob.bbox_px;
+                    let c = p.centroid_px;
+                    proptest::prop_assert!(c[0] >= bx as f64 - 0.5 && c[0] <= (bx + bw) as f64 + 0.5);
+                    proptest::prop_assert!(c[1] >= by as f64 - 0.5 && c[1] <= (by + bh) as f64 + 0.5);
+                }
+            }
+        }
+    }
+}

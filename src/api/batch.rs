@@ -208,11 +208,25 @@ struct SidecarRequest {
     current_deg: Option<serde_json::Value>,
 }
 
+/// A recorded answer. `target` and `joints_deg` are compared only when the record has them: a PLC
+/// row's record is its status alone (its joints are rounded to 0.01°), so `None` means "not
+/// recorded", `Some(None)` "recorded as none".
 #[derive(Debug, Clone, Deserialize)]
 struct Recorded {
     status: String,
-    target: Option<String>,
-    joints_deg: Option<Vec<f64>>,
+    #[serde(default, deserialize_with = "present")]
+    target: Option<Option<String>>,
+    #[serde(default, deserialize_with = "present")]
+    joints_deg: Option<Option<Vec<f64>>>,
+}
+
+/// A key that is present (its value may be null): `Some`; an absent key stays the default `None`.
+fn present<'de, D, T>(d: D) -> Result<Option<Option<T>>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    Option::<T>::deserialize(d).map(Some)
 }
 
 /// A replayed joint target equals the recorded one within this (deg; the JSON round trip is exact,
@@ -350,16 +364,20 @@ fn evaluate(
         let now_target = plan.target.as_ref().map(|t| t.name.clone());
         let now_joints = plan.grasp.as_ref().map(|g| g.joints_deg.clone());
         let same_joints = match (&r.joints_deg, &now_joints) {
-            (Some(a), Some(b)) => {
+            (None, _) | (Some(None), None) => true,
+            (Some(Some(a)), Some(b)) => {
                 a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= REPLAY_JOINTS_DEG)
             }
-            (None, None) => true,
             _ => false,
         };
-        if r.target != now_target || !same_joints {
+        let same_target = r.target.as_ref().is_none_or(|t| *t == now_target);
+        if !same_target || !same_joints {
             line.failures.push(format!(
                 "answer changed: target {:?} → {:?}, joints {:?} → {:?}",
-                r.target, now_target, r.joints_deg, now_joints
+                r.target.clone().flatten(),
+                now_target,
+                r.joints_deg.clone().flatten(),
+                now_joints
             ));
         }
     }

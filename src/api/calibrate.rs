@@ -260,10 +260,7 @@ fn calibrate_and_replace(
         &cal.std_dev,
         req.force,
     )
-    .map_err(|e| {
-        let absolute = cell.camera_file.display().to_string();
-        refuse(e.to_string().replace(&absolute, &cell.camera_ref))
-    })?;
+    .map_err(|e| refuse(named_as_cell(cell, &e.to_string())))?;
     Ok(CameraCalAnswer::new(
         &cal,
         &unreadable,
@@ -453,8 +450,21 @@ pub fn hand_eye(
     Ok(HandEyeAnswer::from(&he::calibrate_with(mode, &samples, camera)?))
 }
 
-/// `POST /v1/calibrate/hand-eye` against the cell (its robot and the shipped robots beside it).
+/// `POST /v1/calibrate/hand-eye` against the cell (its robot and the shipped robots beside it). The
+/// request names a robot, never a path: a client cannot make the service read a file of its choice
+/// (`/dev/zero` once could).
 pub fn calibrate_cell_hand_eye(cell: &Cell, req: HandEyeRequest) -> Result<HandEyeAnswer, Error> {
+    if let Some(r) = req.robot.as_deref() {
+        let name = !r.is_empty()
+            && r.chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        if !name {
+            return Err(Error::new(
+                ErrorCode::UnknownRobot,
+                format!("`{r}`: a robot name (letters, digits, `_` and `-`), not a path"),
+            ));
+        }
+    }
     let file = SampleFile {
         robot: req.robot,
         samples: req.samples,
@@ -621,16 +631,22 @@ pub struct RestoreRequest {
     pub version: String,
 }
 
+/// A camera file as listed: read once (a regular file under the size cap only, so a FIFO or a
+/// device named like a version neither blocks nor floods the listing), then parsed.
 fn describe(cell: &Cell, file: String, path: &Path, version: Option<(String, String)>) -> CalibrationFile {
-    let cam = crate::geometry::camera::CameraModel::load_yaml(path);
-    let rms_px = crate::calibrate::file::existing_rms(path);
+    use crate::config::file::{read_config_text, MAX_TEXT_BYTES};
+    let text = read_config_text(path, MAX_TEXT_BYTES);
+    let cam = text.as_ref().map_err(ToString::to_string).and_then(|t| {
+        crate::geometry::camera::CameraModel::from_yaml_str(t, &path.display().to_string())
+            .map_err(|e| e.to_string())
+    });
+    let rms_px = text.as_deref().ok().and_then(crate::calibrate::file::rms_of);
     let fits_cell = cam
         .as_ref()
         .is_ok_and(|c| (c.width_px, c.height_px) == (cell.camera.width_px, cell.camera.height_px));
     let (version, replaced_utc) = version.map_or((None, None), |(v, t)| (Some(v), Some(t)));
     let c = cam.as_ref().ok();
     CalibrationFile {
-        file,
         version,
         replaced_utc,
         width_px: c.map(|c| c.width_px),
@@ -642,10 +658,8 @@ fn describe(cell: &Cell, file: String, path: &Path, version: Option<(String, Str
         rms_px,
         fits_cell,
         // The message names the file by absolute path: answers name it as the cell does.
-        unreadable: cam.err().map(|e| {
-            e.to_string()
-                .replace(&path.display().to_string(), &cell.camera_ref)
-        }),
+        unreadable: cam.err().map(|e| e.replace(&path.display().to_string(), &file)),
+        file,
     }
 }
 
@@ -693,8 +707,22 @@ pub fn list_calibrations(cell: &Cell) -> Result<CalibrationsAnswer, Error> {
 
 /// `POST /v1/calibrations/restore`: puts a kept version back as the cell's camera file (the current
 /// file kept as a version). Refused (409) for a version of another image size or one that does not
-/// read as a camera; 404 for an unknown version.
+/// read as a camera; 404 for an unknown version. The checks and the write are one step under the
+/// calibration write lock, so concurrent restores (and calibration writes) run one after another,
+/// each answering what it did.
 pub fn restore_calibration(cell: &Cell, req: &RestoreRequest) -> Result<CalibrationsAnswer, Error> {
+    let lock = crate::calibrate::file::lock_writes();
+    restore_checked(&lock, cell, req)?;
+    drop(lock);
+    list_calibrations(cell)
+}
+
+/// Checks the version (listed, a camera file, the cell's image size) and puts it back.
+fn restore_checked(
+    lock: &crate::calibrate::file::WriteLock,
+    cell: &Cell,
+    req: &RestoreRequest,
+) -> Result<(), Error> {
     let listing = list_calibrations(cell)?;
     let Some(v) = listing
         .versions
@@ -728,9 +756,17 @@ pub fn restore_calibration(cell: &Cell, req: &RestoreRequest) -> Result<Calibrat
             cell.camera.height_px
         )));
     }
-    crate::calibrate::file::restore(&cell.camera_file, &req.version).map_err(|e| {
-        let absolute = cell.camera_file.display().to_string();
-        refuse(e.to_string().replace(&absolute, &cell.camera_ref))
-    })?;
-    list_calibrations(cell)
+    crate::calibrate::file::restore_held(lock, &cell.camera_file, &req.version)
+        .map_err(|e| refuse(named_as_cell(cell, &e.to_string())))
+}
+
+/// A write error's message with the camera file, and files beside it (its versions), named as the
+/// cell names them: answers carry no absolute paths.
+fn named_as_cell(cell: &Cell, message: &str) -> String {
+    let absolute = cell.camera_file.display().to_string();
+    let message = message.replace(&absolute, &cell.camera_ref);
+    match cell.camera_file.parent() {
+        Some(dir) => message.replace(&format!("{}/", dir.display()), &version_ref(cell, "")),
+        None => message,
+    }
 }

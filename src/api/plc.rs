@@ -113,6 +113,30 @@ fn partial(fields: impl IntoIterator<Item = (String, Value)>) -> Result<Partial,
     Ok(p)
 }
 
+/// A JSON object's members in order, a repeated key kept twice (a map would keep one of them, and a
+/// body with `seq` twice is not one request).
+struct Pairs(Vec<(String, Value)>);
+
+impl<'de> serde::Deserialize<'de> for Pairs {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Members;
+        impl<'de> serde::de::Visitor<'de> for Members {
+            type Value = Pairs;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a JSON object")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, mut m: A) -> Result<Pairs, A::Error> {
+                let mut out = Vec::new();
+                while let Some(kv) = m.next_entry::<String, Value>()? {
+                    out.push(kv);
+                }
+                Ok(Pairs(out))
+            }
+        }
+        d.deserialize_map(Members)
+    }
+}
+
 /// Either side's value, or both when they agree.
 fn one<T: PartialEq>(a: Option<T>, b: Option<T>, k: &str) -> Result<Option<T>, Error> {
     match (a, b) {
@@ -129,12 +153,9 @@ pub fn plc_request(query: Vec<(String, String)>, body: &[u8]) -> Result<PlcReque
     let b = if trimmed.is_empty() {
         Partial::default()
     } else if trimmed.starts_with(b"{") {
-        let v: Value = serde_json::from_slice(trimmed)
+        let Pairs(pairs) = serde_json::from_slice(trimmed)
             .map_err(|e| Error::new(ErrorCode::BadJson, format!("body: {e}")))?;
-        match v {
-            Value::Object(m) => partial(m)?,
-            _ => return Err(Error::new(ErrorCode::BadJson, "body: expected a JSON object")),
-        }
+        partial(pairs)?
     } else {
         let s = std::str::from_utf8(trimmed).map_err(|_| bad("body: neither JSON nor a form"))?;
         let mut pairs = Vec::new();

@@ -3,9 +3,21 @@
 //! `STEM.YYYYmmddTHHMMSS.EXT` (UTC, the moment it was replaced; `-1`, `-2`… when several are replaced
 //! within one second), the newest [`KEEP_VERSIONS`] kept. [`versions`] lists them, [`restore`] puts
 //! one back (the current file becoming a version in turn).
+//!
+//! Writes are serialised within the process ([`lock_writes`]: one lock for every calibration
+//! write, held from the checks a write makes to its rename), each through a temporary file of its
+//! own in the target's folder (`.NAME.PID.N.tmp`), written, fsync'd, renamed over the target, then
+//! the folder fsync'd: a reader always sees a complete file, the old or the new, and a write that
+//! answers success has put its own bytes in place. (Two concurrent restores once shared one
+//! `NAME.tmp`: one truncated what the other had just renamed into place.) Writers in other
+//! processes (the CLI beside the service) are not serialised, but their temporary files differ, so
+//! the file is still never partial.
 
 use crate::geometry::camera::CameraModel;
+use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Mutex, MutexGuard, PoisonError};
 
 /// Replaced versions kept per file; older ones are deleted when a new one is made.
 pub const KEEP_VERSIONS: usize = 10;
@@ -25,9 +37,53 @@ pub enum WriteError {
     },
 }
 
+/// The one lock of calibration writes in this process (see the module).
+static WRITES: Mutex<()> = Mutex::new(());
+
+/// Proof that [`lock_writes`] is held: the `_held` functions take it, so a caller can make its own
+/// checks and the write under one lock.
+pub struct WriteLock {
+    _guard: MutexGuard<'static, ()>,
+}
+
+/// Takes the calibration write lock (waiting for a write in progress). A writer that panicked left
+/// no partial file (see the module), so a poisoned lock is taken as it is.
+pub fn lock_writes() -> WriteLock {
+    WriteLock {
+        _guard: WRITES.lock().unwrap_or_else(PoisonError::into_inner),
+    }
+}
+
+/// The most bytes of a calibration file read here (a camera YAML, a hand-eye answer, a background
+/// PNG): 64 MiB, as `config::file::MAX_IMAGE_BYTES`.
+pub const MAX_FILE_BYTES: u64 = 64 << 20;
+
+/// The bytes of `path` if it is a regular file of at most [`MAX_FILE_BYTES`]: a FIFO or a device
+/// named like a calibration file is refused, not read. (The cell's files go through
+/// `config::file`, which also opens non-blocking; this floor lies below `config` and reads only
+/// files in the camera's folder, which the service itself writes.)
+fn read_regular(path: &Path) -> std::io::Result<Vec<u8>> {
+    let what = |why: String| std::io::Error::other(format!("{}: {why}", path.display()));
+    if !std::fs::metadata(path)?.is_file() {
+        return Err(what("not a regular file".into()));
+    }
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)?
+        .take(MAX_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(what(format!("larger than {MAX_FILE_BYTES} bytes")));
+    }
+    Ok(bytes)
+}
+
 /// Reads the `avg_reprojection_error` of an existing OpenCV calibration file, if any.
 pub fn existing_rms(path: &Path) -> Option<f64> {
-    let text = std::fs::read_to_string(path).ok()?;
+    rms_of(std::str::from_utf8(&read_regular(path).ok()?).ok()?)
+}
+
+/// The `avg_reprojection_error` of a calibration file's text, if it states one.
+pub fn rms_of(text: &str) -> Option<f64> {
     text.lines().find_map(|l| {
         l.trim()
             .strip_prefix("avg_reprojection_error:")
@@ -36,8 +92,8 @@ pub fn existing_rms(path: &Path) -> Option<f64> {
 }
 
 /// Writes `camera` (with its RMS) to `path`: refuses to replace a file with a lower RMS unless `force`;
-/// the old file is kept as a version (see the module); the write goes to `path.tmp` first and is renamed into place, so
-/// an interrupted write leaves the previous file intact.
+/// the old file is kept as a version (see the module); the write goes to a temporary file first and
+/// is renamed into place, so an interrupted write leaves the previous file intact.
 pub fn write_camera(path: &Path, camera: &CameraModel, rms_px: f64, force: bool) -> Result<(), WriteError> {
     write_camera_with_sigma(path, camera, rms_px, &[], force)
 }
@@ -57,6 +113,7 @@ pub fn write_camera_with_sigma(
         file: file.clone(),
         reason: e.to_string(),
     };
+    let lock = lock_writes();
     if path.exists() && !force {
         if let Some(old) = existing_rms(path) {
             if old <= rms_px {
@@ -77,25 +134,58 @@ pub fn write_camera_with_sigma(
             d.join(", ")
         ));
     }
-    write_atomic(path, text.as_bytes()).map_err(io)
+    write_atomic_held(&lock, path, text.as_bytes()).map_err(io)
 }
 
-/// Atomic replace; the previous content, if any, is kept as a version (see the module).
+/// Atomic replace under the write lock; the previous content, if any, is kept as a version (see
+/// the module).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    use std::io::Write;
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
-    ));
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-    }
+    write_atomic_held(&lock_writes(), path, bytes)
+}
+
+/// [`write_atomic`] with the write lock already held.
+pub fn write_atomic_held(_lock: &WriteLock, path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     if path.exists() {
         keep_version(path)?;
     }
-    std::fs::rename(&tmp, path)
+    replace_with(path, bytes)
+}
+
+/// Temporary files made by this process so far (their names' `N`).
+static TEMPS: AtomicU64 = AtomicU64::new(0);
+
+/// The folder of `path` (`.` for a bare name).
+fn folder(path: &Path) -> &Path {
+    path.parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+}
+
+/// Puts `bytes` at `path` atomically: a new temporary file of this write's own beside it (created
+/// exclusively), written and fsync'd, renamed over `path`, then the folder fsync'd so the rename
+/// survives a crash. The temporary file is removed when any step fails.
+fn replace_with(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let n = TEMPS.fetch_add(1, Ordering::Relaxed);
+    let tmp = folder(path).join(format!(".{name}.{}.{n}.tmp", std::process::id()));
+    let written = (|| {
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written?;
+    std::fs::File::open(folder(path))?.sync_all()
 }
 
 /// One kept version of a file.
@@ -140,10 +230,7 @@ fn version_stamp<'a>(path: &Path, name: &'a str) -> Option<&'a str> {
 
 /// The kept versions of `path`, newest first.
 pub fn versions(path: &Path) -> std::io::Result<Vec<Version>> {
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let dir = folder(path);
     let mut out = Vec::new();
     let entries = match std::fs::read_dir(dir) {
         Ok(e) => e,
@@ -211,10 +298,7 @@ fn keep_version(path: &Path) -> std::io::Result<()> {
         .unwrap_or(0);
     let (stem, ext) = stem_ext(path);
     let stamp = utc_stamp(now);
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let dir = folder(path);
     // Within one second: one past the highest serial of that second (never a freed lower one, so
     // the names keep their order after pruning).
     let serials: Vec<u64> = versions(path)?
@@ -232,7 +316,7 @@ fn keep_version(path: &Path) -> std::io::Result<()> {
         None => dir.join(format!("{stem}.{stamp}.{ext}")),
         Some(k) => dir.join(format!("{stem}.{stamp}-{}.{ext}", k + 1)),
     };
-    std::fs::copy(path, &target)?;
+    replace_with(&target, &read_regular(path)?)?;
     for old in versions(path)?.into_iter().skip(KEEP_VERSIONS) {
         std::fs::remove_file(old.path)?;
     }
@@ -242,6 +326,12 @@ fn keep_version(path: &Path) -> std::io::Result<()> {
 /// Puts version `name` (one [`versions`] lists) back in place of `path`, atomically; the current file
 /// becomes a version in turn.
 pub fn restore(path: &Path, name: &str) -> Result<(), WriteError> {
+    restore_held(&lock_writes(), path, name)
+}
+
+/// [`restore`] with the write lock already held (so the caller's checks of the version and the
+/// restore are one step to other writers).
+pub fn restore_held(lock: &WriteLock, path: &Path, name: &str) -> Result<(), WriteError> {
     let file = path.display().to_string();
     let io = |e: std::io::Error| WriteError::Io {
         file: file.clone(),
@@ -255,6 +345,6 @@ pub fn restore(path: &Path, name: &str) -> Result<(), WriteError> {
             file: file.clone(),
             version: name.to_string(),
         })?;
-    let bytes = std::fs::read(&v.path).map_err(io)?;
-    write_atomic(path, &bytes).map_err(io)
+    let bytes = read_regular(&v.path).map_err(io)?;
+    write_atomic_held(lock, path, &bytes).map_err(io)
 }

@@ -249,9 +249,18 @@ pub struct ServeArgs {
     /// Per-request time limit, seconds.
     #[arg(long, default_value_t = 10.0)]
     pub timeout_s: f64,
-    /// Open connections at most (one more is closed at once).
+    /// Open connections at most (beyond it a new one closes the longest-idle one, or is closed at
+    /// once when all are busy).
     #[arg(long, default_value_t = 256)]
     pub max_connections: usize,
+    /// Open connections from one client address at most.
+    #[arg(long, default_value_t = 64)]
+    pub max_connections_per_client: usize,
+    /// A host name this service answers to besides IP addresses and localhost (repeatable): bound
+    /// to loopback, another `Host` is refused (DNS rebinding); a POST from a browser page is taken
+    /// only from this service's own origin or one of these names.
+    #[arg(long = "allow-host")]
+    pub allow_hosts: Vec<String>,
     /// Seconds a client has to send a request's headers before its connection is closed.
     #[arg(long, default_value_t = 10.0)]
     pub header_timeout_s: f64,
@@ -272,6 +281,11 @@ pub struct ServeArgs {
     /// beyond).
     #[arg(long, default_value_t = 5000)]
     pub plc_timeout_ms: u64,
+    /// Seconds a PLC answer is replayed to the same request (a retry: same camera, seq, target,
+    /// joints); after that the seq starts a new pick, and within it the same seq with another
+    /// request is refused SEQ_REUSED (1–86400).
+    #[arg(long, default_value_t = 60.0)]
+    pub plc_replay_s: f64,
     /// Save every image pick (image, request, answer) into this folder as a set `workcell batch`
     /// replays; never blocks or fails a request.
     #[arg(long)]

@@ -357,6 +357,12 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
             a.plc_timeout_ms
         )));
     }
+    if !(a.plc_replay_s.is_finite() && (1.0..=86_400.0).contains(&a.plc_replay_s)) {
+        return Err(bad(format!(
+            "--plc-replay-s must be 1–86400, got {}",
+            a.plc_replay_s
+        )));
+    }
     // The cell is loaded and validated before the port opens.
     let cell = Cell::load(&a.cell)?;
     let d = crate::http::Settings::default();
@@ -373,6 +379,8 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
     let settings = crate::http::Settings {
         token,
         warnings,
+        loopback_only: addr.ip().is_loopback(),
+        allowed_hosts: a.allow_hosts.clone(),
         workers: a.workers.unwrap_or(d.workers),
         queue: a.queue.unwrap_or(d.queue),
         body_limit_bytes: a.body_limit_mib.saturating_mul(1 << 20),
@@ -380,10 +388,12 @@ pub(super) fn serve(a: &ServeArgs) -> Result<Output, Error> {
         access_log: true,
         allow_unauthenticated_writes: a.allow_unauthenticated_writes,
         max_connections: a.max_connections,
+        max_connections_per_client: a.max_connections_per_client.max(1),
         header_read_timeout: std::time::Duration::from_secs_f64(a.header_timeout_s.min(3600.0)),
         body_idle_timeout: std::time::Duration::from_secs_f64(a.body_timeout_s.min(3600.0)),
         max_inflight_body_bytes: a.max_inflight_body_mib.saturating_mul(1 << 20),
         plc_timeout: std::time::Duration::from_millis(a.plc_timeout_ms),
+        plc_replay_max_age: std::time::Duration::from_secs_f64(a.plc_replay_s),
         record_dir: a.record.clone(),
         record_max_bytes: a.record_max_mib.saturating_mul(1 << 20),
         journal: a

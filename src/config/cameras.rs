@@ -150,8 +150,9 @@ pub(super) fn camera_sources(
             ("folder", Some(p)) => {
                 // Not required to exist now: a folder that is missing (a share not mounted yet)
                 // makes the camera down, retried, not the cell invalid. Checking a posted cell
-                // never reads it.
+                // never reads it. What exists must be a directory.
                 let path = dir.join(p);
+                existing_is(&path, true).map_err(|why| at.err(&key("path"), why))?;
                 SourceKind::Folder {
                     path,
                     interval: interval(c, &key, at)?.unwrap_or(Duration::from_millis(100)),
@@ -163,7 +164,11 @@ pub(super) fn camera_sources(
             ("video", None) => {
                 let input = match (&c.url, c.device_index) {
                     (Some(u), None) if is_stream(u) => VideoInput::Stream(u.clone()),
-                    (Some(u), None) if !u.trim().is_empty() => VideoInput::File(dir.join(u)),
+                    (Some(u), None) if !u.trim().is_empty() => {
+                        let path = dir.join(u);
+                        existing_is(&path, false).map_err(|why| at.err(&key("url"), why))?;
+                        VideoInput::File(path)
+                    }
                     (None, Some(i)) if i < 1024 => VideoInput::Device(i),
                     (None, Some(i)) => {
                         return Err(at.err(&key("device_index"), format!("must be 0–1023, got {i}")))
@@ -299,6 +304,29 @@ fn interval(
         None => Ok(None),
         Some(ms) if (1..=3_600_000).contains(&ms) => Ok(Some(Duration::from_millis(ms))),
         Some(ms) => Err(at.err(&key("interval_ms"), format!("must be 1 ms – 1 h, got {ms}"))),
+    }
+}
+
+/// A source path that exists must be a directory (`dir`: a folder camera) or a regular file (a video
+/// file: `/dev/zero` or a FIFO is refused); a missing one is left to the source, which is down and
+/// retried until it appears. Only the path's metadata is read (following links), never its content.
+fn existing_is(path: &Path, dir: bool) -> Result<(), String> {
+    let Ok(meta) = std::fs::metadata(path) else {
+        return Ok(());
+    };
+    let t = meta.file_type();
+    match (dir, t.is_dir(), t.is_file()) {
+        (true, true, _) | (false, _, true) => Ok(()),
+        (true, ..) => Err(format!(
+            "{}: not a directory (a {})",
+            path.display(),
+            super::file::kind_name(t)
+        )),
+        (false, ..) => Err(format!(
+            "{}: not a regular file (a {})",
+            path.display(),
+            super::file::kind_name(t)
+        )),
     }
 }
 

@@ -11,6 +11,7 @@ pub use plane::{PlaneError, WorkPlane, PLANE_AGREE_M, PLANE_AGREE_RAD};
 use raw::RawCell;
 
 pub mod cameras;
+pub mod file;
 pub mod modbus;
 mod plane;
 mod raw;
@@ -256,6 +257,43 @@ impl KeyErr {
     }
 }
 
+/// A camera file read: its model, its intrinsics' σ when it states them, and its bytes.
+type CameraFile = (CameraModel, Option<[f64; uncertainty::INTRINSICS]>, Vec<u8>);
+
+/// The camera file (inside the confining folder, when there is one): the camera, the σ it states, and
+/// its bytes (for the hash) — all from one read, so they agree.
+fn camera_file(path: &Path, at: &KeyErr) -> Result<CameraFile, CellError> {
+    at.confined("camera", path)?;
+    let err = |reason: String| at.err("camera", reason);
+    let text = file::read_config_text(path, file::MAX_TEXT_BYTES).map_err(|e| err(e.to_string()))?;
+    let name = path.display().to_string();
+    let camera = CameraModel::from_yaml_str(&text, &name).map_err(|e| err(e.to_string()))?;
+    let sigma = uncertainty::intrinsics_sigma(&text, &name).map_err(err)?;
+    Ok((camera, sigma, text.into_bytes()))
+}
+
+/// The part library file (inside the confining folder, when there is one) and its bytes.
+fn parts_file(path: &Path, at: &KeyErr) -> Result<(PartLibrary, Option<Vec<u8>>), CellError> {
+    at.confined("parts", path)?;
+    let err = |reason: String| at.err("parts", reason);
+    let text = file::read_config_text(path, file::MAX_TEXT_BYTES).map_err(|e| err(e.to_string()))?;
+    let parts =
+        PartLibrary::from_toml_str(&text, &path.display().to_string()).map_err(|e| err(e.to_string()))?;
+    Ok((parts, Some(text.into_bytes())))
+}
+
+/// A checked cell's error with the files it names relative to the cell's folder (`dir`): answers
+/// over HTTP carry no absolute paths.
+fn relative(e: CellError, dir: &Path) -> CellError {
+    let CellError::Key { file, key, reason } = e;
+    let prefix = format!("{}/", dir.display());
+    CellError::Key {
+        file: file.replace(&prefix, ""),
+        key,
+        reason: reason.replace(&prefix, ""),
+    }
+}
+
 impl Cell {
     /// Loads and validates a cell file; referenced files are relative to it.
     pub fn load(path: &Path) -> Result<Cell, CellError> {
@@ -263,7 +301,8 @@ impl Cell {
             file: path.display().to_string(),
             root: None,
         };
-        let text = std::fs::read_to_string(path).map_err(|e| at.err("(file)", e.to_string()))?;
+        let text = file::read_config_text(path, file::MAX_TEXT_BYTES)
+            .map_err(|e| at.err("(file)", e.to_string()))?;
         Cell::parse(&text, path, at)
     }
 
@@ -283,7 +322,8 @@ impl Cell {
                 .unwrap_or_default(),
             root: Some(root),
         };
-        Cell::parse(text, path, at)
+        let dir = path.parent().unwrap_or(Path::new("."));
+        Cell::parse(text, path, at).map_err(|e| relative(e, dir))
     }
 
     fn parse(text: &str, path: &Path, at: KeyErr) -> Result<Cell, CellError> {
@@ -293,20 +333,11 @@ impl Cell {
             toml::from_str(text).map_err(|e| key_err("(parse)", e.message().to_string()))?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let camera_path = at.find(dir, &raw.camera);
-        at.confined("camera", &camera_path)?;
-        let camera = CameraModel::load_yaml(&camera_path).map_err(|e| key_err("camera", e.to_string()))?;
-        let intrinsics_sigma = match std::fs::read_to_string(&camera_path) {
-            Ok(text) => uncertainty::intrinsics_sigma(&text, &camera_path.display().to_string())
-                .map_err(|e| key_err("camera", e))?,
-            Err(e) => return Err(key_err("camera", e.to_string())),
-        };
+        let (camera, intrinsics_sigma, camera_bytes) = camera_file(&camera_path, &at)?;
         let parts_path = raw.parts.as_ref().map(|rel| at.find(dir, rel));
-        let parts = match &parts_path {
-            Some(p) => {
-                at.confined("parts", p)?;
-                PartLibrary::load(p).map_err(|e| key_err("parts", e.to_string()))?
-            }
-            None => PartLibrary::default(),
+        let (parts, parts_bytes) = match &parts_path {
+            Some(p) => parts_file(p, &at)?,
+            None => (PartLibrary::default(), None),
         };
         let mut vision = vision::vision_config(&raw.vision, &at)?;
         let (mut tags, auto_search) = tags::tags_config(raw.tags.take(), &at)?;
@@ -317,17 +348,15 @@ impl Cell {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or(file);
         let mut hashes = vec![(name, fnv(text.as_bytes()))];
-        for (rel, p) in
-            std::iter::once((&raw.camera, &camera_path)).chain(raw.parts.as_ref().zip(parts_path.as_ref()))
-        {
-            if let Ok(b) = std::fs::read(p) {
-                hashes.push((rel.display().to_string(), fnv(&b)));
-            }
+        hashes.push((raw.camera.display().to_string(), fnv(&camera_bytes)));
+        if let (Some(rel), Some(b)) = (&raw.parts, &parts_bytes) {
+            hashes.push((rel.display().to_string(), fnv(b)));
         }
         if let Some(rel) = &raw.vision.background {
             let p = dir.join(rel);
             at.confined("vision.background", &p)?;
-            let bytes = std::fs::read(&p).map_err(|e| key_err("vision.background", e.to_string()))?;
+            let bytes = file::read_config_file(&p, file::MAX_IMAGE_BYTES)
+                .map_err(|e| key_err("vision.background", e.to_string()))?;
             let img = crate::vision::image::decode_checked(&bytes, vision.max_pixels)
                 .map_err(|e| key_err("vision.background", e.to_string()))?;
             if img.width != camera.width_px as usize || img.height != camera.height_px as usize {

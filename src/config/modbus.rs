@@ -1,10 +1,10 @@
 //! `[modbus]`: the Modbus TCP server of `workcell serve` (the PLC pick flow on registers; the map is
-//! `api::modbus`). Loopback by default; the encodings PLCs differ in: IEEE-754 float32 in two
-//! registers or scaled int32, either word order.
+//! `api::modbus`). Loopback by default, bound and allowed; the encodings PLCs differ in: IEEE-754
+//! float32 in two registers or scaled int32, either word order.
 
 use super::{CellError, KeyErr};
 use serde::Deserialize;
-use std::net::SocketAddr;
+use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
 
 /// The default bind address (loopback; 502 is the standard port but needs root).
 pub const DEFAULT_BIND: &str = "127.0.0.1:5020";
@@ -26,6 +26,57 @@ pub(super) struct RawModbus {
     pub deg_per_count: Option<f64>,
     pub orientation_per_count: Option<f64>,
     pub n_per_count: Option<f64>,
+    /// The client addresses served: addresses and CIDR prefixes, IPv4 or IPv6.
+    pub allow: Option<Vec<String>>,
+}
+
+/// One `allow` entry: the clients whose address has `addr`'s first `bits` bits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ClientNet {
+    pub addr: IpAddr,
+    pub bits: u8,
+}
+
+impl ClientNet {
+    /// Whether `ip` is in this net (an IPv4-mapped IPv6 address, as a dual-stack socket reports an
+    /// IPv4 client, counts as that IPv4 address).
+    pub fn contains(&self, ip: IpAddr) -> bool {
+        let (net, ip, width) = match (self.addr, ip.to_canonical()) {
+            (IpAddr::V4(n), IpAddr::V4(a)) => (u128::from(u32::from(n)), u128::from(u32::from(a)), 32),
+            (IpAddr::V6(n), IpAddr::V6(a)) => (u128::from(n), u128::from(a), 128),
+            _ => return false,
+        };
+        // A shift by the whole width (a /0) leaves nothing to compare: every address matches.
+        (net ^ ip).checked_shr(width - u32::from(self.bits)).unwrap_or(0) == 0
+    }
+
+    /// `10.0.0.0/8`, `fd00::/8`, or one address (`127.0.0.1`, `::1`: all its bits).
+    fn parse(text: &str) -> Option<ClientNet> {
+        let (addr, bits) = match text.split_once('/') {
+            Some((a, b)) if b.bytes().all(|c| c.is_ascii_digit()) => (a.parse().ok()?, Some(b.parse().ok()?)),
+            Some(_) => return None,
+            None => (text.parse().ok()?, None),
+        };
+        let width = if matches!(addr, IpAddr::V4(_)) { 32 } else { 128 };
+        match bits.unwrap_or(width) {
+            b if b <= width => Some(ClientNet { addr, bits: b }),
+            _ => None,
+        }
+    }
+}
+
+/// The clients served without `allow`: loopback (127.0.0.0/8 and ::1).
+pub fn default_allow() -> Vec<ClientNet> {
+    vec![
+        ClientNet {
+            addr: IpAddr::V4(Ipv4Addr::new(127, 0, 0, 0)),
+            bits: 8,
+        },
+        ClientNet {
+            addr: IpAddr::V6(Ipv6Addr::LOCALHOST),
+            bits: 128,
+        },
+    ]
 }
 
 /// How a 32-bit value's two registers are ordered.
@@ -76,6 +127,15 @@ pub struct ModbusConfig {
     pub camera: Option<String>,
     pub encoding: Encoding,
     pub word_order: WordOrder,
+    /// The clients served; a connection from any other address is closed at once.
+    pub allow: Vec<ClientNet>,
+}
+
+impl ModbusConfig {
+    /// Whether a client at `ip` is served.
+    pub fn allows(&self, ip: IpAddr) -> bool {
+        self.allow.iter().any(|n| n.contains(ip))
+    }
 }
 
 /// Registers the map spans (command, handshake, result); `register_base` leaves room for them.
@@ -150,6 +210,7 @@ pub(super) fn modbus(raw: &RawModbus, camera_ids: &[&str], at: &KeyErr) -> Resul
         e => return Err(at.err("modbus.encoding", format!("`float32` or `int32`, got `{e}`"))),
     };
     Ok(ModbusConfig {
+        allow: allow(raw.allow.as_deref(), at)?,
         bind,
         unit_id,
         register_base: base as u16,
@@ -157,4 +218,28 @@ pub(super) fn modbus(raw: &RawModbus, camera_ids: &[&str], at: &KeyErr) -> Resul
         encoding,
         word_order,
     })
+}
+
+/// `allow`, each entry an address or a CIDR prefix; none given: loopback.
+fn allow(raw: Option<&[String]>, at: &KeyErr) -> Result<Vec<ClientNet>, CellError> {
+    let Some(entries) = raw else {
+        return Ok(default_allow());
+    };
+    if entries.is_empty() {
+        return Err(at.err(
+            "modbus.allow",
+            "at least one address or prefix (`0.0.0.0/0` and `::/0` allow every client)".into(),
+        ));
+    }
+    entries
+        .iter()
+        .map(|e| {
+            ClientNet::parse(e.trim()).ok_or_else(|| {
+                at.err(
+                    "modbus.allow",
+                    format!("`{e}`: an IPv4 or IPv6 address or a CIDR prefix, e.g. 10.0.0.0/8 or fd00::/8"),
+                )
+            })
+        })
+        .collect()
 }

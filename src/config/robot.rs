@@ -12,6 +12,40 @@ use std::path::Path;
 /// that at the joint.
 pub const DEFAULT_JOINT_SIGMA_DEG: f64 = 0.003;
 
+/// The longest pre-grasp back-off (`safety.approach_m`): 1 m, beyond the reach of the arms this
+/// drives, so a larger value is a unit mistake (mm for m) rather than a plan.
+pub const MAX_APPROACH_M: f64 = 1.0;
+
+/// The cell's robot: a path (`.toml`, or with a `/`) is a robot file relative to the cell file; a
+/// name is `NAME.toml` in the robots folder beside the cells, else a robot shipped with workcell.
+/// Files are read through [`super::file`] (regular files under the cap only).
+fn robot_file(rname: &str, dir: &Path, at: &KeyErr) -> Result<crate::kinematics::Robot, CellError> {
+    let key_err = |reason: String| at.err("robot", reason);
+    let is_path = rname.ends_with(".toml") || rname.contains('/');
+    let named = dir.join("../robots").join(format!("{rname}.toml"));
+    let rpath = if is_path {
+        let p = at.find(dir, Path::new(rname));
+        at.confined("robot", &p)?;
+        p
+    } else if is_robot_name(rname) && std::fs::symlink_metadata(&named).is_ok() {
+        named
+    } else {
+        return crate::kinematics::Robot::resolve(rname, &dir.join("../robots"))
+            .map_err(|e| key_err(e.to_string()));
+    };
+    let text = super::file::read_config_text(&rpath, super::file::MAX_TEXT_BYTES)
+        .map_err(|e| key_err(e.to_string()))?;
+    crate::kinematics::Robot::from_toml_str(&text, &rpath.display().to_string())
+        .map_err(|e| key_err(e.to_string()))
+}
+
+/// A robot name as `Robot::resolve` takes it: ASCII letters, digits, `_` and `-`.
+fn is_robot_name(s: &str) -> bool {
+    !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+}
+
 /// The validated robot side (None for a vision-only cell); the gripper file's hash joins `hashes`.
 pub(super) fn robot_cell(
     raw: &RawCell,
@@ -24,15 +58,7 @@ pub(super) fn robot_cell(
     Ok(match &raw.robot {
         None => None,
         Some(rname) => {
-            // A name is a shipped robot (calibration/robots); a path is relative to the cell file.
-            let robot = if rname.ends_with(".toml") || rname.contains('/') {
-                let rpath = at.find(dir, Path::new(rname));
-                at.confined("robot", &rpath)?;
-                crate::kinematics::Robot::load(&rpath)
-            } else {
-                crate::kinematics::Robot::resolve(rname, &dir.join("../robots"))
-            }
-            .map_err(|e| key_err("robot", e.to_string()))?;
+            let robot = robot_file(rname, dir, at)?;
             let m = raw
                 .mounting
                 .as_ref()
@@ -84,10 +110,13 @@ pub(super) fn robot_cell(
                     .ok_or_else(|| key_err("gripper", "required with `robot`".into()))?,
             );
             at.confined("gripper", &gpath)?;
-            let gripper = crate::fuzzy::gripper::Gripper::load(&gpath)
+            let gbytes = super::file::read_config_text(&gpath, crate::fuzzy::MAX_FILE_BYTES)
                 .map_err(|e| key_err("gripper", e.to_string()))?;
-            if let (Ok(b), Some(rel)) = (std::fs::read(&gpath), raw.gripper.as_ref()) {
-                hashes.push((rel.display().to_string(), fnv(&b)));
+            let gripper =
+                crate::fuzzy::gripper::Gripper::from_toml_str(&gbytes, &gpath.display().to_string())
+                    .map_err(|e| key_err("gripper", e.to_string()))?;
+            if let Some(rel) = raw.gripper.as_ref() {
+                hashes.push((rel.display().to_string(), fnv(gbytes.as_bytes())));
             }
             let sf = raw
                 .safety
@@ -100,15 +129,17 @@ pub(super) fn robot_cell(
                     "needs finite [min, max] with min < max per axis".into(),
                 ));
             }
-            if !(sf.approach_m.is_finite()
-                && sf.approach_m >= 0.0
-                && sf.max_position_sigma_m > 0.0
-                && sf.max_rotation_sigma_rad > 0.0)
-            {
+            if !(0.0..=MAX_APPROACH_M).contains(&sf.approach_m) {
                 return Err(key_err(
-                    "safety",
-                    "approach_m ≥ 0 and σ limits > 0 are required".into(),
+                    "safety.approach_m",
+                    format!(
+                        "must be 0–{MAX_APPROACH_M} m (the pre-grasp back-off), got {:?}",
+                        sf.approach_m
+                    ),
                 ));
+            }
+            if !(sf.max_position_sigma_m > 0.0 && sf.max_rotation_sigma_rad > 0.0) {
+                return Err(key_err("safety", "σ limits > 0 are required".into()));
             }
             let mut tagged = Vec::new();
             for t in &raw.tagged_objects {

@@ -11,9 +11,13 @@
 //! weight      := "[" "weight" NUMBER "]" | "weight" NUMBER | "with" NUMBER
 //! HEDGE       := "not" | "very" | "somewhat" | "extremely" | "seldom" | "any"
 //! ```
+//! `not` and `(` nest at most [`MAX_DEPTH`] deep (the formulas' limit): a deeper rule is refused
+//! with its position, never parsed by unbounded recursion.
+//!
 //! An antecedent may name an output (fuzzylite's chained controllers: how strongly that output's
 //! term has fired so far).
 
+use super::expr::MAX_DEPTH;
 use super::ops::Hedge;
 use super::FuzzyError;
 
@@ -142,6 +146,8 @@ struct Parser<'a, 'n> {
     pos: usize,
     len: usize,
     names: &'a Names<'n>,
+    /// `(` and `not` open now: bounded by [`MAX_DEPTH`] so a hostile rule cannot overflow the stack.
+    depth: usize,
 }
 
 type PResult<T> = Result<T, (usize, String)>;
@@ -227,14 +233,27 @@ impl Parser<'_, '_> {
             Expr::And(parts)
         })
     }
+    /// Runs `inner` one nesting level down (a `not` or a `(`), refused beyond [`MAX_DEPTH`].
+    fn nested<T>(&mut self, inner: impl FnOnce(&mut Self) -> PResult<T>) -> PResult<T> {
+        if self.depth >= MAX_DEPTH {
+            return Err((
+                self.at(),
+                format!("nested deeper than {MAX_DEPTH} (`not` and `(`)"),
+            ));
+        }
+        self.depth += 1;
+        let r = inner(self);
+        self.depth -= 1;
+        r
+    }
     fn factor(&mut self) -> PResult<Expr> {
         if self.kw("not") {
             self.pos += 1;
-            return Ok(Expr::Not(Box::new(self.factor()?)));
+            return self.nested(|p| Ok(Expr::Not(Box::new(p.factor()?))));
         }
         if self.peek() == Some(&Tok::LParen) {
             self.pos += 1;
-            let e = self.expr()?;
+            let e = self.nested(|p| p.expr())?;
             if self.peek() != Some(&Tok::RParen) {
                 return Err((self.at(), "expected `)`".into()));
             }
@@ -320,6 +339,7 @@ pub fn parse_rule(text: &str, index: usize, names: &Names) -> Result<Rule, Fuzzy
         pos: 0,
         len: text.chars().count(),
         names,
+        depth: 0,
     };
     let run = |p: &mut Parser| -> PResult<Rule> {
         p.expect_kw("if")?;

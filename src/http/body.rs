@@ -3,9 +3,14 @@
 //!   `BODY_TIMEOUT`), so a client that stops mid-body (or a chunked body that never ends) cannot
 //!   hold a connection and its buffer;
 //! - **memory in flight**: all bodies being received or held by requests in progress share one
-//!   byte budget (`max_inflight_body_bytes`); a body that would exceed it is refused with 503
-//!   `OVERLOADED` (at once when its `Content-Length` says so), so many large unfinished uploads
-//!   cannot grow the process.
+//!   byte budget (`max_inflight_body_bytes`), taken by the bytes as they *arrive* — not by what
+//!   `Content-Length` declares, so connections that declare 32 MiB and trickle a byte at a time hold
+//!   a byte each, not the budget. A body that would exceed it is refused with 503 `OVERLOADED`.
+//!   With a token configured, requests that do not carry it may hold at most half the budget
+//!   together, so unauthenticated uploads cannot take what the protected routes need;
+//! - **size per route**: the JSON routes of kinematics and the gripper take at most
+//!   [`SMALL_JSON_BYTES`], the PLC routes [`PLC_BODY_BYTES`] — refused at once when the declared
+//!   length is over it (the PLC routes answer in their flat format), else when the bytes pass it.
 
 use super::error::ApiError;
 use super::state::AppState;
@@ -22,11 +27,35 @@ use std::sync::Arc;
 use std::task::{Context, Poll};
 use std::time::Duration;
 
-/// The shared byte budget of bodies in flight.
+/// Largest body of `/v1/fk`, `/v1/ik` and `/v1/gripper` (their requests are a few hundred bytes).
+pub const SMALL_JSON_BYTES: usize = 64 << 10;
+/// Largest body of the PLC routes (their fields are a few dozen bytes).
+pub const PLC_BODY_BYTES: usize = 8 << 10;
+
+/// The body limit of a route: small for the JSON routes that take a few numbers, else `default`.
+pub(super) fn route_limit(path: &str, default: usize) -> usize {
+    match path {
+        "/v1/fk" | "/v1/ik" | "/v1/gripper" => SMALL_JSON_BYTES,
+        p if p.starts_with("/v1/plc/") => PLC_BODY_BYTES,
+        _ => default,
+    }
+}
+
+/// The shared byte budget of bodies in flight, and the part of it unauthenticated requests hold.
 #[derive(Debug)]
 pub(super) struct BodyBudget {
     limit: usize,
     used: AtomicUsize,
+    open_used: AtomicUsize,
+}
+
+/// Adds `n` to `counter` unless that passes `limit`.
+fn add_within(counter: &AtomicUsize, n: usize, limit: usize) -> bool {
+    counter
+        .fetch_update(Ordering::AcqRel, Ordering::Acquire, |u| {
+            u.checked_add(n).filter(|&t| t <= limit)
+        })
+        .is_ok()
 }
 
 impl BodyBudget {
@@ -34,6 +63,7 @@ impl BodyBudget {
         BodyBudget {
             limit,
             used: AtomicUsize::new(0),
+            open_used: AtomicUsize::new(0),
         }
     }
 
@@ -42,16 +72,23 @@ impl BodyBudget {
         self.used.load(Ordering::Relaxed)
     }
 
-    fn take(&self, n: usize) -> bool {
-        self.used
-            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |u| {
-                u.checked_add(n).filter(|&t| t <= self.limit)
-            })
-            .is_ok()
+    /// Takes `n` bytes; an unauthenticated (`open`) request also within half the budget.
+    fn take(&self, n: usize, open: bool) -> bool {
+        if open && !add_within(&self.open_used, n, self.limit / 2) {
+            return false;
+        }
+        let ok = add_within(&self.used, n, self.limit);
+        if !ok && open {
+            self.open_used.fetch_sub(n, Ordering::AcqRel);
+        }
+        ok
     }
 
-    fn give(&self, n: usize) {
+    fn give(&self, n: usize, open: bool) {
         self.used.fetch_sub(n, Ordering::AcqRel);
+        if open {
+            self.open_used.fetch_sub(n, Ordering::AcqRel);
+        }
     }
 }
 
@@ -60,11 +97,13 @@ impl BodyBudget {
 struct Ticket {
     budget: Arc<BodyBudget>,
     held: AtomicUsize,
+    /// A token is configured and the request does not carry it.
+    open: bool,
 }
 
 impl Ticket {
     fn take(&self, n: usize) -> bool {
-        let ok = self.budget.take(n);
+        let ok = self.budget.take(n, self.open);
         if ok {
             self.held.fetch_add(n, Ordering::AcqRel);
         }
@@ -74,7 +113,7 @@ impl Ticket {
 
 impl Drop for Ticket {
     fn drop(&mut self) {
-        self.budget.give(self.held.load(Ordering::Acquire));
+        self.budget.give(self.held.load(Ordering::Acquire), self.open);
     }
 }
 
@@ -87,6 +126,8 @@ pub(super) enum BodyError {
         "the service is receiving too many request bodies at once (in-flight body budget full); retry later"
     )]
     Budget,
+    #[error("request body exceeds this route's {0} bytes")]
+    TooLarge(usize),
 }
 
 /// The error answer for a body that could not be read: ours by kind, the size limit 413, anything
@@ -122,6 +163,7 @@ fn body_error(b: &BodyError) -> ApiError {
     match b {
         BodyError::Idle(_) => ApiError::new(ErrorCode::BodyTimeout, b.to_string()),
         BodyError::Budget => ApiError::new(ErrorCode::Overloaded, b.to_string()),
+        BodyError::TooLarge(_) => ApiError::new(ErrorCode::BodyTooLarge, b.to_string()),
     }
 }
 
@@ -129,8 +171,9 @@ fn body_error(b: &BodyError) -> ApiError {
 struct Guarded {
     inner: Body,
     ticket: Arc<Ticket>,
-    /// Bytes taken up front from `Content-Length`, not yet received.
-    reserved: usize,
+    /// Bytes received so far, and the route's limit.
+    received: usize,
+    limit: usize,
     idle: Duration,
     timer: Option<Pin<Box<tokio::time::Sleep>>>,
 }
@@ -159,9 +202,11 @@ impl http_body::Body for Guarded {
                 this.timer = None;
                 if let Some(data) = frame.data_ref() {
                     let n = data.len();
-                    let from_reserve = n.min(this.reserved);
-                    this.reserved -= from_reserve;
-                    if n > from_reserve && !this.ticket.take(n - from_reserve) {
+                    this.received = this.received.saturating_add(n);
+                    if this.received > this.limit {
+                        return Poll::Ready(Some(Err(Box::new(BodyError::TooLarge(this.limit)))));
+                    }
+                    if !this.ticket.take(n) {
                         return Poll::Ready(Some(Err(Box::new(BodyError::Budget))));
                     }
                 }
@@ -181,30 +226,39 @@ impl http_body::Body for Guarded {
     }
 }
 
-/// The middleware: wraps every request body; refuses at once a body whose declared length does not
-/// fit the budget.
+/// The middleware: wraps every request body; refuses at once a body whose declared length is over
+/// its route's limit (the PLC routes in their flat format).
 pub(super) async fn guard(State(st): State<AppState>, req: Request, next: Next) -> Response {
     let settings = st.settings();
+    let token = settings.token.as_deref();
+    let open =
+        token.is_some() && !super::routes::plc::plc_authorized(token, req.headers(), req.uri().query());
     let ticket = Arc::new(Ticket {
         budget: st.body_budget(),
         held: AtomicUsize::new(0),
+        open,
     });
+    let path = req.uri().path().to_string();
+    let limit = route_limit(&path, settings.body_limit_bytes);
     let declared = req
         .headers()
         .get(axum::http::header::CONTENT_LENGTH)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.parse::<usize>().ok())
+        .and_then(|v| v.trim().parse::<u64>().ok())
         .unwrap_or(0);
-    // Over the per-request limit the extractor answers 413; only what could be read is reserved.
-    let reserved = declared.min(settings.body_limit_bytes);
-    if reserved > 0 && !ticket.take(reserved) {
-        return body_error(&BodyError::Budget).into_response();
+    if declared > limit as u64 {
+        if path.starts_with("/v1/plc/") {
+            return super::routes::plc::flat_refusal(&st, ErrorCode::BodyTooLarge);
+        }
+        let e = BodyError::TooLarge(limit);
+        return body_error(&e).into_response();
     }
     let (parts, body) = req.into_parts();
     let body = Body::new(Guarded {
         inner: body,
         ticket: ticket.clone(),
-        reserved,
+        received: 0,
+        limit,
         idle: settings.body_idle_timeout,
         timer: None,
     });

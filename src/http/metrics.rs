@@ -68,6 +68,15 @@ pub(super) async fn metrics(State(st): State<AppState>) -> Response {
             "# TYPE workcell_inflight_body_bytes gauge\nworkcell_inflight_body_bytes {}\n",
             st.body_budget().used()
         );
+        if let Some(c) = st.conns() {
+            use std::sync::atomic::Ordering::Relaxed;
+            out += &format!(
+                "# TYPE workcell_connections_open gauge\nworkcell_connections_open {}\n# TYPE workcell_connections_closed_total counter\nworkcell_connections_closed_total{{reason=\"evicted_idle\"}} {}\nworkcell_connections_closed_total{{reason=\"refused_all_busy\"}} {}\n",
+                c.len(),
+                c.evicted.load(Relaxed),
+                c.refused.load(Relaxed)
+            );
+        }
         let cams = st.sources().statuses();
         out += "# TYPE workcell_camera_frames_total counter\n# TYPE workcell_camera_errors_total counter\n# TYPE workcell_camera_connected gauge\n# TYPE workcell_camera_frame_age_seconds gauge\n";
         for c in &cams {
@@ -87,6 +96,10 @@ pub(super) async fn metrics(State(st): State<AppState>) -> Response {
                 h.written.load(Relaxed),
                 h.dropped.load(Relaxed),
                 h.failed.load(Relaxed)
+            );
+            out += &format!(
+                "# TYPE workcell_journal_file_replaced gauge\nworkcell_journal_file_replaced {}\n",
+                u8::from(j.file_replaced())
             );
         }
         if let Some(r) = st.recorder() {

@@ -13,10 +13,13 @@
 mod auth;
 mod body;
 mod conn;
+mod conns;
 mod error;
 mod extract;
 mod metrics;
 mod modbus;
+mod origin;
+mod plc_store;
 mod pool;
 mod record;
 mod routes;
@@ -83,6 +86,7 @@ pub fn router(state: AppState) -> Router {
         .method_not_allowed_fallback(method_not_allowed)
         .layer(axum::extract::DefaultBodyLimit::max(limit))
         .layer(axum::middleware::from_fn_with_state(state.clone(), body::guard))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), origin::guard))
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),
             metrics::observe,
@@ -97,21 +101,22 @@ const MAX_HEAD_BYTES: usize = 256 << 10;
 const DRAIN: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// Serves HTTP/1.1 until Ctrl-C / SIGTERM, then stops accepting and lets open connections finish
-/// (up to `DRAIN`). At most `max_connections` are open at once (one more is closed at once), and a
-/// client that does not send its request headers within `header_read_timeout` is dropped, so slow
-/// clients cannot hold the service.
+/// (up to `DRAIN`). At most `max_connections` are open at once and `max_connections_per_client`
+/// from one address; a new one beyond a limit closes the longest-idle connection in its way (one
+/// still sending its request head is idle), or is closed at once when all of those are busy
+/// (`conns`). A client that does not send its request headers within `header_read_timeout` is
+/// dropped, so slow clients cannot hold the service.
 pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::io::Result<()> {
-    use std::sync::Arc;
-    let max = state.settings().max_connections.max(1);
-    let header_timeout = state.settings().header_read_timeout;
+    let settings = state.settings().clone();
+    let conns = conns::Conns::new(settings.max_connections, settings.max_connections_per_client);
+    state.set_conns(conns.clone());
     let app = router(state);
-    let open = Arc::new(tokio::sync::Semaphore::new(max));
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
     loop {
-        let stream = tokio::select! {
+        let (stream, peer) = tokio::select! {
             r = listener.accept() => match r {
-                Ok((s, _)) => s,
+                Ok(s) => s,
                 // A failed accept (e.g. out of descriptors) is not fatal: wait a little and go on.
                 Err(_) => {
                     tokio::time::sleep(std::time::Duration::from_millis(50)).await;
@@ -120,26 +125,59 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
             },
             _ = &mut shutdown => break,
         };
-        let Ok(permit) = open.clone().try_acquire_owned() else {
+        let Some(handle) = conns.admit(peer.ip()) else {
             drop(stream);
             continue;
         };
         let _ = stream.set_nodelay(true);
-        let svc = hyper_util::service::TowerToHyperService::new(app.clone());
-        tokio::spawn(async move {
-            let mut b = hyper::server::conn::http1::Builder::new();
-            b.timer(hyper_util::rt::TokioTimer::new())
-                .header_read_timeout(header_timeout)
-                // The request head (line + headers) must fit; beyond it hyper answers 431.
-                .max_buf_size(MAX_HEAD_BYTES);
-            let _ = b
-                .serve_connection(hyper_util::rt::TokioIo::new(conn::JsonErrors::new(stream)), svc)
-                .await;
-            drop(permit);
-        });
+        tokio::spawn(connection(
+            stream,
+            app.clone(),
+            handle,
+            settings.header_read_timeout,
+        ));
     }
-    let _ = tokio::time::timeout(DRAIN, open.acquire_many(max as u32)).await;
+    let until = tokio::time::Instant::now() + DRAIN;
+    while conns.len() > 0 && tokio::time::Instant::now() < until {
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
     Ok(())
+}
+
+/// One connection until it ends or is closed to make room; busy while a request is answered.
+async fn connection(
+    stream: tokio::net::TcpStream,
+    app: Router,
+    handle: conns::Handle,
+    header_timeout: std::time::Duration,
+) {
+    use hyper::service::Service;
+    let handle = std::sync::Arc::new(handle);
+    let close = handle.close.clone();
+    let h = handle.clone();
+    let svc = hyper::service::service_fn(move |req: hyper::Request<hyper::body::Incoming>| {
+        h.busy(true);
+        let (call, h) = (
+            hyper_util::service::TowerToHyperService::new(app.clone()).call(req),
+            h.clone(),
+        );
+        async move {
+            let r = call.await;
+            h.busy(false);
+            r
+        }
+    });
+    let mut b = hyper::server::conn::http1::Builder::new();
+    b.timer(hyper_util::rt::TokioTimer::new())
+        .header_read_timeout(header_timeout)
+        // The request head (line + headers) must fit; beyond it hyper answers 431.
+        .max_buf_size(MAX_HEAD_BYTES);
+    let conn = b.serve_connection(hyper_util::rt::TokioIo::new(conn::JsonErrors::new(stream)), svc);
+    tokio::select! {
+        _ = conn => {}
+        _ = close.notified() => {}
+    }
+    drop(handle);
 }
 
 /// Whether any file of the cell differs from what was loaded (by FNV-1a hash; a file that cannot be

@@ -20,8 +20,11 @@ pub struct Settings {
     pub token: Option<String>,
     /// One JSON line per request on stderr (request id, route, status, ms).
     pub access_log: bool,
-    /// Open connections at most; one more is closed at once (and counted in the metrics).
+    /// Open connections at most; beyond it a new one closes the longest-idle one, or is closed at
+    /// once when all are busy (`http::conns`).
     pub max_connections: usize,
+    /// Open connections from one client address at most (the same rule within that address).
+    pub max_connections_per_client: usize,
     /// A client must send a request's headers within this, or its connection is closed.
     pub header_read_timeout: Duration,
     /// A request body that sends nothing for this long is abandoned (408 `BODY_TIMEOUT`).
@@ -31,6 +34,9 @@ pub struct Settings {
     /// A PLC pick (`/v1/plc/pick`) answers within this, frame wait included (`TIMEOUT` beyond);
     /// at most 9999 ms, the width of the answer's `ms` field.
     pub plc_timeout: Duration,
+    /// A PLC request repeated within this gets its first answer (a retry); an older answer is not
+    /// replayed, and its seq starts a new pick (`serve --plc-replay-s`).
+    pub plc_replay_max_age: Duration,
     /// `serve --record DIR`: every image pick saved as a replayable set (None: off).
     pub record_dir: Option<std::path::PathBuf>,
     /// The recording folder's size at most (oldest records dropped first).
@@ -44,6 +50,11 @@ pub struct Settings {
     /// Let `write: true` calibrations through without a configured token
     /// (`serve --allow-unauthenticated-writes`); off by default.
     pub allow_unauthenticated_writes: bool,
+    /// Bound to a loopback address: a `Host` that names something else is refused (DNS rebinding).
+    pub loopback_only: bool,
+    /// `serve --allow-host NAME`: host names this service answers to besides IP literals and
+    /// `localhost` (and the origins whose state-changing requests it takes).
+    pub allowed_hosts: Vec<String>,
     /// Conditions an operator must see (e.g. bound beyond loopback without a token): logged at start
     /// and listed by `/readyz`.
     pub warnings: Vec<String>,
@@ -61,9 +72,13 @@ impl Default for Settings {
             token: None,
             access_log: true,
             warnings: Vec::new(),
+            loopback_only: true,
+            allowed_hosts: Vec::new(),
             allow_unauthenticated_writes: false,
             max_connections: 256,
+            max_connections_per_client: 64,
             plc_timeout: Duration::from_secs(5),
+            plc_replay_max_age: Duration::from_secs(60),
             record_dir: None,
             record_max_bytes: 1 << 30,
             journal: None,
@@ -89,9 +104,11 @@ struct Inner {
     metrics: Mutex<Metrics>,
     next_id: AtomicU64,
     body_budget: Arc<super::body::BodyBudget>,
-    plc: super::routes::plc::PlcStore,
+    plc: super::plc_store::PlcStore,
     recorder: Option<super::record::Recorder>,
     journal: Option<Arc<crate::journal::Journal>>,
+    /// The HTTP server's connection registry, once `serve` runs (for the metrics).
+    conns: std::sync::OnceLock<Arc<super::conns::Conns>>,
 }
 
 impl Drop for Inner {
@@ -143,6 +160,14 @@ impl AppState {
                 ))
             }
         };
+        let plc = super::plc_store::PlcStore::default();
+        if let Some(j) = &journal {
+            // A retry after a restart is answered from memory: the journal is read once, here.
+            let rows = j
+                .plc_recent(4 * super::plc_store::KEPT_ANSWERS)
+                .map_err(|e| ApiError::new(ErrorCode::BadArgument, format!("--journal: {e}")))?;
+            plc.preload(&cell, &rows, settings.plc_replay_max_age);
+        }
         Ok(AppState(Arc::new(Inner {
             recorder,
             journal,
@@ -153,7 +178,8 @@ impl AppState {
             metrics: Mutex::new(Metrics::default()),
             next_id: AtomicU64::new(1),
             body_budget: Arc::new(super::body::BodyBudget::new(settings.max_inflight_body_bytes)),
-            plc: Default::default(),
+            plc,
+            conns: std::sync::OnceLock::new(),
             settings,
         })))
     }
@@ -222,8 +248,17 @@ impl AppState {
         self.0.journal.as_ref()
     }
 
-    pub(super) fn plc(&self) -> &super::routes::plc::PlcStore {
+    pub(super) fn plc(&self) -> &super::plc_store::PlcStore {
         &self.0.plc
+    }
+
+    pub(super) fn set_conns(&self, c: Arc<super::conns::Conns>) {
+        let _ = self.0.conns.set(c);
+    }
+
+    /// The connection registry, when the HTTP server runs.
+    pub(super) fn conns(&self) -> Option<&Arc<super::conns::Conns>> {
+        self.0.conns.get()
     }
 
     pub(super) fn body_budget(&self) -> Arc<super::body::BodyBudget> {

@@ -259,14 +259,24 @@ pub trait Store: Send {
     fn insert(&mut self, cell: &str, rows: &[&Record]) -> Result<(), String>;
     /// Deletes `cell`'s rows beyond the retention limits.
     fn prune(&mut self, cell: &str, r: &Retention) -> Result<(), String>;
-    /// The newest answer of PLC `seq` (route `plc` or `modbus`) among `cell`'s last `recent` ones.
-    fn plc_answer(&mut self, cell: &str, seq: u64, recent: usize) -> Result<Option<String>, String>;
+    /// The cell's last `recent` PLC answers (route `plc` or `modbus`), newest first.
+    fn plc_recent(&mut self, cell: &str, recent: usize) -> Result<Vec<PlcAnswer>, String>;
     fn query(&mut self, q: &Query) -> Result<Vec<Row>, String>;
     fn image(&mut self, id: i64) -> Result<Option<Vec<u8>>, String>;
     /// Rows in the store (every cell).
     fn count(&mut self) -> Result<u64, String>;
     /// The service is stopping: the last word to the store (a checkpoint).
     fn close(&mut self) {}
+}
+
+/// A journaled PLC answer: its seq, when (ms since the Unix epoch), the request as journaled (JSON)
+/// and the flat answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlcAnswer {
+    pub seq: u64,
+    pub time_ms: i64,
+    pub request: String,
+    pub answer: String,
 }
 
 /// The statements both backends run.
@@ -278,9 +288,8 @@ pub mod sql {
     /// Keeps the newest `$2` rows of the cell.
     pub const PRUNE_ROWS: &str = "DELETE FROM {t} WHERE cell = $1 AND id <=
          (SELECT id FROM {t} WHERE cell = $1 ORDER BY id DESC LIMIT 1 OFFSET $2)";
-    pub const PLC_ANSWER: &str = "SELECT answer FROM (SELECT id, seq, answer FROM {t}
-             WHERE cell = $1 AND route IN ('plc', 'modbus') ORDER BY id DESC LIMIT $3) recent
-         WHERE seq = $2 ORDER BY id DESC LIMIT 1";
+    pub const PLC_RECENT: &str = "SELECT seq, time_ms, request, answer FROM {t}
+         WHERE cell = $1 AND route IN ('plc', 'modbus') AND seq IS NOT NULL ORDER BY id DESC LIMIT $2";
     /// Columns in [`super::Row`]'s order (`row_of!`).
     pub const QUERY: &str = "SELECT id, cell, time_ms, route, seq, camera, frame_id, image_hash,
              request, config_hash, config_files, status, target, position_sigma_m, total_ms, answer,
@@ -433,6 +442,15 @@ pub struct Journal {
     cell: String,
     location: Location,
     pub health: Arc<Health>,
+    /// The SQLite file's identity (device, inode) when it was opened: a file deleted or replaced
+    /// under the running service is noticed by comparing it with the path's.
+    file_id: Option<(u64, u64)>,
+}
+
+/// The (device, inode) of the file at `p`, if there is one.
+fn file_id(p: &Path) -> Option<(u64, u64)> {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata(p).ok().map(|m| (m.dev(), m.ino()))
 }
 
 /// A thread that makes its store (connecting, migrating: a database client must not be made on
@@ -518,6 +536,10 @@ impl Journal {
             move || make_reader(&loc, &name),
             move |r| reader(r, rrx),
         )?;
+        let file_id = match &location {
+            Location::File(p) => file_id(p),
+            Location::Postgres(_) => None,
+        };
         Ok(Journal {
             tx,
             writer: Some(handle),
@@ -525,6 +547,7 @@ impl Journal {
             cell: cell.into(),
             location,
             health,
+            file_id,
         })
     }
 
@@ -548,6 +571,7 @@ impl Journal {
             cell: String::new(),
             location,
             health: Arc::new(Health::default()),
+            file_id: None,
         })
     }
 
@@ -609,13 +633,12 @@ impl Journal {
             .map_err(JournalError::Query)
     }
 
-    /// The stored answer of a PLC `seq` (route `plc` or `modbus`) of this cell, when it is among
-    /// the last `recent` PLC answers — what the service kept in memory before a restart. Older ones
-    /// are not answers to a retry: PLCs reuse their seq numbers (a 16-bit Modbus counter wraps),
-    /// and a reused seq must start a new pick.
-    pub fn plc_answer(&self, seq: u64, recent: usize) -> Result<Option<String>, JournalError> {
+    /// The cell's last `recent` PLC answers, newest first — what the service kept in memory before
+    /// a restart, read once when it starts. Older ones are not answers to a retry: PLCs reuse their
+    /// seq numbers (a 16-bit Modbus counter wraps), and a reused seq must start a new pick.
+    pub fn plc_recent(&self, recent: usize) -> Result<Vec<PlcAnswer>, JournalError> {
         let cell = self.cell.clone();
-        self.read(move |s| s.plc_answer(&cell, seq, recent))
+        self.read(move |s| s.plc_recent(&cell, recent))
     }
 
     /// Rows matching `q` (every cell's unless `q.cell`), oldest first.
@@ -634,8 +657,24 @@ impl Journal {
         self.read(|s| s.count())
     }
 
-    /// A warning for `/readyz` when rows were dropped or failed, else None.
+    /// Whether the journal file was deleted or replaced since it was opened (rows then go to a file
+    /// no one can read; a retry after a restart cannot be answered from them).
+    pub fn file_replaced(&self) -> bool {
+        match &self.location {
+            Location::File(p) => self.file_id.is_some() && file_id(p) != self.file_id,
+            Location::Postgres(_) => false,
+        }
+    }
+
+    /// A warning for `/readyz` when the file was deleted or replaced, or rows were dropped or
+    /// failed, else None.
     pub fn warning(&self) -> Option<String> {
+        if let (true, Location::File(p)) = (self.file_replaced(), &self.location) {
+            return Some(format!(
+                "journal {}: the file was deleted or replaced under the running service; its rows are lost to readers and to retries after a restart: restart serve",
+                p.display()
+            ));
+        }
         let (d, f) = (
             self.health.dropped.load(Ordering::Relaxed),
             self.health.failed.load(Ordering::Relaxed),

@@ -301,11 +301,19 @@ impl Store for Pg {
         Ok(())
     }
 
-    fn plc_answer(&mut self, cell: &str, seq: u64, recent: usize) -> Result<Option<String>, String> {
-        let (c, st) = self.prepared(sql::PLC_ANSWER)?;
-        c.query_opt(&st, &[&cell, &(seq as i64), &(recent as i64)])
-            .map(|r| r.map(|r| r.get(0)))
-            .map_err(err)
+    fn plc_recent(&mut self, cell: &str, recent: usize) -> Result<Vec<super::PlcAnswer>, String> {
+        let (c, st) = self.prepared(sql::PLC_RECENT)?;
+        let rows = c.query(&st, &[&cell, &(recent as i64)]).map_err(err)?;
+        rows.iter()
+            .map(|r| {
+                Ok(super::PlcAnswer {
+                    seq: r.try_get::<_, i64>(0).map_err(err)?.max(0) as u64,
+                    time_ms: r.try_get(1).map_err(err)?,
+                    request: r.try_get(2).map_err(err)?,
+                    answer: r.try_get(3).map_err(err)?,
+                })
+            })
+            .collect()
     }
 
     fn query(&mut self, q: &Query) -> Result<Vec<Row>, String> {

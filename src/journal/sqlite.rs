@@ -159,14 +159,19 @@ impl Store for Sqlite {
         Ok(())
     }
 
-    fn plc_answer(&mut self, cell: &str, seq: u64, recent: usize) -> Result<Option<String>, String> {
-        self.0
-            .prepare_cached(&text(sql::PLC_ANSWER))
-            .and_then(|mut st| {
-                st.query_row(params![cell, seq as i64, recent as i64], |r| r.get(0))
-                    .optional()
+    fn plc_recent(&mut self, cell: &str, recent: usize) -> Result<Vec<super::PlcAnswer>, String> {
+        let mut st = self.0.prepare_cached(&text(sql::PLC_RECENT)).map_err(err)?;
+        let rows = st
+            .query_map(params![cell, recent as i64], |r| {
+                Ok(super::PlcAnswer {
+                    seq: r.get::<_, i64>(0)?.max(0) as u64,
+                    time_ms: r.get(1)?,
+                    request: r.get(2)?,
+                    answer: r.get(3)?,
+                })
             })
-            .map_err(err)
+            .map_err(err)?;
+        rows.collect::<Result<_, _>>().map_err(err)
     }
 
     fn query(&mut self, q: &Query) -> Result<Vec<Row>, String> {

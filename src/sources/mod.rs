@@ -388,12 +388,15 @@ fn run_folder(src: Arc<Source>, dir: std::path::PathBuf, interval: Duration, loo
         backoff.reset();
         for f in files {
             let name = f.file_name().map(|n| n.to_string_lossy().into_owned());
-            match std::fs::read(&f) {
+            // A regular file under the image cap only: a FIFO or a huge file swapped in after the
+            // listing neither blocks nor exhausts this thread.
+            match crate::config::file::read_config_file(&f, crate::config::file::MAX_IMAGE_BYTES) {
                 Ok(bytes) => {
                     let _ = src.store(bytes, name);
                 }
                 Err(e) => {
-                    let _ = src.failed(format!("{}: {e}", name.unwrap_or_default()));
+                    let shown = name.unwrap_or_default();
+                    let _ = src.failed(e.to_string().replace(&f.display().to_string(), &shown));
                 }
             }
             if src.sleep(interval) {

@@ -516,9 +516,12 @@ impl Splitter {
         }
         // Flood down the distance transform from the seeds: a bucket queue on d quantised to 1/8 px
         // (linear in the blob; the highest bucket first, within a bucket the last pushed first).
-        // The first-ranked maximum is the blob's highest distance, so its bucket is the top one.
+        // Sized from the highest distance of the whole window: the first-ranked maximum is not
+        // always it (a window holding several components has one ever-living root each, ranked by
+        // index, not by height).
         let key = |i: usize| (d[i].max(0.0) * 8.0) as usize;
-        let mut buckets: Vec<Vec<usize>> = vec![Vec::new(); key(lives[0].1) + 1];
+        let top_key = d.iter().map(|&v| (v.max(0.0) * 8.0) as usize).max().unwrap_or(0);
+        let mut buckets: Vec<Vec<usize>> = vec![Vec::new(); top_key + 1];
         let mut top = 0;
         for (i, _) in lab.iter().enumerate().filter(|(_, &l)| l > 0) {
             buckets[key(i)].push(i);

@@ -210,7 +210,8 @@ pub fn cases(root: &Path) -> Vec<Case> {
             "image/jpeg",
             lie(900),
             400,
-            Some("TRUNCATED_IMAGE"),
+            // A size the camera cannot produce: refused from the header, before decoding (issue 33).
+            Some("IMAGE_SIZE_MISMATCH"),
         ),
         case(
             "jpeg header claims fewer rows",
@@ -219,7 +220,8 @@ pub fn cases(root: &Path) -> Vec<Case> {
             "image/jpeg",
             lie(360),
             400,
-            Some("CORRUPT_IMAGE"),
+            // A size the camera cannot produce: refused from the header, before decoding (issue 33).
+            Some("IMAGE_SIZE_MISMATCH"),
         ),
         case(
             "png + 100 trailing bytes",

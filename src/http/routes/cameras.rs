@@ -22,16 +22,24 @@ async fn cameras(State(st): State<AppState>) -> Json<api::CamerasAnswer> {
     Json(api::CamerasAnswer::of(&st.sources().statuses()))
 }
 
-/// The body is an image in any form the image routes take (raw or a multipart `image` part); its
-/// header is checked (format, size) and it becomes the camera's latest frame.
+/// The body is an image in any form the image routes take (raw or a multipart `image` part). It
+/// must be a frame this cell's camera could have taken: its header's size the camera's (checked
+/// before anything is decoded: 400 `IMAGE_SIZE_MISMATCH`), and it must decode whole (its own
+/// code otherwise). Only then does it become the camera's latest frame: a bad push is refused
+/// and the camera keeps its last good frame, so one bad request cannot take it out for the picks.
 async fn push(
     State(st): State<AppState>,
     Path(id): Path<String>,
     upload: ImageUpload<serde_json::Value>,
 ) -> Result<Json<api::FrameStored>, ApiError> {
     let sources = st.sources();
-    let src = sources.get(&id)?;
-    let frame = src.push(upload.bytes)?;
+    let src = sources.get(&id)?.clone();
+    let bytes = upload.bytes;
+    let frame = on_pool(&st, move |cell, _| {
+        crate::perception::decode(cell, &bytes).map_err(api::Error::from)?;
+        Ok(src.push(bytes)?)
+    })
+    .await?;
     Ok(Json(api::FrameStored::of(&id, &frame)))
 }
 

@@ -5,14 +5,16 @@
 //! clients report other statuses as transport faults and some drop their body; the one exception is
 //! 401 (with `WWW-Authenticate: Basic`), which Basic-auth clients need to send their credentials.
 //!
-//! Retry safety: the answer of each `seq` is stored (the last `KEPT_ANSWERS`); the same `seq` again
-//! returns those bytes, never a second motion. While a pick runs, its own `seq` waits for its answer
-//! and any other `seq` is answered `BUSY` (and not stored: it can be sent again). The pick runs in
-//! its own task, so a PLC that gives up on the connection still finds the answer on its retry.
-//! With `serve --journal`, each answer is committed to the journal before it is stored (and so
-//! before it is sent), and a `seq` not in memory is looked up there: a retry after a restart gets
-//! the first answer's bytes.
+//! Retry safety (`super::super::plc_store`): the same request again (same camera, `seq`, target,
+//! joints, `fresh`, within `serve --plc-replay-s`) returns the first answer's bytes, never a second
+//! motion; the same `seq` with another request is `SEQ_REUSED`. While a pick runs on a camera, its
+//! own request waits for its answer and any other `seq` on that camera is answered `BUSY` (and not
+//! stored: it can be sent again). The pick runs in its own task, so a PLC that gives up on the
+//! connection still finds the answer on its retry. With `serve --journal`, each answer is committed
+//! to the journal before it is stored (and so before it is sent), and the journal's last answers
+//! are read back at start-up: a retry after a restart gets the first answer's bytes.
 
+use super::super::plc_store::{Ask, Slot, Stored};
 use super::super::pool::on_pool;
 use super::super::state::AppState;
 use crate::api;
@@ -21,8 +23,7 @@ use axum::body::Bytes;
 use axum::extract::{Query, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
-use std::collections::VecDeque;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Instant;
 
 routes! {
@@ -31,139 +32,28 @@ routes! {
     get "/v1/plc/status" => status,
 }
 
-/// Answers kept for retries and `GET /v1/plc/result`.
-pub const KEPT_ANSWERS: usize = 64;
-
 /// Largest PLC request body (its fields are a few dozen bytes).
-const MAX_BODY: usize = 8 << 10;
+const MAX_BODY: usize = super::super::body::PLC_BODY_BYTES;
 
-/// A stored answer: the flat text `/v1/plc/*` sends, and its numbers (the Modbus registers).
-pub(in crate::http) struct Stored {
-    pub text: Arc<str>,
-    pub flat: api::Flat,
-}
-
-#[derive(Default)]
-struct Inner {
-    /// The seq being picked now.
-    running: Option<u64>,
-    answers: VecDeque<(u64, Arc<Stored>)>,
-    /// The last answered seq and its status.
-    last: Option<(u64, u32)>,
-}
-
-impl Inner {
-    /// Stores `seq`'s answer (replacing one of the same seq), the oldest dropped beyond
-    /// `KEPT_ANSWERS`.
-    fn keep(&mut self, seq: u64, answer: Arc<Stored>) {
-        self.answers.retain(|(s, _)| *s != seq);
-        self.answers.push_back((seq, answer));
-        while self.answers.len() > KEPT_ANSWERS {
-            self.answers.pop_front();
-        }
-    }
-}
-
-/// The PLC answers: the running pick and the stored answers.
-#[derive(Default)]
-pub struct PlcStore {
-    inner: Mutex<Inner>,
-    done: tokio::sync::Notify,
-}
-
-impl PlcStore {
-    fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
-        self.inner.lock().unwrap_or_else(|p| p.into_inner())
-    }
-
-    /// The stored answer of `seq` in memory.
-    pub(in crate::http) fn stored(&self, seq: u64) -> Option<Arc<Stored>> {
-        self.lock()
-            .answers
-            .iter()
-            .find(|(s, _)| *s == seq)
-            .map(|(_, a)| a.clone())
-    }
-
-    /// The stored answer of `seq`: in memory, else in the journal (an answer from before a restart;
-    /// kept in memory from then on).
-    pub(in crate::http) fn stored_or_journaled(&self, st: &AppState, seq: u64) -> Option<Arc<Stored>> {
-        if let Some(a) = self.stored(seq) {
-            return Some(a);
-        }
-        let text = st.journal()?.plc_answer(seq, KEPT_ANSWERS).ok()??;
-        let cell = st.cell();
-        let flat = api::Flat::parse(&text, &api::Layout::of(&cell))?;
-        let stored = Arc::new(Stored {
-            text: text.into(),
-            flat,
-        });
-        self.lock().keep(seq, stored.clone());
-        Some(stored)
-    }
-
-    /// The seq being picked now.
-    pub(in crate::http) fn running(&self) -> Option<u64> {
-        self.lock().running
-    }
-
-    fn finish(&self, seq: u64, answer: Stored) {
-        let status = answer.flat.status;
-        let mut g = self.lock();
-        g.keep(seq, Arc::new(answer));
-        g.last = Some((seq, status));
-        if g.running == Some(seq) {
-            g.running = None;
-        }
-        drop(g);
-        self.done.notify_waiters();
-    }
-}
-
-/// What a pick request finds in the store.
-pub(in crate::http) enum Slot {
-    Stored(Arc<Stored>),
-    /// This seq is running (a retry): its answer comes.
-    Running,
-    /// Another seq is running: refused, not stored (it can be sent again).
-    Busy,
-    /// Started now.
-    Started,
-}
-
-/// A PLC pick of `req.seq` (HTTP or Modbus): its stored answer, or it is running, or another seq
-/// is (busy), or it is started now in its own task (bounded by `serve --plc-timeout-ms`), so a client
-/// that goes away still finds the answer when it asks again. One motion per seq.
+/// A PLC pick (HTTP or Modbus): what the store says of its request (its answer when it is a
+/// retry, running, reused, busy), or it is started now in its own task (bounded by
+/// `serve --plc-timeout-ms`), so a client that goes away still finds the answer when it asks
+/// again. One motion per request. A camera the cell does not have is refused before the store.
 pub(in crate::http) fn start(
     st: &AppState,
     req: api::PlcRequest,
     started: Instant,
     route: &'static str,
-) -> Slot {
-    let seq = req.seq;
-    let store = st.plc();
-    if store.running() != Some(seq) {
-        if let Some(a) = store.stored_or_journaled(st, seq) {
-            return Slot::Stored(a);
-        }
-    }
-    let slot = {
-        let mut g = store.lock();
-        if let Some(a) = g.answers.iter().find(|(s, _)| *s == seq) {
-            Slot::Stored(a.1.clone())
-        } else {
-            match g.running {
-                Some(r) if r == seq => Slot::Running,
-                Some(_) => Slot::Busy,
-                None => {
-                    g.running = Some(seq);
-                    Slot::Started
-                }
-            }
-        }
-    };
+) -> Result<(Ask, Slot), ErrorCode> {
+    let cell = st.cell();
+    let ask = Ask::of(&req, &cell).ok_or(if cell.cameras.is_empty() {
+        ErrorCode::NotConfigured
+    } else {
+        ErrorCode::UnknownCamera
+    })?;
+    let slot = st.plc().begin(&ask, st.settings().plc_replay_max_age);
     if let Slot::Started = slot {
-        let st2 = st.clone();
+        let (st2, ask2) = (st.clone(), ask.clone());
         tokio::spawn(async move {
             let request = serde_json::json!({
                 "seq": req.seq, "target": req.target, "current_deg": req.current_deg,
@@ -171,33 +61,12 @@ pub(in crate::http) fn start(
             });
             let (flat, text, taken) = run(&st2, req, started).await;
             if let Some(j) = st2.journal().cloned() {
+                let row = journal_row(&st2, route, &flat, &text, request.to_string(), ask2.seq, taken);
                 // Committed before the answer is stored (and sent): a retry after a restart finds it.
-                let cell = st2.cell();
-                let row = crate::journal::Record::new(
-                    route,
-                    flat.message_or_ok(),
-                    text.clone(),
-                    &crate::pick::config_hash(&cell),
-                    &cell.hashes,
-                    request.to_string(),
-                );
-                let mut row = crate::journal::Record {
-                    seq: Some(seq),
-                    total_ms: Some(flat.ms as f64),
-                    ..row
-                };
-                if let Some((camera, frame_id, image)) = taken {
-                    row = crate::journal::Record {
-                        camera: Some(camera),
-                        frame_id: Some(frame_id),
-                        ..row
-                    }
-                    .with_image(&image, st2.recorder().is_some());
-                }
                 let _ = tokio::task::spawn_blocking(move || j.write_sync(row)).await;
             }
             st2.plc().finish(
-                seq,
+                &ask2,
                 Stored {
                     text: text.into(),
                     flat,
@@ -205,7 +74,42 @@ pub(in crate::http) fn start(
             );
         });
     }
-    slot
+    Ok((ask, slot))
+}
+
+/// The journal row of a PLC answer.
+fn journal_row(
+    st: &AppState,
+    route: &'static str,
+    flat: &api::Flat,
+    text: &str,
+    request: String,
+    seq: u64,
+    taken: Taken,
+) -> crate::journal::Record {
+    let cell = st.cell();
+    let row = crate::journal::Record::new(
+        route,
+        flat.message_or_ok(),
+        text.to_string(),
+        &crate::pick::config_hash(&cell),
+        &cell.hashes,
+        request,
+    );
+    let row = crate::journal::Record {
+        seq: Some(seq),
+        total_ms: Some(flat.ms as f64),
+        ..row
+    };
+    match taken {
+        Some((camera, frame_id, image)) => crate::journal::Record {
+            camera: Some(camera),
+            frame_id: Some(frame_id),
+            ..row
+        }
+        .with_image(&image, st.recorder().is_some()),
+        None => row,
+    }
 }
 
 fn flat(body: impl Into<String>) -> Response {
@@ -215,6 +119,11 @@ fn flat(body: impl Into<String>) -> Response {
         body.into(),
     )
         .into_response()
+}
+
+/// A refusal in the flat format, as a response (for the layers in front of the PLC routes).
+pub(in crate::http) fn flat_refusal(st: &AppState, code: ErrorCode) -> Response {
+    flat(refusal(st, code, 0))
 }
 
 fn refusal(st: &AppState, code: ErrorCode, seq: u64) -> String {
@@ -228,30 +137,38 @@ fn pairs(q: Vec<(String, String)>) -> Vec<(String, String)> {
     q.into_iter().filter(|(k, _)| k != "key").collect()
 }
 
-async fn pick(State(st): State<AppState>, Query(q): Query<Vec<(String, String)>>, body: Bytes) -> Response {
+async fn pick(
+    State(st): State<AppState>,
+    Query(q): Query<Vec<(String, String)>>,
+    body: axum::body::Body,
+) -> Response {
     let started = Instant::now();
-    if body.len() > MAX_BODY {
-        return flat(refusal(&st, ErrorCode::BodyTooLarge, 0));
-    }
+    // Read here, not by an extractor: every error of the body is a flat answer too.
+    let body: Bytes = match axum::body::to_bytes(body, MAX_BODY).await {
+        Ok(b) => b,
+        Err(e) => return flat(refusal(&st, super::super::body::read_error(&e, MAX_BODY).code, 0)),
+    };
     let req = match api::plc_request(pairs(q), &body) {
         Ok(r) => r,
         Err(e) => return flat(refusal(&st, e.code, 0)),
     };
     let seq = req.seq;
+    let ask = match start(&st, req, started, "plc") {
+        Ok((_, Slot::Stored(a))) => return flat(a.text.to_string()),
+        Ok((_, Slot::Busy)) => return flat(refusal(&st, ErrorCode::Busy, seq)),
+        Ok((_, Slot::Reused)) => return flat(refusal(&st, ErrorCode::SeqReused, seq)),
+        Ok((ask, Slot::Running | Slot::Started)) => ask,
+        Err(code) => return flat(refusal(&st, code, seq)),
+    };
+    // Wait for this request's answer (ours, or the first call's when this is a retry).
     let store = st.plc();
-    match start(&st, req, started, "plc") {
-        Slot::Stored(a) => return flat(a.text.to_string()),
-        Slot::Busy => return flat(refusal(&st, ErrorCode::Busy, seq)),
-        Slot::Running | Slot::Started => {}
-    }
-    // Wait for this seq's answer (ours, or the first call's when this is a retry).
     let wait = st.settings().plc_timeout + std::time::Duration::from_secs(1);
     let until = tokio::time::Instant::now() + wait;
     loop {
         let notified = store.done.notified();
         tokio::pin!(notified);
         notified.as_mut().enable();
-        if let Some(a) = store.stored(seq) {
+        if let Some(a) = store.answer_of(&ask) {
             return flat(a.text.to_string());
         }
         if tokio::time::timeout_at(until, notified).await.is_err() {
@@ -326,9 +243,10 @@ async fn run(st: &AppState, req: api::PlcRequest, started: Instant) -> (api::Fla
     (flat, text, taken)
 }
 
-/// A stored answer, byte for byte; `BUSY` while that seq runs, `NOT_FOUND` when it is not stored.
+/// A stored answer, byte for byte (the newest of that seq on `camera`, default the cell's first);
+/// `BUSY` while that seq runs, `NOT_FOUND` when it is not stored.
 async fn result(State(st): State<AppState>, Query(q): Query<Vec<(String, String)>>) -> Response {
-    let mut seq = None;
+    let (mut seq, mut camera) = (None, None);
     for (k, v) in q {
         match k.as_str() {
             "seq" => {
@@ -338,6 +256,7 @@ async fn result(State(st): State<AppState>, Query(q): Query<Vec<(String, String)
                     .ok()
                     .filter(|s| (1..=api::SEQ_MAX).contains(s))
             }
+            "camera" => camera = Some(v),
             "key" => {}
             _ => return flat(refusal(&st, ErrorCode::BadArgument, 0)),
         }
@@ -345,20 +264,20 @@ async fn result(State(st): State<AppState>, Query(q): Query<Vec<(String, String)
     let Some(seq) = seq else {
         return flat(refusal(&st, ErrorCode::BadArgument, 0));
     };
+    let cell = st.cell();
+    let Some(camera) = camera.or_else(|| cell.cameras.first().map(|c| c.id.clone())) else {
+        return flat(refusal(&st, ErrorCode::NotConfigured, seq));
+    };
     let store = st.plc();
-    if let Some(a) = store.stored_or_journaled(&st, seq) {
+    if let Some(a) = store.stored(&camera, seq) {
         return flat(a.text.to_string());
     }
-    let running = store.lock().running == Some(seq);
-    flat(refusal(
-        &st,
-        if running {
-            ErrorCode::Busy
-        } else {
-            ErrorCode::NotFound
-        },
-        seq,
-    ))
+    let code = if store.running(&camera) == Some(seq) {
+        ErrorCode::Busy
+    } else {
+        ErrorCode::NotFound
+    };
+    flat(refusal(&st, code, seq))
 }
 
 /// Why a PLC pick on `camera` (none: the cell's first) could not run now: no robot or camera
@@ -380,10 +299,7 @@ pub(in crate::http) fn problem(st: &AppState, camera: Option<&str>) -> Option<Er
 /// Ready, busy or error, the last answered seq, and the longest answer this cell can give.
 async fn status(State(st): State<AppState>) -> Response {
     let cell = st.cell();
-    let (running, last) = {
-        let g = st.plc().lock();
-        (g.running.is_some(), g.last)
-    };
+    let (running, last) = st.plc().status();
     let problem = problem(&st, None);
     let state = if running {
         1

@@ -12,6 +12,8 @@ use workcell::config::Cell;
 use workcell::error::ErrorCode;
 use workcell::http::{AppState, Settings};
 
+#[path = "plc/hardening.rs"]
+mod hardening;
 #[path = "support/postgres.rs"]
 mod pg;
 #[path = "support/scratch.rs"]

@@ -1,27 +1,18 @@
-//! Issue 33's findings against a real listener: a seq that cannot replay another request's motion,
-//! lock-outs by slow bodies and slow headers that a client with the token gets through, flat PLC
-//! errors, requests a browser was tricked into sending, and `nosniff`.
+//! Issue 33's findings against a real listener (a module of `tests/plc.rs`, whose raw client it
+//! uses): a seq that cannot replay another request's motion, lock-outs by slow bodies and slow
+//! headers that a client with the token gets through, flat PLC errors, requests a browser was
+//! tricked into sending, `nosniff`, pushed frames, exported PLC rows, a deleted journal.
 
+use super::{cell_with_cameras, demo_png, push, quiet, read_answer, serve};
 use serde_json::Value;
 use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::io::AsyncWriteExt;
 use tokio::net::TcpStream;
 use workcell::config::Cell;
 use workcell::error::ErrorCode;
 use workcell::http::{AppState, Settings};
-
-#[path = "support/scratch.rs"]
-mod scratch;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn demo_png() -> Vec<u8> {
-    std::fs::read(root().join("images/demo/scene_1_0000.png")).unwrap()
-}
 
 /// The demo image with its left half blanked: another scene, so another answer.
 fn other_png() -> Vec<u8> {
@@ -34,68 +25,17 @@ fn other_png() -> Vec<u8> {
     workcell::vision::encode_png(&img).unwrap()
 }
 
-/// The demo cell with two push cameras, `station` and `demo`.
+/// The demo cell with two push cameras, `demo` and `station`.
 fn two_camera_cell(tag: &str) -> PathBuf {
-    let dir = scratch::calibration_copy("hardening", tag);
-    let file = dir.join("cells/demo.toml");
-    let text = std::fs::read_to_string(&file).unwrap();
-    let cut = text.find("[[cameras]]").unwrap();
     let cams =
         "[[cameras]]\nid = \"demo\"\nsource = \"push\"\n\n[[cameras]]\nid = \"station\"\nsource = \"push\"\n";
-    std::fs::write(&file, format!("{}{cams}", &text[..cut])).unwrap();
-    file
-}
-
-async fn serve(cell: &Path, settings: Settings) -> SocketAddr {
-    let st = AppState::new(Cell::load(cell).unwrap(), settings).unwrap();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    tokio::spawn(workcell::http::serve(listener, st));
-    addr
-}
-
-fn quiet() -> Settings {
-    Settings {
-        access_log: false,
-        plc_timeout: Duration::from_millis(3000),
-        ..Settings::default()
-    }
+    cell_with_cameras(&format!("hardening_{tag}"), cams)
 }
 
 /// Status, headers (lower-case names) and body of one answer on `s`.
 async fn answer(s: &mut TcpStream) -> (u16, Vec<(String, String)>, Vec<u8>) {
-    let (mut buf, mut tmp) = (Vec::new(), [0u8; 8192]);
-    let head_end = loop {
-        if let Some(i) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
-            break i + 4;
-        }
-        let n = tokio::time::timeout(Duration::from_secs(20), s.read(&mut tmp))
-            .await
-            .expect("an answer within 20 s")
-            .unwrap();
-        assert!(n > 0, "closed before the head: {}", String::from_utf8_lossy(&buf));
-        buf.extend_from_slice(&tmp[..n]);
-    };
-    let head = String::from_utf8_lossy(&buf[..head_end]).into_owned();
-    let status = head.split(' ').nth(1).unwrap().parse().unwrap();
-    let headers: Vec<(String, String)> = head
-        .split("\r\n")
-        .skip(1)
-        .filter_map(|l| l.split_once(':'))
-        .map(|(k, v)| (k.trim().to_ascii_lowercase(), v.trim().to_string()))
-        .collect();
-    let len: usize = headers
-        .iter()
-        .find(|(k, _)| k == "content-length")
-        .map_or(0, |(_, v)| v.parse().unwrap());
-    let mut body = buf[head_end..].to_vec();
-    while body.len() < len {
-        let n = s.read(&mut tmp).await.unwrap();
-        assert!(n > 0);
-        body.extend_from_slice(&tmp[..n]);
-    }
-    body.truncate(len);
-    (status, headers, body)
+    let a = read_answer(s).await;
+    (a.status, a.headers, a.body)
 }
 
 /// One request on a new connection: `head` lines (without the blank line) and `body`.
@@ -112,7 +52,7 @@ async fn request(addr: SocketAddr, head: &str, body: &[u8]) -> (u16, Vec<(String
 }
 
 /// A PLC pick as a PLC sends it (HTTP/1.0, no Host, text/html); the flat answer.
-async fn plc(addr: SocketAddr, body: &str) -> Value {
+async fn flat_pick(addr: SocketAddr, body: &str) -> Value {
     let (status, _, b) = request(
         addr,
         "POST /v1/plc/pick HTTP/1.0\r\nContent-Type: text/html",
@@ -121,13 +61,6 @@ async fn plc(addr: SocketAddr, body: &str) -> Value {
     .await;
     assert_eq!(status, 200);
     serde_json::from_slice(&b).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&b)))
-}
-
-async fn push(addr: SocketAddr, camera: &str, png: &[u8]) {
-    let head =
-        format!("PUT /v1/cameras/{camera}/frame HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png");
-    let (status, _, b) = request(addr, &head, png).await;
-    assert_eq!(status, 200, "{}", String::from_utf8_lossy(&b));
 }
 
 fn xy(v: &Value) -> (f64, f64) {
@@ -142,10 +75,10 @@ async fn a_seq_answers_only_the_same_request_and_never_another_cameras_motion() 
     let addr = serve(&two_camera_cell("replay"), quiet()).await;
     push(addr, "demo", &demo_png()).await;
     push(addr, "station", &other_png()).await;
-    let attacker = plc(addr, r#"{"seq":200,"camera":"station"}"#).await;
-    let own = plc(addr, r#"{"seq":200,"camera":"demo"}"#).await;
+    let attacker = flat_pick(addr, r#"{"seq":200,"camera":"station"}"#).await;
+    let own = flat_pick(addr, r#"{"seq":200,"camera":"demo"}"#).await;
     assert_eq!(own["st"], 0, "{own}");
-    let reference = plc(addr, r#"{"seq":201,"camera":"demo"}"#).await;
+    let reference = flat_pick(addr, r#"{"seq":201,"camera":"demo"}"#).await;
     assert_eq!(xy(&own), xy(&reference), "the PLC's own camera's answer");
     assert_ne!(
         (attacker["st"].clone(), xy_or_none(&attacker)),
@@ -153,14 +86,14 @@ async fn a_seq_answers_only_the_same_request_and_never_another_cameras_motion() 
         "the two cameras' scenes differ, so must their answers"
     );
     // The same seq on the same camera with another target: refused, not the old answer.
-    let reused = plc(addr, r#"{"seq":200,"camera":"demo","target":"tag:3"}"#).await;
+    let reused = flat_pick(addr, r#"{"seq":200,"camera":"demo","target":"tag:3"}"#).await;
     assert_eq!(reused["st"], ErrorCode::SeqReused.numeric(), "{reused}");
     assert_eq!(
         (reused["m"].as_str(), reused["x"].as_f64()),
         (Some("SEQ_REUSED"), Some(0.0))
     );
     // …and the first request again is its retry: the same answer.
-    let retry = plc(addr, r#"{"seq":200,"camera":"demo"}"#).await;
+    let retry = flat_pick(addr, r#"{"seq":200,"camera":"demo"}"#).await;
     assert_eq!(retry, own);
     // The result of a seq is per camera.
     let (_, _, b) = request(addr, "GET /v1/plc/result?seq=200&camera=station HTTP/1.0", b"").await;
@@ -180,13 +113,13 @@ async fn a_seq_older_than_the_replay_window_starts_a_new_pick() {
     };
     let addr = serve(&two_camera_cell("window"), settings).await;
     push(addr, "demo", &demo_png()).await;
-    let first = plc(addr, r#"{"seq":9}"#).await;
+    let first = flat_pick(addr, r#"{"seq":9}"#).await;
     assert_eq!(first["st"], 0, "{first}");
-    let reused = plc(addr, r#"{"seq":9,"target":"tag:3"}"#).await;
+    let reused = flat_pick(addr, r#"{"seq":9,"target":"tag:3"}"#).await;
     assert_eq!(reused["st"], ErrorCode::SeqReused.numeric());
     tokio::time::sleep(Duration::from_millis(400)).await;
     push(addr, "demo", &demo_png()).await;
-    let again = plc(addr, r#"{"seq":9,"target":"tag:3"}"#).await;
+    let again = flat_pick(addr, r#"{"seq":9,"target":"tag:3"}"#).await;
     assert_ne!(again["st"], ErrorCode::SeqReused.numeric(), "{again}");
     assert_ne!(again["m"], "SEQ_REUSED");
 }
@@ -196,9 +129,9 @@ async fn a_seq_older_than_the_replay_window_starts_a_new_pick() {
 async fn plc_route_errors_are_flat_answers() {
     let addr = serve(&two_camera_cell("flat"), quiet()).await;
     let big = format!("{{\"seq\":1,\"target\":\"{}\"}}", "x".repeat(20_000));
-    let v = plc(addr, &big).await;
+    let v = flat_pick(addr, &big).await;
     assert_eq!(v["st"], ErrorCode::BodyTooLarge.numeric(), "{v}");
-    let v = plc(addr, r#"{"seq":1,"seq":2}"#).await;
+    let v = flat_pick(addr, r#"{"seq":1,"seq":2}"#).await;
     assert_eq!(
         (v["st"].as_u64(), v["m"].as_str()),
         (Some(14), Some("BAD_ARGUMENT"))
@@ -354,7 +287,7 @@ async fn a_bad_pushed_frame_is_refused_and_the_camera_keeps_its_last_good_one() 
         let v: Value = serde_json::from_slice(&b).unwrap();
         assert_eq!((s, v["error"]["code"].as_str()), (status, Some(code)), "{v}");
     }
-    let v = plc(addr, r#"{"seq":1}"#).await;
+    let v = flat_pick(addr, r#"{"seq":1}"#).await;
     assert_eq!(v["st"], 0, "{v}");
 }
 
@@ -382,7 +315,7 @@ async fn exported_plc_rows_replay_green() {
         r#"{"seq":2,"target":"washer"}"#,
         r#"{"seq":3,"target":"tag:99"}"#,
     ] {
-        statuses.push(plc(addr, body).await["m"].as_str().unwrap().to_string());
+        statuses.push(flat_pick(addr, body).await["m"].as_str().unwrap().to_string());
     }
     assert_eq!(statuses, ["", "", "UNKNOWN_TARGET"]);
     let j = st.journal().unwrap().clone();

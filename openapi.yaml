@@ -873,7 +873,9 @@ paths:
         (`answer`: the JSON, or the PLC's flat answer). Token-guarded when a token is set. 404 NOT_FOUND when the
         service keeps no journal; 503 JOURNAL_DOWN when its database cannot answer now. `since` / `until`: unix ms
         or an RFC 3339 UTC time. Every cell's rows in the journal (a PostgreSQL journal holds the plant's), or
-        `cell`'s only.
+        `cell`'s only. A page stops at 8 MiB of JSON (`count` says how many rows came; ask again from
+        `last_time_ms`), and at most two pages are made at once (503 OVERLOADED when one cannot start
+        within the request time limit).
       parameters:
         - {name: since, in: query, required: false, schema: {type: string}}
         - {name: cell, in: query, required: false, schema: {type: string}, description: "Only this cell's rows (its serve --cell-name, else its cell file's name without .toml)."}

@@ -362,3 +362,32 @@ async fn a_journal_deleted_under_the_service_is_noticed() {
     assert!(String::from_utf8_lossy(&b).contains("workcell_journal_file_replaced 1\n"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A client looping `{"camera":"station","fresh":1}` (each waits for a frame that never comes)
+/// holds only that camera's slot (issue 33: it kept the one PLC slot, 30/30 picks BUSY): picks on
+/// the other camera are answered meanwhile.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_fresh_loop_on_one_camera_does_not_hold_the_others() {
+    let addr = serve(&two_camera_cell("fresh"), quiet()).await;
+    push(addr, "demo", &demo_png()).await;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let looping = {
+        let stop = stop.clone();
+        tokio::spawn(async move {
+            let mut seq = 1000;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                seq += 1;
+                flat_pick(addr, &format!(r#"{{"seq":{seq},"camera":"station","fresh":1}}"#)).await;
+            }
+        })
+    };
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    for seq in 1..=5 {
+        let v = flat_pick(addr, &format!(r#"{{"seq":{seq},"camera":"demo"}}"#)).await;
+        assert_eq!(v["st"], 0, "{v}");
+    }
+    let busy = flat_pick(addr, r#"{"seq":1,"camera":"station","fresh":1}"#).await;
+    assert_eq!(busy["m"], "BUSY", "the station's own slot is taken: {busy}");
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    looping.await.unwrap();
+}

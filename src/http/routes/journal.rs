@@ -1,12 +1,17 @@
 //! `GET /v1/journal?since=…&until=…&status=…&route=…&cell=…&limit=…`: journaled pick answers,
 //! oldest first (every cell's in the journal, or `cell`'s) (token-guarded; `serve --journal`). `since` / `until`: unix milliseconds or an RFC 3339 UTC
 //! time (`2026-12-17T14:03:00Z`, fractions allowed). Without a journal: 404 `NOT_FOUND`.
+//!
+//! A page is read and rendered on a blocking thread, row by row, and stops at [`MAX_PAGE_BYTES`]
+//! (`count` says how many rows came; ask again from `last_time_ms`); at most two pages are made at
+//! once, so many large pages cannot stall the runtime or grow the process.
 
 use super::super::error::ApiError;
 use super::super::state::AppState;
 use crate::error::ErrorCode;
 use axum::extract::{Query, State};
-use axum::Json;
+use axum::http::header;
+use axum::response::{IntoResponse, Response};
 use serde_json::{json, Value};
 
 routes! {
@@ -19,7 +24,7 @@ const DEFAULT_LIMIT: usize = 100;
 async fn journal(
     State(st): State<AppState>,
     Query(q): Query<Vec<(String, String)>>,
-) -> Result<Json<Value>, ApiError> {
+) -> Result<Response, ApiError> {
     let Some(j) = st.journal().cloned() else {
         return Err(ApiError::new(
             ErrorCode::NotFound,
@@ -58,25 +63,60 @@ async fn journal(
             }
         }
     }
-    let rows = tokio::task::spawn_blocking(move || j.query(&query))
+    // At most PAGES_AT_ONCE pages are read and rendered at once (each up to MAX_PAGE_BYTES),
+    // off the async runtime; the others wait, within the request time limit.
+    let permit = tokio::time::timeout(st.settings().timeout, PAGES.acquire())
         .await
-        .map_err(|e| ApiError::new(ErrorCode::Internal, format!("journal query: {e}")))?
-        .map_err(|e| ApiError::new(e.code(), e.to_string()))?;
+        .map_err(|_| {
+            ApiError::new(
+                ErrorCode::Overloaded,
+                "too many journal pages at once; retry later",
+            )
+        })?
+        .map_err(|e| ApiError::new(ErrorCode::Internal, format!("journal pages: {e}")))?;
+    let body = tokio::task::spawn_blocking(move || {
+        let rows = j
+            .query(&query)
+            .map_err(|e| ApiError::new(e.code(), e.to_string()))?;
+        Ok::<_, ApiError>(page(&rows, MAX_PAGE_BYTES))
+    })
+    .await
+    .map_err(|e| ApiError::new(ErrorCode::Internal, format!("journal query: {e}")))??;
+    drop(permit);
+    Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
+}
+
+/// Journal pages read and rendered at once.
+const PAGES_AT_ONCE: usize = 2;
+static PAGES: tokio::sync::Semaphore = tokio::sync::Semaphore::const_new(PAGES_AT_ONCE);
+
+/// A page's JSON stops growing past this: the rows after it come with the next page.
+pub const MAX_PAGE_BYTES: usize = 8 << 20;
+
+/// The page's JSON, row by row (never the whole page as a value tree): the rows that fit in
+/// `max_bytes` (at least one), `count` of them, and the last one's time.
+fn page(rows: &[crate::journal::Row], max_bytes: usize) -> Vec<u8> {
     let parse = |s: &str| serde_json::from_str::<Value>(s).unwrap_or_else(|_| Value::String(s.to_string()));
-    let out: Vec<Value> = rows
-        .iter()
-        .map(|r| {
-            let mut v = serde_json::to_value(r).unwrap_or(Value::Null);
-            if let Some(o) = v.as_object_mut() {
-                o.insert("request".into(), parse(&r.record.request));
-                o.insert("answer".into(), parse(&r.record.answer));
-                o.insert("config_files".into(), parse(&r.record.config_files));
-            }
-            v
-        })
-        .collect();
-    let next = rows.last().map(|r| r.record.time_ms);
-    Ok(Json(
-        json!({"count": out.len(), "rows": out, "last_time_ms": next}),
-    ))
+    let mut out = Vec::from(&b"{\"rows\":["[..]);
+    let (mut count, mut last) = (0usize, None);
+    for r in rows {
+        if count > 0 && out.len() > max_bytes {
+            break;
+        }
+        let mut v = serde_json::to_value(r).unwrap_or(Value::Null);
+        if let Some(o) = v.as_object_mut() {
+            o.insert("request".into(), parse(&r.record.request));
+            o.insert("answer".into(), parse(&r.record.answer));
+            o.insert("config_files".into(), parse(&r.record.config_files));
+        }
+        if count > 0 {
+            out.push(b',');
+        }
+        let _ = serde_json::to_writer(&mut out, &v);
+        (count, last) = (count + 1, Some(r.record.time_ms));
+    }
+    let tail = json!({"count": count, "last_time_ms": last}).to_string();
+    out.extend_from_slice(b"],");
+    out.extend_from_slice(&tail.as_bytes()[1..]);
+    out
 }

@@ -294,6 +294,32 @@ fn deeply_nested_rules_are_refused_in_every_format_not_a_stack_overflow() {
     assert!(sys.is_ok(), "{:?}", sys.err());
 }
 
+/// The work of one evaluation is bounded at load (issue 33: a resolution of 10⁶ over 3·10⁴ rules
+/// ran for over a minute), and a range wider than a number can hold is refused (it gave NaN).
+#[test]
+fn an_evaluation_too_large_and_a_range_too_wide_are_refused_at_load() {
+    let base = std::fs::read_to_string(path("calibration/gripper.toml")).unwrap();
+    let heavy = base.replace(
+        "defuzzification = \"centroid\"\n",
+        "defuzzification = \"centroid\"\nresolution = 1000000\n",
+    );
+    assert_ne!(heavy, base);
+    let e = fuzzy::load_toml_str(&heavy, "g.toml").unwrap_err().to_string();
+    assert!(
+        e.contains("samples per evaluation") && e.contains("36 rules"),
+        "{e}"
+    );
+    let light = base.replace(
+        "defuzzification = \"centroid\"\n",
+        "defuzzification = \"centroid\"\nresolution = 10000\n",
+    );
+    assert!(fuzzy::load_toml_str(&light, "g.toml").is_ok());
+    let wide = base.replace("range = [0.0, 0.03]", "range = [-1.7e308, 1.7e308]");
+    assert_ne!(wide, base);
+    let e = fuzzy::load_toml_str(&wide, "g.toml").unwrap_err().to_string();
+    assert!(e.contains("wider than a number can hold"), "{e}");
+}
+
 #[test]
 fn rules_with_not_or_parentheses_and_weights() {
     let s = fuzzy::load_toml_str(

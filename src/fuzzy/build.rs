@@ -142,6 +142,13 @@ fn check_var(v: &DraftVar, seen: &mut std::collections::BTreeSet<String>) -> Res
             v.name, v.min, v.max
         ));
     }
+    // The width enters every sampled integral: beyond f64 it is infinite and the answer NaN.
+    if !(v.max - v.min).is_finite() {
+        return Err(format!(
+            "variable `{}`: the range [{}, {}] is wider than a number can hold",
+            v.name, v.min, v.max
+        ));
+    }
     if v.name.is_empty() {
         return Err("a variable has no name".into());
     }
@@ -167,6 +174,28 @@ fn check_var(v: &DraftVar, seen: &mut std::collections::BTreeSet<String>) -> Res
 }
 
 /// Validates a draft and resolves its formulas and rules.
+/// Samples × conclusions one integrated output may take per evaluation: bounds the work of one
+/// evaluation (issue 33: a resolution of 10⁶ over 3·10⁴ rules took over a minute).
+pub const MAX_WORK: usize = 20_000_000;
+
+/// Every output defuzzified by integration: its samples times the rules concluding on it within
+/// [`MAX_WORK`].
+fn check_work(outputs: &[Output], targets: &[usize]) -> Result<(), String> {
+    for (o, &n) in outputs.iter().zip(targets) {
+        let samples = o
+            .resolution
+            .unwrap_or(super::engine::DEFAULT_SAMPLES.max(super::engine::FUZZYLITE_RESOLUTION));
+        let work = samples.saturating_mul(n);
+        if !o.defuzz.is_weighted() && work > MAX_WORK {
+            return Err(format!(
+                "output `{}`: resolution {samples} × {n} rules concluding on it is {work} samples per evaluation, over {MAX_WORK}",
+                o.var.name
+            ));
+        }
+    }
+    Ok(())
+}
+
 pub fn build(d: Draft) -> Result<System, String> {
     let mut seen = std::collections::BTreeSet::new();
     for v in d.inputs.iter().chain(d.outputs.iter().map(|o| &o.var)) {
@@ -297,6 +326,7 @@ pub fn build(d: Draft) -> Result<System, String> {
             rules: parsed,
         });
     }
+    check_work(&outputs, &targets)?;
     if index == 0 {
         return Err("a system needs at least one rule".into());
     }

@@ -3044,3 +3044,53 @@ fn journal_times_are_unix_ms_or_rfc_3339_utc() {
         assert_eq!(t(bad), None, "{bad:?}");
     }
 }
+
+/// A rule nested 4,000 parentheses deep in the gripper file (issue 33: the reload overflowed the
+/// stack and aborted the service, and `serve` crash-looped at start-up): the reload is 400
+/// `BAD_CONFIG` with the running cell kept and picks answered; `serve` exits 2 naming the rule.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_deeply_nested_rule_is_bad_config_on_reload_and_at_start_up() {
+    let dir = scratch_copy("deep_rule");
+    let cell_file = dir.join("cells/demo.toml");
+    let settings = Settings {
+        access_log: false,
+        ..Settings::default()
+    };
+    let st = AppState::new(Cell::load(&cell_file).unwrap(), settings).unwrap();
+    let gripper = dir.join("gripper.toml");
+    let text = std::fs::read_to_string(&gripper).unwrap();
+    let plain = "width_m is narrow and mass_kg is light";
+    let deep = format!("{}{plain}{}", "(".repeat(4000), ")".repeat(4000));
+    std::fs::write(&gripper, text.replacen(plain, &deep, 1)).unwrap();
+    let (s, v) = call(&st, Request::post("/v1/cell/reload").body(Body::empty()).unwrap()).await;
+    assert_eq!(
+        (s.as_u16(), v["error"]["code"].as_str()),
+        (400, Some("BAD_CONFIG")),
+        "{v}"
+    );
+    assert!(
+        v["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("nested deeper than 64"),
+        "{v}"
+    );
+    let (s, v) = call(&st, post("/v1/pick", "image/png", demo_png())).await;
+    assert_eq!((s, v["status"].as_str()), (StatusCode::OK, Some("OK")), "{v}");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_workcell"))
+        .args([
+            "serve",
+            "--cell",
+            cell_file.to_str().unwrap(),
+            "--bind",
+            "127.0.0.1:0",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("BAD_CONFIG") && err.contains("nested deeper"),
+        "{err}"
+    );
+}

@@ -524,6 +524,80 @@ pub fn cases(root: &Path) -> Vec<Case> {
             Some(code),
         ));
     }
+    // Issue 33. Bodies over the small JSON routes' limit (64 KiB) are refused, whatever they hold.
+    let padded = format!(
+        "{{\"joints_deg\": [0,0,0,0,0,0], \"pad\": \"{}\"}}",
+        "x".repeat(100_000)
+    );
+    for route in ["/v1/fk", "/v1/ik", "/v1/gripper"] {
+        out.push(case(
+            format!("{route} 100 kB body"),
+            "POST",
+            route,
+            json,
+            padded.clone(),
+            413,
+            Some("BODY_TOO_LARGE"),
+        ));
+    }
+    // Image sizes from the header, before any decoding: a 6320×6320 header (a 16-bit PNG of that
+    // size once cost 0.95 CPU-s before its refusal) and one of the camera's width but 1 row.
+    out.push(case(
+        "pick 6320×6320 header",
+        "POST",
+        "/v1/pick",
+        "image/png",
+        dims(&demo, 6320, 6320),
+        400,
+        Some("IMAGE_SIZE_MISMATCH"),
+    ));
+    out.push(case(
+        "pick 1280×1 header",
+        "POST",
+        "/v1/pick",
+        "image/png",
+        dims(&demo, 1280, 1),
+        400,
+        Some("IMAGE_SIZE_MISMATCH"),
+    ));
+    // A pushed frame must be one the camera could have taken; the camera keeps its last good one.
+    let push = "/v1/cameras/station/frame";
+    out.push(case(
+        "push 1×1 frame",
+        "PUT",
+        push,
+        "image/png",
+        png(1, 1, |_, _| 0),
+        400,
+        Some("IMAGE_SIZE_MISMATCH"),
+    ));
+    out.push(case(
+        "push 60000×60000 header",
+        "PUT",
+        push,
+        "image/png",
+        dims(&demo, 60000, 60000),
+        413,
+        Some("IMAGE_TOO_LARGE"),
+    ));
+    out.push(case(
+        "push 1 MiB of zeros",
+        "PUT",
+        push,
+        "image/png",
+        vec![0u8; 1 << 20],
+        415,
+        Some("UNSUPPORTED_IMAGE"),
+    ));
+    out.push(case(
+        "push a cut PNG",
+        "PUT",
+        push,
+        "image/png",
+        demo[..demo.len() / 2].to_vec(),
+        400,
+        Some("TRUNCATED_IMAGE"),
+    ));
     // A tiny view among good ones is rejected, not a 500 (one good view is too few: 422).
     let (ct, body) = form(
         &[

@@ -11,6 +11,9 @@
 //! 5. The journal's cost: 10,000 journaled picks against 10,000 without, in alternating blocks, in a
 //!    SQLite file and in a PostgreSQL server started for it (`LOAD_ONLY=journal` runs this part
 //!    alone, `LOAD_JOURNAL=sqlite|postgres` one backend).
+//! 6. A pick with the token, alone and under issue 33's lock-out cases: slow 32 MiB bodies, 256
+//!    half request heads reopened as they are closed, a `fresh=1` PLC loop (`load/lockout.rs`;
+//!    `LOAD_ONLY=lockout` runs this part alone).
 //!
 //! Run with `cargo bench --bench load` (or `make bench`). Prints a table and one JSON line.
 
@@ -23,6 +26,8 @@ use workcell::http::{router, AppState, Settings};
 
 #[path = "../tests/support/adversarial.rs"]
 mod adversarial;
+#[path = "load/lockout.rs"]
+mod lockout;
 #[path = "../tests/support/postgres.rs"]
 mod pg;
 
@@ -391,6 +396,10 @@ fn main() {
         journal_sections(&png);
         return;
     }
+    if std::env::var("LOAD_ONLY").as_deref() == Ok("lockout") {
+        lockout::under_lockout(&png);
+        return;
+    }
 
     // 1. Latency, sequential.
     let (addr, rt) = start(2);
@@ -523,9 +532,10 @@ fn main() {
         .unwrap_or(rounds[0]);
     println!("throughput ratio 2 workers / 1 worker, per round: {ratios:.2?}; median {ratio:.2}×");
     let (alone, during, during99) = under_adversarial_load(&png);
+    let (lock_alone, lock_during, lock_99) = lockout::under_lockout(&png);
     println!(
         "{}",
-        serde_json::json!({"inprocess_ratio": inproc[1] / inproc[0], "p50_ms": p50, "p90_ms": p90, "p99_ms": p99, "rps_1_worker": rps[0], "rps_2_workers": rps[1], "ratio": ratio, "adversarial_p50_alone_ms": alone, "adversarial_p50_during_ms": during, "adversarial_p99_during_ms": during99})
+        serde_json::json!({"inprocess_ratio": inproc[1] / inproc[0], "p50_ms": p50, "p90_ms": p90, "p99_ms": p99, "rps_1_worker": rps[0], "rps_2_workers": rps[1], "ratio": ratio, "adversarial_p50_alone_ms": alone, "adversarial_p50_during_ms": during, "adversarial_p99_during_ms": during99, "lockout_p50_alone_ms": lock_alone, "lockout_p50_during_ms": lock_during, "lockout_p99_during_ms": lock_99})
     );
     journal_sections(&png);
 }

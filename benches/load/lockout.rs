@@ -1,0 +1,156 @@
+//! Section 6 of the load bench (issue 33): a pick by a client with the token — on a new connection
+//! each time, as a client whose keep-alive connection may be closed would — alone, and while the
+//! lock-out cases run: eight connections declaring 32 MiB bodies and sending a byte a second (on
+//! the open `/v1/fk` and, without the token, on `/v1/pick`), 256 sockets holding half a request
+//! head (reopened as they are closed), and a PLC client looping `fresh=1` on the push camera.
+//! Bounded: 100 picks each side, the attackers stop with the picks.
+
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+const TOKEN: &str = "bench-token-0123456789abcdef";
+const PICKS: usize = 100;
+
+/// Starts the demo cell behind `workcell::http::serve` (the connection registry included) with
+/// the token; returns its address and the runtime.
+fn start() -> (SocketAddr, tokio::runtime::Runtime) {
+    let cell =
+        workcell::config::Cell::load(&super::root().join("calibration/cells/demo.toml")).expect("demo cell");
+    let settings = workcell::http::Settings {
+        workers: 2,
+        access_log: false,
+        token: Some(TOKEN.into()),
+        ..Default::default()
+    };
+    let st = workcell::http::AppState::new(cell, settings).expect("state");
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let listener = rt
+        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
+        .expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    rt.spawn(workcell::http::serve(listener, st));
+    (addr, rt)
+}
+
+/// One request on its own connection; its status (0 when the connection failed).
+fn once(addr: SocketAddr, head: &str, body: &[u8]) -> u16 {
+    let Ok(mut s) = TcpStream::connect(addr) else {
+        return 0;
+    };
+    s.set_read_timeout(Some(Duration::from_secs(30))).ok();
+    let req = format!(
+        "{head}\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+        body.len()
+    );
+    if s.write_all(req.as_bytes())
+        .and_then(|_| s.write_all(body))
+        .is_err()
+    {
+        return 0;
+    }
+    let mut answer = Vec::new();
+    let _ = s.read_to_end(&mut answer);
+    String::from_utf8_lossy(&answer)
+        .split_whitespace()
+        .nth(1)
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
+}
+
+/// `PICKS` picks with the token, each on a new connection: their latencies (ms), sorted.
+fn picks(addr: SocketAddr, png: &[u8]) -> Vec<f64> {
+    let head = format!("POST /v1/pick HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {TOKEN}\r\nContent-Type: image/png");
+    let mut ms: Vec<f64> = (0..PICKS)
+        .map(|_| {
+            let t = Instant::now();
+            assert_eq!(once(addr, &head, png), 200, "a pick with the token is answered");
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    ms.sort_by(f64::total_cmp);
+    ms
+}
+
+/// The attackers, until `stop`.
+fn attackers(addr: SocketAddr, stop: &Arc<AtomicBool>) -> Vec<std::thread::JoinHandle<()>> {
+    let mut out = Vec::new();
+    for k in 0..8 {
+        let stop = stop.clone();
+        out.push(std::thread::spawn(move || {
+            let path = if k % 2 == 0 { "/v1/fk" } else { "/v1/pick" };
+            let Ok(mut s) = TcpStream::connect(addr) else { return };
+            let head = format!("POST {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\nContent-Length: 33554432\r\n\r\n");
+            let _ = s.write_all(head.as_bytes());
+            while !stop.load(Ordering::Relaxed) && s.write_all(b"x").is_ok() {
+                std::thread::sleep(Duration::from_secs(1));
+            }
+        }));
+    }
+    let stop2 = stop.clone();
+    out.push(std::thread::spawn(move || {
+        let mut held = std::collections::VecDeque::new();
+        while !stop2.load(Ordering::Relaxed) {
+            if let Ok(mut s) = TcpStream::connect(addr) {
+                let _ = s.write_all(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n");
+                held.push_back(s);
+            }
+            if held.len() >= 256 {
+                held.pop_front();
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+    }));
+    let stop3 = stop.clone();
+    out.push(std::thread::spawn(move || {
+        let head = format!("POST /v1/plc/pick HTTP/1.0\r\nX-API-Key: {TOKEN}\r\nContent-Type: text/html");
+        let mut seq = 0u64;
+        while !stop3.load(Ordering::Relaxed) {
+            seq = seq % 60_000 + 1;
+            once(
+                addr,
+                &head,
+                format!(r#"{{"seq":{seq},"camera":"station","fresh":1}}"#).as_bytes(),
+            );
+        }
+    }));
+    out
+}
+
+/// Section 6: (p50 alone, p50 during, p99 during), printed.
+pub fn under_lockout(png: &[u8]) -> (f64, f64, f64) {
+    let (addr, rt) = start();
+    for _ in 0..super::WARMUP {
+        once(
+            addr,
+            &format!("POST /v1/pick HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {TOKEN}\r\nContent-Type: image/png"),
+            png,
+        );
+    }
+    let alone = picks(addr, png);
+    let stop = Arc::new(AtomicBool::new(false));
+    let threads = attackers(addr, &stop);
+    std::thread::sleep(Duration::from_millis(500));
+    let during = picks(addr, png);
+    stop.store(true, Ordering::Relaxed);
+    for t in threads {
+        let _ = t.join();
+    }
+    rt.shutdown_background();
+    let (a, d, d99) = (
+        super::percentile(&alone, 0.5),
+        super::percentile(&during, 0.5),
+        super::percentile(&during, 0.99),
+    );
+    println!(
+        "/v1/pick with the token, a new connection each, under the lock-out cases (8 slow 32 MiB bodies, 256 half heads reopened, a fresh=1 PLC loop; 2 workers): p50 alone {a:.1} ms, during {d:.1} ms ({:.2}×), p99 during {d99:.1} ms, {PICKS} picks each",
+        d / a
+    );
+    (a, d, d99)
+}

@@ -173,7 +173,6 @@ fn check_var(v: &DraftVar, seen: &mut std::collections::BTreeSet<String>) -> Res
     Ok(())
 }
 
-/// Validates a draft and resolves its formulas and rules.
 /// Samples × conclusions one integrated output may take per evaluation: bounds the work of one
 /// evaluation (issue 33: a resolution of 10⁶ over 3·10⁴ rules took over a minute).
 pub const MAX_WORK: usize = 20_000_000;
@@ -196,6 +195,7 @@ fn check_work(outputs: &[Output], targets: &[usize]) -> Result<(), String> {
     Ok(())
 }
 
+/// Validates a draft and resolves its formulas and rules.
 pub fn build(d: Draft) -> Result<System, String> {
     let mut seen = std::collections::BTreeSet::new();
     for v in d.inputs.iter().chain(d.outputs.iter().map(|o| &o.var)) {

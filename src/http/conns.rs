@@ -128,3 +128,46 @@ impl Drop for Handle {
         self.conns.lock().retain(|e| e.id != self.id);
     }
 }
+
+/// Marks its connection busy while it lives: made when a request comes, carried by the answer's
+/// body, and dropped — the connection idle again — when the body has been sent (or dropped).
+pub(super) struct Busy(Arc<Handle>);
+
+impl Busy {
+    pub(super) fn new(h: Arc<Handle>) -> Busy {
+        h.busy(true);
+        Busy(h)
+    }
+}
+
+impl Drop for Busy {
+    fn drop(&mut self) {
+        self.0.busy(false);
+    }
+}
+
+/// An answer's body that keeps its connection [`Busy`] until it is sent.
+pub(super) struct Sending {
+    pub inner: axum::body::Body,
+    pub _busy: Busy,
+}
+
+impl http_body::Body for Sending {
+    type Data = axum::body::Bytes;
+    type Error = axum::Error;
+
+    fn poll_frame(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Option<Result<http_body::Frame<Self::Data>, Self::Error>>> {
+        std::pin::Pin::new(&mut self.inner).poll_frame(cx)
+    }
+
+    fn is_end_stream(&self) -> bool {
+        self.inner.is_end_stream()
+    }
+
+    fn size_hint(&self) -> http_body::SizeHint {
+        self.inner.size_hint()
+    }
+}

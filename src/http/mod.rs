@@ -156,15 +156,14 @@ async fn connection(
     let close = handle.close.clone();
     let h = handle.clone();
     let svc = hyper::service::service_fn(move |req: hyper::Request<hyper::body::Incoming>| {
-        h.busy(true);
-        let (call, h) = (
-            hyper_util::service::TowerToHyperService::new(app.clone()).call(req),
-            h.clone(),
-        );
+        // Busy from the request head until its answer's body has been sent.
+        let busy = conns::Busy::new(h.clone());
+        let call = hyper_util::service::TowerToHyperService::new(app.clone()).call(req);
         async move {
-            let r = call.await;
-            h.busy(false);
-            r
+            let resp = call.await?;
+            Ok::<_, std::convert::Infallible>(
+                resp.map(|inner| axum::body::Body::new(conns::Sending { inner, _busy: busy })),
+            )
         }
     });
     let mut b = hyper::server::conn::http1::Builder::new();

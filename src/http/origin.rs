@@ -3,13 +3,15 @@
 //! - **DNS rebinding**: a page on `evil.example` whose name is made to resolve to 127.0.0.1 can
 //!   read what the service answers, with `Host: evil.example`. A `Host` that is not an IP
 //!   literal, `localhost` or a name given with `serve --allow-host` is refused (403
-//!   `FORBIDDEN_ORIGIN`) while the service is bound to loopback; bound beyond it, names are not
-//!   known in advance and only `--allow-host` names them (the token protects such a service).
+//!   `FORBIDDEN_ORIGIN`) while the service is bound to loopback, or whenever `--allow-host` names
+//!   any; bound beyond loopback without it, names are not known in advance (the token protects such
+//!   a service).
 //! - **Cross-site requests (CSRF)**: a page elsewhere can make the browser `POST` a `text/plain`
 //!   body without a preflight — a PLC pick, a reload. A state-changing request (`POST`, `PUT`,
 //!   `DELETE`, `PATCH`) whose `Origin` is not this service's own (its host and port equal to
 //!   `Host`, or an `--allow-host` name) is refused, and so is one a browser marks
-//!   `Sec-Fetch-Site: cross-site`. Clients that are not browsers send neither header.
+//!   `Sec-Fetch-Site: cross-site`; one it marks `same-origin` passes. Clients that are not browsers
+//!   send none of these headers.
 //!
 //! A request without `Host` (an HTTP/1.0 PLC) passes. The PLC routes answer in their flat format.
 
@@ -43,7 +45,8 @@ fn refusal(method: &Method, headers: &HeaderMap, loopback: bool, allowed: &[Stri
     let host = text(header::HOST);
     if let Some(h) = host {
         let name = host_name(h);
-        if loopback && !literal_or_localhost(name) && !allowed_name(name, allowed) {
+        let checked = loopback || !allowed.is_empty();
+        if checked && !literal_or_localhost(name) && !allowed_name(name, allowed) {
             return Some(format!(
                 "Host `{h}` is not this service's (an IP address, localhost, or serve --allow-host)"
             ));
@@ -53,11 +56,17 @@ fn refusal(method: &Method, headers: &HeaderMap, loopback: bool, allowed: &[Stri
     if !changes {
         return None;
     }
-    if headers
+    let fetch_site = headers
         .get("sec-fetch-site")
-        .is_some_and(|v| v.as_bytes().eq_ignore_ascii_case(b"cross-site"))
-    {
-        return Some("a cross-site request from a browser (Sec-Fetch-Site: cross-site)".into());
+        .map(|v| v.as_bytes().to_ascii_lowercase());
+    match fetch_site.as_deref() {
+        Some(b"cross-site") => {
+            return Some("a cross-site request from a browser (Sec-Fetch-Site: cross-site)".into())
+        }
+        // The browser says the page is this service's own (behind a proxy `Origin` may name the
+        // public host while `Host` is the proxy's, and a no-referrer page sends `Origin: null`).
+        Some(b"same-origin") => return None,
+        _ => {}
     }
     let origin = text(header::ORIGIN)?;
     let authority = origin.split_once("://").map_or("", |(_, a)| a);

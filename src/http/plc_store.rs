@@ -29,12 +29,13 @@ pub(super) struct Stored {
 }
 
 /// What a PLC request is: its camera (resolved: none means the cell's first), its seq, and the
-/// fingerprint of the fields a retry repeats.
+/// fingerprint of the fields a retry repeats — their canonical JSON itself, not a hash of it, so
+/// that no other request can be made to match.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub(super) struct Ask {
     pub camera: String,
     pub seq: u64,
-    pub fingerprint: u64,
+    pub fingerprint: Arc<str>,
 }
 
 impl Ask {
@@ -47,23 +48,16 @@ impl Ask {
         };
         let key = serde_json::json!([camera, req.target, req.current_deg, req.fresh]).to_string();
         Some(Ask {
-            fingerprint: fnv64(key.as_bytes()),
+            fingerprint: key.into(),
             camera,
             seq: req.seq,
         })
     }
 }
 
-/// FNV-1a, 64 bit.
-fn fnv64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
-    })
-}
-
 struct Entry {
     seq: u64,
-    fingerprint: u64,
+    fingerprint: Arc<str>,
     at: Instant,
     answer: Arc<Stored>,
 }
@@ -71,7 +65,7 @@ struct Entry {
 /// One camera's answers and its running pick.
 #[derive(Default)]
 struct Camera {
-    running: Option<(u64, u64)>,
+    running: Option<(u64, Arc<str>)>,
     answers: VecDeque<Entry>,
 }
 
@@ -113,9 +107,9 @@ impl PlcStore {
     pub fn begin(&self, ask: &Ask, max_age: Duration) -> Slot {
         let mut g = self.lock();
         let cam = g.cameras.entry(ask.camera.clone()).or_default();
-        if let Some((seq, fp)) = cam.running {
-            if seq == ask.seq {
-                return if fp == ask.fingerprint {
+        if let Some((seq, fp)) = &cam.running {
+            if *seq == ask.seq {
+                return if *fp == ask.fingerprint {
                     Slot::Running
                 } else {
                     Slot::Reused
@@ -137,7 +131,10 @@ impl PlcStore {
         if cam.running.is_some() {
             return Slot::Busy;
         }
-        cam.running = Some((ask.seq, ask.fingerprint));
+        // A new pick of this seq: its older answer (beyond the window) is no answer to it, nor to
+        // a read of the seq's result.
+        cam.answers.retain(|e| e.seq != ask.seq);
+        cam.running = Some((ask.seq, ask.fingerprint.clone()));
         Slot::Started
     }
 
@@ -148,7 +145,11 @@ impl PlcStore {
         g.last = Some((ask.seq, status));
         let cam = g.cameras.entry(ask.camera.clone()).or_default();
         cam.keep(ask, Instant::now(), Arc::new(answer));
-        if cam.running == Some((ask.seq, ask.fingerprint)) {
+        if cam
+            .running
+            .as_ref()
+            .is_some_and(|(s, f)| *s == ask.seq && *f == ask.fingerprint)
+        {
             cam.running = None;
         }
         drop(g);
@@ -180,7 +181,7 @@ impl PlcStore {
 
     /// The seq being picked on `camera` now.
     pub fn running(&self, camera: &str) -> Option<u64> {
-        self.lock().cameras.get(camera)?.running.map(|r| r.0)
+        self.lock().cameras.get(camera)?.running.as_ref().map(|r| r.0)
     }
 
     /// Whether any camera has a pick running, and the last answered seq and status.
@@ -223,7 +224,7 @@ impl Camera {
         self.answers.retain(|e| e.seq != ask.seq);
         self.answers.push_back(Entry {
             seq: ask.seq,
-            fingerprint: ask.fingerprint,
+            fingerprint: ask.fingerprint.clone(),
             at,
             answer,
         });

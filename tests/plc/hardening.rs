@@ -172,6 +172,9 @@ async fn rebinding_and_cross_site_requests_are_refused_and_answers_say_nosniff()
     assert_eq!(s, 200);
     let (s, _, _) = request(addr, &reload(""), b"").await;
     assert_eq!(s, 200);
+    // A page the browser says is this service's own passes, whatever its Origin (a proxy's name).
+    let own = reload("\r\nOrigin: https://cell.example\r\nSec-Fetch-Site: same-origin");
+    assert_eq!(request(addr, &own, b"").await.0, 200);
 }
 
 /// A pick with the token, on a new connection each time.
@@ -390,4 +393,30 @@ async fn a_fresh_loop_on_one_camera_does_not_hold_the_others() {
     assert_eq!(busy["m"], "BUSY", "the station's own slot is taken: {busy}");
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     looping.await.unwrap();
+}
+
+/// An answer older than the replay window is never the answer to the same request sent again (a
+/// PLC whose counter restarted sends exactly the fields it sent before): a new pick runs on the new
+/// frame, and the result of the seq is the new answer.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_same_request_after_the_replay_window_gets_a_new_pick_not_the_old_answer() {
+    let settings = Settings {
+        plc_replay_max_age: Duration::from_millis(300),
+        ..quiet()
+    };
+    let addr = serve(&two_camera_cell("stale"), settings).await;
+    push(addr, "demo", &demo_png()).await;
+    let first = flat_pick(addr, r#"{"seq":7,"camera":"demo"}"#).await;
+    assert_eq!(first["st"], 0, "{first}");
+    tokio::time::sleep(Duration::from_millis(400)).await;
+    push(addr, "demo", &other_png()).await;
+    let again = flat_pick(addr, r#"{"seq":7,"camera":"demo"}"#).await;
+    let fresh = flat_pick(addr, r#"{"seq":8,"camera":"demo"}"#).await;
+    assert_eq!(
+        (again["st"].clone(), again["x"].clone()),
+        (fresh["st"].clone(), fresh["x"].clone())
+    );
+    assert_ne!(again, first, "the old answer came back");
+    let (_, _, b) = request(addr, "GET /v1/plc/result?seq=7 HTTP/1.0", b"").await;
+    assert_eq!(serde_json::from_slice::<Value>(&b).unwrap(), again);
 }

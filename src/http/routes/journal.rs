@@ -65,7 +65,7 @@ async fn journal(
     }
     // At most PAGES_AT_ONCE pages are read and rendered at once (each up to MAX_PAGE_BYTES),
     // off the async runtime; the others wait, within the request time limit.
-    let permit = tokio::time::timeout(st.settings().timeout, PAGES.acquire())
+    let permit = tokio::time::timeout(st.settings().timeout, PAGES.clone().acquire_owned())
         .await
         .map_err(|_| {
             ApiError::new(
@@ -88,7 +88,8 @@ async fn journal(
 
 /// Journal pages read and rendered at once.
 const PAGES_AT_ONCE: usize = 2;
-static PAGES: tokio::sync::Semaphore = tokio::sync::Semaphore::const_new(PAGES_AT_ONCE);
+static PAGES: std::sync::LazyLock<std::sync::Arc<tokio::sync::Semaphore>> =
+    std::sync::LazyLock::new(|| std::sync::Arc::new(tokio::sync::Semaphore::new(PAGES_AT_ONCE)));
 
 /// A page's JSON stops growing past this: the rows after it come with the next page.
 pub const MAX_PAGE_BYTES: usize = 8 << 20;

@@ -155,12 +155,20 @@ fn stage_ms(body: &[u8], stage: &str) -> f64 {
 fn send_case(addr: SocketAddr, c: &adversarial::Case) -> u16 {
     let mut s = TcpStream::connect(addr).expect("connect");
     s.set_read_timeout(Some(Duration::from_secs(30))).ok();
+    let host = c
+        .headers
+        .iter()
+        .find(|(k, _)| *k == "host")
+        .map_or("127.0.0.1", |(_, v)| v.as_str());
     let mut head = format!(
-        "{} {} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\nContent-Length: {}\r\n",
+        "{} {} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\nContent-Length: {}\r\n",
         c.method,
         c.uri,
         c.body.len()
     );
+    for (k, v) in c.headers.iter().filter(|(k, _)| *k != "host") {
+        head += &format!("{k}: {v}\r\n");
+    }
     if !c.content_type.is_empty() {
         head += &format!("Content-Type: {}\r\n", c.content_type);
     }

@@ -2084,6 +2084,9 @@ fn case_request(c: &adversarial::Case) -> Request<Body> {
     if !c.content_type.is_empty() {
         b = b.header("content-type", &c.content_type);
     }
+    for (k, v) in &c.headers {
+        b = b.header(*k, v);
+    }
     b.body(Body::from(c.body.clone())).unwrap()
 }
 

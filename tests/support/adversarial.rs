@@ -17,6 +17,16 @@ pub struct Case {
     pub status: u16,
     /// The error code (None for a success).
     pub code: Option<&'static str>,
+    /// Headers besides `Content-Type` (a browser's `Origin`, a rebound `Host`).
+    pub headers: Vec<(&'static str, String)>,
+}
+
+impl Case {
+    /// The case with one more header.
+    fn with(mut self, name: &'static str, value: &str) -> Case {
+        self.headers.push((name, value.to_string()));
+        self
+    }
 }
 
 fn case(
@@ -36,6 +46,7 @@ fn case(
         body: body.into(),
         status,
         code,
+        headers: Vec::new(),
     }
 }
 
@@ -598,6 +609,44 @@ pub fn cases(root: &Path) -> Vec<Case> {
         400,
         Some("TRUNCATED_IMAGE"),
     ));
+    // Requests a browser was made to send: a rebound Host, a cross-site reload and PLC pick.
+    out.push(
+        case(
+            "rebound Host",
+            "GET",
+            "/v1/cell",
+            "",
+            "",
+            403,
+            Some("FORBIDDEN_ORIGIN"),
+        )
+        .with("host", "evil.example:8080"),
+    );
+    out.push(
+        case(
+            "cross-site reload",
+            "POST",
+            "/v1/cell/reload",
+            "text/plain",
+            "",
+            403,
+            Some("FORBIDDEN_ORIGIN"),
+        )
+        .with("origin", "http://evil.example")
+        .with("host", "127.0.0.1:8080"),
+    );
+    out.push(
+        case(
+            "cross-site fetch",
+            "POST",
+            "/v1/fk",
+            json,
+            "{}",
+            403,
+            Some("FORBIDDEN_ORIGIN"),
+        )
+        .with("sec-fetch-site", "cross-site"),
+    );
     // A tiny view among good ones is rejected, not a 500 (one good view is too few: 422).
     let (ct, body) = form(
         &[

@@ -1830,7 +1830,8 @@ async fn bodies_are_bounded_in_idle_time_memory_and_framing() {
     use tokio::net::TcpStream;
     let st = state_with(Settings {
         body_idle_timeout: Duration::from_millis(300),
-        max_inflight_body_bytes: 3 << 20,
+        // One client may hold half of it: the 2 MB body below fits.
+        max_inflight_body_bytes: 5 << 20,
         body_limit_bytes: 2 << 20,
         access_log: false,
         ..Settings::default()
@@ -1906,7 +1907,7 @@ async fn bodies_are_bounded_in_idle_time_memory_and_framing() {
     }
     let (status, v) = answer(&mut s).await;
     assert_eq!((status, code(&v).as_str()), (413, "BODY_TOO_LARGE"), "{v}");
-    // 5. The in-flight budget (3 MiB) is taken by bytes received, not declared: an unfinished
+    // 5. The in-flight budget (5 MiB) is taken by bytes received, not declared: an unfinished
     // upload that declares 2 MB and has sent 4 bytes holds 4 bytes (issue 33: eight such held
     // 256 MiB), so a whole 2 MB body still fits the budget; the held one is abandoned when idle.
     let mut held = TcpStream::connect(addr).await.unwrap();

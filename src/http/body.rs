@@ -6,8 +6,9 @@
 //!   byte budget (`max_inflight_body_bytes`), taken by the bytes as they *arrive* — not by what
 //!   `Content-Length` declares, so connections that declare 32 MiB and trickle a byte at a time hold
 //!   a byte each, not the budget. A body that would exceed it is refused with 503 `OVERLOADED`.
-//!   With a token configured, requests that do not carry it may hold at most half the budget
-//!   together, so unauthenticated uploads cannot take what the protected routes need;
+//!   One client address may hold at most half the budget, and with a token configured, requests
+//!   that do not carry it at most half together, so one client, or unauthenticated uploads, cannot
+//!   take what the others need;
 //! - **size per route**: the JSON routes of kinematics and the gripper take at most
 //!   [`SMALL_JSON_BYTES`], the PLC routes [`PLC_BODY_BYTES`] — refused at once when the declared
 //!   length is over it (the PLC routes answer in their flat format), else when the bytes pass it.
@@ -41,13 +42,19 @@ pub(super) fn route_limit(path: &str, default: usize) -> usize {
     }
 }
 
-/// The shared byte budget of bodies in flight, and the part of it unauthenticated requests hold.
+/// The shared byte budget of bodies in flight, the part of it unauthenticated requests hold, and
+/// each client address's part.
 #[derive(Debug)]
 pub(super) struct BodyBudget {
     limit: usize,
     used: AtomicUsize,
     open_used: AtomicUsize,
+    by_client: std::sync::Mutex<std::collections::HashMap<std::net::IpAddr, usize>>,
 }
+
+/// A request's client address (put into its extensions by the connection).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Peer(pub std::net::IpAddr);
 
 /// Adds `n` to `counter` unless that passes `limit`.
 fn add_within(counter: &AtomicUsize, n: usize, limit: usize) -> bool {
@@ -64,7 +71,29 @@ impl BodyBudget {
             limit,
             used: AtomicUsize::new(0),
             open_used: AtomicUsize::new(0),
+            by_client: Default::default(),
         }
+    }
+
+    /// Adds `n` (or, negative, gives back) to `client`'s part, within half the budget.
+    fn client_add(&self, client: Option<std::net::IpAddr>, n: usize, give: bool) -> bool {
+        let Some(ip) = client else { return true };
+        let mut m = self.by_client.lock().unwrap_or_else(|p| p.into_inner());
+        let cur = m.get(&ip).copied().unwrap_or(0);
+        let next = if give {
+            cur.saturating_sub(n)
+        } else {
+            match cur.checked_add(n).filter(|&t| t <= self.limit / 2) {
+                Some(t) => t,
+                None => return false,
+            }
+        };
+        if next == 0 {
+            m.remove(&ip);
+        } else {
+            m.insert(ip, next);
+        }
+        true
     }
 
     /// Bytes held by requests in progress.
@@ -72,20 +101,29 @@ impl BodyBudget {
         self.used.load(Ordering::Relaxed)
     }
 
-    /// Takes `n` bytes; an unauthenticated (`open`) request also within half the budget.
-    fn take(&self, n: usize, open: bool) -> bool {
+    /// Takes `n` bytes: within the budget, within half of it for one client address, and for an
+    /// unauthenticated (`open`) request within half of it for all of those together.
+    fn take(&self, n: usize, open: bool, client: Option<std::net::IpAddr>) -> bool {
+        if !self.client_add(client, n, false) {
+            return false;
+        }
         if open && !add_within(&self.open_used, n, self.limit / 2) {
+            self.client_add(client, n, true);
             return false;
         }
         let ok = add_within(&self.used, n, self.limit);
-        if !ok && open {
-            self.open_used.fetch_sub(n, Ordering::AcqRel);
+        if !ok {
+            self.client_add(client, n, true);
+            if open {
+                self.open_used.fetch_sub(n, Ordering::AcqRel);
+            }
         }
         ok
     }
 
-    fn give(&self, n: usize, open: bool) {
+    fn give(&self, n: usize, open: bool, client: Option<std::net::IpAddr>) {
         self.used.fetch_sub(n, Ordering::AcqRel);
+        self.client_add(client, n, true);
         if open {
             self.open_used.fetch_sub(n, Ordering::AcqRel);
         }
@@ -99,11 +137,12 @@ struct Ticket {
     held: AtomicUsize,
     /// A token is configured and the request does not carry it.
     open: bool,
+    client: Option<std::net::IpAddr>,
 }
 
 impl Ticket {
     fn take(&self, n: usize) -> bool {
-        let ok = self.budget.take(n, self.open);
+        let ok = self.budget.take(n, self.open, self.client);
         if ok {
             self.held.fetch_add(n, Ordering::AcqRel);
         }
@@ -113,7 +152,8 @@ impl Ticket {
 
 impl Drop for Ticket {
     fn drop(&mut self) {
-        self.budget.give(self.held.load(Ordering::Acquire), self.open);
+        self.budget
+            .give(self.held.load(Ordering::Acquire), self.open, self.client);
     }
 }
 
@@ -237,6 +277,7 @@ pub(super) async fn guard(State(st): State<AppState>, req: Request, next: Next) 
         budget: st.body_budget(),
         held: AtomicUsize::new(0),
         open,
+        client: req.extensions().get::<Peer>().map(|p| p.0),
     });
     let path = req.uri().path().to_string();
     let limit = route_limit(&path, settings.body_limit_bytes);

@@ -130,8 +130,10 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
             continue;
         };
         let _ = stream.set_nodelay(true);
+        let peer = body::Peer(peer.ip());
         tokio::spawn(connection(
             stream,
+            peer,
             app.clone(),
             handle,
             settings.header_read_timeout,
@@ -147,6 +149,7 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
 /// One connection until it ends or is closed to make room; busy while a request is answered.
 async fn connection(
     stream: tokio::net::TcpStream,
+    peer: body::Peer,
     app: Router,
     handle: conns::Handle,
     header_timeout: std::time::Duration,
@@ -155,9 +158,10 @@ async fn connection(
     let handle = std::sync::Arc::new(handle);
     let close = handle.close.clone();
     let h = handle.clone();
-    let svc = hyper::service::service_fn(move |req: hyper::Request<hyper::body::Incoming>| {
+    let svc = hyper::service::service_fn(move |mut req: hyper::Request<hyper::body::Incoming>| {
         // Busy from the request head until its answer's body has been sent.
         let busy = conns::Busy::new(h.clone());
+        req.extensions_mut().insert(peer);
         let call = hyper_util::service::TowerToHyperService::new(app.clone()).call(req);
         async move {
             let resp = call.await?;

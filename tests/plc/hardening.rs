@@ -420,3 +420,35 @@ async fn the_same_request_after_the_replay_window_gets_a_new_pick_not_the_old_an
     let (_, _, b) = request(addr, "GET /v1/plc/result?seq=7 HTTP/1.0", b"").await;
     assert_eq!(serde_json::from_slice::<Value>(&b).unwrap(), again);
 }
+
+/// One client address may hold at most half the in-flight body budget: with 2.5 MiB less 1,000
+/// bytes held by an unfinished upload from 127.0.0.2, 2,000 more bytes from that address are 503
+/// OVERLOADED while the same from 127.0.0.1 are read (and judged: not an image).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_client_holds_at_most_half_the_body_budget() {
+    let settings = Settings {
+        max_inflight_body_bytes: 5 << 20,
+        body_idle_timeout: Duration::from_secs(5),
+        ..quiet()
+    };
+    let addr = serve(&two_camera_cell("share"), settings).await;
+    let held_bytes = (5 << 20) / 2 - 1000;
+    let head = |n: usize| {
+        format!("POST /v1/pick HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\nContent-Length: {n}\r\n\r\n")
+    };
+    let mut held = super::connect_from(2, addr).await;
+    held.write_all(head(3_000_000).as_bytes()).await.unwrap();
+    held.write_all(&vec![0u8; held_bytes]).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let small = [head(2000).into_bytes(), vec![0u8; 2000]].concat();
+    let mut same = super::connect_from(2, addr).await;
+    same.write_all(&small).await.unwrap();
+    let (status, _, b) = answer(&mut same).await;
+    let code = |b: &[u8]| serde_json::from_slice::<Value>(b).unwrap()["error"]["code"].clone();
+    assert_eq!((status, code(&b)), (503, "OVERLOADED".into()));
+    let mut other = super::connect_from(1, addr).await;
+    other.write_all(&small).await.unwrap();
+    let (status, _, b) = answer(&mut other).await;
+    assert_eq!((status, code(&b)), (415, "UNSUPPORTED_IMAGE".into()));
+    drop(held);
+}

@@ -13,7 +13,8 @@
 //!    alone, `LOAD_JOURNAL=sqlite|postgres` one backend).
 //! 6. A pick with the token, alone and under issue 33's lock-out cases: slow 32 MiB bodies, 256
 //!    half request heads reopened as they are closed, a `fresh=1` PLC loop (`load/lockout.rs`;
-//!    `LOAD_ONLY=lockout` runs this part alone).
+//!    `LOAD_ONLY=lockout` runs this part alone); and a PLC's Modbus reads alone and while 16
+//!    clients sit idle and 16 trickle a request.
 //!
 //! Run with `cargo bench --bench load` (or `make bench`). Prints a table and one JSON line.
 
@@ -30,6 +31,9 @@ mod adversarial;
 mod lockout;
 #[path = "../tests/support/postgres.rs"]
 mod pg;
+#[path = "../tests/support/scratch.rs"]
+#[allow(dead_code)]
+mod scratch;
 
 /// Passes over the adversarial corpus in section 4 (each about 45 requests).
 const CORPUS_PASSES: usize = 5;
@@ -406,6 +410,7 @@ fn main() {
     }
     if std::env::var("LOAD_ONLY").as_deref() == Ok("lockout") {
         lockout::under_lockout(&png);
+        lockout::modbus_under_lockout();
         return;
     }
 
@@ -541,9 +546,10 @@ fn main() {
     println!("throughput ratio 2 workers / 1 worker, per round: {ratios:.2?}; median {ratio:.2}×");
     let (alone, during, during99) = under_adversarial_load(&png);
     let (lock_alone, lock_during, lock_99) = lockout::under_lockout(&png);
+    let (mb_alone, mb_during, mb_99) = lockout::modbus_under_lockout();
     println!(
         "{}",
-        serde_json::json!({"inprocess_ratio": inproc[1] / inproc[0], "p50_ms": p50, "p90_ms": p90, "p99_ms": p99, "rps_1_worker": rps[0], "rps_2_workers": rps[1], "ratio": ratio, "adversarial_p50_alone_ms": alone, "adversarial_p50_during_ms": during, "adversarial_p99_during_ms": during99, "lockout_p50_alone_ms": lock_alone, "lockout_p50_during_ms": lock_during, "lockout_p99_during_ms": lock_99})
+        serde_json::json!({"inprocess_ratio": inproc[1] / inproc[0], "p50_ms": p50, "p90_ms": p90, "p99_ms": p99, "rps_1_worker": rps[0], "rps_2_workers": rps[1], "ratio": ratio, "adversarial_p50_alone_ms": alone, "adversarial_p50_during_ms": during, "adversarial_p99_during_ms": during99, "lockout_p50_alone_ms": lock_alone, "lockout_p50_during_ms": lock_during, "lockout_p99_during_ms": lock_99, "modbus_lockout_p50_alone_ms": mb_alone, "modbus_lockout_p50_during_ms": mb_during, "modbus_lockout_p99_during_ms": mb_99})
     );
     journal_sections(&png);
 }

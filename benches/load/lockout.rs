@@ -154,3 +154,108 @@ pub fn under_lockout(png: &[u8]) -> (f64, f64, f64) {
     );
     (a, d, d99)
 }
+
+/// A Modbus read of the handshake block (function 03, 4 registers) on `s`; its latency (ms).
+fn modbus_read(s: &mut TcpStream, tid: u16) -> f64 {
+    let t = Instant::now();
+    let mut frame = Vec::from(tid.to_be_bytes());
+    frame.extend_from_slice(&[0, 0, 0, 6, 1, 3, 0, 0, 0, 4]);
+    s.write_all(&frame).expect("modbus write");
+    let mut answer = [0u8; 9 + 8];
+    s.read_exact(&mut answer).expect("modbus answer");
+    assert_eq!(
+        (answer[7], u16::from_be_bytes([answer[0], answer[1]])),
+        (3, tid),
+        "a read answer"
+    );
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// `PICKS` Modbus reads by the PLC, each on a new connection (an evicted one reconnects), sorted.
+fn modbus_reads(addr: SocketAddr) -> Vec<f64> {
+    let mut ms: Vec<f64> = (0..PICKS as u16)
+        .map(|k| {
+            let mut s = TcpStream::connect(addr).expect("modbus connect");
+            s.set_read_timeout(Some(Duration::from_secs(10))).ok();
+            s.set_nodelay(true).ok();
+            modbus_read(&mut s, k + 1)
+        })
+        .collect();
+    ms.sort_by(f64::total_cmp);
+    ms
+}
+
+/// Section 6, Modbus: the PLC's register reads alone and while 16 clients sit idle and 16 send a
+/// request one byte a second (issue 33: 16 idle ones locked the PLC out for 60 s): (p50 alone,
+/// p50 during, p99 during), printed.
+pub fn modbus_under_lockout() -> (f64, f64, f64) {
+    let dir = std::env::temp_dir().join(format!("workcell_bench_modbus_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    super::scratch::copy_tree(&super::root().join("calibration"), &dir);
+    let cell_file = dir.join("cells/demo.toml");
+    let text = std::fs::read_to_string(&cell_file).expect("cell");
+    std::fs::write(&cell_file, format!("{text}\n[modbus]\ncamera = \"station\"\n")).expect("cell");
+    let cell = workcell::config::Cell::load(&cell_file).expect("modbus cell");
+    let settings = workcell::http::Settings {
+        workers: 2,
+        access_log: false,
+        ..Default::default()
+    };
+    let st = workcell::http::AppState::new(cell, settings).expect("state");
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let listener = rt
+        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
+        .expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    rt.spawn(workcell::http::serve_modbus(listener, st));
+    let alone = modbus_reads(addr);
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut threads = Vec::new();
+    for k in 0..32 {
+        let stop = stop.clone();
+        threads.push(std::thread::spawn(move || {
+            let request = [0u8, 1, 0, 0, 0, 6, 1, 3, 0, 0, 0, 4];
+            while !stop.load(Ordering::Relaxed) {
+                let Ok(mut s) = TcpStream::connect(addr) else {
+                    return;
+                };
+                for b in request.iter().take(if k % 2 == 0 { 0 } else { request.len() }) {
+                    if stop.load(Ordering::Relaxed) || s.write_all(&[*b]).is_err() {
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_secs(1));
+                }
+                while !stop.load(Ordering::Relaxed) && s.peer_addr().is_ok() && k % 2 == 0 {
+                    std::thread::sleep(Duration::from_millis(50));
+                    let mut b = [0u8; 1];
+                    s.set_read_timeout(Some(Duration::from_millis(1))).ok();
+                    if matches!(s.read(&mut b), Ok(0)) {
+                        break;
+                    }
+                }
+            }
+        }));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let during = modbus_reads(addr);
+    stop.store(true, Ordering::Relaxed);
+    for t in threads {
+        let _ = t.join();
+    }
+    rt.shutdown_background();
+    let _ = std::fs::remove_dir_all(&dir);
+    let (a, d, d99) = (
+        super::percentile(&alone, 0.5),
+        super::percentile(&during, 0.5),
+        super::percentile(&during, 0.99),
+    );
+    println!(
+        "Modbus read by the PLC, a new connection each, while 16 clients sit idle and 16 trickle a request a byte a second (reconnecting when closed): p50 alone {a:.2} ms, during {d:.2} ms ({:.2}×), p99 during {d99:.2} ms, {PICKS} reads each",
+        d / a
+    );
+    (a, d, d99)
+}

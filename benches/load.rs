@@ -69,6 +69,17 @@ fn start_with(workers: usize, journal: Option<PathBuf>) -> (SocketAddr, tokio::r
         },
     )
     .expect("state");
+    serve_on_loopback(|listener| async move {
+        let _ = axum::serve(listener, router(st)).await;
+    })
+}
+
+/// A one-thread runtime serving `serve` on an ephemeral loopback port: the address and the runtime.
+fn serve_on_loopback<F, Fut>(serve: F) -> (SocketAddr, tokio::runtime::Runtime)
+where
+    F: FnOnce(tokio::net::TcpListener) -> Fut,
+    Fut: std::future::Future<Output = ()> + Send + 'static,
+{
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()
@@ -78,7 +89,7 @@ fn start_with(workers: usize, journal: Option<PathBuf>) -> (SocketAddr, tokio::r
         .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
         .expect("bind");
     let addr = listener.local_addr().expect("addr");
-    rt.spawn(async move { axum::serve(listener, router(st)).await });
+    rt.spawn(serve(listener));
     (addr, rt)
 }
 

@@ -75,6 +75,8 @@ error_codes! {
     BodyTimeout = ("BODY_TIMEOUT", 408, 75),
     /// The request target is longer than the server reads (64 KiB).
     UriTooLong = ("URI_TOO_LONG", 414, 76),
+    /// Too many wrong keys from this client address: refused for a while without a comparison.
+    TooManyAttempts = ("TOO_MANY_ATTEMPTS", 429, 68),
     /// The header section is larger than the server's read buffer, or has over 100 fields.
     HeadersTooLarge = ("HEADERS_TOO_LARGE", 431, 77),
     /// A request a browser was made to send from elsewhere: a `Host` that is not this service's

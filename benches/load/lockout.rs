@@ -26,17 +26,9 @@ fn start() -> (SocketAddr, tokio::runtime::Runtime) {
         ..Default::default()
     };
     let st = workcell::http::AppState::new(cell, settings).expect("state");
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .expect("runtime");
-    let listener = rt
-        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
-        .expect("bind");
-    let addr = listener.local_addr().expect("addr");
-    rt.spawn(workcell::http::serve(listener, st));
-    (addr, rt)
+    super::serve_on_loopback(|listener| async move {
+        let _ = workcell::http::serve(listener, st).await;
+    })
 }
 
 /// One request on its own connection; its status (0 when the connection failed).
@@ -202,16 +194,9 @@ pub fn modbus_under_lockout() -> (f64, f64, f64) {
         ..Default::default()
     };
     let st = workcell::http::AppState::new(cell, settings).expect("state");
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .expect("runtime");
-    let listener = rt
-        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
-        .expect("bind");
-    let addr = listener.local_addr().expect("addr");
-    rt.spawn(workcell::http::serve_modbus(listener, st));
+    let (addr, rt) = super::serve_on_loopback(|listener| async move {
+        let _ = workcell::http::serve_modbus(listener, st).await;
+    });
     let alone = modbus_reads(addr);
     let stop = Arc::new(AtomicBool::new(false));
     let mut threads = Vec::new();

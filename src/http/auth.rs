@@ -1,5 +1,7 @@
 //! Bearer-token authorisation as a layer on the protected route groups (image routes and
-//! calibration). Without a configured token every request passes.
+//! calibration). Without a configured token every request passes. Wrong keys are counted by
+//! client address ([`Guesses`]): beyond [`MAX_FAILED_KEYS`] in [`GUESS_WINDOW`] the address is
+//! refused for [`SHUT_OUT`] without its key being compared.
 
 use super::error::ApiError;
 use super::state::AppState;
@@ -33,11 +35,124 @@ pub fn authorized(token: Option<&str>, headers: &HeaderMap) -> bool {
     }
 }
 
-/// The layer: 401 `UNAUTHORIZED` in the common error shape unless the token matches.
+/// The layer: 401 `UNAUTHORIZED` in the common error shape unless the token matches; 429
+/// `TOO_MANY_ATTEMPTS` while the client's address is shut out for wrong keys ([`Guesses`]).
 pub(super) async fn require_token(State(st): State<AppState>, req: Request<Body>, next: Next) -> Response {
-    if authorized(st.settings().token.as_deref(), req.headers()) {
-        next.run(req).await
-    } else {
-        ApiError::new(ErrorCode::Unauthorized, "missing or wrong bearer token").into_response()
+    let token = st.settings().token.clone();
+    let presented = req.headers().contains_key(header::AUTHORIZATION);
+    let check = check_key(&st, req.extensions(), presented, || {
+        authorized(token.as_deref(), req.headers())
+    });
+    match check {
+        KeyCheck::Ok => next.run(req).await,
+        KeyCheck::Wrong => {
+            ApiError::new(ErrorCode::Unauthorized, "missing or wrong bearer token").into_response()
+        }
+        KeyCheck::ShutOut => ApiError::new(
+            ErrorCode::TooManyAttempts,
+            format!(
+                "too many wrong keys from this address: refused for {} s",
+                SHUT_OUT.as_secs()
+            ),
+        )
+        .into_response(),
     }
+}
+
+/// Failed keys an address may send within [`GUESS_WINDOW`] before it is shut out.
+pub const MAX_FAILED_KEYS: u32 = 10;
+/// The window failed keys are counted in.
+pub const GUESS_WINDOW: std::time::Duration = std::time::Duration::from_secs(10);
+/// How long an address that sent too many wrong keys is refused (429 `TOO_MANY_ATTEMPTS`) before
+/// its key is compared again — a correct one included: the comparisons are what is limited.
+pub const SHUT_OUT: std::time::Duration = std::time::Duration::from_secs(30);
+/// Addresses tracked at most (the oldest entry is forgotten first).
+const TRACKED: usize = 4096;
+
+/// Wrong keys by client address: at most [`MAX_FAILED_KEYS`] per [`GUESS_WINDOW`], then
+/// [`SHUT_OUT`] without a comparison (issue 33: 2,857 guesses a second went unchecked).
+#[derive(Default)]
+pub struct Guesses {
+    by_address: std::sync::Mutex<std::collections::HashMap<std::net::IpAddr, Guessing>>,
+}
+
+#[derive(Clone, Copy)]
+struct Guessing {
+    since: std::time::Instant,
+    failed: u32,
+    shut_until: Option<std::time::Instant>,
+}
+
+impl Guesses {
+    fn lock(&self) -> std::sync::MutexGuard<'_, std::collections::HashMap<std::net::IpAddr, Guessing>> {
+        self.by_address.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Whether `ip` is shut out now.
+    pub fn shut_out(&self, ip: std::net::IpAddr) -> bool {
+        let now = std::time::Instant::now();
+        self.lock()
+            .get(&ip)
+            .and_then(|g| g.shut_until)
+            .is_some_and(|t| now < t)
+    }
+
+    /// Counts a wrong key from `ip`.
+    pub fn failed(&self, ip: std::net::IpAddr) {
+        let now = std::time::Instant::now();
+        let mut m = self.lock();
+        if m.len() >= TRACKED && !m.contains_key(&ip) {
+            if let Some(oldest) = m.iter().min_by_key(|(_, g)| g.since).map(|(k, _)| *k) {
+                m.remove(&oldest);
+            }
+        }
+        let g = m.entry(ip).or_insert(Guessing {
+            since: now,
+            failed: 0,
+            shut_until: None,
+        });
+        if now.duration_since(g.since) > GUESS_WINDOW {
+            *g = Guessing {
+                since: now,
+                failed: 0,
+                shut_until: None,
+            };
+        }
+        g.failed += 1;
+        if g.failed > MAX_FAILED_KEYS {
+            g.shut_until = Some(now + SHUT_OUT);
+            g.since = now + SHUT_OUT;
+            g.failed = 0;
+        }
+    }
+}
+
+/// What the key check says of a request: `Ok`, `Wrong` (counted), or `ShutOut` (not compared).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum KeyCheck {
+    Ok,
+    Wrong,
+    ShutOut,
+}
+
+/// Checks a request's key with `check`, unless its address is shut out; a wrong key that was sent
+/// (`presented`) is counted against its address.
+pub(super) fn check_key(
+    st: &AppState,
+    ext: &axum::http::Extensions,
+    presented: bool,
+    check: impl FnOnce() -> bool,
+) -> KeyCheck {
+    let ip = ext.get::<super::body::Peer>().map(|p| p.0);
+    let guesses = st.guesses();
+    if ip.is_some_and(|ip| guesses.shut_out(ip)) {
+        return KeyCheck::ShutOut;
+    }
+    if check() {
+        return KeyCheck::Ok;
+    }
+    if let (Some(ip), true) = (ip, presented) {
+        guesses.failed(ip);
+    }
+    KeyCheck::Wrong
 }

@@ -107,6 +107,8 @@ struct Inner {
     plc: super::plc_store::PlcStore,
     recorder: Option<super::record::Recorder>,
     journal: Option<Arc<crate::journal::Journal>>,
+    /// Wrong keys by client address.
+    guesses: super::auth::Guesses,
     /// The HTTP server's connection registry, once `serve` runs (for the metrics).
     conns: std::sync::OnceLock<Arc<super::conns::Conns>>,
 }
@@ -180,6 +182,7 @@ impl AppState {
             body_budget: Arc::new(super::body::BodyBudget::new(settings.max_inflight_body_bytes)),
             plc,
             conns: std::sync::OnceLock::new(),
+            guesses: Default::default(),
             settings,
         })))
     }
@@ -250,6 +253,10 @@ impl AppState {
 
     pub(super) fn plc(&self) -> &super::plc_store::PlcStore {
         &self.0.plc
+    }
+
+    pub(super) fn guesses(&self) -> &super::auth::Guesses {
+        &self.0.guesses
     }
 
     pub(super) fn set_conns(&self, c: Arc<super::conns::Conns>) {

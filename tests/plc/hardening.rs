@@ -452,3 +452,52 @@ async fn one_client_holds_at_most_half_the_body_budget() {
     assert_eq!((status, code(&b)), (415, "UNSUPPORTED_IMAGE".into()));
     drop(held);
 }
+
+/// Wrong keys are limited by address: the eleventh within 10 s shuts the address out (429
+/// TOO_MANY_ATTEMPTS, the PLC routes `st` 68), a correct key from it included; another address with
+/// the correct key is served, and a request without a key is a plain 401, not counted.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn wrong_keys_shut_their_address_out_and_no_other() {
+    let settings = Settings {
+        token: Some("s3cret-key".into()),
+        ..quiet()
+    };
+    let addr = serve(&two_camera_cell("guess"), settings).await;
+    async fn get_cameras(addr: SocketAddr, from: u8, key: Option<&str>) -> u16 {
+        let mut s = super::connect_from(from, addr).await;
+        let auth = key
+            .map(|k| format!("Authorization: Bearer {k}\r\n"))
+            .unwrap_or_default();
+        let req = format!("GET /v1/cameras HTTP/1.1\r\nHost: 127.0.0.1\r\n{auth}Connection: close\r\n\r\n");
+        s.write_all(req.as_bytes()).await.unwrap();
+        answer(&mut s).await.0
+    }
+    for _ in 0..20 {
+        assert_eq!(get_cameras(addr, 3, None).await, 401, "no key: not a guess");
+    }
+    for k in 0..10 {
+        assert_eq!(get_cameras(addr, 3, Some(&format!("guess{k}"))).await, 401);
+    }
+    assert_eq!(
+        get_cameras(addr, 3, Some("guess10")).await,
+        401,
+        "the eleventh: it shuts the address out"
+    );
+    assert_eq!(get_cameras(addr, 3, Some("guess11")).await, 429);
+    assert_eq!(
+        get_cameras(addr, 3, Some("s3cret-key")).await,
+        429,
+        "not compared while shut out"
+    );
+    assert_eq!(get_cameras(addr, 4, Some("s3cret-key")).await, 200);
+    let mut s = super::connect_from(3, addr).await;
+    s.write_all(b"POST /v1/plc/pick?key=s3cret-key HTTP/1.0\r\nContent-Length: 9\r\n\r\n{\"seq\":1}")
+        .await
+        .unwrap();
+    let (status, _, b) = answer(&mut s).await;
+    let v: Value = serde_json::from_slice(&b).unwrap();
+    assert_eq!(
+        (status, v["st"].as_u64(), v["m"].as_str()),
+        (200, Some(68), Some("TOO_MANY_ATTEMPTS"))
+    );
+}

@@ -405,22 +405,34 @@ fn base64_decode(s: &[u8]) -> Option<Vec<u8>> {
 }
 
 /// The PLC routes' guard: 401 with the flat body and `WWW-Authenticate: Basic` unless
-/// [`plc_authorized`].
+/// [`plc_authorized`]; `st` 68 `TOO_MANY_ATTEMPTS` while the address is shut out for wrong keys.
 pub(in crate::http) async fn require_key(
     State(st): State<AppState>,
     req: axum::extract::Request,
     next: axum::middleware::Next,
 ) -> Response {
-    if plc_authorized(st.settings().token.as_deref(), req.headers(), req.uri().query()) {
-        return next.run(req).await;
+    let token = st.settings().token.clone();
+    let h = req.headers();
+    let presented = h.contains_key(header::AUTHORIZATION)
+        || h.contains_key("x-api-key")
+        || req
+            .uri()
+            .query()
+            .is_some_and(|q| q.split('&').any(|p| p.starts_with("key=")));
+    let check = super::super::auth::check_key(&st, req.extensions(), presented, || {
+        plc_authorized(token.as_deref(), req.headers(), req.uri().query())
+    });
+    match check {
+        super::super::auth::KeyCheck::Ok => next.run(req).await,
+        super::super::auth::KeyCheck::ShutOut => flat(refusal(&st, ErrorCode::TooManyAttempts, 0)),
+        super::super::auth::KeyCheck::Wrong => (
+            StatusCode::UNAUTHORIZED,
+            [
+                (header::CONTENT_TYPE, "application/json"),
+                (header::WWW_AUTHENTICATE, "Basic realm=\"workcell\""),
+            ],
+            refusal(&st, ErrorCode::Unauthorized, 0),
+        )
+            .into_response(),
     }
-    (
-        StatusCode::UNAUTHORIZED,
-        [
-            (header::CONTENT_TYPE, "application/json"),
-            (header::WWW_AUTHENTICATE, "Basic realm=\"workcell\""),
-        ],
-        refusal(&st, ErrorCode::Unauthorized, 0),
-    )
-        .into_response()
 }

@@ -1,7 +1,8 @@
 //! Bearer-token authorisation as a layer on the protected route groups (image routes and
 //! calibration). Without a configured token every request passes. Wrong keys are counted by
 //! client address ([`Guesses`]): beyond [`MAX_FAILED_KEYS`] in [`GUESS_WINDOW`] the address is
-//! refused for [`SHUT_OUT`] without its key being compared.
+//! refused for [`SHUT_OUT`], doubling with each further shut-out up to [`MAX_SHUT_OUT`], without
+//! its key being compared.
 
 use super::error::ApiError;
 use super::state::AppState;
@@ -62,15 +63,18 @@ pub(super) async fn require_token(State(st): State<AppState>, req: Request<Body>
 /// Failed keys an address may send within [`GUESS_WINDOW`] before it is shut out.
 pub const MAX_FAILED_KEYS: u32 = 10;
 /// The window failed keys are counted in.
-pub const GUESS_WINDOW: std::time::Duration = std::time::Duration::from_secs(10);
+pub const GUESS_WINDOW: std::time::Duration = std::time::Duration::from_secs(60);
 /// How long an address that sent too many wrong keys is refused (429 `TOO_MANY_ATTEMPTS`) before
-/// its key is compared again — a correct one included: the comparisons are what is limited.
+/// its key is compared again — a correct one included: the comparisons are what is limited. Each
+/// further shut-out of the same address doubles it, up to [`MAX_SHUT_OUT`].
 pub const SHUT_OUT: std::time::Duration = std::time::Duration::from_secs(30);
+/// The longest shut-out.
+pub const MAX_SHUT_OUT: std::time::Duration = std::time::Duration::from_secs(3600);
 /// Addresses tracked at most (the oldest entry is forgotten first).
 const TRACKED: usize = 4096;
 
-/// Wrong keys by client address: at most [`MAX_FAILED_KEYS`] per [`GUESS_WINDOW`], then
-/// [`SHUT_OUT`] without a comparison (issue 33: 2,857 guesses a second went unchecked).
+/// Wrong keys by client address: at most [`MAX_FAILED_KEYS`] per [`GUESS_WINDOW`], then a shut-out
+/// without a comparison (issue 33: 2,857 guesses a second went unchecked).
 #[derive(Default)]
 pub struct Guesses {
     by_address: std::sync::Mutex<std::collections::HashMap<std::net::IpAddr, Guessing>>,
@@ -81,6 +85,8 @@ struct Guessing {
     since: std::time::Instant,
     failed: u32,
     shut_until: Option<std::time::Instant>,
+    /// Shut-outs so far (each doubles the next).
+    strikes: u32,
 }
 
 impl Guesses {
@@ -110,19 +116,17 @@ impl Guesses {
             since: now,
             failed: 0,
             shut_until: None,
+            strikes: 0,
         });
         if now.duration_since(g.since) > GUESS_WINDOW {
-            *g = Guessing {
-                since: now,
-                failed: 0,
-                shut_until: None,
-            };
+            (g.since, g.failed) = (now, 0);
         }
         g.failed += 1;
         if g.failed > MAX_FAILED_KEYS {
-            g.shut_until = Some(now + SHUT_OUT);
-            g.since = now + SHUT_OUT;
-            g.failed = 0;
+            let shut = SHUT_OUT.saturating_mul(1 << g.strikes.min(7)).min(MAX_SHUT_OUT);
+            g.strikes += 1;
+            g.shut_until = Some(now + shut);
+            (g.since, g.failed) = (now + shut, 0);
         }
     }
 }

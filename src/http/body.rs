@@ -47,6 +47,8 @@ pub(super) fn route_limit(path: &str, default: usize) -> usize {
 #[derive(Debug)]
 pub(super) struct BodyBudget {
     limit: usize,
+    /// One client address's part at most.
+    per_client: usize,
     used: AtomicUsize,
     open_used: AtomicUsize,
     by_client: std::sync::Mutex<std::collections::HashMap<std::net::IpAddr, usize>>,
@@ -66,16 +68,19 @@ fn add_within(counter: &AtomicUsize, n: usize, limit: usize) -> bool {
 }
 
 impl BodyBudget {
-    pub(super) fn new(limit: usize) -> Self {
+    /// `limit` in all; a client address half of it, but never less than one body at the
+    /// per-request limit `body_limit`.
+    pub(super) fn new(limit: usize, body_limit: usize) -> Self {
         BodyBudget {
             limit,
+            per_client: (limit / 2).max(body_limit),
             used: AtomicUsize::new(0),
             open_used: AtomicUsize::new(0),
             by_client: Default::default(),
         }
     }
 
-    /// Adds `n` (or, negative, gives back) to `client`'s part, within half the budget.
+    /// Adds `n` (or, with `give`, gives it back) to `client`'s part, within its share.
     fn client_add(&self, client: Option<std::net::IpAddr>, n: usize, give: bool) -> bool {
         let Some(ip) = client else { return true };
         let mut m = self.by_client.lock().unwrap_or_else(|p| p.into_inner());
@@ -83,7 +88,7 @@ impl BodyBudget {
         let next = if give {
             cur.saturating_sub(n)
         } else {
-            match cur.checked_add(n).filter(|&t| t <= self.limit / 2) {
+            match cur.checked_add(n).filter(|&t| t <= self.per_client) {
                 Some(t) => t,
                 None => return false,
             }

@@ -179,7 +179,10 @@ impl AppState {
             pool,
             metrics: Mutex::new(Metrics::default()),
             next_id: AtomicU64::new(1),
-            body_budget: Arc::new(super::body::BodyBudget::new(settings.max_inflight_body_bytes)),
+            body_budget: Arc::new(super::body::BodyBudget::new(
+                settings.max_inflight_body_bytes,
+                settings.body_limit_bytes,
+            )),
             plc,
             conns: std::sync::OnceLock::new(),
             guesses: Default::default(),

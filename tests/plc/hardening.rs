@@ -421,24 +421,29 @@ async fn the_same_request_after_the_replay_window_gets_a_new_pick_not_the_old_an
     assert_eq!(serde_json::from_slice::<Value>(&b).unwrap(), again);
 }
 
-/// One client address may hold at most half the in-flight body budget: with 2.5 MiB less 1,000
-/// bytes held by an unfinished upload from 127.0.0.2, 2,000 more bytes from that address are 503
-/// OVERLOADED while the same from 127.0.0.1 are read (and judged: not an image).
+/// One client address may hold at most half the in-flight body budget (here 2.5 MiB of 5, a body
+/// at most 2 MiB): with two unfinished uploads from 127.0.0.2 holding 2.5 MiB less 1,000 bytes,
+/// 2,000 more bytes from that address are 503 OVERLOADED while the same from 127.0.0.1 are read
+/// (and judged: not an image).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_client_holds_at_most_half_the_body_budget() {
     let settings = Settings {
         max_inflight_body_bytes: 5 << 20,
+        body_limit_bytes: 2 << 20,
         body_idle_timeout: Duration::from_secs(5),
         ..quiet()
     };
     let addr = serve(&two_camera_cell("share"), settings).await;
-    let held_bytes = (5 << 20) / 2 - 1000;
     let head = |n: usize| {
         format!("POST /v1/pick HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\nContent-Length: {n}\r\n\r\n")
     };
-    let mut held = super::connect_from(2, addr).await;
-    held.write_all(head(3_000_000).as_bytes()).await.unwrap();
-    held.write_all(&vec![0u8; held_bytes]).await.unwrap();
+    let mut held = Vec::new();
+    for n in [1_500_000, (5 << 20) / 2 - 1_500_000 - 1000] {
+        let mut s = super::connect_from(2, addr).await;
+        s.write_all(head(2_000_000).as_bytes()).await.unwrap();
+        s.write_all(&vec![0u8; n]).await.unwrap();
+        held.push(s);
+    }
     tokio::time::sleep(Duration::from_millis(300)).await;
     let small = [head(2000).into_bytes(), vec![0u8; 2000]].concat();
     let mut same = super::connect_from(2, addr).await;

@@ -168,28 +168,35 @@ fn stage_ms(body: &[u8], stage: &str) -> f64 {
 
 /// Sends one corpus case on its own connection; returns the status.
 fn send_case(addr: SocketAddr, c: &adversarial::Case) -> u16 {
-    let mut s = TcpStream::connect(addr).expect("connect");
-    s.set_read_timeout(Some(Duration::from_secs(30))).ok();
     let host = c
         .headers
         .iter()
         .find(|(k, _)| *k == "host")
         .map_or("127.0.0.1", |(_, v)| v.as_str());
-    let mut head = format!(
-        "{} {} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\nContent-Length: {}\r\n",
-        c.method,
-        c.uri,
-        c.body.len()
-    );
+    let mut head = format!("{} {} HTTP/1.1\r\nHost: {host}", c.method, c.uri);
     for (k, v) in c.headers.iter().filter(|(k, _)| *k != "host") {
-        head += &format!("{k}: {v}\r\n");
+        head += &format!("\r\n{k}: {v}");
     }
     if !c.content_type.is_empty() {
-        head += &format!("Content-Type: {}\r\n", c.content_type);
+        head += &format!("\r\nContent-Type: {}", c.content_type);
     }
-    head += "\r\n";
-    let _ = s.write_all(head.as_bytes());
-    let _ = s.write_all(&c.body);
+    status_of_request(addr, &head, &c.body)
+}
+
+/// One request on its own connection — `head` is its request line and headers without the last
+/// line break; `Content-Length` and `Connection: close` are added — and its status (0 when no
+/// answer came).
+fn status_of_request(addr: SocketAddr, head: &str, body: &[u8]) -> u16 {
+    let Ok(mut s) = TcpStream::connect(addr) else {
+        return 0;
+    };
+    s.set_read_timeout(Some(Duration::from_secs(30))).ok();
+    let req = format!(
+        "{head}\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+        body.len()
+    );
+    // A refusal may come before the body is read (and the write then fail): read it all the same.
+    let _ = s.write_all(req.as_bytes()).and_then(|_| s.write_all(body));
     let mut answer = Vec::new();
     let _ = s.read_to_end(&mut answer);
     String::from_utf8_lossy(&answer)

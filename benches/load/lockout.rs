@@ -31,38 +31,17 @@ fn start() -> (SocketAddr, tokio::runtime::Runtime) {
     })
 }
 
-/// One request on its own connection; its status (0 when the connection failed).
-fn once(addr: SocketAddr, head: &str, body: &[u8]) -> u16 {
-    let Ok(mut s) = TcpStream::connect(addr) else {
-        return 0;
-    };
-    s.set_read_timeout(Some(Duration::from_secs(30))).ok();
-    let req = format!(
-        "{head}\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
-        body.len()
-    );
-    if s.write_all(req.as_bytes())
-        .and_then(|_| s.write_all(body))
-        .is_err()
-    {
-        return 0;
-    }
-    let mut answer = Vec::new();
-    let _ = s.read_to_end(&mut answer);
-    String::from_utf8_lossy(&answer)
-        .split_whitespace()
-        .nth(1)
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0)
-}
-
 /// `PICKS` picks with the token, each on a new connection: their latencies (ms), sorted.
 fn picks(addr: SocketAddr, png: &[u8]) -> Vec<f64> {
     let head = format!("POST /v1/pick HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {TOKEN}\r\nContent-Type: image/png");
     let mut ms: Vec<f64> = (0..PICKS)
         .map(|_| {
             let t = Instant::now();
-            assert_eq!(once(addr, &head, png), 200, "a pick with the token is answered");
+            assert_eq!(
+                super::status_of_request(addr, &head, png),
+                200,
+                "a pick with the token is answered"
+            );
             t.elapsed().as_secs_f64() * 1e3
         })
         .collect();
@@ -105,7 +84,7 @@ fn attackers(addr: SocketAddr, stop: &Arc<AtomicBool>) -> Vec<std::thread::JoinH
         let mut seq = 0u64;
         while !stop3.load(Ordering::Relaxed) {
             seq = seq % 60_000 + 1;
-            once(
+            super::status_of_request(
                 addr,
                 &head,
                 format!(r#"{{"seq":{seq},"camera":"station","fresh":1}}"#).as_bytes(),
@@ -115,11 +94,20 @@ fn attackers(addr: SocketAddr, stop: &Arc<AtomicBool>) -> Vec<std::thread::JoinH
     out
 }
 
+/// (p50 alone, p50 during, p99 during) of two sorted latency lists.
+fn summary(alone: &[f64], during: &[f64]) -> (f64, f64, f64) {
+    (
+        super::percentile(alone, 0.5),
+        super::percentile(during, 0.5),
+        super::percentile(during, 0.99),
+    )
+}
+
 /// Section 6: (p50 alone, p50 during, p99 during), printed.
 pub fn under_lockout(png: &[u8]) -> (f64, f64, f64) {
     let (addr, rt) = start();
     for _ in 0..super::WARMUP {
-        once(
+        super::status_of_request(
             addr,
             &format!("POST /v1/pick HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {TOKEN}\r\nContent-Type: image/png"),
             png,
@@ -135,11 +123,7 @@ pub fn under_lockout(png: &[u8]) -> (f64, f64, f64) {
         let _ = t.join();
     }
     rt.shutdown_background();
-    let (a, d, d99) = (
-        super::percentile(&alone, 0.5),
-        super::percentile(&during, 0.5),
-        super::percentile(&during, 0.99),
-    );
+    let (a, d, d99) = summary(&alone, &during);
     println!(
         "/v1/pick with the token, a new connection each, under the lock-out cases (8 slow 32 MiB bodies, 256 half heads reopened, a fresh=1 PLC loop; 2 workers): p50 alone {a:.1} ms, during {d:.1} ms ({:.2}×), p99 during {d99:.1} ms, {PICKS} picks each",
         d / a
@@ -233,11 +217,7 @@ pub fn modbus_under_lockout() -> (f64, f64, f64) {
     }
     rt.shutdown_background();
     let _ = std::fs::remove_dir_all(&dir);
-    let (a, d, d99) = (
-        super::percentile(&alone, 0.5),
-        super::percentile(&during, 0.5),
-        super::percentile(&during, 0.99),
-    );
+    let (a, d, d99) = summary(&alone, &during);
     println!(
         "Modbus read by the PLC, a new connection each, while 16 clients sit idle and 16 trickle a request a byte a second (reconnecting when closed): p50 alone {a:.2} ms, during {d:.2} ms ({:.2}×), p99 during {d99:.2} ms, {PICKS} reads each",
         d / a

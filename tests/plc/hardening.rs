@@ -104,15 +104,21 @@ fn xy_or_none(v: &Value) -> Option<(f64, f64)> {
     (v["st"] == 0).then(|| xy(v))
 }
 
-/// Older than `--plc-replay-s`, a seq is a new pick (a PLC whose counter restarted).
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_seq_older_than_the_replay_window_starts_a_new_pick() {
+/// The two-camera cell served with a 300 ms replay window, a frame pushed to `demo`.
+async fn with_short_replay_window(tag: &str) -> SocketAddr {
     let settings = Settings {
         plc_replay_max_age: Duration::from_millis(300),
         ..quiet()
     };
-    let addr = serve(&two_camera_cell("window"), settings).await;
+    let addr = serve(&two_camera_cell(tag), settings).await;
     push(addr, "demo", &demo_png()).await;
+    addr
+}
+
+/// Older than `--plc-replay-s`, a seq is a new pick (a PLC whose counter restarted).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_seq_older_than_the_replay_window_starts_a_new_pick() {
+    let addr = with_short_replay_window("window").await;
     let first = flat_pick(addr, r#"{"seq":9}"#).await;
     assert_eq!(first["st"], 0, "{first}");
     let reused = flat_pick(addr, r#"{"seq":9,"target":"tag:3"}"#).await;
@@ -400,12 +406,7 @@ async fn a_fresh_loop_on_one_camera_does_not_hold_the_others() {
 /// frame, and the result of the seq is the new answer.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_same_request_after_the_replay_window_gets_a_new_pick_not_the_old_answer() {
-    let settings = Settings {
-        plc_replay_max_age: Duration::from_millis(300),
-        ..quiet()
-    };
-    let addr = serve(&two_camera_cell("stale"), settings).await;
-    push(addr, "demo", &demo_png()).await;
+    let addr = with_short_replay_window("stale").await;
     let first = flat_pick(addr, r#"{"seq":7,"camera":"demo"}"#).await;
     assert_eq!(first["st"], 0, "{first}");
     tokio::time::sleep(Duration::from_millis(400)).await;

@@ -149,11 +149,16 @@ pub fn analyze(
 }
 
 pub(super) fn check_size(cell: &Cell, img: &GreyImage) -> Result<(), AnalyzeError> {
+    check_dims(cell, img.width, img.height)
+}
+
+/// `SIZE_MISMATCH` unless an image of `width`×`height` is the size of the cell's camera.
+pub(super) fn check_dims(cell: &Cell, width: usize, height: usize) -> Result<(), AnalyzeError> {
     let cam = &cell.camera;
-    if img.width != cam.width_px as usize || img.height != cam.height_px as usize {
+    if width != cam.width_px as usize || height != cam.height_px as usize {
         return Err(AnalyzeError::SizeMismatch {
-            got_w: img.width,
-            got_h: img.height,
+            got_w: width,
+            got_h: height,
             want_w: cam.width_px,
             want_h: cam.height_px,
         });

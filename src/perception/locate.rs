@@ -249,16 +249,11 @@ fn finish(
 pub fn decode(cell: &Cell, image_bytes: &[u8]) -> Result<crate::vision::image::Decoded, AnalyzeError> {
     // The size from the header, before any pixel is decoded: a small file can declare a huge
     // image, and one the camera cannot have taken is refused at the cost of reading its header.
+    // (Zero and over-the-limit sizes keep their own codes, given by the decoder from the header.)
     let h = crate::vision::image::read_header(image_bytes)?;
-    let cam = &cell.camera;
     let within = h.width > 0 && h.height > 0 && h.width.saturating_mul(h.height) <= cell.vision.max_pixels;
-    if within && (h.width, h.height) != (u64::from(cam.width_px), u64::from(cam.height_px)) {
-        return Err(AnalyzeError::SizeMismatch {
-            got_w: h.width as usize,
-            got_h: h.height as usize,
-            want_w: cam.width_px,
-            want_h: cam.height_px,
-        });
+    if within {
+        super::analysis::check_dims(cell, h.width as usize, h.height as usize)?;
     }
     Ok(crate::vision::image::decode_inspected(
         image_bytes,

@@ -125,118 +125,154 @@ pub(super) fn camera_sources(
     let mut out: Vec<CameraSource> = Vec::new();
     for (i, c) in raw.iter().enumerate() {
         let key = |k: &str| format!("cameras[{i}].{k}");
-        let id_ok = !c.id.is_empty()
-            && c.id.len() <= 32
-            && c.id
-                .bytes()
-                .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-');
-        if !id_ok {
-            return Err(at.err(&key("id"), format!("`{}`: 1–32 of a–z, 0–9, `_`, `-`", c.id)));
-        }
-        if out.iter().any(|o| o.id == c.id) {
-            return Err(at.err(&key("id"), format!("`{}` given twice", c.id)));
-        }
-        if !(1..=MAX_KEEP).contains(&c.keep) {
-            return Err(at.err(&key("keep"), format!("must be 1–{MAX_KEEP}, got {}", c.keep)));
-        }
-        let max_frame_age = match c.max_frame_age_ms {
-            0 => None,
-            ms if ms <= 3_600_000 => Some(Duration::from_millis(ms)),
-            ms => return Err(at.err(&key("max_frame_age_ms"), format!("at most one hour, got {ms}"))),
-        };
-        let kind = match (c.source.as_str(), &c.path) {
-            ("push", None) => SourceKind::Push,
-            ("push", Some(_)) => return Err(at.err(&key("path"), "a push camera has no path".into())),
-            ("folder", Some(p)) => {
-                // Not required to exist now: a folder that is missing (a share not mounted yet)
-                // makes the camera down, retried, not the cell invalid. Checking a posted cell
-                // never reads it. What exists must be a directory.
-                let path = dir.join(p);
-                existing_is(&path, true).map_err(|why| at.err(&key("path"), why))?;
-                SourceKind::Folder {
-                    path,
-                    interval: interval(c, &key, at)?.unwrap_or(Duration::from_millis(100)),
-                    looping: c.looping,
-                }
-            }
-            ("folder", None) => return Err(at.err(&key("path"), "a folder camera needs `path`".into())),
-            ("genicam", None) => SourceKind::Genicam(genicam(c, &key, at)?),
-            ("video", None) => {
-                let input = match (&c.url, c.device_index) {
-                    (Some(u), None) if is_stream(u) => VideoInput::Stream(u.clone()),
-                    (Some(u), None) if !u.trim().is_empty() => {
-                        let path = dir.join(u);
-                        existing_is(&path, false).map_err(|why| at.err(&key("url"), why))?;
-                        VideoInput::File(path)
-                    }
-                    (None, Some(i)) if i < 1024 => VideoInput::Device(i),
-                    (None, Some(i)) => {
-                        return Err(at.err(&key("device_index"), format!("must be 0–1023, got {i}")))
-                    }
-                    _ => {
-                        return Err(at.err(
-                            &key("url"),
-                            "a video camera needs one of `url` (file, URL or GStreamer pipeline) and `device_index`"
-                                .into(),
-                        ))
-                    }
-                };
-                SourceKind::Video {
-                    input,
-                    interval: interval(c, &key, at)?,
-                    looping: c.looping,
-                }
-            }
-            ("video", Some(_)) => {
-                return Err(at.err(&key("path"), "a video camera has `url`, not `path`".into()))
-            }
-            ("genicam", Some(_)) => {
-                return Err(at.err(&key("path"), "a genicam camera has `device`, not `path`".into()))
-            }
-            (other, _) => {
-                return Err(at.err(
-                    &key("source"),
-                    format!("`{other}`: one of push, folder, video, genicam"),
-                ))
-            }
-        };
-        let genicam_keys = [
-            ("device", c.device.is_some()),
-            ("pixel_format", c.pixel_format.is_some()),
-            ("exposure_us", c.exposure_us.is_some()),
-            ("gain_db", c.gain_db.is_some()),
-            ("trigger", c.trigger.is_some()),
-            ("frame_rate_hz", c.frame_rate_hz.is_some()),
-            ("region_px", c.region_px.is_some()),
-        ];
-        let video_keys = [
-            ("url", c.url.is_some()),
-            ("device_index", c.device_index.is_some()),
-        ];
-        if !matches!(kind, SourceKind::Video { .. }) {
-            if let Some((k, _)) = video_keys.iter().find(|(_, set)| *set) {
-                return Err(at.err(&key(k), format!("only a video camera has `{k}`")));
-            }
-        }
-        if c.interval_ms.is_some() && !matches!(kind, SourceKind::Folder { .. } | SourceKind::Video { .. }) {
-            return Err(at.err(
-                &key("interval_ms"),
-                "only folder and video cameras have `interval_ms`".into(),
-            ));
-        }
-        if !matches!(kind, SourceKind::Genicam(_)) {
-            if let Some((k, _)) = genicam_keys.iter().find(|(_, set)| *set) {
-                return Err(at.err(&key(k), format!("only a genicam camera has `{k}`")));
-            }
-        }
-        out.push(CameraSource {
-            id: c.id.clone(),
-            kind,
-            keep: c.keep,
-            max_frame_age,
-        });
+        let source = camera_source(c, &out, dir, &key, at)?;
+        out.push(source);
     }
     Ok(out)
+}
+
+/// One `[[cameras]]` entry, checked (its id not among the `earlier` entries'); `key` names its keys.
+fn camera_source(
+    c: &RawCameraSource,
+    earlier: &[CameraSource],
+    dir: &Path,
+    key: &dyn Fn(&str) -> String,
+    at: &KeyErr,
+) -> Result<CameraSource, CellError> {
+    let id_ok = !c.id.is_empty()
+        && c.id.len() <= 32
+        && c.id
+            .bytes()
+            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-');
+    if !id_ok {
+        return Err(at.err(&key("id"), format!("`{}`: 1–32 of a–z, 0–9, `_`, `-`", c.id)));
+    }
+    if earlier.iter().any(|o| o.id == c.id) {
+        return Err(at.err(&key("id"), format!("`{}` given twice", c.id)));
+    }
+    if !(1..=MAX_KEEP).contains(&c.keep) {
+        return Err(at.err(&key("keep"), format!("must be 1–{MAX_KEEP}, got {}", c.keep)));
+    }
+    let max_frame_age = match c.max_frame_age_ms {
+        0 => None,
+        ms if ms <= 3_600_000 => Some(Duration::from_millis(ms)),
+        ms => return Err(at.err(&key("max_frame_age_ms"), format!("at most one hour, got {ms}"))),
+    };
+    let kind = source_kind(c, dir, key, at)?;
+    check_kind_keys(c, &kind, key, at)?;
+    Ok(CameraSource {
+        id: c.id.clone(),
+        kind,
+        keep: c.keep,
+        max_frame_age,
+    })
+}
+
+/// Where an entry's frames come from (`source`, with its `path` when a folder camera).
+fn source_kind(
+    c: &RawCameraSource,
+    dir: &Path,
+    key: &dyn Fn(&str) -> String,
+    at: &KeyErr,
+) -> Result<SourceKind, CellError> {
+    Ok(match (c.source.as_str(), &c.path) {
+        ("push", None) => SourceKind::Push,
+        ("push", Some(_)) => return Err(at.err(&key("path"), "a push camera has no path".into())),
+        ("folder", Some(p)) => {
+            // Not required to exist now: a folder that is missing (a share not mounted yet)
+            // makes the camera down, retried, not the cell invalid. Checking a posted cell
+            // never reads it. What exists must be a directory.
+            let path = dir.join(p);
+            existing_is(&path, true).map_err(|why| at.err(&key("path"), why))?;
+            SourceKind::Folder {
+                path,
+                interval: interval(c, key, at)?.unwrap_or(Duration::from_millis(100)),
+                looping: c.looping,
+            }
+        }
+        ("folder", None) => return Err(at.err(&key("path"), "a folder camera needs `path`".into())),
+        ("genicam", None) => SourceKind::Genicam(genicam(c, key, at)?),
+        ("video", None) => SourceKind::Video {
+            input: video_input(c, dir, key, at)?,
+            interval: interval(c, key, at)?,
+            looping: c.looping,
+        },
+        ("video", Some(_)) => return Err(at.err(&key("path"), "a video camera has `url`, not `path`".into())),
+        ("genicam", Some(_)) => {
+            return Err(at.err(&key("path"), "a genicam camera has `device`, not `path`".into()))
+        }
+        (other, _) => {
+            return Err(at.err(
+                &key("source"),
+                format!("`{other}`: one of push, folder, video, genicam"),
+            ))
+        }
+    })
+}
+
+/// What a video camera opens: its `url` (a stream, or a file relative to `dir`) or `device_index`.
+fn video_input(
+    c: &RawCameraSource,
+    dir: &Path,
+    key: &dyn Fn(&str) -> String,
+    at: &KeyErr,
+) -> Result<VideoInput, CellError> {
+    Ok(match (&c.url, c.device_index) {
+        (Some(u), None) if is_stream(u) => VideoInput::Stream(u.clone()),
+        (Some(u), None) if !u.trim().is_empty() => {
+            let path = dir.join(u);
+            existing_is(&path, false).map_err(|why| at.err(&key("url"), why))?;
+            VideoInput::File(path)
+        }
+        (None, Some(i)) if i < 1024 => VideoInput::Device(i),
+        (None, Some(i)) => return Err(at.err(&key("device_index"), format!("must be 0–1023, got {i}"))),
+        _ => {
+            return Err(at.err(
+                &key("url"),
+                "a video camera needs one of `url` (file, URL or GStreamer pipeline) and `device_index`"
+                    .into(),
+            ))
+        }
+    })
+}
+
+/// The keys of one kind of camera are refused on the others.
+fn check_kind_keys(
+    c: &RawCameraSource,
+    kind: &SourceKind,
+    key: &dyn Fn(&str) -> String,
+    at: &KeyErr,
+) -> Result<(), CellError> {
+    let genicam_keys = [
+        ("device", c.device.is_some()),
+        ("pixel_format", c.pixel_format.is_some()),
+        ("exposure_us", c.exposure_us.is_some()),
+        ("gain_db", c.gain_db.is_some()),
+        ("trigger", c.trigger.is_some()),
+        ("frame_rate_hz", c.frame_rate_hz.is_some()),
+        ("region_px", c.region_px.is_some()),
+    ];
+    let video_keys = [
+        ("url", c.url.is_some()),
+        ("device_index", c.device_index.is_some()),
+    ];
+    if !matches!(kind, SourceKind::Video { .. }) {
+        if let Some((k, _)) = video_keys.iter().find(|(_, set)| *set) {
+            return Err(at.err(&key(k), format!("only a video camera has `{k}`")));
+        }
+    }
+    if c.interval_ms.is_some() && !matches!(kind, SourceKind::Folder { .. } | SourceKind::Video { .. }) {
+        return Err(at.err(
+            &key("interval_ms"),
+            "only folder and video cameras have `interval_ms`".into(),
+        ));
+    }
+    if !matches!(kind, SourceKind::Genicam(_)) {
+        if let Some((k, _)) = genicam_keys.iter().find(|(_, set)| *set) {
+            return Err(at.err(&key(k), format!("only a genicam camera has `{k}`")));
+        }
+    }
+    Ok(())
 }
 
 /// A genicam entry's settings, checked.

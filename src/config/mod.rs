@@ -294,6 +294,44 @@ fn relative(e: CellError, dir: &Path) -> CellError {
     }
 }
 
+/// `vision.background`, the reference image of the empty table (as large as the camera's images;
+/// its hash joins `hashes`), into `vision`; the `difference` threshold needs one.
+fn background_image(
+    raw: &RawCell,
+    dir: &Path,
+    vision: &mut VisionConfig,
+    camera: &CameraModel,
+    hashes: &mut Vec<(String, String)>,
+    at: &KeyErr,
+) -> Result<(), CellError> {
+    let key_err = |key: &str, reason: String| at.err(key, reason);
+    if let Some(rel) = &raw.vision.background {
+        let p = dir.join(rel);
+        at.confined("vision.background", &p)?;
+        let bytes = file::read_config_file(&p, file::MAX_IMAGE_BYTES)
+            .map_err(|e| key_err("vision.background", e.to_string()))?;
+        let img = crate::vision::image::decode_checked(&bytes, vision.max_pixels)
+            .map_err(|e| key_err("vision.background", e.to_string()))?;
+        if img.width != camera.width_px as usize || img.height != camera.height_px as usize {
+            return Err(key_err(
+                "vision.background",
+                format!(
+                    "the reference image is {}×{}, the camera {}×{}",
+                    img.width, img.height, camera.width_px, camera.height_px
+                ),
+            ));
+        }
+        hashes.push((rel.display().to_string(), fnv(&bytes)));
+        vision.background = Some(std::sync::Arc::new(img));
+    } else if vision.threshold == Method::Difference {
+        return Err(key_err(
+            "vision.threshold",
+            "`difference` needs a reference image of the empty table: vision.background (see `workcell calibrate background`)".into(),
+        ));
+    }
+    Ok(())
+}
+
 impl Cell {
     /// Loads and validates a cell file; referenced files are relative to it.
     pub fn load(path: &Path) -> Result<Cell, CellError> {
@@ -352,30 +390,7 @@ impl Cell {
         if let (Some(rel), Some(b)) = (&raw.parts, &parts_bytes) {
             hashes.push((rel.display().to_string(), fnv(b)));
         }
-        if let Some(rel) = &raw.vision.background {
-            let p = dir.join(rel);
-            at.confined("vision.background", &p)?;
-            let bytes = file::read_config_file(&p, file::MAX_IMAGE_BYTES)
-                .map_err(|e| key_err("vision.background", e.to_string()))?;
-            let img = crate::vision::image::decode_checked(&bytes, vision.max_pixels)
-                .map_err(|e| key_err("vision.background", e.to_string()))?;
-            if img.width != camera.width_px as usize || img.height != camera.height_px as usize {
-                return Err(key_err(
-                    "vision.background",
-                    format!(
-                        "the reference image is {}×{}, the camera {}×{}",
-                        img.width, img.height, camera.width_px, camera.height_px
-                    ),
-                ));
-            }
-            hashes.push((rel.display().to_string(), fnv(&bytes)));
-            vision.background = Some(std::sync::Arc::new(img));
-        } else if vision.threshold == Method::Difference {
-            return Err(key_err(
-                "vision.threshold",
-                "`difference` needs a reference image of the empty table: vision.background (see `workcell calibrate background`)".into(),
-            ));
-        }
+        background_image(&raw, dir, &mut vision, &camera, &mut hashes, &at)?;
         let robot = robot::robot_cell(&raw, dir, &parts, &mut hashes, &at)?;
         let plane = plane::work_plane(&raw, robot.as_ref(), &at)?;
         let uncertainty = uncertainty::CalibrationUncertainty {

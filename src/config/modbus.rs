@@ -1,5 +1,5 @@
 //! `[modbus]`: the Modbus TCP server of `workcell serve` (the PLC pick flow on registers; the map is
-//! `api::modbus`). Loopback by default, bound and allowed; the encodings PLCs differ in: IEEE-754
+//! `modbus::map`). Loopback by default, bound and allowed; the encodings PLCs differ in: IEEE-754
 //! float32 in two registers or scaled int32, either word order.
 
 use super::{CellError, KeyErr};

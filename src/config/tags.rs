@@ -1,6 +1,6 @@
 //! `[tags]`: detector settings, sizes, corner noise, plane prior, search window, bundles.
 
-use super::raw::RawTags;
+use super::raw::{RawBundle, RawTags};
 use super::{CellError, KeyErr, TagSearch, TagsConfig};
 use crate::geometry::frames::Transform;
 
@@ -8,110 +8,143 @@ use crate::geometry::frames::Transform;
 /// search is `auto` (decided by [`resolve_auto_search`] once the camera and plane are known).
 pub(super) fn tags_config(raw: Option<RawTags>, at: &KeyErr) -> Result<(TagsConfig, bool), CellError> {
     let key_err = |key: &str, reason: String| at.err(key, reason);
-    Ok(match raw {
-        None => (TagsConfig::default(), true),
-        Some(t) => {
-            let size_ok = |v: f64| v.is_finite() && v > 0.0 && v < 10.0;
-            if let Some(d) = t.default_size_m {
-                if !size_ok(d) {
-                    return Err(key_err(
-                        "tags.default_size_m",
-                        format!("must be in (0, 10) m, got {d}"),
-                    ));
-                }
-            }
-            let mut sizes = std::collections::BTreeMap::new();
-            for (k, v) in &t.sizes {
-                let id: usize = k
-                    .parse()
-                    .map_err(|_| key_err(&format!("tags.sizes.{k}"), "keys are tag ids".into()))?;
-                if !size_ok(*v) {
-                    return Err(key_err(
-                        &format!("tags.sizes.{k}"),
-                        format!("must be in (0, 10) m, got {v}"),
-                    ));
-                }
-                sizes.insert(id, *v);
-            }
-            if let Some(s) = t.corner_sigma_px {
-                if !(s.is_finite() && s > 0.0) {
-                    return Err(key_err("tags.corner_sigma_px", format!("must be > 0, got {s}")));
-                }
-            }
-            let detector = crate::vision::DetectorConfig {
-                family: crate::vision::TagFamily::parse(&t.family)
-                    .map_err(|e| key_err("tags.family", e.to_string()))?,
-                decimate: t.decimate,
-                sigma: t.sigma,
-                refine_edges: t.refine_edges,
-                max_hamming: t.max_hamming,
-                threads: t.threads,
-                min_white_black_diff: t.min_white_black_diff,
-                coarse_decimate: t.coarse_decimate,
-            };
-            crate::vision::TagDetector::new(&detector).map_err(|e| key_err("tags", e.to_string()))?;
-            let mut bundles = Vec::new();
-            for b in t.bundles {
-                let mut tags_v = Vec::new();
-                for bt in b.tags {
-                    if !size_ok(bt.size_m) {
-                        return Err(key_err(
-                            &format!("tags.bundles.{}.size_m", b.name),
-                            format!("got {}", bt.size_m),
-                        ));
-                    }
-                    let tf = Transform::from_nested(&bt.bundle_from_tag).map_err(|e| {
-                        key_err(&format!("tags.bundles.{}.bundle_from_tag", b.name), e.to_string())
-                    })?;
-                    tags_v.push((bt.id, bt.size_m, tf));
-                }
-                bundles.push(crate::vision::tags::Bundle {
-                    name: b.name,
-                    tags: tags_v,
-                });
-            }
-            let (search, auto) = match t.search.as_str() {
-                "auto" => (TagSearch::Image, true),
-                "image" => (TagSearch::Image, false),
-                "foreground" => (TagSearch::Foreground, false),
-                "candidates" => (TagSearch::Candidates, false),
-                other => {
-                    return Err(key_err(
-                        "tags.search",
-                        format!("`{other}`: use \"auto\", \"image\", \"foreground\" or \"candidates\""),
-                    ))
-                }
-            };
-            if detector.coarse_decimate.is_some() && search != TagSearch::Candidates {
-                return Err(key_err(
-                    "tags.coarse_decimate",
-                    "only with search = \"candidates\" (\"auto\" chooses its own)".into(),
+    let Some(t) = raw else {
+        return Ok((TagsConfig::default(), true));
+    };
+    if let Some(d) = t.default_size_m {
+        if !size_ok(d) {
+            return Err(key_err(
+                "tags.default_size_m",
+                format!("must be in (0, 10) m, got {d}"),
+            ));
+        }
+    }
+    let sizes = tag_sizes(&t.sizes, at)?;
+    if let Some(s) = t.corner_sigma_px {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(key_err("tags.corner_sigma_px", format!("must be > 0, got {s}")));
+        }
+    }
+    let detector = crate::vision::DetectorConfig {
+        family: crate::vision::TagFamily::parse(&t.family)
+            .map_err(|e| key_err("tags.family", e.to_string()))?,
+        decimate: t.decimate,
+        sigma: t.sigma,
+        refine_edges: t.refine_edges,
+        max_hamming: t.max_hamming,
+        threads: t.threads,
+        min_white_black_diff: t.min_white_black_diff,
+        coarse_decimate: t.coarse_decimate,
+    };
+    crate::vision::TagDetector::new(&detector).map_err(|e| key_err("tags", e.to_string()))?;
+    let bundles = bundles(t.bundles, at)?;
+    let (search, auto) = search_mode(&t.search, at)?;
+    let (detector, search_note) = coarse_pass(detector, search, &t.search, at)?;
+    Ok((
+        TagsConfig {
+            detector,
+            default_size_m: t.default_size_m,
+            sizes,
+            corner_sigma_px: t.corner_sigma_px,
+            on_plane: t.on_plane,
+            search,
+            search_note,
+            bundles,
+        },
+        auto,
+    ))
+}
+
+/// A tag size the cell may give (m).
+fn size_ok(v: f64) -> bool {
+    v.is_finite() && v > 0.0 && v < 10.0
+}
+
+/// `tags.sizes`: tag id → size.
+fn tag_sizes(
+    raw: &std::collections::BTreeMap<String, f64>,
+    at: &KeyErr,
+) -> Result<std::collections::BTreeMap<usize, f64>, CellError> {
+    let mut sizes = std::collections::BTreeMap::new();
+    for (k, v) in raw {
+        let id: usize = k
+            .parse()
+            .map_err(|_| at.err(&format!("tags.sizes.{k}"), "keys are tag ids".into()))?;
+        if !size_ok(*v) {
+            return Err(at.err(
+                &format!("tags.sizes.{k}"),
+                format!("must be in (0, 10) m, got {v}"),
+            ));
+        }
+        sizes.insert(id, *v);
+    }
+    Ok(sizes)
+}
+
+/// `tags.bundles`: each tag's size and pose in its bundle.
+fn bundles(raw: Vec<RawBundle>, at: &KeyErr) -> Result<Vec<crate::vision::tags::Bundle>, CellError> {
+    let mut bundles = Vec::new();
+    for b in raw {
+        let mut tags_v = Vec::new();
+        for bt in b.tags {
+            if !size_ok(bt.size_m) {
+                return Err(at.err(
+                    &format!("tags.bundles.{}.size_m", b.name),
+                    format!("got {}", bt.size_m),
                 ));
             }
-            let mut detector = detector;
-            let mut search_note = format!("tags.search = \"{}\"", t.search);
-            if search == TagSearch::Candidates && detector.coarse_decimate.is_none() {
-                detector.coarse_decimate = Some((2.0 * detector.decimate).ceil().max(2.0));
-            }
-            if let Some(c) = detector.coarse_decimate {
-                search_note += &format!(" (coarse pass at decimate {c})");
-            }
-            crate::vision::TagDetector::new(&detector).map_err(|e| key_err("tags", e.to_string()))?;
-            (
-                TagsConfig {
-                    detector,
-                    default_size_m: t.default_size_m,
-                    sizes,
-                    corner_sigma_px: t.corner_sigma_px,
-                    on_plane: t.on_plane,
-                    search,
-                    search_note,
-                    bundles,
-                },
-                auto,
-            )
+            let tf = Transform::from_nested(&bt.bundle_from_tag)
+                .map_err(|e| at.err(&format!("tags.bundles.{}.bundle_from_tag", b.name), e.to_string()))?;
+            tags_v.push((bt.id, bt.size_m, tf));
+        }
+        bundles.push(crate::vision::tags::Bundle {
+            name: b.name,
+            tags: tags_v,
+        });
+    }
+    Ok(bundles)
+}
+
+/// `tags.search`, and whether it is `auto` (the whole image until resolved).
+fn search_mode(search: &str, at: &KeyErr) -> Result<(TagSearch, bool), CellError> {
+    Ok(match search {
+        "auto" => (TagSearch::Image, true),
+        "image" => (TagSearch::Image, false),
+        "foreground" => (TagSearch::Foreground, false),
+        "candidates" => (TagSearch::Candidates, false),
+        other => {
+            return Err(at.err(
+                "tags.search",
+                format!("`{other}`: use \"auto\", \"image\", \"foreground\" or \"candidates\""),
+            ))
         }
     })
+}
+
+/// The detector's coarse pass: only with the `candidates` search, which gets one by default;
+/// with the note that says what the search is (`search_text`: as the cell gives it).
+fn coarse_pass(
+    detector: crate::vision::DetectorConfig,
+    search: TagSearch,
+    search_text: &str,
+    at: &KeyErr,
+) -> Result<(crate::vision::DetectorConfig, String), CellError> {
+    if detector.coarse_decimate.is_some() && search != TagSearch::Candidates {
+        return Err(at.err(
+            "tags.coarse_decimate",
+            "only with search = \"candidates\" (\"auto\" chooses its own)".into(),
+        ));
+    }
+    let mut detector = detector;
+    let mut search_note = format!("tags.search = \"{}\"", search_text);
+    if search == TagSearch::Candidates && detector.coarse_decimate.is_none() {
+        detector.coarse_decimate = Some((2.0 * detector.decimate).ceil().max(2.0));
+    }
+    if let Some(c) = detector.coarse_decimate {
+        search_note += &format!(" (coarse pass at decimate {c})");
+    }
+    crate::vision::TagDetector::new(&detector).map_err(|e| at.err("tags", e.to_string()))?;
+    Ok((detector, search_note))
 }
 
 /// The coarse pass finds a tag when each of its cells (the black square's side over the family's

@@ -211,64 +211,106 @@ pub fn build(d: Draft) -> Result<System, String> {
         outputs: &out_names,
     };
     let n_in = d.inputs.len();
-    let resolve = |v: DraftVar| -> Result<Variable, String> {
-        let mut terms = Vec::with_capacity(v.terms.len());
-        for t in v.terms {
-            let mf = match t.src {
-                TermSrc::Mf(m) => m,
-                TermSrc::Formula(f) => Mf::Function(
-                    Formula::parse(&f, &|n| slots.slot(n))
-                        .map_err(|e| format!("term `{}` of `{}`: {e}", t.name, v.name))?,
-                ),
-            };
-            if let Mf::Linear { coefs } = &mf {
-                if coefs.len() != n_in + 1 {
-                    return Err(format!(
-                        "linear term `{}` needs {} coefficients",
-                        t.name,
-                        n_in + 1
-                    ));
-                }
-            }
-            terms.push(Term {
-                name: t.name,
-                mf,
-                height: t.height,
-            });
-        }
-        Ok(Variable {
-            name: v.name,
-            min: v.min,
-            max: v.max,
-            terms,
-            lock_range: v.lock_range,
-        })
-    };
-    let inputs = d.inputs.into_iter().map(resolve).collect::<Result<Vec<_>, _>>()?;
+    let inputs = d
+        .inputs
+        .into_iter()
+        .map(|v| resolve_var(v, &slots, n_in))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut outputs = Vec::with_capacity(d.outputs.len());
     for o in d.outputs {
-        if let Some(n) = o.resolution {
-            if !(2..=MAX_RESOLUTION).contains(&n) {
-                return Err(format!("resolution {n} is outside [2, {MAX_RESOLUTION}]"));
+        outputs.push(resolve_output(o, d.semantics, &slots, n_in)?);
+    }
+    let names = rule_names(&inputs, &outputs);
+    let mut blocks = Vec::with_capacity(d.blocks.len());
+    let mut index = 0;
+    let mut targets = vec![0usize; outputs.len()];
+    for b in d.blocks {
+        blocks.push(parse_block(b, &mut index, &names, &outputs, &mut targets)?);
+    }
+    check_work(&outputs, &targets)?;
+    if index == 0 {
+        return Err("a system needs at least one rule".into());
+    }
+    check_aggregation(&outputs, &targets)?;
+    Ok(System {
+        name: d.name,
+        notes: d.notes,
+        semantics: d.semantics,
+        inputs,
+        outputs,
+        blocks,
+    })
+}
+
+/// A variable with its function terms' formulas parsed (over `slots`) and its linear terms'
+/// coefficients counted (one per input, `n_in`, and a constant).
+fn resolve_var(v: DraftVar, slots: &Slots, n_in: usize) -> Result<Variable, String> {
+    let mut terms = Vec::with_capacity(v.terms.len());
+    for t in v.terms {
+        let mf = match t.src {
+            TermSrc::Mf(m) => m,
+            TermSrc::Formula(f) => Mf::Function(
+                Formula::parse(&f, &|n| slots.slot(n))
+                    .map_err(|e| format!("term `{}` of `{}`: {e}", t.name, v.name))?,
+            ),
+        };
+        if let Mf::Linear { coefs } = &mf {
+            if coefs.len() != n_in + 1 {
+                return Err(format!(
+                    "linear term `{}` needs {} coefficients",
+                    t.name,
+                    n_in + 1
+                ));
             }
         }
-        let default = o.default.unwrap_or(match d.semantics {
-            Semantics::Matlab => 0.5 * (o.var.min + o.var.max),
-            Semantics::Fuzzylite => f64::NAN,
-        });
-        if default.is_infinite() {
-            return Err(format!("output `{}`: default must be finite or nan", o.var.name));
-        }
-        outputs.push(Output {
-            var: resolve(o.var)?,
-            default,
-            aggregation: o.aggregation,
-            defuzz: o.defuzz,
-            resolution: o.resolution,
-            lock_previous: o.lock_previous,
+        terms.push(Term {
+            name: t.name,
+            mf,
+            height: t.height,
         });
     }
-    let names = rules::Names {
+    Ok(Variable {
+        name: v.name,
+        min: v.min,
+        max: v.max,
+        terms,
+        lock_range: v.lock_range,
+    })
+}
+
+/// An output resolved as [`resolve_var`], its resolution checked and its default decided (the
+/// semantics' when the draft has none).
+fn resolve_output(
+    o: DraftOutput,
+    semantics: Semantics,
+    slots: &Slots,
+    n_in: usize,
+) -> Result<Output, String> {
+    if let Some(n) = o.resolution {
+        if !(2..=MAX_RESOLUTION).contains(&n) {
+            return Err(format!("resolution {n} is outside [2, {MAX_RESOLUTION}]"));
+        }
+    }
+    let default = o.default.unwrap_or(match semantics {
+        Semantics::Matlab => 0.5 * (o.var.min + o.var.max),
+        Semantics::Fuzzylite => f64::NAN,
+    });
+    if default.is_infinite() {
+        return Err(format!("output `{}`: default must be finite or nan", o.var.name));
+    }
+    Ok(Output {
+        var: resolve_var(o.var, slots, n_in)?,
+        default,
+        aggregation: o.aggregation,
+        defuzz: o.defuzz,
+        resolution: o.resolution,
+        lock_previous: o.lock_previous,
+    })
+}
+
+/// The variable and term names rules refer to.
+fn rule_names<'a>(inputs: &'a [Variable], outputs: &'a [Output]) -> rules::Names<'a> {
+    rules::Names {
         inputs: inputs
             .iter()
             .map(|v| (v.name.as_str(), v.terms.iter().map(|t| t.name.as_str()).collect()))
@@ -282,55 +324,62 @@ pub fn build(d: Draft) -> Result<System, String> {
                 )
             })
             .collect(),
-    };
-    let mut blocks = Vec::with_capacity(d.blocks.len());
-    let mut index = 0;
-    let mut targets = vec![0usize; outputs.len()];
-    for b in d.blocks {
-        let mut parsed = Vec::with_capacity(b.rules.len());
-        for r in &b.rules {
-            let rule = rules::parse_rule(r, index, &names).map_err(|e| e.to_string())?;
-            index += 1;
-            let block = if b.name.is_empty() {
-                String::new()
-            } else {
-                format!(" (block `{}`)", b.name)
-            };
-            if rule.antecedent.uses(true) && b.conjunction.is_none() {
-                return Err(format!(
-                    "rule {index}{block} uses `and` but its block has no conjunction"
-                ));
-            }
-            if rule.antecedent.uses(false) && b.disjunction.is_none() {
-                return Err(format!(
-                    "rule {index}{block} uses `or` but its block has no disjunction"
-                ));
-            }
-            for c in &rule.consequents {
-                targets[c.output] += 1;
-                if !outputs[c.output].defuzz.is_weighted() && b.implication.is_none() {
-                    return Err(format!(
-                        "rule {index}{block} concludes on `{}`, defuzzified by integration, but its block has no implication",
-                        outputs[c.output].var.name
-                    ));
-                }
-            }
-            parsed.push(rule);
+    }
+}
+
+/// A block with its rules parsed (`index`: the rules before them, counted on), each checked
+/// against the block's operators; `targets` counts the rules concluding on each output.
+fn parse_block(
+    b: DraftBlock,
+    index: &mut usize,
+    names: &rules::Names,
+    outputs: &[Output],
+    targets: &mut [usize],
+) -> Result<RuleBlock, String> {
+    let mut parsed = Vec::with_capacity(b.rules.len());
+    for r in &b.rules {
+        let rule = rules::parse_rule(r, *index, names).map_err(|e| e.to_string())?;
+        *index += 1;
+        let index = *index;
+        let block = if b.name.is_empty() {
+            String::new()
+        } else {
+            format!(" (block `{}`)", b.name)
+        };
+        if rule.antecedent.uses(true) && b.conjunction.is_none() {
+            return Err(format!(
+                "rule {index}{block} uses `and` but its block has no conjunction"
+            ));
         }
-        blocks.push(RuleBlock {
-            name: b.name,
-            conjunction: b.conjunction,
-            disjunction: b.disjunction,
-            implication: b.implication,
-            activation: b.activation,
-            rules: parsed,
-        });
+        if rule.antecedent.uses(false) && b.disjunction.is_none() {
+            return Err(format!(
+                "rule {index}{block} uses `or` but its block has no disjunction"
+            ));
+        }
+        for c in &rule.consequents {
+            targets[c.output] += 1;
+            if !outputs[c.output].defuzz.is_weighted() && b.implication.is_none() {
+                return Err(format!(
+                    "rule {index}{block} concludes on `{}`, defuzzified by integration, but its block has no implication",
+                    outputs[c.output].var.name
+                ));
+            }
+        }
+        parsed.push(rule);
     }
-    check_work(&outputs, &targets)?;
-    if index == 0 {
-        return Err("a system needs at least one rule".into());
-    }
-    for (o, &n) in outputs.iter().zip(&targets) {
+    Ok(RuleBlock {
+        name: b.name,
+        conjunction: b.conjunction,
+        disjunction: b.disjunction,
+        implication: b.implication,
+        activation: b.activation,
+        rules: parsed,
+    })
+}
+
+/// Every output defuzzified by integration that more than one rule concludes on has an aggregation.
+fn check_aggregation(outputs: &[Output], targets: &[usize]) -> Result<(), String> {
+    for (o, &n) in outputs.iter().zip(targets) {
         if n > 1 && !o.defuzz.is_weighted() && o.aggregation.is_none() {
             return Err(format!(
                 "output `{}` is concluded by {n} rules and defuzzified by integration: it needs an aggregation",
@@ -338,12 +387,5 @@ pub fn build(d: Draft) -> Result<System, String> {
             ));
         }
     }
-    Ok(System {
-        name: d.name,
-        notes: d.notes,
-        semantics: d.semantics,
-        inputs,
-        outputs,
-        blocks,
-    })
+    Ok(())
 }

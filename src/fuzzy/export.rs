@@ -3,7 +3,9 @@
 //! extra `.fis` keys), and what it cannot say at all (a hybrid system's per-output defuzzifiers in
 //! `.fis`, for instance) is refused with the reason instead of written wrong.
 
-use super::engine::{Defuzz, Output, Semantics, System, Variable, WeightedKind, FUZZYLITE_RESOLUTION};
+use super::engine::{
+    Defuzz, Output, RuleBlock, Semantics, System, Variable, WeightedKind, FUZZYLITE_RESOLUTION,
+};
 use super::fis::{hedge_code, MATLAB_SAMPLES};
 use super::fll::class_of;
 use super::mf::Mf;
@@ -312,83 +314,98 @@ pub fn to_fcl(sys: &System) -> Result<String, FuzzyError> {
     }
     out.push_str("END_VAR\n");
     for v in &sys.inputs {
-        let _ = writeln!(
-            out,
-            "\nFUZZIFY {}\n  RANGE := ({} .. {});",
-            v.name,
-            num(v.min),
-            num(v.max)
-        );
-        for t in &v.terms {
-            let _ = writeln!(out, "  {}", fcl_term(t));
-        }
-        if v.lock_range {
-            // fuzzylite's FCL has LOCK only for outputs.
-            out.push_str("  // workcell: lock = range\n");
-        }
-        out.push_str("END_FUZZIFY\n");
+        fcl_fuzzify(&mut out, v);
     }
     for o in &sys.outputs {
-        let v = &o.var;
-        let _ = writeln!(
-            out,
-            "\nDEFUZZIFY {}\n  RANGE := ({} .. {});",
-            v.name,
-            num(v.min),
-            num(v.max)
-        );
-        for t in &v.terms {
-            let _ = writeln!(out, "  {}", fcl_term(t));
-        }
-        let _ = writeln!(out, "  METHOD : {};", fcl_method(o));
-        if let Some(a) = o.aggregation {
-            let _ = writeln!(out, "  ACCU : {};", a.fcl_name());
-        }
-        let _ = writeln!(
-            out,
-            "  DEFAULT := {}{};",
-            num(o.default),
-            if o.lock_previous { " | NC" } else { "" }
-        );
-        if v.lock_range {
-            out.push_str("  LOCK : RANGE;\n");
-        }
-        let default_res = match sys.semantics {
-            Semantics::Matlab => None,
-            Semantics::Fuzzylite => Some(FUZZYLITE_RESOLUTION),
-        };
-        if !o.defuzz.is_weighted() && o.resolution.or(default_res) != default_res {
-            let _ = writeln!(
-                out,
-                "  // workcell: resolution = {}",
-                o.resolution
-                    .map(|r| r.to_string())
-                    .unwrap_or_else(|| "exact".into())
-            );
-        }
-        out.push_str("END_DEFUZZIFY\n");
+        fcl_defuzzify(&mut out, o, sys.semantics);
     }
     for b in &sys.blocks {
-        let _ = writeln!(out, "\nRULEBLOCK {}", b.name.replace(char::is_whitespace, "_"));
-        if let Some(t) = b.conjunction {
-            let _ = writeln!(out, "  AND : {};", t.fcl_name());
-        }
-        if let Some(s) = b.disjunction {
-            let _ = writeln!(out, "  OR : {};", s.fcl_name());
-        }
-        if let Some(t) = b.implication {
-            let _ = writeln!(out, "  ACT : {};", t.fcl_name());
-        }
-        if b.activation != Activation::General {
-            let _ = writeln!(out, "  // workcell: activation = {}", b.activation.fll_text());
-        }
-        for (i, r) in b.rules.iter().enumerate() {
-            let _ = writeln!(out, "  RULE {} : {};", i + 1, rule_text(sys, r));
-        }
-        out.push_str("END_RULEBLOCK\n");
+        fcl_rule_block(&mut out, sys, b);
     }
     out.push_str("\nEND_FUNCTION_BLOCK\n");
     Ok(out)
+}
+
+/// An input's `FUZZIFY` block.
+fn fcl_fuzzify(out: &mut String, v: &Variable) {
+    let _ = writeln!(
+        out,
+        "\nFUZZIFY {}\n  RANGE := ({} .. {});",
+        v.name,
+        num(v.min),
+        num(v.max)
+    );
+    for t in &v.terms {
+        let _ = writeln!(out, "  {}", fcl_term(t));
+    }
+    if v.lock_range {
+        // fuzzylite's FCL has LOCK only for outputs.
+        out.push_str("  // workcell: lock = range\n");
+    }
+    out.push_str("END_FUZZIFY\n");
+}
+
+/// An output's `DEFUZZIFY` block (a resolution pragma where it is not the `semantics`' default).
+fn fcl_defuzzify(out: &mut String, o: &Output, semantics: Semantics) {
+    let v = &o.var;
+    let _ = writeln!(
+        out,
+        "\nDEFUZZIFY {}\n  RANGE := ({} .. {});",
+        v.name,
+        num(v.min),
+        num(v.max)
+    );
+    for t in &v.terms {
+        let _ = writeln!(out, "  {}", fcl_term(t));
+    }
+    let _ = writeln!(out, "  METHOD : {};", fcl_method(o));
+    if let Some(a) = o.aggregation {
+        let _ = writeln!(out, "  ACCU : {};", a.fcl_name());
+    }
+    let _ = writeln!(
+        out,
+        "  DEFAULT := {}{};",
+        num(o.default),
+        if o.lock_previous { " | NC" } else { "" }
+    );
+    if v.lock_range {
+        out.push_str("  LOCK : RANGE;\n");
+    }
+    let default_res = match semantics {
+        Semantics::Matlab => None,
+        Semantics::Fuzzylite => Some(FUZZYLITE_RESOLUTION),
+    };
+    if !o.defuzz.is_weighted() && o.resolution.or(default_res) != default_res {
+        let _ = writeln!(
+            out,
+            "  // workcell: resolution = {}",
+            o.resolution
+                .map(|r| r.to_string())
+                .unwrap_or_else(|| "exact".into())
+        );
+    }
+    out.push_str("END_DEFUZZIFY\n");
+}
+
+/// A `RULEBLOCK` (an activation pragma unless it is General).
+fn fcl_rule_block(out: &mut String, sys: &System, b: &RuleBlock) {
+    let _ = writeln!(out, "\nRULEBLOCK {}", b.name.replace(char::is_whitespace, "_"));
+    if let Some(t) = b.conjunction {
+        let _ = writeln!(out, "  AND : {};", t.fcl_name());
+    }
+    if let Some(s) = b.disjunction {
+        let _ = writeln!(out, "  OR : {};", s.fcl_name());
+    }
+    if let Some(t) = b.implication {
+        let _ = writeln!(out, "  ACT : {};", t.fcl_name());
+    }
+    if b.activation != Activation::General {
+        let _ = writeln!(out, "  // workcell: activation = {}", b.activation.fll_text());
+    }
+    for (i, r) in b.rules.iter().enumerate() {
+        let _ = writeln!(out, "  RULE {} : {};", i + 1, rule_text(sys, r));
+    }
+    out.push_str("END_RULEBLOCK\n");
 }
 
 // ----------------------------------------------------------------------------------------------- FIS
@@ -488,17 +505,40 @@ fn fis_antecedent(sys: &System, e: &Expr, codes: &mut [f64]) -> Result<u8, Strin
 /// MATLAB `.fis` (with fuzzylite's term names and hedge codes; `Semantics`, `Resolution`,
 /// `Default`, `LockRange`, `LockPrevious` keys where the values are not the format's defaults).
 pub fn to_fis(sys: &System) -> Result<String, FuzzyError> {
-    let refuse = |why: String| {
-        FuzzyError::BadInput(format!(
-            "`{}` cannot be written as .fis: {why}; export to fcl instead",
-            sys.name
-        ))
-    };
+    let defuzz = fis_defuzz(sys)?;
+    let mut out = String::new();
+    let rules: Vec<&Rule> = sys.rules().collect();
+    fis_system(&mut out, sys, defuzz, rules.len());
+    for (i, v) in sys.inputs.iter().enumerate() {
+        fis_var(&mut out, sys, format!("Input{}", i + 1), v, None)?;
+    }
+    for (i, o) in sys.outputs.iter().enumerate() {
+        fis_var(&mut out, sys, format!("Output{}", i + 1), &o.var, Some(o))?;
+    }
+    out.push_str("\n[Rules]\n");
+    for r in rules {
+        fis_rule(&mut out, sys, r)?;
+    }
+    Ok(out)
+}
+
+/// Why `sys` cannot be written as `.fis`.
+fn refuse(sys: &System, why: String) -> FuzzyError {
+    FuzzyError::BadInput(format!(
+        "`{}` cannot be written as .fis: {why}; export to fcl instead",
+        sys.name
+    ))
+}
+
+/// The one `DefuzzMethod` of `sys`, once its outputs and rule blocks are known to agree in what
+/// `.fis` says once for all.
+fn fis_defuzz(sys: &System) -> Result<&'static str, FuzzyError> {
     let first = &sys.outputs[0];
     if sys.outputs.iter().any(|o| {
         o.defuzz != first.defuzz || o.aggregation != first.aggregation || o.resolution != first.resolution
     }) {
         return Err(refuse(
+            sys,
             "its outputs differ in defuzzifier, aggregation or resolution".into(),
         ));
     }
@@ -506,12 +546,12 @@ pub fn to_fis(sys: &System) -> Result<String, FuzzyError> {
     if sys.blocks.iter().any(|b| {
         b.conjunction != b0.conjunction || b.disjunction != b0.disjunction || b.implication != b0.implication
     }) {
-        return Err(refuse("its rule blocks use different operators".into()));
+        return Err(refuse(sys, "its rule blocks use different operators".into()));
     }
     if sys.blocks.iter().any(|b| b.activation != Activation::General) {
-        return Err(refuse("a rule block activates other than General".into()));
+        return Err(refuse(sys, "a rule block activates other than General".into()));
     }
-    let defuzz = match first.defuzz {
+    Ok(match first.defuzz {
         Defuzz::Centroid => "centroid",
         Defuzz::Bisector => "bisector",
         Defuzz::MeanOfMax => "mom",
@@ -519,11 +559,15 @@ pub fn to_fis(sys: &System) -> Result<String, FuzzyError> {
         Defuzz::LargestOfMax => "lom",
         Defuzz::WeightedAverage(WeightedKind::Automatic) => "wtaver",
         Defuzz::WeightedSum(WeightedKind::Automatic) => "wtsum",
-        _ => return Err(refuse("its weighted defuzzifier forces a type".into())),
-    };
+        _ => return Err(refuse(sys, "its weighted defuzzifier forces a type".into())),
+    })
+}
+
+/// The `[System]` section (`Semantics` and `Resolution` where they are not what the file implies).
+fn fis_system(out: &mut String, sys: &System, defuzz: &str, n_rules: usize) {
+    let first = &sys.outputs[0];
+    let b0 = &sys.blocks[0];
     let kind = sys.kind();
-    let mut out = String::new();
-    let rules: Vec<&Rule> = sys.rules().collect();
     let _ = writeln!(
         out,
         "[System]\nName='{}'\nType='{}'\nVersion=2.0\nNumInputs={}\nNumOutputs={}\nNumRules={}\nAndMethod='{}'\nOrMethod='{}'\nImpMethod='{}'\nAggMethod='{}'\nDefuzzMethod='{defuzz}'",
@@ -531,7 +575,7 @@ pub fn to_fis(sys: &System) -> Result<String, FuzzyError> {
         kind.name(),
         sys.inputs.len(),
         sys.outputs.len(),
-        rules.len(),
+        n_rules,
         b0.conjunction.map(|t| t.fis_name()).unwrap_or(""),
         b0.disjunction.map(|t| t.fis_name()).unwrap_or(""),
         b0.implication.map(|t| t.fis_name()).unwrap_or(""),
@@ -567,73 +611,79 @@ pub fn to_fis(sys: &System) -> Result<String, FuzzyError> {
                 .unwrap_or_else(|| "'exact'".into())
         );
     }
-    let var = |out: &mut String, sec: String, v: &Variable, o: Option<&Output>| -> Result<(), FuzzyError> {
-        let _ = writeln!(
-            out,
-            "\n[{sec}]\nName='{}'\nRange=[{} {}]\nNumMFs={}",
-            v.name,
-            num(v.min),
-            num(v.max),
-            v.terms.len()
-        );
-        for (i, t) in v.terms.iter().enumerate() {
-            let _ = writeln!(out, "MF{}={}", i + 1, fis_mf(t).map_err(&refuse)?);
-        }
-        if v.lock_range && (o.is_some() || sys.semantics == Semantics::Fuzzylite) {
-            out.push_str("LockRange=1\n");
-        }
-        if let Some(o) = o {
-            let default = match sys.semantics {
-                Semantics::Matlab => 0.5 * (v.min + v.max),
-                Semantics::Fuzzylite => f64::NAN,
-            };
-            if !(o.default == default || o.default.is_nan() && default.is_nan()) {
-                let _ = writeln!(out, "Default={}", num(o.default));
-            }
-            if o.lock_previous {
-                out.push_str("LockPrevious=1\n");
-            }
-        }
-        Ok(())
-    };
-    for (i, v) in sys.inputs.iter().enumerate() {
-        var(&mut out, format!("Input{}", i + 1), v, None)?;
+}
+
+/// A variable's section `sec` (`[InputN]`, or `[OutputN]` with the output `o`).
+fn fis_var(
+    out: &mut String,
+    sys: &System,
+    sec: String,
+    v: &Variable,
+    o: Option<&Output>,
+) -> Result<(), FuzzyError> {
+    let _ = writeln!(
+        out,
+        "\n[{sec}]\nName='{}'\nRange=[{} {}]\nNumMFs={}",
+        v.name,
+        num(v.min),
+        num(v.max),
+        v.terms.len()
+    );
+    for (i, t) in v.terms.iter().enumerate() {
+        let _ = writeln!(out, "MF{}={}", i + 1, fis_mf(t).map_err(|why| refuse(sys, why))?);
     }
-    for (i, o) in sys.outputs.iter().enumerate() {
-        var(&mut out, format!("Output{}", i + 1), &o.var, Some(o))?;
+    if v.lock_range && (o.is_some() || sys.semantics == Semantics::Fuzzylite) {
+        out.push_str("LockRange=1\n");
     }
-    out.push_str("\n[Rules]\n");
-    for r in rules {
-        let mut ins = vec![0.0; sys.inputs.len()];
-        let conn = fis_antecedent(sys, &r.antecedent, &mut ins)
-            .map_err(|why| refuse(format!("rule `{}` has {why}", r.text)))?;
-        let mut outs = vec![0.0; sys.outputs.len()];
-        for c in &r.consequents {
-            let (neg, hedges) = match c.hedges.split_first() {
-                Some((Hedge::Not, rest)) => (true, rest),
-                _ => (false, &c.hedges[..]),
-            };
-            let frac = hedge_code(hedges).ok_or_else(|| {
-                refuse(format!(
-                    "rule `{}` has a consequent hedge .fis has no code for",
-                    r.text
-                ))
-            })?;
-            if outs[c.output] != 0.0 {
-                return Err(refuse(format!("rule `{}` concludes twice on one output", r.text)));
-            }
-            let k = (c.term + 1) as f64 + frac;
-            outs[c.output] = if neg { -k } else { k };
+    if let Some(o) = o {
+        let default = match sys.semantics {
+            Semantics::Matlab => 0.5 * (v.min + v.max),
+            Semantics::Fuzzylite => f64::NAN,
+        };
+        if !(o.default == default || o.default.is_nan() && default.is_nan()) {
+            let _ = writeln!(out, "Default={}", num(o.default));
         }
-        let _ = writeln!(
-            out,
-            "{}, {} ({}) : {conn}",
-            params(&ins),
-            params(&outs),
-            num(r.weight)
-        );
+        if o.lock_previous {
+            out.push_str("LockPrevious=1\n");
+        }
     }
-    Ok(out)
+    Ok(())
+}
+
+/// A `[Rules]` line: `i1 i2 ..., o1 o2 ... (w) : c`.
+fn fis_rule(out: &mut String, sys: &System, r: &Rule) -> Result<(), FuzzyError> {
+    let mut ins = vec![0.0; sys.inputs.len()];
+    let conn = fis_antecedent(sys, &r.antecedent, &mut ins)
+        .map_err(|why| refuse(sys, format!("rule `{}` has {why}", r.text)))?;
+    let mut outs = vec![0.0; sys.outputs.len()];
+    for c in &r.consequents {
+        let (neg, hedges) = match c.hedges.split_first() {
+            Some((Hedge::Not, rest)) => (true, rest),
+            _ => (false, &c.hedges[..]),
+        };
+        let frac = hedge_code(hedges).ok_or_else(|| {
+            refuse(
+                sys,
+                format!("rule `{}` has a consequent hedge .fis has no code for", r.text),
+            )
+        })?;
+        if outs[c.output] != 0.0 {
+            return Err(refuse(
+                sys,
+                format!("rule `{}` concludes twice on one output", r.text),
+            ));
+        }
+        let k = (c.term + 1) as f64 + frac;
+        outs[c.output] = if neg { -k } else { k };
+    }
+    let _ = writeln!(
+        out,
+        "{}, {} ({}) : {conn}",
+        params(&ins),
+        params(&outs),
+        num(r.weight)
+    );
+    Ok(())
 }
 
 /// fuzzylite's FLL (for checking against the `fuzzylite` command; fuzzylite semantics only).

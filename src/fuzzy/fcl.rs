@@ -33,10 +33,17 @@ use super::mf::Mf;
 use super::ops::{Activation, SNorm};
 use super::FuzzyError;
 
+/// The block a statement is in.
+#[derive(Debug, Clone, Copy)]
 enum Block {
     Top,
+    /// `VAR_INPUT` or `VAR_OUTPUT`.
     Vars,
-    Var(bool, usize),
+    /// `FUZZIFY` of input `i`.
+    Fuzzify(usize),
+    /// `DEFUZZIFY` of output `o`.
+    Defuzzify(usize),
+    /// `RULEBLOCK` `b`.
     Rules(usize),
 }
 
@@ -150,24 +157,60 @@ fn pragma(s: &str) -> Option<(String, String)> {
 /// Parses `.fcl` text; `file` names the source in errors.
 pub fn parse_fcl(text: &str, file: &str) -> Result<super::System, FuzzyError> {
     let text = strip_comments(text);
-    let mut name = String::new();
-    let mut semantics = Semantics::Fuzzylite;
-    let mut declared: Vec<(String, bool)> = Vec::new();
-    let mut var_output = false;
-    let mut inputs: Vec<DraftVar> = Vec::new();
-    let mut outputs: Vec<DraftOutput> = Vec::new();
-    let mut accu_set = Vec::<bool>::new();
-    let mut blocks: Vec<(DraftBlock, Option<SNorm>)> = Vec::new();
-    let mut block = Block::Top;
-    let mut resolution_pragma: Vec<Option<Option<usize>>> = Vec::new();
+    let mut reader = Reader::new();
     for (ln, raw_line) in text.lines().enumerate() {
-        let err = |message: String| FuzzyError::File {
+        reader.line(raw_line).map_err(|message| FuzzyError::File {
             file: file.into(),
             message: format!("line {}: {message}", ln + 1),
-        };
+        })?;
+    }
+    reader.finish().map_err(|message| FuzzyError::File {
+        file: file.into(),
+        message,
+    })
+}
+
+/// What [`parse_fcl`] has read so far.
+struct Reader {
+    name: String,
+    semantics: Semantics,
+    /// The `VAR_INPUT` / `VAR_OUTPUT` names, each with whether it is an output.
+    declared: Vec<(String, bool)>,
+    /// In `VAR_OUTPUT` (else `VAR_INPUT`).
+    var_output: bool,
+    inputs: Vec<DraftVar>,
+    outputs: Vec<DraftOutput>,
+    /// Per output: its `DEFUZZIFY` gave `ACCU` (a rule block's `ACCU` then leaves it alone).
+    accu_set: Vec<bool>,
+    /// The rule blocks, each with its `ACCU`.
+    blocks: Vec<(DraftBlock, Option<SNorm>)>,
+    block: Block,
+    /// Per output: its `resolution` pragma (`Some(None)`: exact).
+    resolution_pragma: Vec<Option<Option<usize>>>,
+}
+
+impl Reader {
+    /// Nothing read yet.
+    fn new() -> Reader {
+        Reader {
+            name: String::new(),
+            semantics: Semantics::Fuzzylite,
+            declared: Vec::new(),
+            var_output: false,
+            inputs: Vec::new(),
+            outputs: Vec::new(),
+            accu_set: Vec::new(),
+            blocks: Vec::new(),
+            block: Block::Top,
+            resolution_pragma: Vec::new(),
+        }
+    }
+
+    /// One line of comment-free text: a pragma, or statements separated by `;`.
+    fn line(&mut self, raw_line: &str) -> Result<(), String> {
         let line = raw_line.trim();
         if line.is_empty() {
-            continue;
+            return Ok(());
         }
         let statements: Vec<&str> = if line.starts_with('{') {
             vec![line]
@@ -175,255 +218,324 @@ pub fn parse_fcl(text: &str, file: &str) -> Result<super::System, FuzzyError> {
             line.split(';').map(str::trim).filter(|s| !s.is_empty()).collect()
         };
         for st in statements {
-            let mut words = st.split_whitespace();
-            let first = words.next().unwrap_or("").to_ascii_uppercase();
-            let rest_name = words.next().unwrap_or("").to_string();
-            if st.starts_with('{') {
-                let Some((k, v)) = pragma(st) else { continue };
-                match (k.as_str(), &block) {
-                    ("semantics", _) => semantics = super::parse_semantics(&v).map_err(err)?,
-                    ("resolution", Block::Var(true, o)) => {
-                        resolution_pragma[*o] = Some(if v.eq_ignore_ascii_case("exact") {
-                            None
-                        } else {
-                            Some(
-                                v.parse::<usize>()
-                                    .map_err(|_| err(format!("resolution `{v}` is not a whole number")))?,
-                            )
-                        });
-                    }
-                    ("activation", Block::Rules(b)) => {
-                        blocks[*b].0.activation = Activation::parse(&v).map_err(err)?
-                    }
-                    ("lock", Block::Var(false, i)) if v.eq_ignore_ascii_case("range") => {
-                        inputs[*i].lock_range = true
-                    }
-                    (k, _) => return Err(err(format!("unknown or misplaced workcell pragma `{k}`"))),
-                }
-                continue;
-            }
-            match first.as_str() {
-                "FUNCTION_BLOCK" => {
-                    name = rest_name;
-                    continue;
-                }
-                "END_FUNCTION_BLOCK" => continue,
-                "VAR_INPUT" | "VAR_OUTPUT" => {
-                    var_output = first == "VAR_OUTPUT";
-                    block = Block::Vars;
-                    continue;
-                }
-                "END_VAR" | "END_FUZZIFY" | "END_DEFUZZIFY" | "END_RULEBLOCK" => {
-                    block = Block::Top;
-                    continue;
-                }
-                "FUZZIFY" | "DEFUZZIFY" => {
-                    let out = first == "DEFUZZIFY";
-                    if rest_name.is_empty() {
-                        return Err(err(format!("{first} needs a variable name")));
-                    }
-                    if !declared.iter().any(|(n, o)| *n == rest_name && *o == out) {
-                        return Err(err(format!(
-                            "`{rest_name}` is not declared in {}",
-                            if out { "VAR_OUTPUT" } else { "VAR_INPUT" }
-                        )));
-                    }
-                    let var = DraftVar {
-                        name: rest_name,
-                        min: f64::NAN,
-                        max: f64::NAN,
-                        lock_range: false,
-                        terms: Vec::new(),
-                    };
-                    if out {
-                        outputs.push(DraftOutput {
-                            var,
-                            default: Some(f64::NAN),
-                            aggregation: None,
-                            defuzz: Defuzz::Centroid,
-                            resolution: None,
-                            lock_previous: false,
-                        });
-                        accu_set.push(false);
-                        resolution_pragma.push(None);
-                        block = Block::Var(true, outputs.len() - 1);
-                    } else {
-                        inputs.push(var);
-                        block = Block::Var(false, inputs.len() - 1);
-                    }
-                    continue;
-                }
-                "RULEBLOCK" => {
-                    blocks.push((
-                        DraftBlock {
-                            name: rest_name,
-                            conjunction: None,
-                            disjunction: None,
-                            implication: None,
-                            activation: Activation::General,
-                            rules: Vec::new(),
-                        },
-                        None,
-                    ));
-                    block = Block::Rules(blocks.len() - 1);
-                    continue;
-                }
-                _ => {}
-            }
-            match block {
-                Block::Top => return Err(err(format!("unexpected `{st}`"))),
-                Block::Vars => {
-                    let (n, ty) = st
-                        .split_once(':')
-                        .ok_or_else(|| err(format!("expected `name : REAL`, found `{st}`")))?;
-                    if !ty.trim().eq_ignore_ascii_case("REAL") {
-                        return Err(err(format!(
-                            "variable `{}` has type `{}`, not REAL",
-                            n.trim(),
-                            ty.trim()
-                        )));
-                    }
-                    declared.push((n.trim().to_string(), var_output));
-                }
-                Block::Var(out, i) => {
-                    if first == "TERM" {
-                        let (tname, spec) = st["TERM".len()..]
-                            .split_once(":=")
-                            .ok_or_else(|| err(format!("expected `TERM name := …`, found `{st}`")))?;
-                        let t = term(tname.trim(), spec).map_err(err)?;
-                        if out {
-                            outputs[i].var.terms.push(t);
-                        } else {
-                            inputs[i].terms.push(t);
-                        }
-                        continue;
-                    }
-                    let (k, v) = key_value(st).ok_or_else(|| err(format!("unexpected `{st}`")))?;
-                    let var = if out { &mut outputs[i].var } else { &mut inputs[i] };
-                    match k.as_str() {
-                        "RANGE" => (var.min, var.max) = range(v).map_err(err)?,
-                        "LOCK" => {
-                            for w in v.split('|').map(str::trim) {
-                                match w.to_ascii_uppercase().as_str() {
-                                    "RANGE" => var.lock_range = true,
-                                    "PREVIOUS" | "VALID" if out => {}
-                                    o => return Err(err(format!("LOCK `{o}` is not RANGE or PREVIOUS"))),
-                                }
-                            }
-                            if out
-                                && v.split('|').any(|w| {
-                                    matches!(w.trim().to_ascii_uppercase().as_str(), "PREVIOUS" | "VALID")
-                                })
-                            {
-                                outputs[i].lock_previous = true;
-                            }
-                        }
-                        _ if !out => return Err(err(format!("unexpected `{st}` in FUZZIFY"))),
-                        "METHOD" => {
-                            let (d, r) = parse_defuzz(v).map_err(err)?;
-                            outputs[i].defuzz = d;
-                            outputs[i].resolution = r;
-                        }
-                        "ACCU" => {
-                            outputs[i].aggregation = opt_snorm(v, "ACCU").map_err(err)?;
-                            accu_set[i] = true;
-                        }
-                        "DEFAULT" => {
-                            for w in v.split('|').map(str::trim) {
-                                if w.eq_ignore_ascii_case("NC") {
-                                    outputs[i].lock_previous = true;
-                                } else {
-                                    outputs[i].default = Some(number(w).map_err(err)?);
-                                }
-                            }
-                        }
-                        _ => return Err(err(format!("unexpected `{st}` in DEFUZZIFY"))),
-                    }
-                }
-                Block::Rules(b) => {
-                    if first == "RULE" {
-                        let (_, text) = st
-                            .split_once(':')
-                            .ok_or_else(|| err(format!("expected `RULE n : …`, found `{st}`")))?;
-                        blocks[b].0.rules.push(text.trim().to_string());
-                        continue;
-                    }
-                    let (k, v) = key_value(st).ok_or_else(|| err(format!("unexpected `{st}`")))?;
-                    let blk = &mut blocks[b];
-                    match k.as_str() {
-                        "AND" => blk.0.conjunction = opt_tnorm(v, "AND").map_err(err)?,
-                        "OR" => blk.0.disjunction = opt_snorm(v, "OR").map_err(err)?,
-                        "ACT" => blk.0.implication = opt_tnorm(v, "ACT").map_err(err)?,
-                        "ACCU" => blk.1 = opt_snorm(v, "ACCU").map_err(err)?,
-                        _ => return Err(err(format!("unexpected `{st}` in RULEBLOCK"))),
-                    }
-                }
-            }
+            self.statement(st)?;
+        }
+        Ok(())
+    }
+
+    /// One statement, read in the block it is in.
+    fn statement(&mut self, st: &str) -> Result<(), String> {
+        let mut words = st.split_whitespace();
+        let first = words.next().unwrap_or("").to_ascii_uppercase();
+        let rest_name = words.next().unwrap_or("").to_string();
+        if st.starts_with('{') {
+            return self.pragma_statement(st);
+        }
+        if self.block_keyword(&first, rest_name)? {
+            return Ok(());
+        }
+        match self.block {
+            Block::Top => Err(format!("unexpected `{st}`")),
+            Block::Vars => self.declare(st),
+            Block::Fuzzify(i) => self.fuzzify_statement(i, &first, st),
+            Block::Defuzzify(o) => self.defuzzify_statement(o, &first, st),
+            Block::Rules(b) => self.rule_block_statement(b, &first, st),
         }
     }
-    let err = |message: String| FuzzyError::File {
-        file: file.into(),
-        message,
-    };
-    // Every declared variable needs its FUZZIFY / DEFUZZIFY.
-    for (n, out) in &declared {
-        let found = if *out {
-            outputs.iter().any(|o| o.var.name == *n)
-        } else {
-            inputs.iter().any(|v| v.name == *n)
+
+    /// A `{ workcell: key = value }` pragma, in the block it applies to; other pragmas are ignored.
+    fn pragma_statement(&mut self, st: &str) -> Result<(), String> {
+        let Some((k, v)) = pragma(st) else {
+            return Ok(());
         };
-        if !found {
-            return Err(err(format!(
-                "`{n}` is declared but has no {}",
-                if *out { "DEFUZZIFY" } else { "FUZZIFY" }
-            )));
+        match (k.as_str(), self.block) {
+            ("semantics", _) => self.semantics = super::parse_semantics(&v)?,
+            ("resolution", Block::Defuzzify(o)) => {
+                self.resolution_pragma[o] = Some(if v.eq_ignore_ascii_case("exact") {
+                    None
+                } else {
+                    Some(
+                        v.parse::<usize>()
+                            .map_err(|_| format!("resolution `{v}` is not a whole number"))?,
+                    )
+                });
+            }
+            ("activation", Block::Rules(b)) => self.blocks[b].0.activation = Activation::parse(&v)?,
+            ("lock", Block::Fuzzify(i)) if v.eq_ignore_ascii_case("range") => {
+                self.inputs[i].lock_range = true
+            }
+            (k, _) => return Err(format!("unknown or misplaced workcell pragma `{k}`")),
         }
+        Ok(())
     }
-    // A variable without RANGE spans its terms' points.
-    for v in inputs.iter_mut().chain(outputs.iter_mut().map(|o| &mut o.var)) {
-        if v.min.is_nan() && v.max.is_nan() {
-            let xs: Vec<f64> = v
-                .terms
-                .iter()
-                .flat_map(|t| match &t.src {
-                    TermSrc::Mf(Mf::Points(p)) => p.iter().map(|q| q.0).collect(),
-                    TermSrc::Mf(Mf::Constant { v }) => vec![*v],
-                    TermSrc::Mf(m) => super::fll::class_of(m).1,
-                    TermSrc::Formula(_) => Vec::new(),
-                })
-                .collect();
-            v.min = xs.iter().copied().fold(f64::INFINITY, f64::min);
-            v.max = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+
+    /// A keyword that opens or closes a block (`first`, upper-cased, and the word after it); false
+    /// when `first` is none.
+    fn block_keyword(&mut self, first: &str, rest_name: String) -> Result<bool, String> {
+        match first {
+            "FUNCTION_BLOCK" => self.name = rest_name,
+            "END_FUNCTION_BLOCK" => {}
+            "VAR_INPUT" | "VAR_OUTPUT" => {
+                self.var_output = first == "VAR_OUTPUT";
+                self.block = Block::Vars;
+            }
+            "END_VAR" | "END_FUZZIFY" | "END_DEFUZZIFY" | "END_RULEBLOCK" => self.block = Block::Top,
+            "FUZZIFY" | "DEFUZZIFY" => self.open_variable(first, rest_name)?,
+            "RULEBLOCK" => self.open_rule_block(rest_name),
+            _ => return Ok(false),
         }
+        Ok(true)
     }
-    // The standard's ACCU in a rule block: for the outputs its rules conclude on.
-    let names: Vec<String> = outputs.iter().map(|o| o.var.name.clone()).collect();
-    for (b, accu) in &blocks {
-        let Some(a) = accu else { continue };
-        for (o, n) in names.iter().enumerate() {
-            let concluded = b.rules.iter().any(|r| {
-                r.to_ascii_lowercase()
-                    .split_once("then")
-                    .is_some_and(|(_, c)| c.split_whitespace().any(|w| w.eq_ignore_ascii_case(n)))
+
+    /// `FUZZIFY name` or `DEFUZZIFY name` (`first`): a declared variable's terms and settings follow.
+    fn open_variable(&mut self, first: &str, name: String) -> Result<(), String> {
+        let out = first == "DEFUZZIFY";
+        if name.is_empty() {
+            return Err(format!("{first} needs a variable name"));
+        }
+        if !self.declared.iter().any(|(n, o)| *n == name && *o == out) {
+            return Err(format!(
+                "`{name}` is not declared in {}",
+                if out { "VAR_OUTPUT" } else { "VAR_INPUT" }
+            ));
+        }
+        let var = DraftVar {
+            name,
+            min: f64::NAN,
+            max: f64::NAN,
+            lock_range: false,
+            terms: Vec::new(),
+        };
+        if out {
+            self.outputs.push(DraftOutput {
+                var,
+                default: Some(f64::NAN),
+                aggregation: None,
+                defuzz: Defuzz::Centroid,
+                resolution: None,
+                lock_previous: false,
             });
-            if concluded && !accu_set[o] {
-                outputs[o].aggregation = Some(*a);
+            self.accu_set.push(false);
+            self.resolution_pragma.push(None);
+            self.block = Block::Defuzzify(self.outputs.len() - 1);
+        } else {
+            self.inputs.push(var);
+            self.block = Block::Fuzzify(self.inputs.len() - 1);
+        }
+        Ok(())
+    }
+
+    /// `RULEBLOCK name`: its operators and rules follow.
+    fn open_rule_block(&mut self, name: String) {
+        self.blocks.push((
+            DraftBlock {
+                name,
+                conjunction: None,
+                disjunction: None,
+                implication: None,
+                activation: Activation::General,
+                rules: Vec::new(),
+            },
+            None,
+        ));
+        self.block = Block::Rules(self.blocks.len() - 1);
+    }
+
+    /// `name : REAL` in `VAR_INPUT` / `VAR_OUTPUT`.
+    fn declare(&mut self, st: &str) -> Result<(), String> {
+        let (n, ty) = st
+            .split_once(':')
+            .ok_or_else(|| format!("expected `name : REAL`, found `{st}`"))?;
+        if !ty.trim().eq_ignore_ascii_case("REAL") {
+            return Err(format!(
+                "variable `{}` has type `{}`, not REAL",
+                n.trim(),
+                ty.trim()
+            ));
+        }
+        self.declared.push((n.trim().to_string(), self.var_output));
+        Ok(())
+    }
+
+    /// A statement of input `i`'s `FUZZIFY` (`first`: its first word, upper-cased).
+    fn fuzzify_statement(&mut self, i: usize, first: &str, st: &str) -> Result<(), String> {
+        let var = &mut self.inputs[i];
+        if first == "TERM" {
+            var.terms.push(term_statement(st)?);
+            return Ok(());
+        }
+        let (k, v) = key_value(st).ok_or_else(|| format!("unexpected `{st}`"))?;
+        match k.as_str() {
+            "RANGE" => (var.min, var.max) = range(v)?,
+            "LOCK" => {
+                let (lock_range, _) = lock_words(v, false)?;
+                var.lock_range |= lock_range;
+            }
+            _ => return Err(format!("unexpected `{st}` in FUZZIFY")),
+        }
+        Ok(())
+    }
+
+    /// A statement of output `o`'s `DEFUZZIFY` (`first`: its first word, upper-cased).
+    fn defuzzify_statement(&mut self, o: usize, first: &str, st: &str) -> Result<(), String> {
+        let out = &mut self.outputs[o];
+        if first == "TERM" {
+            out.var.terms.push(term_statement(st)?);
+            return Ok(());
+        }
+        let (k, v) = key_value(st).ok_or_else(|| format!("unexpected `{st}`"))?;
+        match k.as_str() {
+            "RANGE" => (out.var.min, out.var.max) = range(v)?,
+            "LOCK" => {
+                let (lock_range, lock_previous) = lock_words(v, true)?;
+                out.var.lock_range |= lock_range;
+                out.lock_previous |= lock_previous;
+            }
+            "METHOD" => (out.defuzz, out.resolution) = parse_defuzz(v)?,
+            "ACCU" => {
+                out.aggregation = opt_snorm(v, "ACCU")?;
+                self.accu_set[o] = true;
+            }
+            "DEFAULT" => {
+                for w in v.split('|').map(str::trim) {
+                    if w.eq_ignore_ascii_case("NC") {
+                        out.lock_previous = true;
+                    } else {
+                        out.default = Some(number(w)?);
+                    }
+                }
+            }
+            _ => return Err(format!("unexpected `{st}` in DEFUZZIFY")),
+        }
+        Ok(())
+    }
+
+    /// A statement of rule block `b` (`first`: its first word, upper-cased).
+    fn rule_block_statement(&mut self, b: usize, first: &str, st: &str) -> Result<(), String> {
+        let blk = &mut self.blocks[b];
+        if first == "RULE" {
+            let (_, text) = st
+                .split_once(':')
+                .ok_or_else(|| format!("expected `RULE n : …`, found `{st}`"))?;
+            blk.0.rules.push(text.trim().to_string());
+            return Ok(());
+        }
+        let (k, v) = key_value(st).ok_or_else(|| format!("unexpected `{st}`"))?;
+        match k.as_str() {
+            "AND" => blk.0.conjunction = opt_tnorm(v, "AND")?,
+            "OR" => blk.0.disjunction = opt_snorm(v, "OR")?,
+            "ACT" => blk.0.implication = opt_tnorm(v, "ACT")?,
+            "ACCU" => blk.1 = opt_snorm(v, "ACCU")?,
+            _ => return Err(format!("unexpected `{st}` in RULEBLOCK")),
+        }
+        Ok(())
+    }
+
+    /// The text is read: checks that every declared variable has its block, fills in what the
+    /// file left to defaults and pragmas, and builds the system.
+    fn finish(mut self) -> Result<super::System, String> {
+        self.check_declared()?;
+        // A variable without RANGE spans its terms' points.
+        for v in self
+            .inputs
+            .iter_mut()
+            .chain(self.outputs.iter_mut().map(|o| &mut o.var))
+        {
+            if v.min.is_nan() && v.max.is_nan() {
+                (v.min, v.max) = terms_span(v);
+            }
+        }
+        self.apply_block_accu();
+        for (o, r) in self.outputs.iter_mut().zip(self.resolution_pragma) {
+            if let Some(r) = r {
+                o.resolution = r;
+            }
+        }
+        let notes = Vec::new();
+        super::build::build(Draft {
+            name: self.name,
+            notes,
+            semantics: self.semantics,
+            inputs: self.inputs,
+            outputs: self.outputs,
+            blocks: self.blocks.into_iter().map(|(b, _)| b).collect(),
+        })
+    }
+
+    /// Every declared variable needs its FUZZIFY / DEFUZZIFY.
+    fn check_declared(&self) -> Result<(), String> {
+        for (n, out) in &self.declared {
+            let found = if *out {
+                self.outputs.iter().any(|o| o.var.name == *n)
+            } else {
+                self.inputs.iter().any(|v| v.name == *n)
+            };
+            if !found {
+                return Err(format!(
+                    "`{n}` is declared but has no {}",
+                    if *out { "DEFUZZIFY" } else { "FUZZIFY" }
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The standard's ACCU in a rule block: for the outputs its rules conclude on (unless their
+    /// DEFUZZIFY gives one).
+    fn apply_block_accu(&mut self) {
+        let names: Vec<String> = self.outputs.iter().map(|o| o.var.name.clone()).collect();
+        for (b, accu) in &self.blocks {
+            let Some(a) = accu else { continue };
+            for (o, n) in names.iter().enumerate() {
+                let concluded = b.rules.iter().any(|r| {
+                    r.to_ascii_lowercase()
+                        .split_once("then")
+                        .is_some_and(|(_, c)| c.split_whitespace().any(|w| w.eq_ignore_ascii_case(n)))
+                });
+                if concluded && !self.accu_set[o] {
+                    self.outputs[o].aggregation = Some(*a);
+                }
             }
         }
     }
-    for (o, r) in outputs.iter_mut().zip(resolution_pragma) {
-        if let Some(r) = r {
-            o.resolution = r;
+}
+
+/// `TERM name := …`.
+fn term_statement(st: &str) -> Result<DraftTerm, String> {
+    let (tname, spec) = st["TERM".len()..]
+        .split_once(":=")
+        .ok_or_else(|| format!("expected `TERM name := …`, found `{st}`"))?;
+    term(tname.trim(), spec)
+}
+
+/// `LOCK : RANGE | PREVIOUS` → (lock the range, keep the previous value); `PREVIOUS` (or `VALID`)
+/// only for an output (`out`).
+fn lock_words(v: &str, out: bool) -> Result<(bool, bool), String> {
+    let (mut lock_range, mut lock_previous) = (false, false);
+    for w in v.split('|').map(str::trim) {
+        match w.to_ascii_uppercase().as_str() {
+            "RANGE" => lock_range = true,
+            "PREVIOUS" | "VALID" if out => lock_previous = true,
+            o => return Err(format!("LOCK `{o}` is not RANGE or PREVIOUS")),
         }
     }
-    let notes = Vec::new();
-    super::build::build(Draft {
-        name,
-        notes,
-        semantics,
-        inputs,
-        outputs,
-        blocks: blocks.into_iter().map(|(b, _)| b).collect(),
-    })
-    .map_err(err)
+    Ok((lock_range, lock_previous))
+}
+
+/// The smallest and largest x of a variable's terms' points (infinities when it has none).
+fn terms_span(v: &DraftVar) -> (f64, f64) {
+    let xs: Vec<f64> = v
+        .terms
+        .iter()
+        .flat_map(|t| match &t.src {
+            TermSrc::Mf(Mf::Points(p)) => p.iter().map(|q| q.0).collect(),
+            TermSrc::Mf(Mf::Constant { v }) => vec![*v],
+            TermSrc::Mf(m) => super::fll::class_of(m).1,
+            TermSrc::Formula(_) => Vec::new(),
+        })
+        .collect();
+    (
+        xs.iter().copied().fold(f64::INFINITY, f64::min),
+        xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    )
 }

@@ -168,6 +168,8 @@ fn range(v: &str) -> Result<(f64, f64), String> {
     }
 }
 
+/// The section a line is in.
+#[derive(Debug, Clone, Copy)]
 enum Section {
     None,
     Input,
@@ -178,44 +180,99 @@ enum Section {
 /// Parses `.fll` text; `file` names the source in errors. Disabled variables and blocks are refused
 /// (say so rather than evaluate something else).
 pub fn parse_fll(text: &str, file: &str) -> Result<super::System, FuzzyError> {
-    let mut name = String::new();
-    let mut inputs: Vec<DraftVar> = Vec::new();
-    let mut outputs: Vec<DraftOutput> = Vec::new();
-    let mut blocks: Vec<DraftBlock> = Vec::new();
-    let mut section = Section::None;
-    let new_var = |n: &str| DraftVar {
-        name: n.to_string(),
-        min: f64::NAN,
-        max: f64::NAN,
-        lock_range: false,
-        terms: Vec::new(),
+    let mut reader = Reader {
+        name: String::new(),
+        inputs: Vec::new(),
+        outputs: Vec::new(),
+        blocks: Vec::new(),
+        section: Section::None,
     };
     for (ln, raw) in text.lines().enumerate() {
-        let err = |message: String| FuzzyError::File {
+        reader.line(raw).map_err(|message| FuzzyError::File {
             file: file.into(),
             message: format!("line {}: {message}", ln + 1),
-        };
+        })?;
+    }
+    let notes = Vec::new();
+    super::build::build(Draft {
+        name: reader.name,
+        notes,
+        semantics: Semantics::Fuzzylite,
+        inputs: reader.inputs,
+        outputs: reader.outputs,
+        blocks: reader.blocks,
+    })
+    .map_err(|message| FuzzyError::File {
+        file: file.into(),
+        message,
+    })
+}
+
+/// What [`parse_fll`] has read so far.
+struct Reader {
+    name: String,
+    inputs: Vec<DraftVar>,
+    outputs: Vec<DraftOutput>,
+    blocks: Vec<DraftBlock>,
+    section: Section,
+}
+
+impl Reader {
+    /// One `key: value` line (`#` starts a comment).
+    fn line(&mut self, raw: &str) -> Result<(), String> {
         let line = raw.split('#').next().unwrap_or("").trim();
         if line.is_empty() {
-            continue;
+            return Ok(());
         }
         let (key, value) = line
             .split_once(':')
             .map(|(k, v)| (k.trim(), v.trim()))
-            .ok_or_else(|| err(format!("expected `key: value`, found `{line}`")))?;
+            .ok_or_else(|| format!("expected `key: value`, found `{line}`"))?;
+        if self.open_section(key, value) {
+            return Ok(());
+        }
+        match self.section {
+            Section::None => return Err(format!("`{key}` outside a section")),
+            Section::Input => {
+                // cannot fire: a section is entered only after pushing its variable.
+                let var = self.inputs.last_mut().expect("input");
+                if !variable_key(var, key, value)? {
+                    return Err(format!("unknown input key `{key}`"));
+                }
+            }
+            Section::Output => {
+                // cannot fire: a section is entered only after pushing its variable.
+                let out = self.outputs.last_mut().expect("output");
+                if !variable_key(&mut out.var, key, value)? {
+                    output_key(out, key, value)?;
+                }
+            }
+            // cannot fire: the block section is entered only after pushing its block.
+            Section::Block => block_key(self.blocks.last_mut().expect("block"), key, value)?,
+        }
+        Ok(())
+    }
+
+    /// A line that opens a section (or a `description`, skipped); false for any other key.
+    fn open_section(&mut self, key: &str, value: &str) -> bool {
+        let new_var = |n: &str| DraftVar {
+            name: n.to_string(),
+            min: f64::NAN,
+            max: f64::NAN,
+            lock_range: false,
+            terms: Vec::new(),
+        };
         match key {
             "Engine" => {
-                name = value.to_string();
-                section = Section::None;
-                continue;
+                self.name = value.to_string();
+                self.section = Section::None;
             }
             "InputVariable" => {
-                inputs.push(new_var(value));
-                section = Section::Input;
-                continue;
+                self.inputs.push(new_var(value));
+                self.section = Section::Input;
             }
             "OutputVariable" => {
-                outputs.push(DraftOutput {
+                self.outputs.push(DraftOutput {
                     var: new_var(value),
                     default: Some(f64::NAN),
                     aggregation: None,
@@ -223,11 +280,10 @@ pub fn parse_fll(text: &str, file: &str) -> Result<super::System, FuzzyError> {
                     resolution: None,
                     lock_previous: false,
                 });
-                section = Section::Output;
-                continue;
+                self.section = Section::Output;
             }
             "RuleBlock" => {
-                blocks.push(DraftBlock {
+                self.blocks.push(DraftBlock {
                     name: value.to_string(),
                     conjunction: None,
                     disjunction: None,
@@ -235,84 +291,62 @@ pub fn parse_fll(text: &str, file: &str) -> Result<super::System, FuzzyError> {
                     activation: Activation::General,
                     rules: Vec::new(),
                 });
-                section = Section::Block;
-                continue;
+                self.section = Section::Block;
             }
-            "description" => continue,
-            _ => {}
+            "description" => {}
+            _ => return false,
         }
-        match section {
-            Section::None => return Err(err(format!("`{key}` outside a section"))),
-            Section::Input | Section::Output => {
-                let var = match section {
-                    // cannot fire: a section is entered only after pushing its variable.
-                    Section::Input => inputs.last_mut().expect("input"),
-                    _ => &mut outputs.last_mut().expect("output").var,
-                };
-                match key {
-                    "enabled" => {
-                        if !boolean(value, key).map_err(err)? {
-                            return Err(err(format!("variable `{}` is disabled", var.name)));
-                        }
-                    }
-                    "range" => (var.min, var.max) = range(value).map_err(err)?,
-                    "lock-range" => var.lock_range = boolean(value, key).map_err(err)?,
-                    "term" => var.terms.push(term_from_words(value).map_err(err)?),
-                    _ => {
-                        let Section::Output = section else {
-                            return Err(err(format!("unknown input key `{key}`")));
-                        };
-                        // cannot fire: this branch is the output section.
-                        let out = outputs.last_mut().expect("output");
-                        match key {
-                            "aggregation" => out.aggregation = opt_snorm(value, key).map_err(err)?,
-                            "defuzzifier" => {
-                                if value.eq_ignore_ascii_case("none") {
-                                    return Err(err(format!("output `{}` has no defuzzifier", out.var.name)));
-                                }
-                                let (d, r) = parse_defuzz(value).map_err(err)?;
-                                out.defuzz = d;
-                                out.resolution = r;
-                            }
-                            "default" => out.default = Some(number(value).map_err(err)?),
-                            "lock-previous" | "lock-valid" => {
-                                out.lock_previous = boolean(value, key).map_err(err)?
-                            }
-                            _ => return Err(err(format!("unknown output key `{key}`"))),
-                        }
-                    }
-                }
-            }
-            Section::Block => {
-                // cannot fire: the block section is entered only after pushing its block.
-                let b = blocks.last_mut().expect("block");
-                match key {
-                    "enabled" => {
-                        if !boolean(value, key).map_err(err)? {
-                            return Err(err(format!("rule block `{}` is disabled", b.name)));
-                        }
-                    }
-                    "conjunction" => b.conjunction = opt_tnorm(value, key).map_err(err)?,
-                    "disjunction" => b.disjunction = opt_snorm(value, key).map_err(err)?,
-                    "implication" => b.implication = opt_tnorm(value, key).map_err(err)?,
-                    "activation" => b.activation = Activation::parse(value).map_err(err)?,
-                    "rule" => b.rules.push(value.to_string()),
-                    _ => return Err(err(format!("unknown rule block key `{key}`"))),
-                }
-            }
-        }
+        true
     }
-    let notes = Vec::new();
-    super::build::build(Draft {
-        name,
-        notes,
-        semantics: Semantics::Fuzzylite,
-        inputs,
-        outputs,
-        blocks,
-    })
-    .map_err(|message| FuzzyError::File {
-        file: file.into(),
-        message,
-    })
+}
+
+/// A key inputs and outputs share; false when `key` is not one of them.
+fn variable_key(var: &mut DraftVar, key: &str, value: &str) -> Result<bool, String> {
+    match key {
+        "enabled" => {
+            if !boolean(value, key)? {
+                return Err(format!("variable `{}` is disabled", var.name));
+            }
+        }
+        "range" => (var.min, var.max) = range(value)?,
+        "lock-range" => var.lock_range = boolean(value, key)?,
+        "term" => var.terms.push(term_from_words(value)?),
+        _ => return Ok(false),
+    }
+    Ok(true)
+}
+
+/// A key of outputs only.
+fn output_key(out: &mut DraftOutput, key: &str, value: &str) -> Result<(), String> {
+    match key {
+        "aggregation" => out.aggregation = opt_snorm(value, key)?,
+        "defuzzifier" => {
+            if value.eq_ignore_ascii_case("none") {
+                return Err(format!("output `{}` has no defuzzifier", out.var.name));
+            }
+            (out.defuzz, out.resolution) = parse_defuzz(value)?;
+        }
+        "default" => out.default = Some(number(value)?),
+        "lock-previous" | "lock-valid" => out.lock_previous = boolean(value, key)?,
+        _ => return Err(format!("unknown output key `{key}`")),
+    }
+    Ok(())
+}
+
+/// A key of a rule block.
+fn block_key(b: &mut DraftBlock, key: &str, value: &str) -> Result<(), String> {
+    match key {
+        "enabled" => {
+            if !boolean(value, key)? {
+                return Err(format!("rule block `{}` is disabled", b.name));
+            }
+        }
+        "conjunction" => b.conjunction = opt_tnorm(value, key)?,
+        "disjunction" => b.disjunction = opt_snorm(value, key)?,
+        "implication" => b.implication = opt_tnorm(value, key)?,
+        "activation" => b.activation = Activation::parse(value)?,
+        "rule" => b.rules.push(value.to_string()),
+        _ => return Err(format!("unknown rule block key `{key}`")),
+    }
+    Ok(())
 }

@@ -146,37 +146,13 @@ impl Gripper {
 
     /// Computes the command.
     pub fn command(&self, input: &GripInput) -> Result<GripCommand, GripError> {
-        let raw = [input.width_m, input.mass_kg, input.fragility, input.confidence];
-        let mut x = vec![0.0; self.system.inputs.len()];
-        for (k, &i) in self.idx_in.iter().enumerate() {
-            x[i] = raw[k];
-        }
-        if !input.width_m.is_finite() || input.width_m < 0.0 {
-            return Err(FuzzyError::BadInput(format!(
-                "width_m must be a finite value ≥ 0, got {}",
-                input.width_m
-            ))
-            .into());
-        }
-        if input.width_m > self.limits.stroke_m {
-            return Err(GripError::PartTooWide {
-                width_m: input.width_m,
-                stroke_m: self.limits.stroke_m,
-            });
-        }
+        let x = self.checked_inputs(input)?;
         let ev = self.system.evaluate(&x)?;
         let (mu, firing) = self.system.memberships_and_firing(&x)?;
         let mut warnings = ev.warnings;
         let [ci, fi, si] = self.idx_out;
         let clearance_m = ev.outputs[ci].max(0.0);
         let l = &self.limits;
-        let clamp = |v: f64, lo: f64, hi: f64, name: &str, w: &mut Vec<String>| {
-            let c = v.clamp(lo, hi);
-            if c != v {
-                w.push(format!("{name} {v} clamped to the gripper limit {c}"));
-            }
-            c
-        };
         let opening_m = clamp(
             input.width_m + clearance_m,
             0.0,
@@ -198,8 +174,43 @@ impl Gripper {
             "speed_m_s",
             &mut warnings,
         );
-        let memberships = self
-            .system
+        Ok(GripCommand {
+            opening_m,
+            force_n,
+            speed_m_s,
+            clearance_m,
+            memberships: self.memberships(mu),
+            fired_rules: self.fired_rules(&firing),
+            warnings,
+        })
+    }
+
+    /// The controller's input vector for `input`, once its width is known to fit the stroke.
+    fn checked_inputs(&self, input: &GripInput) -> Result<Vec<f64>, GripError> {
+        let raw = [input.width_m, input.mass_kg, input.fragility, input.confidence];
+        let mut x = vec![0.0; self.system.inputs.len()];
+        for (k, &i) in self.idx_in.iter().enumerate() {
+            x[i] = raw[k];
+        }
+        if !input.width_m.is_finite() || input.width_m < 0.0 {
+            return Err(FuzzyError::BadInput(format!(
+                "width_m must be a finite value ≥ 0, got {}",
+                input.width_m
+            ))
+            .into());
+        }
+        if input.width_m > self.limits.stroke_m {
+            return Err(GripError::PartTooWide {
+                width_m: input.width_m,
+                stroke_m: self.limits.stroke_m,
+            });
+        }
+        Ok(x)
+    }
+
+    /// Input memberships `mu` by input and term name.
+    fn memberships(&self, mu: Vec<Vec<f64>>) -> Vec<(String, Vec<(String, f64)>)> {
+        self.system
             .inputs
             .iter()
             .zip(mu)
@@ -209,11 +220,14 @@ impl Gripper {
                     v.terms.iter().map(|t| t.name.clone()).zip(m).collect(),
                 )
             })
-            .collect();
-        let fired_rules = self
-            .system
+            .collect()
+    }
+
+    /// The rules with non-zero `firing` strength, in file order.
+    fn fired_rules(&self, firing: &[f64]) -> Vec<FiredRule> {
+        self.system
             .rules()
-            .zip(&firing)
+            .zip(firing)
             .enumerate()
             .filter(|(_, (_, &s))| s > 0.0)
             .map(|(i, (r, &s))| FiredRule {
@@ -221,15 +235,15 @@ impl Gripper {
                 rule: r.text.clone(),
                 strength: s,
             })
-            .collect();
-        Ok(GripCommand {
-            opening_m,
-            force_n,
-            speed_m_s,
-            clearance_m,
-            memberships,
-            fired_rules,
-            warnings,
-        })
+            .collect()
     }
+}
+
+/// `v` clamped to [`lo`, `hi`], with a warning naming `name` when that changed it.
+fn clamp(v: f64, lo: f64, hi: f64, name: &str, w: &mut Vec<String>) -> f64 {
+    let c = v.clamp(lo, hi);
+    if c != v {
+        w.push(format!("{name} {v} clamped to the gripper limit {c}"));
+    }
+    c
 }

@@ -97,196 +97,103 @@ impl Slots<'_> {
 impl Mf {
     /// Builds from a kind name (ours or MATLAB's) and parameters.
     pub fn from_params(kind: &str, p: &[f64]) -> Result<Mf, FuzzyError> {
-        let need = |n: usize| -> Result<(), FuzzyError> {
-            if p.len() == n {
-                Ok(())
-            } else {
-                Err(FuzzyError::BadTerm(format!(
-                    "`{kind}` takes {n} parameters, got {}",
-                    p.len()
-                )))
-            }
-        };
         if p.iter().any(|v| !v.is_finite()) {
             return Err(FuzzyError::BadTerm(format!("`{kind}` parameters must be finite")));
         }
-        let mf = match kind {
-            "triangle" | "trimf" => {
-                need(3)?;
-                Mf::Triangle {
-                    a: p[0],
-                    b: p[1],
-                    c: p[2],
-                }
-            }
-            "trapezoid" | "trapmf" => {
-                need(4)?;
-                Mf::Trapezoid {
-                    a: p[0],
-                    b: p[1],
-                    c: p[2],
-                    d: p[3],
-                }
-            }
-            "gaussian" | "gaussmf" => {
-                need(2)?;
-                Mf::Gaussian { sigma: p[0], c: p[1] }
-            }
-            "gaussian2" | "gauss2mf" => {
-                need(4)?;
-                Mf::Gaussian2 {
-                    s1: p[0],
-                    c1: p[1],
-                    s2: p[2],
-                    c2: p[3],
-                }
-            }
-            "bell" | "gbellmf" => {
-                need(3)?;
-                Mf::Bell {
-                    a: p[0],
-                    b: p[1],
-                    c: p[2],
-                }
-            }
-            "sigmoid" | "sigmf" => {
-                need(2)?;
-                Mf::Sigmoid { a: p[0], c: p[1] }
-            }
-            "s" | "smf" => {
-                need(2)?;
-                Mf::S { a: p[0], b: p[1] }
-            }
-            "z" | "zmf" => {
-                need(2)?;
-                Mf::Z { a: p[0], b: p[1] }
-            }
-            "pi" | "pimf" => {
-                need(4)?;
-                Mf::Pi {
-                    a: p[0],
-                    b: p[1],
-                    c: p[2],
-                    d: p[3],
-                }
-            }
-            "points" => {
-                if p.len() < 4 || !p.len().is_multiple_of(2) {
-                    return Err(FuzzyError::BadTerm(
-                        "`points` takes x,μ pairs (at least two)".into(),
-                    ));
-                }
-                Mf::Points(p.chunks(2).map(|c| (c[0], c[1])).collect())
-            }
-            "singleton" => {
-                need(1)?;
-                Mf::Singleton { v: p[0] }
-            }
-            "constant" => {
-                need(1)?;
-                Mf::Constant { v: p[0] }
-            }
-            "linear" => Mf::Linear { coefs: p.to_vec() },
-            "ramp" | "rampmf" => {
-                need(2)?;
-                Mf::Ramp {
-                    start: p[0],
-                    end: p[1],
-                }
-            }
-            "cosine" | "cosinemf" => {
-                need(2)?;
-                Mf::Cosine {
-                    center: p[0],
-                    width: p[1],
-                }
-            }
-            "concave" | "concavemf" => {
-                need(2)?;
-                Mf::Concave {
-                    inflection: p[0],
-                    end: p[1],
-                }
-            }
-            "spike" | "spikemf" => {
-                need(2)?;
-                Mf::Spike {
-                    center: p[0],
-                    width: p[1],
-                }
-            }
-            "rectangle" | "rectmf" => {
-                need(2)?;
-                Mf::Rectangle {
-                    start: p[0],
-                    end: p[1],
-                }
-            }
-            "binary" | "binarymf" => {
-                need(2)?;
-                Mf::Binary {
-                    start: p[0],
-                    direction: p[1],
-                }
-            }
-            "discrete" | "discretemf" => {
-                if p.len() < 2 || !p.len().is_multiple_of(2) {
-                    return Err(FuzzyError::BadTerm("`discrete` takes x, μ pairs".into()));
-                }
-                let mut pts: Vec<(f64, f64)> = p.chunks(2).map(|c| (c[0], c[1])).collect();
-                // fuzzylite sorts the pairs by x (stable: equal x keep their order).
-                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-                if pts.len() == 1 {
-                    pts.push(pts[0]);
-                }
-                Mf::Points(pts)
-            }
-            // fuzzylite's order (left, rising, falling, right) …
-            "sigmoid_difference" | "sigmoiddifference" => {
-                need(4)?;
-                Mf::SigmoidDifference {
-                    left: p[0],
-                    rising: p[1],
-                    falling: p[2],
-                    right: p[3],
-                }
-            }
-            "sigmoid_product" | "sigmoidproduct" => {
-                need(4)?;
-                Mf::SigmoidProduct {
-                    left: p[0],
-                    rising: p[1],
-                    falling: p[2],
-                    right: p[3],
-                }
-            }
-            // … MATLAB's (a1 c1 a2 c2).
-            "dsigmf" => {
-                need(4)?;
-                Mf::SigmoidDifference {
-                    rising: p[0],
-                    left: p[1],
-                    falling: p[2],
-                    right: p[3],
-                }
-            }
-            "psigmf" => {
-                need(4)?;
-                Mf::SigmoidProduct {
-                    rising: p[0],
-                    left: p[1],
-                    falling: p[2],
-                    right: p[3],
-                }
-            }
-            other => {
-                return Err(FuzzyError::BadTerm(format!(
-                    "unknown membership function `{other}`"
+        let mf = Mf::matlab_shape(kind, p)
+            .or_else(|| Mf::fuzzylite_shape(kind, p))
+            .or_else(|| Mf::points_or_value(kind, p))
+            .unwrap_or_else(|| {
+                Err(FuzzyError::BadTerm(format!(
+                    "unknown membership function `{kind}`"
                 )))
-            }
-        };
+            })?;
         mf.validate()?;
         Ok(mf)
+    }
+
+    /// MATLAB's shapes, by our name or MATLAB's; None when `kind` is not one of them.
+    fn matlab_shape(kind: &str, p: &[f64]) -> Option<Result<Mf, FuzzyError>> {
+        Some(match kind {
+            "triangle" | "trimf" => fixed::<3>(kind, p).map(|[a, b, c]| Mf::Triangle { a, b, c }),
+            "trapezoid" | "trapmf" => fixed::<4>(kind, p).map(|[a, b, c, d]| Mf::Trapezoid { a, b, c, d }),
+            "gaussian" | "gaussmf" => fixed::<2>(kind, p).map(|[sigma, c]| Mf::Gaussian { sigma, c }),
+            "gaussian2" | "gauss2mf" => {
+                fixed::<4>(kind, p).map(|[s1, c1, s2, c2]| Mf::Gaussian2 { s1, c1, s2, c2 })
+            }
+            "bell" | "gbellmf" => fixed::<3>(kind, p).map(|[a, b, c]| Mf::Bell { a, b, c }),
+            "sigmoid" | "sigmf" => fixed::<2>(kind, p).map(|[a, c]| Mf::Sigmoid { a, c }),
+            "s" | "smf" => fixed::<2>(kind, p).map(|[a, b]| Mf::S { a, b }),
+            "z" | "zmf" => fixed::<2>(kind, p).map(|[a, b]| Mf::Z { a, b }),
+            "pi" | "pimf" => fixed::<4>(kind, p).map(|[a, b, c, d]| Mf::Pi { a, b, c, d }),
+            // MATLAB's parameter order (a1 c1 a2 c2).
+            "dsigmf" => fixed::<4>(kind, p).map(|[rising, left, falling, right]| Mf::SigmoidDifference {
+                left,
+                rising,
+                falling,
+                right,
+            }),
+            "psigmf" => fixed::<4>(kind, p).map(|[rising, left, falling, right]| Mf::SigmoidProduct {
+                left,
+                rising,
+                falling,
+                right,
+            }),
+            _ => return None,
+        })
+    }
+
+    /// fuzzylite's shapes, by our name or its `.fis` name; None when `kind` is not one of them.
+    fn fuzzylite_shape(kind: &str, p: &[f64]) -> Option<Result<Mf, FuzzyError>> {
+        Some(match kind {
+            "ramp" | "rampmf" => fixed::<2>(kind, p).map(|[start, end]| Mf::Ramp { start, end }),
+            "cosine" | "cosinemf" => fixed::<2>(kind, p).map(|[center, width]| Mf::Cosine { center, width }),
+            "concave" | "concavemf" => {
+                fixed::<2>(kind, p).map(|[inflection, end]| Mf::Concave { inflection, end })
+            }
+            "spike" | "spikemf" => fixed::<2>(kind, p).map(|[center, width]| Mf::Spike { center, width }),
+            "rectangle" | "rectmf" => fixed::<2>(kind, p).map(|[start, end]| Mf::Rectangle { start, end }),
+            "binary" | "binarymf" => {
+                fixed::<2>(kind, p).map(|[start, direction]| Mf::Binary { start, direction })
+            }
+            "discrete" | "discretemf" => discrete(p),
+            // fuzzylite's parameter order (left, rising, falling, right).
+            "sigmoid_difference" | "sigmoiddifference" => {
+                fixed::<4>(kind, p).map(|[left, rising, falling, right]| Mf::SigmoidDifference {
+                    left,
+                    rising,
+                    falling,
+                    right,
+                })
+            }
+            "sigmoid_product" | "sigmoidproduct" => {
+                fixed::<4>(kind, p).map(|[left, rising, falling, right]| Mf::SigmoidProduct {
+                    left,
+                    rising,
+                    falling,
+                    right,
+                })
+            }
+            _ => return None,
+        })
+    }
+
+    /// The book's points, singletons and the value terms; None when `kind` is not one of them.
+    fn points_or_value(kind: &str, p: &[f64]) -> Option<Result<Mf, FuzzyError>> {
+        Some(match kind {
+            "points" => {
+                if p.len() < 4 || !p.len().is_multiple_of(2) {
+                    return Some(Err(FuzzyError::BadTerm(
+                        "`points` takes x,μ pairs (at least two)".into(),
+                    )));
+                }
+                Ok(Mf::Points(p.chunks(2).map(|c| (c[0], c[1])).collect()))
+            }
+            "singleton" => fixed::<1>(kind, p).map(|[v]| Mf::Singleton { v }),
+            "constant" => fixed::<1>(kind, p).map(|[v]| Mf::Constant { v }),
+            "linear" => Ok(Mf::Linear { coefs: p.to_vec() }),
+            _ => return None,
+        })
     }
 
     fn validate(&self) -> Result<(), FuzzyError> {
@@ -316,52 +223,10 @@ impl Mf {
     /// Membership degree at `x` (Sugeno outputs are not memberships: 0).
     pub fn eval(&self, x: f64) -> f64 {
         match *self {
-            Mf::Triangle { a, b, c } => {
-                if x == b {
-                    1.0
-                } else if x <= a || x >= c {
-                    0.0
-                } else if x < b {
-                    (x - a) / (b - a)
-                } else {
-                    (c - x) / (c - b)
-                }
-            }
-            Mf::Trapezoid { a, b, c, d } => {
-                let y1 = if x >= b {
-                    1.0
-                } else if x < a {
-                    0.0
-                } else if a != b {
-                    (x - a) / (b - a)
-                } else {
-                    1.0
-                };
-                let y2 = if x <= c {
-                    1.0
-                } else if x > d {
-                    0.0
-                } else if c != d {
-                    (d - x) / (d - c)
-                } else {
-                    1.0
-                };
-                y1.min(y2)
-            }
+            Mf::Triangle { a, b, c } => triangle(x, a, b, c),
+            Mf::Trapezoid { a, b, c, d } => trapezoid(x, a, b, c, d),
             Mf::Gaussian { sigma, c } => (-(x - c).powi(2) / (2.0 * sigma * sigma)).exp(),
-            Mf::Gaussian2 { s1, c1, s2, c2 } => {
-                let l = if x < c1 {
-                    (-(x - c1).powi(2) / (2.0 * s1 * s1)).exp()
-                } else {
-                    1.0
-                };
-                let r = if x > c2 {
-                    (-(x - c2).powi(2) / (2.0 * s2 * s2)).exp()
-                } else {
-                    1.0
-                };
-                l * r
-            }
+            Mf::Gaussian2 { s1, c1, s2, c2 } => gaussian2(x, s1, c1, s2, c2),
             Mf::Bell { a, b, c } => 1.0 / (1.0 + ((x - c) / a).abs().powf(2.0 * b)),
             Mf::Sigmoid { a, c } => sig(x, a, c),
             Mf::S { a, b } => smf(x, a, b),
@@ -376,48 +241,9 @@ impl Mf {
                 }
             }
             Mf::Constant { .. } | Mf::Linear { .. } | Mf::Function(_) => 0.0,
-            Mf::Ramp { start, end } => {
-                if start == end {
-                    0.0
-                } else if start < end {
-                    if x <= start {
-                        0.0
-                    } else if x >= end {
-                        1.0
-                    } else {
-                        (x - start) / (end - start)
-                    }
-                } else if x >= start {
-                    0.0
-                } else if x <= end {
-                    1.0
-                } else {
-                    (start - x) / (start - end)
-                }
-            }
-            Mf::Cosine { center, width } => {
-                if x < center - 0.5 * width || x > center + 0.5 * width {
-                    0.0
-                } else {
-                    0.5 * (1.0 + (2.0 / width * std::f64::consts::PI * (x - center)).cos())
-                }
-            }
-            Mf::Concave {
-                inflection: i,
-                end: e,
-            } => {
-                if i <= e {
-                    if x < e {
-                        (e - i) / (2.0 * e - i - x)
-                    } else {
-                        1.0
-                    }
-                } else if x > e {
-                    (i - e) / (i - 2.0 * e + x)
-                } else {
-                    1.0
-                }
-            }
+            Mf::Ramp { start, end } => ramp(x, start, end),
+            Mf::Cosine { center, width } => cosine(x, center, width),
+            Mf::Concave { inflection, end } => concave(x, inflection, end),
             Mf::Spike { center, width } => (-(10.0 / width * (x - center)).abs()).exp(),
             Mf::Rectangle { start, end } => {
                 if x < start || x > end {
@@ -586,6 +412,122 @@ impl Mf {
             Mf::Ramp { start, end } if start > end => Some(vec![(end, 1.0), (start, 0.0)]),
             _ => None,
         }
+    }
+}
+
+/// The `N` parameters of a `kind` that takes exactly `N`.
+fn fixed<const N: usize>(kind: &str, p: &[f64]) -> Result<[f64; N], FuzzyError> {
+    <[f64; N]>::try_from(p)
+        .map_err(|_| FuzzyError::BadTerm(format!("`{kind}` takes {N} parameters, got {}", p.len())))
+}
+
+/// fuzzylite's Discrete: x, μ pairs, sorted by x; a single pair is doubled.
+fn discrete(p: &[f64]) -> Result<Mf, FuzzyError> {
+    if p.len() < 2 || !p.len().is_multiple_of(2) {
+        return Err(FuzzyError::BadTerm("`discrete` takes x, μ pairs".into()));
+    }
+    let mut pts: Vec<(f64, f64)> = p.chunks(2).map(|c| (c[0], c[1])).collect();
+    // fuzzylite sorts the pairs by x (stable: equal x keep their order).
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    if pts.len() == 1 {
+        pts.push(pts[0]);
+    }
+    Ok(Mf::Points(pts))
+}
+
+/// trimf: 1 at `b`, 0 outside (a, c), linear between.
+fn triangle(x: f64, a: f64, b: f64, c: f64) -> f64 {
+    if x == b {
+        1.0
+    } else if x <= a || x >= c {
+        0.0
+    } else if x < b {
+        (x - a) / (b - a)
+    } else {
+        (c - x) / (c - b)
+    }
+}
+
+/// trapmf: the smaller of the rising edge a–b and the falling edge c–d (a vertical edge counts 1).
+fn trapezoid(x: f64, a: f64, b: f64, c: f64, d: f64) -> f64 {
+    let y1 = if x >= b {
+        1.0
+    } else if x < a {
+        0.0
+    } else if a != b {
+        (x - a) / (b - a)
+    } else {
+        1.0
+    };
+    let y2 = if x <= c {
+        1.0
+    } else if x > d {
+        0.0
+    } else if c != d {
+        (d - x) / (d - c)
+    } else {
+        1.0
+    };
+    y1.min(y2)
+}
+
+/// gauss2mf: a Gaussian left of `c1`, another right of `c2`, 1 between.
+fn gaussian2(x: f64, s1: f64, c1: f64, s2: f64, c2: f64) -> f64 {
+    let l = if x < c1 {
+        (-(x - c1).powi(2) / (2.0 * s1 * s1)).exp()
+    } else {
+        1.0
+    };
+    let r = if x > c2 {
+        (-(x - c2).powi(2) / (2.0 * s2 * s2)).exp()
+    } else {
+        1.0
+    };
+    l * r
+}
+
+/// fuzzylite Ramp: 0 at `start`, 1 at `end` (either direction); 0 when they coincide.
+fn ramp(x: f64, start: f64, end: f64) -> f64 {
+    if start == end {
+        0.0
+    } else if start < end {
+        if x <= start {
+            0.0
+        } else if x >= end {
+            1.0
+        } else {
+            (x - start) / (end - start)
+        }
+    } else if x >= start {
+        0.0
+    } else if x <= end {
+        1.0
+    } else {
+        (start - x) / (start - end)
+    }
+}
+
+/// fuzzylite Cosine: ½(1 + cos(2π(x − c)/w)) within w/2 of the centre, else 0.
+fn cosine(x: f64, center: f64, width: f64) -> f64 {
+    if x < center - 0.5 * width || x > center + 0.5 * width {
+        0.0
+    } else {
+        0.5 * (1.0 + (2.0 / width * std::f64::consts::PI * (x - center)).cos())
+    }
+}
+
+/// fuzzylite Concave: (e − i)/(2e − i − x) before `e` (mirrored when i > e), 1 beyond.
+fn concave(x: f64, i: f64, e: f64) -> f64 {
+    if i <= e {
+        if x < e {
+            (e - i) / (2.0 * e - i - x)
+        } else {
+            1.0
+        }
+    } else if x > e {
+        (i - e) / (i - 2.0 * e + x)
+    } else {
+        1.0
     }
 }
 

@@ -249,12 +249,7 @@ pub fn load_toml_str(text: &str, file: &str) -> Result<System, FuzzyError> {
     let s = &raw.system;
     let kind = parse_kind(&s.kind).map_err(err)?;
     let semantics = parse_semantics(&s.semantics).map_err(err)?;
-    let (sys_defuzz, sys_res) = parse_defuzz(&s.defuzzification).map_err(err)?;
-    let sys_agg = opt_snorm(&s.aggregation, "aggregation").map_err(err)?;
-    let conjunction = opt_tnorm(&s.and, "and").map_err(err)?;
-    let disjunction = opt_snorm(&s.or, "or").map_err(err)?;
-    let implication = opt_tnorm(&s.implication, "implication").map_err(err)?;
-    let activation = ops::Activation::parse(&s.activation).map_err(err)?;
+    let inherited = Inherited::of(s).map_err(err)?;
     let inputs = raw
         .inputs
         .into_iter()
@@ -263,75 +258,14 @@ pub fn load_toml_str(text: &str, file: &str) -> Result<System, FuzzyError> {
         .map_err(err)?;
     let mut outputs = Vec::new();
     for v in raw.outputs {
-        let default = match &v.default {
-            None => None,
-            Some(toml::Value::Float(f)) => Some(*f),
-            Some(toml::Value::Integer(i)) => Some(*i as f64),
-            Some(toml::Value::String(t)) if t.eq_ignore_ascii_case("nan") => Some(f64::NAN),
-            Some(other) => {
-                return Err(err(format!(
-                    "output `{}`: default `{other}` is not a number or \"nan\"",
-                    v.name
-                )))
-            }
-        };
-        let aggregation = match &v.aggregation {
-            Some(a) => opt_snorm(a, "aggregation").map_err(err)?,
-            None => sys_agg,
-        };
-        let (defuzz, res) = match &v.defuzzification {
-            Some(d) => parse_defuzz(d).map_err(err)?,
-            None => (sys_defuzz, sys_res),
-        };
-        let resolution = v.resolution.or(res).or(s.resolution);
-        let lock_previous = v.lock_previous;
-        outputs.push(DraftOutput {
-            var: raw_var(v).map_err(err)?,
-            default,
-            aggregation,
-            defuzz,
-            resolution,
-            lock_previous,
-        });
+        outputs.push(raw_output(v, &inherited).map_err(err)?);
     }
     if kind == Kind::Sugeno && outputs.iter().any(|o| !o.defuzz.is_weighted()) {
         return Err(err(
             "a sugeno system defuzzifies with weighted_average or weighted_sum".into(),
         ));
     }
-    let mut blocks = Vec::new();
-    if !raw.rules.is_empty() {
-        blocks.push(DraftBlock {
-            name: String::new(),
-            conjunction,
-            disjunction,
-            implication,
-            activation,
-            rules: raw.rules,
-        });
-    }
-    for b in raw.blocks {
-        blocks.push(DraftBlock {
-            name: b.name,
-            conjunction: match &b.and {
-                Some(a) => opt_tnorm(a, "and").map_err(err)?,
-                None => conjunction,
-            },
-            disjunction: match &b.or {
-                Some(o) => opt_snorm(o, "or").map_err(err)?,
-                None => disjunction,
-            },
-            implication: match &b.implication {
-                Some(i) => opt_tnorm(i, "implication").map_err(err)?,
-                None => implication,
-            },
-            activation: match &b.activation {
-                Some(a) => ops::Activation::parse(a).map_err(err)?,
-                None => activation,
-            },
-            rules: b.rules,
-        });
-    }
+    let blocks = raw_blocks(raw.rules, raw.blocks, &inherited).map_err(err)?;
     build::build(Draft {
         name: raw.system.name,
         notes: Vec::new(),
@@ -341,6 +275,114 @@ pub fn load_toml_str(text: &str, file: &str) -> Result<System, FuzzyError> {
         blocks,
     })
     .map_err(err)
+}
+
+/// What `[system]` gives the outputs and rule blocks that do not say otherwise.
+struct Inherited {
+    defuzz: Defuzz,
+    /// The resolution `defuzzification` names (fuzzylite's parameter), if any.
+    defuzz_resolution: Option<usize>,
+    /// `resolution`.
+    resolution: Option<usize>,
+    aggregation: Option<SNorm>,
+    conjunction: Option<TNorm>,
+    disjunction: Option<SNorm>,
+    implication: Option<TNorm>,
+    activation: Activation,
+}
+
+impl Inherited {
+    /// The settings of `[system]`.
+    fn of(s: &RawSystem) -> Result<Inherited, String> {
+        let (defuzz, defuzz_resolution) = parse_defuzz(&s.defuzzification)?;
+        Ok(Inherited {
+            defuzz,
+            defuzz_resolution,
+            resolution: s.resolution,
+            aggregation: opt_snorm(&s.aggregation, "aggregation")?,
+            conjunction: opt_tnorm(&s.and, "and")?,
+            disjunction: opt_snorm(&s.or, "or")?,
+            implication: opt_tnorm(&s.implication, "implication")?,
+            activation: ops::Activation::parse(&s.activation)?,
+        })
+    }
+}
+
+/// An `[[outputs]]` entry, with what it does not set from `[system]`.
+fn raw_output(v: RawVar, inherited: &Inherited) -> Result<DraftOutput, String> {
+    let default = match &v.default {
+        None => None,
+        Some(toml::Value::Float(f)) => Some(*f),
+        Some(toml::Value::Integer(i)) => Some(*i as f64),
+        Some(toml::Value::String(t)) if t.eq_ignore_ascii_case("nan") => Some(f64::NAN),
+        Some(other) => {
+            return Err(format!(
+                "output `{}`: default `{other}` is not a number or \"nan\"",
+                v.name
+            ))
+        }
+    };
+    let aggregation = match &v.aggregation {
+        Some(a) => opt_snorm(a, "aggregation")?,
+        None => inherited.aggregation,
+    };
+    let (defuzz, res) = match &v.defuzzification {
+        Some(d) => parse_defuzz(d)?,
+        None => (inherited.defuzz, inherited.defuzz_resolution),
+    };
+    let resolution = v.resolution.or(res).or(inherited.resolution);
+    let lock_previous = v.lock_previous;
+    Ok(DraftOutput {
+        var: raw_var(v)?,
+        default,
+        aggregation,
+        defuzz,
+        resolution,
+        lock_previous,
+    })
+}
+
+/// The top-level `rules` (a block with the system's operators, when there are any), then the
+/// `[[blocks]]`, each operator the system's unless the block gives its own.
+fn raw_blocks(
+    rules: Vec<String>,
+    raw: Vec<RawBlock>,
+    inherited: &Inherited,
+) -> Result<Vec<DraftBlock>, String> {
+    let mut blocks = Vec::new();
+    if !rules.is_empty() {
+        blocks.push(DraftBlock {
+            name: String::new(),
+            conjunction: inherited.conjunction,
+            disjunction: inherited.disjunction,
+            implication: inherited.implication,
+            activation: inherited.activation,
+            rules,
+        });
+    }
+    for b in raw {
+        blocks.push(DraftBlock {
+            name: b.name,
+            conjunction: match &b.and {
+                Some(a) => opt_tnorm(a, "and")?,
+                None => inherited.conjunction,
+            },
+            disjunction: match &b.or {
+                Some(o) => opt_snorm(o, "or")?,
+                None => inherited.disjunction,
+            },
+            implication: match &b.implication {
+                Some(i) => opt_tnorm(i, "implication")?,
+                None => inherited.implication,
+            },
+            activation: match &b.activation {
+                Some(a) => ops::Activation::parse(a)?,
+                None => inherited.activation,
+            },
+            rules: b.rules,
+        });
+    }
+    Ok(blocks)
 }
 
 /// The controller formats, by file extension.

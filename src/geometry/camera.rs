@@ -382,62 +382,83 @@ pub mod opencv_yaml {
             let key = key.trim().to_string();
             let rest = rest.trim();
             if rest.starts_with("!!opencv-matrix") {
-                let mut fields: BTreeMap<String, String> = BTreeMap::new();
-                while i < lines.len() && (lines[i].starts_with(' ') || lines[i].starts_with('\t')) {
-                    let l = lines[i].trim();
-                    i += 1;
-                    if let Some((k, v)) = l.split_once(':') {
-                        let k = k.trim().to_string();
-                        let mut v = v.trim().to_string();
-                        if k == "data" {
-                            while !v.contains(']') && i < lines.len() {
-                                v.push(' ');
-                                v.push_str(lines[i].trim());
-                                i += 1;
-                            }
-                            if !v.contains(']') {
-                                return Err(bad(&key, "`data` list is not closed (truncated file?)".into()));
-                            }
-                        }
-                        fields.insert(k, v);
-                    }
-                }
-                let get = |k: &str| {
-                    fields
-                        .get(k)
-                        .ok_or_else(|| bad(&key, format!("matrix lacks `{k}`")))
-                };
-                let rows: usize = get("rows")?
-                    .parse()
-                    .map_err(|_| bad(&key, "`rows` is not an integer".into()))?;
-                let cols: usize = get("cols")?
-                    .parse()
-                    .map_err(|_| bad(&key, "`cols` is not an integer".into()))?;
-                let data_s = get("data")?;
-                let inner = data_s.trim().trim_start_matches('[').trim_end_matches(']');
-                let mut data = Vec::new();
-                for tok in inner.split(',').map(str::trim).filter(|t| !t.is_empty()) {
-                    let v = parse_number(tok).ok_or_else(|| bad(&key, format!("`{tok}` is not a number")))?;
-                    if !v.is_finite() {
-                        return Err(bad(&key, format!("value `{tok}` is not finite")));
-                    }
-                    data.push(v);
-                }
-                if data.len() != rows * cols {
-                    return Err(bad(
-                        &key,
-                        format!(
-                            "{rows}×{cols} matrix needs {} values, found {}",
-                            rows * cols,
-                            data.len()
-                        ),
-                    ));
-                }
-                doc.matrices.insert(key, CvMatrix { rows, cols, data });
+                let (fields, next) = matrix_fields(&lines, i, &key, file)?;
+                i = next;
+                let m = matrix(&fields, &key, file)?;
+                doc.matrices.insert(key, m);
             } else {
                 doc.scalars.insert(key, rest.to_string());
             }
         }
         Ok(doc)
+    }
+
+    /// The indented `k: v` lines of matrix `key` from line `i` on (its `data` list may span
+    /// lines), and the index of the line after them.
+    fn matrix_fields(
+        lines: &[&str],
+        mut i: usize,
+        key: &str,
+        file: &str,
+    ) -> Result<(BTreeMap<String, String>, usize), CameraError> {
+        let mut fields: BTreeMap<String, String> = BTreeMap::new();
+        while i < lines.len() && (lines[i].starts_with(' ') || lines[i].starts_with('\t')) {
+            let l = lines[i].trim();
+            i += 1;
+            if let Some((k, v)) = l.split_once(':') {
+                let k = k.trim().to_string();
+                let mut v = v.trim().to_string();
+                if k == "data" {
+                    while !v.contains(']') && i < lines.len() {
+                        v.push(' ');
+                        v.push_str(lines[i].trim());
+                        i += 1;
+                    }
+                    if !v.contains(']') {
+                        return Err(CameraError::BadKey {
+                            file: file.into(),
+                            key: key.into(),
+                            reason: "`data` list is not closed (truncated file?)".into(),
+                        });
+                    }
+                }
+                fields.insert(k, v);
+            }
+        }
+        Ok((fields, i))
+    }
+
+    /// Matrix `key` from its `rows`, `cols` and `data` fields: finite values, as many as it has cells.
+    fn matrix(fields: &BTreeMap<String, String>, key: &str, file: &str) -> Result<CvMatrix, CameraError> {
+        let bad = |reason: String| CameraError::BadKey {
+            file: file.into(),
+            key: key.into(),
+            reason,
+        };
+        let get = |k: &str| fields.get(k).ok_or_else(|| bad(format!("matrix lacks `{k}`")));
+        let rows: usize = get("rows")?
+            .parse()
+            .map_err(|_| bad("`rows` is not an integer".into()))?;
+        let cols: usize = get("cols")?
+            .parse()
+            .map_err(|_| bad("`cols` is not an integer".into()))?;
+        let data_s = get("data")?;
+        let inner = data_s.trim().trim_start_matches('[').trim_end_matches(']');
+        let mut data = Vec::new();
+        for tok in inner.split(',').map(str::trim).filter(|t| !t.is_empty()) {
+            let v = parse_number(tok).ok_or_else(|| bad(format!("`{tok}` is not a number")))?;
+            if !v.is_finite() {
+                return Err(bad(format!("value `{tok}` is not finite")));
+            }
+            data.push(v);
+        }
+        if data.len() != rows * cols {
+            return Err(bad(format!(
+                "{rows}×{cols} matrix needs {} values, found {}",
+                rows * cols,
+                data.len()
+            )));
+        }
+        Ok(CvMatrix { rows, cols, data })
     }
 }

@@ -158,10 +158,31 @@ pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> 
     } else {
         analytic::detect(robot)
     };
-    let (solver, raw, degenerate): (Solver, Vec<Vec<f64>>, bool) = match structure {
+    let (solver, raw, degenerate) = raw_roots(robot, structure, &goal, reference)?;
+    let mut sols = verified(robot, raw, &goal, reference, structure);
+    if sols.is_empty() {
+        return Err(no_solution(robot, solver, &goal));
+    }
+    rank(&mut sols);
+    Ok(IkResult {
+        solver,
+        solutions: sols,
+        degenerate,
+    })
+}
+
+/// The roots of `goal` before verification: closed form for a known `structure`, else numeric;
+/// with the solver and whether a root is degenerate.
+fn raw_roots(
+    robot: &Robot,
+    structure: Option<analytic::Structure>,
+    goal: &Pose,
+    reference: &[f64],
+) -> Result<(Solver, Vec<Vec<f64>>, bool), KinError> {
+    Ok(match structure {
         Some(s) => {
             let reference6: [f64; 6] = std::array::from_fn(|i| reference[i]);
-            match analytic::solve(robot, s, &goal, &reference6) {
+            match analytic::solve(robot, s, goal, &reference6) {
                 Ok(roots) => {
                     let deg = roots.iter().any(|r| r.degenerate);
                     (
@@ -181,11 +202,21 @@ pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> 
             }
         }
         None => {
-            let roots = numeric::solve_all(robot, &goal, reference);
+            let roots = numeric::solve_all(robot, goal, reference);
             (Solver::Numeric, roots, false)
         }
-    };
+    })
+}
 
+/// The roots that FK shows reproduce `goal`, each in its 2π variant nearest `reference` and
+/// described, duplicates left out.
+fn verified(
+    robot: &Robot,
+    raw: Vec<Vec<f64>>,
+    goal: &Pose,
+    reference: &[f64],
+    structure: Option<analytic::Structure>,
+) -> Vec<IkSolution> {
     let mut sols: Vec<IkSolution> = Vec::with_capacity(raw.len());
     let mut frames = [Pose::IDENTITY; 13];
     // Closed-form roots come in pairs that differ only in the wrist: the frames of the joints
@@ -211,15 +242,7 @@ pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> 
         }
         let mut q = q;
         choose_variant(robot, &mut q, reference);
-        // Same root as one already kept: every joint equal modulo 2π (revolute) within DEDUP_TOL.
-        let dup = sols.iter().any(|s| {
-            s.joints_rad.iter().zip(&q).zip(&robot.joints).all(|((a, b), j)| {
-                let d = a - b;
-                d.abs() < DEDUP_TOL
-                    || (j.kind == JointType::Revolute && d.abs() > PI && wrap_pi(d).abs() < DEDUP_TOL)
-            })
-        });
-        if dup {
+        if is_duplicate(robot, &sols, &q) {
             continue;
         }
         sols.push(describe(
@@ -232,30 +255,38 @@ pub fn ik(robot: &Robot, target: &Transform<Base, Flange>, opts: &IkOptions) -> 
             structure == Some(analytic::Structure::SphericalWrist),
         ));
     }
-    if sols.is_empty() {
-        let reach = robot.reach_bound_m();
-        let dist = goal.p.norm();
-        return Err(KinError::Unreachable {
-            reason: match solver {
-                Solver::Numeric => format!(
-                    "numeric solver found no root from {} seeds; target is {:.6} m from the base origin, reach bound {:.6} m",
-                    numeric::HALTON_SEEDS + 2,
-                    dist,
-                    reach
-                ),
-                Solver::ClosedForm => "no closed-form root reproduced the pose".into(),
-            },
-            wrist_distance_m: dist,
-            reach_min_m: 0.0,
-            reach_max_m: reach,
-        });
-    }
-    rank(&mut sols);
-    Ok(IkResult {
-        solver,
-        solutions: sols,
-        degenerate,
+    sols
+}
+
+/// Same root as one already kept: every joint equal modulo 2π (revolute) within DEDUP_TOL.
+fn is_duplicate(robot: &Robot, sols: &[IkSolution], q: &[f64]) -> bool {
+    sols.iter().any(|s| {
+        s.joints_rad.iter().zip(q).zip(&robot.joints).all(|((a, b), j)| {
+            let d = a - b;
+            d.abs() < DEDUP_TOL
+                || (j.kind == JointType::Revolute && d.abs() > PI && wrap_pi(d).abs() < DEDUP_TOL)
+        })
     })
+}
+
+/// Why no root reproduced `goal`, with the reach bound.
+fn no_solution(robot: &Robot, solver: Solver, goal: &Pose) -> KinError {
+    let reach = robot.reach_bound_m();
+    let dist = goal.p.norm();
+    KinError::Unreachable {
+        reason: match solver {
+            Solver::Numeric => format!(
+                "numeric solver found no root from {} seeds; target is {:.6} m from the base origin, reach bound {:.6} m",
+                numeric::HALTON_SEEDS + 2,
+                dist,
+                reach
+            ),
+            Solver::ClosedForm => "no closed-form root reproduced the pose".into(),
+        },
+        wrist_distance_m: dist,
+        reach_min_m: 0.0,
+        reach_max_m: reach,
+    }
 }
 
 /// Ranks solutions in place (see the module docs). The order is found on indices and applied once,
@@ -408,8 +439,7 @@ fn spherical_det(frames: &[Pose; 13]) -> f64 {
 
 /// Determinant of a 6×6 matrix by Gaussian elimination with partial pivoting on the stack
 /// (about twice as fast as a general LU for this one use).
-#[doc(hidden)]
-pub fn det6(m: &nalgebra::Matrix6<f64>) -> f64 {
+pub(crate) fn det6(m: &nalgebra::Matrix6<f64>) -> f64 {
     let mut a = [[0.0f64; 6]; 6];
     for (r, row) in a.iter_mut().enumerate() {
         for (c, v) in row.iter_mut().enumerate() {

@@ -106,6 +106,63 @@ pub const SHIPPED: [(&str, &str); 4] = [
     ("ur5e", include_str!("../../calibration/robots/ur5e.toml")),
 ];
 
+/// A joint table entry checked (finite DH values, limits in the kind's units with min < max, a
+/// positive weight) and converted to radians; `bad` makes the error of one of its keys.
+fn joint(j: &RawJoint, bad: &dyn Fn(&str, String) -> KinError) -> Result<Joint, KinError> {
+    for (k, v) in [
+        ("theta_offset_deg", j.theta_offset_deg),
+        ("d_m", j.d_m),
+        ("a_m", j.a_m),
+        ("alpha_deg", j.alpha_deg),
+    ] {
+        if !v.is_finite() {
+            return Err(bad(k, format!("must be finite, got {v}")));
+        }
+    }
+    let (min, max) = match j.kind {
+        JointType::Revolute => {
+            if j.min_m.is_some() || j.max_m.is_some() {
+                return Err(bad("min_m", "revolute joints take min_deg/max_deg".into()));
+            }
+            let lo = j.min_deg.ok_or_else(|| bad("min_deg", "missing".into()))?;
+            let hi = j.max_deg.ok_or_else(|| bad("max_deg", "missing".into()))?;
+            (lo.to_radians(), hi.to_radians())
+        }
+        JointType::Prismatic => {
+            if j.min_deg.is_some() || j.max_deg.is_some() {
+                return Err(bad("min_deg", "prismatic joints take min_m/max_m".into()));
+            }
+            let lo = j.min_m.ok_or_else(|| bad("min_m", "missing".into()))?;
+            let hi = j.max_m.ok_or_else(|| bad("max_m", "missing".into()))?;
+            (lo, hi)
+        }
+    };
+    if !(min.is_finite() && max.is_finite() && min < max) {
+        return Err(bad(
+            "min",
+            format!("limits must be finite with min < max, got [{min}, {max}]"),
+        ));
+    }
+    let weight = j.weight.unwrap_or(1.0);
+    if !(weight.is_finite() && weight > 0.0) {
+        return Err(bad("weight", format!("must be > 0, got {weight}")));
+    }
+    let alpha_rad = j.alpha_deg.to_radians();
+    let (sin_alpha, cos_alpha) = exact_sin_cos(alpha_rad);
+    Ok(Joint {
+        kind: j.kind,
+        theta_offset_rad: j.theta_offset_deg.to_radians(),
+        d_m: j.d_m,
+        a_m: j.a_m,
+        alpha_rad,
+        min,
+        max,
+        weight,
+        sin_alpha,
+        cos_alpha,
+    })
+}
+
 impl Robot {
     /// Parses robot TOML; `file` names the source in errors.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, KinError> {
@@ -130,59 +187,7 @@ impl Robot {
         }
         let mut joints = Vec::with_capacity(raw.joints.len());
         for (i, j) in raw.joints.iter().enumerate() {
-            let key = |k: &str| format!("joints[{i}].{k}");
-            for (k, v) in [
-                ("theta_offset_deg", j.theta_offset_deg),
-                ("d_m", j.d_m),
-                ("a_m", j.a_m),
-                ("alpha_deg", j.alpha_deg),
-            ] {
-                if !v.is_finite() {
-                    return Err(bad(key(k), format!("must be finite, got {v}")));
-                }
-            }
-            let (min, max) = match j.kind {
-                JointType::Revolute => {
-                    if j.min_m.is_some() || j.max_m.is_some() {
-                        return Err(bad(key("min_m"), "revolute joints take min_deg/max_deg".into()));
-                    }
-                    let lo = j.min_deg.ok_or_else(|| bad(key("min_deg"), "missing".into()))?;
-                    let hi = j.max_deg.ok_or_else(|| bad(key("max_deg"), "missing".into()))?;
-                    (lo.to_radians(), hi.to_radians())
-                }
-                JointType::Prismatic => {
-                    if j.min_deg.is_some() || j.max_deg.is_some() {
-                        return Err(bad(key("min_deg"), "prismatic joints take min_m/max_m".into()));
-                    }
-                    let lo = j.min_m.ok_or_else(|| bad(key("min_m"), "missing".into()))?;
-                    let hi = j.max_m.ok_or_else(|| bad(key("max_m"), "missing".into()))?;
-                    (lo, hi)
-                }
-            };
-            if !(min.is_finite() && max.is_finite() && min < max) {
-                return Err(bad(
-                    key("min"),
-                    format!("limits must be finite with min < max, got [{min}, {max}]"),
-                ));
-            }
-            let weight = j.weight.unwrap_or(1.0);
-            if !(weight.is_finite() && weight > 0.0) {
-                return Err(bad(key("weight"), format!("must be > 0, got {weight}")));
-            }
-            let alpha_rad = j.alpha_deg.to_radians();
-            let (sin_alpha, cos_alpha) = exact_sin_cos(alpha_rad);
-            joints.push(Joint {
-                kind: j.kind,
-                theta_offset_rad: j.theta_offset_deg.to_radians(),
-                d_m: j.d_m,
-                a_m: j.a_m,
-                alpha_rad,
-                min,
-                max,
-                weight,
-                sin_alpha,
-                cos_alpha,
-            });
+            joints.push(joint(j, &|k, reason| bad(format!("joints[{i}].{k}"), reason))?);
         }
         let flange_from_last = match &raw.flange_from_last {
             None => Transform::identity(),

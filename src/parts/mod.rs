@@ -242,6 +242,68 @@ fn transform_pts(p: &[[f64; 2]], c: [f64; 2], angle: f64) -> Vec<[f64; 2]> {
         .collect()
 }
 
+impl Part {
+    /// A library entry checked and brought into its object frame (centroid at the origin, the
+    /// principal axis along x when it is defined); `tolerances`: the library's default.
+    fn from_raw(p: &RawPart, tolerances: Option<Tolerances>) -> Result<Part, String> {
+        if !(p.thickness_m >= 0.0 && p.mass_kg > 0.0 && (0.0..=1.0).contains(&p.fragility)) {
+            return Err("need thickness_m ≥ 0, mass_kg > 0 and 0 ≤ fragility ≤ 1".into());
+        }
+        let outer = p.outline.polygon([0.0, 0.0]);
+        if outer.len() < 3 || outer.iter().flatten().any(|v| !v.is_finite()) {
+            return Err("outline needs at least 3 finite vertices".into());
+        }
+        let holes: Vec<Vec<[f64; 2]>> = p
+            .holes
+            .iter()
+            .map(|h| {
+                let mut v = h.outline.polygon(h.at);
+                v.reverse(); // holes clockwise
+                v
+            })
+            .collect();
+        let m = region_moments(&outer, &holes);
+        if m.m00.is_nan() || m.m00 <= 0.0 {
+            return Err("outline has no area (holes larger than the outline?)".into());
+        }
+        let (c, angle, axis, sign) = principal_frame(&m);
+        let angle = if axis { angle } else { 0.0 };
+        let outer_o = transform_pts(&outer, c, angle);
+        let holes_o: Vec<Vec<[f64; 2]>> = holes.iter().map(|h| transform_pts(h, c, angle)).collect();
+        let mo = region_moments(&outer_o, &holes_o);
+        let sig = signature(&mo, holes_o.len() as u32);
+        let width_m = outer_o.iter().map(|q| q[1]).fold(f64::NEG_INFINITY, f64::max)
+            - outer_o.iter().map(|q| q[1]).fold(f64::INFINITY, f64::min);
+        if p.grasps.is_empty() {
+            return Err("needs at least one grasp".into());
+        }
+        let mut grasps = Vec::new();
+        for g in &p.grasps {
+            let t = Transform::<Object, Grasp>::from_nested(&g.object_from_grasp)
+                .map_err(|e| format!("grasp `{}`: object_from_grasp: {e}", g.name))?;
+            grasps.push(GraspDef {
+                name: g.name.clone(),
+                object_from_grasp: t,
+            });
+        }
+        Ok(Part {
+            name: p.name.clone(),
+            thickness_m: p.thickness_m,
+            mass_kg: p.mass_kg,
+            fragility: p.fragility,
+            grey: p.grey,
+            outer: outer_o,
+            holes: holes_o,
+            signature: sig,
+            tolerances: p.tolerances.or(tolerances).unwrap_or_default(),
+            axis_defined: axis,
+            direction_defined: sign,
+            width_m,
+            grasps,
+        })
+    }
+}
+
 impl PartLibrary {
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, PartError> {
         let err = |message: String| PartError::File {
@@ -259,65 +321,8 @@ impl PartLibrary {
             if !names.insert(p.name.clone()) {
                 return Err(perr("name used twice".into()));
             }
-            if !(p.thickness_m >= 0.0 && p.mass_kg > 0.0 && (0.0..=1.0).contains(&p.fragility)) {
-                return Err(perr(
-                    "need thickness_m ≥ 0, mass_kg > 0 and 0 ≤ fragility ≤ 1".into(),
-                ));
-            }
-            let outer = p.outline.polygon([0.0, 0.0]);
-            if outer.len() < 3 || outer.iter().flatten().any(|v| !v.is_finite()) {
-                return Err(perr("outline needs at least 3 finite vertices".into()));
-            }
-            let holes: Vec<Vec<[f64; 2]>> = p
-                .holes
-                .iter()
-                .map(|h| {
-                    let mut v = h.outline.polygon(h.at);
-                    v.reverse(); // holes clockwise
-                    v
-                })
-                .collect();
-            let m = region_moments(&outer, &holes);
-            if m.m00.is_nan() || m.m00 <= 0.0 {
-                return Err(perr(
-                    "outline has no area (holes larger than the outline?)".into(),
-                ));
-            }
-            let (c, angle, axis, sign) = principal_frame(&m);
-            let angle = if axis { angle } else { 0.0 };
-            let outer_o = transform_pts(&outer, c, angle);
-            let holes_o: Vec<Vec<[f64; 2]>> = holes.iter().map(|h| transform_pts(h, c, angle)).collect();
-            let mo = region_moments(&outer_o, &holes_o);
-            let sig = signature(&mo, holes_o.len() as u32);
-            let width_m = outer_o.iter().map(|q| q[1]).fold(f64::NEG_INFINITY, f64::max)
-                - outer_o.iter().map(|q| q[1]).fold(f64::INFINITY, f64::min);
-            if p.grasps.is_empty() {
-                return Err(perr("needs at least one grasp".into()));
-            }
-            let mut grasps = Vec::new();
-            for g in &p.grasps {
-                let t = Transform::<Object, Grasp>::from_nested(&g.object_from_grasp)
-                    .map_err(|e| perr(format!("grasp `{}`: object_from_grasp: {e}", g.name)))?;
-                grasps.push(GraspDef {
-                    name: g.name.clone(),
-                    object_from_grasp: t,
-                });
-            }
-            parts.push(Part {
-                name: p.name,
-                thickness_m: p.thickness_m,
-                mass_kg: p.mass_kg,
-                fragility: p.fragility,
-                grey: p.grey,
-                outer: outer_o,
-                holes: holes_o,
-                signature: sig,
-                tolerances: p.tolerances.or(raw.tolerances).unwrap_or_default(),
-                axis_defined: axis,
-                direction_defined: sign,
-                width_m,
-                grasps,
-            });
+            let part = Part::from_raw(&p, raw.tolerances).map_err(perr)?;
+            parts.push(part);
         }
         if parts.is_empty() {
             return Err(err("the library has no parts".into()));

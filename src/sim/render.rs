@@ -404,8 +404,52 @@ pub fn render_in(
         origin: o,
         n,
     };
-    // Inclusive pixel bounds of the formed region.
-    let (wx0, wy0, wx1, wy1) = match window {
+    let (wx0, wy0, wx1, wy1) = formed_region(window, w, h)?;
+    let mut canvas = Canvas {
+        camera,
+        camera_from_plane,
+        sampler,
+        w,
+        h,
+        wx0,
+        wy0,
+        wx1,
+        wy1,
+        img: vec![0.0f64; w * h],
+    };
+    canvas.draw_plane(look);
+    let mut truth = Vec::new();
+    for pl in placements {
+        let part = library
+            .get(&pl.part)
+            .ok_or_else(|| RenderError::UnknownPart(pl.part.clone()))?;
+        truth.push(canvas.draw_part(pl, part, look)?);
+    }
+    for dc in decals {
+        canvas.draw_decal(dc)?;
+    }
+    canvas.light(look);
+    let out = canvas.exposed(look, seed)?;
+    Ok((
+        out,
+        Truth {
+            camera_from_plane: camera_from_plane.to_rows(),
+            parts: truth,
+            tags: vec![],
+            seed,
+            capture_deg: None,
+        },
+    ))
+}
+
+/// Inclusive pixel bounds (x0, y0, x1, y1) of the formed region: the `window` (clipped to the
+/// image), else the whole image.
+fn formed_region(
+    window: Option<(usize, usize, usize, usize)>,
+    w: usize,
+    h: usize,
+) -> Result<(usize, usize, usize, usize), RenderError> {
+    Ok(match window {
         None => (0, 0, w - 1, h - 1),
         Some((x, y, ww, wh)) => {
             if ww == 0 || wh == 0 || x >= w || y >= h {
@@ -413,30 +457,50 @@ pub fn render_in(
             }
             (x, y, (x + ww - 1).min(w - 1), (y + wh - 1).min(h - 1))
         }
-    };
-    let mut img = vec![0.0f64; w * h];
-    // Plane: intersect the pixel-centre ray with z = 0 for the texture.
-    for v in wy0..=wy1 {
-        for u in wx0..=wx1 {
-            let [x, y] = rays.at(u as f64, v as f64);
-            let d = rot * Vector3::new(x, y, 1.0);
-            let t = -o.z / d.z;
-            let (px, py) = (o.x + t * d.x, o.y + t * d.y);
-            let tex = look.texture * ((px * 180.0).sin() * 0.6 + (py * 97.0 + px * 23.0).sin() * 0.4);
-            let grad = look.gradient * (u as f64 / (w - 1).max(1) as f64 - 0.5);
-            img[v * w + u] = look.plane_grey + grad + tex;
+    })
+}
+
+/// The float image being formed, with what drawing into it needs.
+struct Canvas<'a> {
+    camera: &'a CameraModel,
+    camera_from_plane: Transform<Camera, Plane>,
+    sampler: Sampler<'a>,
+    w: usize,
+    h: usize,
+    /// Inclusive pixel bounds of the formed region.
+    wx0: usize,
+    wy0: usize,
+    wx1: usize,
+    wy1: usize,
+    /// Grey levels, row-major, `w × h`.
+    img: Vec<f64>,
+}
+
+impl Canvas<'_> {
+    /// The textured, gradient-lit plane: the pixel-centre ray meets z = 0 for the texture.
+    fn draw_plane(&mut self, look: &Look) {
+        let (w, o, rot) = (self.w, self.sampler.origin, self.sampler.rot);
+        for v in self.wy0..=self.wy1 {
+            for u in self.wx0..=self.wx1 {
+                let [x, y] = self.sampler.rays.at(u as f64, v as f64);
+                let d = rot * Vector3::new(x, y, 1.0);
+                let t = -o.z / d.z;
+                let (px, py) = (o.x + t * d.x, o.y + t * d.y);
+                let tex = look.texture * ((px * 180.0).sin() * 0.6 + (py * 97.0 + px * 23.0).sin() * 0.4);
+                let grad = look.gradient * (u as f64 / (w - 1).max(1) as f64 - 0.5);
+                self.img[v * w + u] = look.plane_grey + grad + tex;
+            }
         }
     }
-    let mut truth = Vec::new();
-    for pl in placements {
-        let part = library
-            .get(&pl.part)
-            .ok_or_else(|| RenderError::UnknownPart(pl.part.clone()))?;
+
+    /// A part's top face at placement `pl`, antialiased by its sub-samples; returns its truth.
+    fn draw_part(&mut self, pl: &Placement, part: &Part, look: &Look) -> Result<TruthPart, RenderError> {
+        let (camera, w, h, n) = (self.camera, self.w, self.h, self.sampler.n);
         let th = pl.theta_deg.to_radians();
         let (s, c) = th.sin_cos();
         let hgt = part.thickness_m;
         let camera_from_object: Transform<Camera, Object> =
-            crate::perception::camera_from_object(&camera_from_plane, [pl.x_m, pl.y_m], th, hgt);
+            crate::perception::camera_from_object(&self.camera_from_plane, [pl.x_m, pl.y_m], th, hgt);
         // Image bounding box from the projected outline.
         let (u0, v0, u1, v1) = pixel_box(
             camera,
@@ -450,10 +514,10 @@ pub fn render_in(
             .part_contrast
             .map(|c| look.plane_grey + c)
             .unwrap_or(part.grey as f64);
-        for v in v0.max(wy0)..=v1.min(wy1) {
-            for u in u0.max(wx0)..=u1.min(wx1) {
+        for v in v0.max(self.wy0)..=v1.min(self.wy1) {
+            for u in u0.max(self.wx0)..=u1.min(self.wx1) {
                 let mut hits = 0;
-                for (px, py) in plane_samples(&sampler, u, v, hgt) {
+                for (px, py) in plane_samples(&self.sampler, u, v, hgt) {
                     let (px, py) = (px - pl.x_m, py - pl.y_m);
                     // Plane → object: rotate by −θ.
                     let (ox, oy) = (c * px + s * py, -s * px + c * py);
@@ -464,21 +528,24 @@ pub fn render_in(
                 if hits > 0 {
                     let f = hits as f64 / (n * n) as f64;
                     let i = v * w + u;
-                    img[i] = img[i] * (1.0 - f) + grey * f;
+                    self.img[i] = self.img[i] * (1.0 - f) + grey * f;
                 }
             }
         }
         let cpx = camera.project(camera_from_object.translation())?;
-        truth.push(TruthPart {
+        Ok(TruthPart {
             part: pl.part.clone(),
             x_m: pl.x_m,
             y_m: pl.y_m,
             theta_deg: pl.theta_deg,
             camera_from_object: camera_from_object.to_rows(),
             centroid_px: [cpx.x, cpx.y],
-        });
+        })
     }
-    for dc in decals {
+
+    /// A decal's image, sampled nearest-neighbour at each sub-sample that falls on it.
+    fn draw_decal(&mut self, dc: &Decal) -> Result<(), RenderError> {
+        let (camera, w, h, n) = (self.camera, self.w, self.h, self.sampler.n);
         let (s, c) = dc.theta_deg.to_radians().sin_cos();
         let [dw, dh] = dc.size_m;
         if !(dw > 0.0 && dh > 0.0) || dc.image.width == 0 || dc.image.height == 0 {
@@ -486,7 +553,7 @@ pub fn render_in(
                 "decal needs a positive size and a non-empty image".into(),
             ));
         }
-        let camera_from_decal = camera_from_plane * dc.plane_from_decal();
+        let camera_from_decal = self.camera_from_plane * dc.plane_from_decal();
         let corners = [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)];
         let (u0, v0, u1, v1) = pixel_box(
             camera,
@@ -497,11 +564,11 @@ pub fn render_in(
             h,
         )?;
         let (iw, ih) = (dc.image.width as f64, dc.image.height as f64);
-        for v in v0.max(wy0)..=v1.min(wy1) {
-            for u in u0.max(wx0)..=u1.min(wx1) {
+        for v in v0.max(self.wy0)..=v1.min(self.wy1) {
+            for u in u0.max(self.wx0)..=u1.min(self.wx1) {
                 let mut acc = 0.0;
                 let mut hits = 0;
-                for (px, py) in plane_samples(&sampler, u, v, dc.height_m) {
+                for (px, py) in plane_samples(&self.sampler, u, v, dc.height_m) {
                     let (px, py) = (px - dc.x_m, py - dc.y_m);
                     let (lx, ly) = (c * px + s * py, -s * px + c * py);
                     let (fx, fy) = (lx / dw + 0.5, 0.5 - ly / dh);
@@ -517,69 +584,72 @@ pub fn render_in(
                 if hits > 0 {
                     let f = hits as f64 / (n * n) as f64;
                     let i = v * w + u;
-                    img[i] = img[i] * (1.0 - f) + (acc / hits as f64) * f;
+                    self.img[i] = self.img[i] * (1.0 - f) + (acc / hits as f64) * f;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Uneven light, vignetting and the shadow, on everything drawn.
+    fn light(&mut self, look: &Look) {
+        let (w, h) = (self.w, self.h);
+        if look.light_gradient != 0.0 || look.vignetting != 0.0 {
+            // The light falls on everything: added after the plane, parts and decals are drawn.
+            let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+            let r2max = cx * cx + cy * cy;
+            for v in self.wy0..=self.wy1 {
+                for u in self.wx0..=self.wx1 {
+                    let (dx, dy) = (u as f64 - cx, v as f64 - cy);
+                    self.img[v * w + u] += look.light_gradient * (u as f64 / (w - 1).max(1) as f64 - 0.5)
+                        - look.vignetting * (dx * dx + dy * dy) / r2max.max(1.0);
+                }
+            }
+        }
+        if let Some(sh) = &look.shadow {
+            for v in self.wy0..=self.wy1 {
+                for u in self.wx0..=self.wx1 {
+                    self.img[v * w + u] *= 1.0 - sh.at(u as f64, v as f64);
                 }
             }
         }
     }
-    if look.light_gradient != 0.0 || look.vignetting != 0.0 {
-        // The light falls on everything: added after the plane, parts and decals are drawn.
-        let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
-        let r2max = cx * cx + cy * cy;
-        for v in wy0..=wy1 {
-            for u in wx0..=wx1 {
-                let (dx, dy) = (u as f64 - cx, v as f64 - cy);
-                img[v * w + u] += look.light_gradient * (u as f64 / (w - 1).max(1) as f64 - 0.5)
-                    - look.vignetting * (dx * dx + dy * dy) / r2max.max(1.0);
-            }
-        }
-    }
-    if let Some(sh) = &look.shadow {
-        for v in wy0..=wy1 {
-            for u in wx0..=wx1 {
-                img[v * w + u] *= 1.0 - sh.at(u as f64, v as f64);
-            }
-        }
-    }
-    let mut out = GreyImage {
-        width: w,
-        height: h,
-        data: img.iter().map(|v| v.round().clamp(0.0, 255.0) as u8).collect(),
-    };
-    if look.blur_sigma_px > 0.0 {
-        // Blur on the float image would be slightly more exact; blurring the 8-bit image is what a
-        // camera's optics-then-ADC order approximates well enough at σ ≤ 2 grey levels of noise.
-        let f = GreyImage {
+
+    /// The 8-bit image the camera delivers: blurred, with noise in the formed region, JPEG-compressed
+    /// when the look says so.
+    fn exposed(&self, look: &Look, seed: u64) -> Result<GreyImage, RenderError> {
+        let (w, h, img) = (self.w, self.h, &self.img);
+        let mut out = GreyImage {
             width: w,
             height: h,
             data: img.iter().map(|v| v.round().clamp(0.0, 255.0) as u8).collect(),
         };
-        out = crate::vision::threshold::gaussian_blur(&f, look.blur_sigma_px)?;
-    }
-    if look.noise_sigma > 0.0 {
-        let mut rng = Rng::new(seed.wrapping_mul(31).wrapping_add(7));
-        for v in wy0..=wy1 {
-            for p in &mut out.data[v * w + wx0..=v * w + wx1] {
-                *p = (*p as f64 + look.noise_sigma * rng.normal())
-                    .round()
-                    .clamp(0.0, 255.0) as u8;
+        if look.blur_sigma_px > 0.0 {
+            // Blur on the float image would be slightly more exact; blurring the 8-bit image is what a
+            // camera's optics-then-ADC order approximates well enough at σ ≤ 2 grey levels of noise.
+            let f = GreyImage {
+                width: w,
+                height: h,
+                data: img.iter().map(|v| v.round().clamp(0.0, 255.0) as u8).collect(),
+            };
+            out = crate::vision::threshold::gaussian_blur(&f, look.blur_sigma_px)?;
+        }
+        if look.noise_sigma > 0.0 {
+            let mut rng = Rng::new(seed.wrapping_mul(31).wrapping_add(7));
+            for v in self.wy0..=self.wy1 {
+                for p in &mut out.data[v * w + self.wx0..=v * w + self.wx1] {
+                    *p = (*p as f64 + look.noise_sigma * rng.normal())
+                        .round()
+                        .clamp(0.0, 255.0) as u8;
+                }
             }
         }
+        if look.jpeg_quality > 0 {
+            let bytes = crate::vision::encode_jpeg(&out, look.jpeg_quality)?;
+            out = crate::vision::decode_grey(&bytes)?;
+        }
+        Ok(out)
     }
-    if look.jpeg_quality > 0 {
-        let bytes = crate::vision::encode_jpeg(&out, look.jpeg_quality)?;
-        out = crate::vision::decode_grey(&bytes)?;
-    }
-    Ok((
-        out,
-        Truth {
-            camera_from_plane: camera_from_plane.to_rows(),
-            parts: truth,
-            tags: vec![],
-            seed,
-            capture_deg: None,
-        },
-    ))
 }
 
 /// Draws `count` non-overlapping placements of random library parts inside the plane rectangle

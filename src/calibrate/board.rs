@@ -1,9 +1,126 @@
-//! The one parser of calibration-board descriptions, shared by the CLI flags and the HTTP request:
-//! a [`BoardSpec`] (strings and optional numbers, as given) → a validated [`Board`].
+//! Calibration boards: the [`Board`] kinds and their geometry, and the one parser of board
+//! descriptions, shared by the CLI flags and the HTTP request: a [`BoardSpec`] (strings and optional
+//! numbers, as given) → a validated [`Board`].
 
-use super::camera::{ArucoDictionary, Board};
 use crate::error::ErrorCode;
 use crate::vision::TagFamily;
+
+/// A planar calibration target.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Board {
+    /// Inner corners (columns × rows) and square side (m).
+    Chessboard { cols: u32, rows: u32, square_m: f64 },
+    /// A grid of AprilTags: ids 0, 1, … row by row from the top-left as printed; tag side and the
+    /// centre-to-centre pitch (m). Board frame: origin at the top-left tag's centre, x right, y down
+    /// the rows, z into the board (so it is right-handed).
+    AprilGrid {
+        cols: u32,
+        rows: u32,
+        tag_size_m: f64,
+        pitch_m: f64,
+        family: TagFamily,
+    },
+    /// Dark circles on a light board, `cols` per row, `rows` rows (OpenCV's `findCirclesGrid`).
+    /// Symmetric: centres `spacing_m` apart along rows and columns. Asymmetric (OpenCV's
+    /// `acircles_pattern`): every other row shifted by half a pitch; `spacing_m` is the distance
+    /// between rows, half the distance between neighbours in one row (OpenCV's sample convention).
+    CircleGrid {
+        cols: u32,
+        rows: u32,
+        spacing_m: f64,
+        asymmetric: bool,
+    },
+    /// ChArUco: a chessboard of `squares_x × squares_y` squares (`square_m`) with ArUco markers
+    /// (`marker_m`, from `dictionary`) in its white squares (OpenCV's aruco module); its inner
+    /// corners, identified by the markers, are the points — a view needs only part of the board.
+    Charuco {
+        squares_x: u32,
+        squares_y: u32,
+        square_m: f64,
+        marker_m: f64,
+        dictionary: ArucoDictionary,
+    },
+}
+
+/// OpenCV's predefined ArUco dictionaries (`cv::aruco::PREDEFINED_DICTIONARY_NAME`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ArucoDictionary(pub i32);
+
+/// Names of the predefined dictionaries, in OpenCV's numbering.
+pub const ARUCO_DICTIONARIES: [&str; 21] = [
+    "DICT_4X4_50",
+    "DICT_4X4_100",
+    "DICT_4X4_250",
+    "DICT_4X4_1000",
+    "DICT_5X5_50",
+    "DICT_5X5_100",
+    "DICT_5X5_250",
+    "DICT_5X5_1000",
+    "DICT_6X6_50",
+    "DICT_6X6_100",
+    "DICT_6X6_250",
+    "DICT_6X6_1000",
+    "DICT_7X7_50",
+    "DICT_7X7_100",
+    "DICT_7X7_250",
+    "DICT_7X7_1000",
+    "DICT_ARUCO_ORIGINAL",
+    "DICT_APRILTAG_16h5",
+    "DICT_APRILTAG_25h9",
+    "DICT_APRILTAG_36h10",
+    "DICT_APRILTAG_36h11",
+];
+
+impl ArucoDictionary {
+    /// `DICT_5X5_100` or `5x5_100` (any case).
+    pub fn parse(name: &str) -> Option<ArucoDictionary> {
+        let n = name.trim().to_ascii_uppercase();
+        let n = n.strip_prefix("DICT_").unwrap_or(&n);
+        ARUCO_DICTIONARIES
+            .iter()
+            .position(|d| d[5..].eq_ignore_ascii_case(n))
+            .map(|i| ArucoDictionary(i as i32))
+    }
+    pub fn name(self) -> &'static str {
+        ARUCO_DICTIONARIES[self.0 as usize]
+    }
+    /// How many markers the dictionary holds.
+    pub fn size(self) -> u32 {
+        match self.name().rsplit('_').next().unwrap_or("") {
+            "50" => 50,
+            "100" => 100,
+            "250" => 250,
+            "1000" => 1000,
+            "ORIGINAL" => 1024,
+            "16h5" => 30,
+            "25h9" => 35,
+            "36h10" => 2320,
+            _ => 587,
+        }
+    }
+}
+
+/// A circle grid's centres (m, board frame: origin at the first centre, x along the rows, y down),
+/// row by row as OpenCV's `findCirclesGrid` orders them. Symmetric: `spacing_m` apart along rows and
+/// columns; asymmetric: every other row shifted by half a pitch, `spacing_m` between rows and twice
+/// that between neighbours in one row ([`Board::CircleGrid`]).
+pub fn circle_grid_centres(cols: u32, rows: u32, spacing_m: f64, asymmetric: bool) -> Vec<[f64; 2]> {
+    (0..rows)
+        .flat_map(|r| {
+            (0..cols).map(move |c| {
+                let across = if asymmetric { 2 * c + r % 2 } else { c };
+                [across as f64 * spacing_m, r as f64 * spacing_m]
+            })
+        })
+        .collect()
+}
+
+/// A printed circle grid's size (m, width × height): its centres' extent ([`circle_grid_centres`])
+/// with half a spacing of white beyond the outer centres on every side.
+pub fn circle_grid_size_m(cols: u32, rows: u32, spacing_m: f64, asymmetric: bool) -> (f64, f64) {
+    let across = if asymmetric { 2 * cols - 1 } else { cols - 1 };
+    ((across as f64 + 1.0) * spacing_m, (rows as f64) * spacing_m)
+}
 
 /// Board kinds, as spelled on the wire and on the command line.
 pub const BOARD_KINDS: [&str; 5] = [
@@ -135,7 +252,7 @@ impl BoardSpec {
             let dictionary = ArucoDictionary::parse(name).ok_or_else(|| {
                 BoardError::Charuco(format!(
                     "dictionary `{name}` is not one of OpenCV's ({})",
-                    super::camera::ARUCO_DICTIONARIES.join(", ")
+                    ARUCO_DICTIONARIES.join(", ")
                 ))
             })?;
             // Markers sit in the white squares: about half of them.

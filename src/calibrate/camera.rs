@@ -1,106 +1,15 @@
 //! Camera intrinsics from views of a planar target (chessboard, AprilTag grid, circle grids, ChArUco), with the quality
 //! checks: per-view errors, outlier rejection with reasons, intrinsic standard deviations, coverage.
 
+use super::board::circle_grid_centres;
+pub use super::board::{ArucoDictionary, Board, ARUCO_DICTIONARIES};
+use super::corners::refine_corners;
+pub use super::corners::ViewPoints;
 use crate::geometry::camera::CameraModel;
-use crate::vision::{backend, GreyImage, VisionError};
+use crate::vision::{backend, GreyImage, TagFamily, VisionError};
 use opencv::calib3d;
 use opencv::core::{Mat, Point2f, Point3f, Size, TermCriteria, TermCriteria_Type, Vector};
 use opencv::prelude::*;
-
-/// A planar calibration target.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Board {
-    /// Inner corners (columns × rows) and square side (m).
-    Chessboard { cols: u32, rows: u32, square_m: f64 },
-    /// A grid of AprilTags: ids 0, 1, … row by row from the top-left as printed; tag side and the
-    /// centre-to-centre pitch (m). Board frame: origin at the top-left tag's centre, x right, y down
-    /// the rows, z into the board (so it is right-handed).
-    AprilGrid {
-        cols: u32,
-        rows: u32,
-        tag_size_m: f64,
-        pitch_m: f64,
-        family: crate::vision::TagFamily,
-    },
-    /// Dark circles on a light board, `cols` per row, `rows` rows (OpenCV's `findCirclesGrid`).
-    /// Symmetric: centres `spacing_m` apart along rows and columns. Asymmetric (OpenCV's
-    /// `acircles_pattern`): every other row shifted by half a pitch; `spacing_m` is the distance
-    /// between rows, half the distance between neighbours in one row (OpenCV's sample convention).
-    CircleGrid {
-        cols: u32,
-        rows: u32,
-        spacing_m: f64,
-        asymmetric: bool,
-    },
-    /// ChArUco: a chessboard of `squares_x × squares_y` squares (`square_m`) with ArUco markers
-    /// (`marker_m`, from `dictionary`) in its white squares (OpenCV's aruco module); its inner
-    /// corners, identified by the markers, are the points — a view needs only part of the board.
-    Charuco {
-        squares_x: u32,
-        squares_y: u32,
-        square_m: f64,
-        marker_m: f64,
-        dictionary: ArucoDictionary,
-    },
-}
-
-/// OpenCV's predefined ArUco dictionaries (`cv::aruco::PREDEFINED_DICTIONARY_NAME`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ArucoDictionary(pub i32);
-
-/// Names of the predefined dictionaries, in OpenCV's numbering.
-pub const ARUCO_DICTIONARIES: [&str; 21] = [
-    "DICT_4X4_50",
-    "DICT_4X4_100",
-    "DICT_4X4_250",
-    "DICT_4X4_1000",
-    "DICT_5X5_50",
-    "DICT_5X5_100",
-    "DICT_5X5_250",
-    "DICT_5X5_1000",
-    "DICT_6X6_50",
-    "DICT_6X6_100",
-    "DICT_6X6_250",
-    "DICT_6X6_1000",
-    "DICT_7X7_50",
-    "DICT_7X7_100",
-    "DICT_7X7_250",
-    "DICT_7X7_1000",
-    "DICT_ARUCO_ORIGINAL",
-    "DICT_APRILTAG_16h5",
-    "DICT_APRILTAG_25h9",
-    "DICT_APRILTAG_36h10",
-    "DICT_APRILTAG_36h11",
-];
-
-impl ArucoDictionary {
-    /// `DICT_5X5_100` or `5x5_100` (any case).
-    pub fn parse(name: &str) -> Option<ArucoDictionary> {
-        let n = name.trim().to_ascii_uppercase();
-        let n = n.strip_prefix("DICT_").unwrap_or(&n);
-        ARUCO_DICTIONARIES
-            .iter()
-            .position(|d| d[5..].eq_ignore_ascii_case(n))
-            .map(|i| ArucoDictionary(i as i32))
-    }
-    pub fn name(self) -> &'static str {
-        ARUCO_DICTIONARIES[self.0 as usize]
-    }
-    /// How many markers the dictionary holds.
-    pub fn size(self) -> u32 {
-        match self.name().rsplit('_').next().unwrap_or("") {
-            "50" => 50,
-            "100" => 100,
-            "250" => 250,
-            "1000" => 1000,
-            "ORIGINAL" => 1024,
-            "16h5" => 30,
-            "25h9" => 35,
-            "36h10" => 2320,
-            _ => 587,
-        }
-    }
-}
 
 /// Calibration options (OpenCV flags).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -228,7 +137,7 @@ pub enum CalibError {
     #[error("bad board: {0}")]
     BadBoard(String),
     #[error(transparent)]
-    Budget(#[from] crate::budget::Exceeded),
+    Budget(#[from] crate::deadline::Exceeded),
 }
 
 impl CalibError {
@@ -245,108 +154,16 @@ impl CalibError {
 /// (name, object points, image points) of a used view.
 type UsedView = (String, Vec<[f64; 3]>, Vec<[f64; 2]>);
 
-/// Board points of one view: object (m, board frame) and image (px).
-pub type ViewPoints = (Vec<[f64; 3]>, Vec<[f64; 2]>);
-
 /// Board points (object, image) found in one view, or the reason none were.
 pub fn find_points(img: &GreyImage, board: &Board) -> Result<Result<ViewPoints, String>, VisionError> {
     match board {
-        Board::Chessboard { cols, rows, square_m } => {
-            let mat = img.as_mat()?;
-            let mut corners: Vector<Point2f> = Vector::new();
-            let size = Size::new(*cols as i32, *rows as i32);
-            let ok = calib3d::find_chessboard_corners(
-                &mat,
-                size,
-                &mut corners,
-                calib3d::CALIB_CB_ADAPTIVE_THRESH
-                    | calib3d::CALIB_CB_NORMALIZE_IMAGE
-                    | calib3d::CALIB_CB_FAST_CHECK,
-            )
-            .map_err(backend)?;
-            if !ok {
-                return Ok(Err(format!("chessboard {cols}×{rows} not found")));
-            }
-            refine_corners(&mat, &mut corners, 11, 30)?;
-            let obj: Vec<[f64; 3]> = (0..*rows)
-                .flat_map(|r| (0..*cols).map(move |c| [c as f64 * square_m, r as f64 * square_m, 0.0]))
-                .collect();
-            let pts: Vec<[f64; 2]> = corners.iter().map(|p| [p.x as f64, p.y as f64]).collect();
-            Ok(Ok((obj, pts)))
-        }
+        Board::Chessboard { cols, rows, square_m } => chessboard_points(img, *cols, *rows, *square_m),
         Board::CircleGrid {
             cols,
             rows,
             spacing_m,
             asymmetric,
-        } => {
-            let mat = img.as_mat()?;
-            let mut centers: Vector<Point2f> = Vector::new();
-            let size = Size::new(*cols as i32, *rows as i32);
-            let flags = if *asymmetric {
-                calib3d::CALIB_CB_ASYMMETRIC_GRID
-            } else {
-                calib3d::CALIB_CB_SYMMETRIC_GRID
-            };
-            // Blobs up to the largest a whole grid in this image can show (OpenCV's default caps the
-            // area at 5000 px; a cap far above the circles' size was measured to make the grid
-            // search fail on views it otherwise finds).
-            let mut params = opencv::features2d::SimpleBlobDetector_Params::default().map_err(backend)?;
-            params.max_area = ((img.width * img.height) as f32 / (cols * rows) as f32).max(params.max_area);
-            let detector: opencv::core::Ptr<opencv::features2d::Feature2D> =
-                opencv::features2d::SimpleBlobDetector::create(params)
-                    .map_err(backend)?
-                    .into();
-            // The grid search first; clustering (better with clutter, worse under perspective) second.
-            let ok = calib3d::find_circles_grid(&mat, size, &mut centers, flags, Some(&detector))
-                .map_err(backend)?
-                || calib3d::find_circles_grid(
-                    &mat,
-                    size,
-                    &mut centers,
-                    flags | calib3d::CALIB_CB_CLUSTERING,
-                    Some(&detector),
-                )
-                .map_err(backend)?;
-            if !ok || centers.len() != (cols * rows) as usize {
-                return Ok(Err(format!(
-                    "{} circle grid {cols}×{rows} not found",
-                    if *asymmetric { "asymmetric" } else { "symmetric" }
-                )));
-            }
-            let mut pts: Vec<[f64; 2]> = centers.iter().map(|p| [p.x as f64, p.y as f64]).collect();
-            // A grid's order is fixed only up to its symmetry, and OpenCV sometimes returns the
-            // mirror image (rows run the other way), which no rigid board pose explains. A board
-            // seen from the front has its rows (+x) and columns (+y, down) in the image's own
-            // handedness; where they are not, take the rows in reverse (a mirror back; for an
-            // asymmetric grid only when that keeps the stagger, i.e. an odd row count).
-            let (c, r) = (*cols as usize, *rows as usize);
-            let u = [pts[c - 1][0] - pts[0][0], pts[c - 1][1] - pts[0][1]];
-            let v = [pts[(r - 1) * c][0] - pts[0][0], pts[(r - 1) * c][1] - pts[0][1]];
-            if u[0] * v[1] - u[1] * v[0] < 0.0 {
-                if *asymmetric && r % 2 == 0 {
-                    return Ok(Err(
-                        "circle grid seen mirrored (an even row count cannot be re-ordered)".into(),
-                    ));
-                }
-                pts = pts.chunks(c).rev().flatten().copied().collect();
-            }
-            let obj: Vec<[f64; 3]> = (0..*rows)
-                .flat_map(|r| {
-                    (0..*cols).map(move |c| {
-                        if *asymmetric {
-                            [(2 * c + r % 2) as f64 * spacing_m, r as f64 * spacing_m, 0.0]
-                        } else {
-                            [c as f64 * spacing_m, r as f64 * spacing_m, 0.0]
-                        }
-                    })
-                })
-                .collect();
-            if let Some(why) = grid_order_inconsistent(&obj, &pts)? {
-                return Ok(Err(why));
-            }
-            Ok(Ok((obj, pts)))
-        }
+        } => circle_grid_points(img, *cols, *rows, *spacing_m, *asymmetric),
         Board::Charuco { .. } => super::charuco::find_points(img, board),
         Board::AprilGrid {
             cols,
@@ -354,47 +171,156 @@ pub fn find_points(img: &GreyImage, board: &Board) -> Result<Result<ViewPoints, 
             tag_size_m,
             pitch_m,
             family,
-        } => {
-            let mut det = crate::vision::TagDetector::new(&crate::vision::DetectorConfig {
-                family: *family,
-                ..Default::default()
-            })?;
-            let dets = det.detect(img)?;
-            let (mut obj, mut pts) = (Vec::new(), Vec::new());
-            for d in dets {
-                if d.id as u32 >= cols * rows {
-                    continue;
-                }
-                let (r, c) = ((d.id as u32 / cols) as f64, (d.id as u32 % cols) as f64);
-                // Board axes: x right, y down the rows; the tag's own y is up, so flip.
-                for (k, o) in crate::vision::tags::tag_corners(*tag_size_m).iter().enumerate() {
-                    obj.push([c * pitch_m + o.x, r * pitch_m - o.y, 0.0]);
-                    pts.push(d.corners_px[k]);
-                }
-            }
-            if pts.len() < 16 {
-                return Ok(Err(format!("only {} tag corners of the grid found", pts.len())));
-            }
-            Ok(Ok((obj, pts)))
-        }
+        } => april_grid_points(img, (*cols, *rows), *tag_size_m, *pitch_m, *family),
     }
 }
 
-/// Sub-pixel refinement of saddle points in a (2·`half` + 1)² window, to 0.001 px or `iterations`.
-pub(crate) fn refine_corners(
-    mat: &impl opencv::core::ToInputArray,
-    corners: &mut Vector<Point2f>,
-    half: i32,
-    iterations: i32,
-) -> Result<(), VisionError> {
-    let crit = TermCriteria::new(
-        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-        iterations,
-        0.001,
+/// A chessboard's inner corners (sub-pixel, 11 px window) and their board positions.
+fn chessboard_points(
+    img: &GreyImage,
+    cols: u32,
+    rows: u32,
+    square_m: f64,
+) -> Result<Result<ViewPoints, String>, VisionError> {
+    let mat = img.as_mat()?;
+    let mut corners: Vector<Point2f> = Vector::new();
+    let size = Size::new(cols as i32, rows as i32);
+    let ok = calib3d::find_chessboard_corners(
+        &mat,
+        size,
+        &mut corners,
+        calib3d::CALIB_CB_ADAPTIVE_THRESH | calib3d::CALIB_CB_NORMALIZE_IMAGE | calib3d::CALIB_CB_FAST_CHECK,
     )
     .map_err(backend)?;
-    opencv::imgproc::corner_sub_pix(mat, corners, Size::new(half, half), Size::new(-1, -1), crit)
-        .map_err(backend)
+    if !ok {
+        return Ok(Err(format!("chessboard {cols}×{rows} not found")));
+    }
+    refine_corners(&mat, &mut corners, 11, 30)?;
+    let obj: Vec<[f64; 3]> = (0..rows)
+        .flat_map(|r| (0..cols).map(move |c| [c as f64 * square_m, r as f64 * square_m, 0.0]))
+        .collect();
+    let pts: Vec<[f64; 2]> = corners.iter().map(|p| [p.x as f64, p.y as f64]).collect();
+    Ok(Ok((obj, pts)))
+}
+
+/// A circle grid's centres in the image, in the board's order, and on the board
+/// ([`circle_grid_centres`]); refused when mirrored beyond repair or out of order.
+fn circle_grid_points(
+    img: &GreyImage,
+    cols: u32,
+    rows: u32,
+    spacing_m: f64,
+    asymmetric: bool,
+) -> Result<Result<ViewPoints, String>, VisionError> {
+    let Some(found) = detect_circle_grid(img, cols, rows, asymmetric)? else {
+        return Ok(Err(format!(
+            "{} circle grid {cols}×{rows} not found",
+            if asymmetric { "asymmetric" } else { "symmetric" }
+        )));
+    };
+    let pts = match unmirror_rows(found, cols as usize, rows as usize, asymmetric) {
+        Ok(pts) => pts,
+        Err(why) => return Ok(Err(why)),
+    };
+    let obj: Vec<[f64; 3]> = circle_grid_centres(cols, rows, spacing_m, asymmetric)
+        .into_iter()
+        .map(|[x, y]| [x, y, 0.0])
+        .collect();
+    if let Some(why) = grid_order_inconsistent(&obj, &pts)? {
+        return Ok(Err(why));
+    }
+    Ok(Ok((obj, pts)))
+}
+
+/// The grid's `cols × rows` centres as OpenCV's `findCirclesGrid` orders them (the grid search, then
+/// clustering); None unless every one is found.
+fn detect_circle_grid(
+    img: &GreyImage,
+    cols: u32,
+    rows: u32,
+    asymmetric: bool,
+) -> Result<Option<Vec<[f64; 2]>>, VisionError> {
+    let mat = img.as_mat()?;
+    let mut centers: Vector<Point2f> = Vector::new();
+    let size = Size::new(cols as i32, rows as i32);
+    let flags = if asymmetric {
+        calib3d::CALIB_CB_ASYMMETRIC_GRID
+    } else {
+        calib3d::CALIB_CB_SYMMETRIC_GRID
+    };
+    // Blobs up to the largest a whole grid in this image can show (OpenCV's default caps the
+    // area at 5000 px; a cap far above the circles' size was measured to make the grid
+    // search fail on views it otherwise finds).
+    let mut params = opencv::features2d::SimpleBlobDetector_Params::default().map_err(backend)?;
+    params.max_area = ((img.width * img.height) as f32 / (cols * rows) as f32).max(params.max_area);
+    let detector: opencv::core::Ptr<opencv::features2d::Feature2D> =
+        opencv::features2d::SimpleBlobDetector::create(params)
+            .map_err(backend)?
+            .into();
+    // The grid search first; clustering (better with clutter, worse under perspective) second.
+    let ok = calib3d::find_circles_grid(&mat, size, &mut centers, flags, Some(&detector)).map_err(backend)?
+        || calib3d::find_circles_grid(
+            &mat,
+            size,
+            &mut centers,
+            flags | calib3d::CALIB_CB_CLUSTERING,
+            Some(&detector),
+        )
+        .map_err(backend)?;
+    if !ok || centers.len() != (cols * rows) as usize {
+        return Ok(None);
+    }
+    Ok(Some(centers.iter().map(|p| [p.x as f64, p.y as f64]).collect()))
+}
+
+/// The `c × r` centres with their rows in the board's handedness, or why they cannot be.
+fn unmirror_rows(pts: Vec<[f64; 2]>, c: usize, r: usize, asymmetric: bool) -> Result<Vec<[f64; 2]>, String> {
+    // A grid's order is fixed only up to its symmetry, and OpenCV sometimes returns the
+    // mirror image (rows run the other way), which no rigid board pose explains. A board
+    // seen from the front has its rows (+x) and columns (+y, down) in the image's own
+    // handedness; where they are not, take the rows in reverse (a mirror back; for an
+    // asymmetric grid only when that keeps the stagger, i.e. an odd row count).
+    let u = [pts[c - 1][0] - pts[0][0], pts[c - 1][1] - pts[0][1]];
+    let v = [pts[(r - 1) * c][0] - pts[0][0], pts[(r - 1) * c][1] - pts[0][1]];
+    if u[0] * v[1] - u[1] * v[0] < 0.0 {
+        if asymmetric && r.is_multiple_of(2) {
+            return Err("circle grid seen mirrored (an even row count cannot be re-ordered)".into());
+        }
+        return Ok(pts.chunks(c).rev().flatten().copied().collect());
+    }
+    Ok(pts)
+}
+
+/// The corners of an AprilTag grid's tags (ids below `cols × rows`) and their board positions; at
+/// least 16 corners are needed.
+fn april_grid_points(
+    img: &GreyImage,
+    (cols, rows): (u32, u32),
+    tag_size_m: f64,
+    pitch_m: f64,
+    family: TagFamily,
+) -> Result<Result<ViewPoints, String>, VisionError> {
+    let mut det = crate::vision::TagDetector::new(&crate::vision::DetectorConfig {
+        family,
+        ..Default::default()
+    })?;
+    let dets = det.detect(img)?;
+    let (mut obj, mut pts) = (Vec::new(), Vec::new());
+    for d in dets {
+        if d.id as u32 >= cols * rows {
+            continue;
+        }
+        let (r, c) = ((d.id as u32 / cols) as f64, (d.id as u32 % cols) as f64);
+        // Board axes: x right, y down the rows; the tag's own y is up, so flip.
+        for (k, o) in crate::vision::tags::tag_corners(tag_size_m).iter().enumerate() {
+            obj.push([c * pitch_m + o.x, r * pitch_m - o.y, 0.0]);
+            pts.push(d.corners_px[k]);
+        }
+    }
+    if pts.len() < 16 {
+        return Ok(Err(format!("only {} tag corners of the grid found", pts.len())));
+    }
+    Ok(Ok((obj, pts)))
 }
 
 /// A detected grid must be the board seen through a lens: the homography from board to image
@@ -566,15 +492,56 @@ pub fn calibrate(
     board: &Board,
     opts: &Options,
 ) -> Result<Calibration, CalibError> {
-    let mut rejected = Vec::new();
-    let mut used: Vec<UsedView> = Vec::new();
     let size = view_size(views).ok_or(CalibError::TooFewViews {
         found: 0,
         needed: 3,
         rejected: Vec::new(),
     })?;
+    let (mut used, mut rejected) = board_views(views, board, size)?;
+    if used.len() > MAX_SOLVED_VIEWS {
+        let (keep, rest) = most_diverse(used, size, MAX_SOLVED_VIEWS);
+        used = keep;
+        rejected.extend(rest.into_iter().map(|u| Rejected {
+            name: u.0,
+            reason: format!(
+                "not needed: the {MAX_SOLVED_VIEWS} most diverse board poses were solved (the solve is cubic in the view count)"
+            ),
+        }));
+    }
+    let flags = solve_flags(opts);
+    let factor = opts.outlier_factor.unwrap_or(3.0);
+    loop {
+        crate::deadline::check("calibration")?;
+        if used.len() < 3 {
+            return Err(CalibError::TooFewViews {
+                found: used.len(),
+                needed: 3,
+                rejected: rejected.clone(),
+            });
+        }
+        let solved = solve(&used, size, flags)?;
+        if let Some((i, reason)) = outlier(&solved.per_view, factor) {
+            rejected.push(Rejected {
+                name: used[i].0.clone(),
+                reason,
+            });
+            used.remove(i);
+            continue;
+        }
+        return report(&solved, used, rejected, size, opts);
+    }
+}
+
+/// The views of the calibration's `size` that show the board, and the others with the reason.
+fn board_views(
+    views: &[(String, GreyImage)],
+    board: &Board,
+    size: (usize, usize),
+) -> Result<(Vec<UsedView>, Vec<Rejected>), CalibError> {
+    let mut rejected = Vec::new();
+    let mut used: Vec<UsedView> = Vec::new();
     for (name, img) in views {
-        crate::budget::check("board detection")?;
+        crate::deadline::check("board detection")?;
         let reject = |reason: String| Rejected {
             name: name.clone(),
             reason,
@@ -600,16 +567,11 @@ pub fn calibrate(
             Err(e) => rejected.push(reject(format!("board detection failed: {e}"))),
         }
     }
-    if used.len() > MAX_SOLVED_VIEWS {
-        let (keep, rest) = most_diverse(used, size, MAX_SOLVED_VIEWS);
-        used = keep;
-        rejected.extend(rest.into_iter().map(|u| Rejected {
-            name: u.0,
-            reason: format!(
-                "not needed: the {MAX_SOLVED_VIEWS} most diverse board poses were solved (the solve is cubic in the view count)"
-            ),
-        }));
-    }
+    Ok((used, rejected))
+}
+
+/// OpenCV's calibration flags for the options.
+fn solve_flags(opts: &Options) -> i32 {
     let mut flags = 0;
     if opts.fix_aspect_ratio {
         flags |= calib3d::CALIB_FIX_ASPECT_RATIO;
@@ -623,131 +585,157 @@ pub fn calibrate(
     if opts.rational {
         flags |= calib3d::CALIB_RATIONAL_MODEL;
     }
-    let factor = opts.outlier_factor.unwrap_or(3.0);
-    loop {
-        crate::budget::check("calibration")?;
-        if used.len() < 3 {
-            return Err(CalibError::TooFewViews {
-                found: used.len(),
-                needed: 3,
-                rejected: rejected.clone(),
-            });
-        }
-        let obj: Vector<Vector<Point3f>> = used
-            .iter()
-            .map(|u| {
-                u.1.iter()
-                    .map(|p| Point3f::new(p[0] as f32, p[1] as f32, p[2] as f32))
-                    .collect()
-            })
-            .collect();
-        let img: Vector<Vector<Point2f>> = used
-            .iter()
-            .map(|u| {
-                u.2.iter()
-                    .map(|p| Point2f::new(p[0] as f32, p[1] as f32))
-                    .collect()
-            })
-            .collect();
-        let mut k = Mat::eye(3, 3, opencv::core::CV_64F)
-            .map_err(backend_c)?
-            .to_mat()
-            .map_err(backend_c)?;
-        let mut d = Mat::default();
-        let (mut rv, mut tv) = (Vector::<Mat>::new(), Vector::<Mat>::new());
-        let (mut sdi, mut sde, mut pve) = (Mat::default(), Mat::default(), Mat::default());
-        let crit = TermCriteria::new(
-            TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-            100,
-            f64::EPSILON,
-        )
+    flags
+}
+
+/// One OpenCV solve over the used views: the overall RMS (px), the camera matrix, the distortion,
+/// the intrinsics' standard deviations and each view's RMS (px).
+struct Solved {
+    rms: f64,
+    k: Mat,
+    d: Mat,
+    std_dev_intrinsics: Mat,
+    per_view: Vec<f64>,
+}
+
+/// Solves the intrinsics from the used views (`calibrateCameraExtended`, to machine precision or 100
+/// iterations).
+fn solve(used: &[UsedView], size: (usize, usize), flags: i32) -> Result<Solved, CalibError> {
+    let obj: Vector<Vector<Point3f>> = used
+        .iter()
+        .map(|u| {
+            u.1.iter()
+                .map(|p| Point3f::new(p[0] as f32, p[1] as f32, p[2] as f32))
+                .collect()
+        })
+        .collect();
+    let img: Vector<Vector<Point2f>> = used
+        .iter()
+        .map(|u| {
+            u.2.iter()
+                .map(|p| Point2f::new(p[0] as f32, p[1] as f32))
+                .collect()
+        })
+        .collect();
+    let mut k = Mat::eye(3, 3, opencv::core::CV_64F)
+        .map_err(backend_c)?
+        .to_mat()
         .map_err(backend_c)?;
-        let rms = calib3d::calibrate_camera_extended(
-            &obj,
-            &img,
-            Size::new(size.0 as i32, size.1 as i32),
-            &mut k,
-            &mut d,
-            &mut rv,
-            &mut tv,
-            &mut sdi,
-            &mut sde,
-            &mut pve,
-            flags,
-            crit,
+    let mut d = Mat::default();
+    let (mut rv, mut tv) = (Vector::<Mat>::new(), Vector::<Mat>::new());
+    let (mut sdi, mut sde, mut pve) = (Mat::default(), Mat::default(), Mat::default());
+    let crit = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        100,
+        f64::EPSILON,
+    )
+    .map_err(backend_c)?;
+    let rms = calib3d::calibrate_camera_extended(
+        &obj,
+        &img,
+        Size::new(size.0 as i32, size.1 as i32),
+        &mut k,
+        &mut d,
+        &mut rv,
+        &mut tv,
+        &mut sdi,
+        &mut sde,
+        &mut pve,
+        flags,
+        crit,
+    )
+    .map_err(backend_c)?;
+    let per_view: Vec<f64> = (0..used.len() as i32)
+        .map(|i| pve.at::<f64>(i).copied().unwrap_or(f64::NAN))
+        .collect();
+    Ok(Solved {
+        rms,
+        k,
+        d,
+        std_dev_intrinsics: sdi,
+        per_view,
+    })
+}
+
+/// The worst view if it is an outlier (its RMS above `factor` × the median and [`OUTLIER_MIN_PX`],
+/// with more than 3 views left): its index and the reason.
+fn outlier(per_view: &[f64], factor: f64) -> Option<(usize, String)> {
+    let mut sorted = per_view.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    let (i, e) = per_view
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map(|(i, e)| (i, *e))?;
+    (e > factor * median && e > OUTLIER_MIN_PX && per_view.len() > 3).then(|| {
+        (
+            i,
+            format!("view RMS {e:.3} px > {factor} × median {median:.3} px"),
         )
-        .map_err(backend_c)?;
-        let per: Vec<f64> = (0..used.len() as i32)
-            .map(|i| pve.at::<f64>(i).copied().unwrap_or(f64::NAN))
-            .collect();
-        let mut sorted = per.clone();
-        sorted.sort_by(f64::total_cmp);
-        let median = sorted[sorted.len() / 2];
-        let worst = per
-            .iter()
-            .enumerate()
-            .max_by(|a, b| a.1.total_cmp(b.1))
-            .map(|(i, e)| (i, *e));
-        if let Some((i, e)) = worst {
-            if e > factor * median && e > OUTLIER_MIN_PX && used.len() > 3 {
-                rejected.push(Rejected {
-                    name: used[i].0.clone(),
-                    reason: format!("view RMS {e:.3} px > {factor} × median {median:.3} px"),
-                });
-                used.remove(i);
-                continue;
-            }
-        }
-        let kk = |r: i32, c: i32| k.at_2d::<f64>(r, c).copied().unwrap_or(f64::NAN);
-        let dist: Vec<f64> = (0..d.total() as i32)
-            .map(|i| d.at::<f64>(i).copied().unwrap_or(0.0))
-            .collect();
-        let nd = if opts.rational { 8 } else { 5 };
-        let dist: Vec<f64> = dist.into_iter().take(nd).collect();
-        let camera = CameraModel::new(
-            kk(0, 0),
-            kk(1, 1),
-            kk(0, 2),
-            kk(1, 2),
-            &dist,
-            size.0 as u32,
-            size.1 as u32,
-        )
-        .map_err(|e| CalibError::BadBoard(e.to_string()))?;
-        let nsd = 4 + nd;
-        let std_dev: Vec<f64> = (0..nsd as i32)
-            .map(|i| sdi.at::<f64>(i).copied().unwrap_or(f64::NAN))
-            .collect();
-        let pts: Vec<Vec<[f64; 2]>> = used.iter().map(|u| u.2.clone()).collect();
-        let grid = coverage_grid(&pts, size.0, size.1);
-        let cov = coverage(&grid);
-        let distinct_views = distinct(&pts);
-        let mut warnings = Vec::new();
-        if cov < 0.6 {
-            warnings.push(format!("corners cover only {:.0} % of the image; distortion away from the covered area is extrapolated", cov * 100.0));
-        }
-        return Ok(Calibration {
-            camera_matrix: camera.camera_matrix(),
-            distortion: camera.distortion[..nd].to_vec(),
-            camera,
-            rms_px: rms,
-            std_dev,
-            per_view: used
-                .iter()
-                .zip(&per)
-                .map(|(u, e)| ViewReport {
-                    name: u.0.clone(),
-                    points: u.2.len(),
-                    rms_px: *e,
-                })
-                .collect(),
-            rejected,
-            coverage: cov,
-            coverage_grid: grid,
-            warnings,
-            distinct_views,
-        });
+    })
+}
+
+/// The calibration from the last solve: the camera model, its σ, each view's error and the coverage.
+fn report(
+    s: &Solved,
+    used: Vec<UsedView>,
+    rejected: Vec<Rejected>,
+    size: (usize, usize),
+    opts: &Options,
+) -> Result<Calibration, CalibError> {
+    let kk = |r: i32, c: i32| s.k.at_2d::<f64>(r, c).copied().unwrap_or(f64::NAN);
+    let dist: Vec<f64> = (0..s.d.total() as i32)
+        .map(|i| s.d.at::<f64>(i).copied().unwrap_or(0.0))
+        .collect();
+    let nd = if opts.rational { 8 } else { 5 };
+    let dist: Vec<f64> = dist.into_iter().take(nd).collect();
+    let camera = CameraModel::new(
+        kk(0, 0),
+        kk(1, 1),
+        kk(0, 2),
+        kk(1, 2),
+        &dist,
+        size.0 as u32,
+        size.1 as u32,
+    )
+    .map_err(|e| CalibError::BadBoard(e.to_string()))?;
+    let nsd = 4 + nd;
+    let std_dev: Vec<f64> = (0..nsd as i32)
+        .map(|i| s.std_dev_intrinsics.at::<f64>(i).copied().unwrap_or(f64::NAN))
+        .collect();
+    let pts: Vec<Vec<[f64; 2]>> = used.iter().map(|u| u.2.clone()).collect();
+    let grid = coverage_grid(&pts, size.0, size.1);
+    let cov = coverage(&grid);
+    let distinct_views = distinct(&pts);
+    let mut warnings = Vec::new();
+    if cov < 0.6 {
+        warnings.push(format!(
+            "corners cover only {:.0} % of the image; distortion away from the covered area is extrapolated",
+            cov * 100.0
+        ));
     }
+    Ok(Calibration {
+        camera_matrix: camera.camera_matrix(),
+        distortion: camera.distortion[..nd].to_vec(),
+        camera,
+        rms_px: s.rms,
+        std_dev,
+        per_view: used
+            .iter()
+            .zip(&s.per_view)
+            .map(|(u, e)| ViewReport {
+                name: u.0.clone(),
+                points: u.2.len(),
+                rms_px: *e,
+            })
+            .collect(),
+        rejected,
+        coverage: cov,
+        coverage_grid: grid,
+        warnings,
+        distinct_views,
+    })
 }
 
 fn backend_c(e: opencv::Error) -> CalibError {
@@ -843,7 +831,7 @@ pub fn calibrate_encoded(
     let mut decoded = Vec::with_capacity(views.len());
     let mut unreadable = Vec::new();
     for (name, bytes) in views {
-        if let Err(e) = crate::budget::check("decoding views") {
+        if let Err(e) = crate::deadline::check("decoding views") {
             return Err((e.into(), unreadable));
         }
         match crate::vision::image::decode_checked(&bytes, max_pixels) {

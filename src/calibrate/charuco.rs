@@ -1,6 +1,7 @@
 //! ChArUco boards through OpenCV's aruco module, and printable images of every board kind.
 
-use super::camera::{Board, ViewPoints};
+use super::board::{circle_grid_centres, circle_grid_size_m, Board};
+use super::corners::{refine_corners, ViewPoints};
 use crate::vision::{backend, GreyImage, VisionError};
 use opencv::core::{no_array, Mat, Point2f, Point3f, Ptr, Size, Vector};
 use opencv::prelude::*;
@@ -82,7 +83,7 @@ pub fn find_points(img: &GreyImage, board: &Board) -> Result<Result<ViewPoints, 
         }
         let margin_px = nearest as f64 * (square_m - marker_m) / (2.0 * square_m);
         let half = (0.8 * margin_px).floor().clamp(2.0, 11.0) as i32;
-        super::camera::refine_corners(&mat, &mut corners, half, 50)?;
+        refine_corners(&mat, &mut corners, half, 50)?;
     }
     if corners.len() < MIN_CHARUCO_CORNERS {
         return Ok(Err(format!(
@@ -124,7 +125,35 @@ pub fn board_image(
             "px_per_m {px_per_m}, margin_m {margin_m}"
         )));
     }
-    let (w_m, h_m) = match board {
+    let size_m = board_size_m(board);
+    let (w, h) = (px(size_m.0 + 2.0 * margin_m), px(size_m.1 + 2.0 * margin_m));
+    if w == 0 || h == 0 || w.saturating_mul(h) > 100_000_000 {
+        return Err(VisionError::BadArgument(format!("a {w}×{h} px board image")));
+    }
+    let mut sheet = Sheet {
+        img: GreyImage::new(w, h, 255),
+        px_per_m,
+        margin_m,
+        size_m,
+    };
+    match board {
+        Board::Chessboard { cols, rows, square_m } => sheet.draw_chessboard(*cols, *rows, *square_m),
+        Board::CircleGrid {
+            cols,
+            rows,
+            spacing_m,
+            asymmetric,
+        } => sheet.draw_circle_grid(*cols, *rows, *spacing_m, *asymmetric),
+        Board::Charuco { .. } => sheet.draw_charuco(board)?,
+        // cannot fire: refused above.
+        Board::AprilGrid { .. } => unreachable!("refused above"),
+    }
+    Ok((sheet.img, [w as f64 / px_per_m, h as f64 / px_per_m]))
+}
+
+/// The board's own size (m, width × height), without the margin.
+fn board_size_m(board: &Board) -> (f64, f64) {
+    match board {
         Board::Chessboard { cols, rows, square_m } => {
             ((*cols + 1) as f64 * square_m, (*rows + 1) as f64 * square_m)
         }
@@ -143,95 +172,112 @@ pub fn board_image(
             rows,
             spacing_m,
             asymmetric,
-        } => {
-            let across = if *asymmetric { 2 * cols - 1 } else { cols - 1 };
-            ((across as f64 + 1.0) * spacing_m, (*rows as f64) * spacing_m)
-        }
+        } => circle_grid_size_m(*cols, *rows, *spacing_m, *asymmetric),
         Board::Charuco {
             squares_x,
             squares_y,
             square_m,
             ..
         } => (*squares_x as f64 * square_m, *squares_y as f64 * square_m),
-    };
-    let (w, h) = (px(w_m + 2.0 * margin_m), px(h_m + 2.0 * margin_m));
-    if w == 0 || h == 0 || w.saturating_mul(h) > 100_000_000 {
-        return Err(VisionError::BadArgument(format!("a {w}×{h} px board image")));
     }
-    let mut img = GreyImage::new(w, h, 255);
-    let (ox, oy) = (margin_m, margin_m);
-    match board {
-        Board::Chessboard { cols, rows, square_m } => {
-            for y in 0..h {
-                for x in 0..w {
-                    let (bx, by) = ((x as f64 + 0.5) / px_per_m - ox, (y as f64 + 0.5) / px_per_m - oy);
-                    if bx < 0.0 || by < 0.0 || bx >= w_m || by >= h_m {
-                        continue;
-                    }
-                    let (sx, sy) = ((bx / square_m) as u32, (by / square_m) as u32);
-                    if sx <= *cols && sy <= *rows && (sx + sy) % 2 == 0 {
-                        img.set(x, y, 0);
-                    }
+}
+
+/// A board image being drawn: the white sheet, its scale, the margin around the board and the
+/// board's own size (m).
+struct Sheet {
+    img: GreyImage,
+    px_per_m: f64,
+    margin_m: f64,
+    size_m: (f64, f64),
+}
+
+impl Sheet {
+    /// `m` metres in whole pixels.
+    fn px(&self, m: f64) -> usize {
+        (m * self.px_per_m).round() as usize
+    }
+
+    /// Black squares where (column + row) is even, `cols + 1` × `rows + 1` of them.
+    fn draw_chessboard(&mut self, cols: u32, rows: u32, square_m: f64) {
+        let (w, h) = (self.img.width, self.img.height);
+        let (ox, oy) = (self.margin_m, self.margin_m);
+        let (w_m, h_m) = self.size_m;
+        for y in 0..h {
+            for x in 0..w {
+                let (bx, by) = (
+                    (x as f64 + 0.5) / self.px_per_m - ox,
+                    (y as f64 + 0.5) / self.px_per_m - oy,
+                );
+                if bx < 0.0 || by < 0.0 || bx >= w_m || by >= h_m {
+                    continue;
+                }
+                let (sx, sy) = ((bx / square_m) as u32, (by / square_m) as u32);
+                if sx <= cols && sy <= rows && (sx + sy) % 2 == 0 {
+                    self.img.set(x, y, 0);
                 }
             }
         }
-        Board::CircleGrid {
-            cols,
-            rows,
-            spacing_m,
-            asymmetric,
-        } => {
-            let r = spacing_m * if *asymmetric { 0.35 } else { 0.3 };
-            let centres: Vec<(f64, f64)> = (0..*rows)
-                .flat_map(|rr| {
-                    (0..*cols).map(move |c| {
-                        let cx = if *asymmetric {
-                            (2 * c + rr % 2) as f64
-                        } else {
-                            c as f64
-                        } * spacing_m;
-                        (cx + 0.5 * spacing_m, rr as f64 * spacing_m + 0.5 * spacing_m)
-                    })
-                })
-                .collect();
-            // 4×4 supersampling per pixel: edges anti-aliased, centres where the geometry says.
-            for &(cx, cy) in &centres {
-                let (x0, x1) = (px(cx + ox - r).saturating_sub(1), (px(cx + ox + r) + 1).min(w));
-                let (y0, y1) = (px(cy + oy - r).saturating_sub(1), (px(cy + oy + r) + 1).min(h));
-                for y in y0..y1 {
-                    for x in x0..x1 {
-                        let mut inside = 0;
-                        for sy in 0..4 {
-                            for sx in 0..4 {
-                                let bx = (x as f64 + (sx as f64 + 0.5) / 4.0) / px_per_m - ox - cx;
-                                let by = (y as f64 + (sy as f64 + 0.5) / 4.0) / px_per_m - oy - cy;
-                                if bx * bx + by * by <= r * r {
-                                    inside += 1;
-                                }
-                            }
+    }
+
+    /// Dark discs at the grid's centres ([`circle_grid_centres`], half a spacing in from the board's
+    /// corner), anti-aliased.
+    fn draw_circle_grid(&mut self, cols: u32, rows: u32, spacing_m: f64, asymmetric: bool) {
+        let r = spacing_m * if asymmetric { 0.35 } else { 0.3 };
+        let centres: Vec<(f64, f64)> = circle_grid_centres(cols, rows, spacing_m, asymmetric)
+            .into_iter()
+            .map(|[x, y]| (x + 0.5 * spacing_m, y + 0.5 * spacing_m))
+            .collect();
+        for &(cx, cy) in &centres {
+            self.draw_disc(cx, cy, r);
+        }
+    }
+
+    /// A dark disc of radius `r` at (`cx`, `cy`) on the board (m): 4×4 supersampling per pixel, so
+    /// the edge is anti-aliased and the centre lies where the geometry says.
+    fn draw_disc(&mut self, cx: f64, cy: f64, r: f64) {
+        let (w, h) = (self.img.width, self.img.height);
+        let (ox, oy) = (self.margin_m, self.margin_m);
+        let (x0, x1) = (
+            self.px(cx + ox - r).saturating_sub(1),
+            (self.px(cx + ox + r) + 1).min(w),
+        );
+        let (y0, y1) = (
+            self.px(cy + oy - r).saturating_sub(1),
+            (self.px(cy + oy + r) + 1).min(h),
+        );
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let mut inside = 0;
+                for sy in 0..4 {
+                    for sx in 0..4 {
+                        let bx = (x as f64 + (sx as f64 + 0.5) / 4.0) / self.px_per_m - ox - cx;
+                        let by = (y as f64 + (sy as f64 + 0.5) / 4.0) / self.px_per_m - oy - cy;
+                        if bx * bx + by * by <= r * r {
+                            inside += 1;
                         }
-                        let v = 255 - (255 * inside / 16) as u8;
-                        img.set(x, y, img.get(x, y).min(v));
                     }
                 }
+                let v = 255 - (255 * inside / 16) as u8;
+                self.img.set(x, y, self.img.get(x, y).min(v));
             }
         }
-        Board::Charuco { .. } => {
-            let mut b = board_ptr(board)?;
-            let mut out = Mat::default();
-            let inner = (px(w_m), px(h_m));
-            b.draw(Size::new(inner.0 as i32, inner.1 as i32), &mut out, 0, 1)
-                .map_err(backend)?;
-            let drawn = crate::vision::mat_to_grey_pub(&out)?;
-            let (mx, my) = (px(ox), px(oy));
-            for y in 0..drawn.height.min(h - my) {
-                for x in 0..drawn.width.min(w - mx) {
-                    img.set(mx + x, my + y, drawn.get(x, y));
-                }
-            }
-        }
-        // cannot fire: refused above.
-        Board::AprilGrid { .. } => unreachable!("refused above"),
     }
-    Ok((img, [w as f64 / px_per_m, h as f64 / px_per_m]))
+
+    /// OpenCV's drawing of the ChArUco board, pasted inside the margin.
+    fn draw_charuco(&mut self, board: &Board) -> Result<(), VisionError> {
+        let (w, h) = (self.img.width, self.img.height);
+        let mut b = board_ptr(board)?;
+        let mut out = Mat::default();
+        let inner = (self.px(self.size_m.0), self.px(self.size_m.1));
+        b.draw(Size::new(inner.0 as i32, inner.1 as i32), &mut out, 0, 1)
+            .map_err(backend)?;
+        let drawn = crate::vision::mat_to_grey_pub(&out)?;
+        let (mx, my) = (self.px(self.margin_m), self.px(self.margin_m));
+        for y in 0..drawn.height.min(h - my) {
+            for x in 0..drawn.width.min(w - mx) {
+                self.img.set(mx + x, my + y, drawn.get(x, y));
+            }
+        }
+        Ok(())
+    }
 }

@@ -281,10 +281,63 @@ pub fn calibrate_with(
             Mode::EyeToHand => s.base_from_flange.inverse(),
         })
         .collect();
+    let results = closed_forms(&robot, samples)?;
+    let mut methods: Vec<MethodResult> = results
+        .iter()
+        .map(|(name, x)| method_result(mode, name, x, samples))
+        .collect();
+    // cannot fire: `methods` holds one entry per result, and `closed_forms` returns at least one.
+    let best = methods
+        .iter()
+        .enumerate()
+        .min_by(|a, b| (a.1.residual_mm + a.1.residual_deg).total_cmp(&(b.1.residual_mm + b.1.residual_deg)))
+        .map(|(i, _)| i)
+        .expect("non-empty");
+    let closed = results[best].1;
+    let refined = refine_jointly(&closed, samples, &robot, camera);
+    let (x, method) = match &refined {
+        Some(r) => {
+            methods.push(method_result(mode, ml::METHOD, &r.x, samples));
+            (r.x, ml::METHOD)
+        }
+        None => (closed, results[best].0),
+    };
+    let (per_sample, rms_t, rms_r) = scatter(mode, &x, samples);
+    let (dis_t, dis_r) = disagreement(&results);
+    let sq = (samples.len() as f64).sqrt();
+    let (expected_error_mm, expected_error_deg) = match &refined {
+        Some(r) => {
+            let (rot, pos) = ml::rms_lengths(&r.cov_x);
+            (pos * 1e3, rot.to_degrees())
+        }
+        None => (rms_t / sq, rms_r / sq),
+    };
+    Ok(HandEye {
+        mode,
+        transform: x,
+        method,
+        methods,
+        per_sample,
+        closed_form_method: results[best].0,
+        disagreement_mm: dis_t,
+        disagreement_deg: dis_r,
+        expected_error_mm,
+        expected_error_deg,
+        refined,
+    })
+}
+
+/// A closed-form method's name and its X.
+type Solution = (&'static str, Transform<Any, Any>);
+
+/// Every closed-form X that OpenCV's methods find for the `robot` poses (as the solvers take them)
+/// and the samples' targets: the five hand-eye methods, then the two robot-world/hand-eye methods; a
+/// method that fails on the data is skipped, and none at all is an error.
+fn closed_forms(robot: &[Transform<Any, Any>], samples: &[Sample]) -> Result<Vec<Solution>, HandEyeError> {
     let targets: Vec<Transform<Any, Any>> = samples.iter().map(|s| s.camera_from_target).collect();
-    let (rg, tg) = to_mats(&robot)?;
+    let (rg, tg) = to_mats(robot)?;
     let (rt, tt) = to_mats(&targets)?;
-    let mut results: Vec<(&'static str, Transform<Any, Any>)> = Vec::new();
+    let mut results: Vec<Solution> = Vec::new();
     use calib3d::HandEyeCalibrationMethod as H;
     for (name, m) in [
         ("tsai", H::CALIB_HAND_EYE_TSAI),
@@ -326,29 +379,35 @@ pub fn calibrate_with(
     if results.is_empty() {
         return Err(HandEyeError::Solver("no method produced a result".into()));
     }
-    let methods: Vec<MethodResult> = results
-        .iter()
-        .map(|(name, x)| {
-            let (_, t, r) = scatter(mode, x, samples);
-            MethodResult {
-                method: name,
-                transform: *x,
-                residual_mm: t,
-                residual_deg: r,
-            }
-        })
-        .collect();
-    // cannot fire: `methods` holds one entry per method of the constant list above.
-    let best = methods
-        .iter()
-        .enumerate()
-        .min_by(|a, b| (a.1.residual_mm + a.1.residual_deg).total_cmp(&(b.1.residual_mm + b.1.residual_deg)))
-        .map(|(i, _)| i)
-        .expect("non-empty");
-    let closed = results[best].1;
+    Ok(results)
+}
+
+/// A method's X with the scatter it leaves over the samples.
+fn method_result(
+    mode: Mode,
+    method: &'static str,
+    x: &Transform<Any, Any>,
+    samples: &[Sample],
+) -> MethodResult {
+    let (_, t, r) = scatter(mode, x, samples);
+    MethodResult {
+        method,
+        transform: *x,
+        residual_mm: t,
+        residual_deg: r,
+    }
+}
+
+/// The joint refinement from the best closed-form X (`hand_eye_ml::refine`; None when degenerate).
+fn refine_jointly(
+    closed: &Transform<Any, Any>,
+    samples: &[Sample],
+    robot: &[Transform<Any, Any>],
+    camera: Option<&crate::geometry::camera::CameraModel>,
+) -> Option<ml::Refined> {
     let measurements: Vec<ml::Measurement> = samples
         .iter()
-        .zip(&robot)
+        .zip(robot)
         .map(|(s, r)| ml::Measurement {
             a: r.inverse(),
             camera_from_target: s.camera_from_target,
@@ -356,51 +415,20 @@ pub fn calibrate_with(
             points: s.points.clone(),
         })
         .collect();
-    let refined = ml::refine(&closed, &measurements, camera);
-    let mut methods = methods;
-    let (x, method) = match &refined {
-        Some(r) => {
-            let (_, t, rr) = scatter(mode, &r.x, samples);
-            methods.push(MethodResult {
-                method: ml::METHOD,
-                transform: r.x,
-                residual_mm: t,
-                residual_deg: rr,
-            });
-            (r.x, ml::METHOD)
-        }
-        None => (closed, results[best].0),
-    };
-    let (per_sample, rms_t, rms_r) = scatter(mode, &x, samples);
+    ml::refine(closed, &measurements, camera)
+}
+
+/// The largest distance between any two closed-form results (mm, degrees).
+fn disagreement(results: &[Solution]) -> (f64, f64) {
     let (mut dis_t, mut dis_r): (f64, f64) = (0.0, 0.0);
-    for a in &results {
-        for b in &results {
+    for a in results {
+        for b in results {
             let (dp, dr) = a.1.distance_to(&b.1);
             dis_t = dis_t.max(dp * 1e3);
             dis_r = dis_r.max(dr.to_degrees());
         }
     }
-    let sq = (samples.len() as f64).sqrt();
-    let (expected_error_mm, expected_error_deg) = match &refined {
-        Some(r) => {
-            let (rot, pos) = ml::rms_lengths(&r.cov_x);
-            (pos * 1e3, rot.to_degrees())
-        }
-        None => (rms_t / sq, rms_r / sq),
-    };
-    Ok(HandEye {
-        mode,
-        transform: x,
-        method,
-        methods,
-        per_sample,
-        closed_form_method: results[best].0,
-        disagreement_mm: dis_t,
-        disagreement_deg: dis_r,
-        expected_error_mm,
-        expected_error_deg,
-        refined,
-    })
+    (dis_t, dis_r)
 }
 
 /// One sample as written in a sample file: the flange pose as a matrix or as joint angles (degrees,

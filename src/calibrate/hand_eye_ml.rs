@@ -265,6 +265,60 @@ impl Problem<'_> {
         }
         changed
     }
+
+    /// Robust weights from the normalised residual lengths (Huber); returns whether a weight changed.
+    fn reweight(&mut self, x: &Transform<Any, Any>, y: &Transform<Any, Any>) -> bool {
+        let mut changed = false;
+        for i in 0..self.ms.len() {
+            let r = self.sample(x, y, i);
+            let len = (r.iter().map(|v| v * v).sum::<f64>() / r.len().max(1) as f64).sqrt();
+            let w = if len <= HUBER_K { 1.0 } else { HUBER_K / len };
+            changed |= (w - self.w[i]).abs() > 1e-3;
+            self.w[i] = w;
+        }
+        changed
+    }
+
+    /// The refinement's result at the converged (X, Y): their covariance from the normal equations
+    /// (None when singular or not positive), the σ found and the samples weighted down.
+    fn refined(&self, x: Transform<Any, Any>, y: Transform<Any, Any>, known: bool) -> Option<Refined> {
+        let n = self.ms.len();
+        let j = self.jacobian(&x, &y);
+        let info = j.transpose() * &j;
+        let cov = info.try_inverse()?;
+        if cov.iter().any(|v| !v.is_finite()) || (0..12).any(|k| cov[(k, k)] <= 0.0) {
+            return None;
+        }
+        let block = |o: usize| Cov6::from_fn(|r, c| cov[(o + r, o + c)]);
+        let r = self.normalised(&x, &y);
+        let reduced_chi2 = r.norm_squared() / (r.len() as f64 - 12.0).max(1.0);
+        let downweighted = (0..n).filter(|&i| self.w[i] < 1.0).collect();
+        let on_points = (0..n).filter(|&i| self.points(i).is_some()).count();
+        let pose: Vec<(f64, f64)> = (0..n)
+            .filter(|&i| self.points(i).is_none())
+            .map(|i| self.sig[i])
+            .collect();
+        let rms = |f: fn(&(f64, f64)) -> f64| {
+            if pose.is_empty() {
+                0.0
+            } else {
+                (pose.iter().map(|s| f(s).powi(2)).sum::<f64>() / pose.len() as f64).sqrt()
+            }
+        };
+        Some(Refined {
+            x,
+            y,
+            cov_x: block(0),
+            cov_y: block(6),
+            sigma_rotation_rad: rms(|s| s.0),
+            sigma_position_m: rms(|s| s.1),
+            sigma_px: (on_points > 0).then_some(self.sig_px),
+            on_points,
+            sigma_estimated: !known,
+            reduced_chi2,
+            downweighted,
+        })
+    }
 }
 
 /// Refines (X, Y) from the closed-form X; None when the problem is degenerate (singular normal
@@ -303,55 +357,13 @@ pub fn refine(x0: &Transform<Any, Any>, ms: &[Measurement], camera: Option<&Came
     let (mut x, mut y) = (*x0, y0);
     for _ in 0..OUTER_ITERS {
         (x, y) = p.solve(x, y);
-        // Robust weights from the normalised residual lengths (Huber).
-        let mut changed = false;
-        for i in 0..n {
-            let r = p.sample(&x, &y, i);
-            let len = (r.iter().map(|v| v * v).sum::<f64>() / r.len().max(1) as f64).sqrt();
-            let w = if len <= HUBER_K { 1.0 } else { HUBER_K / len };
-            changed |= (w - p.w[i]).abs() > 1e-3;
-            p.w[i] = w;
-        }
+        let mut changed = p.reweight(&x, &y);
         changed |= p.reestimate(&x, &y, known);
         if !changed {
             break;
         }
     }
-    let j = p.jacobian(&x, &y);
-    let info = j.transpose() * &j;
-    let cov = info.try_inverse()?;
-    if cov.iter().any(|v| !v.is_finite()) || (0..12).any(|k| cov[(k, k)] <= 0.0) {
-        return None;
-    }
-    let block = |o: usize| Cov6::from_fn(|r, c| cov[(o + r, o + c)]);
-    let r = p.normalised(&x, &y);
-    let reduced_chi2 = r.norm_squared() / (r.len() as f64 - 12.0).max(1.0);
-    let downweighted = (0..n).filter(|&i| p.w[i] < 1.0).collect();
-    let on_points = (0..n).filter(|&i| p.points(i).is_some()).count();
-    let pose: Vec<(f64, f64)> = (0..n)
-        .filter(|&i| p.points(i).is_none())
-        .map(|i| p.sig[i])
-        .collect();
-    let rms = |f: fn(&(f64, f64)) -> f64| {
-        if pose.is_empty() {
-            0.0
-        } else {
-            (pose.iter().map(|s| f(s).powi(2)).sum::<f64>() / pose.len() as f64).sqrt()
-        }
-    };
-    Some(Refined {
-        x,
-        y,
-        cov_x: block(0),
-        cov_y: block(6),
-        sigma_rotation_rad: rms(|s| s.0),
-        sigma_position_m: rms(|s| s.1),
-        sigma_px: (on_points > 0).then_some(p.sig_px),
-        on_points,
-        sigma_estimated: !known,
-        reduced_chi2,
-        downweighted,
-    })
+    p.refined(x, y, known)
 }
 
 /// The per-axis σ of a covariance's rotation (rad) and translation (m) parts.

@@ -3,6 +3,7 @@
 pub mod board;
 pub mod camera;
 pub mod charuco;
+mod corners;
 pub mod file;
 pub mod hand_eye;
 pub mod hand_eye_ml;

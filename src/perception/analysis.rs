@@ -1,5 +1,7 @@
 //! Image → blobs → recognised parts with `camera_from_object` (the vision half of the pipeline).
 
+use super::error::AnalyzeError;
+use super::input::{check_edges, check_size, decode};
 use super::measure;
 use crate::config::Cell;
 use crate::geometry::frames::{Camera, Object, Plane, Transform};
@@ -100,35 +102,6 @@ impl Analysis {
     }
 }
 
-/// Errors of analysis.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum AnalyzeError {
-    #[error(transparent)]
-    Vision(#[from] VisionError),
-    #[error(transparent)]
-    Plane(#[from] crate::config::PlaneError),
-    #[error("image is {got_w}×{got_h} but the camera is calibrated for {want_w}×{want_h}")]
-    SizeMismatch {
-        got_w: usize,
-        got_h: usize,
-        want_w: u32,
-        want_h: u32,
-    },
-    #[error(transparent)]
-    Budget(#[from] crate::budget::Exceeded),
-}
-
-impl AnalyzeError {
-    pub fn code(&self) -> crate::error::ErrorCode {
-        match self {
-            AnalyzeError::Vision(e) => e.code(),
-            AnalyzeError::Plane(e) => e.code(),
-            AnalyzeError::SizeMismatch { .. } => crate::error::ErrorCode::ImageSizeMismatch,
-            AnalyzeError::Budget(e) => e.code(),
-        }
-    }
-}
-
 /// Analyses a decoded image with the cell's camera, plane, parts and vision settings.
 /// `camera_from_plane` is the work plane as seen in this image ([`Cell::camera_from_plane`]).
 pub fn analyze(
@@ -146,39 +119,6 @@ pub fn analyze(
     let mut a = analyze_mask(cell, camera_from_plane, level_img, seg.mask, refine, &[])?;
     a.segmentation = seg.method;
     Ok(a)
-}
-
-pub(super) fn check_size(cell: &Cell, img: &GreyImage) -> Result<(), AnalyzeError> {
-    check_dims(cell, img.width, img.height)
-}
-
-/// `SIZE_MISMATCH` unless an image of `width`×`height` is the size of the cell's camera.
-pub(super) fn check_dims(cell: &Cell, width: usize, height: usize) -> Result<(), AnalyzeError> {
-    let cam = &cell.camera;
-    if width != cam.width_px as usize || height != cam.height_px as usize {
-        return Err(AnalyzeError::SizeMismatch {
-            got_w: width,
-            got_h: height,
-            want_w: cam.width_px,
-            want_h: cam.height_px,
-        });
-    }
-    Ok(())
-}
-
-/// Refuses a mask that is texture or noise (`vision.max_edge_density`) before blob or tag work.
-pub(super) fn check_edges(cell: &Cell, mask: &GreyImage) -> Result<(), AnalyzeError> {
-    let d = crate::vision::blobs::edge_density(mask);
-    let max = cell.vision.max_edge_density;
-    if d > max {
-        return Err(VisionError::Unanalysable(format!(
-            "{:.1} % of neighbouring pixels differ in the threshold mask (at most {:.1} %): texture or noise, not parts",
-            d * 100.0,
-            max * 100.0
-        ))
-        .into());
-    }
-    Ok(())
 }
 
 /// Grows a quad about its centre by `px` pixels along each half-diagonal.
@@ -271,7 +211,7 @@ pub(super) fn analyze_mask(
     let mut outcomes = Vec::with_capacity(blobs.len());
     for (i, b) in blobs.iter().enumerate() {
         if i % 32 == 0 {
-            crate::budget::check("part analysis")?;
+            crate::deadline::check("part analysis")?;
         }
         outcomes.push(if within_tag(cell, b, tag_quads) {
             None
@@ -611,7 +551,7 @@ pub fn analyze_encoded(
     capture: Option<&[f64]>,
 ) -> Result<Analysis, AnalyzeError> {
     let camera_from_plane = cell.camera_from_plane(capture)?;
-    let decoded = super::locate::decode(cell, image_bytes)?;
+    let decoded = decode(cell, image_bytes)?;
     let mut a = analyze(cell, &decoded.image, &camera_from_plane)?;
     a.warnings.splice(0..0, decoded.warnings);
     Ok(a)
@@ -768,7 +708,7 @@ fn touching(
     };
     if let Some(splitter) = &splitter {
         'k: for &k in &ks {
-            crate::budget::check("splitting touching parts")?;
+            crate::deadline::check("splitting touching parts")?;
             let Some(pieces) = splitter.pieces(k)? else {
                 continue;
             };

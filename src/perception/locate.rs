@@ -1,6 +1,8 @@
 //! Tags, tag bundles and parts located in one image: the detector, tag poses and the part analysis.
 
-use super::analysis::{analyze_mask, check_edges, check_size, AnalyzeError, FoundPart, FOREGROUND_MARGIN_PX};
+use super::analysis::{analyze_mask, FoundPart, FOREGROUND_MARGIN_PX};
+use super::error::AnalyzeError;
+use super::input::{check_edges, check_size, decode};
 use crate::config::Cell;
 use crate::geometry::frames::{Camera, Plane, Transform};
 use crate::vision::{threshold, GreyImage};
@@ -93,7 +95,7 @@ pub fn locate(
         } else {
             let seg = threshold::segment(img, v.threshold, v.invert, v.background.as_deref())?;
             check_edges(cell, &seg.mask)?;
-            crate::budget::check("thresholding")?;
+            crate::deadline::check("thresholding")?;
             let t_threshold = ms_since(t0);
             let t = std::time::Instant::now();
             let dets = if cell.tags.search == crate::config::TagSearch::Foreground {
@@ -111,7 +113,7 @@ pub fn locate(
                 detector.detect(img)?
             };
             timings.tags = ms_since(t);
-            crate::budget::check("tag detection")?;
+            crate::deadline::check("tag detection")?;
             let t = std::time::Instant::now();
             let quads: Vec<[[f64; 2]; 4]> = dets.iter().map(|d| d.corners_px).collect();
             let refine = super::analysis::Refine::of(&seg);
@@ -149,7 +151,7 @@ pub fn locate_tags(
         tags: ms_since(t0),
         ..StageTimings::default()
     };
-    crate::budget::check("tag detection")?;
+    crate::deadline::check("tag detection")?;
     finish(
         cell,
         &dets,
@@ -179,42 +181,10 @@ fn finish(
         corner_sigma_px: cell.tags.corner_sigma_px,
         plane_normal_camera: plane_normal,
     };
-    // A tag id is meant to be unique in a cell: copies make any tag target ambiguous.
-    let mut seen = std::collections::BTreeMap::<usize, usize>::new();
-    for d in dets {
-        *seen.entry(d.id).or_default() += 1;
-    }
-    for (id, n) in seen.iter().filter(|(_, n)| **n > 1) {
-        warnings.push(format!(
-            "tag {id} seen {n} times in this image: tag ids are meant to be unique (copies, or a reflection?)"
-        ));
-    }
+    warn_repeated_ids(dets, &mut warnings);
     let mut tags = Vec::with_capacity(dets.len());
     for d in dets {
-        let pose = match cell.tags.size_of(d.id) {
-            None => {
-                warnings.push(format!(
-                    "tag {}: no size configured (tags.sizes or tags.default_size_m); no pose",
-                    d.id
-                ));
-                None
-            }
-            Some(s) => match crate::vision::tags::estimate(&cell.camera, d, s, &cfg) {
-                Ok(p) => {
-                    if p.ambiguous {
-                        warnings.push(format!(
-                            "tag {}: pose ambiguous (error ratio {:.2}, candidates {:.1}° apart)",
-                            d.id, p.ambiguity_ratio, p.candidate_separation_deg
-                        ));
-                    }
-                    Some(p)
-                }
-                Err(e) => {
-                    warnings.push(format!("tag {}: {e}", d.id));
-                    None
-                }
-            },
-        };
+        let pose = tag_pose(cell, d, &cfg, &mut warnings);
         tags.push(LocatedTag {
             id: d.id,
             family: d.family,
@@ -244,22 +214,51 @@ fn finish(
     })
 }
 
-/// Decodes an encoded image with the cell's pixel limit and damage policy (`vision.max_pixels`,
-/// `vision.damaged_images`).
-pub fn decode(cell: &Cell, image_bytes: &[u8]) -> Result<crate::vision::image::Decoded, AnalyzeError> {
-    // The size from the header, before any pixel is decoded: a small file can declare a huge
-    // image, and one the camera cannot have taken is refused at the cost of reading its header.
-    // (Zero and over-the-limit sizes keep their own codes, given by the decoder from the header.)
-    let h = crate::vision::image::read_header(image_bytes)?;
-    let within = h.width > 0 && h.height > 0 && h.width.saturating_mul(h.height) <= cell.vision.max_pixels;
-    if within {
-        super::analysis::check_dims(cell, h.width as usize, h.height as usize)?;
+/// A warning for each tag id seen more than once: a tag id is meant to be unique in a cell, and
+/// copies make any tag target ambiguous.
+fn warn_repeated_ids(dets: &[crate::vision::TagDetection], warnings: &mut Vec<String>) {
+    let mut seen = std::collections::BTreeMap::<usize, usize>::new();
+    for d in dets {
+        *seen.entry(d.id).or_default() += 1;
     }
-    Ok(crate::vision::image::decode_inspected(
-        image_bytes,
-        cell.vision.max_pixels,
-        cell.vision.damaged_images,
-    )?)
+    for (id, n) in seen.iter().filter(|(_, n)| **n > 1) {
+        warnings.push(format!(
+            "tag {id} seen {n} times in this image: tag ids are meant to be unique (copies, or a reflection?)"
+        ));
+    }
+}
+
+/// One detection's pose, with a warning when it has no configured size, is ambiguous or fails.
+fn tag_pose(
+    cell: &Cell,
+    d: &crate::vision::TagDetection,
+    cfg: &crate::vision::tags::PoseConfig,
+    warnings: &mut Vec<String>,
+) -> Option<crate::vision::tags::TagPose> {
+    match cell.tags.size_of(d.id) {
+        None => {
+            warnings.push(format!(
+                "tag {}: no size configured (tags.sizes or tags.default_size_m); no pose",
+                d.id
+            ));
+            None
+        }
+        Some(s) => match crate::vision::tags::estimate(&cell.camera, d, s, cfg) {
+            Ok(p) => {
+                if p.ambiguous {
+                    warnings.push(format!(
+                        "tag {}: pose ambiguous (error ratio {:.2}, candidates {:.1}° apart)",
+                        d.id, p.ambiguity_ratio, p.candidate_separation_deg
+                    ));
+                }
+                Some(p)
+            }
+            Err(e) => {
+                warnings.push(format!("tag {}: {e}", d.id));
+                None
+            }
+        },
+    }
 }
 
 /// Decodes an encoded image (pixel limit, header checks) and locates tags and parts in it; the decode

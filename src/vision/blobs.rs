@@ -120,9 +120,53 @@ pub fn find_blobs_ignoring_holes(
     // Label only the foreground's bounding box: parts cover a small part of a camera image, and the
     // labelling is then several times cheaper. Labels keep their raster order, and every coordinate
     // is shifted back, so the blobs are the same as over the whole mask.
-    let Some((ox, oy, rw, rh)) = foreground_box(mask) else {
+    let Some(window) = foreground_box(mask) else {
         return Ok(Vec::new());
     };
+    let labelled = label_window(mask, window, eight)?;
+    let lab: &[i32] = labelled.labels.data_typed().map_err(backend)?;
+    let (ox, oy) = (labelled.ox, labelled.oy);
+    let mut out = Vec::new();
+    for l in 1..labelled.n {
+        let g = |k: i32| -> Result<i32, VisionError> {
+            labelled.stats.at_2d::<i32>(l, k).copied().map_err(backend)
+        };
+        let (bx, by, bw, bh, area) = (g(0)? + ox, g(1)? + oy, g(2)?, g(3)?, g(4)?);
+        if (area as u32) < min_area_px {
+            continue;
+        }
+        let bbox = [bx, by, bw, bh];
+        let (raw, blob_mask) = component_pixels(lab, &labelled, l, bbox);
+        out.push(blob_of(mask, l, bbox, raw, &blob_mask, min_hole_area_px)?);
+    }
+    out.sort_by(|a, b| {
+        b.area_px
+            .total_cmp(&a.area_px)
+            .then(a.centroid_px[0].total_cmp(&b.centroid_px[0]))
+            .then(a.centroid_px[1].total_cmp(&b.centroid_px[1]))
+    });
+    Ok(out)
+}
+
+/// A window of a mask labelled by OpenCV: the labels, each component's stats (x, y, width, height,
+/// area; in the window), the component count (the background included), the window's origin in the
+/// image and its width.
+struct Labelled {
+    labels: Mat,
+    stats: Mat,
+    n: i32,
+    ox: i32,
+    oy: i32,
+    rw: usize,
+}
+
+/// Labels the window (x, y, width, height) of `mask` with 4- or 8-connectivity; more than
+/// [`MAX_COMPONENTS`] components are texture or noise, refused.
+fn label_window(
+    mask: &GreyImage,
+    (ox, oy, rw, rh): (usize, usize, usize, usize),
+    eight: bool,
+) -> Result<Labelled, VisionError> {
     let full = mask.as_mat()?;
     let src = Mat::roi(
         &full,
@@ -147,88 +191,95 @@ pub fn find_blobs_ignoring_holes(
             n - 1
         )));
     }
-    let lab: &[i32] = labels.data_typed().map_err(backend)?;
-    let (ox, oy) = (ox as i32, oy as i32);
-    let mut out = Vec::new();
-    for l in 1..n {
-        let g = |k: i32| -> Result<i32, VisionError> { stats.at_2d::<i32>(l, k).copied().map_err(backend) };
-        let (bx, by, bw, bh, area) = (g(0)? + ox, g(1)? + oy, g(2)?, g(3)?, g(4)?);
-        if (area as u32) < min_area_px {
-            continue;
-        }
-        let mut raw = [0.0f64; 10];
-        let mut blob_mask = vec![0u8; (bw * bh) as usize];
-        for y in by..by + bh {
-            let ry = (y - oy) as usize;
-            let row = &lab[ry * rw..(ry + 1) * rw];
-            for x in bx..bx + bw {
-                if row[(x - ox) as usize] == l {
-                    let (xf, yf) = (x as f64, y as f64);
-                    let (x2, y2) = (xf * xf, yf * yf);
-                    raw[0] += 1.0;
-                    raw[1] += xf;
-                    raw[2] += yf;
-                    raw[3] += x2;
-                    raw[4] += xf * yf;
-                    raw[5] += y2;
-                    raw[6] += x2 * xf;
-                    raw[7] += x2 * yf;
-                    raw[8] += xf * y2;
-                    raw[9] += y2 * yf;
-                    blob_mask[((y - by) * bw + (x - bx)) as usize] = 255;
-                }
+    Ok(Labelled {
+        labels,
+        stats,
+        n,
+        ox: ox as i32,
+        oy: oy as i32,
+        rw,
+    })
+}
+
+/// Component `l`'s raw moments Σ xᵃ yᵇ (a + b ≤ 3, image coordinates) and its own mask over its box
+/// [x, y, width, height] (image px), from the window's labels `lab`.
+fn component_pixels(lab: &[i32], w: &Labelled, l: i32, [bx, by, bw, bh]: [i32; 4]) -> ([f64; 10], Vec<u8>) {
+    let (ox, oy, rw) = (w.ox, w.oy, w.rw);
+    let mut raw = [0.0f64; 10];
+    let mut blob_mask = vec![0u8; (bw * bh) as usize];
+    for y in by..by + bh {
+        let ry = (y - oy) as usize;
+        let row = &lab[ry * rw..(ry + 1) * rw];
+        for x in bx..bx + bw {
+            if row[(x - ox) as usize] == l {
+                let (xf, yf) = (x as f64, y as f64);
+                let (x2, y2) = (xf * xf, yf * yf);
+                raw[0] += 1.0;
+                raw[1] += xf;
+                raw[2] += yf;
+                raw[3] += x2;
+                raw[4] += xf * yf;
+                raw[5] += y2;
+                raw[6] += x2 * xf;
+                raw[7] += x2 * yf;
+                raw[8] += xf * y2;
+                raw[9] += y2 * yf;
+                blob_mask[((y - by) * bw + (x - bx)) as usize] = 255;
             }
         }
-        let m = Moments::from_raw(raw);
-        let (_, l1, l2) = m.principal();
-        let (_, orientation, _, defined) = crate::geometry::moments::principal_frame(&m);
-        let ambiguous = !defined;
-        let cf = contour_features(&blob_mask, bw, bh, bx, by, min_hole_area_px)?;
-        let (perimeter, rect_w, rect_l, rect_a, holes) = (
-            cf.perimeter,
-            cf.rect_w,
-            cf.rect_l,
-            cf.rect_angle,
-            cf.hole_count as u32,
-        );
-        let diameter = rect_w.hypot(rect_l);
-        out.push(Blob {
-            label: l as u32,
-            area_px: m.m00,
-            centroid_px: [m.m10 / m.m00, m.m01 / m.m00],
-            bbox_px: [bx as u32, by as u32, bw as u32, bh as u32],
-            hu: m.hu(),
-            orientation_rad: orientation,
-            orientation_ambiguous: ambiguous,
-            eccentricity: if l1 > 0.0 {
-                (1.0 - l2 / l1).max(0.0).sqrt()
-            } else {
-                0.0
-            },
-            perimeter_px: perimeter,
-            min_rect_width_px: rect_w,
-            min_rect_length_px: rect_l,
-            min_rect_angle_rad: rect_a,
-            min_aspect_ratio: if rect_l > 0.0 { rect_w / rect_l } else { 1.0 },
-            thinness_p2_a: perimeter * perimeter / m.m00,
-            thinness_d_a: diameter / m.m00,
-            holes,
-            outer_contour_px: cf.outer,
-            hole_contours_px: cf.holes,
-            touches_border: bx == 0
-                || by == 0
-                || bx + bw >= mask.width as i32
-                || by + bh >= mask.height as i32,
-            moments: m,
-        });
     }
-    out.sort_by(|a, b| {
-        b.area_px
-            .total_cmp(&a.area_px)
-            .then(a.centroid_px[0].total_cmp(&b.centroid_px[0]))
-            .then(a.centroid_px[1].total_cmp(&b.centroid_px[1]))
-    });
-    Ok(out)
+    (raw, blob_mask)
+}
+
+/// The blob of component `l` (box [x, y, width, height] in `mask`) from its raw moments and its own
+/// mask: principal axes, contours, minimum-area rectangle and the shape ratios.
+fn blob_of(
+    mask: &GreyImage,
+    l: i32,
+    [bx, by, bw, bh]: [i32; 4],
+    raw: [f64; 10],
+    blob_mask: &[u8],
+    min_hole_area_px: f64,
+) -> Result<Blob, VisionError> {
+    let m = Moments::from_raw(raw);
+    let (_, l1, l2) = m.principal();
+    let (_, orientation, _, defined) = crate::geometry::moments::principal_frame(&m);
+    let ambiguous = !defined;
+    let cf = contour_features(blob_mask, bw, bh, bx, by, min_hole_area_px)?;
+    let (perimeter, rect_w, rect_l, rect_a, holes) = (
+        cf.perimeter,
+        cf.rect_w,
+        cf.rect_l,
+        cf.rect_angle,
+        cf.hole_count as u32,
+    );
+    let diameter = rect_w.hypot(rect_l);
+    Ok(Blob {
+        label: l as u32,
+        area_px: m.m00,
+        centroid_px: [m.m10 / m.m00, m.m01 / m.m00],
+        bbox_px: [bx as u32, by as u32, bw as u32, bh as u32],
+        hu: m.hu(),
+        orientation_rad: orientation,
+        orientation_ambiguous: ambiguous,
+        eccentricity: if l1 > 0.0 {
+            (1.0 - l2 / l1).max(0.0).sqrt()
+        } else {
+            0.0
+        },
+        perimeter_px: perimeter,
+        min_rect_width_px: rect_w,
+        min_rect_length_px: rect_l,
+        min_rect_angle_rad: rect_a,
+        min_aspect_ratio: if rect_l > 0.0 { rect_w / rect_l } else { 1.0 },
+        thinness_p2_a: perimeter * perimeter / m.m00,
+        thinness_d_a: diameter / m.m00,
+        holes,
+        outer_contour_px: cf.outer,
+        hole_contours_px: cf.holes,
+        touches_border: bx == 0 || by == 0 || bx + bw >= mask.width as i32 || by + bh >= mask.height as i32,
+        moments: m,
+    })
 }
 
 struct ContourFeatures {
@@ -255,54 +306,12 @@ fn contour_features(
     oy: i32,
     min_hole_area_px: f64,
 ) -> Result<ContourFeatures, VisionError> {
-    // Pad by one pixel so contours never touch the ROI edge.
-    let (pw, ph) = (w + 2, h + 2);
-    let mut padded = vec![0u8; (pw * ph) as usize];
-    for y in 0..h {
-        let src = &blob[(y * w) as usize..((y + 1) * w) as usize];
-        padded[((y + 1) * pw + 1) as usize..((y + 1) * pw + 1 + w) as usize].copy_from_slice(src);
-    }
-    let m = Mat::new_rows_cols_with_data(ph, pw, &padded).map_err(backend)?;
-    let mut contours: Vector<Vector<Point>> = Vector::new();
-    let mut hierarchy: Vector<opencv::core::Vec4i> = Vector::new();
-    imgproc::find_contours_with_hierarchy(
-        &m,
-        &mut contours,
-        &mut hierarchy,
-        imgproc::RETR_CCOMP,
-        imgproc::CHAIN_APPROX_NONE,
-        Point::new(ox - 1, oy - 1),
-    )
-    .map_err(backend)?;
-    // A blob with more holes than any part (texture, a sieve): its holes are counted, not traced into
-    // the blob, so it costs no more than its outline (and is then recognised as nothing).
-    let trace_holes = hierarchy.len() <= MAX_HOLES + 1;
-    let mut hole_count = 0usize;
-    let mut outer: Option<usize> = None;
-    let mut holes = Vec::new();
-    for (i, hrow) in hierarchy.iter().enumerate() {
-        if hrow[3] < 0 {
-            // Top level: the outer boundary (the largest if several, which 8-connected labels avoid).
-            let better = match outer {
-                None => true,
-                Some(o) => contours.get(i).map_err(backend)?.len() > contours.get(o).map_err(backend)?.len(),
-            };
-            if better {
-                outer = Some(i);
-            }
-        } else {
-            if min_hole_area_px > 0.0 {
-                let c = contours.get(i).map_err(backend)?;
-                if imgproc::contour_area(&c, false).map_err(backend)? < min_hole_area_px {
-                    continue;
-                }
-            }
-            hole_count += 1;
-            if trace_holes {
-                holes.push(to_points(&contours.get(i).map_err(backend)?));
-            }
-        }
-    }
+    let (contours, hierarchy) = trace_contours(blob, w, h, ox, oy)?;
+    let Boundaries {
+        outer,
+        holes,
+        hole_count,
+    } = outer_and_holes(&contours, &hierarchy, min_hole_area_px)?;
     let Some(o) = outer else {
         return Ok(ContourFeatures {
             perimeter: 0.0,
@@ -337,6 +346,88 @@ fn contour_features(
     })
 }
 
+/// Contours of a `w`×`h` blob mask (OpenCV's two-level hierarchy, every point), in image coordinates
+/// (the mask's origin at (`ox`, `oy`)).
+fn trace_contours(
+    blob: &[u8],
+    w: i32,
+    h: i32,
+    ox: i32,
+    oy: i32,
+) -> Result<(Vector<Vector<Point>>, Vector<opencv::core::Vec4i>), VisionError> {
+    // Pad by one pixel so contours never touch the ROI edge.
+    let (pw, ph) = (w + 2, h + 2);
+    let mut padded = vec![0u8; (pw * ph) as usize];
+    for y in 0..h {
+        let src = &blob[(y * w) as usize..((y + 1) * w) as usize];
+        padded[((y + 1) * pw + 1) as usize..((y + 1) * pw + 1 + w) as usize].copy_from_slice(src);
+    }
+    let m = Mat::new_rows_cols_with_data(ph, pw, &padded).map_err(backend)?;
+    let mut contours: Vector<Vector<Point>> = Vector::new();
+    let mut hierarchy: Vector<opencv::core::Vec4i> = Vector::new();
+    imgproc::find_contours_with_hierarchy(
+        &m,
+        &mut contours,
+        &mut hierarchy,
+        imgproc::RETR_CCOMP,
+        imgproc::CHAIN_APPROX_NONE,
+        Point::new(ox - 1, oy - 1),
+    )
+    .map_err(backend)?;
+    Ok((contours, hierarchy))
+}
+
+/// A blob's boundaries among its traced contours: the outer one's index, the holes kept (traced) and
+/// how many holes there are (traced or not).
+struct Boundaries {
+    outer: Option<usize>,
+    holes: Vec<Vec<[f64; 2]>>,
+    hole_count: usize,
+}
+
+/// The outer contour (its index: the longest top-level one) and the holes at least
+/// `min_hole_area_px` in area: traced unless there are more than [`MAX_HOLES`], counted always.
+fn outer_and_holes(
+    contours: &Vector<Vector<Point>>,
+    hierarchy: &Vector<opencv::core::Vec4i>,
+    min_hole_area_px: f64,
+) -> Result<Boundaries, VisionError> {
+    // A blob with more holes than any part (texture, a sieve): its holes are counted, not traced into
+    // the blob, so it costs no more than its outline (and is then recognised as nothing).
+    let trace_holes = hierarchy.len() <= MAX_HOLES + 1;
+    let mut hole_count = 0usize;
+    let mut outer: Option<usize> = None;
+    let mut holes = Vec::new();
+    for (i, hrow) in hierarchy.iter().enumerate() {
+        if hrow[3] < 0 {
+            // Top level: the outer boundary (the largest if several, which 8-connected labels avoid).
+            let better = match outer {
+                None => true,
+                Some(o) => contours.get(i).map_err(backend)?.len() > contours.get(o).map_err(backend)?.len(),
+            };
+            if better {
+                outer = Some(i);
+            }
+        } else {
+            if min_hole_area_px > 0.0 {
+                let c = contours.get(i).map_err(backend)?;
+                if imgproc::contour_area(&c, false).map_err(backend)? < min_hole_area_px {
+                    continue;
+                }
+            }
+            hole_count += 1;
+            if trace_holes {
+                holes.push(to_points(&contours.get(i).map_err(backend)?));
+            }
+        }
+    }
+    Ok(Boundaries {
+        outer,
+        holes,
+        hole_count,
+    })
+}
+
 /// Splits a blob that is touching parts into `k` pieces (distance transform + watershed): the seeds
 /// are the `k` most persistent maxima of the blob's distance transform (see [`Splitter::new`]);
 /// every blob pixel then goes to the seed a flood running down the distance transform reaches it
@@ -362,7 +453,6 @@ impl Splitter {
     /// [`Splitter::pieces`] for each k). None for a blob without a contour or with more holes than
     /// [`MAX_HOLES`] (texture).
     pub fn new(blob: &Blob, eight: bool) -> Result<Option<Splitter>, VisionError> {
-        use std::cmp::Reverse;
         if blob.outer_contour_px.len() < 3 || blob.holes as usize > MAX_HOLES {
             return Ok(None);
         }
@@ -371,52 +461,7 @@ impl Splitter {
         if solidity(&blob.outer_contour_px)? > MAX_SPLIT_SOLIDITY {
             return Ok(None);
         }
-        // The blob re-drawn from its contours in its box, padded by one pixel of background.
-        let [bx, by, bw, bh] = blob.bbox_px;
-        let (pw, ph) = (bw as i32 + 2, bh as i32 + 2);
-        let (ox, oy) = (bx as i32 - 1, by as i32 - 1);
-        let to_vec = |c: &[[f64; 2]]| -> Vector<Point> {
-            c.iter()
-                .map(|p| Point::new(p[0].round() as i32 - ox, p[1].round() as i32 - oy))
-                .collect()
-        };
-        let mut local =
-            Mat::new_rows_cols_with_default(ph, pw, opencv::core::CV_8UC1, opencv::core::Scalar::all(0.0))
-                .map_err(backend)?;
-        let mut outer: Vector<Vector<Point>> = Vector::new();
-        outer.push(to_vec(&blob.outer_contour_px));
-        let fill = |m: &mut Mat, cs: &Vector<Vector<Point>>, v: f64| {
-            imgproc::draw_contours(
-                m,
-                cs,
-                -1,
-                opencv::core::Scalar::all(v),
-                imgproc::FILLED,
-                imgproc::LINE_8,
-                &opencv::core::no_array(),
-                i32::MAX,
-                Point::new(0, 0),
-            )
-            .map_err(backend)
-        };
-        fill(&mut local, &outer, 255.0)?;
-        let holes: Vector<Vector<Point>> = blob.hole_contours_px.iter().map(|h| to_vec(h)).collect();
-        if !holes.is_empty() {
-            // A hole's interior is background; its boundary pixels (on the contour) belong to the blob.
-            fill(&mut local, &holes, 0.0)?;
-            imgproc::draw_contours(
-                &mut local,
-                &holes,
-                -1,
-                opencv::core::Scalar::all(255.0),
-                1,
-                imgproc::LINE_8,
-                &opencv::core::no_array(),
-                i32::MAX,
-                Point::new(0, 0),
-            )
-            .map_err(backend)?;
-        }
+        let (local, ox, oy) = redraw(blob)?;
         let mut dist = Mat::default();
         imgproc::distance_transform(&local, &mut dist, imgproc::DIST_L2, 5, opencv::core::CV_32F)
             .map_err(backend)?;
@@ -427,60 +472,12 @@ impl Splitter {
             .map(|&v| v != 0)
             .collect();
         let d: Vec<f32> = dist.data_typed::<f32>().map_err(backend)?.to_vec();
-        let (w, h) = (pw as usize, ph as usize);
+        let (w, h) = (local.cols() as usize, local.rows() as usize);
         let max = d.iter().copied().fold(0.0f32, f32::max);
         if max <= 1.0 {
             return Ok(None);
         }
-        let neighbours = |i: usize| neighbours4(i, w, h);
-        // Seeds: the k most persistent maxima of the distance transform. Pixels join in decreasing
-        // distance (ties: lower index) with a union-find; where two components meet, the one with the
-        // lower peak dies, its persistence its peak minus the meeting distance; the last one lives for
-        // ever. A part's core is one persistent maximum; the small bumps along a ridge are not.
-        let mut order: Vec<usize> = (0..w * h).filter(|&i| on[i]).collect();
-        order.sort_by(|&a, &b| d[b].total_cmp(&d[a]).then(a.cmp(&b)));
-        // A component's root is its peak: pixels join in decreasing distance, and the root with the
-        // higher peak is the one kept.
-        let mut parent: Vec<usize> = (0..w * h).collect();
-        let mut done = vec![false; w * h];
-        let mut dead: Vec<(f32, usize)> = Vec::new();
-        fn root(parent: &mut [usize], mut i: usize) -> usize {
-            while parent[i] != i {
-                parent[i] = parent[parent[i]];
-                i = parent[i];
-            }
-            i
-        }
-        for &p in &order {
-            done[p] = true;
-            for q in neighbours(p).into_iter().flatten() {
-                if !done[q] {
-                    continue;
-                }
-                let (rp, rq) = (root(&mut parent, p), root(&mut parent, q));
-                if rp == rq {
-                    continue;
-                }
-                // The higher peak survives (ties: the lower peak index).
-                let (keep, die) = if (d[rp], Reverse(rp)) >= (d[rq], Reverse(rq)) {
-                    (rp, rq)
-                } else {
-                    (rq, rp)
-                };
-                if die != p {
-                    dead.push((d[die] - d[p], die));
-                }
-                parent[die] = keep;
-            }
-        }
-        let mut lives: Vec<(f32, usize)> = Vec::new();
-        for &p in &order {
-            if root(&mut parent, p) == p {
-                lives.push((f32::INFINITY, p));
-            }
-        }
-        lives.extend(dead);
-        lives.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        let lives = persistent_maxima(&on, &d, w, h);
         Ok(Some(Splitter {
             w,
             h,
@@ -567,6 +564,103 @@ impl Splitter {
         });
         Ok(Some(pieces))
     }
+}
+
+/// The blob re-drawn from its contours in its box, padded by one pixel of background (holes'
+/// interiors background, their boundary pixels the blob's), and the box's origin in the image.
+fn redraw(blob: &Blob) -> Result<(Mat, i32, i32), VisionError> {
+    let [bx, by, bw, bh] = blob.bbox_px;
+    let (pw, ph) = (bw as i32 + 2, bh as i32 + 2);
+    let (ox, oy) = (bx as i32 - 1, by as i32 - 1);
+    let to_vec = |c: &[[f64; 2]]| -> Vector<Point> {
+        c.iter()
+            .map(|p| Point::new(p[0].round() as i32 - ox, p[1].round() as i32 - oy))
+            .collect()
+    };
+    let mut local =
+        Mat::new_rows_cols_with_default(ph, pw, opencv::core::CV_8UC1, opencv::core::Scalar::all(0.0))
+            .map_err(backend)?;
+    let mut outer: Vector<Vector<Point>> = Vector::new();
+    outer.push(to_vec(&blob.outer_contour_px));
+    let draw = |m: &mut Mat, cs: &Vector<Vector<Point>>, v: f64, thickness: i32| {
+        imgproc::draw_contours(
+            m,
+            cs,
+            -1,
+            opencv::core::Scalar::all(v),
+            thickness,
+            imgproc::LINE_8,
+            &opencv::core::no_array(),
+            i32::MAX,
+            Point::new(0, 0),
+        )
+        .map_err(backend)
+    };
+    draw(&mut local, &outer, 255.0, imgproc::FILLED)?;
+    let holes: Vector<Vector<Point>> = blob.hole_contours_px.iter().map(|h| to_vec(h)).collect();
+    if !holes.is_empty() {
+        // A hole's interior is background; its boundary pixels (on the contour) belong to the blob.
+        draw(&mut local, &holes, 0.0, imgproc::FILLED)?;
+        draw(&mut local, &holes, 255.0, 1)?;
+    }
+    Ok((local, ox, oy))
+}
+
+/// The maxima of the distance transform `d` over the `w`×`h` pixels `on`, by persistence (largest
+/// first; ties: lower pixel index): (persistence, pixel).
+///
+/// Seeds: the k most persistent maxima of the distance transform. Pixels join in decreasing
+/// distance (ties: lower index) with a union-find; where two components meet, the one with the
+/// lower peak dies, its persistence its peak minus the meeting distance; the last one lives for
+/// ever. A part's core is one persistent maximum; the small bumps along a ridge are not.
+fn persistent_maxima(on: &[bool], d: &[f32], w: usize, h: usize) -> Vec<(f32, usize)> {
+    use std::cmp::Reverse;
+    let neighbours = |i: usize| neighbours4(i, w, h);
+    let mut order: Vec<usize> = (0..w * h).filter(|&i| on[i]).collect();
+    order.sort_by(|&a, &b| d[b].total_cmp(&d[a]).then(a.cmp(&b)));
+    // A component's root is its peak: pixels join in decreasing distance, and the root with the
+    // higher peak is the one kept.
+    let mut parent: Vec<usize> = (0..w * h).collect();
+    let mut done = vec![false; w * h];
+    let mut dead: Vec<(f32, usize)> = Vec::new();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for &p in &order {
+        done[p] = true;
+        for q in neighbours(p).into_iter().flatten() {
+            if !done[q] {
+                continue;
+            }
+            let (rp, rq) = (root(&mut parent, p), root(&mut parent, q));
+            if rp == rq {
+                continue;
+            }
+            // The higher peak survives (ties: the lower peak index).
+            let (keep, die) = if (d[rp], Reverse(rp)) >= (d[rq], Reverse(rq)) {
+                (rp, rq)
+            } else {
+                (rq, rp)
+            };
+            if die != p {
+                dead.push((d[die] - d[p], die));
+            }
+            parent[die] = keep;
+        }
+    }
+    let mut lives: Vec<(f32, usize)> = Vec::new();
+    for &p in &order {
+        if root(&mut parent, p) == p {
+            lives.push((f32::INFINITY, p));
+        }
+    }
+    lives.extend(dead);
+    lives.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    lives
 }
 
 /// The 4-neighbours of pixel `i` of a `w`×`h` raster (None beyond the border).

@@ -40,6 +40,17 @@ fn be16(b: &[u8], i: usize) -> Option<u16> {
     b.get(i..i + 2).map(|s| u16::from_be_bytes([s[0], s[1]]))
 }
 
+/// Extensions (lower case) of the image files a folder of images is read for: a folder camera's
+/// replay, a batch set, a folder of calibration views.
+pub const IMAGE_EXTENSIONS: [&str; 8] = ["png", "jpg", "jpeg", "bmp", "pgm", "ppm", "tif", "tiff"];
+
+/// Whether the path's extension (any case) is one of [`IMAGE_EXTENSIONS`].
+pub fn is_image_path(path: &std::path::Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+}
+
 /// The usual file extension of an encoded image (`bin` when the header is not one of ours): how a
 /// recorded or exported image is named.
 pub fn extension_of(bytes: &[u8]) -> &'static str {
@@ -235,8 +246,7 @@ pub struct Decoded {
 /// A camera's raw frame (`genicam` sources store mono8 frames as binary PGM, `P5` with maxval
 /// 255): the pixels after the header, copied — no codec. None for any other PNM (OpenCV reads
 /// those).
-#[doc(hidden)]
-pub fn raw_grey8_pgm(bytes: &[u8]) -> Option<GreyImage> {
+pub(crate) fn raw_grey8_pgm(bytes: &[u8]) -> Option<GreyImage> {
     if bytes.get(1) != Some(&b'5') {
         return None;
     }
@@ -254,8 +264,7 @@ pub fn raw_grey8_pgm(bytes: &[u8]) -> Option<GreyImage> {
 /// with CRC and Adler-32 checks, ~4× faster than OpenCV's libpng path and bit-identical (PNG is lossless and no
 /// colour conversion is involved). Anything else (colour, 16-bit, palette, animation) or any error
 /// returns None and takes the OpenCV path, which also classifies the errors.
-#[doc(hidden)]
-pub fn decode_grey8_png(bytes: &[u8]) -> Option<GreyImage> {
+pub(crate) fn decode_grey8_png(bytes: &[u8]) -> Option<GreyImage> {
     let mut opts = png::DecodeOptions::default();
     opts.set_ignore_crc(false);
     opts.set_ignore_adler32(false);

@@ -264,10 +264,12 @@ struct Frame {
 /// JPEG: the marker chain to `EOI`, and for sequential Huffman scans every MCU's codes.
 pub fn jpeg(b: &[u8]) -> Integrity {
     let mut i = 2;
-    let mut frame: Option<Frame> = None;
-    let mut dc: [Option<Huffman>; 4] = [None, None, None, None];
-    let mut ac: [Option<Huffman>; 4] = [None, None, None, None];
-    let mut restart = 0usize;
+    let mut tables = Tables {
+        frame: None,
+        dc: [None, None, None, None],
+        ac: [None, None, None, None],
+        restart: 0,
+    };
     for _ in 0..MAX_SEGMENTS {
         // Fill bytes before a marker are allowed.
         while b.get(i) == Some(&0xFF) && b.get(i + 1) == Some(&0xFF) {
@@ -302,62 +304,81 @@ pub fn jpeg(b: &[u8]) -> Integrity {
                 format!("JPEG segment at byte {i} runs past the end of the data"),
             );
         }
-        let seg = &b[i + 4..seg_end];
+        i = match tables.segment(m, &b[i + 4..seg_end], b, seg_end) {
+            Ok(next) => next,
+            Err(verdict) => return verdict,
+        };
+    }
+    Integrity::damaged(false, "JPEG has too many segments")
+}
+
+/// What a JPEG's segments have set so far: the frame header, the Huffman tables and the restart
+/// interval.
+struct Tables {
+    frame: Option<Frame>,
+    dc: [Option<Huffman>; 4],
+    ac: [Option<Huffman>; 4],
+    restart: usize,
+}
+
+impl Tables {
+    /// Reads one segment (marker `m`, its payload `seg`, ending at `seg_end` in `b`): where the next
+    /// marker is, or the verdict when the file is damaged.
+    fn segment(&mut self, m: u8, seg: &[u8], b: &[u8], seg_end: usize) -> Result<usize, Integrity> {
         match m {
             0xC0..=0xCF if ![0xC4, 0xC8, 0xCC].contains(&m) => {
                 let Some(f) = parse_frame(seg, m) else {
-                    return Integrity::damaged(false, "JPEG frame header is malformed");
+                    return Err(Integrity::damaged(false, "JPEG frame header is malformed"));
                 };
-                frame = Some(f);
+                self.frame = Some(f);
             }
-            0xC4 if !parse_dht(seg, &mut dc, &mut ac) => {
-                return Integrity::damaged(false, "JPEG Huffman table is malformed");
+            0xC4 if !parse_dht(seg, &mut self.dc, &mut self.ac) => {
+                return Err(Integrity::damaged(false, "JPEG Huffman table is malformed"));
             }
             0xDD if seg.len() < 2 => {
-                return Integrity::damaged(false, "JPEG restart interval is malformed");
+                return Err(Integrity::damaged(false, "JPEG restart interval is malformed"));
             }
-            0xDD => restart = u16::from_be_bytes([seg[0], seg[1]]) as usize,
-            0xDA => {
-                let Some(f) = frame.as_ref() else {
-                    return Integrity::damaged(false, "JPEG scan before its frame header");
-                };
-                let data_start = seg_end;
-                let walked = if f.walk {
-                    walk_scan(f, seg, &b[data_start..], &dc, &ac, restart)
-                } else {
-                    Ok(skip_scan(&b[data_start..]))
-                };
-                match walked {
-                    Ok((used, extraneous)) => {
-                        if extraneous > EXTRANEOUS_TOLERATED_BYTES {
-                            return Integrity::damaged(
-                                false,
-                                format!(
-                                    "JPEG scan holds {extraneous} bytes more than its header's {}×{} image needs",
-                                    f.width, f.height
-                                ),
-                            );
-                        }
-                        i = data_start + used;
-                        continue;
-                    }
-                    Err(Stop::Premature) => {
-                        return Integrity::damaged(
-                            true,
-                            format!(
-                                "JPEG data ends before its header's {}×{} image does (cut file, or a header claiming more than the data holds)",
-                                f.width, f.height
-                            ),
-                        )
-                    }
-                    Err(Stop::Corrupt(r)) => return Integrity::damaged(false, format!("JPEG scan: {r}")),
-                }
-            }
+            0xDD => self.restart = u16::from_be_bytes([seg[0], seg[1]]) as usize,
+            0xDA => return self.scan(seg, b, seg_end),
             _ => {}
         }
-        i = seg_end;
+        Ok(seg_end)
     }
-    Integrity::damaged(false, "JPEG has too many segments")
+
+    /// Walks (or skips) the entropy-coded data of the scan whose header is `sos`, starting at
+    /// `data_start` in `b`: where the marker after it is, or the verdict when the scan is damaged.
+    fn scan(&self, sos: &[u8], b: &[u8], data_start: usize) -> Result<usize, Integrity> {
+        let Some(f) = self.frame.as_ref() else {
+            return Err(Integrity::damaged(false, "JPEG scan before its frame header"));
+        };
+        let walked = if f.walk {
+            walk_scan(f, sos, &b[data_start..], &self.dc, &self.ac, self.restart)
+        } else {
+            Ok(skip_scan(&b[data_start..]))
+        };
+        match walked {
+            Ok((used, extraneous)) => {
+                if extraneous > EXTRANEOUS_TOLERATED_BYTES {
+                    return Err(Integrity::damaged(
+                        false,
+                        format!(
+                            "JPEG scan holds {extraneous} bytes more than its header's {}×{} image needs",
+                            f.width, f.height
+                        ),
+                    ));
+                }
+                Ok(data_start + used)
+            }
+            Err(Stop::Premature) => Err(Integrity::damaged(
+                true,
+                format!(
+                    "JPEG data ends before its header's {}×{} image does (cut file, or a header claiming more than the data holds)",
+                    f.width, f.height
+                ),
+            )),
+            Err(Stop::Corrupt(r)) => Err(Integrity::damaged(false, format!("JPEG scan: {r}"))),
+        }
+    }
 }
 
 fn parse_frame(seg: &[u8], marker: u8) -> Option<Frame> {
@@ -435,6 +456,48 @@ fn walk_scan(
     ac: &[Option<Huffman>; 4],
     restart: usize,
 ) -> Result<(usize, usize), Stop> {
+    let plan = scan_plan(f, sos, dc, ac)?;
+    let mut bits = Bits {
+        b: d,
+        pos: 0,
+        acc: 0,
+        n: 0,
+        stopped: false,
+    };
+    let mut next_rst = 0u8;
+    for m in 0..plan.mcus {
+        if restart > 0 && m > 0 && m % restart == 0 {
+            next_restart(&mut bits, d, next_rst)?;
+            next_rst = (next_rst + 1) & 7;
+        }
+        for &(blocks, dct, act) in &plan.components {
+            for _ in 0..blocks {
+                walk_block(&mut bits, dct, act)?;
+            }
+        }
+    }
+    let unused = bits.align();
+    let (p, skipped) = to_marker(d, bits.pos);
+    if p >= d.len() {
+        return Err(Stop::Premature);
+    }
+    Ok((p, unused + skipped))
+}
+
+/// A scan's components as its MCUs hold them — (blocks per MCU, DC table, AC table) — and its MCU
+/// count.
+struct ScanPlan<'a> {
+    components: Vec<(usize, &'a Huffman, &'a Huffman)>,
+    mcus: usize,
+}
+
+/// The plan of the scan whose header is `sos`, from the frame and the tables defined so far.
+fn scan_plan<'a>(
+    f: &Frame,
+    sos: &[u8],
+    dc: &'a [Option<Huffman>; 4],
+    ac: &'a [Option<Huffman>; 4],
+) -> Result<ScanPlan<'a>, Stop> {
     let corrupt = |s: &str| Stop::Corrupt(s.to_string());
     let ns = *sos.first().ok_or_else(|| corrupt("empty scan header"))? as usize;
     let hmax = f.components.iter().map(|c| c.h).max().unwrap_or(1);
@@ -476,67 +539,60 @@ fn walk_scan(
     } else {
         f.width.div_ceil(8 * hmax) * f.height.div_ceil(8 * vmax)
     };
-    let mut bits = Bits {
-        b: d,
-        pos: 0,
-        acc: 0,
-        n: 0,
-        stopped: false,
-    };
-    let mut next_rst = 0u8;
-    for m in 0..mcus {
-        if restart > 0 && m > 0 && m % restart == 0 {
-            let unused = bits.align();
-            let (q, skipped) = to_marker(d, bits.pos);
-            if unused + skipped > EXTRANEOUS_TOLERATED_BYTES {
-                return Err(corrupt("data before a restart marker that no MCU uses"));
-            }
-            match d.get(q + 1) {
-                Some(&r) if r == 0xD0 + next_rst => {}
-                Some(r) if (0xD0..=0xD7).contains(r) => {
-                    return Err(corrupt("restart markers out of sequence"))
-                }
-                // Another marker, or the end of the data, where the restart marker should be.
-                _ => return Err(Stop::Premature),
-            }
-            bits.pos = q + 2;
-            bits.stopped = false;
-            next_rst = (next_rst + 1) & 7;
-        }
-        for &(blocks, dct, act) in &plan {
-            for _ in 0..blocks {
-                let s = bits.decode(dct)?;
-                if s > 16 {
-                    return Err(corrupt("a DC difference category above 16"));
-                }
-                bits.skip(s as u32)?;
-                let mut k = 1;
-                while k < 64 {
-                    let rs = bits.decode(act)?;
-                    let (r, s) = ((rs >> 4) as usize, (rs & 15) as u32);
-                    if s == 0 {
-                        if r != 15 {
-                            break;
-                        }
-                        k += 16;
-                    } else {
-                        k += r;
-                        bits.skip(s)?;
-                        k += 1;
-                    }
-                }
-                if k > 64 {
-                    return Err(corrupt("a block with more than 64 coefficients"));
-                }
-            }
-        }
-    }
+    Ok(ScanPlan {
+        components: plan,
+        mcus,
+    })
+}
+
+/// Steps over the restart marker due next (`RST` + `next_rst`), which must follow the last MCU's
+/// data with at most [`EXTRANEOUS_TOLERATED_BYTES`] unused bytes between.
+fn next_restart(bits: &mut Bits, d: &[u8], next_rst: u8) -> Result<(), Stop> {
+    let corrupt = |s: &str| Stop::Corrupt(s.to_string());
     let unused = bits.align();
-    let (p, skipped) = to_marker(d, bits.pos);
-    if p >= d.len() {
-        return Err(Stop::Premature);
+    let (q, skipped) = to_marker(d, bits.pos);
+    if unused + skipped > EXTRANEOUS_TOLERATED_BYTES {
+        return Err(corrupt("data before a restart marker that no MCU uses"));
     }
-    Ok((p, unused + skipped))
+    match d.get(q + 1) {
+        Some(&r) if r == 0xD0 + next_rst => {}
+        Some(r) if (0xD0..=0xD7).contains(r) => return Err(corrupt("restart markers out of sequence")),
+        // Another marker, or the end of the data, where the restart marker should be.
+        _ => return Err(Stop::Premature),
+    }
+    bits.pos = q + 2;
+    bits.stopped = false;
+    Ok(())
+}
+
+/// Walks one block's codes: the DC difference, then the AC run/size codes to the end of the block.
+fn walk_block(bits: &mut Bits, dct: &Huffman, act: &Huffman) -> Result<(), Stop> {
+    let s = bits.decode(dct)?;
+    if s > 16 {
+        return Err(Stop::Corrupt("a DC difference category above 16".to_string()));
+    }
+    bits.skip(s as u32)?;
+    let mut k = 1;
+    while k < 64 {
+        let rs = bits.decode(act)?;
+        let (r, s) = ((rs >> 4) as usize, (rs & 15) as u32);
+        if s == 0 {
+            if r != 15 {
+                break;
+            }
+            k += 16;
+        } else {
+            k += r;
+            bits.skip(s)?;
+            k += 1;
+        }
+    }
+    if k > 64 {
+        return Err(Stop::Corrupt(
+            "a block with more than 64 coefficients".to_string(),
+        ));
+    }
+    Ok(())
 }
 
 /// The next marker at or after `p` (its `FF`; `d.len()` when none) and how many data bytes lie before

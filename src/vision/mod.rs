@@ -119,8 +119,7 @@ pub fn decode_grey(bytes: &[u8]) -> Result<GreyImage, VisionError> {
 }
 
 /// OpenCV decode without header checks (callers check first).
-#[doc(hidden)]
-pub fn decode_grey_unchecked(bytes: &[u8]) -> Result<GreyImage, VisionError> {
+pub(crate) fn decode_grey_unchecked(bytes: &[u8]) -> Result<GreyImage, VisionError> {
     if bytes.is_empty() {
         return Err(VisionError::EmptyImage);
     }

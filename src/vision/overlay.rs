@@ -43,19 +43,7 @@ pub fn draw_png_with(
     let mut bgr = Mat::default();
     imgproc::cvt_color_def(&grey, &mut bgr, imgproc::COLOR_GRAY2BGR).map_err(backend)?;
     if let Some(mask) = mask.filter(|m| m.width == img.width && m.height == img.height) {
-        // 35 % orange over the foreground.
-        let mut tinted = Mat::default();
-        let orange = Mat::new_rows_cols_with_default(
-            img.height as i32,
-            img.width as i32,
-            opencv::core::CV_8UC3,
-            Scalar::new(0.0, 140.0, 255.0, 0.0),
-        )
-        .map_err(backend)?;
-        opencv::core::add_weighted_def(&bgr, 0.65, &orange, 0.35, 0.0, &mut tinted).map_err(backend)?;
-        tinted
-            .copy_to_masked(&mut bgr, &mask.as_mat()?)
-            .map_err(backend)?;
+        tint(&mut bgr, mask)?;
     }
     if let Some(text) = header {
         for (colour, thickness) in [(Scalar::all(0.0), 3), (Scalar::all(255.0), 1)] {
@@ -74,59 +62,7 @@ pub fn draw_png_with(
         }
     }
     for m in marks {
-        let color = if m.ok {
-            Scalar::new(0.0, 220.0, 0.0, 0.0)
-        } else {
-            Scalar::new(0.0, 0.0, 255.0, 0.0)
-        };
-        let pts: Vector<Point> = m
-            .contour_px
-            .iter()
-            .map(|p| Point::new(p[0].round() as i32, p[1].round() as i32))
-            .collect();
-        let mut cs: Vector<Vector<Point>> = Vector::new();
-        cs.push(pts);
-        imgproc::polylines(&mut bgr, &cs, true, color, 1, imgproc::LINE_8, 0).map_err(backend)?;
-        let c = Point::new(m.centroid_px[0].round() as i32, m.centroid_px[1].round() as i32);
-        imgproc::circle(
-            &mut bgr,
-            c,
-            3,
-            Scalar::new(255.0, 0.0, 0.0, 0.0),
-            -1,
-            imgproc::LINE_8,
-            0,
-        )
-        .map_err(backend)?;
-        if let Some((a, len)) = m.axis {
-            let e = Point::new(
-                (m.centroid_px[0] + len * a.cos()).round() as i32,
-                (m.centroid_px[1] + len * a.sin()).round() as i32,
-            );
-            imgproc::arrowed_line(
-                &mut bgr,
-                c,
-                e,
-                Scalar::new(0.0, 200.0, 255.0, 0.0),
-                2,
-                imgproc::LINE_8,
-                0,
-                0.2,
-            )
-            .map_err(backend)?;
-        }
-        imgproc::put_text(
-            &mut bgr,
-            &m.label,
-            Point::new(c.x + 6, c.y - 6),
-            imgproc::FONT_HERSHEY_SIMPLEX,
-            0.45,
-            color,
-            1,
-            imgproc::LINE_8,
-            false,
-        )
-        .map_err(backend)?;
+        draw_mark(&mut bgr, m)?;
     }
     if img.width > max_width_px.max(1) {
         let f = max_width_px.max(1) as f64 / img.width as f64;
@@ -145,4 +81,77 @@ pub fn draw_png_with(
     let mut out = Vector::<u8>::new();
     opencv::imgcodecs::imencode(".png", &bgr, &mut out, &Vector::new()).map_err(backend)?;
     Ok(out.as_slice().to_vec())
+}
+
+/// Tints the foreground of `mask` (the image's size) 35 % orange.
+fn tint(bgr: &mut Mat, mask: &GreyImage) -> Result<(), VisionError> {
+    let mut tinted = Mat::default();
+    let orange = Mat::new_rows_cols_with_default(
+        mask.height as i32,
+        mask.width as i32,
+        opencv::core::CV_8UC3,
+        Scalar::new(0.0, 140.0, 255.0, 0.0),
+    )
+    .map_err(backend)?;
+    opencv::core::add_weighted_def(&*bgr, 0.65, &orange, 0.35, 0.0, &mut tinted).map_err(backend)?;
+    tinted.copy_to_masked(bgr, &mask.as_mat()?).map_err(backend)?;
+    Ok(())
+}
+
+/// One mark: its contour (green when recognised, red when not), centroid, axis arrow and label.
+fn draw_mark(bgr: &mut Mat, m: &Mark) -> Result<(), VisionError> {
+    let color = if m.ok {
+        Scalar::new(0.0, 220.0, 0.0, 0.0)
+    } else {
+        Scalar::new(0.0, 0.0, 255.0, 0.0)
+    };
+    let pts: Vector<Point> = m
+        .contour_px
+        .iter()
+        .map(|p| Point::new(p[0].round() as i32, p[1].round() as i32))
+        .collect();
+    let mut cs: Vector<Vector<Point>> = Vector::new();
+    cs.push(pts);
+    imgproc::polylines(bgr, &cs, true, color, 1, imgproc::LINE_8, 0).map_err(backend)?;
+    let c = Point::new(m.centroid_px[0].round() as i32, m.centroid_px[1].round() as i32);
+    imgproc::circle(
+        bgr,
+        c,
+        3,
+        Scalar::new(255.0, 0.0, 0.0, 0.0),
+        -1,
+        imgproc::LINE_8,
+        0,
+    )
+    .map_err(backend)?;
+    if let Some((a, len)) = m.axis {
+        let e = Point::new(
+            (m.centroid_px[0] + len * a.cos()).round() as i32,
+            (m.centroid_px[1] + len * a.sin()).round() as i32,
+        );
+        imgproc::arrowed_line(
+            bgr,
+            c,
+            e,
+            Scalar::new(0.0, 200.0, 255.0, 0.0),
+            2,
+            imgproc::LINE_8,
+            0,
+            0.2,
+        )
+        .map_err(backend)?;
+    }
+    imgproc::put_text(
+        bgr,
+        &m.label,
+        Point::new(c.x + 6, c.y - 6),
+        imgproc::FONT_HERSHEY_SIMPLEX,
+        0.45,
+        color,
+        1,
+        imgproc::LINE_8,
+        false,
+    )
+    .map_err(backend)?;
+    Ok(())
 }

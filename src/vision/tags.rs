@@ -197,7 +197,41 @@ pub fn estimate(
         )));
     }
     let obj = tag_corners(tag_size_m);
-    // Undistorted normalised corners, in IPPE_SQUARE order (top-left, top-right, bottom-right, bottom-left).
+    let norm = normalised_corners(cam, det)?;
+    let cands = ippe_candidates(cam, det, &obj, &norm)?;
+    let choice = choose(&cands, cfg);
+    let (tf, err) = cands[choice.index];
+    let j = jacobian(cam, &tf, &obj);
+    let sigma = cfg.corner_sigma_px.unwrap_or_else(|| {
+        // 8 residuals − 6 parameters = 2 degrees of freedom.
+        (4.0 * err * err * 2.0 / 2.0).sqrt().max(0.01)
+    });
+    let (cov, rotation_sigma_rad, position_sigma_m) = covariance(&j, sigma);
+    Ok(TagPose {
+        id: det.id,
+        tag_size_m,
+        camera_from_tag: tf,
+        reprojection_px: err,
+        ambiguity_ratio: choice.ratio,
+        candidate_separation_deg: choice.separation_deg,
+        ambiguous: choice.ambiguous,
+        chosen_by: choice.by,
+        candidates: cands
+            .iter()
+            .map(|(t, e)| Candidate {
+                camera_from_tag: *t,
+                reprojection_px: *e,
+            })
+            .collect(),
+        corner_sigma_px: sigma,
+        covariance: cov,
+        position_sigma_m,
+        rotation_sigma_rad,
+    })
+}
+
+/// The detection's corners undistorted and normalised (the library's order).
+fn normalised_corners(cam: &CameraModel, det: &TagDetection) -> Result<[[f64; 2]; 4], VisionError> {
     let mut norm = [[0.0; 2]; 4];
     for (k, c) in det.corners_px.iter().enumerate() {
         let n = cam
@@ -205,6 +239,21 @@ pub fn estimate(
             .map_err(|e| VisionError::BadArgument(format!("corner {k}: {e}")))?;
         norm[k] = [n.x, n.y];
     }
+    Ok(norm)
+}
+
+/// Pose candidates with their reprojection RMS (px), best first.
+type Candidates = Vec<(Transform<Camera, Tag>, f64)>;
+
+/// IPPE's candidate poses in front of the camera, from the tag's corners `obj` and the detection's
+/// normalised corners `norm`; none in front is an error.
+fn ippe_candidates(
+    cam: &CameraModel,
+    det: &TagDetection,
+    obj: &[Vector3<f64>; 4],
+    norm: &[[f64; 2]; 4],
+) -> Result<Candidates, VisionError> {
+    // IPPE_SQUARE order (top-left, top-right, bottom-right, bottom-left).
     let order = [3usize, 2, 1, 0];
     let op: Vector<Point3d> = order
         .iter()
@@ -234,7 +283,7 @@ pub fn estimate(
     )
     .map_err(backend)?;
     let px: Vec<[f64; 2]> = det.corners_px.to_vec();
-    let mut cands: Vec<(Transform<Camera, Tag>, f64)> = Vec::new();
+    let mut cands: Candidates = Vec::new();
     for (rv, tv) in rvecs.iter().zip(tvecs.iter()) {
         let r: Vec<f64> = (0..3)
             .map(|i| rv.at::<f64>(i).copied())
@@ -250,7 +299,7 @@ pub fn estimate(
         if tf.translation().z <= 0.0 {
             continue;
         }
-        let e = rms_reprojection(cam, &tf, &obj, &px);
+        let e = rms_reprojection(cam, &tf, obj, &px);
         cands.push((tf, e));
     }
     if cands.is_empty() {
@@ -260,6 +309,23 @@ pub fn estimate(
         )));
     }
     cands.sort_by(|a, b| a.1.total_cmp(&b.1));
+    Ok(cands)
+}
+
+/// Which candidate is reported, by which rule, and how ambiguous the choice is.
+struct Choice {
+    index: usize,
+    by: ChosenBy,
+    /// Best error over second best (0 with one candidate).
+    ratio: f64,
+    /// Rotation between the two best (degrees; infinite with one candidate).
+    separation_deg: f64,
+    ambiguous: bool,
+}
+
+/// The candidate to report (`cands` best first): the lower error, unless the two are ambiguous and
+/// the plane prior decides (one within 10° of the plane normal, the other not).
+fn choose(cands: &[(Transform<Camera, Tag>, f64)], cfg: &PoseConfig) -> Choice {
     let ratio = if cands.len() > 1 {
         cands[0].1 / cands[1].1.max(1e-300)
     } else {
@@ -290,34 +356,13 @@ pub fn estimate(
             }
         }
     }
-    let (tf, err) = cands[chosen];
-    let j = jacobian(cam, &tf, &obj);
-    let sigma = cfg.corner_sigma_px.unwrap_or_else(|| {
-        // 8 residuals − 6 parameters = 2 degrees of freedom.
-        (4.0 * err * err * 2.0 / 2.0).sqrt().max(0.01)
-    });
-    let (cov, rotation_sigma_rad, position_sigma_m) = covariance(&j, sigma);
-    Ok(TagPose {
-        id: det.id,
-        tag_size_m,
-        camera_from_tag: tf,
-        reprojection_px: err,
-        ambiguity_ratio: ratio,
-        candidate_separation_deg: separation_deg,
+    Choice {
+        index: chosen,
+        by: chosen_by,
+        ratio,
+        separation_deg,
         ambiguous,
-        chosen_by,
-        candidates: cands
-            .iter()
-            .map(|(t, e)| Candidate {
-                camera_from_tag: *t,
-                reprojection_px: *e,
-            })
-            .collect(),
-        corner_sigma_px: sigma,
-        covariance: cov,
-        position_sigma_m,
-        rotation_sigma_rad,
-    })
+    }
 }
 
 /// Squared Mahalanobis distance of `truth` from the estimate under its covariance.
@@ -356,33 +401,90 @@ pub fn estimate_bundle(
     bundle: &Bundle,
     cfg: &PoseConfig,
 ) -> Result<Option<BundlePose>, VisionError> {
-    let mut obj: Vec<Vector3<f64>> = Vec::new();
-    let mut img: Vec<[f64; 2]> = Vec::new();
-    let mut norm: Vec<[f64; 2]> = Vec::new();
-    let mut best: Option<(f64, Transform<Camera, crate::geometry::frames::Any>)> = None;
-    let mut used = Vec::new();
+    let BundleCorners {
+        obj,
+        img,
+        norm,
+        best,
+        mut used,
+    } = bundle_corners(cam, dets, bundle, cfg)?;
+    let Some((_, init)) = best else { return Ok(None) };
+    let tf = bundle_pnp(&init, &obj, &norm)?;
+    let err = rms_reprojection(cam, &tf, &obj, &img);
+    let j = jacobian(cam, &tf, &obj);
+    let dof = (2 * obj.len()).saturating_sub(6).max(1) as f64;
+    let sigma = cfg
+        .corner_sigma_px
+        .unwrap_or_else(|| (obj.len() as f64 * err * err / dof).sqrt().max(0.01));
+    let (cov, rotation_sigma_rad, position_sigma_m) = covariance(&j, sigma);
+    used.sort_unstable();
+    Ok(Some(BundlePose {
+        name: bundle.name.clone(),
+        tag_ids: used,
+        camera_from_bundle: tf.identify_src(),
+        reprojection_px: err,
+        covariance: cov,
+        position_sigma_m,
+        rotation_sigma_rad,
+    }))
+}
+
+/// The corners of a bundle's detected tags: in the bundle frame (`obj`), in the image (`img`, px)
+/// and undistorted-normalised (`norm`); the best single-tag pose of the bundle (reprojection px,
+/// `camera_from_bundle`) and the tags used, in the bundle's order.
+struct BundleCorners {
+    obj: Vec<Vector3<f64>>,
+    img: Vec<[f64; 2]>,
+    norm: Vec<[f64; 2]>,
+    best: Option<(f64, Transform<Camera, crate::geometry::frames::Any>)>,
+    used: Vec<usize>,
+}
+
+/// Collects the corners of the bundle's tags among `dets`, and its pose from each tag alone.
+fn bundle_corners(
+    cam: &CameraModel,
+    dets: &[TagDetection],
+    bundle: &Bundle,
+    cfg: &PoseConfig,
+) -> Result<BundleCorners, VisionError> {
+    let mut c = BundleCorners {
+        obj: Vec::new(),
+        img: Vec::new(),
+        norm: Vec::new(),
+        best: None,
+        used: Vec::new(),
+    };
     for (id, size, bundle_from_tag) in &bundle.tags {
         let Some(d) = dets.iter().find(|d| d.id == *id) else {
             continue;
         };
-        used.push(*id);
+        c.used.push(*id);
         for (k, o) in tag_corners(*size).iter().enumerate() {
-            obj.push(bundle_from_tag.transform_point(o));
-            img.push(d.corners_px[k]);
+            c.obj.push(bundle_from_tag.transform_point(o));
+            c.img.push(d.corners_px[k]);
             let n = cam
                 .undistort_normalized(Vector2::new(d.corners_px[k][0], d.corners_px[k][1]))
                 .map_err(|e| VisionError::BadArgument(e.to_string()))?;
-            norm.push([n.x, n.y]);
+            c.norm.push([n.x, n.y]);
         }
         if let Ok(p) = estimate(cam, d, *size, cfg) {
             let camera_from_bundle: Transform<Camera, crate::geometry::frames::Any> =
                 p.camera_from_tag * bundle_from_tag.inverse();
-            if best.as_ref().is_none_or(|b| p.reprojection_px < b.0) {
-                best = Some((p.reprojection_px, camera_from_bundle));
+            if c.best.as_ref().is_none_or(|b| p.reprojection_px < b.0) {
+                c.best = Some((p.reprojection_px, camera_from_bundle));
             }
         }
     }
-    let Some((_, init)) = best else { return Ok(None) };
+    Ok(c)
+}
+
+/// The bundle's pose from all its corners (`obj` in the bundle frame, `norm` undistorted and
+/// normalised): iterative PnP started from `init`.
+fn bundle_pnp(
+    init: &Transform<Camera, crate::geometry::frames::Any>,
+    obj: &[Vector3<f64>],
+    norm: &[[f64; 2]],
+) -> Result<Transform<Camera, Tag>, VisionError> {
     let op: Vector<Point3d> = obj.iter().map(|o| Point3d::new(o.x, o.y, o.z)).collect();
     let ip: Vector<Point2d> = norm.iter().map(|n| Point2d::new(n[0], n[1])).collect();
     let k_id =
@@ -411,27 +513,10 @@ pub fn estimate_bundle(
     let g = |m: &Mat, i: i32| m.at::<f64>(i).copied().map_err(backend);
     let rot = matrix_from_rotvec([g(&rvec, 0)?, g(&rvec, 1)?, g(&rvec, 2)?])
         .map_err(|e| VisionError::BadArgument(e.to_string()))?;
-    let tf = Transform::<Camera, Tag>::from_parts_unchecked(
+    Ok(Transform::<Camera, Tag>::from_parts_unchecked(
         rot,
         Vector3::new(g(&tvec, 0)?, g(&tvec, 1)?, g(&tvec, 2)?),
-    );
-    let err = rms_reprojection(cam, &tf, &obj, &img);
-    let j = jacobian(cam, &tf, &obj);
-    let dof = (2 * obj.len()).saturating_sub(6).max(1) as f64;
-    let sigma = cfg
-        .corner_sigma_px
-        .unwrap_or_else(|| (obj.len() as f64 * err * err / dof).sqrt().max(0.01));
-    let (cov, rotation_sigma_rad, position_sigma_m) = covariance(&j, sigma);
-    used.sort_unstable();
-    Ok(Some(BundlePose {
-        name: bundle.name.clone(),
-        tag_ids: used,
-        camera_from_bundle: tf.identify_src(),
-        reprojection_px: err,
-        covariance: cov,
-        position_sigma_m,
-        rotation_sigma_rad,
-    }))
+    ))
 }
 
 /// The joint pose of a bundle.

@@ -199,31 +199,55 @@ fn canny_thresholds(img: &GreyImage) -> Result<((f64, f64), GreyImage), VisionEr
 /// deviation of image − table), each grown back by one pixel over the edge band. A part's hole is a
 /// region at the table's level, so it stays a hole.
 pub fn edge_regions(img: &GreyImage, radius_px: u32, invert: bool) -> Result<GreyImage, VisionError> {
-    use opencv::core::{Point, Size, BORDER_CONSTANT};
+    use opencv::core::{Point, Size};
     let ((low, high), blurred) = canny_thresholds(img)?;
     let mut edges = Mat::default();
     imgproc::canny(&blurred.as_mat()?, &mut edges, low, high, 3, true).map_err(backend)?;
     let k3 = imgproc::get_structuring_element(imgproc::MORPH_RECT, Size::new(3, 3), Point::new(-1, -1))
         .map_err(backend)?;
     let border = imgproc::morphology_default_border_value().map_err(backend)?;
-    let mut closed = Mat::default();
-    imgproc::dilate(
-        &edges,
-        &mut closed,
-        &k3,
-        Point::new(-1, -1),
-        1,
-        BORDER_CONSTANT,
-        border,
-    )
-    .map_err(backend)?;
+    let closed = dilate_once(&edges, &k3, border)?;
     let mut free = Mat::default();
     opencv::core::bitwise_not_def(&closed, &mut free).map_err(backend)?;
+    let (labels, stats, n) = regions_between(&free)?;
+    use opencv::core::MatTraitConstManual;
+    let lab: &[i32] = labels.data_typed().map_err(backend)?;
+    let (diff, min_contrast) = contrast_to_table(img, radius_px, invert)?;
+    let keep = kept_regions(lab, &stats, n, &diff, min_contrast, (img.width, img.height))?;
+    let regions: Vec<u8> = lab
+        .iter()
+        .map(|&l| if keep[l as usize] { 255 } else { 0 })
+        .collect();
+    let regions = GreyImage {
+        width: img.width,
+        height: img.height,
+        data: regions,
+    };
+    // Grown back over the dilated edge band.
+    let grown = dilate_once(&regions.as_mat()?, &k3, border)?;
+    mat_to_grey_pub(&grown)
+}
+
+/// One dilation of `src` by the structuring element `k3`, constant `border` outside.
+fn dilate_once(
+    src: &impl opencv::core::ToInputArray,
+    k3: &Mat,
+    border: opencv::core::Scalar,
+) -> Result<Mat, VisionError> {
+    use opencv::core::{Point, BORDER_CONSTANT};
+    let mut out = Mat::default();
+    imgproc::dilate(src, &mut out, k3, Point::new(-1, -1), 1, BORDER_CONSTANT, border).map_err(backend)?;
+    Ok(out)
+}
+
+/// The 4-connected regions of `free` (the pixels off the edges): labels, stats and the count (the
+/// edges' label 0 included); more than [`super::blobs::MAX_COMPONENTS`] are refused.
+fn regions_between(free: &Mat) -> Result<(Mat, Mat, i32), VisionError> {
     let mut labels = Mat::default();
     let mut stats = Mat::default();
     let mut cents = Mat::default();
     let n = imgproc::connected_components_with_stats(
-        &free,
+        free,
         &mut labels,
         &mut stats,
         &mut cents,
@@ -238,8 +262,12 @@ pub fn edge_regions(img: &GreyImage, radius_px: u32, invert: bool) -> Result<Gre
             super::blobs::MAX_COMPONENTS
         )));
     }
-    use opencv::core::{MatTraitConst, MatTraitConstManual};
-    let lab: &[i32] = labels.data_typed().map_err(backend)?;
+    Ok((labels, stats, n))
+}
+
+/// Each pixel's signed contrast to the local table level toward the parts' side, and the contrast a
+/// region needs: max(6, 4 σ) with σ the noise (the median absolute deviation of that contrast).
+fn contrast_to_table(img: &GreyImage, radius_px: u32, invert: bool) -> Result<(Vec<f32>, f64), VisionError> {
     let table = background(img, radius_px, invert)?;
     // Signed contrast toward the parts' side, per pixel.
     let sign = if invert { -1.0 } else { 1.0 };
@@ -253,10 +281,23 @@ pub fn edge_regions(img: &GreyImage, radius_px: u32, invert: bool) -> Result<Gre
     let dev: Vec<f32> = diff.iter().map(|d| (d - med).abs()).collect();
     let sigma = 1.4826 * quantile(&dev, 0.5) as f64;
     let min_contrast = (4.0 * sigma).max(6.0);
-    let (w, h) = (img.width, img.height);
+    Ok((diff, min_contrast))
+}
+
+/// Which of the `n` regions (labels `lab`, stats) are kept: clear of the image border (`w`×`h`) and
+/// with a mean contrast above `min_contrast`.
+fn kept_regions(
+    lab: &[i32],
+    stats: &Mat,
+    n: i32,
+    diff: &[f32],
+    min_contrast: f64,
+    (w, h): (usize, usize),
+) -> Result<Vec<bool>, VisionError> {
+    use opencv::core::MatTraitConst;
     let mut sum = vec![0.0f64; n as usize];
     let mut count = vec![0u64; n as usize];
-    for (l, d) in lab.iter().zip(&diff) {
+    for (l, d) in lab.iter().zip(diff) {
         sum[*l as usize] += *d as f64;
         count[*l as usize] += 1;
     }
@@ -268,28 +309,7 @@ pub fn edge_regions(img: &GreyImage, radius_px: u32, invert: bool) -> Result<Gre
         let c = count[l as usize].max(1) as f64;
         keep[l as usize] = !on_border && sum[l as usize] / c > min_contrast;
     }
-    let regions: Vec<u8> = lab
-        .iter()
-        .map(|&l| if keep[l as usize] { 255 } else { 0 })
-        .collect();
-    let regions = GreyImage {
-        width: w,
-        height: h,
-        data: regions,
-    };
-    // Grown back over the dilated edge band.
-    let mut grown = Mat::default();
-    imgproc::dilate(
-        &regions.as_mat()?,
-        &mut grown,
-        &k3,
-        Point::new(-1, -1),
-        1,
-        BORDER_CONSTANT,
-        border,
-    )
-    .map_err(backend)?;
-    mat_to_grey_pub(&grown)
+    Ok(keep)
 }
 
 /// `img` minus its illumination estimate, the estimate's mean added back (clamped to 0–255).

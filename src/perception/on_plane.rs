@@ -8,7 +8,7 @@ use crate::geometry::frames::{Camera, Object, Plane, Transform};
 pub const PART_PIXEL_SIGMA: f64 = 0.1;
 
 /// A tagged object's pose from its tag's corners and the work plane.
-pub struct FlatPose {
+pub struct PlanePose {
     pub camera_from_object: Transform<Camera, Object>,
     pub position_sigma_m: f64,
     pub rotation_sigma_rad: f64,
@@ -30,7 +30,7 @@ pub fn fuse_with_silhouette(
     cell: &Cell,
     located: &super::Located,
     object: &str,
-    fp: &FlatPose,
+    fp: &PlanePose,
 ) -> Option<(Transform<Camera, Object>, f64, f64)> {
     let part = cell.parts.get(object)?;
     let wrap = crate::geometry::frames::wrap_pi;
@@ -93,7 +93,7 @@ pub fn tag_on_plane(
     size_m: f64,
     obj: &crate::config::TaggedObject,
     thickness_m: f64,
-) -> Option<Result<FlatPose, f64>> {
+) -> Option<Result<PlanePose, f64>> {
     let oft = &obj.object_from_tag;
     if (oft.rotation()[(2, 2)] - 1.0).abs() > 1e-9 {
         return None;
@@ -145,7 +145,7 @@ pub fn tag_on_plane(
     let f = cell.camera.fx_px.min(cell.camera.fy_px);
     let sigma_px = cell.tags.corner_sigma_px.unwrap_or(0.1);
     let sp = sigma_px * z / f;
-    Some(Ok(FlatPose {
+    Some(Ok(PlanePose {
         camera_from_object,
         position_sigma_m: sp * std::f64::consts::SQRT_2 / 2.0,
         rotation_sigma_rad: sp / r2.sqrt().max(1e-9),

@@ -8,8 +8,8 @@
 //! them, with the same checks as a posted image.
 
 mod genicam;
-#[doc(hidden)]
-pub use genicam::{bayer_to_grey, pgm};
+#[cfg(feature = "testing")]
+pub(crate) use genicam::{bayer_to_grey, pgm};
 
 use crate::config::cameras::{CameraSource, SourceKind, Trigger};
 use crate::error::ErrorCode;
@@ -348,19 +348,11 @@ impl Backoff {
     }
 }
 
-/// Image files a folder camera replays (by extension).
-const IMAGE_EXTENSIONS: [&str; 8] = ["png", "jpg", "jpeg", "bmp", "pgm", "ppm", "tif", "tiff"];
-
-/// The image files of a folder, sorted by name.
+/// The image files of a folder ([`crate::vision::image::IMAGE_EXTENSIONS`]), sorted by name.
 fn folder_images(dir: &std::path::Path) -> std::io::Result<Vec<std::path::PathBuf>> {
     let mut v: Vec<_> = std::fs::read_dir(dir)?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.is_file()
-                && p.extension()
-                    .and_then(|e| e.to_str())
-                    .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
-        })
+        .filter(|p| p.is_file() && crate::vision::image::is_image_path(p))
         .collect();
     v.sort();
     Ok(v)

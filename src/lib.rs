@@ -4,8 +4,10 @@
 //!
 //! # Floors
 //! Each module uses only the modules on the floors below it (checked by `tests/architecture.rs`):
-//! `error`, `budget`, `geometry` → `vision` → `parts` → `kinematics`, `fuzzy`, `calibrate` → `config` →
-//! `perception` → `pick` → `sim`, `sources` (camera sources) → `api` (the JSON contract) → the shells `http` and `cli`.
+//! `error`, `deadline`, `geometry` → `vision` → `parts` → `kinematics`, `fuzzy`, `calibrate` → `config` →
+//! `perception` → `pick` → `sim`, `cameras` (camera sources), `journal` → `api` (the JSON contract and
+//! the use cases without a running service) → `service` (the running service: state, pool, PLC flow,
+//! the pick use case) → the protocol leaves `http` and `modbus` → the shell `cli`.
 //!
 //! # Conventions
 //! - Geometry is `f64`, metres and radians inside; degrees only in fields named `_deg`.
@@ -19,19 +21,23 @@
 //! - DH is the book's standard DH unless a robot file says `modified_dh`.
 
 pub mod api;
-pub mod budget;
 pub mod calibrate;
+pub mod cameras;
 pub mod cli;
 pub mod config;
+pub mod deadline;
 pub mod error;
 pub mod fuzzy;
 pub mod geometry;
 pub mod http;
 pub mod journal;
 pub mod kinematics;
+pub mod modbus;
 pub mod parts;
 pub mod perception;
 pub mod pick;
+pub mod service;
 pub mod sim;
-pub mod sources;
+#[cfg(feature = "testing")]
+pub mod testing;
 pub mod vision;

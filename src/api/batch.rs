@@ -96,8 +96,6 @@ pub struct BatchSet {
     pub items: Vec<Item>,
 }
 
-const IMAGE_EXTENSIONS: [&str; 8] = ["png", "jpg", "jpeg", "bmp", "pgm", "ppm", "tif", "tiff"];
-
 /// Reads a set folder: its images in name order, their sidecars and `set.toml`.
 pub fn load_set(dir: &Path, cell: Option<&Path>) -> Result<BatchSet, Error> {
     let toml_path = dir.join("set.toml");
@@ -121,12 +119,7 @@ pub fn load_set(dir: &Path, cell: Option<&Path>) -> Result<BatchSet, Error> {
         .filter_map(|e| e.ok())
         .filter(|e| e.path().is_file())
         .filter_map(|e| e.file_name().to_str().map(str::to_string))
-        .filter(|n| {
-            Path::new(n)
-                .extension()
-                .and_then(|x| x.to_str())
-                .is_some_and(|x| IMAGE_EXTENSIONS.contains(&x.to_ascii_lowercase().as_str()))
-        })
+        .filter(|n| crate::vision::image::is_image_path(Path::new(n)))
         .collect();
     names.sort();
     if names.is_empty() {
@@ -285,7 +278,8 @@ pub struct Line {
 /// A recognised part is matched to the true part whose centroid is within this many pixels.
 const MATCH_PX: f64 = 12.0;
 
-/// Plans one image and compares it with its truth.
+/// Plans one image and compares it with its truth: its expectation, its plan (or the error that
+/// ends the line), the plan against a recorded answer and the truth, then the tolerances.
 fn evaluate(
     cell: &Cell,
     det: &mut crate::vision::TagDetector,
@@ -306,46 +300,72 @@ fn evaluate(
         .unwrap_or_else(|| "OK".into());
     let mut line = Line::empty(&item.name, "", &expected);
     line.failures.extend(sidecar_error);
-    let side_req = truth.as_ref().and_then(|t| t.request.clone());
     // Read once: the plan and the recognition check both work on these bytes.
     let bytes = std::fs::read(&item.image).map_err(|e| bad(format!("{}: {e}", item.name)));
-    let outcome = (|| -> Result<crate::pick::PickPlan, Error> {
-        let bytes = bytes
-            .as_ref()
-            .map_err(|e| Error::new(e.code, e.message.clone()))?;
-        let fields = super::PickFields {
-            current_deg: current_deg(item, truth.as_ref()),
-            target: item
-                .spec
-                .target
-                .clone()
-                .or_else(|| side_req.as_ref().and_then(|r| r.target.clone())),
-            camera: None,
-            overlay: None,
-        };
-        let request = super::pick_request(cell, &fields)?;
-        Ok(crate::pick::plan_encoded(cell, det, bytes, &request)?)
-    })();
-    let plan = match outcome {
+    let plan = match plan_item(cell, det, item, truth.as_ref(), &bytes) {
         Ok(p) => p,
-        Err(e) => {
-            line.status = e.code.as_str().to_string();
-            line.message = Some(e.message);
-            line.pass = line.status == expected && line.failures.is_empty();
-            if line.status != expected {
-                line.failures
-                    .push(format!("status {} (expected {expected})", line.status));
-            }
-            return line;
-        }
+        Err(e) => return error_line(line, e),
     };
-    line.status = super::status_name(plan.status).to_string();
-    if line.status != expected {
+    plan_fields(&mut line, &plan, timings);
+    if let Some(r) = &recorded {
+        compare_recorded(&mut line, r, &plan);
+    }
+    if let Some(truth) = &truth {
+        compare_hand(cell, &plan, truth, &mut line);
+        if let Ok(bytes) = &bytes {
+            line.recognition = recognition(cell, bytes, truth, plan.capture_joints.as_deref());
+        }
+    }
+    judge(&mut line, tol);
+    line
+}
+
+/// Plans an item's bytes as `/v1/pick` would, with its request from set.toml or the sidecar.
+fn plan_item(
+    cell: &Cell,
+    det: &mut crate::vision::TagDetector,
+    item: &Item,
+    truth: Option<&Sidecar>,
+    bytes: &Result<Vec<u8>, Error>,
+) -> Result<crate::pick::PickPlan, Error> {
+    let bytes = bytes
+        .as_ref()
+        .map_err(|e| Error::new(e.code, e.message.clone()))?;
+    let side_req = truth.and_then(|t| t.request.as_ref());
+    let fields = super::PickFields {
+        current_deg: current_deg(item, truth),
+        target: item
+            .spec
+            .target
+            .clone()
+            .or_else(|| side_req.and_then(|r| r.target.clone())),
+        camera: None,
+        overlay: None,
+    };
+    super::picking::plan(cell, det, bytes, &fields)
+}
+
+/// The line of an image that gave an error instead of a plan: the error's code as its status.
+fn error_line(mut line: Line, e: Error) -> Line {
+    line.status = e.code.as_str().to_string();
+    line.message = Some(e.message);
+    line.pass = line.status == line.expected && line.failures.is_empty();
+    if line.status != line.expected {
         line.failures
-            .push(format!("status {} (expected {expected})", line.status));
+            .push(format!("status {} (expected {})", line.status, line.expected));
+    }
+    line
+}
+
+/// The plan's status (against the expected one), its target and, when asked for, its timings.
+fn plan_fields(line: &mut Line, plan: &crate::pick::PickPlan, timings: bool) {
+    line.status = super::status_name(plan.status).to_string();
+    if line.status != line.expected {
+        line.failures
+            .push(format!("status {} (expected {})", line.status, line.expected));
     }
     line.target = plan.target.as_ref().map(|t| LineTarget {
-        kind: t.kind.to_string(),
+        kind: t.kind().as_str().to_string(),
         name: t.name.clone(),
         tag_id: t.tag_id,
     });
@@ -360,33 +380,34 @@ fn evaluate(
             ("total".to_string(), t.total),
         ]));
     }
-    if let Some(r) = &recorded {
-        let now_target = plan.target.as_ref().map(|t| t.name.clone());
-        let now_joints = plan.grasp.as_ref().map(|g| g.joints_deg.clone());
-        let same_joints = match (&r.joints_deg, &now_joints) {
-            (None, _) | (Some(None), None) => true,
-            (Some(Some(a)), Some(b)) => {
-                a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= REPLAY_JOINTS_DEG)
-            }
-            _ => false,
-        };
-        let same_target = r.target.as_ref().is_none_or(|t| *t == now_target);
-        if !same_target || !same_joints {
-            line.failures.push(format!(
-                "answer changed: target {:?} → {:?}, joints {:?} → {:?}",
-                r.target.clone().flatten(),
-                now_target,
-                r.joints_deg.clone().flatten(),
-                now_joints
-            ));
+}
+
+/// A replayed answer against the recorded one: its target and joints, where the record has them.
+fn compare_recorded(line: &mut Line, r: &Recorded, plan: &crate::pick::PickPlan) {
+    let now_target = plan.target.as_ref().map(|t| t.name.clone());
+    let now_joints = plan.grasp.as_ref().map(|g| g.joints_deg.clone());
+    let same_joints = match (&r.joints_deg, &now_joints) {
+        (None, _) | (Some(None), None) => true,
+        (Some(Some(a)), Some(b)) => {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= REPLAY_JOINTS_DEG)
         }
+        _ => false,
+    };
+    let same_target = r.target.as_ref().is_none_or(|t| *t == now_target);
+    if !same_target || !same_joints {
+        line.failures.push(format!(
+            "answer changed: target {:?} → {:?}, joints {:?} → {:?}",
+            r.target.clone().flatten(),
+            now_target,
+            r.joints_deg.clone().flatten(),
+            now_joints
+        ));
     }
-    if let Some(truth) = &truth {
-        compare_hand(cell, &plan, truth, &mut line);
-        if let Ok(bytes) = &bytes {
-            line.recognition = recognition(cell, bytes, truth, plan.capture_joints.as_deref());
-        }
-    }
+}
+
+/// The errors beyond the tolerances and the parts recognised as another class, as failures; the
+/// line passes without any.
+fn judge(line: &mut Line, tol: &Tolerances) {
     if let Some(e) = line.position_error_mm.filter(|e| *e > tol.position_mm) {
         line.failures
             .push(format!("hand position error {e:.3} mm > {} mm", tol.position_mm));
@@ -409,7 +430,6 @@ fn evaluate(
         }
     }
     line.pass = line.failures.is_empty();
-    line
 }
 
 /// The plan's hand pose against the true one: the TCP the chosen part's truth (nearest of its class,
@@ -639,9 +659,16 @@ fn current_deg(item: &Item, side: Option<&Sidecar>) -> Option<serde_json::Value>
         })
 }
 
+/// A thumbnail for the report: the image's name, its caption and its overlay PNG.
+pub struct Thumb {
+    pub image: String,
+    pub caption: String,
+    pub png: Vec<u8>,
+}
+
 /// The overlay thumbnail (at most 320 px wide) of an item, for the report; None when the image
 /// cannot be decoded or analysed.
-pub fn thumbnail(cell: &Cell, item: &Item, line: &Line) -> Option<super::batch_report::Thumb> {
+pub fn thumbnail(cell: &Cell, item: &Item, line: &Line) -> Option<Thumb> {
     let bytes = std::fs::read(&item.image).ok()?;
     let side = read_sidecar(item).ok().flatten();
     let user = current_deg(item, side.as_ref()).and_then(|v| super::joints_value(&v).ok());
@@ -662,7 +689,7 @@ pub fn thumbnail(cell: &Cell, item: &Item, line: &Line) -> Option<super::batch_r
     } else {
         format!("{} · {}", line.status, line.failures.join("; "))
     };
-    Some(super::batch_report::Thumb {
+    Some(Thumb {
         image: line.image.clone(),
         caption,
         png,

@@ -3,15 +3,9 @@
 //! SVG, the confusion matrix, and overlay thumbnails (PNG data URIs) of every failure and of the worst
 //! position errors.
 
+pub use super::batch::Thumb;
 use super::batch::{Line, Spread, Summary};
 use std::fmt::Write;
-
-/// A thumbnail: the image's name and its overlay PNG.
-pub struct Thumb {
-    pub image: String,
-    pub caption: String,
-    pub png: Vec<u8>,
-}
 
 /// Which lines get a thumbnail: every failure, then the `worst` largest position errors.
 pub fn thumbnail_lines(lines: &[Line], worst: usize) -> Vec<&Line> {
@@ -160,11 +154,21 @@ fn spread_row(name: &str, s: &Spread) -> String {
     )
 }
 
-/// The report's HTML.
+/// The report's HTML: its head, then one section after another.
 pub fn report_html(title: &str, lines: &[Line], summary: &Summary, thumbs: &[Thumb]) -> String {
-    let mut h = String::new();
-    let _ = write!(
-        h,
+    let mut h = head(title);
+    h.push_str(&status_section(summary));
+    h.push_str(&error_section(lines, summary));
+    h.push_str(&recognition_section(summary));
+    h.push_str(&failure_section(lines, summary));
+    h.push_str(&thumb_section(thumbs));
+    h.push_str("</body></html>\n");
+    h
+}
+
+/// The document's head (title, style) and its heading.
+fn head(title: &str) -> String {
+    format!(
         "<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title><style>\
          body{{font-family:sans-serif;margin:24px;color:#111}}table{{border-collapse:collapse;margin:8px 0}}\
          td,th{{border:1px solid #bbb;padding:3px 8px;text-align:right}}th{{background:#eee}}\
@@ -172,9 +176,12 @@ pub fn report_html(title: &str, lines: &[Line], summary: &Summary, thumbs: &[Thu
          .thumbs figure{{width:330px}}.thumbs img{{width:320px;border:1px solid #888}}</style></head><body>\
          <h1>{t}</h1>",
         t = esc(title)
-    );
-    let _ = write!(
-        h,
+    )
+}
+
+/// Passed and failed, and the images per status.
+fn status_section(summary: &Summary) -> String {
+    let mut h = format!(
         "<p>{} images, <b>{}</b> passed, <b class=\"{}\">{}</b> failed.</p><table><tr><th>status</th><th>images</th></tr>",
         summary.images,
         summary.passed,
@@ -184,7 +191,13 @@ pub fn report_html(title: &str, lines: &[Line], summary: &Summary, thumbs: &[Thu
     for (k, v) in &summary.by_status {
         let _ = write!(h, "<tr><th>{}</th><td>{v}</td></tr>", esc(k));
     }
-    h.push_str("</table><h2>Errors against the truth</h2><table><tr><th></th><th>n</th><th>median</th><th>p95</th><th>max</th></tr>");
+    h.push_str("</table>");
+    h
+}
+
+/// The errors against the truth (table and histograms) and the per-stage times.
+fn error_section(lines: &[Line], summary: &Summary) -> String {
+    let mut h = String::from("<h2>Errors against the truth</h2><table><tr><th></th><th>n</th><th>median</th><th>p95</th><th>max</th></tr>");
     h.push_str(&spread_row("hand position (mm)", &summary.position_error_mm));
     h.push_str(&spread_row("hand rotation (°)", &summary.rotation_error_deg));
     h.push_str(&spread_row("joint targets (°)", &summary.joint_error_deg));
@@ -196,8 +209,12 @@ pub fn report_html(title: &str, lines: &[Line], summary: &Summary, thumbs: &[Thu
     if let Some(t) = &summary.time_ms {
         h.push_str(&stages(t));
     }
-    let _ = write!(
-        h,
+    h
+}
+
+/// The recognition accuracy and the confusion matrix.
+fn recognition_section(summary: &Summary) -> String {
+    let mut h = format!(
         "<h2>Recognition</h2><p>accuracy {}</p>",
         summary
             .recognition_accuracy
@@ -221,32 +238,45 @@ pub fn report_html(title: &str, lines: &[Line], summary: &Summary, thumbs: &[Thu
         h.push_str("</tr>");
     }
     h.push_str("</table>");
-    if !summary.failures.is_empty() {
-        h.push_str("<h2>Failures</h2><table><tr><th>image</th><th>status</th><th>why</th></tr>");
-        for l in lines.iter().filter(|l| !l.pass) {
-            let _ = write!(
-                h,
-                "<tr><td>{}</td><td>{}</td><td class=\"fail\">{}</td></tr>",
-                esc(&l.image),
-                esc(&l.status),
-                esc(&l.failures.join("; "))
-            );
-        }
-        h.push_str("</table>");
+    h
+}
+
+/// The images that did not pass and why (nothing when every image passed).
+fn failure_section(lines: &[Line], summary: &Summary) -> String {
+    let mut h = String::new();
+    if summary.failures.is_empty() {
+        return h;
     }
-    if !thumbs.is_empty() {
-        h.push_str("<h2>Failures and largest errors</h2><div class=\"thumbs\">");
-        for t in thumbs {
-            let _ = write!(
-                h,
-                "<figure><img alt=\"{0}\" src=\"data:image/png;base64,{1}\"><figcaption>{0}</figcaption><div>{2}</div></figure>",
-                esc(&t.image),
-                base64(&t.png),
-                esc(&t.caption)
-            );
-        }
-        h.push_str("</div>");
+    h.push_str("<h2>Failures</h2><table><tr><th>image</th><th>status</th><th>why</th></tr>");
+    for l in lines.iter().filter(|l| !l.pass) {
+        let _ = write!(
+            h,
+            "<tr><td>{}</td><td>{}</td><td class=\"fail\">{}</td></tr>",
+            esc(&l.image),
+            esc(&l.status),
+            esc(&l.failures.join("; "))
+        );
     }
-    h.push_str("</body></html>\n");
+    h.push_str("</table>");
+    h
+}
+
+/// The overlay thumbnails as PNG data URIs (nothing without thumbnails).
+fn thumb_section(thumbs: &[Thumb]) -> String {
+    let mut h = String::new();
+    if thumbs.is_empty() {
+        return h;
+    }
+    h.push_str("<h2>Failures and largest errors</h2><div class=\"thumbs\">");
+    for t in thumbs {
+        let _ = write!(
+            h,
+            "<figure><img alt=\"{0}\" src=\"data:image/png;base64,{1}\"><figcaption>{0}</figcaption><div>{2}</div></figure>",
+            esc(&t.image),
+            base64(&t.png),
+            esc(&t.caption)
+        );
+    }
+    h.push_str("</div>");
     h
 }

@@ -1,6 +1,6 @@
 //! Wire types of the camera routes: `GET /v1/cameras`, `PUT /v1/cameras/{id}/frame`.
 
-use crate::sources::{Frame, SourceStatus};
+use crate::cameras::{Frame, SourceStatus};
 use serde::Serialize;
 
 /// One camera's state.

@@ -1,7 +1,9 @@
 //! `GET /v1/cell`: what the service loaded.
 
-use crate::config::Cell;
+use crate::config::modbus::{Encoding, ModbusConfig, WordOrder};
+use crate::config::{Cell, Mounting, RobotCell, WorkPlane};
 use serde::Serialize;
+use serde_json::{json, Value};
 
 /// The camera's size and focal lengths.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -122,55 +124,12 @@ pub fn reload_cell(current: &Cell) -> Result<(Cell, ReloadAnswer), super::Error>
 /// Every setting of a loaded cell as it takes effect — defaults filled in, `auto` choices resolved,
 /// files named as the cell names them (`workcell cell check`). Floats as loaded; enums by name.
 pub fn resolved_cell(c: &Cell) -> serde_json::Value {
-    use crate::config::WorkPlane;
-    use serde_json::json;
-    let t = &c.tags;
-    let d = &t.detector;
-    let v = &c.vision;
-    let plane = match &c.plane {
-        WorkPlane::InCamera(p) => json!({"fixed_in": "camera", "camera_from_plane": p.to_rows()}),
-        WorkPlane::InBase(p) => json!({"fixed_in": "base", "base_from_plane": p.to_rows()}),
-        WorkPlane::Unset => json!(null),
-    };
-    let robot = c.robot.as_ref().map(|r| {
-        let mounting = match r.mounting {
-            crate::config::Mounting::EyeToHand { base_from_camera } => {
-                json!({"kind": "eye_to_hand", "base_from_camera": base_from_camera.to_rows()})
-            }
-            crate::config::Mounting::EyeInHand { flange_from_camera } => {
-                json!({"kind": "eye_in_hand", "flange_from_camera": flange_from_camera.to_rows()})
-            }
-        };
-        json!({
-            "name": r.robot.name,
-            "dof": r.robot.joints.len(),
-            "mounting": mounting,
-            "world_from_base": r.world_from_base.to_rows(),
-            "flange_from_tcp": r.flange_from_tcp.to_rows(),
-            "gripper": {"name": r.gripper.system.name, "inputs": r.gripper.system.inputs.len(),
-                        "rules": r.gripper.system.rules().count()},
-            "safety": {
-                "workspace_min_m": r.safety.workspace_min_m,
-                "workspace_max_m": r.safety.workspace_max_m,
-                "approach_m": r.safety.approach_m,
-                "max_position_sigma_m": r.safety.max_position_sigma_m,
-                "max_rotation_sigma_rad": r.safety.max_rotation_sigma_rad,
-            },
-            "tagged_objects": r.tagged_objects.iter().map(|o| json!({"tag": o.tag, "object": o.object})).collect::<Vec<_>>(),
-            "vendor_format": format!("{:?}", r.vendor_format).to_ascii_lowercase(),
-            "joint_sigma": r.joint_sigma,
-        })
-    });
     let summary = CellSummary::from(c);
     json!({
         "file": summary.file,
         "files": summary.files,
-        "camera": {
-            "file": c.camera_ref,
-            "fx_px": c.camera.fx_px, "fy_px": c.camera.fy_px, "cx_px": c.camera.cx_px, "cy_px": c.camera.cy_px,
-            "distortion": c.camera.distortion, "width_px": c.camera.width_px, "height_px": c.camera.height_px,
-        },
-        "plane": plane,
+        "camera": camera_settings(c),
+        "plane": plane_settings(c),
         // What the calibration files state about their own uncertainty (null: not stated).
         "uncertainty": {
             "intrinsics_sigma": c.uncertainty.intrinsics_sigma,
@@ -179,68 +138,140 @@ pub fn resolved_cell(c: &Cell) -> serde_json::Value {
         },
         "parts": c.parts.parts.iter().map(|p| p.name.clone()).collect::<Vec<_>>(),
         "part_analysis": !c.parts.parts.is_empty(),
-        // Each part's top face in its object frame (origin at the centroid, x along the principal
-        // axis), as recognition expects it: what a viewer draws.
-        "part_library": c.parts.parts.iter().map(|p| json!({
-            "name": p.name,
-            "outline_m": p.outer,
-            "holes_m": p.holes,
-            "thickness_m": p.thickness_m,
-            "width_m": p.width_m,
-            "mass_kg": p.mass_kg,
-            "fragility": p.fragility,
-            "grasps": p.grasps.iter().map(|g| json!({"name": g.name, "object_from_grasp": g.object_from_grasp.to_rows()})).collect::<Vec<_>>(),
-        })).collect::<Vec<_>>(),
-        "vision": {
-            "threshold": format!("{:?}", v.threshold),
-            "invert": v.invert,
-            "min_area_px": v.min_area_px,
-            "min_hole_area_px": v.min_hole_area_px,
-            "connectivity": if v.eight_connected { 8 } else { 4 },
-            "max_pixels": v.max_pixels,
-            "max_edge_density": v.max_edge_density,
-            "damaged_images": format!("{:?}", v.damaged_images).to_ascii_lowercase(),
-            "background": v.background.is_some(),
-        },
-        "tags": {
-            "family": d.family.name(),
-            "decimate": d.decimate,
-            "sigma": d.sigma,
-            "refine_edges": d.refine_edges,
-            "max_hamming": d.max_hamming,
-            "threads": d.threads,
-            "min_white_black_diff": d.min_white_black_diff,
-            "search": t.search.name(),
-            "coarse_decimate": d.coarse_decimate,
-            "search_note": t.search_note,
-            "default_size_m": t.default_size_m,
-            "sizes_m": t.sizes.iter().map(|(k, s)| (k.to_string(), *s)).collect::<std::collections::BTreeMap<_, _>>(),
-            "corner_sigma_px": t.corner_sigma_px,
-            "on_plane": t.on_plane,
-            "bundles": t.bundles.iter().map(|b| b.name.clone()).collect::<Vec<_>>(),
-        },
-        "robot": robot,
+        "part_library": part_library(c),
+        "vision": vision_settings(c),
+        "tags": tag_settings(c),
+        "robot": c.robot.as_ref().map(robot_settings),
         "cameras": c.cameras.iter().map(|s| s.id.clone()).collect::<Vec<_>>(),
-        "modbus": c.modbus.as_ref().map(|m| {
-            let (encoding, scale) = match m.encoding {
-                crate::config::modbus::Encoding::Float32 => ("float32", json!(null)),
-                crate::config::modbus::Encoding::Int32(s) => ("int32", json!({
-                    "mm_per_count": s.mm, "deg_per_count": s.deg,
-                    "orientation_per_count": s.orientation, "n_per_count": s.n,
-                })),
-            };
+        "modbus": c.modbus.as_ref().map(|m| modbus_settings(c, m)),
+    })
+}
+
+/// The camera file and its model.
+fn camera_settings(c: &Cell) -> Value {
+    json!({
+        "file": c.camera_ref,
+        "fx_px": c.camera.fx_px, "fy_px": c.camera.fy_px, "cx_px": c.camera.cx_px, "cy_px": c.camera.cy_px,
+        "distortion": c.camera.distortion, "width_px": c.camera.width_px, "height_px": c.camera.height_px,
+    })
+}
+
+/// The work plane and the frame it is fixed in; null when unset.
+fn plane_settings(c: &Cell) -> Value {
+    match &c.plane {
+        WorkPlane::InCamera(p) => json!({"fixed_in": "camera", "camera_from_plane": p.to_rows()}),
+        WorkPlane::InBase(p) => json!({"fixed_in": "base", "base_from_plane": p.to_rows()}),
+        WorkPlane::Unset => json!(null),
+    }
+}
+
+/// Each part's top face in its object frame (origin at the centroid, x along the principal axis), as
+/// recognition expects it: what a viewer draws.
+fn part_library(c: &Cell) -> Value {
+    json!(c.parts.parts.iter().map(|p| json!({
+        "name": p.name,
+        "outline_m": p.outer,
+        "holes_m": p.holes,
+        "thickness_m": p.thickness_m,
+        "width_m": p.width_m,
+        "mass_kg": p.mass_kg,
+        "fragility": p.fragility,
+        "grasps": p.grasps.iter().map(|g| json!({"name": g.name, "object_from_grasp": g.object_from_grasp.to_rows()})).collect::<Vec<_>>(),
+    })).collect::<Vec<_>>())
+}
+
+/// The image analysis settings.
+fn vision_settings(c: &Cell) -> Value {
+    let v = &c.vision;
+    json!({
+        "threshold": format!("{:?}", v.threshold),
+        "invert": v.invert,
+        "min_area_px": v.min_area_px,
+        "min_hole_area_px": v.min_hole_area_px,
+        "connectivity": if v.eight_connected { 8 } else { 4 },
+        "max_pixels": v.max_pixels,
+        "max_edge_density": v.max_edge_density,
+        "damaged_images": format!("{:?}", v.damaged_images).to_ascii_lowercase(),
+        "background": v.background.is_some(),
+    })
+}
+
+/// The tag detector, the search as resolved, the sizes and the bundles.
+fn tag_settings(c: &Cell) -> Value {
+    let t = &c.tags;
+    let d = &t.detector;
+    json!({
+        "family": d.family.name(),
+        "decimate": d.decimate,
+        "sigma": d.sigma,
+        "refine_edges": d.refine_edges,
+        "max_hamming": d.max_hamming,
+        "threads": d.threads,
+        "min_white_black_diff": d.min_white_black_diff,
+        "search": t.search.name(),
+        "coarse_decimate": d.coarse_decimate,
+        "search_note": t.search_note,
+        "default_size_m": t.default_size_m,
+        "sizes_m": t.sizes.iter().map(|(k, s)| (k.to_string(), *s)).collect::<std::collections::BTreeMap<_, _>>(),
+        "corner_sigma_px": t.corner_sigma_px,
+        "on_plane": t.on_plane,
+        "bundles": t.bundles.iter().map(|b| b.name.clone()).collect::<Vec<_>>(),
+    })
+}
+
+/// The robot side: the robot, its mounting, frames, gripper, safety and tagged objects.
+fn robot_settings(r: &RobotCell) -> Value {
+    let mounting = match r.mounting {
+        Mounting::EyeToHand { base_from_camera } => {
+            json!({"kind": "eye_to_hand", "base_from_camera": base_from_camera.to_rows()})
+        }
+        Mounting::EyeInHand { flange_from_camera } => {
+            json!({"kind": "eye_in_hand", "flange_from_camera": flange_from_camera.to_rows()})
+        }
+    };
+    json!({
+        "name": r.robot.name,
+        "dof": r.robot.joints.len(),
+        "mounting": mounting,
+        "world_from_base": r.world_from_base.to_rows(),
+        "flange_from_tcp": r.flange_from_tcp.to_rows(),
+        "gripper": {"name": r.gripper.system.name, "inputs": r.gripper.system.inputs.len(),
+                    "rules": r.gripper.system.rules().count()},
+        "safety": {
+            "workspace_min_m": r.safety.workspace_min_m,
+            "workspace_max_m": r.safety.workspace_max_m,
+            "approach_m": r.safety.approach_m,
+            "max_position_sigma_m": r.safety.max_position_sigma_m,
+            "max_rotation_sigma_rad": r.safety.max_rotation_sigma_rad,
+        },
+        "tagged_objects": r.tagged_objects.iter().map(|o| json!({"tag": o.tag, "object": o.object})).collect::<Vec<_>>(),
+        "vendor_format": format!("{:?}", r.vendor_format).to_ascii_lowercase(),
+        "joint_sigma": r.joint_sigma,
+    })
+}
+
+/// The Modbus server: its address, register map, camera and encoding.
+fn modbus_settings(c: &Cell, m: &ModbusConfig) -> Value {
+    let (encoding, scale) = match m.encoding {
+        Encoding::Float32 => ("float32", json!(null)),
+        Encoding::Int32(s) => (
+            "int32",
             json!({
-                "bind": m.bind.to_string(),
-                "unit_id": m.unit_id,
-                "register_base": m.register_base,
-                "camera": m.camera.clone().or_else(|| c.cameras.first().map(|s| s.id.clone())),
-                "encoding": encoding,
-                "scale": scale,
-                "word_order": match m.word_order {
-                    crate::config::modbus::WordOrder::Abcd => "ABCD",
-                    crate::config::modbus::WordOrder::Cdab => "CDAB",
-                },
-            })
-        }),
+                "mm_per_count": s.mm, "deg_per_count": s.deg,
+                "orientation_per_count": s.orientation, "n_per_count": s.n,
+            }),
+        ),
+    };
+    json!({
+        "bind": m.bind.to_string(),
+        "unit_id": m.unit_id,
+        "register_base": m.register_base,
+        "camera": m.camera.clone().or_else(|| c.cameras.first().map(|s| s.id.clone())),
+        "encoding": encoding,
+        "scale": scale,
+        "word_order": match m.word_order {
+            WordOrder::Abcd => "ABCD",
+            WordOrder::Cdab => "CDAB",
+        },
     })
 }

@@ -50,7 +50,7 @@ plain_from!(
     crate::pick::PipelineError,
     crate::calibrate::board::BoardError,
     crate::fuzzy::gripper::GripError,
-    crate::sources::SourceError
+    crate::cameras::SourceError
 );
 
 impl From<crate::kinematics::KinError> for Error {

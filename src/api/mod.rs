@@ -6,16 +6,17 @@
 pub mod batch;
 pub mod batch_report;
 mod calibrate;
+mod calibrations;
 mod cameras;
 mod cell;
 mod error;
 mod fuzzy;
 mod journal;
-pub mod modbus;
 mod motion;
 mod overlay;
 mod perception;
 mod pick;
+pub mod picking;
 mod plc;
 mod pose;
 mod request;
@@ -24,9 +25,11 @@ pub use tune::{tune, TuneAnswer, TuneCandidate};
 
 pub use calibrate::{
     background, calibrate_camera, calibrate_cell_camera, calibrate_cell_hand_eye, calibrate_plane, hand_eye,
-    hand_eye_mode, list_calibrations, restore_calibration, BackgroundAnswer, CalibrationFile,
-    CalibrationsAnswer, CameraCalAnswer, CameraCalRequest, HandEyeAnswer, HandEyeRequest, PlaneAnswer,
-    RestoreRequest,
+    hand_eye_mode, BackgroundAnswer, CameraCalAnswer, CameraCalRequest, HandEyeAnswer, HandEyeRequest,
+    PlaneAnswer,
+};
+pub use calibrations::{
+    list_calibrations, restore_calibration, CalibrationFile, CalibrationsAnswer, RestoreRequest,
 };
 pub use cameras::{CameraState, CamerasAnswer, FrameStored};
 pub use cell::{check_cell, reload_cell, resolved_cell, CellSummary, ReloadAnswer};
@@ -37,13 +40,14 @@ pub use motion::{
     fk, fk_joints, fk_of, grip, grip_with, ik, ik_of, FkAnswer, FkRequest, GripAnswer, GripRequest, IkAnswer,
     IkRequest,
 };
-#[doc(hidden)]
-pub use overlay::inside;
+#[cfg(feature = "testing")]
+pub(crate) use overlay::inside;
 pub use overlay::{AxesPx, BlobMark, Overlay, TagMark, TargetMark};
 pub use perception::{AnalyzeAnswer, Blob, LocateAnswer};
 pub use pick::{refusal_code, status_name, PickAnswer};
-#[doc(hidden)]
-pub use plc::fixed;
+pub use picking::Asked;
+#[cfg(feature = "testing")]
+pub(crate) use plc::fixed;
 pub use plc::{
     longest_answer, plc_request, status_answer, Flat, Layout, PlcRequest, MS_SATURATE, PLC_STRING_BYTES,
     SEQ_MAX,

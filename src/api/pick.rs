@@ -50,8 +50,8 @@ pub struct Target {
 impl From<&crate::pick::TargetOut> for Target {
     fn from(t: &crate::pick::TargetOut) -> Self {
         Target {
-            kind: t.kind,
-            method: t.method,
+            kind: t.kind().as_str(),
+            method: t.method().as_str(),
             name: t.name.clone(),
             tag_id: t.tag_id,
             confidence: t.confidence,

@@ -149,22 +149,7 @@ fn one<T: PartialEq>(a: Option<T>, b: Option<T>, k: &str) -> Result<Option<T>, E
 /// whatever the Content-Type says, a form (`a=1&b=2`), or empty.
 pub fn plc_request(query: Vec<(String, String)>, body: &[u8]) -> Result<PlcRequest, Error> {
     let q = partial(query.into_iter().map(|(k, v)| (k, Value::String(v))))?;
-    let trimmed = body.trim_ascii();
-    let b = if trimmed.is_empty() {
-        Partial::default()
-    } else if trimmed.starts_with(b"{") {
-        let Pairs(pairs) = serde_json::from_slice(trimmed)
-            .map_err(|e| Error::new(ErrorCode::BadJson, format!("body: {e}")))?;
-        partial(pairs)?
-    } else {
-        let s = std::str::from_utf8(trimmed).map_err(|_| bad("body: neither JSON nor a form"))?;
-        let mut pairs = Vec::new();
-        for pair in s.split('&').filter(|p| !p.is_empty()) {
-            let (k, v) = pair.split_once('=').unwrap_or((pair, ""));
-            pairs.push((k.trim().to_string(), Value::String(v.trim().to_string())));
-        }
-        partial(pairs)?
-    };
+    let b = body_partial(body)?;
     Ok(PlcRequest {
         camera: one(q.camera, b.camera, "camera")?,
         seq: one(q.seq, b.seq, "seq")?.ok_or_else(|| bad("`seq` is required (1–65535)"))?,
@@ -172,6 +157,26 @@ pub fn plc_request(query: Vec<(String, String)>, body: &[u8]) -> Result<PlcReque
         current_deg: one(q.current_deg, b.current_deg, "current_deg")?,
         fresh: one(q.fresh, b.fresh, "fresh")?.unwrap_or(false),
     })
+}
+
+/// The body's fields: none when it is empty, a JSON object's members, or a form's pairs.
+fn body_partial(body: &[u8]) -> Result<Partial, Error> {
+    let trimmed = body.trim_ascii();
+    if trimmed.is_empty() {
+        return Ok(Partial::default());
+    }
+    if trimmed.starts_with(b"{") {
+        let Pairs(pairs) = serde_json::from_slice(trimmed)
+            .map_err(|e| Error::new(ErrorCode::BadJson, format!("body: {e}")))?;
+        return partial(pairs);
+    }
+    let s = std::str::from_utf8(trimmed).map_err(|_| bad("body: neither JSON nor a form"))?;
+    let mut pairs = Vec::new();
+    for pair in s.split('&').filter(|p| !p.is_empty()) {
+        let (k, v) = pair.split_once('=').unwrap_or((pair, ""));
+        pairs.push((k.trim().to_string(), Value::String(v.trim().to_string())));
+    }
+    partial(pairs)
 }
 
 /// The shape of a cell's flat answer: its joints and vendor orientation.

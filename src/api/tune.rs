@@ -77,6 +77,47 @@ fn detect_with(cell: &Cell, det: &mut TagDetector, img: &GreyImage) -> Result<(C
 /// foreground, candidates with a coarse pass at 4, 6 or 8 (at least twice the decimation)} on `images` (decoded, the cell's size) and reports them against the reference.
 /// Eye-in-hand cells are refused (their plane needs a capture pose per image).
 pub fn tune(mut cell: Cell, images: &[GreyImage], corner_tolerance_px: f64) -> Result<TuneAnswer, Error> {
+    check_request(&cell, images, corner_tolerance_px)?;
+    // The cell's own settings, before the candidates overwrite them.
+    let own = Setting {
+        decimate: cell.tags.detector.decimate,
+        wbd: cell.tags.detector.min_white_black_diff,
+        search: cell.tags.search,
+        coarse: cell.tags.detector.coarse_decimate,
+    };
+    let thorough = Setting {
+        decimate: 1.0,
+        wbd: 5,
+        search: TagSearch::Image,
+        coarse: None,
+    };
+    let (tags, reference_ms) = run(&mut cell, images, thorough)?;
+    let reference = Reference {
+        tags,
+        corner_tolerance_px,
+    };
+    let mut candidates = Vec::new();
+    for s in grid() {
+        let (found, ms) = run(&mut cell, images, s)?;
+        candidates.push(reference.judge(s, &found, ms));
+    }
+    let (found, ms) = run(&mut cell, images, own)?;
+    let current = reference.judge(own, &found, ms);
+    candidates.sort_by(|a, b| a.tags_ms.total_cmp(&b.tags_ms));
+    let recommended = candidates.iter().find(|c| c.finds_every_tag).cloned();
+    Ok(TuneAnswer {
+        images: images.len(),
+        reference_tags: reference.tags.iter().map(Vec::len).sum(),
+        corner_tolerance_px,
+        reference: reference.judge(thorough, &reference.tags, reference_ms),
+        current,
+        recommended,
+        candidates,
+    })
+}
+
+/// Refuses no images, a tolerance that is not a positive number, and an eye-in-hand cell.
+fn check_request(cell: &Cell, images: &[GreyImage], corner_tolerance_px: f64) -> Result<(), Error> {
     if images.is_empty() {
         return Err(Error::new(ErrorCode::BadArgument, "no images given"));
     }
@@ -92,42 +133,66 @@ pub fn tune(mut cell: Cell, images: &[GreyImage], corner_tolerance_px: f64) -> R
             "tune needs a fixed camera (an eye-in-hand cell's plane depends on each image's capture pose)",
         ));
     }
-    // The cell's own settings, before the candidates overwrite them.
-    let own = Setting {
-        decimate: cell.tags.detector.decimate,
-        wbd: cell.tags.detector.min_white_black_diff,
-        search: cell.tags.search,
-        coarse: cell.tags.detector.coarse_decimate,
-    };
-    let mut run = |s: Setting| -> Result<(Vec<Corners>, f64), Error> {
-        cell.tags.detector.decimate = s.decimate;
-        cell.tags.detector.min_white_black_diff = s.wbd;
-        cell.tags.detector.threads = 1;
-        cell.tags.detector.coarse_decimate = s.coarse;
-        cell.tags.search = s.search;
-        let mut det =
-            TagDetector::new(&cell.tags.detector).map_err(|e| Error::new(e.code(), e.to_string()))?;
-        let mut all = Vec::with_capacity(images.len());
-        let mut times = Vec::with_capacity(images.len());
-        for img in images {
-            crate::budget::check("tuning").map_err(|e| Error::new(e.code(), e.to_string()))?;
-            let (tags, ms) = detect_with(&cell, &mut det, img)?;
-            all.push(tags);
-            times.push(ms);
+    Ok(())
+}
+
+/// The settings tried, in order: decimation, then contrast, then search (image, foreground, then the
+/// coarse passes at least twice the decimation).
+fn grid() -> Vec<Setting> {
+    let mut out = Vec::new();
+    for decimate in [1.0f32, 1.5, 2.0, 3.0, 4.0] {
+        for wbd in [5u8, 10, 20, 40] {
+            let mut searches = vec![(TagSearch::Image, None), (TagSearch::Foreground, None)];
+            for coarse in [4.0f32, 6.0, 8.0] {
+                if coarse >= 2.0 * decimate {
+                    searches.push((TagSearch::Candidates, Some(coarse)));
+                }
+            }
+            for (search, coarse) in searches {
+                out.push(Setting {
+                    decimate,
+                    wbd,
+                    search,
+                    coarse,
+                });
+            }
         }
-        times.sort_by(f64::total_cmp);
-        Ok((all, times[times.len() / 2]))
-    };
-    let thorough = Setting {
-        decimate: 1.0,
-        wbd: 5,
-        search: TagSearch::Image,
-        coarse: None,
-    };
-    let (reference_tags, reference_ms) = run(thorough)?;
-    let judge = |s: Setting, found: &[Corners], ms: f64| {
+    }
+    out
+}
+
+/// Runs setting `s` (one detector thread) on every image: the tags of each and the median of the
+/// detection times.
+fn run(cell: &mut Cell, images: &[GreyImage], s: Setting) -> Result<(Vec<Corners>, f64), Error> {
+    cell.tags.detector.decimate = s.decimate;
+    cell.tags.detector.min_white_black_diff = s.wbd;
+    cell.tags.detector.threads = 1;
+    cell.tags.detector.coarse_decimate = s.coarse;
+    cell.tags.search = s.search;
+    let mut det = TagDetector::new(&cell.tags.detector).map_err(|e| Error::new(e.code(), e.to_string()))?;
+    let mut all = Vec::with_capacity(images.len());
+    let mut times = Vec::with_capacity(images.len());
+    for img in images {
+        crate::deadline::check("tuning").map_err(|e| Error::new(e.code(), e.to_string()))?;
+        let (tags, ms) = detect_with(cell, &mut det, img)?;
+        all.push(tags);
+        times.push(ms);
+    }
+    times.sort_by(f64::total_cmp);
+    Ok((all, times[times.len() / 2]))
+}
+
+/// What the reference settings find on each image, and how close a corner must come to count.
+struct Reference {
+    tags: Vec<Corners>,
+    corner_tolerance_px: f64,
+}
+
+impl Reference {
+    /// Setting `s` as a candidate: what it missed of the reference and its worst corner difference.
+    fn judge(&self, s: Setting, found: &[Corners], ms: f64) -> TuneCandidate {
         let (mut missed, mut worst) = (0usize, 0.0f64);
-        for (want, got) in reference_tags.iter().zip(found) {
+        for (want, got) in self.tags.iter().zip(found) {
             for (id, corners) in want {
                 let best = got
                     .iter()
@@ -141,7 +206,7 @@ pub fn tune(mut cell: Cell, images: &[GreyImage], corner_tolerance_px: f64) -> R
                 if best.is_finite() {
                     worst = worst.max(best);
                 }
-                if best > corner_tolerance_px {
+                if best > self.corner_tolerance_px {
                     missed += 1;
                 }
             }
@@ -156,40 +221,5 @@ pub fn tune(mut cell: Cell, images: &[GreyImage], corner_tolerance_px: f64) -> R
             max_corner_diff_px: worst,
             missed,
         }
-    };
-    let reference = judge(thorough, &reference_tags, reference_ms);
-    let mut candidates = Vec::new();
-    for decimate in [1.0f32, 1.5, 2.0, 3.0, 4.0] {
-        for wbd in [5u8, 10, 20, 40] {
-            let mut searches = vec![(TagSearch::Image, None), (TagSearch::Foreground, None)];
-            for coarse in [4.0f32, 6.0, 8.0] {
-                if coarse >= 2.0 * decimate {
-                    searches.push((TagSearch::Candidates, Some(coarse)));
-                }
-            }
-            for (search, coarse) in searches {
-                let s = Setting {
-                    decimate,
-                    wbd,
-                    search,
-                    coarse,
-                };
-                let (found, ms) = run(s)?;
-                candidates.push(judge(s, &found, ms));
-            }
-        }
     }
-    let (found, ms) = run(own)?;
-    let current = judge(own, &found, ms);
-    candidates.sort_by(|a, b| a.tags_ms.total_cmp(&b.tags_ms));
-    let recommended = candidates.iter().find(|c| c.finds_every_tag).cloned();
-    Ok(TuneAnswer {
-        images: images.len(),
-        reference_tags: reference_tags.iter().map(Vec::len).sum(),
-        corner_tolerance_px,
-        reference,
-        current,
-        recommended,
-        candidates,
-    })
 }

@@ -5,7 +5,6 @@
 //! its key being compared.
 
 use super::error::ApiError;
-use super::state::AppState;
 use crate::error::ErrorCode;
 use axum::body::Body;
 use axum::extract::State;
@@ -38,11 +37,10 @@ pub fn authorized(token: Option<&str>, headers: &HeaderMap) -> bool {
 
 /// The layer: 401 `UNAUTHORIZED` in the common error shape unless the token matches; 429
 /// `TOO_MANY_ATTEMPTS` while the client's address is shut out for wrong keys ([`Guesses`]).
-pub(super) async fn require_token(State(st): State<AppState>, req: Request<Body>, next: Next) -> Response {
-    let token = st.settings().token.clone();
+pub(super) async fn require_token(State(keys): State<Keys>, req: Request<Body>, next: Next) -> Response {
     let presented = req.headers().contains_key(header::AUTHORIZATION);
-    let check = check_key(&st, req.extensions(), presented, || {
-        authorized(token.as_deref(), req.headers())
+    let check = keys.check(req.extensions(), presented, || {
+        authorized(keys.token(), req.headers())
     });
     match check {
         KeyCheck::Ok => next.run(req).await,
@@ -139,24 +137,84 @@ pub(super) enum KeyCheck {
     ShutOut,
 }
 
-/// Checks a request's key with `check`, unless its address is shut out; a wrong key that was sent
-/// (`presented`) is counted against its address.
-pub(super) fn check_key(
-    st: &AppState,
-    ext: &axum::http::Extensions,
-    presented: bool,
-    check: impl FnOnce() -> bool,
-) -> KeyCheck {
-    let ip = ext.get::<super::body::Peer>().map(|p| p.0);
-    let guesses = st.guesses();
-    if ip.is_some_and(|ip| guesses.shut_out(ip)) {
-        return KeyCheck::ShutOut;
+/// The configured token and the wrong-key limiter: what the key checks of every route use.
+#[derive(Clone)]
+pub(super) struct Keys {
+    token: Option<std::sync::Arc<str>>,
+    guesses: std::sync::Arc<Guesses>,
+}
+
+impl Keys {
+    pub(super) fn new(token: Option<String>) -> Keys {
+        Keys {
+            token: token.map(Into::into),
+            guesses: Default::default(),
+        }
     }
-    if check() {
-        return KeyCheck::Ok;
+
+    pub(super) fn token(&self) -> Option<&str> {
+        self.token.as_deref()
     }
-    if let (Some(ip), true) = (ip, presented) {
-        guesses.failed(ip);
+
+    /// Checks a request's key with `check`, unless its address is shut out; a wrong key that was
+    /// sent (`presented`) is counted against its address.
+    pub(super) fn check(
+        &self,
+        ext: &axum::http::Extensions,
+        presented: bool,
+        check: impl FnOnce() -> bool,
+    ) -> KeyCheck {
+        let ip = ext.get::<super::conn::Peer>().map(|p| p.0);
+        if ip.is_some_and(|ip| self.guesses.shut_out(ip)) {
+            return KeyCheck::ShutOut;
+        }
+        if check() {
+            return KeyCheck::Ok;
+        }
+        if let (Some(ip), true) = (ip, presented) {
+            self.guesses.failed(ip);
+        }
+        KeyCheck::Wrong
     }
-    KeyCheck::Wrong
+}
+
+/// Whether a PLC request carries the token: as a bearer token, an `X-API-Key` header, a `key`
+/// query parameter, or the password of Basic auth (any user name). Always true without a token.
+pub fn plc_authorized(token: Option<&str>, headers: &HeaderMap, query: Option<&str>) -> bool {
+    let Some(t) = token else { return true };
+    if authorized(Some(t), headers) {
+        return true;
+    }
+    let eq = |got: &[u8]| constant_time_eq(got, t.as_bytes());
+    if headers
+        .get("x-api-key")
+        .is_some_and(|v| eq(v.as_bytes().trim_ascii()))
+    {
+        return true;
+    }
+    let in_query = query
+        .is_some_and(|q| form_urlencoded::parse(q.as_bytes()).any(|(k, v)| k == "key" && eq(v.as_bytes())));
+    in_query
+        || headers
+            .get(header::AUTHORIZATION)
+            .and_then(|v| basic_password(v.as_bytes()))
+            .is_some_and(|p| eq(&p))
+}
+
+/// The password of `Basic base64(user:password)` (standard base64, with or without padding).
+pub fn basic_password(v: &[u8]) -> Option<Vec<u8>> {
+    use base64::Engine as _;
+    let (scheme, rest) = (v.get(..6)?, v.get(6..)?);
+    if !scheme.eq_ignore_ascii_case(b"basic ") || rest.len() > 4096 {
+        return None;
+    }
+    let engine = base64::engine::GeneralPurpose::new(
+        &base64::alphabet::STANDARD,
+        base64::engine::GeneralPurposeConfig::new()
+            .with_decode_padding_mode(base64::engine::DecodePaddingMode::Indifferent)
+            .with_decode_allow_trailing_bits(true),
+    );
+    let decoded = engine.decode(rest.trim_ascii()).ok()?;
+    let colon = decoded.iter().position(|&c| c == b':')?;
+    Some(decoded[colon + 1..].to_vec())
 }

@@ -13,9 +13,11 @@
 //!   [`SMALL_JSON_BYTES`], the PLC routes [`PLC_BODY_BYTES`] — refused at once when the declared
 //!   length is over it (the PLC routes answer in their flat format), else when the bytes pass it.
 
+use super::conn::Peer;
 use super::error::ApiError;
-use super::state::AppState;
+use super::inflight::{InflightBytes, Ticket};
 use crate::error::ErrorCode;
+use crate::service::Service;
 use axum::body::{Body, Bytes};
 use axum::extract::{Request, State};
 use axum::middleware::Next;
@@ -23,7 +25,7 @@ use axum::response::{IntoResponse, Response};
 use http_body::Frame;
 use std::future::Future;
 use std::pin::Pin;
-use std::sync::atomic::{AtomicUsize, Ordering};
+
 use std::sync::Arc;
 use std::task::{Context, Poll};
 use std::time::Duration;
@@ -39,126 +41,6 @@ pub(super) fn route_limit(path: &str, default: usize) -> usize {
         "/v1/fk" | "/v1/ik" | "/v1/gripper" => SMALL_JSON_BYTES,
         p if p.starts_with("/v1/plc/") => PLC_BODY_BYTES,
         _ => default,
-    }
-}
-
-/// The shared byte budget of bodies in flight, the part of it unauthenticated requests hold, and
-/// each client address's part.
-#[derive(Debug)]
-pub(super) struct BodyBudget {
-    limit: usize,
-    /// One client address's part at most.
-    per_client: usize,
-    used: AtomicUsize,
-    open_used: AtomicUsize,
-    by_client: std::sync::Mutex<std::collections::HashMap<std::net::IpAddr, usize>>,
-}
-
-/// A request's client address (put into its extensions by the connection).
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Peer(pub std::net::IpAddr);
-
-/// Adds `n` to `counter` unless that passes `limit`.
-fn add_within(counter: &AtomicUsize, n: usize, limit: usize) -> bool {
-    counter
-        .fetch_update(Ordering::AcqRel, Ordering::Acquire, |u| {
-            u.checked_add(n).filter(|&t| t <= limit)
-        })
-        .is_ok()
-}
-
-impl BodyBudget {
-    /// `limit` in all; a client address half of it, but never less than one body at the
-    /// per-request limit `body_limit`.
-    pub(super) fn new(limit: usize, body_limit: usize) -> Self {
-        BodyBudget {
-            limit,
-            per_client: (limit / 2).max(body_limit),
-            used: AtomicUsize::new(0),
-            open_used: AtomicUsize::new(0),
-            by_client: Default::default(),
-        }
-    }
-
-    /// Adds `n` (or, with `give`, gives it back) to `client`'s part, within its share.
-    fn client_add(&self, client: Option<std::net::IpAddr>, n: usize, give: bool) -> bool {
-        let Some(ip) = client else { return true };
-        let mut m = self.by_client.lock().unwrap_or_else(|p| p.into_inner());
-        let cur = m.get(&ip).copied().unwrap_or(0);
-        let next = if give {
-            cur.saturating_sub(n)
-        } else {
-            match cur.checked_add(n).filter(|&t| t <= self.per_client) {
-                Some(t) => t,
-                None => return false,
-            }
-        };
-        if next == 0 {
-            m.remove(&ip);
-        } else {
-            m.insert(ip, next);
-        }
-        true
-    }
-
-    /// Bytes held by requests in progress.
-    pub(super) fn used(&self) -> usize {
-        self.used.load(Ordering::Relaxed)
-    }
-
-    /// Takes `n` bytes: within the budget, within half of it for one client address, and for an
-    /// unauthenticated (`open`) request within half of it for all of those together.
-    fn take(&self, n: usize, open: bool, client: Option<std::net::IpAddr>) -> bool {
-        if !self.client_add(client, n, false) {
-            return false;
-        }
-        if open && !add_within(&self.open_used, n, self.limit / 2) {
-            self.client_add(client, n, true);
-            return false;
-        }
-        let ok = add_within(&self.used, n, self.limit);
-        if !ok {
-            self.client_add(client, n, true);
-            if open {
-                self.open_used.fetch_sub(n, Ordering::AcqRel);
-            }
-        }
-        ok
-    }
-
-    fn give(&self, n: usize, open: bool, client: Option<std::net::IpAddr>) {
-        self.used.fetch_sub(n, Ordering::AcqRel);
-        self.client_add(client, n, true);
-        if open {
-            self.open_used.fetch_sub(n, Ordering::AcqRel);
-        }
-    }
-}
-
-/// One request's share of the budget; given back when the request is done (the last holder — the
-/// body or the middleware — drops it).
-struct Ticket {
-    budget: Arc<BodyBudget>,
-    held: AtomicUsize,
-    /// A token is configured and the request does not carry it.
-    open: bool,
-    client: Option<std::net::IpAddr>,
-}
-
-impl Ticket {
-    fn take(&self, n: usize) -> bool {
-        let ok = self.budget.take(n, self.open, self.client);
-        if ok {
-            self.held.fetch_add(n, Ordering::AcqRel);
-        }
-        ok
-    }
-}
-
-impl Drop for Ticket {
-    fn drop(&mut self) {
-        self.budget
-            .give(self.held.load(Ordering::Acquire), self.open, self.client);
     }
 }
 
@@ -273,17 +155,20 @@ impl http_body::Body for Guarded {
 
 /// The middleware: wraps every request body; refuses at once a body whose declared length is over
 /// its route's limit (the PLC routes in their flat format).
-pub(super) async fn guard(State(st): State<AppState>, req: Request, next: Next) -> Response {
+pub(super) async fn guard(
+    State(st): State<Service>,
+    State(budget): State<Arc<InflightBytes>>,
+    req: Request,
+    next: Next,
+) -> Response {
     let settings = st.settings();
     let token = settings.token.as_deref();
-    let open =
-        token.is_some() && !super::routes::plc::plc_authorized(token, req.headers(), req.uri().query());
-    let ticket = Arc::new(Ticket {
-        budget: st.body_budget(),
-        held: AtomicUsize::new(0),
+    let open = token.is_some() && !super::auth::plc_authorized(token, req.headers(), req.uri().query());
+    let ticket = Arc::new(Ticket::new(
+        budget,
         open,
-        client: req.extensions().get::<Peer>().map(|p| p.0),
-    });
+        req.extensions().get::<Peer>().map(|p| p.0),
+    ));
     let path = req.uri().path().to_string();
     let limit = route_limit(&path, settings.body_limit_bytes);
     let declared = req
@@ -294,7 +179,7 @@ pub(super) async fn guard(State(st): State<AppState>, req: Request, next: Next) 
         .unwrap_or(0);
     if declared > limit as u64 {
         if path.starts_with("/v1/plc/") {
-            return super::routes::plc::flat_refusal(&st, ErrorCode::BodyTooLarge);
+            return super::error::flat_refusal(&st, ErrorCode::BodyTooLarge);
         }
         let e = BodyError::TooLarge(limit);
         return body_error(&e).into_response();

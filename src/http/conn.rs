@@ -125,3 +125,7 @@ impl<S: AsyncWrite + Unpin> AsyncWrite for JsonErrors<S> {
         false
     }
 }
+
+/// A request's client address (put into its extensions by the connection).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Peer(pub std::net::IpAddr);

@@ -41,3 +41,19 @@ pub(super) fn error_body(
         "details": details,
     }})
 }
+
+/// A PLC route's answer: HTTP 200 and the flat body (PLC clients report other statuses as transport
+/// faults and some drop their body).
+pub(super) fn flat(body: impl Into<String>) -> Response {
+    (
+        StatusCode::OK,
+        [(axum::http::header::CONTENT_TYPE, "application/json")],
+        body.into(),
+    )
+        .into_response()
+}
+
+/// A refusal in the PLC routes' flat format (for the layers in front of them too).
+pub(super) fn flat_refusal(st: &crate::service::Service, code: crate::error::ErrorCode) -> Response {
+    flat(crate::service::plc::refusal(st, code, 0))
+}

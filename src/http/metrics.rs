@@ -9,64 +9,12 @@ use serde_json::json;
 use std::sync::atomic::Ordering;
 use std::time::Instant;
 
-/// Counts per bucket, sum (s) and count of one histogram.
-type Histogram = ([u64; 9], f64, u64);
-
-#[derive(Default)]
-pub(super) struct Metrics {
-    /// (route, status) → count
-    requests: std::collections::BTreeMap<(String, u16), u64>,
-    /// route → latency histogram
-    latency: std::collections::BTreeMap<String, Histogram>,
-    /// pipeline stage → duration histogram (pick and locate requests)
-    stages: std::collections::BTreeMap<&'static str, Histogram>,
-}
-
-fn observe_into(h: &mut Histogram, secs: f64) {
-    if let Some(i) = BUCKETS.iter().position(|b| secs <= *b) {
-        h.0[i] += 1;
-    }
-    h.1 += secs;
-    h.2 += 1;
-}
-
-pub(super) fn record_stages(st: &AppState, t: &crate::perception::StageTimings) {
-    if let Ok(mut m) = st.metrics().lock() {
-        for (stage, ms) in t.stages() {
-            observe_into(m.stages.entry(stage).or_insert(([0; 9], 0.0, 0)), ms / 1e3);
-        }
-    }
-}
-
-fn histogram_text(out: &mut String, name: &str, label: &str, key: &str, (counts, sum, n): &Histogram) {
-    let mut acc = 0;
-    for (b, c) in BUCKETS.iter().zip(counts) {
-        acc += c;
-        *out += &format!("{name}_bucket{{{label}=\"{key}\",le=\"{b}\"}} {acc}\n");
-    }
-    *out += &format!("{name}_bucket{{{label}=\"{key}\",le=\"+Inf\"}} {n}\n");
-    *out += &format!("{name}_sum{{{label}=\"{key}\"}} {sum}\n{name}_count{{{label}=\"{key}\"}} {n}\n");
-}
-
-const BUCKETS: [f64; 9] = [0.005, 0.01, 0.02, 0.04, 0.08, 0.16, 0.32, 0.64, 1.28];
-
 pub(super) async fn metrics(State(st): State<AppState>) -> Response {
     let m = st.metrics().lock().map(|m| {
-        let mut out = String::from("# TYPE workcell_requests_total counter\n");
-        for ((route, status), n) in &m.requests {
-            out += &format!("workcell_requests_total{{route=\"{route}\",status=\"{status}\"}} {n}\n");
-        }
-        out += "# TYPE workcell_request_duration_seconds histogram\n";
-        for (route, h) in &m.latency {
-            histogram_text(&mut out, "workcell_request_duration_seconds", "route", route, h);
-        }
-        out += "# TYPE workcell_stage_duration_seconds histogram\n";
-        for (stage, h) in &m.stages {
-            histogram_text(&mut out, "workcell_stage_duration_seconds", "stage", stage, h);
-        }
+        let mut out = m.text();
         out += &format!(
             "# TYPE workcell_inflight_body_bytes gauge\nworkcell_inflight_body_bytes {}\n",
-            st.body_budget().used()
+            st.inflight().used()
         );
         if let Some(c) = st.conns() {
             use std::sync::atomic::Ordering::Relaxed;
@@ -77,7 +25,7 @@ pub(super) async fn metrics(State(st): State<AppState>) -> Response {
                 c.refused.load(Relaxed)
             );
         }
-        let cams = st.sources().statuses();
+        let cams = st.cameras().statuses();
         out += "# TYPE workcell_camera_frames_total counter\n# TYPE workcell_camera_errors_total counter\n# TYPE workcell_camera_connected gauge\n# TYPE workcell_camera_frame_age_seconds gauge\n";
         for c in &cams {
             let id = &c.id;
@@ -117,10 +65,17 @@ pub(super) async fn metrics(State(st): State<AppState>) -> Response {
         .into_response()
 }
 
+/// What the request observer needs: the state and the routed paths (others count as `other`).
+#[derive(Clone)]
+pub(super) struct Observer {
+    pub st: AppState,
+    pub known: std::sync::Arc<std::collections::BTreeSet<&'static str>>,
+}
+
 /// Counts and times every request (by route; unknown paths as `other`), sets `x-request-id`, and
 /// writes the access log line.
 pub(super) async fn observe(
-    State(st): State<AppState>,
+    State(Observer { st, known }): State<Observer>,
     req: Request<Body>,
     next: axum::middleware::Next,
 ) -> Response {
@@ -133,11 +88,13 @@ pub(super) async fn observe(
     if let Ok(v) = id.to_string().parse() {
         resp.headers_mut().insert("x-request-id", v);
     }
-    let known = super::routes().iter().any(|(_, p)| *p == route);
-    let key = if known { route.clone() } else { "other".into() };
+    let key = if known.contains(route.as_str()) {
+        route.clone()
+    } else {
+        "other".into()
+    };
     if let Ok(mut m) = st.metrics().lock() {
-        *m.requests.entry((key.clone(), status)).or_default() += 1;
-        observe_into(m.latency.entry(key).or_insert(([0; 9], 0.0, 0)), secs);
+        m.record_request(key, status, secs);
     }
     if st.settings().access_log {
         eprintln!(

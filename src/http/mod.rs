@@ -1,8 +1,8 @@
 //! HTTP service: the only module that names axum types. A thin shell: each handler extracts its
 //! request, runs one `api` use case (CPU work on the worker pool) and sends the answer type back.
 //!
-//! - `state`: settings and the shared state; `pool`: worker threads, each owning a tag detector, with
-//!   a bounded queue (503 `OVERLOADED`) and a per-request time limit (504 `TIMEOUT`);
+//! - `state`: the running `service::Service` and the HTTP server's own parts (body budget, key
+//!   limiter, connections), each reached by the layer that uses it through `FromRef`;
 //! - `extract`: the image-upload and JSON-body extractors; `error`: the error answer;
 //! - `auth`: the bearer-token layer on the protected groups; `metrics`: Prometheus text and the
 //!   access log; `routes/`: one file per route group, each naming its routes once.
@@ -16,21 +16,17 @@ mod conn;
 mod conns;
 mod error;
 mod extract;
+mod inflight;
 mod metrics;
-mod modbus;
 mod origin;
-mod plc_store;
-mod pool;
-mod record;
 mod routes;
 mod state;
 
 pub use auth::authorized;
+#[cfg(feature = "testing")]
+pub(crate) use auth::{basic_password, plc_authorized};
 pub use error::{status_of, ApiError};
-pub use modbus::serve_modbus;
-#[doc(hidden)]
-pub use routes::plc::{basic_password, plc_authorized};
-pub use state::{AppState, Settings};
+pub use state::AppState;
 
 use crate::error::ErrorCode;
 use axum::Router;
@@ -65,7 +61,8 @@ async fn method_not_allowed() -> ApiError {
 /// Builds the router: open groups (info, motion), token-guarded groups (vision, calibrate, cell), the
 /// JSON 404 and 405 answers, the body limit and the metrics/access-log layer.
 pub fn router(state: AppState) -> Router {
-    let guard = || axum::middleware::from_fn_with_state(state.clone(), auth::require_token);
+    let keys = state.keys().clone();
+    let guard = || axum::middleware::from_fn_with_state(keys.clone(), auth::require_token);
     let limit = state.settings().body_limit_bytes;
     Router::new()
         .merge(routes::info::router())
@@ -88,7 +85,10 @@ pub fn router(state: AppState) -> Router {
         .layer(axum::middleware::from_fn_with_state(state.clone(), body::guard))
         .layer(axum::middleware::from_fn_with_state(state.clone(), origin::guard))
         .layer(axum::middleware::from_fn_with_state(
-            state.clone(),
+            metrics::Observer {
+                st: state.clone(),
+                known: std::sync::Arc::new(routes().iter().map(|(_, p)| *p).collect()),
+            },
             metrics::observe,
         ))
         .with_state(state)
@@ -130,7 +130,7 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
             continue;
         };
         let _ = stream.set_nodelay(true);
-        let peer = body::Peer(peer.ip());
+        let peer = conn::Peer(peer.ip());
         tokio::spawn(connection(
             stream,
             peer,
@@ -149,7 +149,7 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
 /// One connection until it ends or is closed to make room; busy while a request is answered.
 async fn connection(
     stream: tokio::net::TcpStream,
-    peer: body::Peer,
+    peer: conn::Peer,
     app: Router,
     handle: conns::Handle,
     header_timeout: std::time::Duration,

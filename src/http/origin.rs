@@ -83,7 +83,7 @@ pub(super) async fn guard(State(st): State<AppState>, req: Request, next: Next) 
     let why = refusal(req.method(), req.headers(), s.loopback_only, &s.allowed_hosts);
     let mut resp = match why {
         Some(_) if req.uri().path().starts_with("/v1/plc/") => {
-            super::routes::plc::flat_refusal(&st, ErrorCode::ForbiddenOrigin)
+            super::error::flat_refusal(&st, ErrorCode::ForbiddenOrigin)
         }
         Some(m) => super::error::ApiError::new(ErrorCode::ForbiddenOrigin, m).into_response(),
         None => next.run(req).await,

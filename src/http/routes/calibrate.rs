@@ -3,7 +3,6 @@
 
 use super::super::error::ApiError;
 use super::super::extract::{content_type, multipart, next_part, parse_json, JsonBody};
-use super::super::pool::on_pool;
 use super::super::state::AppState;
 use crate::api;
 use crate::error::ErrorCode;
@@ -78,7 +77,9 @@ async fn camera(
     if r.write {
         writes_allowed(&st)?;
     }
-    let mut out = on_pool(&st, move |cell, _| api::calibrate_cell_camera(cell, &r, views)).await?;
+    let mut out = st
+        .on_pool(move |cell, _| api::calibrate_cell_camera(cell, &r, views))
+        .await?;
     if out.written.is_some() {
         applied(&st, &mut out.warnings).await;
     }
@@ -92,13 +93,14 @@ async fn hand_eye(
     JsonBody(r): JsonBody<api::HandEyeRequest>,
 ) -> Result<Json<api::HandEyeAnswer>, ApiError> {
     Ok(Json(
-        on_pool(&st, move |cell, _| api::calibrate_cell_hand_eye(cell, r)).await?,
+        st.on_pool(move |cell, _| api::calibrate_cell_hand_eye(cell, r))
+            .await?,
     ))
 }
 
 /// The cell's camera file, the camera the service loaded, and the kept versions (newest first).
 async fn calibrations(State(st): State<AppState>) -> Result<Json<api::CalibrationsAnswer>, ApiError> {
-    Ok(Json(on_pool(&st, |cell, _| api::list_calibrations(cell)).await?))
+    Ok(Json(st.on_pool(|cell, _| api::list_calibrations(cell)).await?))
 }
 
 /// Puts a kept version back as the cell's camera file (token required, like every write) and puts it
@@ -108,7 +110,9 @@ async fn restore(
     JsonBody(r): JsonBody<api::RestoreRequest>,
 ) -> Result<Json<api::CalibrationsAnswer>, ApiError> {
     writes_allowed(&st)?;
-    let mut out = on_pool(&st, move |cell, _| api::restore_calibration(cell, &r)).await?;
+    let mut out = st
+        .on_pool(move |cell, _| api::restore_calibration(cell, &r))
+        .await?;
     applied(&st, &mut out.warnings).await;
     if out.warnings.is_empty() {
         out.loaded = out.current.clone();

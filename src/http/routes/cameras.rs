@@ -4,7 +4,6 @@
 
 use super::super::error::ApiError;
 use super::super::extract::ImageUpload;
-use super::super::pool::on_pool;
 use super::super::state::AppState;
 use crate::api;
 use axum::extract::{Path, State};
@@ -19,7 +18,7 @@ routes! {
 }
 
 async fn cameras(State(st): State<AppState>) -> Json<api::CamerasAnswer> {
-    Json(api::CamerasAnswer::of(&st.sources().statuses()))
+    Json(api::CamerasAnswer::of(&st.cameras().statuses()))
 }
 
 /// The body is an image in any form the image routes take (raw or a multipart `image` part). It
@@ -32,30 +31,16 @@ async fn push(
     Path(id): Path<String>,
     upload: ImageUpload<serde_json::Value>,
 ) -> Result<Json<api::FrameStored>, ApiError> {
-    let sources = st.sources();
+    let sources = st.cameras();
     let src = sources.get(&id)?.clone();
     let bytes = upload.bytes;
-    let frame = on_pool(&st, move |cell, _| {
-        crate::perception::decode(cell, &bytes).map_err(api::Error::from)?;
-        Ok(src.push(bytes)?)
-    })
-    .await?;
+    let frame = st
+        .on_pool(move |cell, _| {
+            crate::perception::decode(cell, &bytes).map_err(api::Error::from)?;
+            Ok(src.push(bytes)?)
+        })
+        .await?;
     Ok(Json(api::FrameStored::of(&id, &frame)))
-}
-
-/// `x-frame-camera`, `x-frame-seq` and `x-frame-age-ms` of an answer made from a camera's frame.
-pub(super) fn frame_headers(camera: &str, f: &crate::sources::Frame) -> Vec<(header::HeaderName, String)> {
-    vec![
-        (
-            header::HeaderName::from_static("x-frame-camera"),
-            camera.to_string(),
-        ),
-        (header::HeaderName::from_static("x-frame-seq"), f.seq.to_string()),
-        (
-            header::HeaderName::from_static("x-frame-age-ms"),
-            f.age().as_millis().to_string(),
-        ),
-    ]
 }
 
 #[derive(serde::Deserialize)]
@@ -89,11 +74,11 @@ async fn latest(
             )
         })?,
     };
-    let sources = st.sources();
+    let sources = st.cameras();
     let src = sources.get(&id)?;
     let frame = src
         .latest()
-        .ok_or_else(|| crate::sources::SourceError::NoFrame(id.clone()))?;
+        .ok_or_else(|| crate::cameras::SourceError::NoFrame(id.clone()))?;
     let bytes = frame.bytes.clone();
     let fields = api::PickFields {
         current_deg: q.current_deg.map(serde_json::Value::String),
@@ -101,17 +86,21 @@ async fn latest(
         camera: None,
         overlay: None,
     };
-    let png = on_pool(&st, move |cell, _| {
-        let d = crate::perception::decode(cell, &bytes)?;
-        if !overlay {
-            return Ok(crate::vision::encode_png(&d.image)?);
-        }
-        let capture = api::pick_request(cell, &fields)?.current;
-        let camera_from_plane = cell.camera_from_plane(capture.as_deref())?;
-        let a = crate::perception::analyze(cell, &d.image, &camera_from_plane)?;
-        Ok(crate::perception::overlay_png(&d.image, &a)?)
-    })
-    .await?;
+    let png = st
+        .on_pool(move |cell, _| {
+            let d = crate::perception::decode(cell, &bytes)?;
+            if !overlay {
+                return Ok(crate::vision::encode_png(&d.image)?);
+            }
+            let capture = api::pick_request(cell, &fields)?.current;
+            let camera_from_plane = cell.camera_from_plane(capture.as_deref())?;
+            let a = crate::perception::analyze(cell, &d.image, &camera_from_plane)?;
+            Ok(crate::perception::overlay_png(&d.image, &a)?)
+        })
+        .await?;
     let resp = ([(header::CONTENT_TYPE, "image/png")], png).into_response();
-    Ok(super::vision::with_headers(resp, frame_headers(&id, &frame)))
+    Ok(super::headers::with_headers(
+        resp,
+        super::headers::frame_headers(&id, &frame),
+    ))
 }

@@ -3,7 +3,6 @@
 
 use super::super::error::ApiError;
 use super::super::extract::read_body;
-use super::super::pool::on_pool;
 use super::super::state::AppState;
 use crate::api;
 use crate::error::ErrorCode;
@@ -50,6 +49,6 @@ async fn check(State(st): State<AppState>, req: Request<Body>) -> Result<Json<ap
     let text = String::from_utf8(bytes.to_vec())
         .map_err(|_| ApiError::new(ErrorCode::BadConfig, "the cell file is not UTF-8 text"))?;
     Ok(Json(
-        on_pool(&st, move |cell, _| api::check_cell(cell, &text)).await?,
+        st.on_pool(move |cell, _| api::check_cell(cell, &text)).await?,
     ))
 }

@@ -29,7 +29,7 @@ async fn readyz(State(st): State<AppState>) -> Json<Value> {
     // Cameras: up or not, and how old their latest frame is (a down camera is not a service
     // failure: the image routes still serve posted images).
     let cameras: Vec<Value> = st
-        .sources()
+        .cameras()
         .statuses()
         .iter()
         .map(|c| json!({"id": c.id, "connected": c.connected, "last_frame_age_ms": c.last_frame_age_ms}))

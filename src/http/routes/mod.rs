@@ -9,7 +9,7 @@ macro_rules! routes {
         pub const ROUTES: &[(&str, &str)] = &[$((stringify!($method), $path)),+];
 
         /// The group's router.
-        pub fn router() -> axum::Router<super::super::AppState> {
+        pub fn router() -> axum::Router<crate::http::AppState> {
             axum::Router::new()$(.route($path, axum::routing::$method($handler)))+
         }
     };
@@ -24,3 +24,5 @@ pub mod journal;
 pub mod motion;
 pub mod plc;
 pub mod vision;
+
+mod headers;

@@ -2,7 +2,6 @@
 
 use super::super::error::ApiError;
 use super::super::extract::JsonBody;
-use super::super::pool::on_pool;
 use super::super::state::AppState;
 use crate::api;
 use axum::extract::State;
@@ -25,7 +24,7 @@ async fn ik(
     State(st): State<AppState>,
     JsonBody(r): JsonBody<api::IkRequest>,
 ) -> Result<Json<api::IkAnswer>, ApiError> {
-    Ok(Json(on_pool(&st, move |cell, _| api::ik(cell, &r)).await?))
+    Ok(Json(st.on_pool(move |cell, _| api::ik(cell, &r)).await?))
 }
 
 async fn gripper(

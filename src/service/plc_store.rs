@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 pub const KEPT_ANSWERS: usize = 64;
 
 /// A stored answer: the flat text `/v1/plc/*` sends, and its numbers (the Modbus registers).
-pub(super) struct Stored {
+pub struct Stored {
     pub text: Arc<str>,
     pub flat: api::Flat,
 }
@@ -32,7 +32,7 @@ pub(super) struct Stored {
 /// fingerprint of the fields a retry repeats — their canonical JSON itself, not a hash of it, so
 /// that no other request can be made to match.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub(super) struct Ask {
+pub struct Ask {
     pub camera: String,
     pub seq: u64,
     pub fingerprint: Arc<str>,
@@ -77,7 +77,7 @@ struct Inner {
 }
 
 /// What a pick request finds in the store.
-pub(super) enum Slot {
+pub enum Slot {
     /// The same request answered before (a retry): its answer.
     Stored(Arc<Stored>),
     /// This request is running (a retry): its answer comes.
@@ -94,7 +94,7 @@ pub(super) enum Slot {
 #[derive(Default)]
 pub struct PlcStore {
     inner: Mutex<Inner>,
-    pub(super) done: tokio::sync::Notify,
+    pub(crate) done: tokio::sync::Notify,
 }
 
 impl PlcStore {
@@ -234,7 +234,7 @@ impl Camera {
     }
 }
 
-/// The identity of a journaled PLC request (the JSON `routes::plc` journals).
+/// The identity of a journaled PLC request (the JSON `service::plc` journals, `api::Asked`).
 fn journaled_ask(request: &str, seq: u64, cell: &Cell) -> Option<Ask> {
     let v: serde_json::Value = serde_json::from_str(request).ok()?;
     let text = |k: &str| v.get(k).and_then(|x| x.as_str()).map(str::to_string);

@@ -1,9 +1,8 @@
 //! The CPU pool: a fixed set of worker threads, each owning its tag detector, with a bounded FIFO of
-//! waiting jobs. Handlers hand work over with [`on_pool`]: queued when every worker is busy, 503
+//! waiting jobs. Work is handed over with [`Pool::run`]: queued when every worker is busy, 503
 //! `OVERLOADED` when the queue is full, 504 `TIMEOUT` when no answer comes in time.
 
-use super::error::ApiError;
-use super::state::AppState;
+use crate::api::Error as ApiError;
 use crate::config::Cell;
 use crate::error::ErrorCode;
 use crate::vision::TagDetector;
@@ -14,7 +13,7 @@ type Job = Box<dyn FnOnce(&mut Detectors) + Send>;
 
 /// A worker's tag detector, rebuilt only when a job's cell (after a reload) asks for other
 /// detector settings — construction is expensive and stays off the hot path otherwise.
-pub(super) struct Detectors {
+pub(crate) struct Detectors {
     det: TagDetector,
     config: crate::vision::DetectorConfig,
 }
@@ -33,7 +32,7 @@ impl Detectors {
 /// most recently idle worker (its caches and allocator arena are warm: at low load one worker serves
 /// every request); a worker that finishes takes the next queued job itself, without a round trip
 /// through the async runtime.
-pub(super) struct Pool {
+pub(crate) struct Pool {
     state: Mutex<PoolState>,
     wake: Vec<std::sync::Condvar>,
     capacity: usize,
@@ -48,13 +47,13 @@ struct PoolState {
     closed: bool,
 }
 
-pub(super) enum Submit {
+pub(crate) enum Submit {
     Full,
     Closed,
 }
 
 impl Pool {
-    pub(super) fn new(workers: usize, capacity: usize) -> Pool {
+    pub(crate) fn new(workers: usize, capacity: usize) -> Pool {
         Pool {
             state: Mutex::new(PoolState {
                 queue: std::collections::VecDeque::new(),
@@ -67,7 +66,7 @@ impl Pool {
         }
     }
 
-    pub(super) fn submit(&self, job: Job) -> Result<(), Submit> {
+    pub(crate) fn submit(&self, job: Job) -> Result<(), Submit> {
         let mut s = self.state.lock().map_err(|_| Submit::Closed)?;
         if s.closed {
             return Err(Submit::Closed);
@@ -84,7 +83,7 @@ impl Pool {
     }
 
     /// The next job for worker `w`; None when the pool is closed.
-    pub(super) fn next(&self, w: usize) -> Option<Job> {
+    pub(crate) fn next(&self, w: usize) -> Option<Job> {
         let mut s = self.state.lock().ok()?;
         loop {
             if let Some(j) = s.slot[w].take() {
@@ -104,11 +103,11 @@ impl Pool {
     }
 
     /// Workers waiting for work now.
-    pub(super) fn idle_workers(&self) -> usize {
+    pub(crate) fn idle_workers(&self) -> usize {
         self.state.lock().map(|s| s.idle.len()).unwrap_or(0)
     }
 
-    pub(super) fn close(&self) {
+    pub(crate) fn close(&self) {
         if let Ok(mut s) = self.state.lock() {
             s.closed = true;
         }
@@ -119,7 +118,7 @@ impl Pool {
 }
 
 /// Pool worker `w`: owns its tag detector; exits when the pool closes.
-pub(super) fn worker(w: usize, det: TagDetector, config: crate::vision::DetectorConfig, pool: Arc<Pool>) {
+pub(crate) fn worker(w: usize, det: TagDetector, config: crate::vision::DetectorConfig, pool: Arc<Pool>) {
     let mut dets = Detectors { det, config };
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     while let Some(job) = pool.next(w) {
@@ -142,49 +141,51 @@ pub(super) fn worker(w: usize, det: TagDetector, config: crate::vision::Detector
     }
 }
 
-/// Runs CPU work on the bounded pool with a worker's tag detector: queued when every worker is
-/// busy, 503 OVERLOADED when the queue is full, 504 TIMEOUT when no answer comes in time.
-pub(super) async fn on_pool<T: Send + 'static>(
-    st: &AppState,
-    work: impl FnOnce(&Cell, &mut TagDetector) -> Result<T, ApiError> + Send + 'static,
-) -> Result<T, ApiError> {
-    let (tx, rx) = tokio::sync::oneshot::channel();
-    let timeout = st.settings().timeout;
-    // The request's budget runs from now: a job still queued at its deadline is dropped unrun, and
-    // a running one stops at its next stage boundary (`budget`), so a timed-out request never keeps
-    // its worker.
-    let deadline = std::time::Instant::now() + timeout;
-    // The cell in effect when the request came: a reload meanwhile does not change its answer.
-    let cell = st.cell();
-    let job: Job = Box::new(move |dets| {
-        if tx.is_closed() || std::time::Instant::now() >= deadline {
-            return;
+impl Pool {
+    /// Runs CPU work on the pool with a worker's tag detector, on `cell` (the one in effect when the
+    /// request came: a reload meanwhile does not change its answer): queued when every worker is
+    /// busy, 503 OVERLOADED when the queue is full, 504 TIMEOUT when no answer comes in `timeout`.
+    pub(crate) async fn run<T: Send + 'static>(
+        &self,
+        cell: Arc<Cell>,
+        timeout: std::time::Duration,
+        work: impl FnOnce(&Cell, &mut TagDetector) -> Result<T, ApiError> + Send + 'static,
+    ) -> Result<T, ApiError> {
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        // The request's budget runs from now: a job still queued at its deadline is dropped unrun,
+        // and a running one stops at its next stage boundary (`budget`), so a timed-out request
+        // never keeps its worker.
+        let deadline = std::time::Instant::now() + timeout;
+        let job: Job = Box::new(move |dets| {
+            if tx.is_closed() || std::time::Instant::now() >= deadline {
+                return;
+            }
+            let _budget = crate::deadline::start(deadline);
+            let _ = tx.send(dets.for_cell(&cell).and_then(|det| work(&cell, det)));
+        });
+        self.submit(job).map_err(|e| match e {
+            Submit::Full => ApiError::new(
+                ErrorCode::Overloaded,
+                "all workers are busy and the queue is full; retry later",
+            ),
+            Submit::Closed => ApiError::new(ErrorCode::Internal, "worker pool stopped"),
+        })?;
+        let late = || {
+            ApiError::new(
+                ErrorCode::Timeout,
+                format!("no answer within {} s", timeout.as_secs_f64()),
+            )
+        };
+        match tokio::time::timeout(timeout, rx).await {
+            Ok(Ok(r)) => r,
+            // The job was dropped unrun at its deadline (the timer lost the race by a hair), or the
+            // worker failed on it.
+            Ok(Err(_)) if std::time::Instant::now() >= deadline => Err(late()),
+            Ok(Err(_)) => Err(ApiError::new(
+                ErrorCode::Internal,
+                "worker failed on this request",
+            )),
+            Err(_) => Err(late()),
         }
-        let _budget = crate::budget::start(deadline);
-        let _ = tx.send(dets.for_cell(&cell).and_then(|det| work(&cell, det)));
-    });
-    st.pool().submit(job).map_err(|e| match e {
-        Submit::Full => ApiError::new(
-            ErrorCode::Overloaded,
-            "all workers are busy and the queue is full; retry later",
-        ),
-        Submit::Closed => ApiError::new(ErrorCode::Internal, "worker pool stopped"),
-    })?;
-    match tokio::time::timeout(timeout, rx).await {
-        Ok(Ok(r)) => r,
-        // The job was dropped unrun at its deadline (the timer lost the race by a hair), or the
-        // worker failed on it.
-        Ok(Err(_)) if std::time::Instant::now() >= deadline => Err(ApiError::new(
-            ErrorCode::Timeout,
-            format!("no answer within {} s", timeout.as_secs_f64()),
-        )),
-        Ok(Err(_)) => Err(ApiError::new(
-            ErrorCode::Internal,
-            "worker failed on this request",
-        )),
-        Err(_) => Err(ApiError::new(
-            ErrorCode::Timeout,
-            format!("no answer within {} s", timeout.as_secs_f64()),
-        )),
     }
 }

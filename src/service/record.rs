@@ -16,7 +16,7 @@ use std::sync::{Arc, Mutex};
 const QUEUE: usize = 32;
 
 /// One request to save.
-pub(super) struct Record {
+pub(crate) struct Record {
     pub image: Arc<Vec<u8>>,
     pub sidecar: serde_json::Value,
 }
@@ -30,7 +30,7 @@ struct Counters {
 }
 
 /// The recorder of a running service.
-pub(super) struct Recorder {
+pub(crate) struct Recorder {
     tx: SyncSender<Record>,
     counters: Arc<Counters>,
 }
@@ -51,7 +51,7 @@ fn records(dir: &Path) -> Vec<(PathBuf, u64)> {
 
 impl Recorder {
     /// Creates `dir` and its `set.toml` (naming `cell_file`), and starts the writer.
-    pub(super) fn start(dir: &Path, max_bytes: u64, cell_file: &Path) -> std::io::Result<Recorder> {
+    pub(crate) fn start(dir: &Path, max_bytes: u64, cell_file: &Path) -> std::io::Result<Recorder> {
         std::fs::create_dir_all(dir)?;
         let cell = std::fs::canonicalize(cell_file).unwrap_or_else(|_| cell_file.to_path_buf());
         let toml = format!(
@@ -114,20 +114,20 @@ impl Recorder {
     }
 
     /// Queues a record; a full queue drops it (counted), never waits.
-    pub(super) fn record(&self, r: Record) {
+    pub(crate) fn record(&self, r: Record) {
         if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = self.tx.try_send(r) {
             self.counters.dropped.fetch_add(1, Ordering::Relaxed);
         }
     }
 
     /// What `/readyz` should say about recording, if anything.
-    pub(super) fn warning(&self) -> Option<String> {
+    pub(crate) fn warning(&self) -> Option<String> {
         let e = self.counters.last_error.lock().ok()?.clone()?;
         Some(format!("recording failed (requests are not affected): {e}"))
     }
 
     /// (written, dropped, failed) for `/metrics`.
-    pub(super) fn counts(&self) -> (u64, u64, u64) {
+    pub(crate) fn counts(&self) -> (u64, u64, u64) {
         let c = &self.counters;
         (
             c.written.load(Ordering::Relaxed),

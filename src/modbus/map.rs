@@ -1,5 +1,5 @@
 //! The Modbus register map of the PLC pick flow (`[modbus]` in the cell; the server is
-//! `http::modbus`). Offsets are from the cell's `register_base`; every value of two registers is an
+//! the module above). Offsets are from the cell's `register_base`; every value of two registers is an
 //! IEEE-754 float32 or a scaled int32 in the configured word order. The README has the table.
 //!
 //! Command (the PLC writes; function 06 or 16): `TRIGGER` (write 1 to start a pick with the block as
@@ -12,8 +12,8 @@
 //! base (mm), orientation o1…o4 in the cell's vendor format, the approach (mm), gripper width (mm),
 //! force (N), speed (mm/s), frame age (ms, one register) and candidates (one register).
 
-use super::plc::{Flat, Layout};
-use super::request::joints_value;
+use crate::api::joints_value;
+use crate::api::{Flat, Layout};
 use crate::config::modbus::{Encoding, ModbusConfig, WordOrder};
 use crate::config::Cell;
 use crate::error::ErrorCode;
@@ -207,11 +207,18 @@ pub fn fill(regs: &mut [u16], h: Handshake, answer: Option<&Flat>, layout: &Layo
 
 /// The command in the block `regs[..COMMAND_END]`: the PLC request it makes (camera from the cell's
 /// `[modbus]`), or the reason it is not one (`BAD_ARGUMENT`, `UNKNOWN_TARGET`).
-pub fn command(regs: &[u16], cell: &Cell, cfg: &ModbusConfig) -> Result<super::PlcRequest, super::Error> {
+pub fn command(
+    regs: &[u16],
+    cell: &Cell,
+    cfg: &ModbusConfig,
+) -> Result<crate::api::PlcRequest, crate::api::Error> {
     let codec = Codec::of(cfg);
     let seq = regs[SEQ];
     if seq == 0 {
-        return Err(super::Error::new(ErrorCode::BadArgument, "seq must be 1–65535"));
+        return Err(crate::api::Error::new(
+            ErrorCode::BadArgument,
+            "seq must be 1–65535",
+        ));
     }
     let target = match regs[TARGET] {
         0 => None,
@@ -219,7 +226,7 @@ pub fn command(regs: &[u16], cell: &Cell, cfg: &ModbusConfig) -> Result<super::P
         n => match cell.parts.parts.get(usize::from(n) - 1) {
             Some(p) => Some(p.name.clone()),
             None => {
-                return Err(super::Error::new(
+                return Err(crate::api::Error::new(
                     ErrorCode::UnknownTarget,
                     format!("target {n}: the cell has {} parts", cell.parts.parts.len()),
                 ))
@@ -246,13 +253,13 @@ pub fn command(regs: &[u16], cell: &Cell, cfg: &ModbusConfig) -> Result<super::P
             Some(v)
         }
         other => {
-            return Err(super::Error::new(
+            return Err(crate::api::Error::new(
                 ErrorCode::BadArgument,
                 format!("joints_valid must be 0 or 1, got {other}"),
             ))
         }
     };
-    Ok(super::PlcRequest {
+    Ok(crate::api::PlcRequest {
         camera: cfg.camera.clone(),
         seq: u64::from(seq),
         target,

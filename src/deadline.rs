@@ -1,9 +1,9 @@
-//! The work budget of the request a thread is working on: a deadline, set by the HTTP pool's worker
+//! The deadline of the request a thread is working on, set by the service pool's worker
 //! around each job (the request's time limit from when it was queued) and checked by the long
 //! stages at their natural boundaries — per view of a calibration, per blob of an analysis, between
 //! the stages of a pick. A request whose client has already been told 504 `TIMEOUT` therefore stops
 //! at the next boundary instead of keeping its worker; the longest uninterruptible step is one
-//! OpenCV or AprilTag call on one image. Threads without a budget (the CLI, tests) never stop.
+//! OpenCV or AprilTag call on one image. Threads without a deadline (the CLI, tests) never stop.
 
 use std::cell::Cell;
 use std::time::Instant;
@@ -12,7 +12,7 @@ thread_local! {
     static DEADLINE: Cell<Option<Instant>> = const { Cell::new(None) };
 }
 
-/// The budget ran out (`TIMEOUT`, 504): where the work stopped.
+/// The deadline passed (`TIMEOUT`, 504): where the work stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[error("the request's time limit ran out during {stage}; the work was stopped")]
 pub struct Exceeded {

@@ -4,11 +4,11 @@
 set -euo pipefail
 # python3-venv and curl: schemathesis (from PyPI, in a venv) against the live service in `make test`.
 # libaravis-dev (+ libusb-1.0-0-dev, which its pkg-config file needs): the genicam camera source (GigE Vision / USB3 Vision through Aravis); aravis-tools:
-# arv-fake-gv-camera-0.8, the simulated GigE Vision camera tests/plc.rs runs on loopback.
-# chromium: tests/cli.rs opens the batch HTML report headless and checks its plots are drawn.
-# postgresql: Debian's PostgreSQL server, which tests/api.rs and tests/plc.rs start in a temporary data
+# arv-fake-gv-camera-0.8, the simulated GigE Vision camera tests/service/plc.rs runs on loopback.
+# chromium: tests/cli/ opens the batch HTML report headless and checks its plots are drawn.
+# postgresql: Debian's PostgreSQL server, which tests/service/ (api, plc) starts in a temporary data
 # directory on a loopback port for the plant journal (`serve --journal postgres://…`).
-# fuzzylite: the `fuzzylite` command and its example controllers, the independent reference tests/fuzzy.rs checks every format against.
+# fuzzylite: the `fuzzylite` command and its example controllers, the independent reference tests/domain/fuzzy.rs checks every format against.
 PKGS=(libopencv-dev clang libclang-dev pkg-config python3-venv curl libaravis-dev libusb-1.0-0-dev aravis-tools chromium fuzzylite postgresql)
 missing=()
 for p in "${PKGS[@]}"; do

@@ -7,7 +7,8 @@ use axum::http::{Request, StatusCode};
 use std::path::PathBuf;
 use tower::ServiceExt;
 use workcell::config::Cell;
-use workcell::http::{router, AppState, Settings};
+use workcell::http::{router, AppState};
+use workcell::service::Settings;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

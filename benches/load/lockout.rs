@@ -19,7 +19,7 @@ const PICKS: usize = 100;
 fn start() -> (SocketAddr, tokio::runtime::Runtime) {
     let cell =
         workcell::config::Cell::load(&super::root().join("calibration/cells/demo.toml")).expect("demo cell");
-    let settings = workcell::http::Settings {
+    let settings = workcell::service::Settings {
         workers: 2,
         access_log: false,
         token: Some(TOKEN.into()),
@@ -172,14 +172,14 @@ pub fn modbus_under_lockout() -> (f64, f64, f64) {
     let text = std::fs::read_to_string(&cell_file).expect("cell");
     std::fs::write(&cell_file, format!("{text}\n[modbus]\ncamera = \"station\"\n")).expect("cell");
     let cell = workcell::config::Cell::load(&cell_file).expect("modbus cell");
-    let settings = workcell::http::Settings {
+    let settings = workcell::service::Settings {
         workers: 2,
         access_log: false,
         ..Default::default()
     };
     let st = workcell::http::AppState::new(cell, settings).expect("state");
     let (addr, rt) = super::serve_on_loopback(|listener| async move {
-        let _ = workcell::http::serve_modbus(listener, st).await;
+        let _ = workcell::modbus::serve(listener, st.service().clone()).await;
     });
     let alone = modbus_reads(addr);
     let stop = Arc::new(AtomicBool::new(false));

@@ -21,9 +21,6 @@ pub fn copy_tree(from: &Path, to: &Path) {
 pub fn calibration_copy(prefix: &str, tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("workcell_{prefix}_{tag}_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    copy_tree(
-        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration"),
-        &dir,
-    );
+    copy_tree(&crate::repo_root().join("calibration"), &dir);
     dir
 }

@@ -2,16 +2,11 @@
 //! calibration page test).
 
 use nalgebra::Vector3;
-use std::path::Path;
 use workcell::geometry::camera::CameraModel;
 use workcell::geometry::frames::{rx, ry, rz, Camera, Plane, Transform};
 use workcell::geometry::rays::RayMap;
 use workcell::sim::render::{render, Decal, Look, Rng, Stage};
 use workcell::vision::GreyImage;
-
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
 
 /// Named views, the plane pose of each, and the true camera.
 pub type RenderedViews = (
@@ -22,8 +17,9 @@ pub type RenderedViews = (
 
 /// Renders `n` views of a board image through the demo camera; returns the views and the truth.
 pub fn render_views(board_img: &GreyImage, side: [f64; 2], n: u64, seed: u64) -> RenderedViews {
-    let lib = workcell::parts::PartLibrary::load(&root().join("calibration/parts.toml")).unwrap();
-    let truth = CameraModel::load_yaml(&root().join("calibration/cameras/demo_1280x720.yaml")).unwrap();
+    let root = crate::repo_root();
+    let lib = workcell::parts::PartLibrary::load(&root.join("calibration/parts.toml")).unwrap();
+    let truth = CameraModel::load_yaml(&root.join("calibration/cameras/demo_1280x720.yaml")).unwrap();
     let rays = RayMap::new(&truth).unwrap();
     let mut rng = Rng::new(seed);
     let (mut views, mut planes) = (Vec::new(), Vec::new());

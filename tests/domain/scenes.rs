@@ -7,14 +7,7 @@ use workcell::geometry::frames::{wrap_pi, Camera, Object, Transform};
 use workcell::perception::{analyze, Verdict};
 use workcell::sim::render::{random_placements, render, Look, Rng, Shadow, Stage};
 
-fn cell() -> Cell {
-    Cell::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration/cells/demo.toml")).unwrap()
-}
-
-fn pct(v: &mut [f64], p: f64) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * p).round() as usize]
-}
+use crate::support::{demo_cell as cell, pct};
 
 struct Stats {
     pos_mm: Vec<f64>,

@@ -9,9 +9,7 @@ use workcell::sim::render::{render, render_in, Look, Rng, Stage, TagPlacement};
 use workcell::vision::tags::{self, mahalanobis2, rotation_error, tag_corners, PoseConfig};
 use workcell::vision::{DetectorConfig, TagDetector, TagFamily};
 
-fn cell() -> Cell {
-    Cell::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration/cells/demo.toml")).unwrap()
-}
+use crate::support::{demo_cell as cell, pct};
 
 /// A random plane pose: tag centre at `dist` along a ray near the image centre, tilted by up to
 /// `tilt_deg` about a random axis, random in-plane rotation.
@@ -118,11 +116,6 @@ fn render_tag(c: &Cell, plane: &Transform<Camera, Plane>, size_m: f64, look: &Lo
         pose,
         corner_err_px,
     }
-}
-
-fn pct(v: &mut [f64], p: f64) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
 #[test]

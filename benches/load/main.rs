@@ -23,17 +23,12 @@ use std::net::{SocketAddr, TcpStream};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use workcell::config::Cell;
-use workcell::http::{router, AppState, Settings};
+use workcell::http::{router, AppState};
+use workcell::service::Settings;
 
-#[path = "../tests/support/adversarial.rs"]
-mod adversarial;
-#[path = "load/lockout.rs"]
+use workcell_test_support::{adversarial, postgres as pg, scratch};
+
 mod lockout;
-#[path = "../tests/support/postgres.rs"]
-mod pg;
-#[path = "../tests/support/scratch.rs"]
-#[allow(dead_code)]
-mod scratch;
 
 /// Passes over the adversarial corpus in section 4 (each about 45 requests).
 const CORPUS_PASSES: usize = 5;

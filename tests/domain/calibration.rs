@@ -1,12 +1,7 @@
 //! Calibration: OpenCV's own chessboard samples, rendered boards with known intrinsics, hand-eye on
 //! synthetic samples in both modes, degenerate sets refused, and safe calibration files.
 
-#[path = "support/views.rs"]
-mod views;
-
 use nalgebra::Vector3;
-use std::path::PathBuf;
-use views::render_views;
 use workcell::calibrate::camera::{calibrate, Board, Options};
 use workcell::calibrate::file::write_camera;
 use workcell::calibrate::hand_eye::{self, HandEyeError, Mode, Sample};
@@ -15,9 +10,8 @@ use workcell::geometry::frames::{matrix_from_rotvec, rz, Any, Transform};
 use workcell::sim::render::Rng;
 use workcell::vision::{decode_grey, GreyImage};
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+use crate::support::root;
+use workcell_test_support::views::render_views;
 
 /// Calibrates rendered views (k3 fixed) and checks the intrinsics against the camera that rendered
 /// them: focal lengths within 0.5 %, principal point within 1 px.

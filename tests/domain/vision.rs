@@ -535,7 +535,8 @@ fn damaged_jpeg_and_png_data_is_found_and_trailing_bytes_are_allowed() {
 // built once for the suite, not a second time as its own unit-test binary).
 
 mod image_units_0 {
-    use workcell::vision::image::{decode_checked, raw_grey8_pgm};
+    use workcell::testing::raw_grey8_pgm;
+    use workcell::vision::image::decode_checked;
 
     #[test]
     fn a_raw_pgm_frame_is_copied_as_opencv_reads_it() {
@@ -544,7 +545,7 @@ mod image_units_0 {
         let mut b = format!("P5\n# a comment\n{w} {h}\n255\n").into_bytes();
         b.extend_from_slice(&data);
         let raw = raw_grey8_pgm(&b).expect("a mono8 PGM");
-        let cv = workcell::vision::decode_grey_unchecked(&b).unwrap();
+        let cv = workcell::testing::decode_grey_unchecked(&b).unwrap();
         assert_eq!((raw.width, raw.height), (w, h));
         assert_eq!(raw.data, cv.data);
         assert_eq!(decode_checked(&b, 1 << 20).unwrap().data, data);
@@ -558,7 +559,7 @@ mod image_units_0 {
 }
 
 mod image_units_1 {
-    use workcell::vision::image::decode_grey8_png;
+    use workcell::testing::decode_grey8_png;
 
     /// The fast grey path decodes exactly what OpenCV's libpng decodes, whatever the row filters
     /// (each of PNG's five, and the encoder's adaptive choice), and refuses a flipped CRC.
@@ -598,7 +599,7 @@ mod image_units_1 {
                 enc.write_header().unwrap().write_image_data(&data).unwrap();
             }
             let fast = decode_grey8_png(&bytes).expect("fast path takes grey PNG");
-            let cv = workcell::vision::decode_grey_unchecked(&bytes).unwrap();
+            let cv = workcell::testing::decode_grey_unchecked(&bytes).unwrap();
             assert_eq!((fast.width, fast.height), (w, h));
             assert_eq!(fast.data, cv.data, "{filter:?} adaptive {adaptive}");
             assert_eq!(fast.data, data);

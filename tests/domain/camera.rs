@@ -193,7 +193,7 @@ fn agrees_with_opencv_undistort_points() {
 // built once for the suite, not a second time as its own unit-test binary).
 
 mod genicam_units {
-    use workcell::sources::{bayer_to_grey, pgm};
+    use workcell::testing::{bayer_to_grey, pgm};
 
     #[test]
     fn a_bayer_mosaic_of_a_flat_colour_is_flat_grey() {

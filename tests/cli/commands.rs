@@ -1,17 +1,9 @@
 //! The `workcell` binary: JSON on stdout, exit codes (0 ok, 1 no answer, 2 bad input), and the
 //! HTTP liveness route through the router and a real listener.
 
-/// The browser console, in headless Chromium.
-#[path = "console/mod.rs"]
-mod console;
-#[path = "support/scratch.rs"]
-#[allow(dead_code)]
-mod scratch;
-#[path = "support/views.rs"]
-mod views;
-
 use std::io::{Read, Write};
 use std::process::{Command, Output};
+use workcell_test_support::scratch;
 
 fn workcell(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_workcell"))

@@ -744,6 +744,6 @@ mod det6_units {
         let m = nalgebra::Matrix6::<f64>::from_fn(|r, c| {
             ((r * 7 + c * 3) % 11) as f64 - 5.0 + if r == c { 9.0 } else { 0.0 }
         });
-        assert!((workcell::kinematics::det6(&m) - m.determinant()).abs() < 1e-9 * m.determinant().abs());
+        assert!((workcell::testing::det6(&m) - m.determinant()).abs() < 1e-9 * m.determinant().abs());
     }
 }

@@ -1,5 +1,5 @@
-//! Issue 33's findings against a real listener (a module of `tests/plc.rs`, whose raw client it
-//! uses): a seq that cannot replay another request's motion, lock-outs by slow bodies and slow
+//! Issue 33's findings against a real listener (a module of `tests/service/plc.rs`, whose raw client
+//! it uses): a seq that cannot replay another request's motion, lock-outs by slow bodies and slow
 //! headers that a client with the token gets through, flat PLC errors, requests a browser was
 //! tricked into sending, `nosniff`, pushed frames, exported PLC rows, a deleted journal.
 
@@ -12,7 +12,7 @@ use tokio::io::AsyncWriteExt;
 use tokio::net::TcpStream;
 use workcell::config::Cell;
 use workcell::error::ErrorCode;
-use workcell::http::{AppState, Settings};
+use workcell::{http::AppState, service::Settings};
 
 /// The demo image with its left half blanked: another scene, so another answer.
 fn other_png() -> Vec<u8> {

@@ -9,17 +9,16 @@ use std::path::PathBuf;
 use tower::ServiceExt;
 use workcell::config::{Cell, Mounting, WorkPlane};
 use workcell::geometry::frames::{Base, Camera, Flange, Object, Tcp, Transform};
-use workcell::http::{router, AppState, Settings};
+use workcell::http::{router, AppState};
 use workcell::kinematics::{fk, ik, IkOptions};
 use workcell::pick::{plan_pick, PickRequest, Status};
+use workcell::service::Settings;
 use workcell::sim::render::{
     random_placements, render, render_with_tags, Look, Placement, Rng, Stage, TagPlacement,
 };
 use workcell::vision::{encode_png, TagDetector};
 
-fn cell() -> Cell {
-    Cell::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration/cells/demo.toml")).unwrap()
-}
+use crate::support::demo_cell as cell;
 
 fn base_from_camera(c: &Cell, current: Option<&[f64]>) -> Transform<Base, Camera> {
     c.base_from_camera(current).unwrap()

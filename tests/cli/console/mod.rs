@@ -388,7 +388,7 @@ fn console_calibration_page_shows_views_rejections_and_coverage() {
         square_m: 0.03,
     };
     let (board_img, side) = workcell::calibrate::charuco::board_image(&board, 1333.0, 0.03).unwrap();
-    let (views, _, _) = crate::views::render_views(&board_img, side, 12, 7);
+    let (views, _, _) = workcell_test_support::views::render_views(&board_img, side, 12, 7);
     let dir = scratch("calibration");
     let mut files: Vec<PathBuf> = views
         .iter()

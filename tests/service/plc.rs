@@ -10,22 +10,12 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use workcell::config::Cell;
 use workcell::error::ErrorCode;
-use workcell::http::{AppState, Settings};
+use workcell::{http::AppState, service::Settings};
 
-#[path = "plc/hardening.rs"]
+use crate::support::{demo_png, root};
+use workcell_test_support::{postgres as pg, scratch};
+
 mod hardening;
-#[path = "support/postgres.rs"]
-mod pg;
-#[path = "support/scratch.rs"]
-mod scratch;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn demo_png() -> Vec<u8> {
-    std::fs::read(root().join("images/demo/scene_1_0000.png")).unwrap()
-}
 
 /// calibration/ copied for test `tag`, the demo cell's `[[cameras]]` replaced by `cameras` (TOML).
 fn cell_with_cameras(tag: &str, cameras: &str) -> PathBuf {
@@ -595,7 +585,7 @@ async fn a_video_camera_replays_a_file_written_by_opencv() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// The Modbus map's offsets (README table; `workcell::api::modbus`).
+/// The Modbus map's offsets (README table; `workcell::modbus::map`).
 mod reg {
     pub const TRIGGER: u16 = 0;
     pub const ECHO_SEQ: u16 = 20;
@@ -644,7 +634,7 @@ async fn serve_modbus(tag: &str, modbus: &str) -> (std::net::SocketAddr, std::ne
     let mb = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addrs = (http.local_addr().unwrap(), mb.local_addr().unwrap());
     tokio::spawn(workcell::http::serve(http, st.clone()));
-    tokio::spawn(workcell::http::serve_modbus(mb, st));
+    tokio::spawn(workcell::modbus::serve(mb, st.service().clone()));
     addrs
 }
 
@@ -1433,7 +1423,7 @@ fn recent_window(at: &Path) {
 
 mod plc_auth_units {
     use axum::http::{header, HeaderMap};
-    use workcell::http::{basic_password, plc_authorized};
+    use workcell::testing::{basic_password, plc_authorized};
 
     #[test]
     fn basic_auth_and_keys() {
@@ -1464,9 +1454,9 @@ mod plc_auth_units {
 }
 
 mod modbus_codec_units {
-    use workcell::api::modbus::{Codec, Quantity};
     use workcell::config::modbus::Scale;
     use workcell::config::modbus::{Encoding, WordOrder};
+    use workcell::modbus::map::{Codec, Quantity};
 
     #[test]
     fn both_word_orders_and_both_encodings_round_trip() {
@@ -1508,7 +1498,8 @@ mod modbus_codec_units {
 }
 
 mod plc_text_units {
-    use workcell::api::{fixed, plc_request};
+    use workcell::api::plc_request;
+    use workcell::testing::fixed;
 
     #[test]
     fn fixed_never_writes_negative_zero() {

@@ -8,18 +8,11 @@ use std::path::PathBuf;
 use tower::ServiceExt;
 use workcell::config::Cell;
 use workcell::error::ErrorCode;
-use workcell::http::{router, routes, AppState, Settings};
+use workcell::http::{router, routes, AppState};
+use workcell::service::Settings;
 
-#[path = "support/adversarial.rs"]
-mod adversarial;
-#[path = "support/postgres.rs"]
-mod pg;
-#[path = "support/scratch.rs"]
-mod scratch;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+use crate::support::{demo_png, root};
+use workcell_test_support::{adversarial, postgres as pg, scratch};
 
 /// The demo cell served with `settings`.
 fn state_with(settings: Settings) -> AppState {
@@ -52,10 +45,6 @@ fn post(uri: &str, ct: &str, body: impl Into<Body>) -> Request<Body> {
         .header("content-type", ct)
         .body(body.into())
         .unwrap()
-}
-
-fn demo_png() -> Vec<u8> {
-    std::fs::read(root().join("images/demo/scene_1_0000.png")).unwrap()
 }
 
 #[tokio::test]
@@ -2403,8 +2392,8 @@ async fn camera_sources_folder_and_push() {
 
 #[test]
 fn camera_sources_go_stale_down_and_recover() {
+    use workcell::cameras::Sources;
     use workcell::config::cameras::{CameraSource, SourceKind};
-    use workcell::sources::Sources;
     let dir = std::env::temp_dir().join(format!("workcell_folder_cam_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -2445,7 +2434,7 @@ fn camera_sources_go_stale_down_and_recover() {
         .build()
         .unwrap();
     let st = AppState::new(cell, Settings::default()).unwrap();
-    st.sources().get("push").unwrap().push(demo_png()).unwrap();
+    st.cameras().get("push").unwrap().push(demo_png()).unwrap();
     std::thread::sleep(std::time::Duration::from_millis(80));
     let (s, v) = rt.block_on(call(
         &st,
@@ -2483,7 +2472,7 @@ fn camera_sources_go_stale_down_and_recover() {
 fn a_push_camera_keeps_bounded_bytes() {
     use workcell::config::cameras::{CameraSource, SourceKind};
     // keep = 64 frames of 3 MB would be 192 MB: the store keeps at most KEPT_BYTES (64 MiB).
-    let sources = workcell::sources::Sources::start(&[CameraSource {
+    let sources = workcell::cameras::Sources::start(&[CameraSource {
         id: "big".into(),
         kind: SourceKind::Push,
         keep: 64,
@@ -2495,13 +2484,13 @@ fn a_push_camera_keeps_bounded_bytes() {
     for _ in 0..64 {
         src.push(frame.clone()).unwrap();
     }
-    let kept = workcell::sources::KEPT_BYTES / 3_000_000;
+    let kept = workcell::cameras::KEPT_BYTES / 3_000_000;
     assert_eq!(src.status().frames_total, 64);
     assert_eq!(src.latest().unwrap().seq, 64);
     // What is kept: the newest frames that fit.
     let s = src.status();
     assert_eq!((s.frames_kept, s.bytes_kept), (kept, kept * 3_000_000), "{s:?}");
-    assert!(s.bytes_kept <= workcell::sources::KEPT_BYTES);
+    assert!(s.bytes_kept <= workcell::cameras::KEPT_BYTES);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -2969,7 +2958,7 @@ mod auth_units {
 }
 
 mod overlay_units {
-    use workcell::api::inside;
+    use workcell::testing::inside;
 
     #[test]
     fn inside_follows_the_even_odd_rule() {

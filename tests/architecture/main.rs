@@ -186,6 +186,24 @@ struct Source {
     lines: usize,
 }
 
+impl Source {
+    /// The file at `rel` (from `src/`) with its code and its length in lines.
+    fn of(rel: &str, code: Vec<String>, lines: usize) -> Source {
+        Source {
+            module: rel.split('/').next().unwrap().trim_end_matches(".rs").to_string(),
+            modpath: rel
+                .trim_end_matches(".rs")
+                .split('/')
+                .filter(|p| !["mod", "lib", "main"].contains(p))
+                .map(str::to_string)
+                .collect(),
+            path: format!("src/{rel}"),
+            lines,
+            code,
+        }
+    }
+}
+
 fn load(root: &Path) -> Vec<Source> {
     fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
         let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -208,22 +226,9 @@ fn load(root: &Path) -> Vec<Source> {
         .into_iter()
         .map(|p| {
             let rel = p.strip_prefix(&src).unwrap().to_string_lossy().replace('\\', "/");
-            let module = rel.split('/').next().unwrap().trim_end_matches(".rs").to_string();
-            let modpath: Vec<String> = rel
-                .trim_end_matches(".rs")
-                .split('/')
-                .filter(|p| !["mod", "lib", "main"].contains(p))
-                .map(str::to_string)
-                .collect();
             let text = std::fs::read_to_string(&p).unwrap();
             let all: Vec<String> = text.lines().map(str::to_string).collect();
-            Source {
-                module,
-                modpath,
-                path: format!("src/{rel}"),
-                lines: all.len(),
-                code: without_test_modules(&all),
-            }
+            Source::of(&rel, without_test_modules(&all), all.len())
         })
         .collect()
 }
@@ -620,20 +625,9 @@ fn synthetic(files: &[(&str, &str)]) -> Vec<Source> {
     files
         .iter()
         .map(|(path, text)| {
-            let rel = path.trim_start_matches("src/");
             let lines: Vec<String> = text.lines().map(str::to_string).collect();
-            Source {
-                module: rel.split('/').next().unwrap().trim_end_matches(".rs").to_string(),
-                modpath: rel
-                    .trim_end_matches(".rs")
-                    .split('/')
-                    .filter(|p| !["mod", "lib", "main"].contains(p))
-                    .map(str::to_string)
-                    .collect(),
-                path: path.to_string(),
-                lines: lines.len(),
-                code: lines,
-            }
+            let n = lines.len();
+            Source::of(path.trim_start_matches("src/"), lines, n)
         })
         .collect()
 }
